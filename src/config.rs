@@ -1,0 +1,917 @@
+//! One typed configuration for the whole simulator: the paper's Table I and every default of
+//! the design (servo, tolerances, offsets, guard, camera, sensor, contact, timeouts).
+//!
+//! Units: metres, radians, seconds unless a key's suffix says otherwise (`_deg`, `_ms`,
+//! `_px`, `_hz`). Frames: world z up, table top at z = 0, robot base at `scene.robot_base_m`.
+//!
+//! A config is loaded from TOML (every key optional, missing keys keep their defaults),
+//! overridden per key with `section.key=value`, and validated: unknown keys and out-of-range
+//! values are errors that name the key and the allowed range.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+/// The full configuration. `Config::default()` is the documented default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub scene: SceneConfig,
+    pub robot: RobotConfig,
+    pub servo: ServoConfig,
+    pub gripper: GripperConfig,
+    pub offsets: OffsetsConfig,
+    pub two_stage: TwoStageConfig,
+    pub guard: GuardConfig,
+    pub perception: PerceptionConfig,
+    pub camera: CameraConfig,
+    pub sensor: SensorConfig,
+    pub contact: ContactConfig,
+    pub episode: EpisodeConfig,
+}
+
+/// The table, the cube and where things are (world frame, metres).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneConfig {
+    /// Cube edge a (m). Paper Table I: 0.04.
+    pub cube_edge_m: f64,
+    /// Centre of the square the initial cube centre is drawn from (world x, y; m).
+    pub workspace_center_m: [f64; 2],
+    /// Half-size of that square (m): the initial centre is uniform in centre ± this.
+    pub init_half_size_m: f64,
+    /// Radius around `workspace_center_m` that the robot reaches top-down at every task
+    /// height (m). A shift that could leave this disc is rejected.
+    pub reach_radius_m: f64,
+    /// Initial cube yaw is uniform in ± this (rad). 0 = axis-aligned cubes.
+    pub cube_yaw_max_rad: f64,
+    /// The table top is the square ± this around the world origin, at z = 0 (m).
+    pub table_half_extent_m: f64,
+    /// Robot base position in the world (m). panda-gym places it at (−0.6, 0, 0).
+    pub robot_base_m: [f64; 3],
+    /// Where the cube is placed (world x, y; m); the cube is released above it.
+    pub place_xy_m: [f64; 2],
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        Self {
+            cube_edge_m: 0.04,
+            workspace_center_m: [0.0, 0.0],
+            init_half_size_m: 0.04,
+            reach_radius_m: 0.16,
+            cube_yaw_max_rad: 0.0,
+            table_half_extent_m: 0.8,
+            robot_base_m: [-0.6, 0.0, 0.0],
+            place_xy_m: [0.0, 0.15],
+        }
+    }
+}
+
+/// Franka Panda kinematics and the damped-least-squares IK.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// Neutral joint configuration (rad); the episode starts here.
+    pub neutral_q_rad: [f64; 7],
+    /// DLS damping λ (m-equivalent); larger is more robust near singularities, slower.
+    pub ik_damping: f64,
+    /// IK iterations per control tick at most (warm-started from the last q).
+    pub ik_max_iters: u32,
+    /// IK stops when the position error is below this (m).
+    pub ik_tolerance_m: f64,
+    /// IK stops only when the orientation error is also below this (rad).
+    pub ik_orientation_tolerance_rad: f64,
+    /// Gain of the null-space pull towards the neutral posture (per iteration, 0 = off).
+    pub ik_nullspace_gain: f64,
+    /// A target the IK misses by more than this (m) makes the episode `unreachable`.
+    pub unreachable_tolerance_m: f64,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            neutral_q_rad: [0.0, 0.41, 0.0, -1.85, 0.0, 2.26, 0.79],
+            ik_damping: 0.02,
+            ik_max_iters: 30,
+            ik_tolerance_m: 1e-6,
+            ik_orientation_tolerance_rad: 1e-5,
+            ik_nullspace_gain: 0.02,
+            unreachable_tolerance_m: 2e-3,
+        }
+    }
+}
+
+/// The unchanged first-order Cartesian servo of paper §II-F and its arrival tolerances.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServoConfig {
+    /// Control rate (Hz). Paper: 100.
+    pub rate_hz: f64,
+    /// Δmax: the largest EE displacement per tick (m).
+    pub max_step_m: f64,
+    /// Arrival tolerance ε_xy for ordinary waypoints (m). Table I: 15 mm.
+    pub arrival_xy_m: f64,
+    /// Arrival tolerance ε_z for ordinary waypoints (m). Table I: 10 mm.
+    pub arrival_z_m: f64,
+    /// Arrival tolerance ε_xy at the grasp (direct-grasp, m). Table I: 5 mm.
+    pub direct_xy_m: f64,
+    /// Arrival tolerance ε_z at the grasp (direct-grasp, m). Table I: 6 mm.
+    pub direct_z_m: f64,
+}
+
+impl Default for ServoConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 100.0,
+            max_step_m: 0.003,
+            arrival_xy_m: 0.015,
+            arrival_z_m: 0.010,
+            direct_xy_m: 0.005,
+            direct_z_m: 0.006,
+        }
+    }
+}
+
+/// The parallel gripper: geometry (in the EE frame, top-down) and speed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GripperConfig {
+    /// Opening between the finger pads when fully open (m). Panda: 0.08.
+    pub max_width_m: f64,
+    /// Opening/closing speed of the pad gap (m/s).
+    pub speed_m_s: f64,
+    /// Finger radius (m): fingers are vertical cylinders. Table I: 7.5 mm.
+    pub finger_radius_m: f64,
+    /// Finger length from tip to the hand (m).
+    pub finger_length_m: f64,
+    /// How far the finger tips reach below the EE (grasp-frame) point (m).
+    pub finger_tip_below_ee_m: f64,
+    /// Half extents of the hand box (x, y, z; m), in the EE frame; the box sits on the
+    /// finger tops.
+    pub hand_half_extents_m: [f64; 3],
+}
+
+impl Default for GripperConfig {
+    fn default() -> Self {
+        Self {
+            max_width_m: 0.08,
+            speed_m_s: 0.2,
+            finger_radius_m: 0.0075,
+            finger_length_m: 0.05,
+            finger_tip_below_ee_m: 0.02,
+            hand_half_extents_m: [0.03, 0.1, 0.03],
+        }
+    }
+}
+
+/// Waypoint offsets of paper §II-C (Table I) and the vertical clearance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OffsetsConfig {
+    /// δ_hover: pre-grasp height above the cube's top plane (m). Table I: 30 mm.
+    pub hover_m: f64,
+    /// δ_approach: grasp depth below the top plane (m). Table I: 2 mm.
+    pub approach_m: f64,
+    /// δ_lift: post-lift height above the top plane (m). Table I: 80 mm.
+    pub lift_m: f64,
+    /// Vertical clearance added above the hover height for two-stage's z_safe (m). Table I: 1 cm.
+    pub clearance_m: f64,
+}
+
+impl Default for OffsetsConfig {
+    fn default() -> Self {
+        Self {
+            hover_m: 0.030,
+            approach_m: 0.002,
+            lift_m: 0.080,
+            clearance_m: 0.010,
+        }
+    }
+}
+
+/// Two-stage (UP→XY→DOWN) activation, paper §II-E and Table I.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TwoStageConfig {
+    /// Use two-stage waypointing at all (false = always direct).
+    pub enabled: bool,
+    /// XY correction above which two-stage fires (m). Table I: 30 mm.
+    pub jump_threshold_m: f64,
+    /// Band above the cube's top within which a finger counts as "beside" the cube (m). Table I: 2 mm.
+    pub side_band_m: f64,
+    /// A finger passing closer than this to a cube side fires two-stage (m). Table I: 3 mm.
+    pub side_proximity_m: f64,
+}
+
+impl Default for TwoStageConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            jump_threshold_m: 0.030,
+            side_band_m: 0.002,
+            side_proximity_m: 0.003,
+        }
+    }
+}
+
+/// The vision guard of paper §II-E.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuardConfig {
+    /// Reject a fresh proxy whose XY jump from the trusted reference exceeds this (m). Table I: 0.45.
+    pub tau_xy_m: f64,
+    /// Reject a fresh proxy whose z jump exceeds this (m). Table I: 0.45.
+    pub tau_z_m: f64,
+}
+
+impl Default for GuardConfig {
+    fn default() -> Self {
+        Self {
+            tau_xy_m: 0.45,
+            tau_z_m: 0.45,
+        }
+    }
+}
+
+/// Pose proxy and cloud quality, paper §II-B.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerceptionConfig {
+    /// A clipped cloud with fewer points than this gives an invalid proxy.
+    pub min_points: u32,
+    /// Lower percentile of the per-axis clipping (percent). Paper: 1.
+    pub clip_low_pct: f64,
+    /// Upper percentile of the per-axis clipping (percent). Paper: 99.
+    pub clip_high_pct: f64,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            min_points: 30,
+            clip_low_pct: 1.0,
+            clip_high_pct: 99.0,
+        }
+    }
+}
+
+/// The fixed pinhole depth camera (OpenCV convention: x right, y down, z forward).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Image width (px).
+    pub width_px: u32,
+    /// Image height (px).
+    pub height_px: u32,
+    /// Vertical field of view (degrees). Paper: 60.
+    pub fov_y_deg: f64,
+    /// Camera centre in the world (m).
+    pub position_m: [f64; 3],
+    /// World point on the optical axis (m).
+    pub look_at_m: [f64; 3],
+    /// Depths below this are invalid (m).
+    pub near_m: f64,
+    /// Depths beyond this are invalid (m).
+    pub far_m: f64,
+    /// Capture period during the approach (ticks): the camera also captures every this
+    /// many ticks before the trigger (the stale cloud is the last of them).
+    pub period_ticks: u32,
+    /// Pixels added around the cube's projected bounding box when raycasting only the
+    /// region of interest.
+    pub roi_margin_px: u32,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            width_px: 640,
+            height_px: 480,
+            fov_y_deg: 60.0,
+            position_m: [0.6, 0.0, 0.5],
+            look_at_m: [0.0, 0.0, 0.0],
+            near_m: 0.1,
+            far_m: 3.0,
+            period_ticks: 10,
+            roi_margin_px: 3,
+        }
+    }
+}
+
+/// The depth-sensor model (DESIGN §2). `SensorConfig::clean()` turns every effect off.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Depth noise σ at zero distance (m): σ(d) = base + quad·d².
+    pub depth_noise_base_m: f64,
+    /// Quadratic growth of the depth noise σ with z-depth d (m per m²).
+    pub depth_noise_quad_per_m: f64,
+    /// Probability that a pixel has no valid depth.
+    pub invalid_pixel_prob: f64,
+    /// Probability that a cube pixel on the silhouette is labelled background.
+    pub seg_drop_prob: f64,
+    /// Probability that a non-cube pixel next to the silhouette is labelled cube.
+    pub seg_spurious_prob: f64,
+    /// Probability that a whole frame is dropped.
+    pub frame_dropout_prob: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self {
+            depth_noise_base_m: 0.001,
+            depth_noise_quad_per_m: 0.002,
+            invalid_pixel_prob: 0.005,
+            seg_drop_prob: 0.1,
+            seg_spurious_prob: 0.05,
+            frame_dropout_prob: 0.02,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// The `clean` profile: a perfect depth camera and segmentation.
+    pub fn clean() -> Self {
+        Self {
+            depth_noise_base_m: 0.0,
+            depth_noise_quad_per_m: 0.0,
+            invalid_pixel_prob: 0.0,
+            seg_drop_prob: 0.0,
+            seg_spurious_prob: 0.0,
+            frame_dropout_prob: 0.0,
+        }
+    }
+}
+
+/// The simplified quasi-static contact model (DESIGN §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactConfig {
+    /// Closing captures the cube only if each finger's axis lies at least this far inside
+    /// the cube's face along the hand x axis (m); less, but touching, is an edge pinch.
+    pub capture_min_overlap_x_m: f64,
+    /// ... and the finger overlaps the cube by at least this much in z (m); less is an
+    /// under-reach.
+    pub capture_min_overlap_z_m: f64,
+    /// A finger descending onto the cube whose horizontal overlap with the cube is at most
+    /// this slides off and pushes the cube instead of landing on its top (m).
+    pub edge_slip_m: f64,
+    /// A lateral push larger than this (m, summed over the episode) is a side-contact event.
+    pub push_event_m: f64,
+    /// A descent blocked on the cube's top this many consecutive ticks (outside the lag)
+    /// ends the episode as a jam.
+    pub jam_abort_ticks: u32,
+}
+
+impl Default for ContactConfig {
+    fn default() -> Self {
+        Self {
+            capture_min_overlap_x_m: 0.006,
+            capture_min_overlap_z_m: 0.010,
+            edge_slip_m: 0.004,
+            push_event_m: 0.001,
+            jam_abort_ticks: 50,
+        }
+    }
+}
+
+/// Episode control: timeouts and success.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EpisodeConfig {
+    /// The episode times out after this many control ticks.
+    pub max_ticks: u32,
+    /// Success: the released cube's centre lies within this XY distance of the place
+    /// target (m).
+    pub place_tolerance_m: f64,
+    /// Ticks the initial plan may wait for a valid first capture (dropouts, occlusion).
+    pub initial_capture_ticks: u32,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            max_ticks: 1500,
+            place_tolerance_m: 0.02,
+            initial_capture_ticks: 20,
+        }
+    }
+}
+
+impl Config {
+    /// The default config with the `clean` sensor profile.
+    pub fn clean() -> Self {
+        let mut c = Self::default();
+        c.sensor = SensorConfig::clean();
+        c
+    }
+
+    /// Control period Δt (s).
+    pub fn dt(&self) -> f64 {
+        1.0 / self.servo.rate_hz
+    }
+
+    /// Parse a TOML document (missing keys keep their defaults) and validate it.
+    pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
+        let table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| Error::ConfigSyntax {
+                    path: origin.to_path_buf(),
+                    message: e.to_string(),
+                })?;
+        let defaults = toml::Value::try_from(Config::default()).expect("default config serialises");
+        check_known_keys(&toml::Value::Table(table.clone()), &defaults, "")?;
+        let cfg: Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::ConfigType {
+                key: origin.display().to_string(),
+                message: e.message().to_string(),
+            })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Load and validate a TOML file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// The config as a TOML document.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("config serialises to TOML")
+    }
+
+    /// Apply one `section.key=value` override (value in TOML syntax; bare words are taken
+    /// as strings), then validate.
+    pub fn set(&mut self, assignment: &str) -> Result<()> {
+        let (key, raw) = assignment
+            .split_once('=')
+            .ok_or_else(|| Error::BadOverride(assignment.to_string()))?;
+        let key = key.trim();
+        let raw = raw.trim();
+        if key.is_empty() {
+            return Err(Error::BadOverride(assignment.to_string()));
+        }
+        let mut root = toml::Value::try_from(&*self).expect("config serialises");
+        let path: Vec<&str> = key.split('.').collect();
+        let mut node = &mut root;
+        for (i, part) in path.iter().enumerate() {
+            let table = node.as_table_mut().ok_or_else(|| Error::UnknownKey {
+                key: key.to_string(),
+                known: "(a value, not a section)".into(),
+            })?;
+            if !table.contains_key(*part) {
+                return Err(Error::UnknownKey {
+                    key: key.to_string(),
+                    known: known_keys(table, &path[..i].join(".")),
+                });
+            }
+            node = table.get_mut(*part).expect("checked above");
+        }
+        let parsed: toml::Value = format!("v = {raw}")
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+        let new = coerce_like(node, parsed).ok_or_else(|| Error::ConfigType {
+            key: key.to_string(),
+            message: format!("`{raw}` is not a {}", node.type_str()),
+        })?;
+        *node = new;
+        let cfg: Config = root
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::ConfigType {
+                key: key.to_string(),
+                message: e.message().to_string(),
+            })?;
+        cfg.validate()?;
+        *self = cfg;
+        Ok(())
+    }
+
+    /// Check every value against its allowed range.
+    pub fn validate(&self) -> Result<()> {
+        let s = &self.scene;
+        range("scene.cube_edge_m", s.cube_edge_m, 0.01, 0.08, "metres")?;
+        range(
+            "scene.init_half_size_m",
+            s.init_half_size_m,
+            0.0,
+            0.1,
+            "metres",
+        )?;
+        range(
+            "scene.reach_radius_m",
+            s.reach_radius_m,
+            0.0,
+            0.25,
+            "metres",
+        )?;
+        range(
+            "scene.cube_yaw_max_rad",
+            s.cube_yaw_max_rad,
+            0.0,
+            std::f64::consts::FRAC_PI_4,
+            "radians",
+        )?;
+        range(
+            "scene.table_half_extent_m",
+            s.table_half_extent_m,
+            0.3,
+            5.0,
+            "metres",
+        )?;
+        if s.init_half_size_m * std::f64::consts::SQRT_2 > s.reach_radius_m {
+            return Err(Error::range(
+                "scene.init_half_size_m",
+                s.init_half_size_m,
+                format!(
+                    "a square whose corners lie inside scene.reach_radius_m = {}",
+                    s.reach_radius_m
+                ),
+            ));
+        }
+        let r = &self.robot;
+        for (i, (q, (lo, hi))) in r
+            .neutral_q_rad
+            .iter()
+            .zip(crate::kinematics::JOINT_LIMITS)
+            .enumerate()
+        {
+            range(
+                &format!("robot.neutral_q_rad[{i}]"),
+                *q,
+                lo,
+                hi,
+                "radians (Franka joint limits)",
+            )?;
+        }
+        range("robot.ik_damping", r.ik_damping, 1e-6, 1.0, "")?;
+        range_u("robot.ik_max_iters", r.ik_max_iters, 1, 1000)?;
+        range(
+            "robot.ik_tolerance_m",
+            r.ik_tolerance_m,
+            1e-9,
+            1e-3,
+            "metres",
+        )?;
+        range(
+            "robot.ik_orientation_tolerance_rad",
+            r.ik_orientation_tolerance_rad,
+            1e-9,
+            1e-2,
+            "radians",
+        )?;
+        range("robot.ik_nullspace_gain", r.ik_nullspace_gain, 0.0, 1.0, "")?;
+        range(
+            "robot.unreachable_tolerance_m",
+            r.unreachable_tolerance_m,
+            1e-5,
+            0.05,
+            "metres",
+        )?;
+        let v = &self.servo;
+        range("servo.rate_hz", v.rate_hz, 10.0, 1000.0, "Hz")?;
+        range(
+            "servo.max_step_m",
+            v.max_step_m,
+            1e-4,
+            0.05,
+            "metres per tick",
+        )?;
+        range("servo.arrival_xy_m", v.arrival_xy_m, 1e-4, 0.1, "metres")?;
+        range("servo.arrival_z_m", v.arrival_z_m, 1e-4, 0.1, "metres")?;
+        range("servo.direct_xy_m", v.direct_xy_m, 1e-4, 0.1, "metres")?;
+        range("servo.direct_z_m", v.direct_z_m, 1e-4, 0.1, "metres")?;
+        let g = &self.gripper;
+        range(
+            "gripper.max_width_m",
+            g.max_width_m,
+            s.cube_edge_m + 0.005,
+            0.2,
+            "metres (wider than the cube)",
+        )?;
+        range("gripper.speed_m_s", g.speed_m_s, 0.01, 2.0, "m/s")?;
+        range(
+            "gripper.finger_radius_m",
+            g.finger_radius_m,
+            0.001,
+            0.03,
+            "metres",
+        )?;
+        range(
+            "gripper.finger_length_m",
+            g.finger_length_m,
+            0.01,
+            0.2,
+            "metres",
+        )?;
+        range(
+            "gripper.finger_tip_below_ee_m",
+            g.finger_tip_below_ee_m,
+            0.0,
+            g.finger_length_m,
+            "metres (within the finger)",
+        )?;
+        for (i, h) in g.hand_half_extents_m.iter().enumerate() {
+            range(
+                &format!("gripper.hand_half_extents_m[{i}]"),
+                *h,
+                0.005,
+                0.3,
+                "metres",
+            )?;
+        }
+        let o = &self.offsets;
+        range("offsets.hover_m", o.hover_m, 0.0, 0.2, "metres")?;
+        range(
+            "offsets.approach_m",
+            o.approach_m,
+            0.0,
+            s.cube_edge_m / 2.0,
+            "metres (above the cube centre)",
+        )?;
+        range("offsets.lift_m", o.lift_m, 0.0, 0.3, "metres")?;
+        range("offsets.clearance_m", o.clearance_m, 0.0, 0.1, "metres")?;
+        let t = &self.two_stage;
+        range(
+            "two_stage.jump_threshold_m",
+            t.jump_threshold_m,
+            0.0,
+            0.5,
+            "metres",
+        )?;
+        range("two_stage.side_band_m", t.side_band_m, 0.0, 0.05, "metres")?;
+        range(
+            "two_stage.side_proximity_m",
+            t.side_proximity_m,
+            0.0,
+            0.05,
+            "metres",
+        )?;
+        range("guard.tau_xy_m", self.guard.tau_xy_m, 1e-3, 10.0, "metres")?;
+        range("guard.tau_z_m", self.guard.tau_z_m, 1e-3, 10.0, "metres")?;
+        let p = &self.perception;
+        range_u("perception.min_points", p.min_points, 3, 1_000_000)?;
+        range(
+            "perception.clip_low_pct",
+            p.clip_low_pct,
+            0.0,
+            49.0,
+            "percent",
+        )?;
+        range(
+            "perception.clip_high_pct",
+            p.clip_high_pct,
+            51.0,
+            100.0,
+            "percent",
+        )?;
+        let c = &self.camera;
+        range_u("camera.width_px", c.width_px, 8, 8192)?;
+        range_u("camera.height_px", c.height_px, 8, 8192)?;
+        range("camera.fov_y_deg", c.fov_y_deg, 1.0, 170.0, "degrees")?;
+        range("camera.near_m", c.near_m, 0.0, 1.0, "metres")?;
+        range(
+            "camera.far_m",
+            c.far_m,
+            c.near_m + 0.01,
+            100.0,
+            "metres (beyond camera.near_m)",
+        )?;
+        range_u("camera.period_ticks", c.period_ticks, 1, 10_000)?;
+        range_u("camera.roi_margin_px", c.roi_margin_px, 1, 1000)?;
+        let axis: Vec<f64> = (0..3).map(|i| c.look_at_m[i] - c.position_m[i]).collect();
+        let len = axis.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let horiz = (axis[0] * axis[0] + axis[1] * axis[1]).sqrt();
+        if len < 1e-6 || horiz < 1e-3 * len {
+            return Err(Error::range(
+                "camera.look_at_m",
+                format!("{:?}", c.look_at_m),
+                "a point away from camera.position_m, not straight above or below it",
+            ));
+        }
+        let n = &self.sensor;
+        range(
+            "sensor.depth_noise_base_m",
+            n.depth_noise_base_m,
+            0.0,
+            0.05,
+            "metres",
+        )?;
+        range(
+            "sensor.depth_noise_quad_per_m",
+            n.depth_noise_quad_per_m,
+            0.0,
+            0.05,
+            "metres per m²",
+        )?;
+        range(
+            "sensor.invalid_pixel_prob",
+            n.invalid_pixel_prob,
+            0.0,
+            1.0,
+            "a probability",
+        )?;
+        range(
+            "sensor.seg_drop_prob",
+            n.seg_drop_prob,
+            0.0,
+            1.0,
+            "a probability",
+        )?;
+        range(
+            "sensor.seg_spurious_prob",
+            n.seg_spurious_prob,
+            0.0,
+            1.0,
+            "a probability",
+        )?;
+        range(
+            "sensor.frame_dropout_prob",
+            n.frame_dropout_prob,
+            0.0,
+            1.0,
+            "a probability",
+        )?;
+        let k = &self.contact;
+        range(
+            "contact.capture_min_overlap_x_m",
+            k.capture_min_overlap_x_m,
+            0.0,
+            s.cube_edge_m / 2.0,
+            "metres (up to half the cube edge)",
+        )?;
+        range(
+            "contact.capture_min_overlap_z_m",
+            k.capture_min_overlap_z_m,
+            0.0,
+            s.cube_edge_m,
+            "metres (up to the cube edge)",
+        )?;
+        range(
+            "contact.edge_slip_m",
+            k.edge_slip_m,
+            0.0,
+            s.cube_edge_m,
+            "metres",
+        )?;
+        range("contact.push_event_m", k.push_event_m, 0.0, 0.1, "metres")?;
+        range_u("contact.jam_abort_ticks", k.jam_abort_ticks, 1, 100_000)?;
+        let e = &self.episode;
+        range_u("episode.max_ticks", e.max_ticks, 10, 10_000_000)?;
+        range(
+            "episode.place_tolerance_m",
+            e.place_tolerance_m,
+            1e-4,
+            1.0,
+            "metres",
+        )?;
+        range_u(
+            "episode.initial_capture_ticks",
+            e.initial_capture_ticks,
+            1,
+            10_000,
+        )?;
+        Ok(())
+    }
+}
+
+fn range(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
+        Err(Error::range(key, v, format!("{lo} ..= {hi}{unit}")))
+    }
+}
+
+fn range_u(key: &str, v: u32, lo: u32, hi: u32) -> Result<()> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::range(key, v, format!("an integer in {lo} ..= {hi}")))
+    }
+}
+
+fn known_keys(table: &toml::Table, prefix: &str) -> String {
+    table
+        .keys()
+        .map(|k| {
+            if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Every key of `given` must exist in `reference` (recursively through tables).
+fn check_known_keys(given: &toml::Value, reference: &toml::Value, prefix: &str) -> Result<()> {
+    if let (Some(g), Some(r)) = (given.as_table(), reference.as_table()) {
+        for (k, v) in g {
+            let path = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match r.get(k) {
+                None => {
+                    return Err(Error::UnknownKey {
+                        key: path,
+                        known: known_keys(r, prefix),
+                    })
+                }
+                Some(rv) => check_known_keys(v, rv, &path)?,
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Convert `new` to the type of `old` where TOML would accept it (integer for a float);
+/// `None` if the types do not match.
+fn coerce_like(old: &toml::Value, new: toml::Value) -> Option<toml::Value> {
+    use toml::Value as V;
+    match (old, new) {
+        (V::Float(_), V::Integer(i)) => Some(V::Float(i as f64)),
+        (V::Float(_), n @ V::Float(_)) => Some(n),
+        (V::Integer(_), n @ V::Integer(_)) => Some(n),
+        (V::Boolean(_), n @ V::Boolean(_)) => Some(n),
+        (V::String(_), n @ V::String(_)) => Some(n),
+        (V::Array(o), V::Array(n)) if o.len() == n.len() => {
+            let items: Option<Vec<_>> = o.iter().zip(n).map(|(a, b)| coerce_like(a, b)).collect();
+            items.map(V::Array)
+        }
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_validates_and_round_trips_through_toml() {
+        let c = Config::default();
+        c.validate().unwrap();
+        let back = Config::from_toml_str(&c.to_toml(), Path::new("mem")).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn partial_file_keeps_defaults() {
+        let c = Config::from_toml_str("[servo]\nmax_step_m = 0.002\n", Path::new("mem")).unwrap();
+        assert_eq!(c.servo.max_step_m, 0.002);
+        assert_eq!(c.servo.rate_hz, 100.0);
+    }
+
+    #[test]
+    fn set_overrides_one_key_and_coerces_integers() {
+        let mut c = Config::default();
+        c.set("servo.max_step_m=0.004").unwrap();
+        assert_eq!(c.servo.max_step_m, 0.004);
+        c.set("guard.tau_xy_m=1").unwrap();
+        assert_eq!(c.guard.tau_xy_m, 1.0);
+        c.set("two_stage.enabled=false").unwrap();
+        assert!(!c.two_stage.enabled);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let mut c = Config::default();
+        let e = c.set("servo.max_stepp=0.1").unwrap_err().to_string();
+        assert!(
+            e.contains("servo.max_stepp") && e.contains("servo.max_step_m"),
+            "{e}"
+        );
+        let e = c.set("servo.max_step_m=-1").unwrap_err().to_string();
+        assert!(
+            e.contains("servo.max_step_m") && e.contains("0.0001 ..= 0.05"),
+            "{e}"
+        );
+        let e = c.set("servo.max_step_m=fast").unwrap_err().to_string();
+        assert!(e.contains("servo.max_step_m") && e.contains("float"), "{e}");
+        let e = Config::from_toml_str("[sensor]\nnoise = 1\n", Path::new("f.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sensor.noise"), "{e}");
+        let e = Config::from_toml_str("[sensor\n", Path::new("f.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("f.toml") && e.contains("malformed"), "{e}");
+        assert_eq!(
+            c,
+            Config::default(),
+            "failed overrides leave the config unchanged"
+        );
+    }
+}

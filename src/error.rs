@@ -1,0 +1,74 @@
+//! The library's one error type.
+
+use std::path::PathBuf;
+
+/// Every error the `ulag` library can return. The CLI wraps these with `anyhow` at its edge.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A configuration file could not be parsed as TOML.
+    #[error("config file {path}: malformed TOML: {message}")]
+    ConfigSyntax { path: PathBuf, message: String },
+
+    /// A configuration key does not exist.
+    #[error("unknown config key `{key}`; known keys here: {known}")]
+    UnknownKey { key: String, known: String },
+
+    /// A configuration value has the wrong type (e.g. a string where a number is expected).
+    #[error("config key `{key}`: {message}")]
+    ConfigType { key: String, message: String },
+
+    /// A configuration or run parameter lies outside its allowed range.
+    #[error("`{key}` = {value} is out of range: expected {expected}")]
+    OutOfRange {
+        key: String,
+        value: String,
+        expected: String,
+    },
+
+    /// A `--set KEY=VALUE` override is not of that form.
+    #[error("override `{0}` is not of the form KEY=VALUE (e.g. servo.max_step_m=0.003)")]
+    BadOverride(String),
+
+    /// A retargeting mode name that is not known.
+    #[error("unknown mode `{0}`; expected one of: none, nearest")]
+    UnknownMode(String),
+
+    /// An I/O error on a named file.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// An encoder failed (PNG, CSV, JSON) while writing a named file.
+    #[error("{path}: could not write: {message}")]
+    Encode { path: PathBuf, message: String },
+
+    /// A backend (CPU or GPU) failed to run a stage.
+    #[error("backend `{backend}`: {message}")]
+    Backend { backend: String, message: String },
+}
+
+impl Error {
+    /// Wrap an `std::io::Error` with the path it concerns.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// An out-of-range error for `key`.
+    pub fn range(key: &str, value: impl std::fmt::Display, expected: impl Into<String>) -> Self {
+        Error::OutOfRange {
+            key: key.to_string(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+}
+
+/// The library's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

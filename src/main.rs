@@ -1,0 +1,218 @@
+//! The `ulag` command line.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use ulag::batch::Model;
+use ulag::{Config, EpisodeSpec, Mode, RunOptions};
+
+#[derive(Parser)]
+#[command(
+    name = "ulag",
+    version,
+    about = "U-LAG Shift×Lag goal-retargeting benchmark (batched, CPU/GPU)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Options that build the configuration.
+#[derive(clap::Args, Clone)]
+struct ConfigArgs {
+    /// TOML file with config overrides (every key optional).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override one key, e.g. --set servo.max_step_m=0.003 (repeatable; after --config).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Sensor profile: `default` (noise, invalid pixels, segmentation errors, dropouts) or
+    /// `clean` (a perfect sensor). Applied before --set.
+    #[arg(long, value_enum, default_value_t = Profile::Default)]
+    profile: Profile,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum Profile {
+    Default,
+    Clean,
+}
+
+impl ConfigArgs {
+    fn build(&self) -> Result<Config> {
+        let mut cfg = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        if self.profile == Profile::Clean {
+            cfg.sensor = ulag::config::SensorConfig::clean();
+        }
+        for s in &self.set {
+            cfg.set(s).with_context(|| format!("--set {s}"))?;
+        }
+        Ok(cfg)
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the full resolved configuration as TOML (the defaults without options).
+    Config {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+    },
+    /// Run one Shift×Lag episode and print its outcome.
+    Episode {
+        /// Retargeting mode: none, nearest.
+        #[arg(long, default_value = "nearest")]
+        mode: String,
+        /// Teleport distance r at the trigger (cm).
+        #[arg(long, default_value_t = 6.0, allow_negative_numbers = true)]
+        shift_cm: f64,
+        /// Injected perception lag L (ms); the stale goals run for ⌊L/Δt⌋ ticks.
+        #[arg(long, default_value_t = 200.0, allow_negative_numbers = true)]
+        lag_ms: f64,
+        /// Episode seed index (with --seed-base 0 this is the grid's seed k).
+        #[arg(long, default_value_t = 0)]
+        seed: u32,
+        /// Run seed base.
+        #[arg(long, default_value_t = 0)]
+        seed_base: u32,
+        /// Fix the shift direction (degrees from world +x towards +y) instead of drawing it.
+        #[arg(long, allow_negative_numbers = true)]
+        direction_deg: Option<f64>,
+        /// Write one CSV row per control tick to FILE.
+        #[arg(long, value_name = "FILE")]
+        trace: Option<PathBuf>,
+        /// Write every capture (depth .npy/.png, segmentation, cloud .ply, metadata .json)
+        /// and retarget.json into DIR.
+        #[arg(long, value_name = "DIR")]
+        dump_frames: Option<PathBuf>,
+        /// Print the full record as JSON instead of a summary.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        cfg: ConfigArgs,
+    },
+    /// List the wgpu adapters this machine offers (honours WGPU_BACKEND).
+    Adapters,
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    match Cli::parse().command {
+        Command::Config { cfg } => {
+            print!("{}", cfg.build()?.to_toml());
+        }
+        Command::Episode {
+            mode,
+            shift_cm,
+            lag_ms,
+            seed,
+            seed_base,
+            direction_deg,
+            trace,
+            dump_frames,
+            json,
+            cfg,
+        } => {
+            let model = Model::new(cfg.build()?)?;
+            let mode: Mode = mode.parse()?;
+            if let Some(d) = direction_deg {
+                if !d.is_finite() {
+                    bail!("--direction-deg {d}: expected a finite angle in degrees");
+                }
+            }
+            let spec = EpisodeSpec {
+                mode,
+                shift_m: shift_cm / 100.0,
+                lag_ms,
+                seed_base,
+                seed,
+                direction_rad: direction_deg.map(f64::to_radians),
+            };
+            model.validate_spec(&spec).context("invalid episode")?;
+            if let Some(dir) = &dump_frames {
+                if dir.exists()
+                    && std::fs::read_dir(dir)
+                        .map(|mut d| d.next().is_some())
+                        .unwrap_or(true)
+                {
+                    bail!(
+                        "--dump-frames {}: directory exists and is not empty",
+                        dir.display()
+                    );
+                }
+            }
+            let opts = RunOptions {
+                trace: trace.is_some(),
+                dump_frames: dump_frames.is_some(),
+            };
+            let start = Instant::now();
+            let out = ulag::run_episode(&model, spec, &opts)?;
+            let wall = start.elapsed();
+            if let Some(path) = &trace {
+                ulag::io::write_trace_csv(path, &out.trace)?;
+            }
+            if let Some(dir) = &dump_frames {
+                ulag::io::dump_frames(&model, dir, &out)?;
+            }
+            let r = &out.record;
+            if json {
+                println!("{}", serde_json::to_string_pretty(r)?);
+            } else {
+                println!("mode              {}", r.mode);
+                println!(
+                    "shift, lag        {} cm, {} ms (seed {})",
+                    r.shift_cm, r.lag_ms, r.seed
+                );
+                println!("success           {}", r.success);
+                println!("outcome           {}", r.outcome);
+                match r.retarget_latency_ms {
+                    Some(l) => println!(
+                        "retarget latency  {l:.1} ms (+ {:.3} ms compute)",
+                        r.retarget_compute_ms
+                    ),
+                    None => println!("retarget latency  - (episode ended before the update)"),
+                }
+                println!("two-stage         {}", r.two_stage);
+                println!("guard rejected    {}", r.guard_rejected);
+                println!("EE travel         {:.4} m", r.ee_travel_m);
+                println!("final cube error  {:.4} m", r.final_error_m);
+                println!(
+                    "ticks             {} ({:.2} s simulated)",
+                    r.ticks,
+                    r.ticks as f64 * model.cfg.dt()
+                );
+                println!("cube points       {:?} per capture", r.points_per_capture);
+                println!("wall time         {:.2} ms", wall.as_secs_f64() * 1e3);
+            }
+        }
+        Command::Adapters => {
+            let instance = wgpu::Instance::new(
+                wgpu::InstanceDescriptor::new_without_display_handle_from_env(),
+            );
+            let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+            if adapters.is_empty() {
+                println!("no wgpu adapter found");
+            }
+            for a in adapters {
+                let i = a.get_info();
+                println!(
+                    "{} | backend {:?} | type {:?} | driver {} {}",
+                    i.name, i.backend, i.device_type, i.driver, i.driver_info
+                );
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,164 @@
+//! The pose proxy and cloud-quality metrics of paper §II-B.
+//!
+//! From a segmented world-frame cloud: clip each axis to its [low, high] percentiles (1st
+//! and 99th by default; linear interpolation between order statistics, as numpy does) and
+//! keep the points inside all three intervals; the proxy is the centre of their
+//! axis-aligned box in x and y and `top − a/2` in z. Quality: n (points kept),
+//! σ_xy = √λ_max(cov_xy) (sample covariance, n − 1) and σ_z = std(z) (population).
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use crate::config::PerceptionConfig;
+
+/// The pose proxy of one cloud (world frame, m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Proxy {
+    /// Enough points survived the clipping.
+    pub valid: bool,
+    /// Object-centre estimate ô = (ĉx, ĉy, top − a/2) (m, world).
+    pub center: [f64; 3],
+    /// Top of the clipped box, h_z (m, world).
+    pub top_z: f64,
+    /// Points in the clipped cloud, n_t.
+    pub n: u32,
+    /// Lateral dispersion σ_xy (m).
+    pub sigma_xy: f64,
+    /// Depth dispersion σ_z (m).
+    pub sigma_z: f64,
+}
+
+impl Proxy {
+    /// An invalid proxy from a cloud of `n` points.
+    pub fn invalid(n: u32) -> Self {
+        Self {
+            valid: false,
+            center: [f64::NAN; 3],
+            top_z: f64::NAN,
+            n,
+            sigma_xy: f64::NAN,
+            sigma_z: f64::NAN,
+        }
+    }
+
+    /// The centre as a vector.
+    pub fn center_v(&self) -> Vector3<f64> {
+        Vector3::from(self.center)
+    }
+}
+
+/// Percentile `p` (0..=100) of sorted values, linear interpolation.
+pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
+    let n = sorted.len();
+    if n == 1 {
+        return sorted[0];
+    }
+    let x = p / 100.0 * (n - 1) as f64;
+    let i = (x.floor() as usize).min(n - 2);
+    let f = x - i as f64;
+    sorted[i] + (sorted[i + 1] - sorted[i]) * f
+}
+
+/// Compute the proxy of `cloud` for a cube of edge `edge` (m).
+pub fn pose_proxy(cloud: &[[f32; 3]], edge: f64, cfg: &PerceptionConfig) -> Proxy {
+    if cloud.len() < cfg.min_points as usize {
+        return Proxy::invalid(cloud.len() as u32);
+    }
+    let mut bounds = [[0.0f64; 2]; 3];
+    let mut col = Vec::with_capacity(cloud.len());
+    for (k, b) in bounds.iter_mut().enumerate() {
+        col.clear();
+        col.extend(cloud.iter().map(|p| p[k] as f64));
+        col.sort_by(f64::total_cmp);
+        *b = [
+            percentile_sorted(&col, cfg.clip_low_pct),
+            percentile_sorted(&col, cfg.clip_high_pct),
+        ];
+    }
+    let kept: Vec<[f64; 3]> = cloud
+        .iter()
+        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .filter(|p| (0..3).all(|k| p[k] >= bounds[k][0] && p[k] <= bounds[k][1]))
+        .collect();
+    let n = kept.len();
+    if n < cfg.min_points as usize {
+        return Proxy::invalid(n as u32);
+    }
+    let mut lo = [f64::MAX; 3];
+    let mut hi = [f64::MIN; 3];
+    let mut mean = [0.0; 3];
+    for p in &kept {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+            mean[k] += p[k];
+        }
+    }
+    for m in mean.iter_mut() {
+        *m /= n as f64;
+    }
+    let (mut sxx, mut syy, mut sxy, mut szz) = (0.0, 0.0, 0.0, 0.0);
+    for p in &kept {
+        let (dx, dy, dz) = (p[0] - mean[0], p[1] - mean[1], p[2] - mean[2]);
+        sxx += dx * dx;
+        syy += dy * dy;
+        sxy += dx * dy;
+        szz += dz * dz;
+    }
+    let nm1 = (n - 1) as f64;
+    let (sxx, syy, sxy) = (sxx / nm1, syy / nm1, sxy / nm1);
+    let tr = sxx + syy;
+    let det = sxx * syy - sxy * sxy;
+    let lmax = tr / 2.0 + ((tr * tr / 4.0 - det).max(0.0)).sqrt();
+    Proxy {
+        valid: true,
+        center: [
+            (lo[0] + hi[0]) / 2.0,
+            (lo[1] + hi[1]) / 2.0,
+            hi[2] - edge / 2.0,
+        ],
+        top_z: hi[2],
+        n: n as u32,
+        sigma_xy: lmax.max(0.0).sqrt(),
+        sigma_z: (szz / n as f64).sqrt(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentile_matches_numpy_linear() {
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(percentile_sorted(&v, 0.0), 1.0);
+        assert_eq!(percentile_sorted(&v, 100.0), 4.0);
+        assert!((percentile_sorted(&v, 50.0) - 2.5).abs() < 1e-12);
+        assert!((percentile_sorted(&v, 1.0) - 1.03).abs() < 1e-12);
+    }
+
+    #[test]
+    fn proxy_of_a_box_cloud_and_its_quality() {
+        // A 4 cm cube's top face sampled on a 1 mm grid, centred at (0.1, −0.05), top 0.04.
+        let mut cloud = Vec::new();
+        for i in 0..=40 {
+            for j in 0..=40 {
+                cloud.push([0.08 + i as f32 * 0.001, -0.07 + j as f32 * 0.001, 0.04]);
+            }
+        }
+        let cfg = PerceptionConfig::default();
+        let p = pose_proxy(&cloud, 0.04, &cfg);
+        assert!(p.valid);
+        assert!((p.center[0] - 0.1).abs() < 1e-3 && (p.center[1] + 0.05).abs() < 1e-3);
+        assert!((p.center[2] - 0.02).abs() < 1e-6);
+        // Uniform square of side 4 cm: σ ≈ 0.04/√12.
+        assert!(
+            (p.sigma_xy - 0.04 / 12f64.sqrt()).abs() < 1e-3,
+            "{}",
+            p.sigma_xy
+        );
+        assert!(p.sigma_z < 1e-6);
+        let few = pose_proxy(&cloud[..10], 0.04, &cfg);
+        assert!(!few.valid && few.n == 10);
+    }
+}

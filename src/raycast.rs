@@ -1,0 +1,261 @@
+//! The depth raycaster's CPU reference kernel: per-pixel z-depth and segmentation label
+//! over a scene of boxes, capsules and cylinders.
+//!
+//! Everything here is single precision and uses only + − × ÷, `sqrt`, `min` and `max`, in
+//! the same order as `shaders/raycast.wgsl` will, so that the two backends agree to
+//! rounding. The ray of pixel (r, c) starts at the camera centre with direction
+//! `R_wc · ((c − cx)/fx, (r − cy)/fy, 1)`, so the ray parameter of a hit is its z-depth.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::camera::{Camera, Roi};
+use crate::scene::{kind, Label, Prim, Scene};
+
+/// The camera as the kernels see it (f32; world frame). Layout matches the WGSL.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct CameraPod {
+    /// Camera x, y, z axes in the world (w unused).
+    pub axis_x: [f32; 4],
+    pub axis_y: [f32; 4],
+    pub axis_z: [f32; 4],
+    /// Camera centre in the world (w unused).
+    pub pos: [f32; 4],
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    pub width: u32,
+    pub height: u32,
+    /// Valid depth range (m).
+    pub near: f32,
+    pub far: f32,
+}
+
+impl CameraPod {
+    /// The f32 image of a [`Camera`].
+    pub fn new(cam: &Camera) -> Self {
+        let r = &cam.world_from_camera.rot;
+        let col = |i: usize| [r[(0, i)] as f32, r[(1, i)] as f32, r[(2, i)] as f32, 0.0];
+        let p = &cam.world_from_camera.pos;
+        Self {
+            axis_x: col(0),
+            axis_y: col(1),
+            axis_z: col(2),
+            pos: [p.x as f32, p.y as f32, p.z as f32, 0.0],
+            fx: cam.fx as f32,
+            fy: cam.fy as f32,
+            cx: cam.cx as f32,
+            cy: cam.cy as f32,
+            width: cam.width,
+            height: cam.height,
+            near: cam.near as f32,
+            far: cam.far as f32,
+        }
+    }
+
+    /// World-frame ray direction of pixel (r, c), camera-z component 1.
+    #[inline]
+    pub fn ray_dir(&self, r: u32, c: u32) -> [f32; 3] {
+        let u = (c as f32 - self.cx) / self.fx;
+        let v = (r as f32 - self.cy) / self.fy;
+        [
+            self.axis_x[0] * u + self.axis_y[0] * v + self.axis_z[0],
+            self.axis_x[1] * u + self.axis_y[1] * v + self.axis_z[1],
+            self.axis_x[2] * u + self.axis_y[2] * v + self.axis_z[2],
+        ]
+    }
+
+    /// The camera centre (world, m).
+    #[inline]
+    pub fn origin(&self) -> [f32; 3] {
+        [self.pos[0], self.pos[1], self.pos[2]]
+    }
+}
+
+#[inline]
+fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline]
+fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline]
+fn add_scaled(a: [f32; 3], b: [f32; 3], s: f32) -> [f32; 3] {
+    [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s]
+}
+
+/// Ray parameter of the first hit of ray `o + t·d` (t > 0) with an oriented box, or −1.
+#[inline]
+pub fn hit_box(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
+    let oc = sub(o, p.center);
+    let axes = [p.axis_x, p.axis_y, p.axis_z];
+    let mut t0 = f32::MIN;
+    let mut t1 = f32::MAX;
+    for k in 0..3 {
+        let oo = dot(oc, axes[k]);
+        let dd = dot(d, axes[k]);
+        let h = p.half[k];
+        if dd == 0.0 {
+            if oo < -h || oo > h {
+                return -1.0;
+            }
+        } else {
+            let a = (-h - oo) / dd;
+            let b = (h - oo) / dd;
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    if t0 > t1 || t1 <= 0.0 {
+        return -1.0;
+    }
+    if t0 > 0.0 {
+        t0
+    } else {
+        -1.0
+    }
+}
+
+/// Ray parameter of the first hit with a capsule (segment centre ± half[2]·axis_z), or −1.
+#[inline]
+pub fn hit_capsule(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
+    let a = add_scaled(p.center, p.axis_z, -p.half[2]);
+    let ba = [
+        p.axis_z[0] * 2.0 * p.half[2],
+        p.axis_z[1] * 2.0 * p.half[2],
+        p.axis_z[2] * 2.0 * p.half[2],
+    ];
+    let oa = sub(o, a);
+    let r = p.radius;
+    let baba = dot(ba, ba);
+    let bard = dot(ba, d);
+    let baoa = dot(ba, oa);
+    let rdoa = dot(d, oa);
+    let oaoa = dot(oa, oa);
+    let rdrd = dot(d, d);
+    let qa = baba * rdrd - bard * bard;
+    let qb = baba * rdoa - baoa * bard;
+    let qc = baba * oaoa - baoa * baoa - r * r * baba;
+    let h = qb * qb - qa * qc;
+    if qa > 0.0 && h >= 0.0 {
+        let t = (-qb - h.sqrt()) / qa;
+        let y = baoa + t * bard;
+        if y > 0.0 && y < baba && t > 0.0 {
+            return t;
+        }
+    }
+    // Caps: the spheres at both ends.
+    let mut best = -1.0f32;
+    for oc in [oa, sub(o, add_scaled(p.center, p.axis_z, p.half[2]))] {
+        let b = dot(d, oc);
+        let c = dot(oc, oc) - r * r;
+        let hh = b * b - rdrd * c;
+        if hh >= 0.0 {
+            let t = (-b - hh.sqrt()) / rdrd;
+            if t > 0.0 && (best < 0.0 || t < best) {
+                best = t;
+            }
+        }
+    }
+    best
+}
+
+/// Ray parameter of the first hit with a flat-capped cylinder, or −1.
+#[inline]
+pub fn hit_cylinder(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
+    let ax = p.axis_z;
+    let oc = sub(o, p.center);
+    let h = p.half[2];
+    let r = p.radius;
+    let ao = dot(oc, ax);
+    let ad = dot(d, ax);
+    // Components perpendicular to the axis.
+    let op = add_scaled(oc, ax, -ao);
+    let dp = add_scaled(d, ax, -ad);
+    let qa = dot(dp, dp);
+    let qb = dot(op, dp);
+    let qc = dot(op, op) - r * r;
+    let mut best = -1.0f32;
+    if qa > 0.0 {
+        let disc = qb * qb - qa * qc;
+        if disc >= 0.0 {
+            let t = (-qb - disc.sqrt()) / qa;
+            let y = ao + t * ad;
+            if t > 0.0 && y >= -h && y <= h {
+                best = t;
+            }
+        }
+    }
+    if ad != 0.0 {
+        for cap in [-h, h] {
+            let t = (cap - ao) / ad;
+            if t > 0.0 && (best < 0.0 || t < best) {
+                let q = add_scaled(op, dp, t);
+                if dot(q, q) <= r * r {
+                    best = t;
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Ray parameter of the first hit with any primitive kind, or −1.
+#[inline]
+pub fn hit(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
+    match p.kind {
+        kind::BOX => hit_box(o, d, p),
+        kind::CAPSULE => hit_capsule(o, d, p),
+        kind::CYLINDER => hit_cylinder(o, d, p),
+        _ => -1.0,
+    }
+}
+
+/// Depth (m; 0 = no valid surface) and label of pixel (r, c).
+#[inline]
+pub fn trace_pixel(cam: &CameraPod, scene: &Scene, r: u32, c: u32) -> (f32, u8) {
+    let o = cam.origin();
+    let d = cam.ray_dir(r, c);
+    let mut best = f32::MAX;
+    let mut label = Label::Background as u8;
+    for p in scene.prims() {
+        let t = hit(o, d, p);
+        if t > 0.0 && t < best {
+            best = t;
+            label = p.label as u8;
+        }
+    }
+    if best >= cam.near && best <= cam.far {
+        (best, label)
+    } else {
+        (0.0, Label::Background as u8)
+    }
+}
+
+/// A rendered (noise-free) depth frame over a region of interest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthFrame {
+    /// The pixels rendered; `depth` and `label` are row-major over it.
+    pub roi: Roi,
+    /// z-depth (m), 0 where no surface lies within [near, far].
+    pub depth: Vec<f32>,
+    /// [`Label`] per pixel.
+    pub label: Vec<u8>,
+}
+
+/// Render `roi` of `scene` on the CPU, one thread.
+pub fn render(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
+    let n = roi.len();
+    let mut depth = Vec::with_capacity(n);
+    let mut label = Vec::with_capacity(n);
+    for r in roi.r0..roi.r1 {
+        for c in roi.c0..roi.c1 {
+            let (d, l) = trace_pixel(cam, scene, r, c);
+            depth.push(d);
+            label.push(l);
+        }
+    }
+    DepthFrame { roi, depth, label }
+}

@@ -1,0 +1,246 @@
+//! The retargeting map R(C_stale, C_fresh, state) → (g_pre, g_grasp, g_post) of paper §II-D,
+//! its goal geometry (§II-C), the shared vision guard and the two-stage decision (§II-E).
+//!
+//! Every mode implements [`Retargeter`]; the episode wraps each call in the same guard and
+//! the same two-stage waypointing, so modes differ only in the goals they propose.
+
+mod nearest;
+
+pub use nearest::{Nearest, NoRetarget};
+
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::proxy::Proxy;
+
+/// A retargeting mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// No retargeting: the stale goals are executed unchanged.
+    None,
+    /// Goals recomputed from the latest valid pose proxy.
+    Nearest,
+}
+
+impl Mode {
+    /// Every mode, in the paper's order.
+    pub const ALL: [Mode; 2] = [Mode::None, Mode::Nearest];
+
+    /// The mode's name as used on the command line and in CSV files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Mode::None => "none",
+            Mode::Nearest => "nearest",
+        }
+    }
+
+    /// A fresh retargeter of this mode for one episode.
+    pub fn instantiate(&self) -> Box<dyn Retargeter> {
+        match self {
+            Mode::None => Box::new(NoRetarget),
+            Mode::Nearest => Box::new(Nearest),
+        }
+    }
+}
+
+impl std::str::FromStr for Mode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Mode::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| Error::UnknownMode(s.to_string()))
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The three task goals (EE positions, world frame, m); orientation is always top-down.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Goals {
+    pub pre: [f64; 3],
+    pub grasp: [f64; 3],
+    pub post: [f64; 3],
+}
+
+/// The offsets δ_hover, δ_approach, δ_lift in effect (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Margins {
+    pub hover: f64,
+    pub approach: f64,
+    pub lift: f64,
+}
+
+impl Margins {
+    /// Table I's nominal offsets.
+    pub fn nominal(cfg: &Config) -> Self {
+        Self {
+            hover: cfg.offsets.hover_m,
+            approach: cfg.offsets.approach_m,
+            lift: cfg.offsets.lift_m,
+        }
+    }
+}
+
+/// Goals of paper eqs. (2)–(4) for an object-centre estimate `o` (world, m): the top plane
+/// is z_top = ô_z + a/2; pre = top + δ_hover, grasp = top − δ_approach, post = top + δ_lift.
+pub fn goals_at(cfg: &Config, o: &Vector3<f64>, m: &Margins) -> Goals {
+    let top = o.z + cfg.scene.cube_edge_m / 2.0;
+    Goals {
+        pre: [o.x, o.y, top + m.hover],
+        grasp: [o.x, o.y, top - m.approach],
+        post: [o.x, o.y, top + m.lift],
+    }
+}
+
+/// One capture as the retargeters see it.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    /// Control tick of the capture.
+    pub tick: u32,
+    /// Segmented cloud (world frame, m); empty if the frame was dropped.
+    pub cloud: Vec<[f32; 3]>,
+    /// Its pose proxy and quality.
+    pub proxy: Proxy,
+    /// The frame was dropped.
+    pub dropped: bool,
+}
+
+/// What a retargeter gets: the stale and fresh observations (the fresh one already passed
+/// the guard), the goals being executed and the EE position (world, m).
+#[derive(Debug, Clone, Copy)]
+pub struct RetargetInput<'a> {
+    pub stale: &'a Observation,
+    pub fresh: &'a Observation,
+    pub current: &'a Goals,
+    pub ee: [f64; 3],
+}
+
+/// What a retargeter proposes.
+#[derive(Debug, Clone, Serialize)]
+pub struct RetargetOutput {
+    /// The new goals.
+    pub goals: Goals,
+    /// The object-centre estimate the goals were built from (world, m).
+    pub estimate: [f64; 3],
+    /// The offsets used.
+    pub margins: Margins,
+}
+
+/// A realisation of the retargeting map. One instance lives for one episode; it sees
+/// every capture through [`Retargeter::observe`] and is asked for goals exactly once,
+/// immediately after the injected lag.
+pub trait Retargeter: Send {
+    /// The mode this retargeter implements.
+    fn mode(&self) -> Mode;
+    /// Record a valid capture (for modes that keep a belief).
+    fn observe(&mut self, _obs: &Observation) {}
+    /// New goals, or `None` to keep executing the current ones.
+    fn retarget(&mut self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput>;
+}
+
+/// The guard's verdict on a fresh capture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GuardVerdict {
+    /// The fresh proxy is trusted.
+    Accepted,
+    /// The fresh frame was dropped or its proxy had too few points; fall back.
+    NoValidProxy,
+    /// The fresh proxy jumped by more than τ_xy or τ_z from the trusted reference.
+    Outlier,
+}
+
+/// The vision guard of §II-E: compare the fresh proxy with the trusted reference (m).
+pub fn guard(cfg: &Config, fresh: &Proxy, reference: &Proxy) -> GuardVerdict {
+    if !fresh.valid {
+        return GuardVerdict::NoValidProxy;
+    }
+    let dxy = Vector2::new(
+        fresh.center[0] - reference.center[0],
+        fresh.center[1] - reference.center[1],
+    )
+    .norm();
+    let dz = (fresh.center[2] - reference.center[2]).abs();
+    if dxy > cfg.guard.tau_xy_m || dz > cfg.guard.tau_z_m {
+        GuardVerdict::Outlier
+    } else {
+        GuardVerdict::Accepted
+    }
+}
+
+/// Why two-stage waypointing fired (or did not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TwoStageReason {
+    /// Direct approach: the correction is small and the path clears the cube's sides.
+    Direct,
+    /// The XY correction exceeds the jump threshold.
+    LargeJump,
+    /// A finger would pass within the side margins of the cube on the direct path.
+    NearSide,
+    /// Two-stage is disabled in the config.
+    Disabled,
+}
+
+impl TwoStageReason {
+    /// True if the UP→XY→DOWN sequence is used.
+    pub fn fires(&self) -> bool {
+        matches!(self, TwoStageReason::LargeJump | TwoStageReason::NearSide)
+    }
+}
+
+/// Decide between two-stage and direct for moving from `ee` (opening `width`) to the new
+/// grasp, given the cube-centre estimate `est` (all world frame, m). The direct path is the
+/// straight line the servo follows; it is sampled every millimetre and a finger that passes
+/// below the estimated top plus the side band within `side_proximity` of the estimated
+/// cube footprint fires two-stage.
+pub fn two_stage_decision(
+    cfg: &Config,
+    ee: &[f64; 3],
+    width: f64,
+    old: &Goals,
+    new: &Goals,
+    est: &[f64; 3],
+) -> TwoStageReason {
+    if !cfg.two_stage.enabled {
+        return TwoStageReason::Disabled;
+    }
+    let jump = Vector2::new(new.grasp[0] - old.grasp[0], new.grasp[1] - old.grasp[1]).norm();
+    if jump > cfg.two_stage.jump_threshold_m {
+        return TwoStageReason::LargeJump;
+    }
+    let a = Vector3::from(*ee);
+    let b = Vector3::from(new.grasp);
+    let len = (b - a).norm();
+    let steps = (len / 1e-3).ceil().max(1.0) as usize;
+    let half = cfg.scene.cube_edge_m / 2.0;
+    let top = est[2] + half;
+    let r = cfg.gripper.finger_radius_m + cfg.two_stage.side_proximity_m;
+    let cube = crate::scene::CubePose {
+        center: Vector3::from(*est),
+        yaw: 0.0,
+    };
+    // The gripper opens to its maximum before descending.
+    let w = width.max(cfg.gripper.max_width_m);
+    for i in 0..=steps {
+        let p = a + (b - a) * (i as f64 / steps as f64);
+        let (tip, _) = crate::contact::finger_z(cfg, p.z);
+        if tip >= top + cfg.two_stage.side_band_m {
+            continue;
+        }
+        for f in crate::contact::finger_xy(cfg, &p, w) {
+            if crate::contact::push_off_disc(&cube, half, f, r).is_some() {
+                return TwoStageReason::NearSide;
+            }
+        }
+    }
+    TwoStageReason::Direct
+}

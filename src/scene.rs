@@ -1,0 +1,263 @@
+//! Scene primitives for rendering and contact: the table, the cube, the hand, the fingers
+//! and the arm links, as plain `#[repr(C)]` Pod records that both backends consume.
+//!
+//! All primitives are in the world frame (metres), single precision: the raycaster runs in
+//! f32 on both backends so that their depth images can be compared bit for bit.
+
+use bytemuck::{Pod, Zeroable};
+use nalgebra::{Matrix3, Vector3};
+
+use crate::config::Config;
+use crate::kinematics::{Fk, Pose};
+
+/// The most primitives one environment's scene holds.
+pub const MAX_PRIMS: usize = 16;
+
+/// Segmentation labels of a depth pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Label {
+    /// No surface within range.
+    Background = 0,
+    Table = 1,
+    Cube = 2,
+    Hand = 3,
+    Finger = 4,
+    Arm = 5,
+}
+
+/// Kinds of primitive.
+pub mod kind {
+    /// An oriented box: `half` are the half extents along `axis_x/y/z`.
+    pub const BOX: u32 = 0;
+    /// A capsule around the segment centre ± `half[2]`·`axis_z`, radius `radius`.
+    pub const CAPSULE: u32 = 1;
+    /// A flat-capped cylinder around centre ± `half[2]`·`axis_z`, radius `radius`.
+    pub const CYLINDER: u32 = 2;
+}
+
+/// One primitive (world frame, m). 80 bytes; layout matches `struct Prim` in the WGSL.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct Prim {
+    pub center: [f32; 3],
+    /// One of [`kind`].
+    pub kind: u32,
+    pub axis_x: [f32; 3],
+    /// A [`Label`] as u32.
+    pub label: u32,
+    pub axis_y: [f32; 3],
+    /// Radius of a capsule or cylinder (m).
+    pub radius: f32,
+    pub axis_z: [f32; 3],
+    pub _pad0: f32,
+    /// Half extents along the axes (m).
+    pub half: [f32; 3],
+    pub _pad1: f32,
+}
+
+/// One environment's scene: up to [`MAX_PRIMS`] primitives.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct Scene {
+    pub prims: [Prim; MAX_PRIMS],
+    pub count: u32,
+    pub _pad: [u32; 3],
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Self::zeroed()
+    }
+}
+
+fn v32(v: &Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+impl Prim {
+    /// An oriented box with rotation `rot` (columns = box axes in the world).
+    pub fn oriented_box(
+        center: Vector3<f64>,
+        rot: &Matrix3<f64>,
+        half: [f64; 3],
+        label: Label,
+    ) -> Self {
+        Self {
+            center: v32(&center),
+            kind: kind::BOX,
+            axis_x: v32(&rot.column(0).into_owned()),
+            label: label as u32,
+            axis_y: v32(&rot.column(1).into_owned()),
+            radius: 0.0,
+            axis_z: v32(&rot.column(2).into_owned()),
+            _pad0: 0.0,
+            half: [half[0] as f32, half[1] as f32, half[2] as f32],
+            _pad1: 0.0,
+        }
+    }
+
+    /// A capsule or cylinder between points `a` and `b` with radius `radius`.
+    pub fn segment(
+        kind_: u32,
+        a: Vector3<f64>,
+        b: Vector3<f64>,
+        radius: f64,
+        label: Label,
+    ) -> Self {
+        let d = b - a;
+        let len = d.norm();
+        let z = if len > 1e-12 { d / len } else { Vector3::z() };
+        Self {
+            center: v32(&((a + b) * 0.5)),
+            kind: kind_,
+            axis_x: [0.0; 3],
+            label: label as u32,
+            axis_y: [0.0; 3],
+            radius: radius as f32,
+            axis_z: v32(&z),
+            _pad0: 0.0,
+            half: [0.0, 0.0, (len * 0.5) as f32],
+            _pad1: 0.0,
+        }
+    }
+}
+
+impl Scene {
+    /// Append a primitive (ignored past [`MAX_PRIMS`], which the builder never reaches).
+    pub fn push(&mut self, p: Prim) {
+        let i = self.count as usize;
+        debug_assert!(i < MAX_PRIMS);
+        if i < MAX_PRIMS {
+            self.prims[i] = p;
+            self.count += 1;
+        }
+    }
+
+    /// The primitives in use.
+    pub fn prims(&self) -> &[Prim] {
+        &self.prims[..self.count as usize]
+    }
+}
+
+/// The cube's pose: centre (world, m) and yaw about world z (rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CubePose {
+    pub center: Vector3<f64>,
+    pub yaw: f64,
+}
+
+impl CubePose {
+    /// Rotation of the cube frame in the world.
+    pub fn rot(&self) -> Matrix3<f64> {
+        let (s, c) = self.yaw.sin_cos();
+        Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+    }
+
+    /// The eight corners (world, m) of a cube of edge `edge`.
+    pub fn corners(&self, edge: f64) -> [Vector3<f64>; 8] {
+        let h = edge / 2.0;
+        let r = self.rot();
+        let mut out = [Vector3::zeros(); 8];
+        for (i, o) in out.iter_mut().enumerate() {
+            let l = Vector3::new(
+                if i & 1 == 0 { -h } else { h },
+                if i & 2 == 0 { -h } else { h },
+                if i & 4 == 0 { -h } else { h },
+            );
+            *o = self.center + r * l;
+        }
+        out
+    }
+}
+
+/// Arm-link capsule radii (m), link by link from the base to the flange.
+const LINK_RADII: [f64; 8] = [0.07, 0.065, 0.06, 0.055, 0.055, 0.05, 0.045, 0.04];
+
+/// Where the gripper's parts are, given the EE pose and opening (world frame, m).
+#[derive(Debug, Clone, Copy)]
+pub struct GripperGeometry {
+    /// Finger axis centres: [+y_ee side, −y_ee side] at mid-length.
+    pub finger_centers: [Vector3<f64>; 2],
+    /// Unit axis of the fingers (EE z, pointing down).
+    pub finger_axis: Vector3<f64>,
+    /// Centre of the hand box.
+    pub hand_center: Vector3<f64>,
+    /// Rotation of the hand box (the EE rotation).
+    pub rot: Matrix3<f64>,
+}
+
+/// The gripper's geometry for EE pose `ee` and pad opening `width` (m).
+pub fn gripper_geometry(cfg: &Config, ee: &Pose, width: f64) -> GripperGeometry {
+    let g = &cfg.gripper;
+    let y = ee.rot.column(1).into_owned();
+    let z = ee.rot.column(2).into_owned();
+    let mid = g.finger_tip_below_ee_m - g.finger_length_m / 2.0;
+    let off = width / 2.0 + g.finger_radius_m;
+    let hand_z = g.finger_tip_below_ee_m - g.finger_length_m - g.hand_half_extents_m[2];
+    GripperGeometry {
+        finger_centers: [ee.pos + y * off + z * mid, ee.pos - y * off + z * mid],
+        finger_axis: z,
+        hand_center: ee.pos + z * hand_z,
+        rot: ee.rot,
+    }
+}
+
+/// Build the scene of one environment: table, cube, hand, fingers and arm links.
+pub fn build_scene(cfg: &Config, fk: &Fk, gripper_width: f64, cube: &CubePose) -> Scene {
+    let mut s = Scene::default();
+    let t = cfg.scene.table_half_extent_m;
+    s.push(Prim::oriented_box(
+        Vector3::new(0.0, 0.0, -0.01),
+        &Matrix3::identity(),
+        [t, t, 0.01],
+        Label::Table,
+    ));
+    let h = cfg.scene.cube_edge_m / 2.0;
+    s.push(Prim::oriented_box(
+        cube.center,
+        &cube.rot(),
+        [h, h, h],
+        Label::Cube,
+    ));
+    let gg = gripper_geometry(cfg, &fk.ee, gripper_width);
+    s.push(Prim::oriented_box(
+        gg.hand_center,
+        &gg.rot,
+        cfg.gripper.hand_half_extents_m,
+        Label::Hand,
+    ));
+    let half_len = cfg.gripper.finger_length_m / 2.0;
+    for c in gg.finger_centers {
+        s.push(Prim::segment(
+            kind::CYLINDER,
+            c - gg.finger_axis * half_len,
+            c + gg.finger_axis * half_len,
+            cfg.gripper.finger_radius_m,
+            Label::Finger,
+        ));
+    }
+    // Arm links: capsules through the distinct joint origins, base to flange.
+    let base = Vector3::from(cfg.scene.robot_base_m);
+    let mut pts = vec![base];
+    for j in fk
+        .joints
+        .iter()
+        .map(|p| p.pos)
+        .chain(std::iter::once(fk.flange.pos))
+    {
+        if (j - pts[pts.len() - 1]).norm() > 1e-6 {
+            pts.push(j);
+        }
+    }
+    for (i, w) in pts.windows(2).enumerate() {
+        s.push(Prim::segment(
+            kind::CAPSULE,
+            w[0],
+            w[1],
+            LINK_RADII[i.min(7)],
+            Label::Arm,
+        ));
+    }
+    s
+}

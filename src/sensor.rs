@@ -1,0 +1,134 @@
+//! The depth-sensor model (DESIGN §2) and back-projection to a world-frame cloud.
+//!
+//! Applied to a noise-free [`DepthFrame`], in this order: whole-frame dropout; per pixel,
+//! invalid depth (→ 0) and depth noise N(0, σ(d)²) with σ(d) = base + quad·d²; then
+//! segmentation errors at the cube's silhouette judged on the true labels (a cube pixel
+//! with a non-cube 4-neighbour is dropped with `seg_drop_prob`; a non-cube pixel with a
+//! cube 4-neighbour is labelled cube with `seg_spurious_prob`). Every draw is keyed by
+//! (seed, episode, tick, stream) and the pixel's index r·W + c in the full image, so a
+//! region of interest sees exactly the values the full frame would.
+
+use crate::camera::Roi;
+use crate::config::SensorConfig;
+use crate::raycast::{CameraPod, DepthFrame};
+use crate::rng::{CounterRng, Stream};
+use crate::scene::Label;
+
+/// The key of one capture's random draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CaptureKey {
+    pub seed: u32,
+    pub episode: u32,
+    pub tick: u32,
+}
+
+/// One sensed frame: what the perception pipeline receives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensedFrame {
+    pub roi: Roi,
+    /// The whole frame was dropped (nothing arrived).
+    pub dropped: bool,
+    /// Sensed z-depth (m), 0 = invalid; row-major over `roi`.
+    pub depth: Vec<f32>,
+    /// Sensed segmentation label per pixel.
+    pub label: Vec<u8>,
+    /// The segmented cube cloud (world frame, m), in row-major pixel order.
+    pub cloud: Vec<[f32; 3]>,
+}
+
+/// Apply the sensor model to `frame` and back-project the cube pixels.
+pub fn sense(
+    cam: &CameraPod,
+    cfg: &SensorConfig,
+    key: CaptureKey,
+    frame: &DepthFrame,
+) -> SensedFrame {
+    let roi = frame.roi;
+    let rng = |s| CounterRng::new(key.seed, key.episode, key.tick, s);
+    let dropped = cfg.frame_dropout_prob > 0.0
+        && rng(Stream::FrameDropout).uniform(0) < cfg.frame_dropout_prob as f32;
+    if dropped {
+        return SensedFrame {
+            roi,
+            dropped,
+            depth: vec![0.0; roi.len()],
+            label: vec![Label::Background as u8; roi.len()],
+            cloud: Vec::new(),
+        };
+    }
+    let (noise, invalid, seg) = (
+        rng(Stream::DepthNoise),
+        rng(Stream::InvalidPixel),
+        rng(Stream::Segmentation),
+    );
+    let (base, quad) = (
+        cfg.depth_noise_base_m as f32,
+        cfg.depth_noise_quad_per_m as f32,
+    );
+    let (p_inv, p_drop, p_spur) = (
+        cfg.invalid_pixel_prob as f32,
+        cfg.seg_drop_prob as f32,
+        cfg.seg_spurious_prob as f32,
+    );
+    let w = roi.width() as usize;
+    let cube = Label::Cube as u8;
+    let true_label = |i: usize, dr: i32, dc: i32| -> u8 {
+        let r = (i / w) as i32 + dr;
+        let c = (i % w) as i32 + dc;
+        if r < 0 || c < 0 || r >= roi.height() as i32 || c >= w as i32 {
+            Label::Background as u8
+        } else {
+            frame.label[r as usize * w + c as usize]
+        }
+    };
+    let mut depth = Vec::with_capacity(roi.len());
+    let mut label = Vec::with_capacity(roi.len());
+    let mut cloud = Vec::new();
+    for i in 0..roi.len() {
+        let r = roi.r0 + (i / w) as u32;
+        let c = roi.c0 + (i % w) as u32;
+        let counter = r * cam.width + c;
+        let mut d = frame.depth[i];
+        if d > 0.0 {
+            if p_inv > 0.0 && invalid.uniform(counter) < p_inv {
+                d = 0.0;
+            } else if base > 0.0 || quad > 0.0 {
+                d += (base + quad * d * d) * noise.normal(counter);
+                if d < cam.near || d > cam.far {
+                    d = 0.0;
+                }
+            }
+        }
+        let l = frame.label[i];
+        let on_silhouette = |want_other: bool| {
+            [(-1, 0), (1, 0), (0, -1), (0, 1)]
+                .iter()
+                .any(|&(dr, dc)| (true_label(i, dr, dc) == cube) != want_other)
+        };
+        let sensed = if l == cube {
+            if p_drop > 0.0 && on_silhouette(true) && seg.uniform(counter) < p_drop {
+                Label::Background as u8
+            } else {
+                cube
+            }
+        } else if p_spur > 0.0 && on_silhouette(false) && seg.uniform(counter) < p_spur {
+            cube
+        } else {
+            l
+        };
+        if sensed == cube && d > 0.0 {
+            let o = cam.origin();
+            let dir = cam.ray_dir(r, c);
+            cloud.push([o[0] + dir[0] * d, o[1] + dir[1] * d, o[2] + dir[2] * d]);
+        }
+        depth.push(d);
+        label.push(sensed);
+    }
+    SensedFrame {
+        roi,
+        dropped,
+        depth,
+        label,
+        cloud,
+    }
+}
