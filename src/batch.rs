@@ -483,7 +483,8 @@ pub fn plan_steps(model: &Model, g: &Goals) -> Vec<Step> {
     s
 }
 
-/// Close, lift to post, carry to the place target at post height, release, finish.
+/// Close, lift to post, carry to the place target at post height (to the direct-grasp
+/// tolerance), release, finish.
 pub fn grasp_and_place(model: &Model, g: &Goals, arrival: [f64; 2]) -> Vec<Step> {
     let cfg = &model.cfg;
     let place = [cfg.scene.place_xy_m[0], cfg.scene.place_xy_m[1], g.post[2]];
@@ -503,7 +504,7 @@ pub fn grasp_and_place(model: &Model, g: &Goals, arrival: [f64; 2]) -> Vec<Step>
         },
         Step::Move {
             goal: place,
-            tol: arrival,
+            tol: [cfg.servo.direct_xy_m, cfg.servo.direct_z_m],
             phase: Phase::Place,
             trigger: false,
         },

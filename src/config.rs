@@ -83,7 +83,7 @@ pub struct RobotConfig {
     pub ik_tolerance_m: f64,
     /// IK stops only when the orientation error is also below this (rad).
     pub ik_orientation_tolerance_rad: f64,
-    /// Gain of the null-space pull towards the neutral posture (per iteration, 0 = off).
+    /// Gain of the null-space pull towards the neutral posture (once per solve, i.e. per tick; 0 = off).
     pub ik_nullspace_gain: f64,
     /// A target the IK misses by more than this (m) makes the episode `unreachable`.
     pub unreachable_tolerance_m: f64,
@@ -97,7 +97,7 @@ impl Default for RobotConfig {
             ik_max_iters: 30,
             ik_tolerance_m: 1e-6,
             ik_orientation_tolerance_rad: 1e-5,
-            ik_nullspace_gain: 0.02,
+            ik_nullspace_gain: 0.05,
             unreachable_tolerance_m: 2e-3,
         }
     }
@@ -402,9 +402,10 @@ impl Default for EpisodeConfig {
 impl Config {
     /// The default config with the `clean` sensor profile.
     pub fn clean() -> Self {
-        let mut c = Self::default();
-        c.sensor = SensorConfig::clean();
-        c
+        Self {
+            sensor: SensorConfig::clean(),
+            ..Self::default()
+        }
     }
 
     /// Control period Δt (s).

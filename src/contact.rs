@@ -167,7 +167,7 @@ pub fn step(cfg: &Config, prev: &HandState, new: &HandState, cube: &mut CubePose
     let dx = cube.center.x - new.ee.x;
     let dy = cube.center.y - new.ee.y;
     let closing = new.width < prev.width;
-    let between = z_ov > 0.0 && dx.abs() < ex + r && dy.abs() < new.width / 2.0 + r;
+    let between = z_ov > 1e-9 && dx.abs() < ex + r && dy.abs() < new.width / 2.0 + r;
     if closing && between {
         if 2.0 * ey >= new.width {
             let ov_x = ex - dx.abs();
@@ -192,7 +192,7 @@ pub fn step(cfg: &Config, prev: &HandState, new: &HandState, cube: &mut CubePose
     }
 
     // 3. Lateral pushes by the fingers and the hand (two passes settle chained contacts).
-    if z_ov > 0.0 {
+    if z_ov > 1e-9 {
         for _ in 0..2 {
             for p in finger_xy(cfg, &new.ee, new.width) {
                 if let Some(d) = push_off_disc(cube, half, p, r) {

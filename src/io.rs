@@ -187,8 +187,7 @@ pub fn dump_frames(model: &Model, dir: &Path, out: &EpisodeOutput) -> Result<()>
         let stale = out
             .frames
             .iter()
-            .filter(|f| f.purpose != "fresh" && f.proxy.valid)
-            .next_back();
+            .rfind(|f| f.purpose != "fresh" && f.proxy.valid);
         let fresh = out.frames.iter().find(|f| f.purpose == "fresh");
         let name = |f: Option<&FrameRecord>| f.map(|f| format!("frame_{}_cloud.ply", f.index));
         let mut v =

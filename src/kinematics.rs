@@ -132,8 +132,28 @@ pub fn jacobian(fk: &Fk) -> SMatrix<f64, 6, 7> {
 /// Rotation error as a rotation vector ω with exp([ω]×)·R_cur = R_target (rad, world frame).
 pub fn rotation_error(target: &Matrix3<f64>, current: &Matrix3<f64>) -> Vector3<f64> {
     let r = target * current.transpose();
-    let rot = nalgebra::Rotation3::from_matrix_unchecked(r);
-    rot.scaled_axis()
+    // Log map, robust for angles near 0 and π and for slightly non-orthonormal input.
+    let v = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    ) * 0.5;
+    let s = v.norm();
+    let c = ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0);
+    let angle = s.atan2(c);
+    if s > 1e-9 {
+        return v * (angle / s);
+    }
+    if c > 0.0 {
+        return v;
+    }
+    // A half turn: the axis is the dominant column of (R + I)/2.
+    let m = (r + Matrix3::identity()) * 0.5;
+    let k = (0..3)
+        .max_by(|&a, &b| m[(a, a)].total_cmp(&m[(b, b)]))
+        .unwrap_or(0);
+    let axis = m.column(k).into_owned();
+    axis.normalize() * std::f64::consts::PI
 }
 
 /// The outcome of an IK solve.
@@ -151,7 +171,7 @@ pub struct IkSolution {
 
 /// Damped-least-squares IK for the EE position `target` (world, m) with the orientation
 /// `target_rot`, warm-started from `q0`. Joint limits are enforced by clamping each step;
-/// a null-space term pulls towards `cfg.neutral_q_rad`. Never panics: an unreachable
+/// a null-space term (first iteration only) pulls towards `cfg.neutral_q_rad`. Never panics: an unreachable
 /// target returns the best found configuration with its residual error.
 pub fn solve_ik(
     cfg: &RobotConfig,
@@ -194,7 +214,9 @@ pub fn solve_ik(
         };
         let jpinv = j.transpose() * chol.inverse();
         let mut dq = jpinv * e;
-        if cfg.ik_nullspace_gain > 0.0 {
+        // The posture pull acts once per solve: DLS's damped pseudo-inverse makes I − J⁺J an
+        // inexact projector, so applying it every iteration would leave a task-space bias.
+        if iters == 0 && cfg.ik_nullspace_gain > 0.0 {
             let null = SMatrix::<f64, 7, 7>::identity() - jpinv * j;
             dq += null * ((neutral - q) * cfg.ik_nullspace_gain);
         }
@@ -219,6 +241,21 @@ mod tests {
             err < 0.01,
             "neutral EE orientation is {err} rad from top-down"
         );
+    }
+
+    #[test]
+    fn rotation_error_is_the_rotation_vector() {
+        let target = top_down();
+        for angle in [0.0, 1e-12, 1e-6, 0.3, 3.0, std::f64::consts::PI] {
+            let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+            let r = nalgebra::Rotation3::from_scaled_axis(axis * angle).into_inner();
+            let e = rotation_error(&target, &(r.transpose() * target));
+            assert!(e.iter().all(|x| x.is_finite()));
+            assert!((e.norm() - angle).abs() < 1e-9, "{angle}: {}", e.norm());
+            if angle > 1e-3 {
+                assert!((e.normalize().dot(&axis).abs() - 1.0).abs() < 1e-9);
+            }
+        }
     }
 
     #[test]

@@ -12,6 +12,7 @@
 
 pub mod backend;
 pub mod batch;
+pub mod bench;
 pub mod camera;
 pub mod config;
 pub mod contact;

@@ -97,6 +97,25 @@ enum Command {
         #[command(flatten)]
         cfg: ConfigArgs,
     },
+    /// Measure episode wall time and batch throughput (release build recommended).
+    Bench {
+        /// Episodes (seeds) per mode.
+        #[arg(long, default_value_t = 50)]
+        seeds: u32,
+        /// Repetitions; the median (single) and best (batch) are reported.
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+        /// Shift (cm) and lag (ms) of the benchmarked cell.
+        #[arg(long, default_value_t = 6.0)]
+        shift_cm: f64,
+        #[arg(long, default_value_t = 200.0)]
+        lag_ms: f64,
+        /// Rayon threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        #[command(flatten)]
+        cfg: ConfigArgs,
+    },
     /// List the wgpu adapters this machine offers (honours WGPU_BACKEND).
     Adapters,
 }
@@ -161,6 +180,10 @@ fn run() -> Result<()> {
             let out = ulag::run_episode(&model, spec, &opts)?;
             let wall = start.elapsed();
             if let Some(path) = &trace {
+                if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(parent)
+                        .with_context(|| format!("--trace {}", path.display()))?;
+                }
                 ulag::io::write_trace_csv(path, &out.trace)?;
             }
             if let Some(dir) = &dump_frames {
@@ -195,6 +218,62 @@ fn run() -> Result<()> {
                 );
                 println!("cube points       {:?} per capture", r.points_per_capture);
                 println!("wall time         {:.2} ms", wall.as_secs_f64() * 1e3);
+            }
+        }
+        Command::Bench {
+            seeds,
+            reps,
+            shift_cm,
+            lag_ms,
+            threads,
+            cfg,
+        } => {
+            if seeds == 0 || reps == 0 {
+                bail!("--seeds and --reps must be at least 1");
+            }
+            let model = Model::new(cfg.build()?)?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()?;
+            println!(
+                "threads {}, backend cpu, {seeds} episodes x {reps} reps",
+                pool.current_num_threads()
+            );
+            println!("{:<9} {:>18} {:>14} {:>12}  stage share (capture retarget servo+ik+fk contact fsm log)", "mode", "1 episode (ms)", "batch ep/s", "cube pts");
+            for mode in Mode::ALL {
+                let spec = EpisodeSpec {
+                    mode,
+                    shift_m: shift_cm / 100.0,
+                    lag_ms,
+                    seed_base: 0,
+                    seed: 0,
+                    direction_rad: None,
+                };
+                model.validate_spec(&spec)?;
+                let row = pool.install(|| {
+                    ulag::bench::bench_episodes(
+                        &model,
+                        &ulag::backend::CpuBackend,
+                        mode,
+                        shift_cm,
+                        lag_ms,
+                        seeds,
+                        reps,
+                    )
+                })?;
+                let sh: Vec<String> = row
+                    .stage_share
+                    .iter()
+                    .map(|s| format!("{:.0}%", s * 100.0))
+                    .collect();
+                println!(
+                    "{:<9} {:>18.3} {:>14.0} {:>12.0}  {}",
+                    mode,
+                    row.single_episode_ms_median,
+                    row.batch_episodes_per_s,
+                    row.mean_cube_points,
+                    sh.join(" ")
+                );
             }
         }
         Command::Adapters => {

@@ -93,10 +93,9 @@ pub fn hit_box(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
     let axes = [p.axis_x, p.axis_y, p.axis_z];
     let mut t0 = f32::MIN;
     let mut t1 = f32::MAX;
-    for k in 0..3 {
-        let oo = dot(oc, axes[k]);
-        let dd = dot(d, axes[k]);
-        let h = p.half[k];
+    for (axis, &h) in axes.iter().zip(&p.half) {
+        let oo = dot(oc, *axis);
+        let dd = dot(d, *axis);
         if dd == 0.0 {
             if oo < -h || oo > h {
                 return -1.0;

@@ -1,0 +1,295 @@
+//! The command line: bad input is a clear error that writes nothing; `config` round-trips;
+//! `episode --trace --dump-frames` writes the documented files.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn ulag(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .args(args)
+        .output()
+        .expect("run ulag")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Run an episode that must fail; check the message and that no output file appeared.
+fn rejects(extra: &[&str], needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("trace.csv");
+    let frames = dir.path().join("frames");
+    let mut args = vec![
+        "episode",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--dump-frames",
+        frames.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let o = ulag(&args);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{extra:?} should fail");
+    for n in needles {
+        assert!(err.contains(n), "{extra:?}: stderr lacks {n:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        !trace.exists() && !frames.exists(),
+        "{extra:?} wrote output"
+    );
+}
+
+#[test]
+fn bad_input_is_a_clear_error_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[servo\nmax_step_m = 0.003\n").unwrap();
+    rejects(
+        &["--config", bad.to_str().unwrap()],
+        &["bad.toml", "malformed TOML"],
+    );
+    let unknown = dir.path().join("unknown.toml");
+    std::fs::write(&unknown, "[servo]\nmax_stp_m = 0.003\n").unwrap();
+    rejects(
+        &["--config", unknown.to_str().unwrap()],
+        &["servo.max_stp_m", "servo.max_step_m"],
+    );
+    rejects(
+        &["--set", "camera.fov=60"],
+        &["camera.fov", "camera.fov_y_deg"],
+    );
+    rejects(
+        &["--set", "servo.max_step_m=-0.003"],
+        &["servo.max_step_m", "0.0001 ..= 0.05"],
+    );
+    rejects(&["--lag-ms", "-100"], &["lag", "non-negative"]);
+    rejects(&["--shift-cm", "20"], &["shift", "reachable workspace"]);
+    rejects(&["--mode", "magic"], &["unknown mode `magic`"]);
+    rejects(
+        &["--set", "sensor.frame_dropout_prob=1.5"],
+        &["sensor.frame_dropout_prob", "probability"],
+    );
+}
+
+#[test]
+fn config_prints_the_full_default_toml() {
+    let o = ulag(&["config"]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let parsed = ulag::Config::from_toml_str(&text, Path::new("stdout")).unwrap();
+    assert_eq!(parsed, ulag::Config::default());
+    for section in [
+        "[servo]",
+        "[guard]",
+        "[camera]",
+        "[sensor]",
+        "[contact]",
+        "[two_stage]",
+        "[offsets]",
+    ] {
+        assert!(text.contains(section), "{section} missing");
+    }
+    let o = ulag(&[
+        "config",
+        "--profile",
+        "clean",
+        "--set",
+        "servo.max_step_m=0.004",
+    ]);
+    let c = ulag::Config::from_toml_str(&String::from_utf8(o.stdout).unwrap(), Path::new("stdout"))
+        .unwrap();
+    assert_eq!(c.servo.max_step_m, 0.004);
+    assert_eq!(c.sensor, ulag::config::SensorConfig::clean());
+}
+
+fn npy_shape(path: &Path) -> (usize, usize, usize) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..8], b"\x93NUMPY\x01\x00");
+    let hl = u16::from_le_bytes([b[8], b[9]]) as usize;
+    let header = std::str::from_utf8(&b[10..10 + hl]).unwrap();
+    assert!(header.contains("'descr': '<f4'") && header.contains("'fortran_order': False"));
+    let shape = header
+        .split("'shape': (")
+        .nth(1)
+        .unwrap()
+        .split(')')
+        .next()
+        .unwrap();
+    let dims: Vec<usize> = shape
+        .split(',')
+        .map(|s| s.trim().parse().unwrap())
+        .collect();
+    (dims[0], dims[1], (b.len() - 10 - hl) / 4)
+}
+
+#[test]
+fn episode_writes_trace_and_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("t.csv");
+    let frames = dir.path().join("frames");
+    let o = ulag(&[
+        "episode",
+        "--mode",
+        "nearest",
+        "--shift-cm",
+        "6",
+        "--lag-ms",
+        "200",
+        "--seed",
+        "3",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--dump-frames",
+        frames.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8(o.stdout).unwrap();
+    for k in [
+        "success",
+        "outcome",
+        "retarget latency",
+        "EE travel",
+        "final cube error",
+    ] {
+        assert!(out.contains(k), "summary lacks {k}: {out}");
+    }
+    let mut rdr = csv::Reader::from_path(&trace).unwrap();
+    let h = rdr.headers().unwrap().clone();
+    for col in ulag::io::TRACE_HEADER {
+        assert!(h.iter().any(|c| c == col), "trace lacks {col}");
+    }
+    let rows: Vec<_> = rdr.records().map(|r| r.unwrap()).collect();
+    assert!(rows.len() > 50);
+    assert!(
+        rows.iter().any(|r| &r[1] == "lag"),
+        "the lag phase is traced"
+    );
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(frames.join("frame_0.json")).unwrap())
+            .unwrap();
+    for k in [
+        "width",
+        "height",
+        "fx",
+        "fy",
+        "cx",
+        "cy",
+        "world_from_camera",
+        "cube",
+        "q",
+        "gripper_width_m",
+        "proxy",
+        "quality",
+    ] {
+        assert!(meta.get(k).is_some(), "frame json lacks {k}");
+    }
+    assert_eq!(meta["width"], 640);
+    assert_eq!(meta["cube"]["edge"], 0.04);
+    assert_eq!(meta["world_from_camera"].as_array().unwrap().len(), 4);
+    let (h, w, n) = npy_shape(&frames.join("frame_0_depth.npy"));
+    assert_eq!((h, w, n), (480, 640, 480 * 640));
+    for suffix in ["_depth.png", "_seg.png", "_cloud.ply"] {
+        assert!(frames.join(format!("frame_0{suffix}")).exists());
+    }
+    let ply = std::fs::read_to_string(frames.join("frame_0_cloud.ply")).unwrap();
+    let count: usize = ply
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(count, meta["cloud_points"].as_u64().unwrap() as usize);
+    assert!(count > 300);
+    let rt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(frames.join("retarget.json")).unwrap())
+            .unwrap();
+    assert_eq!(rt["mode"], "nearest");
+    assert!(rt["fresh_cloud"].as_str().unwrap().ends_with("_cloud.ply"));
+}
+
+#[test]
+fn dumped_depth_and_intrinsics_reproduce_the_cloud() {
+    // The documented conventions, checked from the files alone: pixel (r, c) is the ray
+    // through u = c, v = r; world = world_from_camera · (d·(u−cx)/fx, d·(v−cy)/fy, d).
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("f");
+    let o = ulag(&[
+        "episode",
+        "--mode",
+        "none",
+        "--shift-cm",
+        "0",
+        "--lag-ms",
+        "0",
+        "--profile",
+        "clean",
+        "--dump-frames",
+        frames.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(frames.join("frame_0.json")).unwrap())
+            .unwrap();
+    let f = |k: &str| meta[k].as_f64().unwrap();
+    let (fx, fy, cx, cy) = (f("fx"), f("fy"), f("cx"), f("cy"));
+    let t: Vec<Vec<f64>> = meta["world_from_camera"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        })
+        .collect();
+    let b = std::fs::read(frames.join("frame_0_depth.npy")).unwrap();
+    let hl = u16::from_le_bytes([b[8], b[9]]) as usize;
+    let depth: Vec<f32> = b[10 + hl..]
+        .chunks(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    let dec = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(frames.join("frame_0_seg.png")).unwrap(),
+    ));
+    let mut reader = dec.read_info().unwrap();
+    let mut seg = vec![0u8; reader.output_buffer_size().unwrap()];
+    reader.next_frame(&mut seg).unwrap();
+    let w = 640usize;
+    let ply = std::fs::read_to_string(frames.join("frame_0_cloud.ply")).unwrap();
+    let pts: Vec<[f64; 3]> = ply
+        .lines()
+        .skip_while(|l| *l != "end_header")
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    let mut k = 0;
+    for (i, (&d, &l)) in depth.iter().zip(&seg).enumerate() {
+        if l != 2 || d <= 0.0 {
+            continue;
+        }
+        let (r, c) = ((i / w) as f64, (i % w) as f64);
+        let pc = [d as f64 * (c - cx) / fx, d as f64 * (r - cy) / fy, d as f64];
+        for a in 0..3 {
+            let world = t[a][0] * pc[0] + t[a][1] * pc[1] + t[a][2] * pc[2] + t[a][3];
+            assert!(
+                (world - pts[k][a]).abs() < 1e-5,
+                "point {k} axis {a}: {world} vs {}",
+                pts[k][a]
+            );
+        }
+        k += 1;
+    }
+    assert_eq!(
+        k,
+        pts.len(),
+        "every cube pixel with depth is a cloud point, in row-major order"
+    );
+    assert!(k > 300);
+}

@@ -1,0 +1,191 @@
+//! Whole episodes: the baseline behaves as the paper's stressor implies, nearest recovers
+//! from large shifts, and results are bit-identical across runs, batch composition and
+//! thread counts.
+
+use ulag::backend::CpuBackend;
+use ulag::batch::{EpisodeOutput, Model};
+use ulag::{run_batch, run_episode, Config, EpisodeSpec, Mode, Outcome, RunOptions};
+
+fn spec(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32, dir_deg: Option<f64>) -> EpisodeSpec {
+    EpisodeSpec {
+        mode,
+        shift_m: shift_cm / 100.0,
+        lag_ms,
+        seed_base: 0,
+        seed,
+        direction_rad: dir_deg.map(f64::to_radians),
+    }
+}
+
+fn clean() -> Model {
+    Model::new(Config::clean()).unwrap()
+}
+
+#[test]
+fn none_succeeds_without_a_shift() {
+    let m = clean();
+    for lag in [0.0, 200.0, 400.0] {
+        for seed in 0..8 {
+            let r = run_episode(
+                &m,
+                spec(Mode::None, 0.0, lag, seed, None),
+                &RunOptions::default(),
+            )
+            .unwrap()
+            .record;
+            assert_eq!(r.outcome, Outcome::Success, "seed {seed}, lag {lag}: {r:?}");
+            assert!(r.final_error_m < 0.01);
+        }
+    }
+}
+
+#[test]
+fn none_fails_at_8cm_in_every_direction() {
+    let m = clean();
+    for k in 0..16 {
+        let dir = k as f64 * 22.5;
+        for lag in [0.0, 200.0] {
+            let r = run_episode(
+                &m,
+                spec(Mode::None, 8.0, lag, k, Some(dir)),
+                &RunOptions::default(),
+            )
+            .unwrap()
+            .record;
+            assert!(!r.success, "direction {dir}°, lag {lag}: {r:?}");
+        }
+    }
+}
+
+#[test]
+fn nearest_succeeds_at_8cm_without_lag_for_most_directions() {
+    let m = clean();
+    let mut ok = 0;
+    let mut two_stage = 0;
+    for k in 0..16 {
+        let r = run_episode(
+            &m,
+            spec(Mode::Nearest, 8.0, 0.0, k, Some(k as f64 * 22.5)),
+            &RunOptions::default(),
+        )
+        .unwrap()
+        .record;
+        ok += r.success as u32;
+        two_stage += r.two_stage as u32;
+    }
+    assert!(ok >= 12, "nearest succeeded in {ok}/16 directions");
+    assert_eq!(
+        two_stage, 16,
+        "an 8 cm correction always exceeds the 30 mm jump threshold"
+    );
+}
+
+#[test]
+fn stale_descent_during_the_lag_jams_or_pushes_at_mid_shifts() {
+    // DESIGN §2: the stale descent during the lag disturbs the cube at 4–6 cm shifts once
+    // L ≥ 200 ms (a finger lands on the top or slides off its edge).
+    let m = clean();
+    let mut disturbed = 0;
+    for k in 0..16 {
+        let r = run_episode(
+            &m,
+            spec(Mode::None, 5.0, 300.0, k, Some(k as f64 * 22.5)),
+            &RunOptions::default(),
+        )
+        .unwrap()
+        .record;
+        disturbed +=
+            (r.events.landed_on_top_tick.is_some() || r.events.side_contact_tick.is_some()) as u32;
+    }
+    assert!(
+        disturbed >= 4,
+        "only {disturbed}/16 directions disturbed the cube"
+    );
+}
+
+fn strip(out: &EpisodeOutput) -> String {
+    let mut r = out.record.clone();
+    r.retarget_compute_ms = 0.0;
+    format!(
+        "{}|{:?}",
+        serde_json::to_string(&r).unwrap(),
+        out.trace
+            .iter()
+            .map(|t| serde_json::to_string(t).unwrap())
+            .collect::<Vec<_>>()
+    )
+}
+
+#[test]
+fn same_seed_gives_a_bit_identical_trace() {
+    let m = Model::new(Config::default()).unwrap();
+    let opts = RunOptions {
+        trace: true,
+        dump_frames: false,
+    };
+    let a = run_episode(&m, spec(Mode::Nearest, 6.0, 200.0, 3, None), &opts).unwrap();
+    let b = run_episode(&m, spec(Mode::Nearest, 6.0, 200.0, 3, None), &opts).unwrap();
+    assert!(!a.trace.is_empty());
+    assert_eq!(a.trace.len(), b.trace.len());
+    for (x, y) in a.trace.iter().zip(&b.trace) {
+        let bits = |r: &ulag::batch::TraceRow| {
+            r.q.iter()
+                .chain(&r.ee)
+                .chain(&r.goal)
+                .chain(&r.cube)
+                .chain([&r.gripper_width_m, &r.cube_yaw])
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(x), bits(y), "tick {}", x.tick);
+        assert_eq!((x.phase, x.contact), (y.phase, y.contact));
+    }
+    assert_eq!(strip(&a), strip(&b));
+}
+
+#[test]
+fn batch_composition_and_thread_count_do_not_change_results() {
+    let m = Model::new(Config::default()).unwrap();
+    let specs: Vec<_> = [
+        (Mode::None, 4.0, 100.0),
+        (Mode::Nearest, 6.0, 200.0),
+        (Mode::Nearest, 10.0, 400.0),
+        (Mode::None, 0.0, 0.0),
+    ]
+    .iter()
+    .flat_map(|&(mode, s, l)| (0..3).map(move |seed| spec(mode, s, l, seed, None)))
+    .collect();
+    let opts = RunOptions {
+        trace: true,
+        dump_frames: false,
+    };
+    let run_in = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| run_batch(&m, &CpuBackend, &specs, &opts).unwrap().0)
+    };
+    let one: Vec<String> = run_in(1).iter().map(strip).collect();
+    let two: Vec<String> = run_in(2).iter().map(strip).collect();
+    assert_eq!(one, two, "1 vs 2 threads");
+    let alone: Vec<String> = specs
+        .iter()
+        .map(|s| strip(&run_episode(&m, *s, &opts).unwrap()))
+        .collect();
+    assert_eq!(one, alone, "a batch equals its episodes run one by one");
+}
+
+#[test]
+fn paired_seeds_share_the_initial_pose_and_direction_across_modes() {
+    let cfg = Config::default();
+    for seed in 0..5 {
+        let a = spec(Mode::None, 2.0, 0.0, seed, None).draws(&cfg);
+        let b = spec(Mode::Nearest, 10.0, 400.0, seed, None).draws(&cfg);
+        assert_eq!(a, b);
+    }
+    assert_ne!(
+        spec(Mode::None, 2.0, 0.0, 0, None).draws(&cfg),
+        spec(Mode::None, 2.0, 0.0, 1, None).draws(&cfg)
+    );
+}
