@@ -9,10 +9,11 @@ use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::kinematics::{self, JointVec};
 use crate::outcome::{Events, Outcome};
+use crate::pf::{PfBatch, PfParams};
 use crate::proxy::Proxy;
 use crate::raycast::CameraPod;
 use crate::retarget::{
-    Goals, GuardVerdict, Margins, Mode, Observation, Retargeter, TwoStageReason,
+    Goals, GuardVerdict, Margins, Mode, Observation, RetargetDetail, TwoStageReason,
 };
 use crate::rng::{CounterRng, Stream};
 use crate::scene::CubePose;
@@ -27,6 +28,8 @@ pub struct Model {
     pub base: Vector3<f64>,
     /// The EE orientation held throughout (top-down).
     pub ee_rot: Matrix3<f64>,
+    /// Particle-filter parameters.
+    pub pf: PfParams,
 }
 
 impl Model {
@@ -39,6 +42,7 @@ impl Model {
             camera,
             base: Vector3::from(cfg.scene.robot_base_m),
             ee_rot: kinematics::top_down(),
+            pf: PfParams::from_config(&cfg.pf),
             cfg,
         })
     }
@@ -280,7 +284,10 @@ pub struct RetargetReport {
     pub estimate: Option<[f64; 3]>,
     pub margins: Option<Margins>,
     pub two_stage: Option<TwoStageReason>,
-    /// Wall time of guard + retargeter + two-stage decision (ms; measured, not deterministic).
+    /// The ICP registration or the PF belief, for the modes that compute one.
+    pub detail: Option<RetargetDetail>,
+    /// Wall time of the retarget update (ms; measured, not deterministic): guard, this
+    /// environment's share of the batched ICP / PF stages, retargeter, two-stage decision.
     pub compute_ms: f64,
 }
 
@@ -308,6 +315,13 @@ pub struct EpisodeRecord {
     pub ticks: u32,
     /// Cube points in the fresh capture (0 if dropped or never taken).
     pub fresh_points: u32,
+    /// ICP fitness, inlier RMSE (m) and iterations (mode `icp`).
+    pub icp_fitness: Option<f64>,
+    pub icp_rmse_m: Option<f64>,
+    pub icp_iterations: Option<u32>,
+    /// PF ESS after weighting the fresh capture, and whether it re-seeded (mode `uar-pf`).
+    pub pf_ess: Option<f64>,
+    pub pf_reseeded: Option<bool>,
     /// Cube points of every capture, in order.
     pub points_per_capture: Vec<u32>,
     pub events: Events,
@@ -363,7 +377,11 @@ pub struct BatchState {
     pub cube: Vec<CubeState>,
     pub task: Vec<TaskState>,
     pub perception: Vec<PerceptionState>,
-    pub retargeter: Vec<Box<dyn Retargeter>>,
+    /// Particle-filter states of the `uar-pf` environments; `pf_offset[i]` is environment
+    /// i's first particle (None for other modes), `pf_last_tick[i]` its last update.
+    pub pf: PfBatch,
+    pub pf_offset: Vec<Option<u32>>,
+    pub pf_last_tick: Vec<u32>,
     pub events: Vec<Events>,
     pub outcome: Vec<Option<Outcome>>,
     pub report: Vec<Option<RetargetReport>>,
@@ -383,6 +401,17 @@ impl BatchState {
         let ee: [f64; 3] = kinematics::forward(&q, &model.base).ee.pos.into();
         let n = specs.len();
         let (cubes, dirs): (Vec<_>, Vec<_>) = specs.iter().map(|s| s.draws(cfg)).unzip();
+        let n_particles = cfg.pf.particles as usize;
+        let mut pf_envs = 0usize;
+        let pf_offset = specs
+            .iter()
+            .map(|s| {
+                (s.mode == Mode::UarPf).then(|| {
+                    pf_envs += 1;
+                    ((pf_envs - 1) * n_particles) as u32
+                })
+            })
+            .collect();
         Ok(Self {
             tick: 0,
             spec: specs.to_vec(),
@@ -426,7 +455,9 @@ impl BatchState {
                 n
             ],
             perception: (0..n).map(|_| PerceptionState::default()).collect(),
-            retargeter: specs.iter().map(|s| s.mode.instantiate()).collect(),
+            pf: PfBatch::new(pf_envs, n_particles),
+            pf_offset,
+            pf_last_tick: vec![0; n],
             events: vec![Events::default(); n],
             outcome: vec![None; n],
             report: vec![None; n],

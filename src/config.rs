@@ -29,6 +29,9 @@ pub struct Config {
     pub sensor: SensorConfig,
     pub contact: ContactConfig,
     pub episode: EpisodeConfig,
+    pub icp: IcpConfig,
+    pub uar: UarConfig,
+    pub pf: PfConfig,
 }
 
 /// The table, the cube and where things are (world frame, metres).
@@ -289,7 +292,7 @@ impl Default for CameraConfig {
             width_px: 640,
             height_px: 480,
             fov_y_deg: 60.0,
-            position_m: [0.6, 0.0, 0.5],
+            position_m: [0.35, 0.5, 0.5],
             look_at_m: [0.0, 0.0, 0.0],
             near_m: 0.1,
             far_m: 3.0,
@@ -395,6 +398,111 @@ impl Default for EpisodeConfig {
             max_ticks: 1500,
             place_tolerance_m: 0.02,
             initial_capture_ticks: 20,
+        }
+    }
+}
+
+/// Point-to-point ICP (paper §II-D.2, Open3D semantics).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IcpConfig {
+    /// Maximum correspondence distance (m): farther pairs are rejected as outliers. 3 cm is
+    /// under the cube's edge, so a wrong face cannot pair up, and over the proxy noise.
+    pub max_dist_m: f64,
+    /// Iteration cap. Paper: I ≤ 30 (Open3D's default).
+    pub max_iters: u32,
+    /// Early stop when both |Δfitness| and |Δinlier_rmse| fall below this. Open3D: 1e-6.
+    pub tolerance: f64,
+}
+
+impl Default for IcpConfig {
+    fn default() -> Self {
+        Self {
+            max_dist_m: 0.03,
+            max_iters: 30,
+            tolerance: 1e-6,
+        }
+    }
+}
+
+/// Uncertainty-aware margins, δ' = clip(δ0 + λ·σ_xy) (paper §II-C, §II-D.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UarConfig {
+    /// Margin slope λ (m of margin per m of σ_xy). A clean 4 cm cube cloud has
+    /// σ_xy ≈ a/√12 ≈ 11.5 mm, so λ = 0.5 adds ≈ 6 mm of hover clearance and grasp depth;
+    /// noisier or biased clouds (spurious pixels widen the spread) add more, up to the clamps.
+    pub lambda: f64,
+    /// Upper clamp of δ_hover (m); the lower clamp is `offsets.hover_m`.
+    pub hover_max_m: f64,
+    /// Upper clamp of δ_approach (m); the lower clamp is `offsets.approach_m`. 12 mm keeps
+    /// the finger tips above the table and the grasp above the cube's centre.
+    pub approach_max_m: f64,
+    /// Upper clamp of δ_lift (m; the lift uses λ/2); the lower clamp is `offsets.lift_m`.
+    pub lift_max_m: f64,
+}
+
+impl Default for UarConfig {
+    fn default() -> Self {
+        Self {
+            lambda: 0.5,
+            hover_max_m: 0.05,
+            approach_max_m: 0.012,
+            lift_max_m: 0.1,
+        }
+    }
+}
+
+/// The particle filter of UAR-PF (paper §II-D.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PfConfig {
+    /// Particles N per environment. Paper: N ∈ [64, 128].
+    pub particles: u32,
+    /// Process-noise floor σ per update in x, y (m).
+    pub process_base_xy_m: f64,
+    /// Process-noise floor σ per update in z (m).
+    pub process_base_z_m: f64,
+    /// Lag-adaptive growth of the x, y process noise: σ = √(base² + q²·Δt), Δt the time
+    /// since the last update (m/√s). 0.02 gives 6 mm after a 0.1 s camera period and
+    /// 13 mm after a 400 ms lag.
+    pub q_xy_m_per_sqrt_s: f64,
+    /// Lag-adaptive growth of the z process noise (m/√s): small, the stressor is in-plane.
+    pub q_z_m_per_sqrt_s: f64,
+    /// The likelihood's covariance is diag(σ_xy², σ_xy², σ_z²) of the cloud (paper), scaled by
+    /// this factor squared. σ_xy measures the cloud's spread (≈ 11.5 mm for a 4 cm cube), not
+    /// the error of its box centre (≈ 1–2 mm here); 0.2 calibrates one to the other. 1.0 is
+    /// the paper's covariance as written.
+    pub obs_sigma_scale: f64,
+    /// Floor of the likelihood's σ in x, y (m).
+    pub obs_floor_xy_m: f64,
+    /// Floor of the likelihood's σ in z (m).
+    pub obs_floor_z_m: f64,
+    /// A measurement farther than this many σ (diagonal Mahalanobis distance against the
+    /// belief covariance plus the likelihood's) is inconsistent with the whole belief (a
+    /// teleport): the particles are re-seeded around it.
+    pub gate_sigma: f64,
+    /// Weighting that leaves ESS below this × N is a collapse: re-seed around the measurement
+    /// instead.
+    pub collapse_frac: f64,
+    /// Low-variance resampling when ESS < this × N. Paper: N/2.
+    pub resample_frac: f64,
+}
+
+impl Default for PfConfig {
+    fn default() -> Self {
+        Self {
+            particles: 128,
+            process_base_xy_m: 0.0005,
+            process_base_z_m: 0.0005,
+            q_xy_m_per_sqrt_s: 0.02,
+            q_z_m_per_sqrt_s: 0.002,
+            obs_sigma_scale: 0.2,
+            obs_floor_xy_m: 0.001,
+            obs_floor_z_m: 0.001,
+            gate_sigma: 4.0,
+            collapse_frac: 0.1,
+            resample_frac: 0.5,
         }
     }
 }

@@ -31,7 +31,7 @@ pub enum Error {
     BadOverride(String),
 
     /// A retargeting mode name that is not known.
-    #[error("unknown mode `{0}`; expected one of: none, nearest")]
+    #[error("unknown mode `{0}`; expected one of: none, nearest, icp, uar, uar-pf")]
     UnknownMode(String),
 
     /// An I/O error on a named file.
@@ -45,6 +45,10 @@ pub enum Error {
     /// An encoder failed (PNG, CSV, JSON) while writing a named file.
     #[error("{path}: could not write: {message}")]
     Encode { path: PathBuf, message: String },
+
+    /// A PLY file is malformed or unsupported.
+    #[error("{path}: {message}")]
+    Ply { path: PathBuf, message: String },
 
     /// A backend (CPU or GPU) failed to run a stage.
     #[error("backend `{backend}`: {message}")]

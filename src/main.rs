@@ -66,7 +66,7 @@ enum Command {
     },
     /// Run one Shift×Lag episode and print its outcome.
     Episode {
-        /// Retargeting mode: none, nearest.
+        /// Retargeting mode: none, nearest, icp, uar, uar-pf.
         #[arg(long, default_value = "nearest")]
         mode: String,
         /// Teleport distance r at the trigger (cm).
@@ -115,6 +115,21 @@ enum Command {
         threads: Option<usize>,
         #[command(flatten)]
         cfg: ConfigArgs,
+    },
+    /// Register SOURCE onto TARGET with the project's point-to-point ICP (Open3D semantics)
+    /// and print one JSON object: transform (4x4 row-major), fitness, inlier_rmse,
+    /// iterations, converged.
+    Icp {
+        /// Source cloud (PLY: ASCII or binary little-endian, float x y z).
+        source: PathBuf,
+        /// Target cloud.
+        target: PathBuf,
+        /// Maximum correspondence distance (m).
+        #[arg(long, default_value_t = 0.03)]
+        max_dist: f64,
+        /// Iteration cap (1..=30).
+        #[arg(long, default_value_t = 30)]
+        max_iter: u32,
     },
     /// List the wgpu adapters this machine offers (honours WGPU_BACKEND).
     Adapters,
@@ -275,6 +290,28 @@ fn run() -> Result<()> {
                     sh.join(" ")
                 );
             }
+        }
+        Command::Icp {
+            source,
+            target,
+            max_dist,
+            max_iter,
+        } => {
+            if !(max_dist.is_finite() && max_dist > 0.0) {
+                bail!("--max-dist {max_dist}: expected a positive distance in metres");
+            }
+            if !(1..=30).contains(&max_iter) {
+                bail!("--max-iter {max_iter}: expected 1 ..= 30");
+            }
+            let src = ulag::ply::read_points(&source)?;
+            let tgt = ulag::ply::read_points(&target)?;
+            let params = ulag::icp::IcpParams {
+                max_dist,
+                max_iters: max_iter,
+                tolerance: 1e-6,
+            };
+            let r = ulag::icp::register(&ulag::backend::CpuBackend, src, tgt, params)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Command::Adapters => {
             let instance = wgpu::Instance::new(

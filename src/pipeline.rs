@@ -28,12 +28,16 @@ use crate::backend::{Backend, CaptureJob};
 use crate::batch::*;
 use crate::contact::{self, GraspEvent, HandState};
 use crate::error::Result;
+use crate::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::kinematics;
 use crate::outcome::Outcome;
+use crate::pf::PfJob;
 use crate::proxy::pose_proxy;
 use crate::retarget::{
-    goals_at, guard, two_stage_decision, GuardVerdict, Margins, Mode, Observation, RetargetInput,
+    goals_at, guard, two_stage_decision, GuardVerdict, Margins, Mode, Observation, PfReport,
+    RetargetDetail, RetargetInput,
 };
+use crate::rng::Stream;
 use crate::scene::build_scene;
 use crate::sensor::CaptureKey;
 
@@ -72,7 +76,7 @@ pub fn run_batch(
         let t0 = Instant::now();
         stage_capture(model, backend, &mut st, opts)?;
         let t1 = Instant::now();
-        stage_retarget(model, &mut st);
+        stage_retarget(model, backend, &mut st)?;
         let t2 = Instant::now();
         stage_servo_ik_fk(model, &mut st);
         let t3 = Instant::now();
@@ -174,6 +178,7 @@ pub fn stage_capture(
     } else {
         None
     };
+    let (mut pf_init, mut pf_update) = (Vec::new(), Vec::new());
     let proxies: Vec<_> = sensed
         .par_iter()
         .map(|s| pose_proxy(&s.cloud, cfg.scene.cube_edge_m, &cfg.perception))
@@ -204,6 +209,21 @@ pub fn stage_capture(
             });
         }
         let task = &mut st.task[i];
+        let pf_job = st.pf_offset[i]
+            .filter(|_| proxy.valid && purpose != "fresh")
+            .map(|offset| {
+                let dt = (tick - st.pf_last_tick[i]) as f32 * cfg.dt() as f32;
+                st.pf_last_tick[i] = tick;
+                (
+                    purpose == "plan",
+                    pf_job(model, &st.spec[i], offset, tick, dt, &proxy),
+                )
+            });
+        match pf_job {
+            Some((true, job)) => pf_init.push(job),
+            Some((false, job)) => pf_update.push(job),
+            None => {}
+        }
         match purpose {
             "plan" => {
                 if proxy.valid {
@@ -213,81 +233,187 @@ pub fn stage_capture(
                     task.goals = Some(g);
                     task.plan_tick = Some(tick);
                     per.trusted = Some(proxy);
-                    st.retargeter[i].observe(&obs);
                     per.plan = Some(obs.clone());
                     per.stale = Some(obs);
                 }
             }
             "approach" => {
                 if proxy.valid {
-                    st.retargeter[i].observe(&obs);
                     per.stale = Some(obs);
                 }
             }
             _ => per.fresh = Some(obs),
         }
     }
+    // The particle filter sees every valid capture: initialise at the plan, update after.
+    backend.pf_seed(&mut st.pf, &pf_init, Stream::PfInit, 3)?;
+    crate::pf::update_batch(backend, &model.pf, &mut st.pf, &pf_update)?;
     Ok(())
 }
 
-/// Stage 2: the one retarget update, wrapped in the guard and two-stage decision.
-pub fn stage_retarget(model: &Model, st: &mut BatchState) {
+/// The PF update request of one environment for a proxy measurement.
+fn pf_job(
+    model: &Model,
+    spec: &EpisodeSpec,
+    offset: u32,
+    tick: u32,
+    dt: f32,
+    proxy: &crate::proxy::Proxy,
+) -> PfJob {
+    PfJob {
+        offset,
+        seed: spec.seed_base,
+        episode: spec.seed,
+        tick,
+        z: proxy.center.map(|v| v as f32),
+        dt,
+        sigma: model
+            .pf
+            .obs_sigma(model.cfg.pf.obs_sigma_scale, proxy.sigma_xy, proxy.sigma_z),
+        use_z: 1.0,
+    }
+}
+
+/// Stage 2: the one retarget update, wrapped in the guard and the two-stage decision. The
+/// heavy parts run batched over every environment retargeting this tick: ICP registrations
+/// share one nearest-neighbour call per iteration, PF updates share the PF stages.
+pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState) -> Result<()> {
     let cfg = &model.cfg;
     let tick = st.tick;
-    (
-        st.task.par_iter_mut(),
-        st.perception.par_iter(),
-        st.retargeter.par_iter_mut(),
-        st.robot.par_iter(),
-        st.cube.par_iter(),
-        st.events.par_iter_mut(),
-        st.report.par_iter_mut(),
-        st.spec.par_iter(),
-    )
-        .into_par_iter()
-        .for_each(|(task, per, rt, robot, cube, events, report, spec)| {
-            if task.done || task.retarget_tick != Some(tick) {
-                return;
-            }
-            let start = Instant::now();
-            task.retargeted = true;
-            let (Some(fresh), Some(stale), Some(trusted), Some(current)) =
-                (&per.fresh, &per.stale, &per.trusted, task.goals)
-            else {
-                return;
-            };
-            let verdict = guard(cfg, &fresh.proxy, trusted);
-            let mut r = RetargetReport {
-                mode: spec.mode,
+    let due: Vec<usize> = (0..st.len())
+        .filter(|&i| !st.task[i].done && st.task[i].retarget_tick == Some(tick))
+        .collect();
+    if due.is_empty() {
+        return Ok(());
+    }
+    let t = Instant::now();
+    let mut verdict = vec![GuardVerdict::NoValidProxy; due.len()];
+    let mut apply = vec![false; due.len()];
+    for (k, &i) in due.iter().enumerate() {
+        st.task[i].retargeted = true;
+        let per = &st.perception[i];
+        if let (Some(fresh), Some(trusted)) = (&per.fresh, &per.trusted) {
+            verdict[k] = guard(cfg, &fresh.proxy, trusted);
+        }
+        apply[k] = verdict[k] == GuardVerdict::Accepted
+            && !st.cube[i].held
+            && st.spec[i].mode != Mode::None
+            && per.stale.is_some()
+            && st.task[i].goals.is_some();
+    }
+    let guard_ms = t.elapsed().as_secs_f64() * 1e3 / due.len() as f64;
+
+    // Batched ICP: the stale cloud onto the fresh one.
+    let t = Instant::now();
+    let icp_k: Vec<usize> = (0..due.len())
+        .filter(|&k| apply[k] && st.spec[due[k]].mode == Mode::Icp)
+        .collect();
+    let params = IcpParams {
+        max_dist: cfg.icp.max_dist_m,
+        max_iters: cfg.icp.max_iters,
+        tolerance: cfg.icp.tolerance,
+    };
+    let mut problems: Vec<IcpProblem> = icp_k
+        .iter()
+        .map(|&k| {
+            let per = &st.perception[due[k]];
+            let cloud =
+                |o: &Option<Observation>| o.as_ref().map(|o| o.cloud.clone()).unwrap_or_default();
+            IcpProblem::new(cloud(&per.stale), cloud(&per.fresh), params)
+        })
+        .collect();
+    register_batch(backend, &mut problems)?;
+    let mut icp: Vec<Option<IcpResult>> = vec![None; due.len()];
+    for (p, &k) in problems.iter().zip(&icp_k) {
+        icp[k] = Some(p.result());
+    }
+    let icp_ms = t.elapsed().as_secs_f64() * 1e3 / icp_k.len().max(1) as f64;
+
+    // Batched PF update with the fresh capture.
+    let t = Instant::now();
+    let pf_k: Vec<usize> = (0..due.len())
+        .filter(|&k| apply[k] && st.pf_offset[due[k]].is_some())
+        .collect();
+    let jobs: Vec<PfJob> = pf_k
+        .iter()
+        .map(|&k| {
+            let i = due[k];
+            let dt = (tick - st.pf_last_tick[i]) as f32 * cfg.dt() as f32;
+            st.pf_last_tick[i] = tick;
+            let fresh = st.perception[i]
+                .fresh
+                .as_ref()
+                .expect("guard accepted a fresh capture");
+            pf_job(
+                model,
+                &st.spec[i],
+                st.pf_offset[i].expect("filtered"),
                 tick,
-                guard: verdict,
-                skipped: None,
-                stale_proxy: Some(stale.proxy),
-                fresh_proxy: Some(fresh.proxy),
-                goals_before: Some(current),
-                goals_after: None,
-                estimate: None,
-                margins: None,
-                two_stage: None,
-                compute_ms: 0.0,
+                dt,
+                &fresh.proxy,
+            )
+        })
+        .collect();
+    let steps = crate::pf::update_batch(backend, &model.pf, &mut st.pf, &jobs)?;
+    let mut pf: Vec<Option<PfReport>> = vec![None; due.len()];
+    for ((&k, job), step) in pf_k.iter().zip(&jobs).zip(steps) {
+        pf[k] = Some(PfReport {
+            belief: st.pf.belief(job.offset as usize),
+            step,
+            particles: st.pf.n as u32,
+        });
+    }
+    let pf_ms = t.elapsed().as_secs_f64() * 1e3 / pf_k.len().max(1) as f64;
+
+    for (k, &i) in due.iter().enumerate() {
+        let t = Instant::now();
+        let (task, per, robot, spec) = (
+            &mut st.task[i],
+            &st.perception[i],
+            &st.robot[i],
+            &st.spec[i],
+        );
+        let mut r = RetargetReport {
+            mode: spec.mode,
+            tick,
+            guard: verdict[k],
+            skipped: None,
+            stale_proxy: per.stale.as_ref().map(|o| o.proxy),
+            fresh_proxy: per.fresh.as_ref().map(|o| o.proxy),
+            goals_before: task.goals,
+            goals_after: None,
+            estimate: None,
+            margins: None,
+            two_stage: None,
+            detail: None,
+            compute_ms: 0.0,
+        };
+        let mut shared = guard_ms;
+        if st.cube[i].held {
+            r.skipped = Some("the cube was grasped during the lag".into());
+        } else if spec.mode == Mode::None {
+            r.skipped = Some("mode none keeps the stale goals".into());
+        } else if !apply[k] {
+            st.events[i].guard_rejected = true;
+            r.skipped = Some("the guard discarded the fresh capture; the stale goals stay".into());
+        } else {
+            let (stale, fresh, current) = (
+                per.stale.as_ref().unwrap(),
+                per.fresh.as_ref().unwrap(),
+                task.goals.unwrap(),
+            );
+            shared += if icp[k].is_some() { icp_ms } else { 0.0 }
+                + if pf[k].is_some() { pf_ms } else { 0.0 };
+            let input = RetargetInput {
+                stale,
+                fresh,
+                current: &current,
+                ee: robot.ee,
+                icp: icp[k].as_ref(),
+                belief: pf[k].as_ref(),
             };
-            if cube.held {
-                r.skipped = Some("the cube was grasped during the lag".into());
-            } else if spec.mode == Mode::None {
-                r.skipped = Some("mode none keeps the stale goals".into());
-            } else if verdict != GuardVerdict::Accepted {
-                events.guard_rejected = true;
-                r.skipped =
-                    Some("the guard discarded the fresh capture; the stale goals stay".into());
-            } else {
-                rt.observe(fresh);
-                let input = RetargetInput {
-                    stale,
-                    fresh,
-                    current: &current,
-                    ee: robot.ee,
-                };
-                if let Some(out) = rt.retarget(cfg, &input) {
+            match spec.mode.retargeter().retarget(cfg, &input) {
+                Some(out) => {
                     let reason = two_stage_decision(
                         cfg,
                         &robot.ee,
@@ -303,11 +429,15 @@ pub fn stage_retarget(model: &Model, st: &mut BatchState) {
                     r.estimate = Some(out.estimate);
                     r.margins = Some(out.margins);
                     r.two_stage = Some(reason);
+                    r.detail = Some(out.detail);
                 }
+                None => r.skipped = Some("the retargeter proposed no goals".into()),
             }
-            r.compute_ms = start.elapsed().as_secs_f64() * 1e3;
-            *report = Some(r);
-        });
+        }
+        r.compute_ms = t.elapsed().as_secs_f64() * 1e3 + shared;
+        st.report[i] = Some(r);
+    }
+    Ok(())
 }
 
 /// Advance instantaneous gripper commands; returns the active waypoint, if any.
@@ -569,7 +699,12 @@ pub fn stage_fsm(model: &Model, st: &mut BatchState) {
                 _ => {}
             }
             if cube.blocked_ticks >= cfg.contact.jam_abort_ticks && !task.in_lag(tick) {
-                finish(task, outcome, Outcome::Jam);
+                let o = if events.guard_rejected {
+                    Outcome::GuardFallback
+                } else {
+                    Outcome::Jam
+                };
+                finish(task, outcome, o);
             } else if tick + 1 >= cfg.episode.max_ticks {
                 finish(task, outcome, Outcome::Timeout);
             }
@@ -649,6 +784,15 @@ fn collect(model: &Model, st: BatchState, end_tick: &[u32]) -> Vec<EpisodeOutput
         let outcome = outcome.unwrap_or(Outcome::Timeout);
         let p = &cfg.scene.place_xy_m;
         let target = Vector3::new(p[0], p[1], cfg.scene.cube_edge_m / 2.0);
+        let detail = report.as_ref().and_then(|r| r.detail.as_ref());
+        let icp_detail = match detail {
+            Some(RetargetDetail::Icp(d)) => Some(d),
+            _ => None,
+        };
+        let pf_detail = match detail {
+            Some(RetargetDetail::Pf(d)) => Some(d),
+            _ => None,
+        };
         let record = EpisodeRecord {
             mode: spec.mode,
             shift_cm: spec.shift_m * 100.0,
@@ -669,6 +813,11 @@ fn collect(model: &Model, st: BatchState, end_tick: &[u32]) -> Vec<EpisodeOutput
             guard_rejected: events.guard_rejected,
             ticks: end_tick[i],
             fresh_points: per.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
+            icp_fitness: icp_detail.map(|d| d.fitness),
+            icp_rmse_m: icp_detail.map(|d| d.inlier_rmse),
+            icp_iterations: icp_detail.map(|d| d.iterations),
+            pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
+            pf_reseeded: pf_detail.map(|d| d.step.reseeded),
             points_per_capture: per.points_per_capture,
             events,
         };

@@ -23,6 +23,14 @@ pub enum Stream {
     Segmentation = 5,
     /// Whole-frame dropouts.
     FrameDropout = 6,
+    /// Particle-filter process noise.
+    PfPredict = 7,
+    /// Particle-filter systematic-resampling offset.
+    PfResample = 8,
+    /// Particle-filter (re-)seeding around a measurement.
+    PfReseed = 9,
+    /// Particle-filter initialisation at the plan capture.
+    PfInit = 10,
 }
 
 /// One step of the pcg4d hash: four 32-bit lanes in, four out.

@@ -293,3 +293,76 @@ fn dumped_depth_and_intrinsics_reproduce_the_cloud() {
     );
     assert!(k > 300);
 }
+
+#[test]
+fn icp_command_registers_ply_files_and_rejects_bad_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    // A small box-corner cloud and the same shifted by 1 cm in x, one ASCII, one binary.
+    let pts: Vec<[f32; 3]> = (0..400)
+        .map(|i| {
+            let (u, v) = ((i % 20) as f32 * 0.002, (i / 20) as f32 * 0.002);
+            match i % 3 {
+                0 => [u, v, 0.04],
+                1 => [0.04, u, v],
+                _ => [u, 0.04, v],
+            }
+        })
+        .collect();
+    let src = dir.path().join("src.ply");
+    ulag::io::write_ply(&src, &pts).unwrap();
+    let tgt = dir.path().join("tgt.ply");
+    let mut bin = format!("ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nend_header\n", pts.len()).into_bytes();
+    for p in &pts {
+        for (k, v) in p.iter().enumerate() {
+            bin.extend_from_slice(&(v + if k == 0 { 0.01 } else { 0.0 }).to_le_bytes());
+        }
+        bin.push(200);
+    }
+    std::fs::write(&tgt, bin).unwrap();
+    let o = ulag(&[
+        "icp",
+        src.to_str().unwrap(),
+        tgt.to_str().unwrap(),
+        "--max-dist",
+        "0.03",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in [
+        "transform",
+        "fitness",
+        "inlier_rmse",
+        "iterations",
+        "converged",
+    ] {
+        assert!(v.get(k).is_some(), "lacks {k}");
+    }
+    let tx = v["transform"][0][3].as_f64().unwrap();
+    assert!((tx - 0.01).abs() < 1e-3, "recovered x shift {tx}");
+    assert!(v["fitness"].as_f64().unwrap() > 0.95);
+
+    let missing = dir.path().join("nope.ply");
+    let o = ulag(&["icp", missing.to_str().unwrap(), tgt.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("nope.ply"),
+        "{}",
+        stderr(&o)
+    );
+    let broken = dir.path().join("broken.ply");
+    std::fs::write(&broken, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nend_header\n0 0\n1 1\n2 2\n").unwrap();
+    let o = ulag(&["icp", broken.to_str().unwrap(), tgt.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert!(
+        !o.status.success() && e.contains("broken.ply") && e.contains("no `z` property"),
+        "{e}"
+    );
+    let short = dir.path().join("short.ply");
+    std::fs::write(&short, "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n").unwrap();
+    let o = ulag(&["icp", short.to_str().unwrap(), tgt.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("expected 5 vertices"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stderr(&o).contains("panicked"));
+}

@@ -61,7 +61,6 @@ fn none_fails_at_8cm_in_every_direction() {
 fn nearest_succeeds_at_8cm_without_lag_for_most_directions() {
     let m = clean();
     let mut ok = 0;
-    let mut two_stage = 0;
     for k in 0..16 {
         let r = run_episode(
             &m,
@@ -71,13 +70,11 @@ fn nearest_succeeds_at_8cm_without_lag_for_most_directions() {
         .unwrap()
         .record;
         ok += r.success as u32;
-        two_stage += r.two_stage as u32;
+        // Unless the guard discarded an occluded fresh capture, the 8 cm correction exceeds
+        // the 30 mm jump threshold and fires two-stage.
+        assert_eq!(r.two_stage, !r.guard_rejected, "direction {k}: {r:?}");
     }
     assert!(ok >= 12, "nearest succeeded in {ok}/16 directions");
-    assert_eq!(
-        two_stage, 16,
-        "an 8 cm correction always exceeds the 30 mm jump threshold"
-    );
 }
 
 #[test]

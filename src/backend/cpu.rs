@@ -2,11 +2,13 @@
 
 use rayon::prelude::*;
 
-use super::{Backend, CaptureJob};
+use super::{Backend, CaptureJob, NnJob};
 use crate::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
+use crate::pf::{self, PfBatch, PfJob, PfParams};
 use crate::raycast::{render, trace_pixel, CameraPod, DepthFrame};
+use crate::rng::Stream;
 use crate::scene::Scene;
 use crate::sensor::{sense, SensedFrame};
 
@@ -39,6 +41,29 @@ fn render_parallel(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     DepthFrame { roi, depth, label }
 }
 
+/// Run `f` on the particles of every job in parallel (each job owns a disjoint slice).
+fn per_job<R: Send>(
+    pf: &mut PfBatch,
+    jobs: &[PfJob],
+    f: impl Fn(&mut [[f32; 4]], &mut [f32], &PfJob) -> R + Sync,
+) -> Vec<R> {
+    let n = pf.n;
+    let mut slot_job = vec![usize::MAX; pf.weight.len() / n];
+    for (j, job) in jobs.iter().enumerate() {
+        slot_job[job.offset as usize / n] = j;
+    }
+    let mut out: Vec<(usize, R)> = pf
+        .pos
+        .par_chunks_mut(n)
+        .zip(pf.weight.par_chunks_mut(n))
+        .zip(slot_job.par_iter())
+        .filter(|(_, &j)| j != usize::MAX)
+        .map(|((p, w), &j)| (j, f(p, w, &jobs[j])))
+        .collect();
+    out.sort_by_key(|(j, _)| *j);
+    out.into_iter().map(|(_, r)| r).collect()
+}
+
 impl Backend for CpuBackend {
     fn name(&self) -> String {
         "cpu".into()
@@ -68,5 +93,58 @@ impl Backend for CpuBackend {
             .zip(frames.par_iter())
             .map(|(j, f)| sense(cam, cfg, j.key, f))
             .collect())
+    }
+
+    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
+        Ok(jobs
+            .par_iter()
+            .map(|j| crate::icp::nearest_neighbours_ref(j.query, j.reference))
+            .collect())
+    }
+
+    fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
+        per_job(pf, jobs, |p, _, job| pf::predict(params, p, job));
+        Ok(())
+    }
+
+    fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<pf::Gate>> {
+        let n = pf.n;
+        Ok(jobs
+            .par_iter()
+            .map(|job| {
+                let o = job.offset as usize;
+                pf::gate(params, &pf.pos[o..o + n], &pf.weight[o..o + n], job)
+            })
+            .collect())
+    }
+
+    fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
+        per_job(pf, jobs, |p, w, job| {
+            pf::seed_particles(p, w, job, stream, axes)
+        });
+        Ok(())
+    }
+
+    fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
+        per_job(pf, jobs, |p, w, job| pf::weight(p, w, job));
+        Ok(())
+    }
+
+    fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>> {
+        Ok(per_job(pf, jobs, |_, w, _| pf::normalise(w)))
+    }
+
+    fn pf_resample(
+        &self,
+        params: &PfParams,
+        pf: &mut PfBatch,
+        jobs: &[PfJob],
+        ess: &[f32],
+    ) -> Result<Vec<bool>> {
+        let idx: std::collections::HashMap<u32, f32> =
+            jobs.iter().zip(ess).map(|(j, e)| (j.offset, *e)).collect();
+        Ok(per_job(pf, jobs, |p, w, job| {
+            pf::resample(params, p, w, job, idx[&job.offset])
+        }))
     }
 }

@@ -11,7 +11,9 @@ pub use cpu::CpuBackend;
 use crate::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
+use crate::pf::{Gate, PfBatch, PfJob, PfParams};
 use crate::raycast::{CameraPod, DepthFrame};
+use crate::rng::Stream;
 use crate::scene::Scene;
 use crate::sensor::{CaptureKey, SensedFrame};
 
@@ -24,6 +26,13 @@ pub struct CaptureJob {
     pub roi: Roi,
     /// Key of the sensor model's random draws.
     pub key: CaptureKey,
+}
+
+/// One nearest-neighbour search: for every query point its nearest reference point.
+#[derive(Debug, Clone, Copy)]
+pub struct NnJob<'a> {
+    pub query: &'a [[f32; 3]],
+    pub reference: &'a [[f32; 3]],
 }
 
 /// A backend for the batched stages.
@@ -48,4 +57,34 @@ pub trait Backend: Send + Sync {
         jobs: &[CaptureJob],
         frames: &[DepthFrame],
     ) -> Result<Vec<SensedFrame>>;
+
+    /// ICP correspondence search: for each job, (index, squared distance) of the nearest
+    /// reference point of every query point (brute force; ties to the lowest index).
+    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>>;
+
+    /// PF step 1: lag-adaptive process noise for each job's particles.
+    fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()>;
+
+    /// PF step 2: is each job's measurement inconsistent with its whole belief (x, y: a
+    /// teleport; z: an outlier)?
+    fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<Gate>>;
+
+    /// Seed the first `axes` coordinates of each job's particles around its measurement
+    /// (3 at initialisation, 2 when re-seeding after a teleport); uniform weights.
+    fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()>;
+
+    /// PF step 3: multiply each job's weights by the measurement likelihood.
+    fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()>;
+
+    /// PF step 4: normalise each job's weights; returns its ESS.
+    fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>>;
+
+    /// PF step 5: systematic resampling where ESS < threshold; returns whether it did.
+    fn pf_resample(
+        &self,
+        params: &PfParams,
+        pf: &mut PfBatch,
+        jobs: &[PfJob],
+        ess: &[f32],
+    ) -> Result<Vec<bool>>;
 }

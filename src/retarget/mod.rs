@@ -4,9 +4,13 @@
 //! Every mode implements [`Retargeter`]; the episode wraps each call in the same guard and
 //! the same two-stage waypointing, so modes differ only in the goals they propose.
 
+mod icp;
 mod nearest;
+mod uar;
 
+pub use icp::IcpRetarget;
 pub use nearest::{Nearest, NoRetarget};
+pub use uar::{uar_margins, Uar, UarPf};
 
 use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
@@ -23,25 +27,39 @@ pub enum Mode {
     None,
     /// Goals recomputed from the latest valid pose proxy.
     Nearest,
+    /// Point-to-point ICP of the stale cloud onto the fresh one; the stale pre-grasp is
+    /// transported, grasp and post come from the latest proxy.
+    Icp,
+    /// Nearest geometry with uncertainty-inflated margins.
+    Uar,
+    /// A particle-filter belief over the object centre, goals at its mean with UAR margins.
+    UarPf,
 }
 
 impl Mode {
     /// Every mode, in the paper's order.
-    pub const ALL: [Mode; 2] = [Mode::None, Mode::Nearest];
+    pub const ALL: [Mode; 5] = [Mode::None, Mode::Nearest, Mode::Icp, Mode::Uar, Mode::UarPf];
 
     /// The mode's name as used on the command line and in CSV files.
     pub fn name(&self) -> &'static str {
         match self {
             Mode::None => "none",
             Mode::Nearest => "nearest",
+            Mode::Icp => "icp",
+            Mode::Uar => "uar",
+            Mode::UarPf => "uar-pf",
         }
     }
 
-    /// A fresh retargeter of this mode for one episode.
-    pub fn instantiate(&self) -> Box<dyn Retargeter> {
+    /// The retargeter of this mode. Retargeters are stateless maps; the state they need
+    /// (the PF belief, the ICP registration) is computed by batched stages beforehand.
+    pub fn retargeter(&self) -> &'static dyn Retargeter {
         match self {
-            Mode::None => Box::new(NoRetarget),
-            Mode::Nearest => Box::new(Nearest),
+            Mode::None => &NoRetarget,
+            Mode::Nearest => &Nearest,
+            Mode::Icp => &IcpRetarget,
+            Mode::Uar => &Uar,
+            Mode::UarPf => &UarPf,
         }
     }
 }
@@ -114,13 +132,34 @@ pub struct Observation {
 }
 
 /// What a retargeter gets: the stale and fresh observations (the fresh one already passed
-/// the guard), the goals being executed and the EE position (world, m).
+/// the guard), the goals being executed, the EE position (world, m), and what the batched
+/// stages computed for this environment: the ICP registration of the stale cloud onto the
+/// fresh one (mode `icp`) and the particle filter's belief after the fresh update (`uar-pf`).
 #[derive(Debug, Clone, Copy)]
 pub struct RetargetInput<'a> {
     pub stale: &'a Observation,
     pub fresh: &'a Observation,
     pub current: &'a Goals,
     pub ee: [f64; 3],
+    pub icp: Option<&'a crate::icp::IcpResult>,
+    pub belief: Option<&'a PfReport>,
+}
+
+/// The particle filter's state after the fresh update (for `retarget.json` and the CSV).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PfReport {
+    pub belief: crate::pf::Belief,
+    pub step: crate::pf::PfStepReport,
+    pub particles: u32,
+}
+
+/// Mode-specific detail of a retarget decision.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RetargetDetail {
+    None,
+    Icp(crate::icp::IcpResult),
+    Pf(PfReport),
 }
 
 /// What a retargeter proposes.
@@ -132,18 +171,17 @@ pub struct RetargetOutput {
     pub estimate: [f64; 3],
     /// The offsets used.
     pub margins: Margins,
+    /// What the mode computed on the way.
+    pub detail: RetargetDetail,
 }
 
-/// A realisation of the retargeting map. One instance lives for one episode; it sees
-/// every capture through [`Retargeter::observe`] and is asked for goals exactly once,
+/// A realisation of the retargeting map, asked for goals exactly once per episode,
 /// immediately after the injected lag.
-pub trait Retargeter: Send {
+pub trait Retargeter: Send + Sync {
     /// The mode this retargeter implements.
     fn mode(&self) -> Mode;
-    /// Record a valid capture (for modes that keep a belief).
-    fn observe(&mut self, _obs: &Observation) {}
     /// New goals, or `None` to keep executing the current ones.
-    fn retarget(&mut self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput>;
+    fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput>;
 }
 
 /// The guard's verdict on a fresh capture.

@@ -1,6 +1,6 @@
 //! `none` and `nearest` (paper §II-D.1).
 
-use super::{goals_at, Margins, Mode, RetargetInput, RetargetOutput, Retargeter};
+use super::{goals_at, Margins, Mode, RetargetDetail, RetargetInput, RetargetOutput, Retargeter};
 use crate::config::Config;
 
 /// The no-retarget baseline: the stale goals stay in force.
@@ -11,7 +11,7 @@ impl Retargeter for NoRetarget {
     fn mode(&self) -> Mode {
         Mode::None
     }
-    fn retarget(&mut self, _cfg: &Config, _input: &RetargetInput<'_>) -> Option<RetargetOutput> {
+    fn retarget(&self, _cfg: &Config, _input: &RetargetInput<'_>) -> Option<RetargetOutput> {
         None
     }
 }
@@ -24,13 +24,14 @@ impl Retargeter for Nearest {
     fn mode(&self) -> Mode {
         Mode::Nearest
     }
-    fn retarget(&mut self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {
+    fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {
         let o = input.fresh.proxy.center_v();
         let margins = Margins::nominal(cfg);
         Some(RetargetOutput {
             goals: goals_at(cfg, &o, &margins),
             estimate: input.fresh.proxy.center,
             margins,
+            detail: RetargetDetail::None,
         })
     }
 }

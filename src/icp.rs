@@ -1,0 +1,334 @@
+//! Point-to-point ICP with Open3D's semantics, and the Kabsch/Umeyama rigid solve.
+//!
+//! `register` aligns a source cloud onto a target cloud (both world frame, m). Each iteration
+//! finds, for every transformed source point, its nearest target point; pairs farther than
+//! `max_dist` are rejected as outliers (Open3D's `max_correspondence_distance`); the rigid
+//! transform minimising the squared distances of the kept pairs (Kabsch with the reflection
+//! fix, no scale) updates the estimate. As in Open3D's `registration_icp`: fitness =
+//! correspondences / source points, inlier RMSE = √(mean squared distance of the
+//! correspondences), and the loop stops early when both |Δfitness| and |Δinlier_rmse| fall
+//! below 1e-6 (then `converged`), or after `max_iters`. Fewer than three correspondences or a
+//! degenerate (collinear) set ends registration as a reported fallback, never a NaN.
+//!
+//! The nearest-neighbour search is the heavy step; it is a batch stage of the backend
+//! ([`crate::backend::Backend::nearest_neighbours`]) so that many registrations share one call.
+
+use nalgebra::{Matrix3, Matrix4, Vector3};
+use serde::Serialize;
+
+use crate::backend::{Backend, NnJob};
+use crate::error::Result;
+
+/// ICP parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IcpParams {
+    /// Maximum correspondence distance (m).
+    pub max_dist: f64,
+    /// Iteration cap (Open3D's default and the paper's: 30).
+    pub max_iters: u32,
+    /// Early-stop threshold on |Δfitness| and |Δinlier_rmse|.
+    pub tolerance: f64,
+}
+
+impl Default for IcpParams {
+    fn default() -> Self {
+        Self {
+            max_dist: 0.03,
+            max_iters: 30,
+            tolerance: 1e-6,
+        }
+    }
+}
+
+/// The result of one registration.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IcpResult {
+    /// Source-to-target rigid transform, 4×4 row-major (world frame, m).
+    pub transform: [[f64; 4]; 4],
+    /// Correspondences / source points at the final estimate.
+    pub fitness: f64,
+    /// RMS distance of the correspondences at the final estimate (m).
+    pub inlier_rmse: f64,
+    /// Rigid updates applied.
+    pub iterations: u32,
+    /// Stopped on the |Δfitness|, |Δrmse| criterion before the cap.
+    pub converged: bool,
+    /// Why registration fell back to the identity / last estimate, if it did.
+    pub fallback: Option<String>,
+}
+
+impl IcpResult {
+    /// The transform as a matrix.
+    pub fn matrix(&self) -> Matrix4<f64> {
+        Matrix4::from_fn(|r, c| self.transform[r][c])
+    }
+
+    /// Apply the transform to a point (world frame, m).
+    pub fn apply(&self, p: &[f64; 3]) -> [f64; 3] {
+        let m = self.matrix();
+        let v = m.fixed_view::<3, 3>(0, 0) * Vector3::from(*p) + m.fixed_view::<3, 1>(0, 3);
+        v.into()
+    }
+
+    /// Rotation angle of the transform (rad).
+    pub fn rotation_angle(&self) -> f64 {
+        let m = self.matrix();
+        ((m[(0, 0)] + m[(1, 1)] + m[(2, 2)] - 1.0) / 2.0)
+            .clamp(-1.0, 1.0)
+            .acos()
+    }
+}
+
+fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
+    let mut out = [[0.0; 4]; 4];
+    for (r, row) in out.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = m[(r, c)];
+        }
+    }
+    out
+}
+
+/// The rigid transform (R, t) minimising Σ‖R·p_i + t − q_i‖² (Kabsch/Umeyama without scale),
+/// with the reflection fix so that det R = +1. `None` if fewer than three pairs or the
+/// points are (nearly) collinear.
+pub fn rigid_solve(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4<f64>> {
+    let n = src.len();
+    if n < 3 || dst.len() != n {
+        return None;
+    }
+    let inv = 1.0 / n as f64;
+    let cs = src.iter().sum::<Vector3<f64>>() * inv;
+    let cd = dst.iter().sum::<Vector3<f64>>() * inv;
+    let mut h = Matrix3::zeros();
+    let mut spread = Matrix3::zeros();
+    for (p, q) in src.iter().zip(dst) {
+        let (a, b) = (p - cs, q - cd);
+        h += a * b.transpose();
+        spread += a * a.transpose();
+    }
+    // Degenerate: the source's second principal extent is (nearly) zero.
+    let ev = spread.symmetric_eigen().eigenvalues;
+    let mut e = [ev[0], ev[1], ev[2]];
+    e.sort_by(f64::total_cmp);
+    if e[1] <= 1e-12 * e[2].max(1e-30) || e[2] <= 0.0 {
+        return None;
+    }
+    let svd = h.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let mut d = Matrix3::identity();
+    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
+        d[(2, 2)] = -1.0;
+    }
+    let r = vt.transpose() * d * u.transpose();
+    let t = cd - r * cs;
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+    Some(m)
+}
+
+/// One registration in progress.
+#[derive(Debug, Clone)]
+pub struct IcpProblem {
+    pub source: Vec<[f32; 3]>,
+    pub target: Vec<[f32; 3]>,
+    pub params: IcpParams,
+    transform: Matrix4<f64>,
+    moved: Vec<[f32; 3]>,
+    fitness: f64,
+    rmse: f64,
+    iters: u32,
+    state: State,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum State {
+    Start,
+    Running,
+    Done {
+        converged: bool,
+        fallback: Option<String>,
+    },
+}
+
+impl IcpProblem {
+    /// A registration of `source` onto `target` from the identity.
+    pub fn new(source: Vec<[f32; 3]>, target: Vec<[f32; 3]>, params: IcpParams) -> Self {
+        let moved = source.clone();
+        let state = if source.len() < 3 || target.len() < 3 {
+            State::Done {
+                converged: false,
+                fallback: Some(format!(
+                    "too few points (source {}, target {}; need 3)",
+                    source.len(),
+                    target.len()
+                )),
+            }
+        } else {
+            State::Start
+        };
+        Self {
+            source,
+            target,
+            params,
+            transform: Matrix4::identity(),
+            moved,
+            fitness: 0.0,
+            rmse: 0.0,
+            iters: 0,
+            state,
+        }
+    }
+
+    fn done(&self) -> bool {
+        matches!(self.state, State::Done { .. })
+    }
+
+    /// Take the correspondences of the current estimate: score it, stop or update.
+    fn advance(&mut self, nn: &[(u32, f32)]) {
+        let max2 = (self.params.max_dist * self.params.max_dist) as f32;
+        let mut src = Vec::new();
+        let mut dst = Vec::new();
+        let mut sum2 = 0.0f64;
+        for (p, &(j, d2)) in self.source.iter().zip(nn) {
+            if d2 <= max2 {
+                src.push(Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                let q = self.target[j as usize];
+                dst.push(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64));
+                sum2 += d2 as f64;
+            }
+        }
+        let fitness = src.len() as f64 / self.source.len() as f64;
+        let rmse = if src.is_empty() {
+            0.0
+        } else {
+            (sum2 / src.len() as f64).sqrt()
+        };
+        if self.state == State::Running
+            && (self.fitness - fitness).abs() < self.params.tolerance
+            && (self.rmse - rmse).abs() < self.params.tolerance
+        {
+            self.fitness = fitness;
+            self.rmse = rmse;
+            self.state = State::Done {
+                converged: true,
+                fallback: None,
+            };
+            return;
+        }
+        self.fitness = fitness;
+        self.rmse = rmse;
+        if self.iters >= self.params.max_iters {
+            self.state = State::Done {
+                converged: false,
+                fallback: None,
+            };
+            return;
+        }
+        // Solve for the full transform from the original source (equivalent to Open3D's
+        // incremental update, and free of accumulated rounding).
+        match rigid_solve(&src, &dst) {
+            Some(m) => {
+                self.transform = m;
+                self.iters += 1;
+                self.state = State::Running;
+                let r = m.fixed_view::<3, 3>(0, 0).into_owned();
+                let t: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
+                for (o, p) in self.moved.iter_mut().zip(&self.source) {
+                    let v = r * Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) + t;
+                    *o = [v.x as f32, v.y as f32, v.z as f32];
+                }
+            }
+            None => {
+                let why = if src.len() < 3 {
+                    format!(
+                        "{} correspondences within {} m (need 3)",
+                        src.len(),
+                        self.params.max_dist
+                    )
+                } else {
+                    "degenerate (collinear) correspondences".to_string()
+                };
+                self.state = State::Done {
+                    converged: false,
+                    fallback: Some(why),
+                };
+            }
+        }
+    }
+
+    /// The result so far.
+    pub fn result(&self) -> IcpResult {
+        let (converged, fallback) = match &self.state {
+            State::Done {
+                converged,
+                fallback,
+            } => (*converged, fallback.clone()),
+            _ => (false, None),
+        };
+        IcpResult {
+            transform: rows(&self.transform),
+            fitness: self.fitness,
+            inlier_rmse: self.rmse,
+            iterations: self.iters,
+            converged,
+            fallback,
+        }
+    }
+}
+
+/// Run every problem to completion, sharing one nearest-neighbour call per iteration.
+pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<()> {
+    loop {
+        let active: Vec<usize> = (0..problems.len())
+            .filter(|&i| !problems[i].done())
+            .collect();
+        if active.is_empty() {
+            return Ok(());
+        }
+        let jobs: Vec<NnJob<'_>> = active
+            .iter()
+            .map(|&i| NnJob {
+                query: &problems[i].moved,
+                reference: &problems[i].target,
+            })
+            .collect();
+        let nn = backend.nearest_neighbours(&jobs)?;
+        drop(jobs);
+        for (&i, nn) in active.iter().zip(nn) {
+            problems[i].advance(&nn);
+        }
+    }
+}
+
+/// Register one pair on `backend`.
+pub fn register(
+    backend: &dyn Backend,
+    source: Vec<[f32; 3]>,
+    target: Vec<[f32; 3]>,
+    params: IcpParams,
+) -> Result<IcpResult> {
+    let mut p = [IcpProblem::new(source, target, params)];
+    register_batch(backend, &mut p)?;
+    Ok(p[0].result())
+}
+
+/// Brute-force nearest neighbour of every query point among the reference points:
+/// (index, squared distance), ties to the lowest index. The CPU reference of the backend stage.
+pub fn nearest_neighbours_ref(query: &[[f32; 3]], reference: &[[f32; 3]]) -> Vec<(u32, f32)> {
+    query
+        .iter()
+        .map(|q| {
+            let mut best = (0u32, f32::INFINITY);
+            for (j, p) in reference.iter().enumerate() {
+                let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+                let d2 = dx * dx + dy * dy + dz * dz;
+                if d2 < best.1 {
+                    best = (j as u32, d2);
+                }
+            }
+            best
+        })
+        .collect()
+}
