@@ -192,7 +192,7 @@ impl IcpProblem {
         let mut dst = Vec::new();
         let mut sum2 = 0.0f64;
         for (p, &(j, d2)) in self.source.iter().zip(nn) {
-            if d2 <= max2 {
+            if j != NO_MATCH.0 && d2 <= max2 {
                 src.push(Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64));
                 let q = self.target[j as usize];
                 dst.push(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64));
@@ -292,6 +292,7 @@ pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Res
             .map(|&i| NnJob {
                 query: &problems[i].moved,
                 reference: &problems[i].target,
+                max_d2: (problems[i].params.max_dist * problems[i].params.max_dist) as f32,
             })
             .collect();
         let nn = backend.nearest_neighbours(&jobs)?;
@@ -314,18 +315,129 @@ pub fn register(
     Ok(p[0].result())
 }
 
-/// Brute-force nearest neighbour of every query point among the reference points:
-/// (index, squared distance), ties to the lowest index. The CPU reference of the backend stage.
-pub fn nearest_neighbours_ref(query: &[[f32; 3]], reference: &[[f32; 3]]) -> Vec<(u32, f32)> {
+/// No reference point within the search radius.
+pub const NO_MATCH: (u32, f32) = (u32::MAX, f32::INFINITY);
+
+/// Brute-force nearest neighbour of every query point among the reference points within
+/// squared distance `max_d2`: (index, squared distance), ties to the lowest index,
+/// [`NO_MATCH`] where none lies within. The definition every backend reproduces.
+pub fn nearest_neighbours_ref(
+    query: &[[f32; 3]],
+    reference: &[[f32; 3]],
+    max_d2: f32,
+) -> Vec<(u32, f32)> {
     query
         .iter()
         .map(|q| {
-            let mut best = (0u32, f32::INFINITY);
+            let mut best = NO_MATCH;
             for (j, p) in reference.iter().enumerate() {
-                let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
-                let d2 = dx * dx + dy * dy + dz * dz;
-                if d2 < best.1 {
+                let d2 = dist2(p, q);
+                if d2 <= max_d2 && d2 < best.1 {
                     best = (j as u32, d2);
+                }
+            }
+            best
+        })
+        .collect()
+}
+
+#[inline]
+fn dist2(p: &[f32; 3], q: &[f32; 3]) -> f32 {
+    let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// The same result as [`nearest_neighbours_ref`], found through a uniform grid over the
+/// reference points' bounding box: a query farther than the radius from the box has no
+/// match; otherwise cells are visited in growing cubic shells around the query's cell
+/// until the shell lies farther than the best distance found (or the radius). Same squared
+/// distances (same f32 arithmetic), same tie rule.
+pub fn nearest_neighbours_grid(
+    query: &[[f32; 3]],
+    reference: &[[f32; 3]],
+    max_d2: f32,
+    cell: f32,
+) -> Vec<(u32, f32)> {
+    if reference.is_empty() || !(cell > 0.0) {
+        return nearest_neighbours_ref(query, reference, max_d2);
+    }
+    let mut lo = [f32::MAX; 3];
+    let mut hi = [f32::MIN; 3];
+    for p in reference {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let dims: [i32; 3] = std::array::from_fn(|k| ((hi[k] - lo[k]) / cell).floor() as i32 + 1);
+    let cell_of = |p: &[f32; 3]| -> [i32; 3] {
+        std::array::from_fn(|k| ((p[k] - lo[k]) / cell).floor() as i32)
+    };
+    let flat = |c: [i32; 3]| (c[0] * dims[1] * dims[2] + c[1] * dims[2] + c[2]) as usize;
+    // Counting sort of the reference indices by cell (ascending index within a cell).
+    let ncell = (dims[0] * dims[1] * dims[2]) as usize;
+    let mut start = vec![0u32; ncell + 1];
+    let cells: Vec<usize> = reference
+        .iter()
+        .map(|p| flat(cell_of(p).map(|v| v.max(0))))
+        .collect();
+    for &c in &cells {
+        start[c + 1] += 1;
+    }
+    for i in 0..ncell {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut order = vec![0u32; reference.len()];
+    for (j, &c) in cells.iter().enumerate() {
+        order[fill[c] as usize] = j as u32;
+        fill[c] += 1;
+    }
+    query
+        .iter()
+        .map(|q| {
+            // Squared distance from the query to the reference box.
+            let mut box_d2 = 0.0f32;
+            for k in 0..3 {
+                let d = (lo[k] - q[k]).max(q[k] - hi[k]).max(0.0);
+                box_d2 += d * d;
+            }
+            if box_d2 > max_d2 {
+                return NO_MATCH;
+            }
+            let c = cell_of(q);
+            // The ring that covers the whole grid from the query's cell.
+            let all = (0..3)
+                .map(|k| c[k].abs().max((dims[k] - 1 - c[k]).abs()))
+                .max()
+                .unwrap_or(0);
+            let mut best = NO_MATCH;
+            for ring in 0..=all {
+                if ring > 0 {
+                    // Points outside the (2·ring − 1)³ block lie at least (ring − 1)·cell away.
+                    let shell = (ring - 1) as f32 * cell;
+                    if shell * shell > best.1.min(max_d2) {
+                        break;
+                    }
+                }
+                let range = |k: usize| ((c[k] - ring).max(0), (c[k] + ring).min(dims[k] - 1));
+                let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
+                for x in x0..=x1 {
+                    for y in y0..=y1 {
+                        for z in z0..=z1 {
+                            if (x - c[0]).abs().max((y - c[1]).abs()).max((z - c[2]).abs()) != ring
+                            {
+                                continue;
+                            }
+                            let f = flat([x, y, z]);
+                            for &j in &order[start[f] as usize..start[f + 1] as usize] {
+                                let d2 = dist2(&reference[j as usize], q);
+                                if d2 <= max_d2 && (d2 < best.1 || (d2 == best.1 && j < best.0)) {
+                                    best = (j, d2);
+                                }
+                            }
+                        }
+                    }
                 }
             }
             best

@@ -418,3 +418,27 @@ fn every_retargeter_beats_none_at_large_shifts_with_a_clean_sensor() {
         }
     }
 }
+
+#[test]
+fn grid_nearest_neighbours_equal_brute_force() {
+    use ulag::icp::{nearest_neighbours_grid, nearest_neighbours_ref};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+    for trial in 0..20 {
+        let n = rng.random_range(1..400);
+        let m = rng.random_range(1..400);
+        let scale = rng.random_range(0.005..0.2f32);
+        // Quantised coordinates make exact ties likely, to exercise the tie rule.
+        let pt = |rng: &mut rand::rngs::StdRng| -> [f32; 3] {
+            std::array::from_fn(|_| {
+                (rng.random_range(-1.0..1.0f32) * scale * 200.0).round() / 200.0
+            })
+        };
+        let q: Vec<[f32; 3]> = (0..n).map(|_| pt(&mut rng)).collect();
+        let r: Vec<[f32; 3]> = (0..m).map(|_| pt(&mut rng)).collect();
+        for max_d in [0.003f32, 0.03, 1.0] {
+            let a = nearest_neighbours_ref(&q, &r, max_d * max_d);
+            let b = nearest_neighbours_grid(&q, &r, max_d * max_d, 0.004);
+            assert_eq!(a, b, "trial {trial}, radius {max_d}");
+        }
+    }
+}

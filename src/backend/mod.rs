@@ -28,11 +28,13 @@ pub struct CaptureJob {
     pub key: CaptureKey,
 }
 
-/// One nearest-neighbour search: for every query point its nearest reference point.
+/// One nearest-neighbour search: for every query point its nearest reference point within
+/// squared distance `max_d2` (m²; world frame).
 #[derive(Debug, Clone, Copy)]
 pub struct NnJob<'a> {
     pub query: &'a [[f32; 3]],
     pub reference: &'a [[f32; 3]],
+    pub max_d2: f32,
 }
 
 /// A backend for the batched stages.
@@ -59,7 +61,8 @@ pub trait Backend: Send + Sync {
     ) -> Result<Vec<SensedFrame>>;
 
     /// ICP correspondence search: for each job, (index, squared distance) of the nearest
-    /// reference point of every query point (brute force; ties to the lowest index).
+    /// reference point of every query point within the job's radius, ties to the lowest
+    /// index, `icp::NO_MATCH` where none — exactly [`crate::icp::nearest_neighbours_ref`].
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>>;
 
     /// PF step 1: lag-adaptive process noise for each job's particles.
