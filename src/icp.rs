@@ -358,7 +358,7 @@ pub fn nearest_neighbours_grid(
     max_d2: f32,
     cell: f32,
 ) -> Vec<(u32, f32)> {
-    if reference.is_empty() || !(cell > 0.0) {
+    if reference.is_empty() || cell.is_nan() || cell <= 0.0 {
         return nearest_neighbours_ref(query, reference, max_d2);
     }
     let mut lo = [f32::MAX; 3];
