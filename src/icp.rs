@@ -347,99 +347,118 @@ fn dist2(p: &[f32; 3], q: &[f32; 3]) -> f32 {
     dx * dx + dy * dy + dz * dz
 }
 
-/// The same result as [`nearest_neighbours_ref`], found through a uniform grid over the
-/// reference points' bounding box: a query farther than the radius from the box has no
-/// match; otherwise cells are visited in growing cubic shells around the query's cell
-/// until the shell lies farther than the best distance found (or the radius). Same squared
-/// distances (same f32 arithmetic), same tie rule.
-pub fn nearest_neighbours_grid(
+/// A static k-d tree over reference points: an implicit balanced tree on a permutation of
+/// the indices; node [lo, hi) has its pivot at mid = (lo + hi)/2, split on the axis of the
+/// widest extent, children [lo, mid) and [mid + 1, hi); small nodes are leaves.
+struct KdTree<'a> {
+    pts: &'a [[f32; 3]],
+    idx: Vec<u32>,
+    axis: Vec<u8>,
+    /// Bounding box (min, max) of each inner node's points, stored at its mid.
+    bbox: Vec<[[f32; 3]; 2]>,
+}
+
+const KD_LEAF: usize = 8;
+
+impl<'a> KdTree<'a> {
+    fn new(pts: &'a [[f32; 3]]) -> Self {
+        let mut t = Self {
+            pts,
+            idx: (0..pts.len() as u32).collect(),
+            axis: vec![0; pts.len()],
+            bbox: vec![[[0.0; 3]; 2]; pts.len()],
+        };
+        t.build(0, pts.len());
+        t
+    }
+
+    fn build(&mut self, lo: usize, hi: usize) {
+        if hi - lo <= KD_LEAF {
+            return;
+        }
+        let mut mn = [f32::MAX; 3];
+        let mut mx = [f32::MIN; 3];
+        for &j in &self.idx[lo..hi] {
+            let p = self.pts[j as usize];
+            for k in 0..3 {
+                mn[k] = mn[k].min(p[k]);
+                mx[k] = mx[k].max(p[k]);
+            }
+        }
+        let a = (0..3)
+            .max_by(|&x, &y| (mx[x] - mn[x]).total_cmp(&(mx[y] - mn[y])))
+            .unwrap_or(0);
+        let mid = (lo + hi) / 2;
+        let pts = self.pts;
+        self.idx[lo..hi].select_nth_unstable_by(mid - lo, |&x, &y| {
+            pts[x as usize][a]
+                .total_cmp(&pts[y as usize][a])
+                .then(x.cmp(&y))
+        });
+        self.axis[mid] = a as u8;
+        self.bbox[mid] = [mn, mx];
+        self.build(lo, mid);
+        self.build(mid + 1, hi);
+    }
+
+    fn consider(&self, j: u32, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) {
+        let d2 = dist2(&self.pts[j as usize], q);
+        if d2 <= max_d2 && (d2 < best.1 || (d2 == best.1 && j < best.0)) {
+            *best = (j, d2);
+        }
+    }
+
+    fn search(&self, lo: usize, hi: usize, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) {
+        if hi - lo <= KD_LEAF {
+            for &j in &self.idx[lo..hi] {
+                self.consider(j, q, max_d2, best);
+            }
+            return;
+        }
+        let mid = (lo + hi) / 2;
+        // Prune the whole node when its box lies beyond the bound (`>`: ties stay visible).
+        let [mn, mx] = self.bbox[mid];
+        let mut box_d2 = 0.0f32;
+        for k in 0..3 {
+            let d = (mn[k] - q[k]).max(q[k] - mx[k]).max(0.0);
+            box_d2 += d * d;
+        }
+        if box_d2 > best.1.min(max_d2) {
+            return;
+        }
+        let a = self.axis[mid] as usize;
+        let j = self.idx[mid];
+        self.consider(j, q, max_d2, best);
+        let diff = q[a] - self.pts[j as usize][a];
+        let (near, far) = if diff < 0.0 {
+            ((lo, mid), (mid + 1, hi))
+        } else {
+            ((mid + 1, hi), (lo, mid))
+        };
+        self.search(near.0, near.1, q, max_d2, best);
+        // `<=` so that points at exactly the best distance are still seen (the tie rule).
+        if diff * diff <= best.1.min(max_d2) {
+            self.search(far.0, far.1, q, max_d2, best);
+        }
+    }
+}
+
+/// The same result as [`nearest_neighbours_ref`], found with a k-d tree over the reference
+/// points (exact: same squared distances in the same f32 arithmetic, same tie rule).
+pub fn nearest_neighbours_kd(
     query: &[[f32; 3]],
     reference: &[[f32; 3]],
     max_d2: f32,
-    cell: f32,
 ) -> Vec<(u32, f32)> {
-    if reference.is_empty() || cell.is_nan() || cell <= 0.0 {
-        return nearest_neighbours_ref(query, reference, max_d2);
+    if reference.is_empty() {
+        return vec![NO_MATCH; query.len()];
     }
-    let mut lo = [f32::MAX; 3];
-    let mut hi = [f32::MIN; 3];
-    for p in reference {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let dims: [i32; 3] = std::array::from_fn(|k| ((hi[k] - lo[k]) / cell).floor() as i32 + 1);
-    let cell_of = |p: &[f32; 3]| -> [i32; 3] {
-        std::array::from_fn(|k| ((p[k] - lo[k]) / cell).floor() as i32)
-    };
-    let flat = |c: [i32; 3]| (c[0] * dims[1] * dims[2] + c[1] * dims[2] + c[2]) as usize;
-    // Counting sort of the reference indices by cell (ascending index within a cell).
-    let ncell = (dims[0] * dims[1] * dims[2]) as usize;
-    let mut start = vec![0u32; ncell + 1];
-    let cells: Vec<usize> = reference
-        .iter()
-        .map(|p| flat(cell_of(p).map(|v| v.max(0))))
-        .collect();
-    for &c in &cells {
-        start[c + 1] += 1;
-    }
-    for i in 0..ncell {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut order = vec![0u32; reference.len()];
-    for (j, &c) in cells.iter().enumerate() {
-        order[fill[c] as usize] = j as u32;
-        fill[c] += 1;
-    }
+    let tree = KdTree::new(reference);
     query
         .iter()
         .map(|q| {
-            // Squared distance from the query to the reference box.
-            let mut box_d2 = 0.0f32;
-            for k in 0..3 {
-                let d = (lo[k] - q[k]).max(q[k] - hi[k]).max(0.0);
-                box_d2 += d * d;
-            }
-            if box_d2 > max_d2 {
-                return NO_MATCH;
-            }
-            let c = cell_of(q);
-            // The ring that covers the whole grid from the query's cell.
-            let all = (0..3)
-                .map(|k| c[k].abs().max((dims[k] - 1 - c[k]).abs()))
-                .max()
-                .unwrap_or(0);
             let mut best = NO_MATCH;
-            for ring in 0..=all {
-                if ring > 0 {
-                    // Points outside the (2·ring − 1)³ block lie at least (ring − 1)·cell away.
-                    let shell = (ring - 1) as f32 * cell;
-                    if shell * shell > best.1.min(max_d2) {
-                        break;
-                    }
-                }
-                let range = |k: usize| ((c[k] - ring).max(0), (c[k] + ring).min(dims[k] - 1));
-                let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
-                for x in x0..=x1 {
-                    for y in y0..=y1 {
-                        for z in z0..=z1 {
-                            if (x - c[0]).abs().max((y - c[1]).abs()).max((z - c[2]).abs()) != ring
-                            {
-                                continue;
-                            }
-                            let f = flat([x, y, z]);
-                            for &j in &order[start[f] as usize..start[f + 1] as usize] {
-                                let d2 = dist2(&reference[j as usize], q);
-                                if d2 <= max_d2 && (d2 < best.1 || (d2 == best.1 && j < best.0)) {
-                                    best = (j, d2);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
+            tree.search(0, reference.len(), q, max_d2, &mut best);
             best
         })
         .collect()

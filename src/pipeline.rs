@@ -104,13 +104,16 @@ pub fn run_batch(
     Ok((collect(model, st, &end_tick), timings))
 }
 
-fn capture_purpose(model: &Model, task: &TaskState, tick: u32) -> Option<&'static str> {
+fn capture_purpose(model: &Model, task: &TaskState, mode: Mode, tick: u32) -> Option<&'static str> {
+    let sees_approach = mode.retargeter().uses_approach_captures();
     if task.done {
         return None;
     }
     match (task.plan_tick, task.trigger_tick) {
         (None, _) => Some("plan"),
-        (Some(p), None) if (tick - p) % model.cfg.camera.period_ticks == 0 => Some("approach"),
+        (Some(p), None) if sees_approach && (tick - p) % model.cfg.camera.period_ticks == 0 => {
+            Some("approach")
+        }
         _ if task.retarget_tick == Some(tick) => Some("fresh"),
         _ => None,
     }
@@ -127,7 +130,7 @@ pub fn stage_capture(
     let tick = st.tick;
     let mut due: Vec<(usize, &'static str)> = Vec::new();
     for i in 0..st.len() {
-        if let Some(p) = capture_purpose(model, &st.task[i], tick) {
+        if let Some(p) = capture_purpose(model, &st.task[i], st.spec[i].mode, tick) {
             if p == "plan" && tick >= cfg.episode.initial_capture_ticks {
                 st.outcome[i] = Some(Outcome::NoDetection);
                 st.task[i].done = true;
@@ -163,7 +166,12 @@ pub fn stage_capture(
             },
         })
         .collect();
-    let frames = backend.raycast(&model.cam, &scenes, &jobs)?;
+    let culled: Vec<_> = scenes
+        .iter()
+        .zip(&jobs)
+        .map(|(s, j)| s.culled_to(&model.camera, &j.roi))
+        .collect();
+    let frames = backend.raycast(&model.cam, &culled, &jobs)?;
     let sensed = backend.sense(&model.cam, &cfg.sensor, &jobs, &frames)?;
     let full = if opts.dump_frames {
         let full_jobs: Vec<CaptureJob> = jobs

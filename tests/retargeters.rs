@@ -420,8 +420,8 @@ fn every_retargeter_beats_none_at_large_shifts_with_a_clean_sensor() {
 }
 
 #[test]
-fn grid_nearest_neighbours_equal_brute_force() {
-    use ulag::icp::{nearest_neighbours_grid, nearest_neighbours_ref};
+fn kd_tree_nearest_neighbours_equal_brute_force() {
+    use ulag::icp::{nearest_neighbours_kd, nearest_neighbours_ref};
     let mut rng = rand::rngs::StdRng::seed_from_u64(12);
     for trial in 0..20 {
         let n = rng.random_range(1..400);
@@ -435,9 +435,9 @@ fn grid_nearest_neighbours_equal_brute_force() {
         };
         let q: Vec<[f32; 3]> = (0..n).map(|_| pt(&mut rng)).collect();
         let r: Vec<[f32; 3]> = (0..m).map(|_| pt(&mut rng)).collect();
-        for max_d in [0.003f32, 0.03, 1.0] {
+        for max_d in [0.0f32, 0.003, 0.03, 1.0] {
             let a = nearest_neighbours_ref(&q, &r, max_d * max_d);
-            let b = nearest_neighbours_grid(&q, &r, max_d * max_d, 0.004);
+            let b = nearest_neighbours_kd(&q, &r, max_d * max_d);
             assert_eq!(a, b, "trial {trial}, radius {max_d}");
         }
     }

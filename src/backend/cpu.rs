@@ -16,9 +16,6 @@ use crate::sensor::{sense, SensedFrame};
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuBackend;
 
-/// Cell size of the CPU nearest-neighbour grid (m); measured fastest on capture clouds.
-const NN_CELL_M: f32 = 0.012;
-
 /// Regions larger than this are split by rows across threads.
 const PAR_PIXELS: usize = 16 * 1024;
 
@@ -101,7 +98,7 @@ impl Backend for CpuBackend {
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
             .par_iter()
-            .map(|j| crate::icp::nearest_neighbours_grid(j.query, j.reference, j.max_d2, NN_CELL_M))
+            .map(|j| crate::icp::nearest_neighbours_kd(j.query, j.reference, j.max_d2))
             .collect())
     }
 

@@ -11,6 +11,9 @@ use crate::config::Config;
 pub struct IcpRetarget;
 
 impl Retargeter for IcpRetarget {
+    fn uses_approach_captures(&self) -> bool {
+        true
+    }
     fn mode(&self) -> Mode {
         Mode::Icp
     }

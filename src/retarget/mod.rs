@@ -182,6 +182,12 @@ pub trait Retargeter: Send + Sync {
     fn mode(&self) -> Mode;
     /// New goals, or `None` to keep executing the current ones.
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput>;
+    /// Whether this mode uses the captures taken every `camera.period_ticks` during the
+    /// approach (the PF's belief, ICP's stale cloud). Modes that do not are spared them;
+    /// their outcomes are the same either way, because every random draw is keyed by tick.
+    fn uses_approach_captures(&self) -> bool {
+        false
+    }
 }
 
 /// The guard's verdict on a fresh capture.

@@ -47,6 +47,9 @@ impl Retargeter for Uar {
 pub struct UarPf;
 
 impl Retargeter for UarPf {
+    fn uses_approach_captures(&self) -> bool {
+        true
+    }
     fn mode(&self) -> Mode {
         Mode::UarPf
     }
