@@ -50,6 +50,10 @@ pub enum Error {
     #[error("{path}: {message}")]
     Ply { path: PathBuf, message: String },
 
+    /// A grid run, resume or merge cannot proceed.
+    #[error("{context}: {message}")]
+    Run { context: String, message: String },
+
     /// A backend (CPU or GPU) failed to run a stage.
     #[error("backend `{backend}`: {message}")]
     Backend { backend: String, message: String },

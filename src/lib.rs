@@ -17,6 +17,8 @@ pub mod camera;
 pub mod config;
 pub mod contact;
 pub mod error;
+pub mod figures;
+pub mod grid;
 pub mod icp;
 pub mod io;
 pub mod kinematics;
@@ -26,16 +28,18 @@ pub mod pipeline;
 pub mod ply;
 pub mod proxy;
 pub mod raycast;
+pub mod report;
 pub mod retarget;
 pub mod rng;
 pub mod scene;
 pub mod sensor;
+pub mod stats;
 
 pub use batch::{EpisodeOutput, EpisodeRecord, EpisodeSpec, Model};
 pub use config::Config;
 pub use error::{Error, Result};
 pub use outcome::Outcome;
-pub use pipeline::{run_batch, RunOptions};
+pub use pipeline::{run_batch, run_batch_streaming, RunOptions};
 pub use retarget::Mode;
 
 /// Run one episode on the CPU reference backend.

@@ -35,6 +35,41 @@ struct ConfigArgs {
     profile: Profile,
 }
 
+/// Which cells and seeds a grid runs.
+#[derive(clap::Args, Clone)]
+struct GridArgs {
+    /// Output directory (default: runs/<UTC timestamp>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Modes, comma-separated (default: none,nearest,icp,uar,uar-pf).
+    #[arg(long, value_delimiter = ',')]
+    modes: Option<Vec<String>>,
+    /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    shifts_cm: Option<Vec<f64>>,
+    /// Lags in ms, comma-separated (default: 0,100,200,300,400).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    lags_ms: Option<Vec<f64>>,
+    /// Seeds per cell (default: 50).
+    #[arg(long)]
+    seeds: Option<u32>,
+    /// Seed base (default: 0).
+    #[arg(long)]
+    seed_base: Option<u32>,
+    /// Run only shard K of N (K/N, 0-based): the episodes whose canonical index i has i mod N = K.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    #[command(flatten)]
+    cfg: ConfigArgs,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum BackendChoice {
+    Auto,
+    Cpu,
+    Gpu,
+}
+
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
 enum Profile {
     Default,
@@ -97,6 +132,40 @@ enum Command {
         #[command(flatten)]
         cfg: ConfigArgs,
     },
+    /// Run the Shift×Lag grid (default: the paper's full grid, all five modes, 7,500
+    /// episodes) and write episodes.csv, summaries and figures into a run directory.
+    Grid {
+        #[command(flatten)]
+        grid: GridArgs,
+        /// Complete the interrupted run in DIR (grid, config and shard come from its run.json).
+        #[arg(long, value_name = "DIR", conflicts_with = "out")]
+        resume: Option<PathBuf>,
+        /// Overwrite the results of another run in the output directory.
+        #[arg(long)]
+        force: bool,
+        /// Rayon threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Backend for the batched stages: auto (a GPU when one is built and present, else the
+        /// CPU), cpu, gpu.
+        #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+        backend: BackendChoice,
+        /// Episodes per batch (bounds memory; results do not depend on it).
+        #[arg(long, default_value_t = 8192)]
+        batch_size: usize,
+        /// Do not show a progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Regenerate summary.csv, summary.md, paired.csv and figures/ from DIR/episodes.csv.
+    Report { dir: PathBuf },
+    /// Merge the shard runs DIR... into --out DIR (one grid and config, every episode once).
+    Merge {
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
     /// Measure episode wall time and batch throughput (release build recommended).
     Bench {
         /// Episodes (seeds) per mode.
@@ -133,6 +202,26 @@ enum Command {
     },
     /// List the wgpu adapters this machine offers (honours WGPU_BACKEND).
     Adapters,
+}
+
+/// Print the per-mode overall table.
+fn print_overall(s: &ulag::report::Summary) {
+    println!(
+        "{:<9} {:>6} {:>9} {:>8} {:>17} {:>16} {:>10}",
+        "mode", "n", "successes", "rate", "95% CI", "latency (ms)", "travel (m)"
+    );
+    for r in &s.overall {
+        println!(
+            "{:<9} {:>6} {:>9} {:>8.3} {:>17} {:>16} {:>10.3}",
+            r.mode,
+            r.n,
+            r.successes,
+            r.success_rate,
+            format!("[{:.3}, {:.3}]", r.ci_low, r.ci_high),
+            format!("{:.1} ± {:.1}", r.latency_mean_ms, r.latency_std_ms),
+            r.ee_travel_mean_m
+        );
+    }
 }
 
 fn main() {
@@ -234,6 +323,144 @@ fn run() -> Result<()> {
                 println!("cube points       {:?} per capture", r.points_per_capture);
                 println!("wall time         {:.2} ms", wall.as_secs_f64() * 1e3);
             }
+        }
+        Command::Grid {
+            grid,
+            resume,
+            force,
+            threads,
+            backend,
+            batch_size,
+            quiet,
+        } => {
+            if backend == BackendChoice::Gpu {
+                bail!("--backend gpu: the wgpu backend is not built yet (issue #5); use --backend cpu or auto");
+            }
+            if batch_size == 0 {
+                bail!("--batch-size must be at least 1");
+            }
+            let (cfg, spec, shard, out) = match &resume {
+                Some(dir) => {
+                    let given = grid.modes.is_some()
+                        || grid.shifts_cm.is_some()
+                        || grid.lags_ms.is_some()
+                        || grid.seeds.is_some()
+                        || grid.seed_base.is_some()
+                        || grid.shard.is_some()
+                        || grid.cfg.config.is_some()
+                        || !grid.cfg.set.is_empty()
+                        || grid.cfg.profile != Profile::Default;
+                    if given {
+                        bail!("--resume {}: the grid, config and shard come from its run.json; drop the other grid options", dir.display());
+                    }
+                    let text = std::fs::read_to_string(dir.join("run.json"))
+                        .with_context(|| format!("--resume {}: no run.json", dir.display()))?;
+                    let info: ulag::grid::RunInfo =
+                        serde_json::from_str(&text).with_context(|| {
+                            format!("--resume {}: run.json is not valid", dir.display())
+                        })?;
+                    let cfg = Config::from_toml_str(&info.config_toml, &dir.join("run.json"))?;
+                    (cfg, info.grid, info.shard, dir.clone())
+                }
+                None => {
+                    let cfg = grid.cfg.build()?;
+                    let mut spec = ulag::grid::GridSpec::paper();
+                    if let Some(m) = &grid.modes {
+                        spec.modes = m
+                            .iter()
+                            .map(|s| s.trim().parse())
+                            .collect::<Result<_, _>>()?;
+                    }
+                    if let Some(v) = &grid.shifts_cm {
+                        spec.shifts_cm = v.clone();
+                    }
+                    if let Some(v) = &grid.lags_ms {
+                        spec.lags_ms = v.clone();
+                    }
+                    if let Some(v) = grid.seeds {
+                        spec.seeds = v;
+                    }
+                    if let Some(v) = grid.seed_base {
+                        spec.seed_base = v;
+                    }
+                    if spec.modes.is_empty()
+                        || spec.shifts_cm.is_empty()
+                        || spec.lags_ms.is_empty()
+                        || spec.seeds == 0
+                    {
+                        bail!("the grid is empty: give at least one mode, shift, lag and seed");
+                    }
+                    let shard = grid.shard.as_deref().map(str::parse).transpose()?;
+                    let out = grid.out.clone().unwrap_or_else(|| {
+                        PathBuf::from("runs").join(
+                            ulag::grid::utc_timestamp(std::time::SystemTime::now())
+                                .replace(':', "-"),
+                        )
+                    });
+                    (cfg, spec, shard, out)
+                }
+            };
+            let model = Model::new(cfg)?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()?;
+            eprintln!(
+                "backend: cpu ({}; {} threads)",
+                if backend == BackendChoice::Auto {
+                    "auto: no GPU backend is built yet"
+                } else {
+                    "as asked"
+                },
+                pool.current_num_threads()
+            );
+            let opts = ulag::grid::GridOptions {
+                out: out.clone(),
+                resume: resume.is_some(),
+                force,
+                shard,
+                progress: !quiet,
+                batch_size,
+                backend_name: "cpu".into(),
+                adapter: "cpu (rayon)".into(),
+            };
+            let res = pool.install(|| {
+                ulag::grid::run_grid(&model, &ulag::backend::CpuBackend, &spec, &opts)
+            })?;
+            let summary = ulag::report::write_report(&out, &res.rows)?;
+            let i = &res.info;
+            eprintln!(
+                "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",
+                i.episodes_planned,
+                i.episodes_run.unwrap_or(0),
+                i.episodes_resumed,
+                i.wall_s.unwrap_or(0.0),
+                i.episodes_per_s.unwrap_or(0.0),
+                out.display()
+            );
+            print_overall(&summary);
+        }
+        Command::Report { dir } => {
+            let (rows, cut) = ulag::grid::read_rows(&dir.join("episodes.csv"))?;
+            if cut {
+                eprintln!(
+                    "warning: {} ends with a partial row (an interrupted run); it is left out",
+                    dir.join("episodes.csv").display()
+                );
+            }
+            let summary = ulag::report::write_report(&dir, &rows)?;
+            eprintln!("{} episodes -> {}", rows.len(), dir.display());
+            print_overall(&summary);
+        }
+        Command::Merge { dirs, out } => {
+            let res = ulag::grid::merge(&dirs, &out)?;
+            let summary = ulag::report::write_report(&out, &res.rows)?;
+            eprintln!(
+                "merged {} episodes from {} shards -> {}",
+                res.rows.len(),
+                dirs.len(),
+                out.display()
+            );
+            print_overall(&summary);
         }
         Command::Bench {
             seeds,

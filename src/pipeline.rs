@@ -62,17 +62,42 @@ pub struct StageTimings {
     pub ticks: u32,
 }
 
-/// Run every episode of `specs` as one batch to completion.
+/// Run every episode of `specs` as one batch to completion; outputs in `specs` order.
 pub fn run_batch(
     model: &Model,
     backend: &dyn Backend,
     specs: &[EpisodeSpec],
     opts: &RunOptions,
 ) -> Result<(Vec<EpisodeOutput>, StageTimings)> {
+    let mut out: Vec<Option<EpisodeOutput>> = (0..specs.len()).map(|_| None).collect();
+    let timings = run_batch_streaming(model, backend, specs, opts, &mut |done| {
+        for (i, o) in done {
+            out[i] = Some(o);
+        }
+        Ok(())
+    })?;
+    Ok((
+        out.into_iter()
+            .map(|o| o.expect("every episode finishes"))
+            .collect(),
+        timings,
+    ))
+}
+
+/// Run `specs` as one batch; at the end of every tick, hand the episodes that finished in
+/// it (with their index in `specs`) to `sink`, and free their state. An error from `sink`
+/// stops the run.
+pub fn run_batch_streaming(
+    model: &Model,
+    backend: &dyn Backend,
+    specs: &[EpisodeSpec],
+    opts: &RunOptions,
+    sink: &mut dyn FnMut(Vec<(usize, EpisodeOutput)>) -> Result<()>,
+) -> Result<StageTimings> {
     let mut st = BatchState::new(model, specs)?;
-    let mut end_tick = vec![0u32; st.len()];
+    let mut emitted = vec![false; st.len()];
     let mut timings = StageTimings::default();
-    while !st.all_done() {
+    while emitted.iter().any(|e| !e) {
         let t0 = Instant::now();
         stage_capture(model, backend, &mut st, opts)?;
         let t1 = Instant::now();
@@ -87,10 +112,19 @@ pub fn run_batch(
         if opts.trace {
             stage_log(model, &mut st);
         }
-        for (i, t) in st.task.iter().enumerate() {
-            if !t.done {
-                end_tick[i] = st.tick + 1;
-            }
+        let finished: Vec<usize> = (0..st.len())
+            .filter(|&i| st.task[i].done && !emitted[i])
+            .collect();
+        let end = st.tick + 1;
+        let done: Vec<(usize, EpisodeOutput)> = finished
+            .into_iter()
+            .map(|i| {
+                emitted[i] = true;
+                (i, take_output(model, &mut st, i, end))
+            })
+            .collect();
+        if !done.is_empty() {
+            sink(done)?;
         }
         timings.capture += t1 - t0;
         timings.retarget += t2 - t1;
@@ -101,7 +135,7 @@ pub fn run_batch(
         st.tick += 1;
         timings.ticks = st.tick;
     }
-    Ok((collect(model, st, &end_tick), timings))
+    Ok(timings)
 }
 
 fn capture_purpose(model: &Model, task: &TaskState, mode: Mode, tick: u32) -> Option<&'static str> {
@@ -762,80 +796,60 @@ pub fn stage_log(model: &Model, st: &mut BatchState) {
         });
 }
 
-fn collect(model: &Model, st: BatchState, end_tick: &[u32]) -> Vec<EpisodeOutput> {
+/// Build the output of finished environment `i` (which ended before tick `end_tick`),
+/// moving its trace, frames and clouds out of the batch.
+fn take_output(model: &Model, st: &mut BatchState, i: usize, end_tick: u32) -> EpisodeOutput {
     let cfg = &model.cfg;
     let dt_ms = 1000.0 / cfg.servo.rate_hz;
-    let BatchState {
-        spec,
-        robot,
-        cube,
-        perception,
-        events,
+    let spec = st.spec[i];
+    let per = std::mem::take(&mut st.perception[i]);
+    let report = st.report[i].take();
+    let (robot, cube, events) = (&st.robot[i], &st.cube[i], st.events[i]);
+    let outcome = st.outcome[i].unwrap_or(Outcome::Timeout);
+    let p = &cfg.scene.place_xy_m;
+    let target = Vector3::new(p[0], p[1], cfg.scene.cube_edge_m / 2.0);
+    let detail = report.as_ref().and_then(|r| r.detail.as_ref());
+    let icp_detail = match detail {
+        Some(RetargetDetail::Icp(d)) => Some(d),
+        _ => None,
+    };
+    let pf_detail = match detail {
+        Some(RetargetDetail::Pf(d)) => Some(d),
+        _ => None,
+    };
+    let record = EpisodeRecord {
+        mode: spec.mode,
+        shift_cm: (spec.shift_m * 100.0 * 1e9).round() / 1e9,
+        lag_ms: spec.lag_ms,
+        seed: spec.seed,
+        success: outcome == Outcome::Success,
         outcome,
-        report,
-        trace,
-        frames,
-        ..
-    } = st;
-    let mut out = Vec::with_capacity(spec.len());
-    for (i, (((((((spec, robot), cube), per), events), outcome), report), (trace, frames))) in spec
-        .into_iter()
-        .zip(robot)
-        .zip(cube)
-        .zip(perception)
-        .zip(events)
-        .zip(outcome)
-        .zip(report)
-        .zip(trace.into_iter().zip(frames))
-        .enumerate()
-    {
-        let outcome = outcome.unwrap_or(Outcome::Timeout);
-        let p = &cfg.scene.place_xy_m;
-        let target = Vector3::new(p[0], p[1], cfg.scene.cube_edge_m / 2.0);
-        let detail = report.as_ref().and_then(|r| r.detail.as_ref());
-        let icp_detail = match detail {
-            Some(RetargetDetail::Icp(d)) => Some(d),
-            _ => None,
-        };
-        let pf_detail = match detail {
-            Some(RetargetDetail::Pf(d)) => Some(d),
-            _ => None,
-        };
-        let record = EpisodeRecord {
-            mode: spec.mode,
-            shift_cm: spec.shift_m * 100.0,
-            lag_ms: spec.lag_ms,
-            seed: spec.seed,
-            success: outcome == Outcome::Success,
-            outcome,
-            retarget_latency_ms: report
-                .as_ref()
-                .map(|_| model.lag_ticks(spec.lag_ms) as f64 * dt_ms),
-            retarget_compute_ms: report.as_ref().map_or(0.0, |r| r.compute_ms),
-            ee_travel_m: robot.travel,
-            final_error_m: (cube.pose.center - target).norm(),
-            two_stage: report
-                .as_ref()
-                .and_then(|r| r.two_stage)
-                .is_some_and(|r| r.fires()),
-            guard_rejected: events.guard_rejected,
-            ticks: end_tick[i],
-            fresh_points: per.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
-            icp_fitness: icp_detail.map(|d| d.fitness),
-            icp_rmse_m: icp_detail.map(|d| d.inlier_rmse),
-            icp_iterations: icp_detail.map(|d| d.iterations),
-            pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
-            pf_reseeded: pf_detail.map(|d| d.step.reseeded),
-            points_per_capture: per.points_per_capture,
-            events,
-        };
-        out.push(EpisodeOutput {
-            spec,
-            record,
-            retarget: report,
-            trace,
-            frames,
-        });
+        retarget_latency_ms: report
+            .as_ref()
+            .map(|_| model.lag_ticks(spec.lag_ms) as f64 * dt_ms),
+        retarget_compute_ms: report.as_ref().map_or(0.0, |r| r.compute_ms),
+        ee_travel_m: robot.travel,
+        final_error_m: (cube.pose.center - target).norm(),
+        two_stage: report
+            .as_ref()
+            .and_then(|r| r.two_stage)
+            .is_some_and(|r| r.fires()),
+        guard_rejected: events.guard_rejected,
+        ticks: end_tick,
+        fresh_points: per.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
+        icp_fitness: icp_detail.map(|d| d.fitness),
+        icp_rmse_m: icp_detail.map(|d| d.inlier_rmse),
+        icp_iterations: icp_detail.map(|d| d.iterations),
+        pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
+        pf_reseeded: pf_detail.map(|d| d.step.reseeded),
+        points_per_capture: per.points_per_capture,
+        events,
+    };
+    EpisodeOutput {
+        spec,
+        record,
+        retarget: report,
+        trace: std::mem::take(&mut st.trace[i]),
+        frames: std::mem::take(&mut st.frames[i]),
     }
-    out
 }

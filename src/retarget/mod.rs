@@ -20,7 +20,7 @@ use crate::error::{Error, Result};
 use crate::proxy::Proxy;
 
 /// A retargeting mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// No retargeting: the stale goals are executed unchanged.

@@ -1,0 +1,434 @@
+//! Summaries of a run's `episodes.csv`: per-cell and per-mode success with Wilson 95 %
+//! intervals, latency, EE travel and outcome counts (`summary.csv`, `summary.md`), the paired
+//! exact McNemar comparison of `uar-pf` against every other mode (`paired.csv`), and the
+//! figures (`figures/`). Everything here is a function of the CSV alone, so `ulag report`
+//! regenerates it for any run.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::grid::EpisodeRow;
+use crate::outcome::Outcome;
+use crate::retarget::Mode;
+use crate::stats::{mcnemar_exact, mean_std, wilson, Z95};
+
+/// One summary row: a cell (mode × shift × lag) or a mode overall (shift, lag empty).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SummaryRow {
+    pub scope: &'static str,
+    pub mode: String,
+    pub shift_cm: Option<f64>,
+    pub lag_ms: Option<f64>,
+    pub n: u64,
+    pub successes: u64,
+    pub success_rate: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+    /// End-to-end retarget latency: the simulated hold N·Δt plus the measured compute (ms).
+    pub latency_mean_ms: f64,
+    pub latency_std_ms: f64,
+    /// Measured retarget compute alone (ms).
+    pub compute_mean_ms: f64,
+    pub ee_travel_mean_m: f64,
+    /// Outcome counts in [`Outcome::ALL`] order.
+    #[serde(skip)]
+    pub outcomes: Vec<u64>,
+}
+
+/// The paired comparison of `uar-pf` with another mode over the same episodes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairedRow {
+    pub scope: &'static str,
+    pub other: String,
+    pub shift_cm: Option<f64>,
+    pub lag_ms: Option<f64>,
+    pub pairs: u64,
+    /// Pairs where only `uar-pf` succeeded (b) and only the other mode did (c).
+    pub pf_only: u64,
+    pub other_only: u64,
+    pub both: u64,
+    pub neither: u64,
+    /// Exact two-sided McNemar p-value.
+    pub p_value: f64,
+}
+
+/// Everything [`write_report`] writes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    pub cells: Vec<SummaryRow>,
+    pub overall: Vec<SummaryRow>,
+    pub paired: Vec<PairedRow>,
+    pub modes: Vec<String>,
+    pub shifts: Vec<f64>,
+    pub lags: Vec<f64>,
+}
+
+fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v
+}
+
+fn summarise(
+    scope: &'static str,
+    mode: &str,
+    shift: Option<f64>,
+    lag: Option<f64>,
+    rows: &[&EpisodeRow],
+) -> SummaryRow {
+    let n = rows.len() as u64;
+    let k = rows.iter().filter(|r| r.success).count() as u64;
+    let (lo, hi) = wilson(k, n, Z95);
+    let lat: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.retarget_latency_ms.map(|l| l + r.retarget_compute_ms))
+        .collect();
+    let (lm, ls) = mean_std(&lat);
+    let comp: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.retarget_latency_ms.is_some())
+        .map(|r| r.retarget_compute_ms)
+        .collect();
+    let travel: Vec<f64> = rows.iter().map(|r| r.ee_travel_m).collect();
+    SummaryRow {
+        scope,
+        mode: mode.to_string(),
+        shift_cm: shift,
+        lag_ms: lag,
+        n,
+        successes: k,
+        success_rate: if n > 0 { k as f64 / n as f64 } else { f64::NAN },
+        ci_low: lo,
+        ci_high: hi,
+        latency_mean_ms: lm,
+        latency_std_ms: ls,
+        compute_mean_ms: mean_std(&comp).0,
+        ee_travel_mean_m: mean_std(&travel).0,
+        outcomes: Outcome::ALL
+            .iter()
+            .map(|o| rows.iter().filter(|r| r.outcome == o.name()).count() as u64)
+            .collect(),
+    }
+}
+
+/// Summarise rows (any subset of a grid).
+pub fn summarize(rows: &[EpisodeRow]) -> Summary {
+    let present: Vec<String> = Mode::ALL
+        .iter()
+        .map(|m| m.name().to_string())
+        .filter(|m| rows.iter().any(|r| &r.mode == m))
+        .collect();
+    let shifts = sorted_unique(rows.iter().map(|r| r.shift_cm).collect());
+    let lags = sorted_unique(rows.iter().map(|r| r.lag_ms).collect());
+    let mut cells = Vec::new();
+    let mut overall = Vec::new();
+    for m in &present {
+        let of_mode: Vec<&EpisodeRow> = rows.iter().filter(|r| &r.mode == m).collect();
+        for &s in &shifts {
+            for &l in &lags {
+                let sel: Vec<&EpisodeRow> = of_mode
+                    .iter()
+                    .copied()
+                    .filter(|r| r.shift_cm == s && r.lag_ms == l)
+                    .collect();
+                if !sel.is_empty() {
+                    cells.push(summarise("cell", m, Some(s), Some(l), &sel));
+                }
+            }
+        }
+        overall.push(summarise("mode", m, None, None, &of_mode));
+    }
+    // Paired: uar-pf against each other mode, matched on (shift, lag, seed).
+    let mut paired = Vec::new();
+    let pf: BTreeMap<(String, String, u32), bool> = rows
+        .iter()
+        .filter(|r| r.mode == Mode::UarPf.name())
+        .map(|r| {
+            (
+                (r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed),
+                r.success,
+            )
+        })
+        .collect();
+    if !pf.is_empty() {
+        for other in present.iter().filter(|m| m.as_str() != Mode::UarPf.name()) {
+            let tally = |shift: Option<f64>, lag: Option<f64>| {
+                let (mut b, mut c, mut both, mut neither) = (0, 0, 0, 0);
+                for r in rows.iter().filter(|r| {
+                    &r.mode == other
+                        && shift.is_none_or(|s| r.shift_cm == s)
+                        && lag.is_none_or(|l| r.lag_ms == l)
+                }) {
+                    if let Some(&p) =
+                        pf.get(&(r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed))
+                    {
+                        match (p, r.success) {
+                            (true, false) => b += 1,
+                            (false, true) => c += 1,
+                            (true, true) => both += 1,
+                            (false, false) => neither += 1,
+                        }
+                    }
+                }
+                PairedRow {
+                    scope: if shift.is_some() { "cell" } else { "overall" },
+                    other: other.clone(),
+                    shift_cm: shift,
+                    lag_ms: lag,
+                    pairs: b + c + both + neither,
+                    pf_only: b,
+                    other_only: c,
+                    both,
+                    neither,
+                    p_value: mcnemar_exact(b, c),
+                }
+            };
+            paired.push(tally(None, None));
+            for &s in &shifts {
+                for &l in &lags {
+                    let row = tally(Some(s), Some(l));
+                    if row.pairs > 0 {
+                        paired.push(row);
+                    }
+                }
+            }
+        }
+    }
+    Summary {
+        cells,
+        overall,
+        paired,
+        modes: present,
+        shifts,
+        lags,
+    }
+}
+
+fn enc(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Encode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| x.to_string())
+}
+
+/// Write `summary.csv`.
+pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
+    let mut w = csv::Writer::from_path(path).map_err(|e| enc(path, e))?;
+    let mut header: Vec<String> = [
+        "scope",
+        "mode",
+        "shift_cm",
+        "lag_ms",
+        "n",
+        "successes",
+        "success_rate",
+        "ci_low",
+        "ci_high",
+        "latency_mean_ms",
+        "latency_std_ms",
+        "compute_mean_ms",
+        "ee_travel_mean_m",
+    ]
+    .iter()
+    .map(|h| h.to_string())
+    .collect();
+    header.extend(Outcome::ALL.iter().map(|o| format!("n_{}", o.name())));
+    w.write_record(&header).map_err(|e| enc(path, e))?;
+    for r in s.cells.iter().chain(&s.overall) {
+        let mut rec = vec![
+            r.scope.to_string(),
+            r.mode.clone(),
+            opt(r.shift_cm),
+            opt(r.lag_ms),
+            r.n.to_string(),
+            r.successes.to_string(),
+            r.success_rate.to_string(),
+            r.ci_low.to_string(),
+            r.ci_high.to_string(),
+            r.latency_mean_ms.to_string(),
+            r.latency_std_ms.to_string(),
+            r.compute_mean_ms.to_string(),
+            r.ee_travel_mean_m.to_string(),
+        ];
+        rec.extend(r.outcomes.iter().map(|c| c.to_string()));
+        w.write_record(&rec).map_err(|e| enc(path, e))?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
+
+/// Write `paired.csv`.
+pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
+    let mut w = csv::Writer::from_path(path).map_err(|e| enc(path, e))?;
+    for r in &s.paired {
+        w.serialize(r).map_err(|e| enc(path, e))?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
+
+/// The Markdown report.
+pub fn summary_markdown(s: &Summary) -> String {
+    let mut md = String::new();
+    let total: u64 = s.overall.iter().map(|r| r.n).sum();
+    let _ = writeln!(md, "# Shift×Lag summary\n\n{total} episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n");
+    let _ = writeln!(md, "## Overall by mode\n\n| mode | n | successes | success rate | 95 % CI | latency (ms) | compute (ms) | EE travel (m) | main failures |\n|---|---|---|---|---|---|---|---|---|");
+    for r in &s.overall {
+        let mut fails: Vec<(u64, &str)> = r
+            .outcomes
+            .iter()
+            .zip(Outcome::ALL)
+            .skip(1)
+            .filter(|(c, _)| **c > 0)
+            .map(|(c, o)| (*c, o.name()))
+            .collect();
+        fails.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(b.1)));
+        let f: Vec<String> = fails
+            .iter()
+            .take(3)
+            .map(|(c, o)| format!("{o} {c}"))
+            .collect();
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {:.3} | [{:.3}, {:.3}] | {:.1} ± {:.1} | {:.3} | {:.3} | {} |",
+            r.mode,
+            r.n,
+            r.successes,
+            r.success_rate,
+            r.ci_low,
+            r.ci_high,
+            r.latency_mean_ms,
+            r.latency_std_ms,
+            r.compute_mean_ms,
+            r.ee_travel_mean_m,
+            f.join(", ")
+        );
+    }
+    let overall_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "overall").collect();
+    if !overall_pairs.is_empty() {
+        let _ = writeln!(md, "\n## Paired comparison: uar-pf against each mode (exact McNemar)\n\n| other mode | pairs | only uar-pf succeeded | only other succeeded | both | neither | p |\n|---|---|---|---|---|---|---|");
+        for p in overall_pairs {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {:.3e} |",
+                p.other, p.pairs, p.pf_only, p.other_only, p.both, p.neither, p.p_value
+            );
+        }
+    }
+    for m in &s.modes {
+        let _ = writeln!(
+            md,
+            "\n## {m}: success rate by cell (rows: shift, columns: lag)\n"
+        );
+        let mut head = "| shift \\ lag |".to_string();
+        let mut rule = "|---|".to_string();
+        for l in &s.lags {
+            let _ = write!(head, " {l} ms |");
+            rule.push_str("---|");
+        }
+        let _ = writeln!(md, "{head}\n{rule}");
+        for sh in &s.shifts {
+            let mut line = format!("| {sh} cm |");
+            for l in &s.lags {
+                match s
+                    .cells
+                    .iter()
+                    .find(|c| &c.mode == m && c.shift_cm == Some(*sh) && c.lag_ms == Some(*l))
+                {
+                    Some(c) => {
+                        let _ = write!(
+                            line,
+                            " {:.2} [{:.2}, {:.2}] |",
+                            c.success_rate, c.ci_low, c.ci_high
+                        );
+                    }
+                    None => line.push_str(" – |"),
+                }
+            }
+            let _ = writeln!(md, "{line}");
+        }
+    }
+    let cell_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "cell").collect();
+    if !cell_pairs.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n## Paired comparison per cell: uar-pf only / other only (McNemar p)\n"
+        );
+        for other in s.modes.iter().filter(|m| m.as_str() != Mode::UarPf.name()) {
+            let _ = writeln!(md, "\n### uar-pf vs {other}\n");
+            let mut head = "| shift \\ lag |".to_string();
+            let mut rule = "|---|".to_string();
+            for l in &s.lags {
+                let _ = write!(head, " {l} ms |");
+                rule.push_str("---|");
+            }
+            let _ = writeln!(md, "{head}\n{rule}");
+            for sh in &s.shifts {
+                let mut line = format!("| {sh} cm |");
+                for l in &s.lags {
+                    match cell_pairs.iter().find(|p| {
+                        &p.other == other && p.shift_cm == Some(*sh) && p.lag_ms == Some(*l)
+                    }) {
+                        Some(p) => {
+                            let _ = write!(
+                                line,
+                                " {}/{} ({:.2}) |",
+                                p.pf_only, p.other_only, p.p_value
+                            );
+                        }
+                        None => line.push_str(" – |"),
+                    }
+                }
+                let _ = writeln!(md, "{line}");
+            }
+        }
+    }
+    let _ = writeln!(md, "\n## Outcomes by mode\n");
+    let mut head = "| mode |".to_string();
+    let mut rule = "|---|".to_string();
+    for o in Outcome::ALL {
+        let _ = write!(head, " {} |", o.name());
+        rule.push_str("---|");
+    }
+    let _ = writeln!(md, "{head}\n{rule}");
+    for r in &s.overall {
+        let counts: Vec<String> = r.outcomes.iter().map(|c| c.to_string()).collect();
+        let _ = writeln!(md, "| {} | {} |", r.mode, counts.join(" | "));
+    }
+    md
+}
+
+/// Files and folders [`write_report`] creates.
+pub const OUTPUTS: [&str; 4] = ["summary.csv", "summary.md", "paired.csv", "figures"];
+
+/// Remove a previous report's outputs from `dir`.
+pub fn remove_outputs(dir: &Path) -> Result<()> {
+    for f in OUTPUTS {
+        let p = dir.join(f);
+        if p.is_dir() {
+            std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+        } else if p.exists() {
+            std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// Write every summary and figure of `rows` into `dir`.
+pub fn write_report(dir: &Path, rows: &[EpisodeRow]) -> Result<Summary> {
+    let s = summarize(rows);
+    write_summary_csv(&dir.join("summary.csv"), &s)?;
+    write_paired_csv(&dir.join("paired.csv"), &s)?;
+    let md = dir.join("summary.md");
+    std::fs::write(&md, summary_markdown(&s)).map_err(|e| Error::io(&md, e))?;
+    let figs = dir.join("figures");
+    std::fs::create_dir_all(&figs).map_err(|e| Error::io(&figs, e))?;
+    crate::figures::write_all(&figs, rows, &s)?;
+    Ok(s)
+}
