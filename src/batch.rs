@@ -324,6 +324,9 @@ pub struct EpisodeRecord {
     pub pf_reseeded: Option<bool>,
     /// Cube points of every capture, in order.
     pub points_per_capture: Vec<u32>,
+    /// The paired draws: initial cube centre (world x, y; m) and shift direction (rad).
+    pub initial_cube_xy_m: [f64; 2],
+    pub shift_dir_rad: f64,
     pub events: Events,
 }
 

@@ -98,7 +98,7 @@ impl std::fmt::Display for Shard {
 }
 
 /// One row of `episodes.csv`. Every column but `retarget_compute_ms` is deterministic.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EpisodeRow {
     pub mode: String,
     pub shift_cm: f64,
@@ -123,6 +123,9 @@ pub struct EpisodeRow {
     pub premature_closure: bool,
     pub landed_on_top: bool,
     pub push_total_m: f64,
+    pub cube_x0_m: f64,
+    pub cube_y0_m: f64,
+    pub shift_dir_rad: f64,
 }
 
 /// The identity of an episode within a run: mode, shift, lag (as written), seed.
@@ -155,6 +158,9 @@ impl EpisodeRow {
             premature_closure: r.events.premature_closure_tick.is_some(),
             landed_on_top: r.events.landed_on_top_tick.is_some(),
             push_total_m: r.events.push_total_m,
+            cube_x0_m: r.initial_cube_xy_m[0],
+            cube_y0_m: r.initial_cube_xy_m[1],
+            shift_dir_rad: r.shift_dir_rad,
         }
     }
 
@@ -504,33 +510,19 @@ pub fn run_grid(
     Ok(GridOutcome { info, rows })
 }
 
-/// The CSV header (the field names of [`EpisodeRow`]).
-pub fn csv_header() -> Vec<&'static str> {
-    vec![
-        "mode",
-        "shift_cm",
-        "lag_ms",
-        "seed",
-        "success",
-        "outcome",
-        "retarget_latency_ms",
-        "retarget_compute_ms",
-        "ee_travel_m",
-        "final_error_m",
-        "two_stage",
-        "guard_rejected",
-        "icp_fitness",
-        "icp_rmse_m",
-        "icp_iterations",
-        "pf_ess",
-        "pf_reseeded",
-        "fresh_points",
-        "ticks",
-        "side_contact",
-        "premature_closure",
-        "landed_on_top",
-        "push_total_m",
-    ]
+/// The CSV header: the field names of [`EpisodeRow`], as serde writes them.
+pub fn csv_header() -> Vec<String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.serialize(EpisodeRow::default())
+        .expect("a row serialises");
+    let bytes = w.into_inner().expect("in-memory writer");
+    let text = String::from_utf8(bytes).expect("utf-8 header");
+    text.lines()
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .map(str::to_string)
+        .collect()
 }
 
 fn progress_bar(enabled: bool, total: u64) -> Option<indicatif::ProgressBar> {

@@ -843,6 +843,11 @@ fn take_output(model: &Model, st: &mut BatchState, i: usize, end_tick: u32) -> E
         pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
         pf_reseeded: pf_detail.map(|d| d.step.reseeded),
         points_per_capture: per.points_per_capture,
+        initial_cube_xy_m: {
+            let c = spec.draws(cfg).0.center;
+            [c.x, c.y]
+        },
+        shift_dir_rad: st.shift_dir[i],
         events,
     };
     EpisodeOutput {

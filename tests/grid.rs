@@ -1,0 +1,333 @@
+//! The grid: determinism across thread counts, paired seeds, kill-and-resume, shards and
+//! merge, `ulag report` idempotence, and refusing to overwrite a run.
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn ulag(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .args(args)
+        .output()
+        .expect("run ulag")
+}
+
+fn ok(args: &[&str]) {
+    let o = ulag(args);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+const SMALL: [&str; 10] = [
+    "--modes",
+    "none,uar-pf",
+    "--shifts-cm",
+    "2,8",
+    "--lags-ms",
+    "0,300",
+    "--seeds",
+    "3",
+    "--quiet",
+    "--batch-size",
+];
+
+/// The CSV with the one measured (non-deterministic) column removed.
+fn deterministic(dir: &Path) -> Vec<Vec<String>> {
+    let mut rdr = csv::Reader::from_path(dir.join("episodes.csv")).unwrap();
+    let h = rdr.headers().unwrap().clone();
+    let skip = h.iter().position(|c| c == "retarget_compute_ms").unwrap();
+    let mut out = vec![h
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != skip)
+        .map(|(_, v)| v.to_string())
+        .collect()];
+    for r in rdr.records() {
+        let r = r.unwrap();
+        out.push(
+            r.iter()
+                .enumerate()
+                .filter(|(i, _)| *i != skip)
+                .map(|(_, v)| v.to_string())
+                .collect(),
+        );
+    }
+    out
+}
+
+#[test]
+fn thread_count_and_batch_size_do_not_change_a_byte_and_seeds_are_paired() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    ok(&[
+        &["grid", "--out", a.to_str().unwrap(), "--threads", "1"],
+        &SMALL[..],
+        &["1000"],
+    ]
+    .concat());
+    ok(&[
+        &["grid", "--out", b.to_str().unwrap(), "--threads", "2"],
+        &SMALL[..],
+        &["5"],
+    ]
+    .concat());
+    let (da, db) = (deterministic(&a), deterministic(&b));
+    assert_eq!(da.len(), 1 + 2 * 2 * 2 * 3);
+    assert_eq!(da, db);
+    // Paired design: seed k of a cell has the same initial cube and shift direction in every mode.
+    let h = &da[0];
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (m, s, l, k) = (col("mode"), col("shift_cm"), col("lag_ms"), col("seed"));
+    let draws = [col("cube_x0_m"), col("cube_y0_m"), col("shift_dir_rad")];
+    for r in &da[1..] {
+        let twin = da[1..]
+            .iter()
+            .find(|o| o[m] != r[m] && o[s] == r[s] && o[l] == r[l] && o[k] == r[k])
+            .expect("the other mode's episode");
+        for d in draws {
+            assert_eq!(
+                r[d], twin[d],
+                "column {} differs between modes for {r:?}",
+                h[d]
+            );
+        }
+    }
+}
+
+fn rows_in(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_killed_grid_resumes_to_exactly_the_clean_rows() {
+    let t = tempfile::tempdir().unwrap();
+    let (killed, clean) = (t.path().join("killed"), t.path().join("clean"));
+    let grid = [
+        "--modes",
+        "none,nearest,uar",
+        "--shifts-cm",
+        "0,4,8",
+        "--lags-ms",
+        "0,200,400",
+        "--seeds",
+        "40",
+        "--threads",
+        "1",
+        "--batch-size",
+        "16",
+        "--quiet",
+    ];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .args([&["grid", "--out", killed.to_str().unwrap()], &grid[..]].concat())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = killed.join("episodes.csv");
+    let start = Instant::now();
+    while rows_in(&csv) < 40 && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let partial = rows_in(&csv);
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(killed.join("run.json")).unwrap()).unwrap();
+    assert_eq!(
+        info["status"], "running",
+        "the run was interrupted ({partial} rows written)"
+    );
+    assert!(
+        partial >= 40 && partial < 1080,
+        "{partial} rows before the kill"
+    );
+    // What was written is a valid CSV (a last line cut mid-write is tolerated).
+    let (rows, _) = ulag::grid::read_rows(&csv).unwrap();
+    assert!(rows.len() + 1 >= partial);
+    // A second run into it without --resume is refused.
+    let o = ulag(&[&["grid", "--out", killed.to_str().unwrap()], &grid[..]].concat());
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--resume"));
+    ok(&["grid", "--resume", killed.to_str().unwrap(), "--quiet"]);
+    ok(&[&["grid", "--out", clean.to_str().unwrap()], &grid[..]].concat());
+    let (dk, dc) = (deterministic(&killed), deterministic(&clean));
+    assert_eq!(
+        dk.len(),
+        1 + 3 * 3 * 3 * 40,
+        "none missing, none duplicated"
+    );
+    assert_eq!(dk, dc);
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(killed.join("run.json")).unwrap()).unwrap();
+    assert_eq!(info["status"], "complete");
+    assert!(info["episodes_resumed"].as_u64().unwrap() >= 39);
+}
+
+#[test]
+fn shards_merge_to_the_unsharded_run_and_a_missing_shard_fails() {
+    let t = tempfile::tempdir().unwrap();
+    let whole = t.path().join("whole");
+    ok(&[
+        &["grid", "--out", whole.to_str().unwrap()],
+        &SMALL[..],
+        &["64"],
+    ]
+    .concat());
+    let shards: Vec<_> = (0..3).map(|k| t.path().join(format!("s{k}"))).collect();
+    for (k, d) in shards.iter().enumerate() {
+        let sh = format!("{k}/3");
+        ok(&[
+            &["grid", "--out", d.to_str().unwrap(), "--shard", &sh],
+            &SMALL[..],
+            &["64"],
+        ]
+        .concat());
+        assert!(
+            rows_in(&d.join("episodes.csv")) == 8,
+            "shard {k} holds a third of the 24 episodes"
+        );
+    }
+    let merged = t.path().join("merged");
+    let dirs: Vec<&str> = shards.iter().map(|d| d.to_str().unwrap()).collect();
+    ok(&[&["merge"], &dirs[..], &["--out", merged.to_str().unwrap()]].concat());
+    assert_eq!(deterministic(&merged), deterministic(&whole));
+    let o = ulag(&[
+        "merge",
+        dirs[0],
+        dirs[2],
+        "--out",
+        t.path().join("bad").to_str().unwrap(),
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("missing"), "{e}");
+    let o = ulag(&[
+        "merge",
+        dirs[0],
+        dirs[0],
+        dirs[1],
+        dirs[2],
+        "--out",
+        t.path().join("dup").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("twice"));
+    // A shard of another config does not merge.
+    let other = t.path().join("other");
+    ok(&[
+        &[
+            "grid",
+            "--out",
+            other.to_str().unwrap(),
+            "--shard",
+            "2/3",
+            "--set",
+            "servo.max_step_m=0.004",
+        ],
+        &SMALL[..],
+        &["64"],
+    ]
+    .concat());
+    let o = ulag(&[
+        "merge",
+        dirs[0],
+        dirs[1],
+        other.to_str().unwrap(),
+        "--out",
+        t.path().join("mix").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("different config"));
+}
+
+#[test]
+fn report_rewrites_the_same_summary_and_the_run_holds_every_output() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("r");
+    ok(&[&["grid", "--out", d.to_str().unwrap()], &SMALL[..], &["64"]].concat());
+    let files = [
+        "summary.csv",
+        "summary.md",
+        "paired.csv",
+        "run.json",
+        "episodes.csv",
+    ];
+    for f in files {
+        assert!(d.join(f).exists(), "{f}");
+    }
+    for f in [
+        "fig2_success_heatmap",
+        "fig3_latency",
+        "success_vs_shift",
+        "failure_breakdown",
+    ] {
+        for ext in ["png", "svg"] {
+            let p = d.join("figures").join(format!("{f}.{ext}"));
+            assert!(
+                std::fs::metadata(&p)
+                    .map(|m| m.len() > 1000)
+                    .unwrap_or(false),
+                "{}",
+                p.display()
+            );
+        }
+    }
+    let before: Vec<Vec<u8>> = ["summary.csv", "summary.md", "paired.csv"]
+        .iter()
+        .map(|f| std::fs::read(d.join(f)).unwrap())
+        .collect();
+    ok(&["report", d.to_str().unwrap()]);
+    let after: Vec<Vec<u8>> = ["summary.csv", "summary.md", "paired.csv"]
+        .iter()
+        .map(|f| std::fs::read(d.join(f)).unwrap())
+        .collect();
+    assert_eq!(before, after);
+    let md = String::from_utf8(before[1].clone()).unwrap();
+    assert!(md.contains("## Overall by mode") && md.contains("exact McNemar"));
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("run.json")).unwrap()).unwrap();
+    for k in [
+        "config_toml",
+        "crate_version",
+        "git_revision",
+        "backend",
+        "adapter",
+        "threads",
+        "started_utc",
+        "finished_utc",
+        "wall_s",
+        "episodes_per_s",
+    ] {
+        assert!(!run[k].is_null(), "run.json lacks {k}");
+    }
+    let cfg =
+        ulag::Config::from_toml_str(run["config_toml"].as_str().unwrap(), Path::new("run.json"))
+            .unwrap();
+    assert_eq!(cfg, ulag::Config::default());
+}
+
+#[test]
+fn bad_grid_options_are_clear_errors() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("x");
+    for (args, needle) in [
+        (vec!["--backend", "gpu"], "not built yet"),
+        (vec!["--modes", "none,magic"], "unknown mode `magic`"),
+        (vec!["--shard", "3/3"], "K/N"),
+        (vec!["--shifts-cm", "0,30"], "reachable workspace"),
+        (vec!["--lags-ms", "-10"], "non-negative"),
+        (vec!["--seeds", "0"], "empty"),
+    ] {
+        let o = ulag(
+            &[
+                &["grid", "--out", d.to_str().unwrap(), "--quiet"],
+                &args[..],
+            ]
+            .concat(),
+        );
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && e.contains(needle), "{args:?}: {e}");
+        assert!(!d.join("episodes.csv").exists(), "{args:?} wrote results");
+    }
+}
