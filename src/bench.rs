@@ -98,3 +98,48 @@ pub fn bench_episodes(
         mean_cube_points: points.0 as f64 / points.1.max(1) as f64,
     })
 }
+
+/// One grid-throughput measurement.
+#[derive(Debug, Clone, Serialize)]
+pub struct GridBenchRow {
+    pub seeds: u32,
+    pub episodes: usize,
+    pub wall_s: f64,
+    pub episodes_per_s: f64,
+}
+
+/// Run `grid` in memory (no files) in batches of `batch_size`; the best of `reps` wall times.
+pub fn bench_grid(
+    model: &Model,
+    backend: &dyn Backend,
+    grid: &crate::grid::GridSpec,
+    batch_size: usize,
+    reps: usize,
+) -> Result<GridBenchRow> {
+    let specs = grid.episodes();
+    let mut best = f64::MAX;
+    for _ in 0..reps.max(1) {
+        let t = Instant::now();
+        let mut n = 0usize;
+        for chunk in specs.chunks(batch_size.max(1)) {
+            crate::pipeline::run_batch_streaming(
+                model,
+                backend,
+                chunk,
+                &RunOptions::default(),
+                &mut |done| {
+                    n += done.len();
+                    Ok(())
+                },
+            )?;
+        }
+        debug_assert_eq!(n, specs.len());
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    Ok(GridBenchRow {
+        seeds: grid.seeds,
+        episodes: specs.len(),
+        wall_s: best,
+        episodes_per_s: specs.len() as f64 / best,
+    })
+}

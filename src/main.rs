@@ -64,6 +64,12 @@ struct GridArgs {
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum BenchWhat {
+    Episodes,
+    Grid,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
 enum BackendChoice {
     Auto,
     Cpu,
@@ -166,8 +172,12 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
-    /// Measure episode wall time and batch throughput (release build recommended).
+    /// Measure speed (release build): `ulag bench` times single episodes and batches per
+    /// mode; `ulag bench grid` times the full grid in memory at 10, 25 and 50 seeds.
     Bench {
+        /// What to measure: episodes or grid.
+        #[arg(value_enum, default_value_t = BenchWhat::Episodes)]
+        what: BenchWhat,
         /// Episodes (seeds) per mode.
         #[arg(long, default_value_t = 50)]
         seeds: u32,
@@ -463,6 +473,40 @@ fn run() -> Result<()> {
             print_overall(&summary);
         }
         Command::Bench {
+            what: BenchWhat::Grid,
+            reps,
+            threads,
+            cfg,
+            ..
+        } => {
+            let model = Model::new(cfg.build()?)?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()?;
+            println!(
+                "full grid (5 modes x 6 shifts x 5 lags), backend cpu, {} threads, best of {reps}",
+                pool.current_num_threads()
+            );
+            println!(
+                "{:>6} {:>9} {:>10} {:>12}",
+                "seeds", "episodes", "wall (s)", "episodes/s"
+            );
+            for seeds in [10, 25, 50] {
+                let grid = ulag::grid::GridSpec {
+                    seeds,
+                    ..ulag::grid::GridSpec::paper()
+                };
+                let r = pool.install(|| {
+                    ulag::bench::bench_grid(&model, &ulag::backend::CpuBackend, &grid, 8192, reps)
+                })?;
+                println!(
+                    "{:>6} {:>9} {:>10.2} {:>12.0}",
+                    r.seeds, r.episodes, r.wall_s, r.episodes_per_s
+                );
+            }
+        }
+        Command::Bench {
+            what: BenchWhat::Episodes,
             seeds,
             reps,
             shift_cm,

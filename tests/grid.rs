@@ -143,7 +143,7 @@ fn a_killed_grid_resumes_to_exactly_the_clean_rows() {
         "the run was interrupted ({partial} rows written)"
     );
     assert!(
-        partial >= 40 && partial < 1080,
+        (40..1080).contains(&partial),
         "{partial} rows before the kill"
     );
     // What was written is a valid CSV (a last line cut mid-write is tolerated).
