@@ -117,45 +117,65 @@ pub fn hit_box(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
     }
 }
 
+/// First hit (t > 0) of the ray with the infinite cylinder of radius `r` around the axis
+/// through the origin of `op`/`dp` (the ray's components perpendicular to the axis), or −1.
+/// Solved through the point of closest approach rather than the discriminant b² − ac, so that
+/// grazing rays lose no precision to cancellation (and both backends agree there).
+#[inline]
+fn side_hit(op: [f32; 3], dp: [f32; 3], r: f32) -> f32 {
+    let qa = dot(dp, dp);
+    if qa <= 0.0 {
+        return -1.0;
+    }
+    let tc = -dot(op, dp) / qa;
+    let pc = add_scaled(op, dp, tc);
+    let h2 = r * r - dot(pc, pc);
+    if h2 < 0.0 {
+        return -1.0;
+    }
+    tc - (h2 / qa).sqrt()
+}
+
+/// First hit (t > 0) with the sphere of radius `r` at `c`, or −1 (closest-approach form).
+#[inline]
+fn sphere_hit(o: [f32; 3], d: [f32; 3], c: [f32; 3], r: f32) -> f32 {
+    let oc = sub(o, c);
+    let dd = dot(d, d);
+    let tc = -dot(oc, d) / dd;
+    let pc = add_scaled(oc, d, tc);
+    let h2 = r * r - dot(pc, pc);
+    if h2 < 0.0 {
+        return -1.0;
+    }
+    let t = tc - (h2 / dd).sqrt();
+    if t > 0.0 {
+        t
+    } else {
+        -1.0
+    }
+}
+
 /// Ray parameter of the first hit with a capsule (segment centre ± half[2]·axis_z), or −1.
 #[inline]
 pub fn hit_capsule(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
-    let a = add_scaled(p.center, p.axis_z, -p.half[2]);
-    let ba = [
-        p.axis_z[0] * 2.0 * p.half[2],
-        p.axis_z[1] * 2.0 * p.half[2],
-        p.axis_z[2] * 2.0 * p.half[2],
-    ];
-    let oa = sub(o, a);
-    let r = p.radius;
-    let baba = dot(ba, ba);
-    let bard = dot(ba, d);
-    let baoa = dot(ba, oa);
-    let rdoa = dot(d, oa);
-    let oaoa = dot(oa, oa);
-    let rdrd = dot(d, d);
-    let qa = baba * rdrd - bard * bard;
-    let qb = baba * rdoa - baoa * bard;
-    let qc = baba * oaoa - baoa * baoa - r * r * baba;
-    let h = qb * qb - qa * qc;
-    if qa > 0.0 && h >= 0.0 {
-        let t = (-qb - h.sqrt()) / qa;
-        let y = baoa + t * bard;
-        if y > 0.0 && y < baba && t > 0.0 {
+    let ax = p.axis_z;
+    let oc = sub(o, p.center);
+    let h = p.half[2];
+    let ao = dot(oc, ax);
+    let ad = dot(d, ax);
+    let t = side_hit(add_scaled(oc, ax, -ao), add_scaled(d, ax, -ad), p.radius);
+    if t > 0.0 {
+        let y = ao + t * ad;
+        if y > -h && y < h {
             return t;
         }
     }
     // Caps: the spheres at both ends.
     let mut best = -1.0f32;
-    for oc in [oa, sub(o, add_scaled(p.center, p.axis_z, p.half[2]))] {
-        let b = dot(d, oc);
-        let c = dot(oc, oc) - r * r;
-        let hh = b * b - rdrd * c;
-        if hh >= 0.0 {
-            let t = (-b - hh.sqrt()) / rdrd;
-            if t > 0.0 && (best < 0.0 || t < best) {
-                best = t;
-            }
+    for e in [-h, h] {
+        let t = sphere_hit(o, d, add_scaled(p.center, ax, e), p.radius);
+        if t > 0.0 && (best < 0.0 || t < best) {
+            best = t;
         }
     }
     best
@@ -170,21 +190,14 @@ pub fn hit_cylinder(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
     let r = p.radius;
     let ao = dot(oc, ax);
     let ad = dot(d, ax);
-    // Components perpendicular to the axis.
     let op = add_scaled(oc, ax, -ao);
     let dp = add_scaled(d, ax, -ad);
-    let qa = dot(dp, dp);
-    let qb = dot(op, dp);
-    let qc = dot(op, op) - r * r;
     let mut best = -1.0f32;
-    if qa > 0.0 {
-        let disc = qb * qb - qa * qc;
-        if disc >= 0.0 {
-            let t = (-qb - disc.sqrt()) / qa;
-            let y = ao + t * ad;
-            if t > 0.0 && y >= -h && y <= h {
-                best = t;
-            }
+    let t = side_hit(op, dp, r);
+    if t > 0.0 {
+        let y = ao + t * ad;
+        if y >= -h && y <= h {
+            best = t;
         }
     }
     if ad != 0.0 {

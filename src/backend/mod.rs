@@ -5,8 +5,10 @@
 //! [`DepthFrame`], [`SensedFrame`]); parity between backends is a comparison of those.
 
 mod cpu;
+mod gpu;
 
 pub use cpu::CpuBackend;
+pub use gpu::{AdapterDescription, GpuBackend, NnJobPod, RayJobPod, SHADERS};
 
 use crate::camera::Roi;
 use crate::config::SensorConfig;

@@ -1,0 +1,226 @@
+// Depth raycast over each environment's scene: the WGSL twin of src/raycast.rs.
+// One invocation per pixel of a job's region of interest; dispatch (ceil(max_pixels/64), jobs).
+// Only + - * / sqrt min max, in the same order as the Rust reference.
+
+struct Prim {
+    center: vec3<f32>,
+    kind: u32,
+    axis_x: vec3<f32>,
+    label: u32,
+    axis_y: vec3<f32>,
+    radius: f32,
+    axis_z: vec3<f32>,
+    pad0: f32,
+    half: vec3<f32>,
+    pad1: f32,
+}
+
+struct Scene {
+    prims: array<Prim, 16>,
+    count: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+struct Camera {
+    axis_x: vec4<f32>,
+    axis_y: vec4<f32>,
+    axis_z: vec4<f32>,
+    pos: vec4<f32>,
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    width: u32,
+    height: u32,
+    near: f32,
+    far: f32,
+}
+
+struct Job {
+    r0: u32,
+    c0: u32,
+    w: u32,
+    h: u32,
+    scene: u32,
+    offset: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> cam: Camera;
+@group(0) @binding(1) var<storage, read> scenes: array<Scene>;
+@group(0) @binding(2) var<storage, read> jobs: array<Job>;
+@group(0) @binding(3) var<storage, read_write> out_depth: array<f32>;
+@group(0) @binding(4) var<storage, read_write> out_label: array<u32>;
+
+const BIG: f32 = 3.4028235e38;
+
+fn hit_box(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
+    let oc = o - p.center;
+    var axes = array<vec3<f32>, 3>(p.axis_x, p.axis_y, p.axis_z);
+    var half = array<f32, 3>(p.half.x, p.half.y, p.half.z);
+    var t0 = -BIG;
+    var t1 = BIG;
+    for (var k = 0u; k < 3u; k++) {
+        let ax = axes[k];
+        let oo = oc.x * ax.x + oc.y * ax.y + oc.z * ax.z;
+        let dd = d.x * ax.x + d.y * ax.y + d.z * ax.z;
+        let h = half[k];
+        if (dd == 0.0) {
+            if (oo < -h || oo > h) {
+                return -1.0;
+            }
+        } else {
+            let a = (-h - oo) / dd;
+            let b = (h - oo) / dd;
+            t0 = max(t0, min(a, b));
+            t1 = min(t1, max(a, b));
+        }
+    }
+    if (t0 > t1 || t1 <= 0.0) {
+        return -1.0;
+    }
+    if (t0 > 0.0) {
+        return t0;
+    }
+    return -1.0;
+}
+
+fn dot3(a: vec3<f32>, b: vec3<f32>) -> f32 {
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+
+// First hit with the infinite cylinder of radius r around the axis, from the ray's
+// perpendicular components; closest-approach form (no b*b - a*c cancellation).
+fn side_hit(op: vec3<f32>, dp: vec3<f32>, r: f32) -> f32 {
+    let qa = dot3(dp, dp);
+    if (qa <= 0.0) {
+        return -1.0;
+    }
+    let tc = -dot3(op, dp) / qa;
+    let pc = op + dp * tc;
+    let h2 = r * r - dot3(pc, pc);
+    if (h2 < 0.0) {
+        return -1.0;
+    }
+    return tc - sqrt(h2 / qa);
+}
+
+fn sphere_hit(o: vec3<f32>, d: vec3<f32>, c: vec3<f32>, r: f32) -> f32 {
+    let oc = o - c;
+    let dd = dot3(d, d);
+    let tc = -dot3(oc, d) / dd;
+    let pc = oc + d * tc;
+    let h2 = r * r - dot3(pc, pc);
+    if (h2 < 0.0) {
+        return -1.0;
+    }
+    let t = tc - sqrt(h2 / dd);
+    if (t > 0.0) {
+        return t;
+    }
+    return -1.0;
+}
+
+fn hit_capsule(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
+    let ax = p.axis_z;
+    let oc = o - p.center;
+    let h = p.half.z;
+    let ao = dot3(oc, ax);
+    let ad = dot3(d, ax);
+    let t = side_hit(oc + ax * (-ao), d + ax * (-ad), p.radius);
+    if (t > 0.0) {
+        let y = ao + t * ad;
+        if (y > -h && y < h) {
+            return t;
+        }
+    }
+    var best = -1.0;
+    var ends = array<f32, 2>(-h, h);
+    for (var k = 0u; k < 2u; k++) {
+        let t2 = sphere_hit(o, d, p.center + ax * ends[k], p.radius);
+        if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
+            best = t2;
+        }
+    }
+    return best;
+}
+
+fn hit_cylinder(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
+    let ax = p.axis_z;
+    let oc = o - p.center;
+    let h = p.half.z;
+    let r = p.radius;
+    let ao = dot3(oc, ax);
+    let ad = dot3(d, ax);
+    let op = oc + ax * (-ao);
+    let dp = d + ax * (-ad);
+    var best = -1.0;
+    let t = side_hit(op, dp, r);
+    if (t > 0.0) {
+        let y = ao + t * ad;
+        if (y >= -h && y <= h) {
+            best = t;
+        }
+    }
+    if (ad != 0.0) {
+        var caps = array<f32, 2>(-h, h);
+        for (var k = 0u; k < 2u; k++) {
+            let t2 = (caps[k] - ao) / ad;
+            if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
+                let q = op + dp * t2;
+                if (dot3(q, q) <= r * r) {
+                    best = t2;
+                }
+            }
+        }
+    }
+    return best;
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg: vec3<u32>) {
+    let job = jobs[wg.y];
+    let i = gid.x;
+    if (i >= job.w * job.h) {
+        return;
+    }
+    let r = job.r0 + i / job.w;
+    let c = job.c0 + i % job.w;
+    let u = (f32(c) - cam.cx) / cam.fx;
+    let v = (f32(r) - cam.cy) / cam.fy;
+    let d = vec3<f32>(
+        cam.axis_x.x * u + cam.axis_y.x * v + cam.axis_z.x,
+        cam.axis_x.y * u + cam.axis_y.y * v + cam.axis_z.y,
+        cam.axis_x.z * u + cam.axis_y.z * v + cam.axis_z.z,
+    );
+    let o = cam.pos.xyz;
+    var best = BIG;
+    var label = 0u;
+    let n = scenes[job.scene].count;
+    for (var k = 0u; k < n; k++) {
+        let p = scenes[job.scene].prims[k];
+        var t = -1.0;
+        if (p.kind == 0u) {
+            t = hit_box(o, d, p);
+        } else if (p.kind == 1u) {
+            t = hit_capsule(o, d, p);
+        } else if (p.kind == 2u) {
+            t = hit_cylinder(o, d, p);
+        }
+        if (t > 0.0 && t < best) {
+            best = t;
+            label = p.label;
+        }
+    }
+    var depth = 0.0;
+    if (best >= cam.near && best <= cam.far) {
+        depth = best;
+    } else {
+        label = 0u;
+    }
+    out_depth[job.offset + i] = depth;
+    out_label[job.offset + i] = label;
+}

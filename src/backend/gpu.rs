@@ -1,0 +1,610 @@
+//! The wgpu backend: WGSL compute kernels for the batched stages, held to parity with the CPU
+//! reference by tests.
+//!
+//! On the GPU today: the depth raycast (`shaders/raycast.wgsl`) and the ICP correspondence
+//! search (`shaders/nn.wgsl`). The sensor model and the particle-filter steps still run the
+//! CPU reference inside this backend (issue #5 ports them next); [`GpuBackend::name`] says so.
+//!
+//! One [`GpuBackend`] holds the device, queue, pipelines and explicit bind-group layouts, built
+//! once; storage and staging buffers are reused and only grow. Each stage makes one
+//! submission and at most one readback, which waits with a timeout and turns a lost device
+//! or a timeout into an error.
+
+use std::sync::Mutex;
+use std::time::Duration;
+
+use bytemuck::{Pod, Zeroable};
+
+use super::{Backend, CaptureJob, CpuBackend, NnJob};
+use crate::config::SensorConfig;
+use crate::error::{Error, Result};
+use crate::pf::{Gate, PfBatch, PfJob, PfParams};
+use crate::raycast::{CameraPod, DepthFrame};
+use crate::rng::Stream;
+use crate::scene::Scene;
+use crate::sensor::SensedFrame;
+
+/// How long a readback may wait for the GPU.
+const READBACK_TIMEOUT: Duration = Duration::from_secs(60);
+/// Workgroups per dimension the kernels may use (WebGPU's guaranteed limit).
+const MAX_GROUPS: u32 = 65_535;
+
+/// The raycast kernel's per-job record (layout matches `Job` in raycast.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct RayJobPod {
+    pub r0: u32,
+    pub c0: u32,
+    pub w: u32,
+    pub h: u32,
+    pub scene: u32,
+    pub offset: u32,
+    pub _pad: [u32; 2],
+}
+
+/// The correspondence kernel's per-job record (layout matches `NnJob` in nn.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct NnJobPod {
+    pub query_offset: u32,
+    pub query_len: u32,
+    pub ref_offset: u32,
+    pub ref_len: u32,
+    pub out_offset: u32,
+    pub max_d2: f32,
+    pub _pad: [u32; 2],
+}
+
+/// What adapter a backend runs on.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct AdapterDescription {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+}
+
+impl std::fmt::Display for AdapterDescription {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} ({}, {}, {})",
+            self.name, self.backend, self.device_type, self.driver
+        )
+    }
+}
+
+/// A buffer that is reused and grows when a stage needs more.
+struct Grow {
+    buf: Option<wgpu::Buffer>,
+    usage: wgpu::BufferUsages,
+    label: &'static str,
+}
+
+impl Grow {
+    fn new(label: &'static str, usage: wgpu::BufferUsages) -> Self {
+        Self {
+            buf: None,
+            usage,
+            label,
+        }
+    }
+    fn get(&mut self, device: &wgpu::Device, size: u64) -> &wgpu::Buffer {
+        let size = size.max(16).next_multiple_of(16);
+        if self.buf.as_ref().is_none_or(|b| b.size() < size) {
+            let cap = size.next_power_of_two();
+            self.buf = Some(device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(self.label),
+                size: cap,
+                usage: self.usage,
+                mapped_at_creation: false,
+            }));
+        }
+        self.buf.as_ref().expect("just created")
+    }
+}
+
+struct Buffers {
+    camera: wgpu::Buffer,
+    scenes: Grow,
+    ray_jobs: Grow,
+    depth: Grow,
+    label: Grow,
+    points: Grow,
+    nn_jobs: Grow,
+    nn_index: Grow,
+    nn_d2: Grow,
+    staging: Grow,
+}
+
+/// The wgpu backend.
+pub struct GpuBackend {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: AdapterDescription,
+    raycast_layout: wgpu::BindGroupLayout,
+    raycast: wgpu::ComputePipeline,
+    nn_layout: wgpu::BindGroupLayout,
+    nn: wgpu::ComputePipeline,
+    buffers: Mutex<Buffers>,
+    cpu: CpuBackend,
+}
+
+fn gpu_err(message: impl std::fmt::Display) -> Error {
+    Error::Backend {
+        backend: "gpu".into(),
+        message: message.to_string(),
+    }
+}
+
+fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// The WGSL sources, by file name (validated by a test with naga).
+pub const SHADERS: [(&str, &str); 2] = [
+    ("raycast.wgsl", include_str!("../../shaders/raycast.wgsl")),
+    ("nn.wgsl", include_str!("../../shaders/nn.wgsl")),
+];
+
+impl GpuBackend {
+    /// Open the first adapter wgpu offers (honouring `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`,
+    /// `WGPU_POWER_PREF`); `Ok(None)` if there is none.
+    pub fn new() -> Result<Option<Self>> {
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = match pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
+            &instance, None,
+        )) {
+            Ok(a) => a,
+            Err(_) => return Ok(None),
+        };
+        Self::with_adapter(adapter).map(Some)
+    }
+
+    /// Build the backend on a given adapter.
+    pub fn with_adapter(adapter: wgpu::Adapter) -> Result<Self> {
+        let info = adapter.get_info();
+        let limits = wgpu::Limits {
+            max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size,
+            max_buffer_size: adapter.limits().max_buffer_size,
+            ..wgpu::Limits::downlevel_defaults()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("ulag"),
+            required_limits: limits,
+            ..Default::default()
+        }))
+        .map_err(|e| gpu_err(format!("cannot open a device on {}: {e}", info.name)))?;
+        let make = |name: &str, src: &str, entries: &[wgpu::BindGroupLayoutEntry]| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(name),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            });
+            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(name),
+                entries,
+            });
+            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(name),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+            let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(name),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            (layout, pipeline)
+        };
+        let uniform = wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let (raycast_layout, raycast) = make(
+            "raycast.wgsl",
+            SHADERS[0].1,
+            &[
+                uniform,
+                storage(1, true),
+                storage(2, true),
+                storage(3, false),
+                storage(4, false),
+            ],
+        );
+        let (nn_layout, nn) = make(
+            "nn.wgsl",
+            SHADERS[1].1,
+            &[
+                storage(0, true),
+                storage(1, true),
+                storage(2, false),
+                storage(3, false),
+            ],
+        );
+        use wgpu::BufferUsages as U;
+        let st = U::STORAGE | U::COPY_DST;
+        let out = U::STORAGE | U::COPY_SRC;
+        let buffers = Buffers {
+            camera: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("camera"),
+                size: std::mem::size_of::<CameraPod>() as u64,
+                usage: U::UNIFORM | U::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            scenes: Grow::new("scenes", st),
+            ray_jobs: Grow::new("ray jobs", st),
+            depth: Grow::new("depth", out),
+            label: Grow::new("labels", out),
+            points: Grow::new("points", st),
+            nn_jobs: Grow::new("nn jobs", st),
+            nn_index: Grow::new("nn index", out),
+            nn_d2: Grow::new("nn d2", out),
+            staging: Grow::new("staging", U::MAP_READ | U::COPY_DST),
+        };
+        Ok(Self {
+            adapter: AdapterDescription {
+                name: info.name.clone(),
+                backend: format!("{:?}", info.backend),
+                device_type: format!("{:?}", info.device_type),
+                driver: format!("{} {}", info.driver, info.driver_info)
+                    .trim()
+                    .to_string(),
+            },
+            device,
+            queue,
+            raycast_layout,
+            raycast,
+            nn_layout,
+            nn,
+            buffers: Mutex::new(buffers),
+            cpu: CpuBackend,
+        })
+    }
+
+    /// The adapter this backend runs on.
+    pub fn adapter(&self) -> &AdapterDescription {
+        &self.adapter
+    }
+
+    /// Copy `parts` (buffer, bytes) into one staging buffer after `enc`'s work, submit, wait
+    /// (with a timeout) and return each part's bytes.
+    fn submit_and_read(
+        &self,
+        bufs: &mut Buffers,
+        mut enc: wgpu::CommandEncoder,
+        parts: &[(&wgpu::Buffer, u64)],
+    ) -> Result<Vec<Vec<u8>>> {
+        let total: u64 = parts.iter().map(|p| p.1.next_multiple_of(256)).sum();
+        let staging = bufs.staging.get(&self.device, total).clone();
+        let mut off = 0;
+        for (b, n) in parts {
+            if *n > 0 {
+                enc.copy_buffer_to_buffer(b, 0, &staging, off, *n);
+            }
+            off += n.next_multiple_of(256);
+        }
+        let idx = self.queue.submit([enc.finish()]);
+        let slice = staging.slice(..total.max(16));
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: Some(READBACK_TIMEOUT),
+            })
+            .map_err(|e| gpu_err(format!("waiting for the GPU: {e}")))?;
+        rx.recv_timeout(READBACK_TIMEOUT)
+            .map_err(|_| gpu_err("readback timed out"))?
+            .map_err(|e| gpu_err(format!("readback failed: {e}")))?;
+        let out = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| gpu_err(format!("mapping the readback: {e}")))?;
+            let mut out = Vec::with_capacity(parts.len());
+            let mut off = 0usize;
+            for (_, n) in parts {
+                out.push(view[off..off + *n as usize].to_vec());
+                off += n.next_multiple_of(256) as usize;
+            }
+            out
+        };
+        staging.unmap();
+        Ok(out)
+    }
+}
+
+impl Backend for GpuBackend {
+    fn name(&self) -> String {
+        format!("gpu: {} (raycast and ICP correspondences on the GPU; sensor model and PF on the CPU reference)", self.adapter)
+    }
+
+    fn raycast(
+        &self,
+        cam: &CameraPod,
+        scenes: &[Scene],
+        jobs: &[CaptureJob],
+    ) -> Result<Vec<DepthFrame>> {
+        if jobs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut pods = Vec::with_capacity(jobs.len());
+        let mut total = 0u32;
+        for j in jobs {
+            pods.push(RayJobPod {
+                r0: j.roi.r0,
+                c0: j.roi.c0,
+                w: j.roi.width(),
+                h: j.roi.height(),
+                scene: j.env as u32,
+                offset: total,
+                _pad: [0; 2],
+            });
+            total += j.roi.len() as u32;
+        }
+        let mut bufs = self
+            .buffers
+            .lock()
+            .map_err(|_| gpu_err("buffer lock poisoned"))?;
+        let bufs = &mut *bufs;
+        self.queue
+            .write_buffer(&bufs.camera, 0, bytemuck::bytes_of(cam));
+        let scene_buf = bufs
+            .scenes
+            .get(&self.device, std::mem::size_of_val(scenes) as u64)
+            .clone();
+        self.queue
+            .write_buffer(&scene_buf, 0, bytemuck::cast_slice(scenes));
+        let out_bytes = total as u64 * 4;
+        let depth = bufs.depth.get(&self.device, out_bytes).clone();
+        let label = bufs.label.get(&self.device, out_bytes).clone();
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("raycast"),
+            });
+        // Jobs in chunks of at most 65,535 (the workgroups-per-dimension limit).
+        let job_buf = bufs
+            .ray_jobs
+            .get(
+                &self.device,
+                (pods.len() * std::mem::size_of::<RayJobPod>()) as u64,
+            )
+            .clone();
+        self.queue
+            .write_buffer(&job_buf, 0, bytemuck::cast_slice(&pods));
+        for (ci, chunk) in pods.chunks(MAX_GROUPS as usize).enumerate() {
+            let offset = (ci * MAX_GROUPS as usize * std::mem::size_of::<RayJobPod>()) as u64;
+            let size = (chunk.len() * std::mem::size_of::<RayJobPod>()) as u64;
+            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("raycast"),
+                layout: &self.raycast_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: bufs.camera.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: scene_buf.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &job_buf,
+                            offset,
+                            size: wgpu::BufferSize::new(size),
+                        }),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: depth.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 4,
+                        resource: label.as_entire_binding(),
+                    },
+                ],
+            });
+            let max_px = chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0);
+            let groups_x = max_px.div_ceil(64);
+            if groups_x > MAX_GROUPS {
+                return Err(gpu_err(format!(
+                    "a region of {max_px} pixels exceeds one dispatch ({} pixels)",
+                    MAX_GROUPS * 64
+                )));
+            }
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("raycast"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.raycast);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(groups_x, chunk.len() as u32, 1);
+        }
+        let data = self.submit_and_read(bufs, enc, &[(&depth, out_bytes), (&label, out_bytes)])?;
+        let d: &[f32] = bytemuck::cast_slice(&data[0]);
+        let l: &[u32] = bytemuck::cast_slice(&data[1]);
+        Ok(jobs
+            .iter()
+            .zip(&pods)
+            .map(|(j, p)| {
+                let (a, b) = (p.offset as usize, p.offset as usize + j.roi.len());
+                DepthFrame {
+                    roi: j.roi,
+                    depth: d[a..b].to_vec(),
+                    label: l[a..b].iter().map(|&x| x as u8).collect(),
+                }
+            })
+            .collect())
+    }
+
+    fn sense(
+        &self,
+        cam: &CameraPod,
+        cfg: &SensorConfig,
+        jobs: &[CaptureJob],
+        frames: &[DepthFrame],
+    ) -> Result<Vec<SensedFrame>> {
+        self.cpu.sense(cam, cfg, jobs, frames)
+    }
+
+    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
+        if jobs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut points: Vec<[f32; 4]> = Vec::new();
+        let mut pods = Vec::with_capacity(jobs.len());
+        let mut out_total = 0u32;
+        for j in jobs {
+            let qo = points.len() as u32;
+            points.extend(j.query.iter().map(|p| [p[0], p[1], p[2], 0.0]));
+            let ro = points.len() as u32;
+            points.extend(j.reference.iter().map(|p| [p[0], p[1], p[2], 0.0]));
+            pods.push(NnJobPod {
+                query_offset: qo,
+                query_len: j.query.len() as u32,
+                ref_offset: ro,
+                ref_len: j.reference.len() as u32,
+                out_offset: out_total,
+                max_d2: j.max_d2,
+                _pad: [0; 2],
+            });
+            out_total += j.query.len() as u32;
+        }
+        if out_total == 0 {
+            return Ok(jobs.iter().map(|_| Vec::new()).collect());
+        }
+        let mut bufs = self
+            .buffers
+            .lock()
+            .map_err(|_| gpu_err("buffer lock poisoned"))?;
+        let bufs = &mut *bufs;
+        let pbuf = bufs
+            .points
+            .get(&self.device, (points.len() * 16) as u64)
+            .clone();
+        self.queue
+            .write_buffer(&pbuf, 0, bytemuck::cast_slice(&points));
+        let jbuf = bufs
+            .nn_jobs
+            .get(
+                &self.device,
+                (pods.len() * std::mem::size_of::<NnJobPod>()) as u64,
+            )
+            .clone();
+        self.queue
+            .write_buffer(&jbuf, 0, bytemuck::cast_slice(&pods));
+        let out_bytes = out_total as u64 * 4;
+        let ibuf = bufs.nn_index.get(&self.device, out_bytes).clone();
+        let dbuf = bufs.nn_d2.get(&self.device, out_bytes).clone();
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn") });
+        for (ci, chunk) in pods.chunks(MAX_GROUPS as usize).enumerate() {
+            let offset = (ci * MAX_GROUPS as usize * std::mem::size_of::<NnJobPod>()) as u64;
+            let size = (chunk.len() * std::mem::size_of::<NnJobPod>()) as u64;
+            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("nn"),
+                layout: &self.nn_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: pbuf.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &jbuf,
+                            offset,
+                            size: wgpu::BufferSize::new(size),
+                        }),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: ibuf.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: dbuf.as_entire_binding(),
+                    },
+                ],
+            });
+            let max_q = chunk.iter().map(|p| p.query_len).max().unwrap_or(0);
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("nn"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.nn);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(max_q.div_ceil(64).max(1), chunk.len() as u32, 1);
+        }
+        let data = self.submit_and_read(bufs, enc, &[(&ibuf, out_bytes), (&dbuf, out_bytes)])?;
+        let idx: &[u32] = bytemuck::cast_slice(&data[0]);
+        let d2: &[f32] = bytemuck::cast_slice(&data[1]);
+        Ok(pods
+            .iter()
+            .map(|p| {
+                (p.out_offset as usize..(p.out_offset + p.query_len) as usize)
+                    .map(|i| {
+                        if idx[i] == u32::MAX {
+                            crate::icp::NO_MATCH
+                        } else {
+                            (idx[i], d2[i])
+                        }
+                    })
+                    .collect()
+            })
+            .collect())
+    }
+
+    fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
+        self.cpu.pf_predict(params, pf, jobs)
+    }
+
+    fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<Gate>> {
+        self.cpu.pf_gate(params, pf, jobs)
+    }
+
+    fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
+        self.cpu.pf_seed(pf, jobs, stream, axes)
+    }
+
+    fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
+        self.cpu.pf_weight(pf, jobs)
+    }
+
+    fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>> {
+        self.cpu.pf_normalise(pf, jobs)
+    }
+
+    fn pf_resample(
+        &self,
+        params: &PfParams,
+        pf: &mut PfBatch,
+        jobs: &[PfJob],
+        ess: &[f32],
+    ) -> Result<Vec<bool>> {
+        self.cpu.pf_resample(params, pf, jobs, ess)
+    }
+}

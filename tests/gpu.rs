@@ -1,0 +1,314 @@
+//! The wgpu backend against the CPU reference: shader validation and host/WGSL layouts (no
+//! adapter needed), then raycast and correspondence parity on random inputs. GPU tests skip
+//! with a printed reason where no adapter exists, and fail where ULAG_REQUIRE_GPU=1 says one
+//! must (CI, on Mesa's lavapipe; a GL fallback does not count there).
+
+use std::mem::{offset_of, size_of};
+use std::sync::OnceLock;
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use ulag::backend::{
+    Backend, CaptureJob, CpuBackend, GpuBackend, NnJob, NnJobPod, RayJobPod, SHADERS,
+};
+use ulag::camera::Camera;
+use ulag::kinematics::forward;
+use ulag::raycast::CameraPod;
+use ulag::scene::{build_scene, CubePose, Prim, Scene};
+use ulag::sensor::CaptureKey;
+use ulag::Config;
+
+fn module(name: &str) -> naga::Module {
+    let src = SHADERS.iter().find(|s| s.0 == name).expect("shader").1;
+    naga::front::wgsl::parse_str(src)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)))
+}
+
+#[test]
+fn every_shader_validates_with_naga() {
+    for (name, src) in SHADERS {
+        let m = module(name);
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
+        )
+        .validate(&m)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)));
+    }
+}
+
+/// (size, [(member, offset)]) of a WGSL struct, from naga's layouter.
+fn wgsl_layout(m: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(m.to_ctx()).unwrap();
+    for (h, t) in m.types.iter() {
+        if t.name.as_deref() == Some(name) {
+            if let naga::TypeInner::Struct { members, span } = &t.inner {
+                let _ = &layouter[h];
+                return (
+                    *span,
+                    members
+                        .iter()
+                        .map(|mm| (mm.name.clone().unwrap_or_default(), mm.offset))
+                        .collect(),
+                );
+            }
+        }
+    }
+    panic!("struct {name} not found");
+}
+
+#[test]
+fn host_and_wgsl_struct_layouts_agree() {
+    let rc = module("raycast.wgsl");
+    let (size, members) = wgsl_layout(&rc, "Prim");
+    assert_eq!(size as usize, size_of::<Prim>());
+    let off = |n: &str| members.iter().find(|m| m.0 == n).unwrap().1 as usize;
+    assert_eq!(off("center"), offset_of!(Prim, center));
+    assert_eq!(off("kind"), offset_of!(Prim, kind));
+    assert_eq!(off("axis_x"), offset_of!(Prim, axis_x));
+    assert_eq!(off("label"), offset_of!(Prim, label));
+    assert_eq!(off("axis_y"), offset_of!(Prim, axis_y));
+    assert_eq!(off("radius"), offset_of!(Prim, radius));
+    assert_eq!(off("axis_z"), offset_of!(Prim, axis_z));
+    assert_eq!(off("half"), offset_of!(Prim, half));
+    let (size, members) = wgsl_layout(&rc, "Scene");
+    assert_eq!(size as usize, size_of::<Scene>());
+    assert_eq!(
+        members.iter().find(|m| m.0 == "count").unwrap().1 as usize,
+        offset_of!(Scene, count)
+    );
+    let (size, members) = wgsl_layout(&rc, "Camera");
+    assert_eq!(size as usize, size_of::<CameraPod>());
+    for (n, o) in [
+        ("pos", offset_of!(CameraPod, pos)),
+        ("fx", offset_of!(CameraPod, fx)),
+        ("width", offset_of!(CameraPod, width)),
+        ("far", offset_of!(CameraPod, far)),
+    ] {
+        assert_eq!(
+            members.iter().find(|m| m.0 == n).unwrap().1 as usize,
+            o,
+            "Camera.{n}"
+        );
+    }
+    let (size, members) = wgsl_layout(&rc, "Job");
+    assert_eq!(size as usize, size_of::<RayJobPod>());
+    assert_eq!(
+        members.iter().find(|m| m.0 == "offset").unwrap().1 as usize,
+        offset_of!(RayJobPod, offset)
+    );
+    let nn = module("nn.wgsl");
+    let (size, members) = wgsl_layout(&nn, "NnJob");
+    assert_eq!(size as usize, size_of::<NnJobPod>());
+    assert_eq!(
+        members.iter().find(|m| m.0 == "max_d2").unwrap().1 as usize,
+        offset_of!(NnJobPod, max_d2)
+    );
+}
+
+/// The GPU backend, or None (printing why) where no adapter exists and none is required.
+fn gpu() -> Option<&'static GpuBackend> {
+    static GPU: OnceLock<Option<GpuBackend>> = OnceLock::new();
+    let required = std::env::var("ULAG_REQUIRE_GPU").is_ok_and(|v| v == "1");
+    let g = GPU.get_or_init(|| GpuBackend::new().expect("opening the GPU backend"));
+    match g {
+        Some(b) => {
+            if required
+                && std::env::var("WGPU_BACKEND").is_ok_and(|v| v.eq_ignore_ascii_case("vulkan"))
+            {
+                assert_eq!(
+                    b.adapter().backend,
+                    "Vulkan",
+                    "ULAG_REQUIRE_GPU=1 with WGPU_BACKEND=vulkan, but the adapter is {}",
+                    b.adapter()
+                );
+            }
+            eprintln!("gpu tests on {}", b.adapter());
+            Some(b)
+        }
+        None => {
+            assert!(
+                !required,
+                "ULAG_REQUIRE_GPU=1 but no wgpu adapter was found"
+            );
+            eprintln!("skipping: no wgpu adapter on this machine (set ULAG_REQUIRE_GPU=1 to make this a failure)");
+            None
+        }
+    }
+}
+
+/// Random scenes: random joint angles around neutral, cube poses and shifts, openings.
+fn random_scenes(cfg: &Config, n: usize, seed: u64) -> Vec<Scene> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let mut q = cfg.robot.neutral_q_rad;
+            for v in q.iter_mut() {
+                *v += rng.random_range(-0.4..0.4);
+            }
+            let cube = CubePose {
+                center: Vector3::new(
+                    rng.random_range(-0.15..0.15),
+                    rng.random_range(-0.15..0.15),
+                    0.02,
+                ),
+                yaw: rng.random_range(-0.7..0.7),
+            };
+            build_scene(
+                cfg,
+                &forward(&q, &Vector3::from(cfg.scene.robot_base_m)),
+                rng.random_range(0.0..0.08),
+                &cube,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn raycast_should_match_reference_backend() {
+    let Some(g) = gpu() else { return };
+    let cfg = Config::default();
+    let cam = Camera::new(&cfg.camera);
+    let pod = CameraPod::new(&cam);
+    let scenes = random_scenes(&cfg, 6, 1);
+    // Full frames and random regions, in one call.
+    let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+    let jobs: Vec<CaptureJob> = (0..scenes.len() * 2)
+        .map(|k| {
+            let roi = if k < scenes.len() {
+                cam.full()
+            } else {
+                let (r0, c0) = (rng.random_range(0..400), rng.random_range(0..560));
+                ulag::camera::Roi {
+                    r0,
+                    c0,
+                    r1: r0 + rng.random_range(1..80),
+                    c1: c0 + rng.random_range(1..80),
+                }
+            };
+            CaptureJob {
+                env: k % scenes.len(),
+                roi,
+                key: CaptureKey {
+                    seed: 0,
+                    episode: k as u32,
+                    tick: 3,
+                },
+            }
+        })
+        .collect();
+    let a = CpuBackend.raycast(&pod, &scenes, &jobs).unwrap();
+    let b = g.raycast(&pod, &scenes, &jobs).unwrap();
+    let (mut valid, mut worst) = (0usize, 0f32);
+    let mut bad = std::collections::BTreeMap::new();
+    for (x, y) in a.iter().zip(&b) {
+        for ((dx, dy), l) in x.depth.iter().zip(&y.depth).zip(&x.label) {
+            if *dx > 0.0 && (dx - dy).abs() > 1e-5 {
+                *bad.entry(*l).or_insert(0) += 1;
+            }
+        }
+        assert_eq!(x.roi, y.roi);
+        assert_eq!(x.label, y.label, "segmentation differs");
+        for (dx, dy) in x.depth.iter().zip(&y.depth) {
+            assert_eq!(*dx > 0.0, *dy > 0.0, "validity differs");
+            if *dx > 0.0 {
+                worst = worst.max((dx - dy).abs());
+                valid += 1;
+            }
+        }
+    }
+    assert!(
+        worst <= 1e-5,
+        "depth differs by {worst} m; pixels over 1e-5 by label: {bad:?}"
+    );
+    assert!(valid > 1_000_000);
+    eprintln!("{valid} valid pixels, worst depth difference {worst:e} m");
+}
+
+#[test]
+fn correspondences_should_match_reference_backend() {
+    let Some(g) = gpu() else { return };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+    let clouds: Vec<(Vec<[f32; 3]>, Vec<[f32; 3]>)> = (0..12)
+        .map(|k| {
+            let n = rng.random_range(0..700);
+            let m = rng.random_range(1..700);
+            let s = if k % 3 == 0 { 0.01 } else { 0.05 };
+            // Quantised coordinates make ties likely.
+            let mut p = || -> [f32; 3] {
+                std::array::from_fn(|_| (rng.random_range(-s..s) * 500.0f32).round() / 500.0)
+            };
+            ((0..n).map(|_| p()).collect(), (0..m).map(|_| p()).collect())
+        })
+        .collect();
+    let jobs: Vec<NnJob> = clouds
+        .iter()
+        .enumerate()
+        .map(|(k, (q, r))| NnJob {
+            query: q,
+            reference: r,
+            max_d2: if k % 2 == 0 { 9e-4 } else { 1e-5 },
+        })
+        .collect();
+    let a = CpuBackend.nearest_neighbours(&jobs).unwrap();
+    let b = g.nearest_neighbours(&jobs).unwrap();
+    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x.len(), y.len());
+        for (i, (p, q)) in x.iter().zip(y).enumerate() {
+            assert_eq!(p.0, q.0, "job {k} query {i}: index");
+            if p.0 != u32::MAX {
+                assert!(
+                    (p.1 - q.1).abs() <= 1e-6,
+                    "job {k} query {i}: {} vs {}",
+                    p.1,
+                    q.1
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn whole_icp_registrations_should_match_reference_backend() {
+    let Some(g) = gpu() else { return };
+    let m = ulag::batch::Model::new(Config::default()).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    for trial in 0..4 {
+        let cube = |c: Vector3<f64>, rng: &mut rand::rngs::StdRng| -> Vec<[f32; 3]> {
+            (0..400)
+                .map(|_| {
+                    let (u, v) = (rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02));
+                    let p = match rng.random_range(0..3) {
+                        0 => Vector3::new(u, v, 0.02),
+                        1 => Vector3::new(0.02, u, v),
+                        _ => Vector3::new(u, 0.02, v),
+                    } + c;
+                    [p.x as f32, p.y as f32, p.z as f32]
+                })
+                .collect()
+        };
+        let a = cube(Vector3::new(0.0, 0.0, 0.02), &mut rng);
+        let b = cube(Vector3::new(0.01 * trial as f64, -0.005, 0.02), &mut rng);
+        let p = ulag::icp::IcpParams {
+            max_dist: m.cfg.icp.max_dist_m,
+            max_iters: 30,
+            tolerance: 1e-6,
+        };
+        let x = ulag::icp::register(&CpuBackend, a.clone(), b.clone(), p).unwrap();
+        let y = ulag::icp::register(g, a, b, p).unwrap();
+        assert_eq!(x.iterations, y.iterations, "trial {trial}");
+        for r in 0..3 {
+            assert!(
+                (x.transform[r][3] - y.transform[r][3]).abs() < 1e-5,
+                "trial {trial}: translation"
+            );
+            for c in 0..3 {
+                assert!(
+                    (x.transform[r][c] - y.transform[r][c]).abs() < 1e-4,
+                    "trial {trial}: rotation"
+                );
+            }
+        }
+    }
+}
