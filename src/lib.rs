@@ -14,6 +14,7 @@ pub mod backend;
 pub mod batch;
 pub mod bench;
 pub mod camera;
+pub mod compare;
 pub mod config;
 pub mod contact;
 pub mod error;

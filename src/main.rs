@@ -135,6 +135,9 @@ enum Command {
         /// Print the full record as JSON instead of a summary.
         #[arg(long)]
         json: bool,
+        /// Backend for the batched stages: auto, cpu, gpu (as for `ulag grid`).
+        #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+        backend: BackendChoice,
         #[command(flatten)]
         cfg: ConfigArgs,
     },
@@ -162,6 +165,15 @@ enum Command {
         /// Do not show a progress bar.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Compare two runs' episodes column by column (e.g. --backend gpu against cpu); exits
+    /// non-zero if any column disagrees past the tolerance.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Largest relative difference allowed in float columns (others must be equal).
+        #[arg(long, default_value_t = 1e-6)]
+        rel_tol: f64,
     },
     /// Regenerate summary.csv, summary.md, paired.csv and figures/ from DIR/episodes.csv.
     Report { dir: PathBuf },
@@ -214,6 +226,42 @@ enum Command {
     Adapters,
 }
 
+/// Open the backend `choice` asks for: (backend, its name, the adapter it runs on).
+/// `auto` takes a hardware GPU adapter when wgpu finds one, else the CPU backend; software
+/// adapters (e.g. Mesa's lavapipe) are used only when `gpu` is asked for.
+fn open_backend(
+    choice: BackendChoice,
+) -> Result<(Box<dyn ulag::backend::Backend>, String, String)> {
+    let cpu = || -> (Box<dyn ulag::backend::Backend>, String, String) {
+        (
+            Box::new(ulag::backend::CpuBackend),
+            "cpu".into(),
+            "cpu (rayon)".into(),
+        )
+    };
+    match choice {
+        BackendChoice::Cpu => Ok(cpu()),
+        BackendChoice::Gpu => match ulag::backend::GpuBackend::new()? {
+            Some(g) => {
+                let a = g.adapter().to_string();
+                Ok((Box::new(g), "gpu".into(), a))
+            }
+            None => bail!("--backend gpu: no wgpu adapter found (WGPU_BACKEND and WGPU_ADAPTER_NAME are honoured); install a GPU driver or Mesa's lavapipe (mesa-vulkan-drivers), or use --backend cpu"),
+        },
+        BackendChoice::Auto => match ulag::backend::GpuBackend::new()? {
+            Some(g) if g.adapter().device_type != "Cpu" => {
+                let a = g.adapter().to_string();
+                Ok((Box::new(g), "gpu".into(), a))
+            }
+            Some(g) => {
+                eprintln!("auto: only the software adapter {} was found; using the CPU backend (--backend gpu uses it)", g.adapter());
+                Ok(cpu())
+            }
+            None => Ok(cpu()),
+        },
+    }
+}
+
 /// Print the per-mode overall table.
 fn print_overall(s: &ulag::report::Summary) {
     println!(
@@ -256,6 +304,7 @@ fn run() -> Result<()> {
             trace,
             dump_frames,
             json,
+            backend,
             cfg,
         } => {
             let model = Model::new(cfg.build()?)?;
@@ -290,8 +339,12 @@ fn run() -> Result<()> {
                 trace: trace.is_some(),
                 dump_frames: dump_frames.is_some(),
             };
+            let (be, backend_name, adapter) = open_backend(backend)?;
+            eprintln!("backend: {backend_name} on {adapter}");
             let start = Instant::now();
-            let out = ulag::run_episode(&model, spec, &opts)?;
+            let out = ulag::run_batch(&model, be.as_ref(), &[spec], &opts)?
+                .0
+                .remove(0);
             let wall = start.elapsed();
             if let Some(path) = &trace {
                 if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -343,9 +396,6 @@ fn run() -> Result<()> {
             batch_size,
             quiet,
         } => {
-            if backend == BackendChoice::Gpu {
-                bail!("--backend gpu: the wgpu backend is not built yet (issue #5); use --backend cpu or auto");
-            }
             if batch_size == 0 {
                 bail!("--batch-size must be at least 1");
             }
@@ -414,13 +464,9 @@ fn run() -> Result<()> {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))
                 .build()?;
+            let (be, backend_name, adapter) = open_backend(backend)?;
             eprintln!(
-                "backend: cpu ({}; {} threads)",
-                if backend == BackendChoice::Auto {
-                    "auto: no GPU backend is built yet"
-                } else {
-                    "as asked"
-                },
+                "backend: {backend_name} on {adapter}; {} threads",
                 pool.current_num_threads()
             );
             let opts = ulag::grid::GridOptions {
@@ -430,12 +476,10 @@ fn run() -> Result<()> {
                 shard,
                 progress: !quiet,
                 batch_size,
-                backend_name: "cpu".into(),
-                adapter: "cpu (rayon)".into(),
+                backend_name,
+                adapter,
             };
-            let res = pool.install(|| {
-                ulag::grid::run_grid(&model, &ulag::backend::CpuBackend, &spec, &opts)
-            })?;
+            let res = pool.install(|| ulag::grid::run_grid(&model, be.as_ref(), &spec, &opts))?;
             let summary = ulag::report::write_report(&out, &res.rows)?;
             let i = &res.info;
             eprintln!(
@@ -448,6 +492,29 @@ fn run() -> Result<()> {
                 out.display()
             );
             print_overall(&summary);
+        }
+        Command::Compare { a, b, rel_tol } => {
+            if !(rel_tol.is_finite() && rel_tol >= 0.0) {
+                bail!("--rel-tol {rel_tol}: expected a non-negative number");
+            }
+            let cols = ulag::compare::compare(&a, &b, rel_tol)?;
+            println!(
+                "{:<22} {:>9} {:>11} {:>13}",
+                "column", "compared", "mismatches", "max rel diff"
+            );
+            let mut bad = 0;
+            for c in &cols {
+                println!(
+                    "{:<22} {:>9} {:>11} {:>13.3e}",
+                    c.column, c.compared, c.mismatches, c.max_rel_diff
+                );
+                bad += c.mismatches;
+            }
+            println!("({} is measured and not compared)", ulag::compare::MEASURED);
+            if bad > 0 {
+                bail!("{bad} values disagree past --rel-tol {rel_tol}");
+            }
+            println!("the runs agree");
         }
         Command::Report { dir } => {
             let (rows, cut) = ulag::grid::read_rows(&dir.join("episodes.csv"))?;

@@ -230,7 +230,8 @@ fn raycast_should_match_reference_backend() {
 fn correspondences_should_match_reference_backend() {
     let Some(g) = gpu() else { return };
     let mut rng = rand::rngs::StdRng::seed_from_u64(8);
-    let clouds: Vec<(Vec<[f32; 3]>, Vec<[f32; 3]>)> = (0..12)
+    type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+    let clouds: Vec<Pair> = (0..12)
         .map(|k| {
             let n = rng.random_range(0..700);
             let m = rng.random_range(1..700);

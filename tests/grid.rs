@@ -312,7 +312,6 @@ fn bad_grid_options_are_clear_errors() {
     let t = tempfile::tempdir().unwrap();
     let d = t.path().join("x");
     for (args, needle) in [
-        (vec!["--backend", "gpu"], "not built yet"),
         (vec!["--modes", "none,magic"], "unknown mode `magic`"),
         (vec!["--shard", "3/3"], "K/N"),
         (vec!["--shifts-cm", "0,30"], "reachable workspace"),
@@ -329,5 +328,84 @@ fn bad_grid_options_are_clear_errors() {
         let e = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success() && e.contains(needle), "{args:?}: {e}");
         assert!(!d.join("episodes.csv").exists(), "{args:?} wrote results");
+    }
+}
+
+#[test]
+fn compare_reports_agreement_and_fails_past_the_tolerance() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    ok(&[
+        &["grid", "--out", a.to_str().unwrap(), "--threads", "1"],
+        &SMALL[..],
+        &["64"],
+    ]
+    .concat());
+    ok(&[
+        &["grid", "--out", b.to_str().unwrap(), "--threads", "2"],
+        &SMALL[..],
+        &["7"],
+    ]
+    .concat());
+    let o = ulag(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && out.contains("the runs agree"),
+        "{out}"
+    );
+    // Perturb one float and one outcome in b: compare must fail and name the columns.
+    let csv = b.join("episodes.csv");
+    let (mut rows, _) = ulag::grid::read_rows(&csv).unwrap();
+    rows[3].ee_travel_m *= 1.0 + 1e-3;
+    rows[5].outcome = "timeout".into();
+    ulag::grid::write_rows(&csv, &rows).unwrap();
+    let o = ulag(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success(), "{out}");
+    let line = |c: &str| out.lines().find(|l| l.starts_with(c)).unwrap().to_string();
+    assert!(
+        line("ee_travel_m").split_whitespace().nth(2) == Some("1"),
+        "{out}"
+    );
+    assert!(
+        line("outcome").split_whitespace().nth(2) == Some("1"),
+        "{out}"
+    );
+    // A looser tolerance accepts the float change but not the outcome.
+    let o = ulag(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--rel-tol",
+        "0.01",
+    ]);
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("1 values disagree")
+    );
+}
+
+#[test]
+fn the_gpu_backend_runs_a_grid_or_says_why_not() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("g");
+    let o = ulag(
+        &[
+            &["grid", "--out", d.to_str().unwrap(), "--backend", "gpu"],
+            &SMALL[..],
+            &["64"],
+        ]
+        .concat(),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    if std::env::var("ULAG_REQUIRE_GPU").is_ok_and(|v| v == "1") || o.status.success() {
+        assert!(o.status.success(), "{err}");
+        let run: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("run.json")).unwrap()).unwrap();
+        assert_eq!(run["backend"], "gpu");
+        assert!(!run["adapter"].as_str().unwrap().is_empty());
+        assert_eq!(rows_in(&d.join("episodes.csv")), 24);
+    } else {
+        eprintln!("skipping: no wgpu adapter ({err})");
+        assert!(err.contains("no wgpu adapter found"), "{err}");
     }
 }

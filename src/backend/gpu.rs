@@ -395,7 +395,7 @@ impl Backend for GpuBackend {
             .write_buffer(&job_buf, 0, bytemuck::cast_slice(&pods));
         for (ci, chunk) in pods.chunks(MAX_GROUPS as usize).enumerate() {
             let offset = (ci * MAX_GROUPS as usize * std::mem::size_of::<RayJobPod>()) as u64;
-            let size = (chunk.len() * std::mem::size_of::<RayJobPod>()) as u64;
+            let size = std::mem::size_of_val(chunk) as u64;
             let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("raycast"),
                 layout: &self.raycast_layout,
@@ -523,7 +523,7 @@ impl Backend for GpuBackend {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn") });
         for (ci, chunk) in pods.chunks(MAX_GROUPS as usize).enumerate() {
             let offset = (ci * MAX_GROUPS as usize * std::mem::size_of::<NnJobPod>()) as u64;
-            let size = (chunk.len() * std::mem::size_of::<NnJobPod>()) as u64;
+            let size = std::mem::size_of_val(chunk) as u64;
             let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("nn"),
                 layout: &self.nn_layout,
