@@ -1,6 +1,8 @@
 // ICP correspondence search: for every query point, its nearest reference point within
 // max_d2 (index, squared distance), ties to the lowest index — the WGSL twin of
-// icp::nearest_neighbours_ref. Brute force; dispatch (ceil(max_queries/64), jobs).
+// icp::nearest_neighbours_ref. Brute force; dispatch (ceil(max_queries/64), jobs). Products
+// are XORed with the job's zero padding so that the compiler cannot contract them into
+// multiply-adds: each is rounded on its own, as in Rust, and the squared distances match.
 
 struct NnJob {
     query_offset: u32,
@@ -34,7 +36,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
         let dx = p.x - q.x;
         let dy = p.y - q.y;
         let dz = p.z - q.z;
-        let d2 = dx * dx + dy * dy + dz * dz;
+        let d2 = bitcast<f32>(bitcast<u32>(dx * dx) ^ job.pad0) + bitcast<f32>(bitcast<u32>(dy * dy) ^ job.pad0) + bitcast<f32>(bitcast<u32>(dz * dz) ^ job.pad0);
         if (d2 <= job.max_d2 && (!found || d2 < best_d)) {
             best_j = j;
             best_d = d2;

@@ -1,6 +1,9 @@
 // Depth raycast over each environment's scene: the WGSL twin of src/raycast.rs.
 // One invocation per pixel of a job's region of interest; dispatch (ceil(max_pixels/64), jobs).
-// Only + - * / sqrt min max, in the same order as the Rust reference.
+// Only + - * / sqrt min max, in the same order as the Rust reference. Every product goes
+// through `mul`, which hides it from the compiler's multiply-add contraction (XOR with a
+// uniform zero the compiler cannot see through), so each product is rounded on its own as in
+// Rust and the two backends compute the same bits.
 
 struct Prim {
     center: vec3<f32>,
@@ -57,6 +60,15 @@ struct Job {
 
 const BIG: f32 = 3.4028235e38;
 
+// a * b, rounded before any later addition (cam.axis_x.w is always 0).
+fn mul(a: f32, b: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(a * b) ^ bitcast<u32>(cam.axis_x.w));
+}
+
+fn mulv(v: vec3<f32>, s: f32) -> vec3<f32> {
+    return vec3<f32>(mul(v.x, s), mul(v.y, s), mul(v.z, s));
+}
+
 fn hit_box(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
     let oc = o - p.center;
     var axes = array<vec3<f32>, 3>(p.axis_x, p.axis_y, p.axis_z);
@@ -65,8 +77,8 @@ fn hit_box(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
     var t1 = BIG;
     for (var k = 0u; k < 3u; k++) {
         let ax = axes[k];
-        let oo = oc.x * ax.x + oc.y * ax.y + oc.z * ax.z;
-        let dd = d.x * ax.x + d.y * ax.y + d.z * ax.z;
+        let oo = mul(oc.x, ax.x) + mul(oc.y, ax.y) + mul(oc.z, ax.z);
+        let dd = mul(d.x, ax.x) + mul(d.y, ax.y) + mul(d.z, ax.z);
         let h = half[k];
         if (dd == 0.0) {
             if (oo < -h || oo > h) {
@@ -89,7 +101,7 @@ fn hit_box(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
 }
 
 fn dot3(a: vec3<f32>, b: vec3<f32>) -> f32 {
-    return a.x * b.x + a.y * b.y + a.z * b.z;
+    return mul(a.x, b.x) + mul(a.y, b.y) + mul(a.z, b.z);
 }
 
 // First hit with the infinite cylinder of radius r around the axis, from the ray's
@@ -100,8 +112,8 @@ fn side_hit(op: vec3<f32>, dp: vec3<f32>, r: f32) -> f32 {
         return -1.0;
     }
     let tc = -dot3(op, dp) / qa;
-    let pc = op + dp * tc;
-    let h2 = r * r - dot3(pc, pc);
+    let pc = op + mulv(dp, tc);
+    let h2 = mul(r, r) - dot3(pc, pc);
     if (h2 < 0.0) {
         return -1.0;
     }
@@ -112,8 +124,8 @@ fn sphere_hit(o: vec3<f32>, d: vec3<f32>, c: vec3<f32>, r: f32) -> f32 {
     let oc = o - c;
     let dd = dot3(d, d);
     let tc = -dot3(oc, d) / dd;
-    let pc = oc + d * tc;
-    let h2 = r * r - dot3(pc, pc);
+    let pc = oc + mulv(d, tc);
+    let h2 = mul(r, r) - dot3(pc, pc);
     if (h2 < 0.0) {
         return -1.0;
     }
@@ -130,9 +142,9 @@ fn hit_capsule(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
     let h = p.half.z;
     let ao = dot3(oc, ax);
     let ad = dot3(d, ax);
-    let t = side_hit(oc + ax * (-ao), d + ax * (-ad), p.radius);
+    let t = side_hit(oc + mulv(ax, -ao), d + mulv(ax, -ad), p.radius);
     if (t > 0.0) {
-        let y = ao + t * ad;
+        let y = ao + mul(t, ad);
         if (y > -h && y < h) {
             return t;
         }
@@ -140,7 +152,7 @@ fn hit_capsule(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
     var best = -1.0;
     var ends = array<f32, 2>(-h, h);
     for (var k = 0u; k < 2u; k++) {
-        let t2 = sphere_hit(o, d, p.center + ax * ends[k], p.radius);
+        let t2 = sphere_hit(o, d, p.center + mulv(ax, ends[k]), p.radius);
         if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
             best = t2;
         }
@@ -155,12 +167,12 @@ fn hit_cylinder(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
     let r = p.radius;
     let ao = dot3(oc, ax);
     let ad = dot3(d, ax);
-    let op = oc + ax * (-ao);
-    let dp = d + ax * (-ad);
+    let op = oc + mulv(ax, -ao);
+    let dp = d + mulv(ax, -ad);
     var best = -1.0;
     let t = side_hit(op, dp, r);
     if (t > 0.0) {
-        let y = ao + t * ad;
+        let y = ao + mul(t, ad);
         if (y >= -h && y <= h) {
             best = t;
         }
@@ -170,8 +182,8 @@ fn hit_cylinder(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
         for (var k = 0u; k < 2u; k++) {
             let t2 = (caps[k] - ao) / ad;
             if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
-                let q = op + dp * t2;
-                if (dot3(q, q) <= r * r) {
+                let q = op + mulv(dp, t2);
+                if (dot3(q, q) <= mul(r, r)) {
                     best = t2;
                 }
             }
@@ -192,9 +204,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
     let u = (f32(c) - cam.cx) / cam.fx;
     let v = (f32(r) - cam.cy) / cam.fy;
     let d = vec3<f32>(
-        cam.axis_x.x * u + cam.axis_y.x * v + cam.axis_z.x,
-        cam.axis_x.y * u + cam.axis_y.y * v + cam.axis_z.y,
-        cam.axis_x.z * u + cam.axis_y.z * v + cam.axis_z.z,
+        mul(cam.axis_x.x, u) + mul(cam.axis_y.x, v) + cam.axis_z.x,
+        mul(cam.axis_x.y, u) + mul(cam.axis_y.y, v) + cam.axis_z.y,
+        mul(cam.axis_x.z, u) + mul(cam.axis_y.z, v) + cam.axis_z.z,
     );
     let o = cam.pos.xyz;
     var best = BIG;

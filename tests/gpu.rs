@@ -313,3 +313,52 @@ fn whole_icp_registrations_should_match_reference_backend() {
         }
     }
 }
+
+#[test]
+fn a_150_episode_grid_should_match_reference_backend() {
+    let Some(g) = gpu() else { return };
+    let model = ulag::batch::Model::new(Config::default()).unwrap();
+    let grid = ulag::grid::GridSpec {
+        modes: ulag::Mode::ALL.to_vec(),
+        shifts_cm: vec![2.0, 6.0, 10.0],
+        lags_ms: vec![0.0, 300.0],
+        seeds: 5,
+        seed_base: 0,
+    };
+    let specs = grid.episodes();
+    assert_eq!(specs.len(), 150);
+    let rows = |b: &dyn Backend| -> Vec<ulag::grid::EpisodeRow> {
+        let (out, _) = ulag::run_batch(&model, b, &specs, &ulag::RunOptions::default()).unwrap();
+        out.iter()
+            .map(|o| {
+                let mut r = ulag::grid::EpisodeRow::from_record(&o.record);
+                r.retarget_compute_ms = 0.0;
+                r
+            })
+            .collect()
+    };
+    let (a, b) = (rows(&CpuBackend), rows(g));
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.outcome, y.outcome, "{:?}", x.key());
+        assert_eq!(x.success, y.success);
+        let rel = |p: f64, q: f64| {
+            if p == q {
+                0.0
+            } else {
+                (p - q).abs() / p.abs().max(q.abs())
+            }
+        };
+        assert!(
+            rel(x.ee_travel_m, y.ee_travel_m) <= 1e-6
+                && rel(x.final_error_m, y.final_error_m) <= 1e-6,
+            "{:?}",
+            x.key()
+        );
+    }
+    if g.adapter().name.contains("llvmpipe") {
+        assert_eq!(
+            a, b,
+            "on lavapipe every deterministic column is bit-identical"
+        );
+    }
+}
