@@ -18,6 +18,7 @@ pub mod compare;
 pub mod config;
 pub mod contact;
 pub mod error;
+pub mod fastmath;
 pub mod figures;
 pub mod grid;
 pub mod icp;

@@ -89,14 +89,16 @@ impl CounterRng {
         [unit_f32(b[0]), unit_f32(b[1])]
     }
 
-    /// A standard normal draw (Box–Muller on lanes 2 and 3 of draw `counter`).
+    /// A standard normal draw (Box–Muller on lanes 2 and 3 of draw `counter`), with the
+    /// reproducible `ln` and `cos` of [`crate::fastmath`] so that the WGSL twin
+    /// (`shaders/fastmath.wgsl`) draws the same bits.
     #[inline]
     pub fn normal(&self, counter: u32) -> f32 {
         let b = self.bits(counter);
         // u1 in (0, 1] so that ln(u1) is finite.
         let u1 = 1.0 - unit_f32(b[2]);
         let u2 = unit_f32(b[3]);
-        (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+        (-2.0 * crate::fastmath::ln(u1)).sqrt() * crate::fastmath::cos_turns(u2)
     }
 }
 

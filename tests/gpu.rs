@@ -362,3 +362,79 @@ fn a_150_episode_grid_should_match_reference_backend() {
         );
     }
 }
+
+#[test]
+fn sensor_model_should_match_reference_backend() {
+    let Some(g) = gpu() else { return };
+    let cfg = Config::default();
+    let cam = Camera::new(&cfg.camera);
+    let pod = CameraPod::new(&cam);
+    let scenes = random_scenes(&cfg, 8, 4);
+    let mut jobs = Vec::new();
+    for (k, s) in scenes.iter().enumerate() {
+        // The cube's region (as the pipeline renders it) and a full frame, many ticks.
+        let cube = s.prims()[1];
+        let c = Vector3::new(
+            cube.center[0] as f64,
+            cube.center[1] as f64,
+            cube.center[2] as f64,
+        );
+        let pose = CubePose {
+            center: c,
+            yaw: 0.0,
+        };
+        let roi = cam.roi_of(&pose.corners(0.06), 3);
+        for tick in 0..6 {
+            jobs.push(CaptureJob {
+                env: k,
+                roi,
+                key: CaptureKey {
+                    seed: 1,
+                    episode: k as u32,
+                    tick,
+                },
+            });
+        }
+        jobs.push(CaptureJob {
+            env: k,
+            roi: cam.full(),
+            key: CaptureKey {
+                seed: 2,
+                episode: k as u32,
+                tick: 9,
+            },
+        });
+    }
+    let frames = CpuBackend.raycast(&pod, &scenes, &jobs).unwrap();
+    for sensor in [
+        cfg.sensor.clone(),
+        ulag::config::SensorConfig::clean(),
+        ulag::config::SensorConfig {
+            frame_dropout_prob: 0.5,
+            seg_spurious_prob: 0.5,
+            ..cfg.sensor.clone()
+        },
+    ] {
+        let a = CpuBackend.sense(&pod, &sensor, &jobs, &frames).unwrap();
+        let b = g.sense(&pod, &sensor, &jobs, &frames).unwrap();
+        let mut points = 0;
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(x.dropped, y.dropped, "job {k}: dropout");
+            assert_eq!(x.label, y.label, "job {k}: segmentation");
+            assert_eq!(x.cloud.len(), y.cloud.len(), "job {k}: cloud size");
+            for (p, q) in x.depth.iter().zip(&y.depth) {
+                assert!((p - q).abs() <= 1e-5, "job {k}: depth {p} vs {q}");
+            }
+            for (p, q) in x.cloud.iter().zip(&y.cloud) {
+                for i in 0..3 {
+                    assert!((p[i] - q[i]).abs() <= 1e-5, "job {k}: point");
+                }
+            }
+            if g.adapter().name.contains("llvmpipe") {
+                assert_eq!(x, y, "job {k}: lavapipe should match the CPU bit for bit");
+            }
+            points += x.cloud.len();
+        }
+        assert!(points > 1000);
+    }
+}

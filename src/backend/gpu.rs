@@ -1,9 +1,11 @@
 //! The wgpu backend: WGSL compute kernels for the batched stages, held to parity with the CPU
 //! reference by tests.
 //!
-//! On the GPU today: the depth raycast (`shaders/raycast.wgsl`) and the ICP correspondence
-//! search (`shaders/nn.wgsl`). The sensor model and the particle-filter steps still run the
-//! CPU reference inside this backend (issue #5 ports them next); [`GpuBackend::name`] says so.
+//! On the GPU today: the depth raycast (`shaders/raycast.wgsl`), the sensor model and
+//! back-projection (`shaders/sense.wgsl`, with the reproducible random numbers and
+//! transcendentals of `shaders/fastmath.wgsl`) and the ICP correspondence search
+//! (`shaders/nn.wgsl`). The particle-filter steps still run the CPU reference inside this
+//! backend (issue #5 ports them next); [`GpuBackend::name`] says so.
 //!
 //! One [`GpuBackend`] holds the device, queue, pipelines and explicit bind-group layouts, built
 //! once; storage and staging buffers are reused and only grow. Each stage makes one
@@ -28,6 +30,9 @@ use crate::sensor::SensedFrame;
 const READBACK_TIMEOUT: Duration = Duration::from_secs(60);
 /// Workgroups per dimension the kernels may use (WebGPU's guaranteed limit).
 const MAX_GROUPS: u32 = 65_535;
+/// Jobs per dispatch: under MAX_GROUPS, and a multiple of 64 so that every chunk's offset into
+/// the job and flag buffers keeps the 256-byte storage-offset alignment.
+const JOB_CHUNK: usize = 65_280;
 
 /// The raycast kernel's per-job record (layout matches `Job` in raycast.wgsl).
 #[repr(C)]
@@ -53,6 +58,35 @@ pub struct NnJobPod {
     pub out_offset: u32,
     pub max_d2: f32,
     pub _pad: [u32; 2],
+}
+
+/// The sensor kernel's per-job record (layout matches `SenseJob` in sense.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct SenseJobPod {
+    pub r0: u32,
+    pub c0: u32,
+    pub w: u32,
+    pub h: u32,
+    pub offset: u32,
+    pub seed: u32,
+    pub episode: u32,
+    pub tick: u32,
+}
+
+/// The sensor kernel's parameters (layout matches `SenseParams` in sense.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct SenseParamsPod {
+    pub base: f32,
+    pub quad: f32,
+    pub p_invalid: f32,
+    pub p_drop: f32,
+    pub p_spurious: f32,
+    pub p_dropout: f32,
+    /// Always 0: the kernels XOR products with it to block multiply-add contraction.
+    pub zero: u32,
+    pub _pad: u32,
 }
 
 /// What adapter a backend runs on.
@@ -92,7 +126,8 @@ impl Grow {
     fn get(&mut self, device: &wgpu::Device, size: u64) -> &wgpu::Buffer {
         let size = size.max(16).next_multiple_of(16);
         if self.buf.as_ref().is_none_or(|b| b.size() < size) {
-            let cap = size.next_power_of_two();
+            // Grow in 1 MiB steps (not powers of two: bindings must stay under the limit).
+            let cap = size.next_multiple_of(1 << 20);
             self.buf = Some(device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(self.label),
                 size: cap,
@@ -114,6 +149,14 @@ struct Buffers {
     nn_jobs: Grow,
     nn_index: Grow,
     nn_d2: Grow,
+    sense_params: wgpu::Buffer,
+    sense_jobs: Grow,
+    sense_in_depth: Grow,
+    sense_in_label: Grow,
+    sense_depth: Grow,
+    sense_label: Grow,
+    sense_point: Grow,
+    sense_dropped: Grow,
     staging: Grow,
 }
 
@@ -126,8 +169,12 @@ pub struct GpuBackend {
     raycast: wgpu::ComputePipeline,
     nn_layout: wgpu::BindGroupLayout,
     nn: wgpu::ComputePipeline,
+    sense_layout: wgpu::BindGroupLayout,
+    sense: wgpu::ComputePipeline,
     buffers: Mutex<Buffers>,
     cpu: CpuBackend,
+    /// Most pixels one dispatch may cover (16-byte points under the binding limit).
+    max_pixels: usize,
 }
 
 fn gpu_err(message: impl std::fmt::Display) -> Error {
@@ -150,10 +197,18 @@ fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-/// The WGSL sources, by file name (validated by a test with naga).
-pub const SHADERS: [(&str, &str); 2] = [
+/// The WGSL sources, by file name (validated by a test with naga); `sense.wgsl` is built with
+/// `fastmath.wgsl` prepended.
+pub const SHADERS: [(&str, &str); 3] = [
     ("raycast.wgsl", include_str!("../../shaders/raycast.wgsl")),
     ("nn.wgsl", include_str!("../../shaders/nn.wgsl")),
+    (
+        "sense.wgsl",
+        concat!(
+            include_str!("../../shaders/fastmath.wgsl"),
+            include_str!("../../shaders/sense.wgsl")
+        ),
+    ),
 ];
 
 impl GpuBackend {
@@ -174,14 +229,16 @@ impl GpuBackend {
     /// Build the backend on a given adapter.
     pub fn with_adapter(adapter: wgpu::Adapter) -> Result<Self> {
         let info = adapter.get_info();
-        let limits = wgpu::Limits {
-            max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size,
-            max_buffer_size: adapter.limits().max_buffer_size,
-            ..wgpu::Limits::downlevel_defaults()
-        };
+        let limits = adapter.limits();
+        if limits.max_storage_buffers_per_shader_stage < 8 {
+            return Err(gpu_err(format!(
+                "{}: the kernels need 8 storage buffers per stage, the adapter offers {}",
+                info.name, limits.max_storage_buffers_per_shader_stage
+            )));
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("ulag"),
-            required_limits: limits,
+            required_limits: limits.clone(),
             ..Default::default()
         }))
         .map_err(|e| gpu_err(format!("cannot open a device on {}: {e}", info.name)))?;
@@ -240,6 +297,25 @@ impl GpuBackend {
                 storage(3, false),
             ],
         );
+        let uniform1 = wgpu::BindGroupLayoutEntry {
+            binding: 1,
+            ..uniform
+        };
+        let (sense_layout, sense) = make(
+            "sense.wgsl",
+            SHADERS[2].1,
+            &[
+                uniform,
+                uniform1,
+                storage(2, true),
+                storage(3, true),
+                storage(4, true),
+                storage(5, false),
+                storage(6, false),
+                storage(7, false),
+                storage(8, false),
+            ],
+        );
         use wgpu::BufferUsages as U;
         let st = U::STORAGE | U::COPY_DST;
         let out = U::STORAGE | U::COPY_SRC;
@@ -258,6 +334,19 @@ impl GpuBackend {
             nn_jobs: Grow::new("nn jobs", st),
             nn_index: Grow::new("nn index", out),
             nn_d2: Grow::new("nn d2", out),
+            sense_params: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("sense params"),
+                size: std::mem::size_of::<SenseParamsPod>() as u64,
+                usage: U::UNIFORM | U::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            sense_jobs: Grow::new("sense jobs", st),
+            sense_in_depth: Grow::new("sense true depth", st),
+            sense_in_label: Grow::new("sense true labels", st),
+            sense_depth: Grow::new("sense depth", out),
+            sense_label: Grow::new("sense labels", out),
+            sense_point: Grow::new("sense points", out),
+            sense_dropped: Grow::new("sense dropped", out),
             staging: Grow::new("staging", U::MAP_READ | U::COPY_DST),
         };
         Ok(Self {
@@ -275,8 +364,11 @@ impl GpuBackend {
             raycast,
             nn_layout,
             nn,
+            sense_layout,
+            sense,
             buffers: Mutex::new(buffers),
             cpu: CpuBackend,
+            max_pixels: (limits.max_storage_buffer_binding_size / 16).min(1 << 24) as usize,
         })
     }
 
@@ -285,61 +377,28 @@ impl GpuBackend {
         &self.adapter
     }
 
-    /// Copy `parts` (buffer, bytes) into one staging buffer after `enc`'s work, submit, wait
-    /// (with a timeout) and return each part's bytes.
-    fn submit_and_read(
-        &self,
-        bufs: &mut Buffers,
-        mut enc: wgpu::CommandEncoder,
-        parts: &[(&wgpu::Buffer, u64)],
-    ) -> Result<Vec<Vec<u8>>> {
-        let total: u64 = parts.iter().map(|p| p.1.next_multiple_of(256)).sum();
-        let staging = bufs.staging.get(&self.device, total).clone();
-        let mut off = 0;
-        for (b, n) in parts {
-            if *n > 0 {
-                enc.copy_buffer_to_buffer(b, 0, &staging, off, *n);
+    /// Split consecutive jobs into groups whose pixels fit one binding of the largest
+    /// per-pixel output (16-byte points) under the adapter's storage-binding limit.
+    fn pixel_groups(&self, pixels: impl Iterator<Item = usize>) -> Vec<std::ops::Range<usize>> {
+        let budget = self.max_pixels.max(1);
+        let mut groups = Vec::new();
+        let (mut start, mut sum, mut n) = (0usize, 0usize, 0usize);
+        for (i, px) in pixels.enumerate() {
+            if sum + px > budget && i > start {
+                groups.push(start..i);
+                start = i;
+                sum = 0;
             }
-            off += n.next_multiple_of(256);
+            sum += px;
+            n = i + 1;
         }
-        let idx = self.queue.submit([enc.finish()]);
-        let slice = staging.slice(..total.max(16));
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: Some(idx),
-                timeout: Some(READBACK_TIMEOUT),
-            })
-            .map_err(|e| gpu_err(format!("waiting for the GPU: {e}")))?;
-        rx.recv_timeout(READBACK_TIMEOUT)
-            .map_err(|_| gpu_err("readback timed out"))?
-            .map_err(|e| gpu_err(format!("readback failed: {e}")))?;
-        let out = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| gpu_err(format!("mapping the readback: {e}")))?;
-            let mut out = Vec::with_capacity(parts.len());
-            let mut off = 0usize;
-            for (_, n) in parts {
-                out.push(view[off..off + *n as usize].to_vec());
-                off += n.next_multiple_of(256) as usize;
-            }
-            out
-        };
-        staging.unmap();
-        Ok(out)
-    }
-}
-
-impl Backend for GpuBackend {
-    fn name(&self) -> String {
-        format!("gpu: {} (raycast and ICP correspondences on the GPU; sensor model and PF on the CPU reference)", self.adapter)
+        if n > start {
+            groups.push(start..n);
+        }
+        groups
     }
 
-    fn raycast(
+    fn raycast_chunk(
         &self,
         cam: &CameraPod,
         scenes: &[Scene],
@@ -383,7 +442,7 @@ impl Backend for GpuBackend {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("raycast"),
             });
-        // Jobs in chunks of at most 65,535 (the workgroups-per-dimension limit).
+        // Jobs in chunks under the workgroups-per-dimension limit.
         let job_buf = bufs
             .ray_jobs
             .get(
@@ -393,8 +452,8 @@ impl Backend for GpuBackend {
             .clone();
         self.queue
             .write_buffer(&job_buf, 0, bytemuck::cast_slice(&pods));
-        for (ci, chunk) in pods.chunks(MAX_GROUPS as usize).enumerate() {
-            let offset = (ci * MAX_GROUPS as usize * std::mem::size_of::<RayJobPod>()) as u64;
+        for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
+            let offset = (ci * JOB_CHUNK * std::mem::size_of::<RayJobPod>()) as u64;
             let size = std::mem::size_of_val(chunk) as u64;
             let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("raycast"),
@@ -459,6 +518,248 @@ impl Backend for GpuBackend {
             .collect())
     }
 
+    fn sense_chunk(
+        &self,
+        cam: &CameraPod,
+        cfg: &SensorConfig,
+        jobs: &[CaptureJob],
+        frames: &[DepthFrame],
+    ) -> Result<Vec<SensedFrame>> {
+        if jobs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut pods = Vec::with_capacity(jobs.len());
+        let mut depth_in: Vec<f32> = Vec::new();
+        let mut label_in: Vec<u32> = Vec::new();
+        for (j, f) in jobs.iter().zip(frames) {
+            pods.push(SenseJobPod {
+                r0: f.roi.r0,
+                c0: f.roi.c0,
+                w: f.roi.width(),
+                h: f.roi.height(),
+                offset: depth_in.len() as u32,
+                seed: j.key.seed,
+                episode: j.key.episode,
+                tick: j.key.tick,
+            });
+            depth_in.extend_from_slice(&f.depth);
+            label_in.extend(f.label.iter().map(|&l| l as u32));
+        }
+        let total = depth_in.len() as u64;
+        let params = SenseParamsPod {
+            base: cfg.depth_noise_base_m as f32,
+            quad: cfg.depth_noise_quad_per_m as f32,
+            p_invalid: cfg.invalid_pixel_prob as f32,
+            p_drop: cfg.seg_drop_prob as f32,
+            p_spurious: cfg.seg_spurious_prob as f32,
+            p_dropout: cfg.frame_dropout_prob as f32,
+            zero: 0,
+            _pad: 0,
+        };
+        let mut bufs = self
+            .buffers
+            .lock()
+            .map_err(|_| gpu_err("buffer lock poisoned"))?;
+        let bufs = &mut *bufs;
+        self.queue
+            .write_buffer(&bufs.camera, 0, bytemuck::bytes_of(cam));
+        self.queue
+            .write_buffer(&bufs.sense_params, 0, bytemuck::bytes_of(&params));
+        let dbuf = bufs.sense_in_depth.get(&self.device, total * 4).clone();
+        self.queue
+            .write_buffer(&dbuf, 0, bytemuck::cast_slice(&depth_in));
+        let lbuf = bufs.sense_in_label.get(&self.device, total * 4).clone();
+        self.queue
+            .write_buffer(&lbuf, 0, bytemuck::cast_slice(&label_in));
+        let jbuf = bufs
+            .sense_jobs
+            .get(&self.device, std::mem::size_of_val(pods.as_slice()) as u64)
+            .clone();
+        self.queue
+            .write_buffer(&jbuf, 0, bytemuck::cast_slice(&pods));
+        let od = bufs.sense_depth.get(&self.device, total * 4).clone();
+        let ol = bufs.sense_label.get(&self.device, total * 4).clone();
+        let op = bufs.sense_point.get(&self.device, total * 16).clone();
+        let odr = bufs
+            .sense_dropped
+            .get(&self.device, pods.len() as u64 * 4)
+            .clone();
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("sense"),
+            });
+        for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
+            let offset = (ci * JOB_CHUNK * std::mem::size_of::<SenseJobPod>()) as u64;
+            let dropped_offset = (ci * JOB_CHUNK * 4) as u64;
+            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("sense"),
+                layout: &self.sense_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: bufs.camera.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: bufs.sense_params.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &jbuf,
+                            offset,
+                            size: wgpu::BufferSize::new(std::mem::size_of_val(chunk) as u64),
+                        }),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: dbuf.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 4,
+                        resource: lbuf.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 5,
+                        resource: od.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 6,
+                        resource: ol.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 7,
+                        resource: op.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 8,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &odr,
+                            offset: dropped_offset,
+                            size: wgpu::BufferSize::new(chunk.len() as u64 * 4),
+                        }),
+                    },
+                ],
+            });
+            let max_px = chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0);
+            let groups_x = max_px.div_ceil(64).max(1);
+            if groups_x > MAX_GROUPS {
+                return Err(gpu_err(format!(
+                    "a region of {max_px} pixels exceeds one dispatch ({} pixels)",
+                    MAX_GROUPS * 64
+                )));
+            }
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("sense"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.sense);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(groups_x, chunk.len() as u32, 1);
+        }
+        let data = self.submit_and_read(
+            bufs,
+            enc,
+            &[
+                (&od, total * 4),
+                (&ol, total * 4),
+                (&op, total * 16),
+                (&odr, pods.len() as u64 * 4),
+            ],
+        )?;
+        let d: &[f32] = bytemuck::cast_slice(&data[0]);
+        let l: &[u32] = bytemuck::cast_slice(&data[1]);
+        let pts: &[[f32; 4]] = bytemuck::cast_slice(&data[2]);
+        let dropped: &[u32] = bytemuck::cast_slice(&data[3]);
+        Ok(pods
+            .iter()
+            .zip(frames)
+            .enumerate()
+            .map(|(k, (p, f))| {
+                let (a, b) = (p.offset as usize, p.offset as usize + f.roi.len());
+                SensedFrame {
+                    roi: f.roi,
+                    dropped: dropped[k] != 0,
+                    depth: d[a..b].to_vec(),
+                    label: l[a..b].iter().map(|&x| x as u8).collect(),
+                    cloud: pts[a..b]
+                        .iter()
+                        .filter(|q| q[3] == 1.0)
+                        .map(|q| [q[0], q[1], q[2]])
+                        .collect(),
+                }
+            })
+            .collect())
+    }
+
+    /// Copy `parts` (buffer, bytes) into one staging buffer after `enc`'s work, submit, wait
+    /// (with a timeout) and return each part's bytes.
+    fn submit_and_read(
+        &self,
+        bufs: &mut Buffers,
+        mut enc: wgpu::CommandEncoder,
+        parts: &[(&wgpu::Buffer, u64)],
+    ) -> Result<Vec<Vec<u8>>> {
+        let total: u64 = parts.iter().map(|p| p.1.next_multiple_of(256)).sum();
+        let staging = bufs.staging.get(&self.device, total).clone();
+        let mut off = 0;
+        for (b, n) in parts {
+            if *n > 0 {
+                enc.copy_buffer_to_buffer(b, 0, &staging, off, *n);
+            }
+            off += n.next_multiple_of(256);
+        }
+        let idx = self.queue.submit([enc.finish()]);
+        let slice = staging.slice(..total.max(16));
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: Some(READBACK_TIMEOUT),
+            })
+            .map_err(|e| gpu_err(format!("waiting for the GPU: {e}")))?;
+        rx.recv_timeout(READBACK_TIMEOUT)
+            .map_err(|_| gpu_err("readback timed out"))?
+            .map_err(|e| gpu_err(format!("readback failed: {e}")))?;
+        let out = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| gpu_err(format!("mapping the readback: {e}")))?;
+            let mut out = Vec::with_capacity(parts.len());
+            let mut off = 0usize;
+            for (_, n) in parts {
+                out.push(view[off..off + *n as usize].to_vec());
+                off += n.next_multiple_of(256) as usize;
+            }
+            out
+        };
+        staging.unmap();
+        Ok(out)
+    }
+}
+
+impl Backend for GpuBackend {
+    fn name(&self) -> String {
+        format!("gpu: {} (raycast, sensor model and ICP correspondences on the GPU; PF steps on the CPU reference)", self.adapter)
+    }
+
+    fn raycast(
+        &self,
+        cam: &CameraPod,
+        scenes: &[Scene],
+        jobs: &[CaptureJob],
+    ) -> Result<Vec<DepthFrame>> {
+        let mut out = Vec::with_capacity(jobs.len());
+        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len())) {
+            out.extend(self.raycast_chunk(cam, scenes, &jobs[r])?);
+        }
+        Ok(out)
+    }
+
     fn sense(
         &self,
         cam: &CameraPod,
@@ -466,7 +767,11 @@ impl Backend for GpuBackend {
         jobs: &[CaptureJob],
         frames: &[DepthFrame],
     ) -> Result<Vec<SensedFrame>> {
-        self.cpu.sense(cam, cfg, jobs, frames)
+        let mut out = Vec::with_capacity(jobs.len());
+        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len())) {
+            out.extend(self.sense_chunk(cam, cfg, &jobs[r.clone()], &frames[r])?);
+        }
+        Ok(out)
     }
 
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
@@ -521,8 +826,8 @@ impl Backend for GpuBackend {
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn") });
-        for (ci, chunk) in pods.chunks(MAX_GROUPS as usize).enumerate() {
-            let offset = (ci * MAX_GROUPS as usize * std::mem::size_of::<NnJobPod>()) as u64;
+        for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
+            let offset = (ci * JOB_CHUNK * std::mem::size_of::<NnJobPod>()) as u64;
             let size = std::mem::size_of_val(chunk) as u64;
             let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("nn"),

@@ -8,7 +8,9 @@ mod cpu;
 mod gpu;
 
 pub use cpu::CpuBackend;
-pub use gpu::{AdapterDescription, GpuBackend, NnJobPod, RayJobPod, SHADERS};
+pub use gpu::{
+    AdapterDescription, GpuBackend, NnJobPod, RayJobPod, SenseJobPod, SenseParamsPod, SHADERS,
+};
 
 use crate::camera::Roi;
 use crate::config::SensorConfig;

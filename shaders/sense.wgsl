@@ -1,0 +1,137 @@
+// The sensor model over every job's rendered region (the WGSL twin of src/sensor.rs):
+// whole-frame dropout, invalid pixels, depth noise σ(d) = base + quad·d², silhouette
+// segmentation errors judged on the true labels, and back-projection of the sensed cube
+// pixels. One invocation per pixel; dispatch (ceil(max_pixels/64), jobs). Requires
+// fastmath.wgsl (prepended when the module is built).
+
+struct Camera {
+    axis_x: vec4<f32>,
+    axis_y: vec4<f32>,
+    axis_z: vec4<f32>,
+    pos: vec4<f32>,
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    width: u32,
+    height: u32,
+    near: f32,
+    far: f32,
+}
+
+struct SenseParams {
+    base: f32,
+    quad: f32,
+    p_invalid: f32,
+    p_drop: f32,
+    p_spurious: f32,
+    p_dropout: f32,
+    zero: u32,
+    pad0: u32,
+}
+
+struct SenseJob {
+    r0: u32,
+    c0: u32,
+    w: u32,
+    h: u32,
+    offset: u32,
+    seed: u32,
+    episode: u32,
+    tick: u32,
+}
+
+@group(0) @binding(0) var<uniform> cam: Camera;
+@group(0) @binding(1) var<uniform> params: SenseParams;
+@group(0) @binding(2) var<storage, read> jobs: array<SenseJob>;
+@group(0) @binding(3) var<storage, read> true_depth: array<f32>;
+@group(0) @binding(4) var<storage, read> true_label: array<u32>;
+@group(0) @binding(5) var<storage, read_write> out_depth: array<f32>;
+@group(0) @binding(6) var<storage, read_write> out_label: array<u32>;
+@group(0) @binding(7) var<storage, read_write> out_point: array<vec4<f32>>;
+@group(0) @binding(8) var<storage, read_write> out_dropped: array<u32>;
+
+const CUBE: u32 = 2u;
+
+fn label_at(job: SenseJob, r: i32, c: i32) -> u32 {
+    if (r < 0 || c < 0 || r >= i32(job.h) || c >= i32(job.w)) {
+        return 0u;
+    }
+    return true_label[job.offset + u32(r) * job.w + u32(c)];
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg: vec3<u32>) {
+    ZERO = params.zero;
+    let job = jobs[wg.y];
+    let i = gid.x;
+    if (i >= job.w * job.h) {
+        return;
+    }
+    let k = job.offset + i;
+    var dropped = false;
+    if (params.p_dropout > 0.0) {
+        dropped = rng_uniform(rng_key(job.seed, job.episode, job.tick, 6u), 0u) < params.p_dropout;
+    }
+    if (i == 0u) {
+        out_dropped[wg.y] = select(0u, 1u, dropped);
+    }
+    if (dropped) {
+        out_depth[k] = 0.0;
+        out_label[k] = 0u;
+        out_point[k] = vec4<f32>(0.0);
+        return;
+    }
+    let lr = i32(i / job.w);
+    let lc = i32(i % job.w);
+    let r = job.r0 + u32(lr);
+    let c = job.c0 + u32(lc);
+    let counter = r * cam.width + c;
+    var d = true_depth[k];
+    if (d > 0.0) {
+        if (params.p_invalid > 0.0 && rng_uniform(rng_key(job.seed, job.episode, job.tick, 4u), counter) < params.p_invalid) {
+            d = 0.0;
+        } else if (params.base > 0.0 || params.quad > 0.0) {
+            let sigma = params.base + mulz(mulz(params.quad, d), d);
+            d = d + mulz(sigma, rng_normal(rng_key(job.seed, job.episode, job.tick, 3u), counter));
+            if (d < cam.near || d > cam.far) {
+                d = 0.0;
+            }
+        }
+    }
+    let l = true_label[k];
+    var n_cube = false;
+    var n_other = false;
+    let nb = array<vec2<i32>, 4>(vec2<i32>(-1, 0), vec2<i32>(1, 0), vec2<i32>(0, -1), vec2<i32>(0, 1));
+    for (var q = 0u; q < 4u; q++) {
+        let nl = label_at(job, lr + nb[q].x, lc + nb[q].y);
+        if (nl == CUBE) {
+            n_cube = true;
+        } else {
+            n_other = true;
+        }
+    }
+    var sensed = l;
+    let seg_key = rng_key(job.seed, job.episode, job.tick, 5u);
+    if (l == CUBE) {
+        if (params.p_drop > 0.0 && n_other && rng_uniform(seg_key, counter) < params.p_drop) {
+            sensed = 0u;
+        }
+    } else if (params.p_spurious > 0.0 && n_cube && rng_uniform(seg_key, counter) < params.p_spurious) {
+        sensed = CUBE;
+    }
+    var point = vec4<f32>(0.0);
+    if (sensed == CUBE && d > 0.0) {
+        let u = (f32(c) - cam.cx) / cam.fx;
+        let v = (f32(r) - cam.cy) / cam.fy;
+        let dir = vec3<f32>(
+            mulz(cam.axis_x.x, u) + mulz(cam.axis_y.x, v) + cam.axis_z.x,
+            mulz(cam.axis_x.y, u) + mulz(cam.axis_y.y, v) + cam.axis_z.y,
+            mulz(cam.axis_x.z, u) + mulz(cam.axis_y.z, v) + cam.axis_z.z,
+        );
+        point = vec4<f32>(cam.pos.x + mulz(dir.x, d), cam.pos.y + mulz(dir.y, d), cam.pos.z + mulz(dir.z, d), 1.0);
+    }
+    out_depth[k] = d;
+    out_label[k] = sensed;
+    out_point[k] = point;
+}
