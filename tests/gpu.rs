@@ -438,3 +438,97 @@ fn sensor_model_should_match_reference_backend() {
         assert!(points > 1000);
     }
 }
+
+#[test]
+fn pf_steps_should_match_reference_backend() {
+    let Some(g) = gpu() else { return };
+    use ulag::pf::{update_batch, PfBatch, PfJob, PfParams};
+    let cfg = Config::default();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(31);
+    for n in [128usize, 64, 100] {
+        let params = PfParams {
+            particles: n,
+            ..PfParams::from_config(&cfg.pf)
+        };
+        let envs = 40;
+        let mut a = PfBatch::new(envs, n);
+        let truths: Vec<[f32; 3]> = (0..envs)
+            .map(|_| {
+                [
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.1..0.1),
+                    0.02,
+                ]
+            })
+            .collect();
+        let job = |e: usize, tick: u32, z: [f32; 3], rng: &mut rand::rngs::StdRng| PfJob {
+            offset: (e * n) as u32,
+            seed: 3,
+            episode: e as u32,
+            tick,
+            z: [
+                z[0] + rng.random_range(-0.002..0.002),
+                z[1] + rng.random_range(-0.002..0.002),
+                z[2],
+            ],
+            dt: 0.1 * (1 + tick % 5) as f32,
+            sigma: [0.0023, 0.0023, 0.0022],
+            use_z: 1.0,
+        };
+        let init: Vec<PfJob> = (0..envs).map(|e| job(e, 0, truths[e], &mut rng)).collect();
+        CpuBackend
+            .pf_seed(&mut a, &init, ulag::rng::Stream::PfInit, 3)
+            .unwrap();
+        let mut b = a.clone();
+        for step in 1..=5u32 {
+            // Some environments teleport, some see an outlying z, some are left out.
+            let jobs: Vec<PfJob> = (0..envs)
+                .filter(|e| (e + step as usize) % 7 != 0)
+                .map(|e| {
+                    let mut z = truths[e];
+                    if e % 5 == 1 && step >= 3 {
+                        z[0] += 0.08;
+                    }
+                    if e % 6 == 2 && step == 2 {
+                        z[2] -= 0.03;
+                    }
+                    job(e, step * 10, z, &mut rng)
+                })
+                .collect();
+            let ra = update_batch(&CpuBackend, &params, &mut a, &jobs).unwrap();
+            let rb = update_batch(g, &params, &mut b, &jobs).unwrap();
+            for (x, y) in ra.iter().zip(&rb) {
+                assert_eq!(
+                    (x.reseeded, x.resampled, x.z_outlier),
+                    (y.reseeded, y.resampled, y.z_outlier),
+                    "n {n} step {step}: decisions"
+                );
+                assert!(
+                    (x.ess_before - y.ess_before).abs() <= 1e-5 * x.ess_before.abs(),
+                    "n {n} step {step}: ESS"
+                );
+            }
+            for (p, q) in a.pos.iter().zip(&b.pos) {
+                for k in 0..3 {
+                    assert!(
+                        (p[k] - q[k]).abs() <= 1e-5 * p[k].abs().max(1e-3),
+                        "n {n} step {step}: particle"
+                    );
+                }
+            }
+            for (p, q) in a.weight.iter().zip(&b.weight) {
+                assert!(
+                    (p - q).abs() <= 1e-5 * p.abs().max(1e-12),
+                    "n {n} step {step}: weight"
+                );
+            }
+            if g.adapter().name.contains("llvmpipe") {
+                assert_eq!(
+                    a, b,
+                    "n {n} step {step}: lavapipe should match the CPU bit for bit"
+                );
+                assert_eq!(ra, rb);
+            }
+        }
+    }
+}

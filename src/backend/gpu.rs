@@ -4,8 +4,8 @@
 //! On the GPU today: the depth raycast (`shaders/raycast.wgsl`), the sensor model and
 //! back-projection (`shaders/sense.wgsl`, with the reproducible random numbers and
 //! transcendentals of `shaders/fastmath.wgsl`) and the ICP correspondence search
-//! (`shaders/nn.wgsl`). The particle-filter steps still run the CPU reference inside this
-//! backend (issue #5 ports them next); [`GpuBackend::name`] says so.
+//! (`shaders/nn.wgsl`), and the particle filter's predict, gate, seed, weight, normalise/ESS
+//! and low-variance resampling steps (`shaders/pf.wgsl`): every batched stage.
 //!
 //! One [`GpuBackend`] holds the device, queue, pipelines and explicit bind-group layouts, built
 //! once; storage and staging buffers are reused and only grow. Each stage makes one
@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use bytemuck::{Pod, Zeroable};
 
-use super::{Backend, CaptureJob, CpuBackend, NnJob};
+use super::{Backend, CaptureJob, NnJob};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
 use crate::pf::{Gate, PfBatch, PfJob, PfParams};
@@ -89,6 +89,45 @@ pub struct SenseParamsPod {
     pub _pad: u32,
 }
 
+/// The PF kernels' parameters (layout matches `PfParams` in pf.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct PfParamsPod {
+    pub base: [f32; 4],
+    pub q: [f32; 4],
+    pub gate_sigma: f32,
+    pub collapse_frac: f32,
+    pub resample_frac: f32,
+    pub n: u32,
+    pub stream: u32,
+    pub axes: u32,
+    /// Always 0 (blocks multiply-add contraction in the kernels).
+    pub zero: u32,
+    pub _pad: u32,
+}
+
+/// A binding of `size` bytes at `offset` of `buffer`.
+fn bind(buffer: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::BindingResource<'_> {
+    wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+        buffer,
+        offset,
+        size: wgpu::BufferSize::new(size),
+    })
+}
+
+/// The PF kernel entry points, in `pf.wgsl`.
+#[derive(Debug, Clone, Copy)]
+enum PfStep {
+    Predict = 0,
+    Seed = 1,
+    Gate = 2,
+    Weigh = 3,
+    Normalise = 4,
+    Resample = 5,
+}
+
+const PF_ENTRIES: [&str; 6] = ["predict", "seed", "gate", "weigh", "normalise", "resample"];
+
 /// What adapter a backend runs on.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct AdapterDescription {
@@ -157,6 +196,12 @@ struct Buffers {
     sense_label: Grow,
     sense_point: Grow,
     sense_dropped: Grow,
+    pf_params: wgpu::Buffer,
+    pf_jobs: Grow,
+    pf_pos: Grow,
+    pf_weight: Grow,
+    pf_out: Grow,
+    pf_scratch: Grow,
     staging: Grow,
 }
 
@@ -171,8 +216,9 @@ pub struct GpuBackend {
     nn: wgpu::ComputePipeline,
     sense_layout: wgpu::BindGroupLayout,
     sense: wgpu::ComputePipeline,
+    pf_layout: wgpu::BindGroupLayout,
+    pf: Vec<wgpu::ComputePipeline>,
     buffers: Mutex<Buffers>,
-    cpu: CpuBackend,
     /// Most pixels one dispatch may cover (16-byte points under the binding limit).
     max_pixels: usize,
 }
@@ -199,7 +245,7 @@ fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 
 /// The WGSL sources, by file name (validated by a test with naga); `sense.wgsl` is built with
 /// `fastmath.wgsl` prepended.
-pub const SHADERS: [(&str, &str); 3] = [
+pub const SHADERS: [(&str, &str); 4] = [
     ("raycast.wgsl", include_str!("../../shaders/raycast.wgsl")),
     ("nn.wgsl", include_str!("../../shaders/nn.wgsl")),
     (
@@ -207,6 +253,13 @@ pub const SHADERS: [(&str, &str); 3] = [
         concat!(
             include_str!("../../shaders/fastmath.wgsl"),
             include_str!("../../shaders/sense.wgsl")
+        ),
+    ),
+    (
+        "pf.wgsl",
+        concat!(
+            include_str!("../../shaders/fastmath.wgsl"),
+            include_str!("../../shaders/pf.wgsl")
         ),
     ),
 ];
@@ -316,6 +369,40 @@ impl GpuBackend {
                 storage(8, false),
             ],
         );
+        // The PF kernels: six entry points of one module, one layout.
+        let pf_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("pf.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SHADERS[3].1.into()),
+        });
+        let pf_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("pf.wgsl"),
+            entries: &[
+                uniform,
+                storage(1, true),
+                storage(2, false),
+                storage(3, false),
+                storage(4, false),
+                storage(5, false),
+            ],
+        });
+        let pf_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("pf.wgsl"),
+            bind_group_layouts: &[Some(&pf_layout)],
+            immediate_size: 0,
+        });
+        let pf: Vec<wgpu::ComputePipeline> = PF_ENTRIES
+            .iter()
+            .map(|e| {
+                device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(e),
+                    layout: Some(&pf_pl),
+                    module: &pf_module,
+                    entry_point: Some(e),
+                    compilation_options: Default::default(),
+                    cache: None,
+                })
+            })
+            .collect();
         use wgpu::BufferUsages as U;
         let st = U::STORAGE | U::COPY_DST;
         let out = U::STORAGE | U::COPY_SRC;
@@ -347,6 +434,17 @@ impl GpuBackend {
             sense_label: Grow::new("sense labels", out),
             sense_point: Grow::new("sense points", out),
             sense_dropped: Grow::new("sense dropped", out),
+            pf_params: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("pf params"),
+                size: std::mem::size_of::<PfParamsPod>() as u64,
+                usage: U::UNIFORM | U::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            pf_jobs: Grow::new("pf jobs", st),
+            pf_pos: Grow::new("pf positions", st | U::COPY_SRC),
+            pf_weight: Grow::new("pf weights", st | U::COPY_SRC),
+            pf_out: Grow::new("pf per-job results", st | U::COPY_SRC),
+            pf_scratch: Grow::new("pf scratch", U::STORAGE),
             staging: Grow::new("staging", U::MAP_READ | U::COPY_DST),
         };
         Ok(Self {
@@ -366,8 +464,9 @@ impl GpuBackend {
             nn,
             sense_layout,
             sense,
+            pf_layout,
+            pf,
             buffers: Mutex::new(buffers),
-            cpu: CpuBackend,
             max_pixels: (limits.max_storage_buffer_binding_size / 16).min(1 << 24) as usize,
         })
     }
@@ -693,6 +792,141 @@ impl GpuBackend {
             .collect())
     }
 
+    /// Run one PF kernel over `jobs`: pack their particles job-major, upload, dispatch one
+    /// workgroup per job, read back positions, weights and the per-job results, and scatter
+    /// them back into `pf`. `out_in` seeds the per-job results (the ESS for resampling).
+    #[allow(clippy::too_many_arguments)]
+    fn pf_run(
+        &self,
+        step: PfStep,
+        params: &PfParams,
+        stream: u32,
+        axes: u32,
+        pf: &mut PfBatch,
+        jobs: &[PfJob],
+        out_in: Option<&[f32]>,
+    ) -> Result<Vec<[f32; 4]>> {
+        if jobs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let n = pf.n;
+        if n > 128 {
+            return Err(gpu_err(format!(
+                "{n} particles per environment; the PF kernels take at most 128"
+            )));
+        }
+        let mut pos: Vec<[f32; 4]> = Vec::with_capacity(jobs.len() * n);
+        let mut w: Vec<f32> = Vec::with_capacity(jobs.len() * n);
+        for j in jobs {
+            let o = j.offset as usize;
+            pos.extend_from_slice(&pf.pos[o..o + n]);
+            w.extend_from_slice(&pf.weight[o..o + n]);
+        }
+        let out0: Vec<[f32; 4]> = match out_in {
+            Some(v) => v.iter().map(|&x| [x, 0.0, 0.0, 0.0]).collect(),
+            None => vec![[0.0; 4]; jobs.len()],
+        };
+        let pod = PfParamsPod {
+            base: [
+                params.base_sigma[0],
+                params.base_sigma[1],
+                params.base_sigma[2],
+                0.0,
+            ],
+            q: [params.q[0], params.q[1], params.q[2], 0.0],
+            gate_sigma: params.gate_sigma,
+            collapse_frac: params.collapse_frac,
+            resample_frac: params.resample_frac,
+            n: n as u32,
+            stream,
+            axes,
+            zero: 0,
+            _pad: 0,
+        };
+        let mut bufs = self
+            .buffers
+            .lock()
+            .map_err(|_| gpu_err("buffer lock poisoned"))?;
+        let bufs = &mut *bufs;
+        self.queue
+            .write_buffer(&bufs.pf_params, 0, bytemuck::bytes_of(&pod));
+        let jb = bufs
+            .pf_jobs
+            .get(&self.device, std::mem::size_of_val(jobs) as u64)
+            .clone();
+        self.queue.write_buffer(&jb, 0, bytemuck::cast_slice(jobs));
+        let (pb_len, wb_len, ob_len) = (
+            (pos.len() * 16) as u64,
+            (w.len() * 4) as u64,
+            (out0.len() * 16) as u64,
+        );
+        let pb = bufs.pf_pos.get(&self.device, pb_len).clone();
+        self.queue.write_buffer(&pb, 0, bytemuck::cast_slice(&pos));
+        let wb = bufs.pf_weight.get(&self.device, wb_len).clone();
+        self.queue.write_buffer(&wb, 0, bytemuck::cast_slice(&w));
+        let ob = bufs.pf_out.get(&self.device, ob_len).clone();
+        self.queue.write_buffer(&ob, 0, bytemuck::cast_slice(&out0));
+        let sb = bufs.pf_scratch.get(&self.device, pb_len).clone();
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some(PF_ENTRIES[step as usize]),
+            });
+
+        for (ci, chunk) in jobs.chunks(JOB_CHUNK).enumerate() {
+            let j0 = (ci * JOB_CHUNK) as u64;
+            let m = chunk.len() as u64;
+            let np = n as u64;
+            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("pf"),
+                layout: &self.pf_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: bufs.pf_params.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: bind(&jb, j0 * 48, m * 48),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: bind(&pb, j0 * np * 16, m * np * 16),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: bind(&wb, j0 * np * 4, m * np * 4),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 4,
+                        resource: bind(&ob, j0 * 16, m * 16),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 5,
+                        resource: bind(&sb, j0 * np * 16, m * np * 16),
+                    },
+                ],
+            });
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("pf"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.pf[step as usize]);
+            pass.set_bind_group(0, &bg, &[]);
+            pass.dispatch_workgroups(chunk.len() as u32, 1, 1);
+        }
+        let data =
+            self.submit_and_read(bufs, enc, &[(&pb, pb_len), (&wb, wb_len), (&ob, ob_len)])?;
+        let new_pos: &[[f32; 4]] = bytemuck::cast_slice(&data[0]);
+        let new_w: &[f32] = bytemuck::cast_slice(&data[1]);
+        for (k, j) in jobs.iter().enumerate() {
+            let o = j.offset as usize;
+            pf.pos[o..o + n].copy_from_slice(&new_pos[k * n..(k + 1) * n]);
+            pf.weight[o..o + n].copy_from_slice(&new_w[k * n..(k + 1) * n]);
+        }
+        Ok(bytemuck::cast_slice::<u8, [f32; 4]>(&data[2]).to_vec())
+    }
+
     /// Copy `parts` (buffer, bytes) into one staging buffer after `enc`'s work, submit, wait
     /// (with a timeout) and return each part's bytes.
     fn submit_and_read(
@@ -744,7 +978,7 @@ impl GpuBackend {
 
 impl Backend for GpuBackend {
     fn name(&self) -> String {
-        format!("gpu: {} (raycast, sensor model and ICP correspondences on the GPU; PF steps on the CPU reference)", self.adapter)
+        format!("gpu: {} (every batched stage on the GPU)", self.adapter)
     }
 
     fn raycast(
@@ -884,23 +1118,88 @@ impl Backend for GpuBackend {
     }
 
     fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        self.cpu.pf_predict(params, pf, jobs)
+        self.pf_run(PfStep::Predict, params, 0, 0, pf, jobs, None)
+            .map(|_| ())
     }
 
     fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<Gate>> {
-        self.cpu.pf_gate(params, pf, jobs)
+        // The gate only reads: run it on a packed copy of the jobs' particles.
+        let mut copy = PfBatch {
+            n: pf.n,
+            pos: Vec::new(),
+            weight: Vec::new(),
+        };
+        let mut local = Vec::with_capacity(jobs.len());
+        for (k, j) in jobs.iter().enumerate() {
+            let o = j.offset as usize;
+            copy.pos.extend_from_slice(&pf.pos[o..o + pf.n]);
+            copy.weight.extend_from_slice(&pf.weight[o..o + pf.n]);
+            local.push(PfJob {
+                offset: (k * pf.n) as u32,
+                ..*j
+            });
+        }
+        let out = self.pf_run(PfStep::Gate, params, 0, 0, &mut copy, &local, None)?;
+        Ok(out
+            .iter()
+            .map(|o| Gate {
+                teleport: o[0] != 0.0,
+                z_outlier: o[1] != 0.0,
+            })
+            .collect())
     }
 
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
-        self.cpu.pf_seed(pf, jobs, stream, axes)
+        let params = PfParams {
+            particles: pf.n,
+            base_sigma: [0.0; 3],
+            q: [0.0; 3],
+            obs_floor: [0.0; 2],
+            gate_sigma: 0.0,
+            collapse_frac: 0.0,
+            resample_frac: 0.0,
+        };
+        self.pf_run(
+            PfStep::Seed,
+            &params,
+            stream as u32,
+            axes as u32,
+            pf,
+            jobs,
+            None,
+        )
+        .map(|_| ())
     }
 
     fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        self.cpu.pf_weight(pf, jobs)
+        let params = PfParams {
+            particles: pf.n,
+            base_sigma: [0.0; 3],
+            q: [0.0; 3],
+            obs_floor: [0.0; 2],
+            gate_sigma: 0.0,
+            collapse_frac: 0.0,
+            resample_frac: 0.0,
+        };
+        self.pf_run(PfStep::Weigh, &params, 0, 0, pf, jobs, None)
+            .map(|_| ())
     }
 
     fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>> {
-        self.cpu.pf_normalise(pf, jobs)
+        let params = PfParams {
+            particles: pf.n,
+            base_sigma: [0.0; 3],
+            q: [0.0; 3],
+            obs_floor: [0.0; 2],
+            gate_sigma: 0.0,
+            collapse_frac: 0.0,
+            resample_frac: 0.0,
+        };
+        Ok(self
+            .pf_run(PfStep::Normalise, &params, 0, 0, pf, jobs, None)?
+            .iter()
+            .map(|o| o[0])
+            .collect())
     }
 
     fn pf_resample(
@@ -910,6 +1209,10 @@ impl Backend for GpuBackend {
         jobs: &[PfJob],
         ess: &[f32],
     ) -> Result<Vec<bool>> {
-        self.cpu.pf_resample(params, pf, jobs, ess)
+        Ok(self
+            .pf_run(PfStep::Resample, params, 0, 0, pf, jobs, Some(ess))?
+            .iter()
+            .map(|o| o[1] != 0.0)
+            .collect())
     }
 }
