@@ -350,8 +350,8 @@ fn dist2(p: &[f32; 3], q: &[f32; 3]) -> f32 {
 /// A static k-d tree over reference points: an implicit balanced tree on a permutation of
 /// the indices; node [lo, hi) has its pivot at mid = (lo + hi)/2, split on the axis of the
 /// widest extent, children [lo, mid) and [mid + 1, hi); small nodes are leaves.
-struct KdTree<'a> {
-    pts: &'a [[f32; 3]],
+struct KdTree {
+    pts: Vec<[f32; 3]>,
     idx: Vec<u32>,
     axis: Vec<u8>,
     /// Bounding box (min, max) of each inner node's points, stored at its mid.
@@ -360,10 +360,10 @@ struct KdTree<'a> {
 
 const KD_LEAF: usize = 8;
 
-impl<'a> KdTree<'a> {
-    fn new(pts: &'a [[f32; 3]]) -> Self {
+impl KdTree {
+    fn new(pts: &[[f32; 3]]) -> Self {
         let mut t = Self {
-            pts,
+            pts: pts.to_vec(),
             idx: (0..pts.len() as u32).collect(),
             axis: vec![0; pts.len()],
             bbox: vec![[[0.0; 3]; 2]; pts.len()],
@@ -389,7 +389,7 @@ impl<'a> KdTree<'a> {
             .max_by(|&x, &y| (mx[x] - mn[x]).total_cmp(&(mx[y] - mn[y])))
             .unwrap_or(0);
         let mid = (lo + hi) / 2;
-        let pts = self.pts;
+        let pts = &self.pts;
         self.idx[lo..hi].select_nth_unstable_by(mid - lo, |&x, &y| {
             pts[x as usize][a]
                 .total_cmp(&pts[y as usize][a])
@@ -443,6 +443,38 @@ impl<'a> KdTree<'a> {
     }
 }
 
+/// The k-d tree of `reference`, reused when the same cloud is searched again (ICP searches the
+/// same target every iteration). Hits are verified point for point, so a reused tree is always
+/// the tree of exactly these points.
+fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<KdTree> {
+    use std::collections::HashMap;
+    use std::hash::{Hash, Hasher};
+    use std::sync::{Arc, Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<u64, Arc<KdTree>>>> = OnceLock::new();
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    reference.len().hash(&mut h);
+    for p in reference {
+        p.map(f32::to_bits).hash(&mut h);
+    }
+    let key = h.finish();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Ok(c) = cache.lock() {
+        if let Some(t) = c.get(&key) {
+            if t.pts.as_slice() == reference {
+                return t.clone();
+            }
+        }
+    }
+    let tree = Arc::new(KdTree::new(reference));
+    if let Ok(mut c) = cache.lock() {
+        if c.len() > 16_384 {
+            c.clear();
+        }
+        c.insert(key, tree.clone());
+    }
+    tree
+}
+
 /// The same result as [`nearest_neighbours_ref`], found with a k-d tree over the reference
 /// points (exact: same squared distances in the same f32 arithmetic, same tie rule).
 pub fn nearest_neighbours_kd(
@@ -453,7 +485,7 @@ pub fn nearest_neighbours_kd(
     if reference.is_empty() {
         return vec![NO_MATCH; query.len()];
     }
-    let tree = KdTree::new(reference);
+    let tree = cached_tree(reference);
     query
         .iter()
         .map(|q| {
