@@ -143,3 +143,116 @@ pub fn bench_grid(
         episodes_per_s: specs.len() as f64 / best,
     })
 }
+
+/// One kernel-throughput measurement of a backend at one batch size.
+#[derive(Debug, Clone, Serialize)]
+pub struct KernelBenchRow {
+    pub backend: String,
+    pub envs: usize,
+    /// Depth rays per second (32×32-pixel regions of interest, as the pipeline casts them).
+    pub rays_per_s: f64,
+    /// Particle updates per second (one full PF update, N = 128, all six steps).
+    pub particles_per_s: f64,
+    /// Correspondence candidate pairs per second (64 queries × 600 references per env).
+    pub pairs_per_s: f64,
+}
+
+/// Measure the batched kernels of `backend` on `envs` environments (best of `reps`).
+pub fn bench_kernels(
+    model: &Model,
+    backend: &dyn Backend,
+    envs: usize,
+    reps: usize,
+) -> Result<KernelBenchRow> {
+    use crate::backend::{CaptureJob, NnJob};
+    use crate::camera::Roi;
+    use crate::sensor::CaptureKey;
+    let cfg = &model.cfg;
+    let time = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
+        let mut best = f64::MAX;
+        for _ in 0..reps.max(1) {
+            let t = Instant::now();
+            f()?;
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        Ok(best)
+    };
+    // Raycast: every environment's scene at neutral, a 32×32 region around the cube.
+    let fk = crate::kinematics::forward(&cfg.robot.neutral_q_rad, &model.base);
+    let scenes: Vec<crate::scene::Scene> = (0..envs)
+        .map(|e| {
+            let cube = crate::scene::CubePose {
+                center: nalgebra::Vector3::new(
+                    -0.04 + 0.08 * (e % 97) as f64 / 97.0,
+                    -0.04 + 0.08 * (e % 89) as f64 / 89.0,
+                    0.02,
+                ),
+                yaw: 0.0,
+            };
+            crate::scene::build_scene(cfg, &fk, cfg.gripper.max_width_m, &cube)
+        })
+        .collect();
+    let (cr, cc) = (model.camera.height / 2 - 16, model.camera.width / 2 - 16);
+    let jobs: Vec<CaptureJob> = (0..envs)
+        .map(|e| CaptureJob {
+            env: e,
+            roi: Roi {
+                r0: cr,
+                c0: cc,
+                r1: cr + 32,
+                c1: cc + 32,
+            },
+            key: CaptureKey {
+                seed: 0,
+                episode: e as u32,
+                tick: 1,
+            },
+        })
+        .collect();
+    let t_ray = time(&mut || backend.raycast(&model.cam, &scenes, &jobs).map(|_| ()))?;
+    // PF: one update of every environment.
+    let n = cfg.pf.particles as usize;
+    let mut pf = crate::pf::PfBatch::new(envs, n);
+    let pf_jobs: Vec<crate::pf::PfJob> = (0..envs)
+        .map(|e| crate::pf::PfJob {
+            offset: (e * n) as u32,
+            seed: 0,
+            episode: e as u32,
+            tick: 3,
+            z: [0.01, -0.02, 0.02],
+            dt: 0.1,
+            sigma: [0.0023, 0.0023, 0.0022],
+            use_z: 1.0,
+        })
+        .collect();
+    backend.pf_seed(&mut pf, &pf_jobs, crate::rng::Stream::PfInit, 3)?;
+    let t_pf =
+        time(&mut || crate::pf::update_batch(backend, &model.pf, &mut pf, &pf_jobs).map(|_| ()))?;
+    // Correspondences: 64 queries against 600 reference points per environment.
+    let cloud = |k: usize, m: usize| -> Vec<[f32; 3]> {
+        (0..m)
+            .map(|i| {
+                let u = ((i * 7919 + k * 104_729) % 1000) as f32 / 1000.0;
+                let v = ((i * 6007 + k * 15_485_863) % 1000) as f32 / 1000.0;
+                [0.04 * u - 0.02, 0.04 * v - 0.02, 0.04]
+            })
+            .collect()
+    };
+    let refs: Vec<Vec<[f32; 3]>> = (0..envs.min(64)).map(|k| cloud(k, 600)).collect();
+    let queries: Vec<Vec<[f32; 3]>> = (0..envs.min(64)).map(|k| cloud(k + 1000, 64)).collect();
+    let nn_jobs: Vec<NnJob> = (0..envs)
+        .map(|e| NnJob {
+            query: &queries[e % queries.len()],
+            reference: &refs[e % refs.len()],
+            max_d2: 9e-4,
+        })
+        .collect();
+    let t_nn = time(&mut || backend.nearest_neighbours(&nn_jobs).map(|_| ()))?;
+    Ok(KernelBenchRow {
+        backend: backend.name(),
+        envs,
+        rays_per_s: (envs * 1024) as f64 / t_ray,
+        particles_per_s: (envs * n) as f64 / t_pf,
+        pairs_per_s: (envs * 64 * 600) as f64 / t_nn,
+    })
+}

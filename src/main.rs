@@ -67,6 +67,7 @@ struct GridArgs {
 enum BenchWhat {
     Episodes,
     Grid,
+    Kernels,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
@@ -185,7 +186,10 @@ enum Command {
         out: PathBuf,
     },
     /// Measure speed (release build): `ulag bench` times single episodes and batches per
-    /// mode; `ulag bench grid` times the full grid in memory at 10, 25 and 50 seeds.
+    /// mode; `ulag bench grid` times the full grid in memory at 10, 25 and 50 seeds;
+    /// `ulag bench kernels` measures rays, particle updates and correspondence pairs per
+    /// second for the CPU and (where an adapter exists) the GPU backend at 1k, 10k and 100k
+    /// environments.
     Bench {
         /// What to measure: episodes or grid.
         #[arg(value_enum, default_value_t = BenchWhat::Episodes)]
@@ -538,6 +542,38 @@ fn run() -> Result<()> {
                 out.display()
             );
             print_overall(&summary);
+        }
+        Command::Bench {
+            what: BenchWhat::Kernels,
+            reps,
+            threads,
+            cfg,
+            ..
+        } => {
+            let model = Model::new(cfg.build()?)?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()?;
+            let gpu = ulag::backend::GpuBackend::new()?;
+            let mut backends: Vec<&dyn ulag::backend::Backend> = vec![&ulag::backend::CpuBackend];
+            match &gpu {
+                Some(g) => backends.push(g),
+                None => eprintln!("no wgpu adapter: measuring the CPU backend only"),
+            }
+            println!("{} threads, best of {reps}", pool.current_num_threads());
+            println!(
+                "{:>8} {:>14} {:>16} {:>14}  backend",
+                "envs", "rays/s", "particles/s", "pairs/s"
+            );
+            for b in backends {
+                for envs in [1_000, 10_000, 100_000] {
+                    let r = pool.install(|| ulag::bench::bench_kernels(&model, b, envs, reps))?;
+                    println!(
+                        "{:>8} {:>14.3e} {:>16.3e} {:>14.3e}  {}",
+                        r.envs, r.rays_per_s, r.particles_per_s, r.pairs_per_s, r.backend
+                    );
+                }
+            }
         }
         Command::Bench {
             what: BenchWhat::Grid,

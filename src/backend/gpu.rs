@@ -476,8 +476,8 @@ impl GpuBackend {
         &self.adapter
     }
 
-    /// Split consecutive jobs into groups whose pixels fit one binding of the largest
-    /// per-pixel output (16-byte points) under the adapter's storage-binding limit.
+    /// Split consecutive jobs into groups whose pixels (or points) fit one binding of the
+    /// largest per-item buffer (16-byte points) under the adapter's storage-binding limit.
     fn pixel_groups(&self, pixels: impl Iterator<Item = usize>) -> Vec<std::ops::Range<usize>> {
         let budget = self.max_pixels.max(1);
         let mut groups = Vec::new();
@@ -927,88 +927,7 @@ impl GpuBackend {
         Ok(bytemuck::cast_slice::<u8, [f32; 4]>(&data[2]).to_vec())
     }
 
-    /// Copy `parts` (buffer, bytes) into one staging buffer after `enc`'s work, submit, wait
-    /// (with a timeout) and return each part's bytes.
-    fn submit_and_read(
-        &self,
-        bufs: &mut Buffers,
-        mut enc: wgpu::CommandEncoder,
-        parts: &[(&wgpu::Buffer, u64)],
-    ) -> Result<Vec<Vec<u8>>> {
-        let total: u64 = parts.iter().map(|p| p.1.next_multiple_of(256)).sum();
-        let staging = bufs.staging.get(&self.device, total).clone();
-        let mut off = 0;
-        for (b, n) in parts {
-            if *n > 0 {
-                enc.copy_buffer_to_buffer(b, 0, &staging, off, *n);
-            }
-            off += n.next_multiple_of(256);
-        }
-        let idx = self.queue.submit([enc.finish()]);
-        let slice = staging.slice(..total.max(16));
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: Some(idx),
-                timeout: Some(READBACK_TIMEOUT),
-            })
-            .map_err(|e| gpu_err(format!("waiting for the GPU: {e}")))?;
-        rx.recv_timeout(READBACK_TIMEOUT)
-            .map_err(|_| gpu_err("readback timed out"))?
-            .map_err(|e| gpu_err(format!("readback failed: {e}")))?;
-        let out = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| gpu_err(format!("mapping the readback: {e}")))?;
-            let mut out = Vec::with_capacity(parts.len());
-            let mut off = 0usize;
-            for (_, n) in parts {
-                out.push(view[off..off + *n as usize].to_vec());
-                off += n.next_multiple_of(256) as usize;
-            }
-            out
-        };
-        staging.unmap();
-        Ok(out)
-    }
-}
-
-impl Backend for GpuBackend {
-    fn name(&self) -> String {
-        format!("gpu: {} (every batched stage on the GPU)", self.adapter)
-    }
-
-    fn raycast(
-        &self,
-        cam: &CameraPod,
-        scenes: &[Scene],
-        jobs: &[CaptureJob],
-    ) -> Result<Vec<DepthFrame>> {
-        let mut out = Vec::with_capacity(jobs.len());
-        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len())) {
-            out.extend(self.raycast_chunk(cam, scenes, &jobs[r])?);
-        }
-        Ok(out)
-    }
-
-    fn sense(
-        &self,
-        cam: &CameraPod,
-        cfg: &SensorConfig,
-        jobs: &[CaptureJob],
-        frames: &[DepthFrame],
-    ) -> Result<Vec<SensedFrame>> {
-        let mut out = Vec::with_capacity(jobs.len());
-        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len())) {
-            out.extend(self.sense_chunk(cam, cfg, &jobs[r.clone()], &frames[r])?);
-        }
-        Ok(out)
-    }
-
-    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
+    fn nn_chunk(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         if jobs.is_empty() {
             return Ok(Vec::new());
         }
@@ -1115,6 +1034,95 @@ impl Backend for GpuBackend {
                     .collect()
             })
             .collect())
+    }
+
+    /// Copy `parts` (buffer, bytes) into one staging buffer after `enc`'s work, submit, wait
+    /// (with a timeout) and return each part's bytes.
+    fn submit_and_read(
+        &self,
+        bufs: &mut Buffers,
+        mut enc: wgpu::CommandEncoder,
+        parts: &[(&wgpu::Buffer, u64)],
+    ) -> Result<Vec<Vec<u8>>> {
+        let total: u64 = parts.iter().map(|p| p.1.next_multiple_of(256)).sum();
+        let staging = bufs.staging.get(&self.device, total).clone();
+        let mut off = 0;
+        for (b, n) in parts {
+            if *n > 0 {
+                enc.copy_buffer_to_buffer(b, 0, &staging, off, *n);
+            }
+            off += n.next_multiple_of(256);
+        }
+        let idx = self.queue.submit([enc.finish()]);
+        let slice = staging.slice(..total.max(16));
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: Some(READBACK_TIMEOUT),
+            })
+            .map_err(|e| gpu_err(format!("waiting for the GPU: {e}")))?;
+        rx.recv_timeout(READBACK_TIMEOUT)
+            .map_err(|_| gpu_err("readback timed out"))?
+            .map_err(|e| gpu_err(format!("readback failed: {e}")))?;
+        let out = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| gpu_err(format!("mapping the readback: {e}")))?;
+            let mut out = Vec::with_capacity(parts.len());
+            let mut off = 0usize;
+            for (_, n) in parts {
+                out.push(view[off..off + *n as usize].to_vec());
+                off += n.next_multiple_of(256) as usize;
+            }
+            out
+        };
+        staging.unmap();
+        Ok(out)
+    }
+}
+
+impl Backend for GpuBackend {
+    fn name(&self) -> String {
+        format!("gpu: {} (every batched stage on the GPU)", self.adapter)
+    }
+
+    fn raycast(
+        &self,
+        cam: &CameraPod,
+        scenes: &[Scene],
+        jobs: &[CaptureJob],
+    ) -> Result<Vec<DepthFrame>> {
+        let mut out = Vec::with_capacity(jobs.len());
+        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len())) {
+            out.extend(self.raycast_chunk(cam, scenes, &jobs[r])?);
+        }
+        Ok(out)
+    }
+
+    fn sense(
+        &self,
+        cam: &CameraPod,
+        cfg: &SensorConfig,
+        jobs: &[CaptureJob],
+        frames: &[DepthFrame],
+    ) -> Result<Vec<SensedFrame>> {
+        let mut out = Vec::with_capacity(jobs.len());
+        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len())) {
+            out.extend(self.sense_chunk(cam, cfg, &jobs[r.clone()], &frames[r])?);
+        }
+        Ok(out)
+    }
+
+    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
+        let mut out = Vec::with_capacity(jobs.len());
+        for r in self.pixel_groups(jobs.iter().map(|j| j.query.len() + j.reference.len())) {
+            out.extend(self.nn_chunk(&jobs[r])?);
+        }
+        Ok(out)
     }
 
     fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
