@@ -98,6 +98,50 @@ fn host_and_wgsl_struct_layouts_agree() {
         members.iter().find(|m| m.0 == "offset").unwrap().1 as usize,
         offset_of!(RayJobPod, offset)
     );
+    let se = module("sense.wgsl");
+    let (size, members) = wgsl_layout(&se, "SenseJob");
+    assert_eq!(size as usize, size_of::<ulag::backend::SenseJobPod>());
+    assert_eq!(
+        members.iter().find(|m| m.0 == "tick").unwrap().1 as usize,
+        offset_of!(ulag::backend::SenseJobPod, tick)
+    );
+    let (size, members) = wgsl_layout(&se, "SenseParams");
+    assert_eq!(size as usize, size_of::<ulag::backend::SenseParamsPod>());
+    assert_eq!(
+        members.iter().find(|m| m.0 == "zero").unwrap().1 as usize,
+        offset_of!(ulag::backend::SenseParamsPod, zero)
+    );
+    let pf = module("pf.wgsl");
+    let (size, members) = wgsl_layout(&pf, "PfJob");
+    assert_eq!(size as usize, size_of::<ulag::pf::PfJob>());
+    for (n, o) in [
+        ("z", offset_of!(ulag::pf::PfJob, z)),
+        ("dt", offset_of!(ulag::pf::PfJob, dt)),
+        ("sigma", offset_of!(ulag::pf::PfJob, sigma)),
+        ("use_z", offset_of!(ulag::pf::PfJob, use_z)),
+    ] {
+        assert_eq!(
+            members.iter().find(|m| m.0 == n).unwrap().1 as usize,
+            o,
+            "PfJob.{n}"
+        );
+    }
+    let (size, members) = wgsl_layout(&pf, "PfParams");
+    assert_eq!(size as usize, size_of::<ulag::backend::PfParamsPod>());
+    for (n, o) in [
+        (
+            "gate_sigma",
+            offset_of!(ulag::backend::PfParamsPod, gate_sigma),
+        ),
+        ("n", offset_of!(ulag::backend::PfParamsPod, n)),
+        ("zero", offset_of!(ulag::backend::PfParamsPod, zero)),
+    ] {
+        assert_eq!(
+            members.iter().find(|m| m.0 == n).unwrap().1 as usize,
+            o,
+            "PfParams.{n}"
+        );
+    }
     let nn = module("nn.wgsl");
     let (size, members) = wgsl_layout(&nn, "NnJob");
     assert_eq!(size as usize, size_of::<NnJobPod>());
