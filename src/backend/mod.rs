@@ -9,7 +9,8 @@ mod gpu;
 
 pub use cpu::CpuBackend;
 pub use gpu::{
-    AdapterDescription, GpuBackend, NnJobPod, RayJobPod, SenseJobPod, SenseParamsPod, SHADERS,
+    AdapterDescription, GpuBackend, NnJobPod, PfParamsPod, RayJobPod, SenseJobPod, SenseParamsPod,
+    SHADERS,
 };
 
 use crate::camera::Roi;
