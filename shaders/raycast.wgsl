@@ -26,21 +26,6 @@ struct Scene {
     pad2: u32,
 }
 
-struct Camera {
-    axis_x: vec4<f32>,
-    axis_y: vec4<f32>,
-    axis_z: vec4<f32>,
-    pos: vec4<f32>,
-    fx: f32,
-    fy: f32,
-    cx: f32,
-    cy: f32,
-    width: u32,
-    height: u32,
-    near: f32,
-    far: f32,
-}
-
 struct Job {
     r0: u32,
     c0: u32,

@@ -4,21 +4,6 @@
 // pixels. One invocation per pixel; dispatch (ceil(max_pixels/64), jobs). Requires
 // fastmath.wgsl (prepended when the module is built).
 
-struct Camera {
-    axis_x: vec4<f32>,
-    axis_y: vec4<f32>,
-    axis_z: vec4<f32>,
-    pos: vec4<f32>,
-    fx: f32,
-    fy: f32,
-    cx: f32,
-    cy: f32,
-    width: u32,
-    height: u32,
-    near: f32,
-    far: f32,
-}
-
 struct SenseParams {
     base: f32,
     quad: f32,

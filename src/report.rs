@@ -273,6 +273,25 @@ pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
     w.flush().map_err(|e| Error::io(path, e))
 }
 
+/// A Markdown table with one row per shift and one column per lag; `cell` gives the text of
+/// each cell (– where it gives none).
+fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Option<String>) {
+    let mut head = "| shift \\ lag |".to_string();
+    let mut rule = "|---|".to_string();
+    for l in &s.lags {
+        let _ = write!(head, " {l} ms |");
+        rule.push_str("---|");
+    }
+    let _ = writeln!(md, "{head}\n{rule}");
+    for sh in &s.shifts {
+        let mut line = format!("| {sh} cm |");
+        for l in &s.lags {
+            let _ = write!(line, " {} |", cell(*sh, *l).unwrap_or_else(|| "–".into()));
+        }
+        let _ = writeln!(md, "{line}");
+    }
+}
+
 /// The Markdown report.
 pub fn summary_markdown(s: &Summary) -> String {
     let mut md = String::new();
@@ -326,33 +345,12 @@ pub fn summary_markdown(s: &Summary) -> String {
             md,
             "\n## {m}: success rate by cell (rows: shift, columns: lag)\n"
         );
-        let mut head = "| shift \\ lag |".to_string();
-        let mut rule = "|---|".to_string();
-        for l in &s.lags {
-            let _ = write!(head, " {l} ms |");
-            rule.push_str("---|");
-        }
-        let _ = writeln!(md, "{head}\n{rule}");
-        for sh in &s.shifts {
-            let mut line = format!("| {sh} cm |");
-            for l in &s.lags {
-                match s
-                    .cells
-                    .iter()
-                    .find(|c| &c.mode == m && c.shift_cm == Some(*sh) && c.lag_ms == Some(*l))
-                {
-                    Some(c) => {
-                        let _ = write!(
-                            line,
-                            " {:.2} [{:.2}, {:.2}] |",
-                            c.success_rate, c.ci_low, c.ci_high
-                        );
-                    }
-                    None => line.push_str(" – |"),
-                }
-            }
-            let _ = writeln!(md, "{line}");
-        }
+        shift_lag_table(&mut md, s, |sh, l| {
+            s.cells
+                .iter()
+                .find(|c| &c.mode == m && c.shift_cm == Some(sh) && c.lag_ms == Some(l))
+                .map(|c| format!("{:.2} [{:.2}, {:.2}]", c.success_rate, c.ci_low, c.ci_high))
+        });
     }
     let cell_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "cell").collect();
     if !cell_pairs.is_empty() {
@@ -362,31 +360,12 @@ pub fn summary_markdown(s: &Summary) -> String {
         );
         for other in s.modes.iter().filter(|m| m.as_str() != Mode::UarPf.name()) {
             let _ = writeln!(md, "\n### uar-pf vs {other}\n");
-            let mut head = "| shift \\ lag |".to_string();
-            let mut rule = "|---|".to_string();
-            for l in &s.lags {
-                let _ = write!(head, " {l} ms |");
-                rule.push_str("---|");
-            }
-            let _ = writeln!(md, "{head}\n{rule}");
-            for sh in &s.shifts {
-                let mut line = format!("| {sh} cm |");
-                for l in &s.lags {
-                    match cell_pairs.iter().find(|p| {
-                        &p.other == other && p.shift_cm == Some(*sh) && p.lag_ms == Some(*l)
-                    }) {
-                        Some(p) => {
-                            let _ = write!(
-                                line,
-                                " {}/{} ({:.2}) |",
-                                p.pf_only, p.other_only, p.p_value
-                            );
-                        }
-                        None => line.push_str(" – |"),
-                    }
-                }
-                let _ = writeln!(md, "{line}");
-            }
+            shift_lag_table(&mut md, s, |sh, l| {
+                cell_pairs
+                    .iter()
+                    .find(|p| &p.other == other && p.shift_cm == Some(sh) && p.lag_ms == Some(l))
+                    .map(|p| format!("{}/{} ({:.2})", p.pf_only, p.other_only, p.p_value))
+            });
         }
     }
     let _ = writeln!(md, "\n## Outcomes by mode\n");

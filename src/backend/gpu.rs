@@ -243,15 +243,22 @@ fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-/// The WGSL sources, by file name (validated by a test with naga); `sense.wgsl` is built with
-/// `fastmath.wgsl` prepended.
+/// The WGSL sources, by kernel (validated by a test with naga): each kernel file with the
+/// shared `camera.wgsl` and `fastmath.wgsl` prepended where it uses them.
 pub const SHADERS: [(&str, &str); 4] = [
-    ("raycast.wgsl", include_str!("../../shaders/raycast.wgsl")),
+    (
+        "raycast.wgsl",
+        concat!(
+            include_str!("../../shaders/camera.wgsl"),
+            include_str!("../../shaders/raycast.wgsl")
+        ),
+    ),
     ("nn.wgsl", include_str!("../../shaders/nn.wgsl")),
     (
         "sense.wgsl",
         concat!(
             include_str!("../../shaders/fastmath.wgsl"),
+            include_str!("../../shaders/camera.wgsl"),
             include_str!("../../shaders/sense.wgsl")
         ),
     ),
