@@ -115,6 +115,47 @@ fn bind(buffer: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::BindingResource<
     })
 }
 
+/// Workgroups of 64 invocations along x for `items` per job, within one dispatch.
+fn x_groups(items: u32) -> Result<u32> {
+    let groups = items.div_ceil(64).max(1);
+    if groups > MAX_GROUPS {
+        return Err(gpu_err(format!(
+            "{items} items per job exceed one dispatch ({} at most)",
+            MAX_GROUPS * 64
+        )));
+    }
+    Ok(groups)
+}
+
+/// One PF kernel call: the step, its parameters (the steps that need none get zeros), and
+/// the seeding stream and axes.
+#[derive(Clone, Copy)]
+struct PfCall<'a> {
+    step: PfStep,
+    params: Option<&'a PfParams>,
+    stream: u32,
+    axes: u32,
+}
+
+impl<'a> PfCall<'a> {
+    fn new(step: PfStep, params: Option<&'a PfParams>) -> Self {
+        Self {
+            step,
+            params,
+            stream: 0,
+            axes: 0,
+        }
+    }
+}
+
+/// Packed results of a PF kernel call, job-major.
+#[derive(Default)]
+struct PfRunOut {
+    pos: Vec<[f32; 4]>,
+    weight: Vec<f32>,
+    out: Vec<[f32; 4]>,
+}
+
 /// The PF kernel entry points, in `pf.wgsl`.
 #[derive(Debug, Clone, Copy)]
 enum PfStep {
@@ -561,51 +602,21 @@ impl GpuBackend {
         for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
             let offset = (ci * JOB_CHUNK * std::mem::size_of::<RayJobPod>()) as u64;
             let size = std::mem::size_of_val(chunk) as u64;
-            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("raycast"),
-                layout: &self.raycast_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: bufs.camera.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: scene_buf.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer: &job_buf,
-                            offset,
-                            size: wgpu::BufferSize::new(size),
-                        }),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: depth.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 4,
-                        resource: label.as_entire_binding(),
-                    },
-                ],
-            });
-            let max_px = chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0);
-            let groups_x = max_px.div_ceil(64);
-            if groups_x > MAX_GROUPS {
-                return Err(gpu_err(format!(
-                    "a region of {max_px} pixels exceeds one dispatch ({} pixels)",
-                    MAX_GROUPS * 64
-                )));
-            }
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("raycast"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.raycast);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(groups_x, chunk.len() as u32, 1);
+            let groups_x = x_groups(chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0))?;
+            let resources = [
+                bufs.camera.as_entire_binding(),
+                scene_buf.as_entire_binding(),
+                bind(&job_buf, offset, size),
+                depth.as_entire_binding(),
+                label.as_entire_binding(),
+            ];
+            self.record(
+                &mut enc,
+                &self.raycast,
+                &self.raycast_layout,
+                &resources,
+                (groups_x, chunk.len() as u32, 1),
+            );
         }
         let data = self.submit_and_read(bufs, enc, &[(&depth, out_bytes), (&label, out_bytes)])?;
         let d: &[f32] = bytemuck::cast_slice(&data[0]);
@@ -698,71 +709,25 @@ impl GpuBackend {
         for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
             let offset = (ci * JOB_CHUNK * std::mem::size_of::<SenseJobPod>()) as u64;
             let dropped_offset = (ci * JOB_CHUNK * 4) as u64;
-            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("sense"),
-                layout: &self.sense_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: bufs.camera.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: bufs.sense_params.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer: &jbuf,
-                            offset,
-                            size: wgpu::BufferSize::new(std::mem::size_of_val(chunk) as u64),
-                        }),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: dbuf.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 4,
-                        resource: lbuf.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 5,
-                        resource: od.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 6,
-                        resource: ol.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 7,
-                        resource: op.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 8,
-                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer: &odr,
-                            offset: dropped_offset,
-                            size: wgpu::BufferSize::new(chunk.len() as u64 * 4),
-                        }),
-                    },
-                ],
-            });
-            let max_px = chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0);
-            let groups_x = max_px.div_ceil(64).max(1);
-            if groups_x > MAX_GROUPS {
-                return Err(gpu_err(format!(
-                    "a region of {max_px} pixels exceeds one dispatch ({} pixels)",
-                    MAX_GROUPS * 64
-                )));
-            }
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("sense"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.sense);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(groups_x, chunk.len() as u32, 1);
+            let groups_x = x_groups(chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0))?;
+            let resources = [
+                bufs.camera.as_entire_binding(),
+                bufs.sense_params.as_entire_binding(),
+                bind(&jbuf, offset, std::mem::size_of_val(chunk) as u64),
+                dbuf.as_entire_binding(),
+                lbuf.as_entire_binding(),
+                od.as_entire_binding(),
+                ol.as_entire_binding(),
+                op.as_entire_binding(),
+                bind(&odr, dropped_offset, chunk.len() as u64 * 4),
+            ];
+            self.record(
+                &mut enc,
+                &self.sense,
+                &self.sense_layout,
+                &resources,
+                (groups_x, chunk.len() as u32, 1),
+            );
         }
         let data = self.submit_and_read(
             bufs,
@@ -800,21 +765,28 @@ impl GpuBackend {
     }
 
     /// Run one PF kernel over `jobs`: pack their particles job-major, upload, dispatch one
-    /// workgroup per job, read back positions, weights and the per-job results, and scatter
-    /// them back into `pf`. `out_in` seeds the per-job results (the ESS for resampling).
-    #[allow(clippy::too_many_arguments)]
+    /// workgroup per job and read back the packed positions, weights and per-job results
+    /// (`out_in` seeds the latter: the ESS for resampling). [`scatter`] writes them back.
     fn pf_run(
         &self,
-        step: PfStep,
-        params: &PfParams,
-        stream: u32,
-        axes: u32,
-        pf: &mut PfBatch,
+        call: PfCall<'_>,
+        pf: &PfBatch,
         jobs: &[PfJob],
         out_in: Option<&[f32]>,
-    ) -> Result<Vec<[f32; 4]>> {
+    ) -> Result<PfRunOut> {
+        let (step, stream, axes) = (call.step, call.stream, call.axes);
+        let zeros = PfParams {
+            particles: pf.n,
+            base_sigma: [0.0; 3],
+            q: [0.0; 3],
+            obs_floor: [0.0; 2],
+            gate_sigma: 0.0,
+            collapse_frac: 0.0,
+            resample_frac: 0.0,
+        };
+        let params = call.params.unwrap_or(&zeros);
         if jobs.is_empty() {
-            return Ok(Vec::new());
+            return Ok(PfRunOut::default());
         }
         let n = pf.n;
         if n > 128 {
@@ -884,54 +856,47 @@ impl GpuBackend {
             let j0 = (ci * JOB_CHUNK) as u64;
             let m = chunk.len() as u64;
             let np = n as u64;
-            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("pf"),
-                layout: &self.pf_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: bufs.pf_params.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: bind(&jb, j0 * 48, m * 48),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: bind(&pb, j0 * np * 16, m * np * 16),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: bind(&wb, j0 * np * 4, m * np * 4),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 4,
-                        resource: bind(&ob, j0 * 16, m * 16),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 5,
-                        resource: bind(&sb, j0 * np * 16, m * np * 16),
-                    },
-                ],
-            });
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("pf"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.pf[step as usize]);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(chunk.len() as u32, 1, 1);
+            let resources = [
+                bufs.pf_params.as_entire_binding(),
+                bind(&jb, j0 * 48, m * 48),
+                bind(&pb, j0 * np * 16, m * np * 16),
+                bind(&wb, j0 * np * 4, m * np * 4),
+                bind(&ob, j0 * 16, m * 16),
+                bind(&sb, j0 * np * 16, m * np * 16),
+            ];
+            self.record(
+                &mut enc,
+                &self.pf[step as usize],
+                &self.pf_layout,
+                &resources,
+                (chunk.len() as u32, 1, 1),
+            );
         }
         let data =
             self.submit_and_read(bufs, enc, &[(&pb, pb_len), (&wb, wb_len), (&ob, ob_len)])?;
-        let new_pos: &[[f32; 4]] = bytemuck::cast_slice(&data[0]);
-        let new_w: &[f32] = bytemuck::cast_slice(&data[1]);
+        Ok(PfRunOut {
+            pos: bytemuck::cast_slice(&data[0]).to_vec(),
+            weight: bytemuck::cast_slice(&data[1]).to_vec(),
+            out: bytemuck::cast_slice(&data[2]).to_vec(),
+        })
+    }
+
+    /// Run a PF kernel that changes the particles and write them back into `pf`.
+    fn pf_update(
+        &self,
+        call: PfCall<'_>,
+        pf: &mut PfBatch,
+        jobs: &[PfJob],
+        out_in: Option<&[f32]>,
+    ) -> Result<Vec<[f32; 4]>> {
+        let r = self.pf_run(call, pf, jobs, out_in)?;
+        let n = pf.n;
         for (k, j) in jobs.iter().enumerate() {
             let o = j.offset as usize;
-            pf.pos[o..o + n].copy_from_slice(&new_pos[k * n..(k + 1) * n]);
-            pf.weight[o..o + n].copy_from_slice(&new_w[k * n..(k + 1) * n]);
+            pf.pos[o..o + n].copy_from_slice(&r.pos[k * n..(k + 1) * n]);
+            pf.weight[o..o + n].copy_from_slice(&r.weight[k * n..(k + 1) * n]);
         }
-        Ok(bytemuck::cast_slice::<u8, [f32; 4]>(&data[2]).to_vec())
+        Ok(r.out)
     }
 
     fn nn_chunk(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
@@ -989,40 +954,20 @@ impl GpuBackend {
         for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
             let offset = (ci * JOB_CHUNK * std::mem::size_of::<NnJobPod>()) as u64;
             let size = std::mem::size_of_val(chunk) as u64;
-            let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("nn"),
-                layout: &self.nn_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: pbuf.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer: &jbuf,
-                            offset,
-                            size: wgpu::BufferSize::new(size),
-                        }),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: ibuf.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: dbuf.as_entire_binding(),
-                    },
-                ],
-            });
-            let max_q = chunk.iter().map(|p| p.query_len).max().unwrap_or(0);
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("nn"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.nn);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(max_q.div_ceil(64).max(1), chunk.len() as u32, 1);
+            let groups_x = x_groups(chunk.iter().map(|p| p.query_len).max().unwrap_or(0))?;
+            let resources = [
+                pbuf.as_entire_binding(),
+                bind(&jbuf, offset, size),
+                ibuf.as_entire_binding(),
+                dbuf.as_entire_binding(),
+            ];
+            self.record(
+                &mut enc,
+                &self.nn,
+                &self.nn_layout,
+                &resources,
+                (groups_x, chunk.len() as u32, 1),
+            );
         }
         let data = self.submit_and_read(bufs, enc, &[(&ibuf, out_bytes), (&dbuf, out_bytes)])?;
         let idx: &[u32] = bytemuck::cast_slice(&data[0]);
@@ -1041,6 +986,37 @@ impl GpuBackend {
                     .collect()
             })
             .collect())
+    }
+
+    /// Record one compute pass of `pipeline`: binding i of `layout` is `resources[i]`.
+    fn record(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        pipeline: &wgpu::ComputePipeline,
+        layout: &wgpu::BindGroupLayout,
+        resources: &[wgpu::BindingResource<'_>],
+        groups: (u32, u32, u32),
+    ) {
+        let entries: Vec<wgpu::BindGroupEntry<'_>> = resources
+            .iter()
+            .enumerate()
+            .map(|(i, r)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: r.clone(),
+            })
+            .collect();
+        let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout,
+            entries: &entries,
+        });
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: None,
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &bg, &[]);
+        pass.dispatch_workgroups(groups.0, groups.1, groups.2);
     }
 
     /// Copy `parts` (buffer, bytes) into one staging buffer after `enc`'s work, submit, wait
@@ -1133,29 +1109,13 @@ impl Backend for GpuBackend {
     }
 
     fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        self.pf_run(PfStep::Predict, params, 0, 0, pf, jobs, None)
+        self.pf_update(PfCall::new(PfStep::Predict, Some(params)), pf, jobs, None)
             .map(|_| ())
     }
 
     fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<Gate>> {
-        // The gate only reads: run it on a packed copy of the jobs' particles.
-        let mut copy = PfBatch {
-            n: pf.n,
-            pos: Vec::new(),
-            weight: Vec::new(),
-        };
-        let mut local = Vec::with_capacity(jobs.len());
-        for (k, j) in jobs.iter().enumerate() {
-            let o = j.offset as usize;
-            copy.pos.extend_from_slice(&pf.pos[o..o + pf.n]);
-            copy.weight.extend_from_slice(&pf.weight[o..o + pf.n]);
-            local.push(PfJob {
-                offset: (k * pf.n) as u32,
-                ..*j
-            });
-        }
-        let out = self.pf_run(PfStep::Gate, params, 0, 0, &mut copy, &local, None)?;
-        Ok(out
+        let r = self.pf_run(PfCall::new(PfStep::Gate, Some(params)), pf, jobs, None)?;
+        Ok(r.out
             .iter()
             .map(|o| Gate {
                 teleport: o[0] != 0.0,
@@ -1165,53 +1125,22 @@ impl Backend for GpuBackend {
     }
 
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
-        let params = PfParams {
-            particles: pf.n,
-            base_sigma: [0.0; 3],
-            q: [0.0; 3],
-            obs_floor: [0.0; 2],
-            gate_sigma: 0.0,
-            collapse_frac: 0.0,
-            resample_frac: 0.0,
+        let call = PfCall {
+            stream: stream as u32,
+            axes: axes as u32,
+            ..PfCall::new(PfStep::Seed, None)
         };
-        self.pf_run(
-            PfStep::Seed,
-            &params,
-            stream as u32,
-            axes as u32,
-            pf,
-            jobs,
-            None,
-        )
-        .map(|_| ())
+        self.pf_update(call, pf, jobs, None).map(|_| ())
     }
 
     fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        let params = PfParams {
-            particles: pf.n,
-            base_sigma: [0.0; 3],
-            q: [0.0; 3],
-            obs_floor: [0.0; 2],
-            gate_sigma: 0.0,
-            collapse_frac: 0.0,
-            resample_frac: 0.0,
-        };
-        self.pf_run(PfStep::Weigh, &params, 0, 0, pf, jobs, None)
+        self.pf_update(PfCall::new(PfStep::Weigh, None), pf, jobs, None)
             .map(|_| ())
     }
 
     fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>> {
-        let params = PfParams {
-            particles: pf.n,
-            base_sigma: [0.0; 3],
-            q: [0.0; 3],
-            obs_floor: [0.0; 2],
-            gate_sigma: 0.0,
-            collapse_frac: 0.0,
-            resample_frac: 0.0,
-        };
         Ok(self
-            .pf_run(PfStep::Normalise, &params, 0, 0, pf, jobs, None)?
+            .pf_update(PfCall::new(PfStep::Normalise, None), pf, jobs, None)?
             .iter()
             .map(|o| o[0])
             .collect())
@@ -1225,7 +1154,12 @@ impl Backend for GpuBackend {
         ess: &[f32],
     ) -> Result<Vec<bool>> {
         Ok(self
-            .pf_run(PfStep::Resample, params, 0, 0, pf, jobs, Some(ess))?
+            .pf_update(
+                PfCall::new(PfStep::Resample, Some(params)),
+                pf,
+                jobs,
+                Some(ess),
+            )?
             .iter()
             .map(|o| o[1] != 0.0)
             .collect())
