@@ -266,6 +266,15 @@ fn open_backend(
     }
 }
 
+/// The model of the configuration options and a rayon pool of `threads` (default: all cores).
+fn model_and_pool(cfg: &ConfigArgs, threads: Option<usize>) -> Result<(Model, rayon::ThreadPool)> {
+    let model = Model::new(cfg.build()?)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()?;
+    Ok((model, pool))
+}
+
 /// Print the per-mode overall table.
 fn print_overall(s: &ulag::report::Summary) {
     println!(
@@ -550,10 +559,7 @@ fn run() -> Result<()> {
             cfg,
             ..
         } => {
-            let model = Model::new(cfg.build()?)?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.unwrap_or(0))
-                .build()?;
+            let (model, pool) = model_and_pool(&cfg, threads)?;
             let gpu = ulag::backend::GpuBackend::new()?;
             let mut backends: Vec<&dyn ulag::backend::Backend> = vec![&ulag::backend::CpuBackend];
             match &gpu {
@@ -582,10 +588,7 @@ fn run() -> Result<()> {
             cfg,
             ..
         } => {
-            let model = Model::new(cfg.build()?)?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.unwrap_or(0))
-                .build()?;
+            let (model, pool) = model_and_pool(&cfg, threads)?;
             println!(
                 "full grid (5 modes x 6 shifts x 5 lags), backend cpu, {} threads, best of {reps}",
                 pool.current_num_threads()
@@ -620,10 +623,7 @@ fn run() -> Result<()> {
             if seeds == 0 || reps == 0 {
                 bail!("--seeds and --reps must be at least 1");
             }
-            let model = Model::new(cfg.build()?)?;
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.unwrap_or(0))
-                .build()?;
+            let (model, pool) = model_and_pool(&cfg, threads)?;
             println!(
                 "threads {}, backend cpu, {seeds} episodes x {reps} reps",
                 pool.current_num_threads()

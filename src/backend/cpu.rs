@@ -41,11 +41,12 @@ fn render_parallel(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     DepthFrame { roi, depth, label }
 }
 
-/// Run `f` on the particles of every job in parallel (each job owns a disjoint slice).
+/// Run `f` on the particles of every job in parallel (each job owns a disjoint slice); `f`
+/// also gets the job's index in `jobs`.
 fn per_job<R: Send>(
     pf: &mut PfBatch,
     jobs: &[PfJob],
-    f: impl Fn(&mut [[f32; 4]], &mut [f32], &PfJob) -> R + Sync,
+    f: impl Fn(&mut [[f32; 4]], &mut [f32], &PfJob, usize) -> R + Sync,
 ) -> Vec<R> {
     let n = pf.n;
     let mut slot_job = vec![usize::MAX; pf.weight.len() / n];
@@ -58,7 +59,7 @@ fn per_job<R: Send>(
         .zip(pf.weight.par_chunks_mut(n))
         .zip(slot_job.par_iter())
         .filter(|(_, &j)| j != usize::MAX)
-        .map(|((p, w), &j)| (j, f(p, w, &jobs[j])))
+        .map(|((p, w), &j)| (j, f(p, w, &jobs[j], j)))
         .collect();
     out.sort_by_key(|(j, _)| *j);
     out.into_iter().map(|(_, r)| r).collect()
@@ -103,7 +104,7 @@ impl Backend for CpuBackend {
     }
 
     fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        per_job(pf, jobs, |p, _, job| pf::predict(params, p, job));
+        per_job(pf, jobs, |p, _, job, _| pf::predict(params, p, job));
         Ok(())
     }
 
@@ -119,19 +120,19 @@ impl Backend for CpuBackend {
     }
 
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
-        per_job(pf, jobs, |p, w, job| {
+        per_job(pf, jobs, |p, w, job, _| {
             pf::seed_particles(p, w, job, stream, axes)
         });
         Ok(())
     }
 
     fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        per_job(pf, jobs, |p, w, job| pf::weight(p, w, job));
+        per_job(pf, jobs, |p, w, job, _| pf::weight(p, w, job));
         Ok(())
     }
 
     fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>> {
-        Ok(per_job(pf, jobs, |_, w, _| pf::normalise(w)))
+        Ok(per_job(pf, jobs, |_, w, _, _| pf::normalise(w)))
     }
 
     fn pf_resample(
@@ -141,10 +142,8 @@ impl Backend for CpuBackend {
         jobs: &[PfJob],
         ess: &[f32],
     ) -> Result<Vec<bool>> {
-        let idx: std::collections::HashMap<u32, f32> =
-            jobs.iter().zip(ess).map(|(j, e)| (j.offset, *e)).collect();
-        Ok(per_job(pf, jobs, |p, w, job| {
-            pf::resample(params, p, w, job, idx[&job.offset])
+        Ok(per_job(pf, jobs, |p, w, job, j| {
+            pf::resample(params, p, w, job, ess[j])
         }))
     }
 }
