@@ -226,8 +226,7 @@ pub fn bench_kernels(
         })
         .collect();
     backend.pf_seed(&mut pf, &pf_jobs, crate::rng::Stream::PfInit, 3)?;
-    let t_pf =
-        time(&mut || crate::pf::update_batch(backend, &model.pf, &mut pf, &pf_jobs).map(|_| ()))?;
+    let t_pf = time(&mut || backend.pf_update(&model.pf, &mut pf, &pf_jobs).map(|_| ()))?;
     // Correspondences: 64 queries against 600 reference points per environment.
     let cloud = |k: usize, m: usize| -> Vec<[f32; 3]> {
         (0..m)

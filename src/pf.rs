@@ -19,7 +19,8 @@
 //!    tree over a power-of-two padding, so that a GPU reduction can reproduce them exactly;
 //! 5. **resample** — low-variance (systematic) resampling when ESS < threshold·N.
 //!
-//! The CPU functions here are the reference; [`crate::backend::Backend`] exposes each step.
+//! The CPU functions here are the reference; [`crate::backend::Backend::pf_update`] runs the
+//! whole update for a batch (one fused kernel on the GPU).
 //! All randomness is counter-based: (seed, episode, tick, stream), counter = particle index.
 
 // Per-axis index loops mirror the WGSL kernels these functions are the reference for.
@@ -94,7 +95,7 @@ pub struct PfJob {
     pub dt: f32,
     pub sigma: [f32; 3],
     /// 1 if the z component enters the likelihood, 0 if this measurement's z was judged
-    /// an outlier by the gate (set by [`update_batch`]).
+    /// an outlier by the gate (set by [`update_one`] and the kernels).
     pub use_z: f32,
 }
 
@@ -329,13 +330,16 @@ pub fn resample(
     true
 }
 
-/// The whole update for one environment, step by step (the CPU reference).
+/// The whole update for one environment, step by step: the reference every backend's
+/// [`crate::backend::Backend::pf_update`] reproduces. ESS after a re-seed is N exactly
+/// (uniform weights).
 pub fn update_one(
     params: &PfParams,
     pos: &mut [[f32; 4]],
     weight: &mut [f32],
     job: &PfJob,
 ) -> PfStepReport {
+    let n = pos.len() as f32;
     predict(params, pos, job);
     let g = gate(params, pos, weight, job);
     let job = PfJob {
@@ -344,27 +348,24 @@ pub fn update_one(
     };
     if g.teleport {
         seed_particles(pos, weight, &job, Stream::PfReseed, 2);
-        let e = ess(weight);
         return PfStepReport {
             reseeded: true,
             z_outlier: g.z_outlier,
-            ess_before: e,
-            ess_after: e,
+            ess_before: n,
+            ess_after: n,
             resampled: false,
         };
     }
-    let prior = weight.to_vec();
     self::weight(pos, weight, &job);
     let before = normalise(weight);
-    if before < params.collapse_frac * pos.len() as f32 {
-        weight.copy_from_slice(&prior);
+    if before < params.collapse_frac * n {
+        // A collapse: the weights carry no information; start afresh around z (x, y).
         seed_particles(pos, weight, &job, Stream::PfReseed, 2);
-        let e = ess(weight);
         return PfStepReport {
             reseeded: true,
             z_outlier: g.z_outlier,
             ess_before: before,
-            ess_after: e,
+            ess_after: n,
             resampled: false,
         };
     }
@@ -373,81 +374,9 @@ pub fn update_one(
         reseeded: false,
         z_outlier: g.z_outlier,
         ess_before: before,
-        ess_after: if resampled { ess(weight) } else { before },
+        ess_after: if resampled { n } else { before },
         resampled,
     }
-}
-
-/// One update for every job, as the sequence of backend stages: the batched twin of
-/// [`update_one`], which it reproduces exactly on the CPU backend.
-pub fn update_batch(
-    backend: &dyn crate::backend::Backend,
-    params: &PfParams,
-    pf: &mut PfBatch,
-    jobs: &[PfJob],
-) -> crate::error::Result<Vec<PfStepReport>> {
-    if jobs.is_empty() {
-        return Ok(Vec::new());
-    }
-    let n = pf.n;
-    backend.pf_predict(params, pf, jobs)?;
-    let gates = backend.pf_gate(params, pf, jobs)?;
-    let jobs: Vec<PfJob> = jobs
-        .iter()
-        .zip(&gates)
-        .map(|(j, g)| PfJob {
-            use_z: if g.z_outlier { 0.0 } else { 1.0 },
-            ..*j
-        })
-        .collect();
-    let mut reports: Vec<PfStepReport> = gates
-        .iter()
-        .map(|g| PfStepReport {
-            z_outlier: g.z_outlier,
-            ..Default::default()
-        })
-        .collect();
-    let select = |ix: &[usize]| ix.iter().map(|&i| jobs[i]).collect::<Vec<_>>();
-    let (teleport, kept): (Vec<usize>, Vec<usize>) =
-        (0..jobs.len()).partition(|&i| gates[i].teleport);
-    backend.pf_seed(pf, &select(&teleport), Stream::PfReseed, 2)?;
-    for &i in &teleport {
-        reports[i].reseeded = true;
-        reports[i].ess_before = n as f32;
-        reports[i].ess_after = n as f32;
-    }
-    let kept_jobs = select(&kept);
-    let prior: Vec<Vec<f32>> = kept_jobs
-        .iter()
-        .map(|j| pf.weight[j.offset as usize..j.offset as usize + n].to_vec())
-        .collect();
-    backend.pf_weight(pf, &kept_jobs)?;
-    let ess = backend.pf_normalise(pf, &kept_jobs)?;
-    let (collapsed, rest): (Vec<usize>, Vec<usize>) =
-        (0..kept.len()).partition(|&k| ess[k] < params.collapse_frac * n as f32);
-    for &k in &collapsed {
-        let o = kept_jobs[k].offset as usize;
-        pf.weight[o..o + n].copy_from_slice(&prior[k]);
-        reports[kept[k]].reseeded = true;
-        reports[kept[k]].ess_before = ess[k];
-        reports[kept[k]].ess_after = n as f32;
-    }
-    backend.pf_seed(
-        pf,
-        &collapsed.iter().map(|&k| kept_jobs[k]).collect::<Vec<_>>(),
-        Stream::PfReseed,
-        2,
-    )?;
-    let rest_jobs: Vec<PfJob> = rest.iter().map(|&k| kept_jobs[k]).collect();
-    let rest_ess: Vec<f32> = rest.iter().map(|&k| ess[k]).collect();
-    let resampled = backend.pf_resample(params, pf, &rest_jobs, &rest_ess)?;
-    for (r, &k) in rest.iter().enumerate() {
-        let rep = &mut reports[kept[k]];
-        rep.ess_before = ess[k];
-        rep.ess_after = if resampled[r] { n as f32 } else { ess[k] };
-        rep.resampled = resampled[r];
-    }
-    Ok(reports)
 }
 
 #[cfg(test)]

@@ -289,7 +289,7 @@ pub fn stage_capture(
     }
     // The particle filter sees every valid capture: initialise at the plan, update after.
     backend.pf_seed(&mut st.pf, &pf_init, Stream::PfInit, 3)?;
-    crate::pf::update_batch(backend, &model.pf, &mut st.pf, &pf_update)?;
+    backend.pf_update(&model.pf, &mut st.pf, &pf_update)?;
     Ok(())
 }
 
@@ -396,7 +396,7 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
             )
         })
         .collect();
-    let steps = crate::pf::update_batch(backend, &model.pf, &mut st.pf, &jobs)?;
+    let steps = backend.pf_update(&model.pf, &mut st.pf, &jobs)?;
     let mut pf: Vec<Option<PfReport>> = vec![None; due.len()];
     for ((&k, job), step) in pf_k.iter().zip(&jobs).zip(steps) {
         pf[k] = Some(PfReport {

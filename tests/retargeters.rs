@@ -5,10 +5,11 @@
 use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
+use ulag::backend::Backend;
 use ulag::backend::CpuBackend;
 use ulag::batch::Model;
 use ulag::icp::{register, rigid_solve, IcpParams};
-use ulag::pf::{ess, systematic_indices, update_batch, update_one, PfBatch, PfJob, PfParams};
+use ulag::pf::{ess, systematic_indices, PfBatch, PfJob, PfParams};
 use ulag::retarget::uar_margins;
 use ulag::rng::Stream;
 use ulag::{run_episode, Config, EpisodeSpec, Mode, RunOptions};
@@ -215,7 +216,7 @@ fn pf_converges_on_a_static_cube_and_recovers_from_a_teleport() {
     assert!(mean_err(&pf, truth) > 0.015);
     for tick in 1..=4 {
         let j = job(&cfg, &p, truth, tick * 10, &mut rng);
-        update_batch(&CpuBackend, &p, &mut pf, &[j]).unwrap();
+        CpuBackend.pf_update(&p, &mut pf, &[j]).unwrap();
     }
     let e = mean_err(&pf, truth);
     assert!(e < 0.002, "after 4 captures the belief is {e} m off");
@@ -223,7 +224,7 @@ fn pf_converges_on_a_static_cube_and_recovers_from_a_teleport() {
     let mut reseeded = false;
     for tick in 5..=7 {
         let j = job(&cfg, &p, moved, tick * 10, &mut rng);
-        reseeded |= update_batch(&CpuBackend, &p, &mut pf, &[j]).unwrap()[0].reseeded;
+        reseeded |= CpuBackend.pf_update(&p, &mut pf, &[j]).unwrap()[0].reseeded;
     }
     assert!(reseeded, "a 10 cm teleport is recognised");
     let e = mean_err(&pf, moved);
@@ -235,7 +236,6 @@ fn pf_converges_on_a_static_cube_and_recovers_from_a_teleport() {
 
 #[allow(non_snake_case)]
 fn CpuBackend_seed(pf: &mut PfBatch, j: &PfJob) {
-    use ulag::backend::Backend;
     CpuBackend
         .pf_seed(pf, std::slice::from_ref(j), Stream::PfInit, 3)
         .unwrap();
@@ -249,13 +249,9 @@ fn pf_ignores_an_outlying_z_and_keeps_the_table_height() {
     let mut pf = PfBatch::new(1, p.particles);
     CpuBackend_seed(&mut pf, &job(&cfg, &p, truth, 0, &mut rng));
     for tick in 1..=3 {
-        update_batch(
-            &CpuBackend,
-            &p,
-            &mut pf,
-            &[job(&cfg, &p, truth, tick * 10, &mut rng)],
-        )
-        .unwrap();
+        CpuBackend
+            .pf_update(&p, &mut pf, &[job(&cfg, &p, truth, tick * 10, &mut rng)])
+            .unwrap();
     }
     // The top face is occluded: the proxy's z comes out 2.5 cm low, x, y jump by 8 cm.
     let mut j = job(
@@ -266,66 +262,11 @@ fn pf_ignores_an_outlying_z_and_keeps_the_table_height() {
         &mut rng,
     );
     j.dt = 0.41;
-    let rep = update_batch(&CpuBackend, &p, &mut pf, &[j]).unwrap()[0];
+    let rep = CpuBackend.pf_update(&p, &mut pf, &[j]).unwrap()[0];
     assert!(rep.reseeded && rep.z_outlier);
     let b = pf.belief(0);
     assert!((b.mean[2] - 0.02).abs() < 0.002, "z belief {}", b.mean[2]);
     assert!((b.mean[0] - 0.08).abs() < 0.003, "x belief {}", b.mean[0]);
-}
-
-#[test]
-fn batched_pf_stages_equal_the_per_environment_reference() {
-    let (p, cfg) = params();
-    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
-    let envs = 6;
-    let mut pf = PfBatch::new(envs, p.particles);
-    let truths: Vec<Vector3<f64>> = (0..envs)
-        .map(|e| Vector3::new(0.01 * e as f64, -0.005 * e as f64, 0.02))
-        .collect();
-    let init: Vec<PfJob> = (0..envs)
-        .map(|e| PfJob {
-            offset: (e * p.particles) as u32,
-            episode: e as u32,
-            ..job(&cfg, &p, truths[e], 0, &mut rng)
-        })
-        .collect();
-    use ulag::backend::Backend;
-    CpuBackend
-        .pf_seed(&mut pf, &init, Stream::PfInit, 3)
-        .unwrap();
-    let mut reference = pf.clone();
-    for step in 1..=4u32 {
-        // Env 2 teleports at step 3; env 4's z is an outlier at step 2.
-        let jobs: Vec<PfJob> = (0..envs)
-            .map(|e| {
-                let mut t = truths[e];
-                if e == 2 && step >= 3 {
-                    t.x += 0.09;
-                }
-                if e == 4 && step == 2 {
-                    t.z -= 0.03;
-                }
-                PfJob {
-                    offset: (e * p.particles) as u32,
-                    episode: e as u32,
-                    ..job(&cfg, &p, t, step * 10, &mut rng)
-                }
-            })
-            .collect();
-        let batched = update_batch(&CpuBackend, &p, &mut pf, &jobs).unwrap();
-        for (e, j) in jobs.iter().enumerate() {
-            let o = j.offset as usize;
-            let n = p.particles;
-            let rep = update_one(
-                &p,
-                &mut reference.pos[o..o + n],
-                &mut reference.weight[o..o + n],
-                j,
-            );
-            assert_eq!(rep, batched[e], "step {step}, env {e}");
-        }
-        assert_eq!(pf, reference, "step {step}: particle states and weights");
-    }
 }
 
 #[test]

@@ -6,7 +6,7 @@ use super::{Backend, CaptureJob, NnJob};
 use crate::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
-use crate::pf::{self, PfBatch, PfJob, PfParams};
+use crate::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
 use crate::raycast::{render, trace_pixel, CameraPod, DepthFrame};
 use crate::rng::Stream;
 use crate::scene::Scene;
@@ -41,12 +41,12 @@ fn render_parallel(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     DepthFrame { roi, depth, label }
 }
 
-/// Run `f` on the particles of every job in parallel (each job owns a disjoint slice); `f`
-/// also gets the job's index in `jobs`.
+/// Run `f` on the particles of every job in parallel (each job owns a disjoint slice); the
+/// results in job order.
 fn per_job<R: Send>(
     pf: &mut PfBatch,
     jobs: &[PfJob],
-    f: impl Fn(&mut [[f32; 4]], &mut [f32], &PfJob, usize) -> R + Sync,
+    f: impl Fn(&mut [[f32; 4]], &mut [f32], &PfJob) -> R + Sync,
 ) -> Vec<R> {
     let n = pf.n;
     let mut slot_job = vec![usize::MAX; pf.weight.len() / n];
@@ -59,7 +59,7 @@ fn per_job<R: Send>(
         .zip(pf.weight.par_chunks_mut(n))
         .zip(slot_job.par_iter())
         .filter(|(_, &j)| j != usize::MAX)
-        .map(|((p, w), &j)| (j, f(p, w, &jobs[j], j)))
+        .map(|((p, w), &j)| (j, f(p, w, &jobs[j])))
         .collect();
     out.sort_by_key(|(j, _)| *j);
     out.into_iter().map(|(_, r)| r).collect()
@@ -103,47 +103,21 @@ impl Backend for CpuBackend {
             .collect())
     }
 
-    fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        per_job(pf, jobs, |p, _, job, _| pf::predict(params, p, job));
-        Ok(())
-    }
-
-    fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<pf::Gate>> {
-        let n = pf.n;
-        Ok(jobs
-            .par_iter()
-            .map(|job| {
-                let o = job.offset as usize;
-                pf::gate(params, &pf.pos[o..o + n], &pf.weight[o..o + n], job)
-            })
-            .collect())
-    }
-
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
-        per_job(pf, jobs, |p, w, job, _| {
+        per_job(pf, jobs, |p, w, job| {
             pf::seed_particles(p, w, job, stream, axes)
         });
         Ok(())
     }
 
-    fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        per_job(pf, jobs, |p, w, job, _| pf::weight(p, w, job));
-        Ok(())
-    }
-
-    fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>> {
-        Ok(per_job(pf, jobs, |_, w, _, _| pf::normalise(w)))
-    }
-
-    fn pf_resample(
+    fn pf_update(
         &self,
         params: &PfParams,
         pf: &mut PfBatch,
         jobs: &[PfJob],
-        ess: &[f32],
-    ) -> Result<Vec<bool>> {
-        Ok(per_job(pf, jobs, |p, w, job, j| {
-            pf::resample(params, p, w, job, ess[j])
+    ) -> Result<Vec<PfStepReport>> {
+        Ok(per_job(pf, jobs, |p, w, job| {
+            pf::update_one(params, p, w, job)
         }))
     }
 }

@@ -4,8 +4,9 @@
 //! On the GPU today: the depth raycast (`shaders/raycast.wgsl`), the sensor model and
 //! back-projection (`shaders/sense.wgsl`, with the reproducible random numbers and
 //! transcendentals of `shaders/fastmath.wgsl`) and the ICP correspondence search
-//! (`shaders/nn.wgsl`), and the particle filter's predict, gate, seed, weight, normalise/ESS
-//! and low-variance resampling steps (`shaders/pf.wgsl`): every batched stage.
+//! (`shaders/nn.wgsl`), and the particle filter's seeding and its whole update — predict,
+//! gate, re-seed or weight, normalise/ESS, low-variance resampling — fused into one kernel
+//! (`shaders/pf.wgsl`): every batched stage.
 //!
 //! One [`GpuBackend`] holds the device, queue, pipelines and explicit bind-group layouts, built
 //! once; storage and staging buffers are reused and only grow. Each stage makes one
@@ -20,7 +21,7 @@ use bytemuck::{Pod, Zeroable};
 use super::{Backend, CaptureJob, NnJob};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
-use crate::pf::{Gate, PfBatch, PfJob, PfParams};
+use crate::pf::{PfBatch, PfJob, PfParams, PfStepReport};
 use crate::raycast::{CameraPod, DepthFrame};
 use crate::rng::Stream;
 use crate::scene::Scene;
@@ -127,47 +128,14 @@ fn x_groups(items: u32) -> Result<u32> {
     Ok(groups)
 }
 
-/// One PF kernel call: the step, its parameters (the steps that need none get zeros), and
-/// the seeding stream and axes.
-#[derive(Clone, Copy)]
-struct PfCall<'a> {
-    step: PfStep,
-    params: Option<&'a PfParams>,
-    stream: u32,
-    axes: u32,
-}
-
-impl<'a> PfCall<'a> {
-    fn new(step: PfStep, params: Option<&'a PfParams>) -> Self {
-        Self {
-            step,
-            params,
-            stream: 0,
-            axes: 0,
-        }
-    }
-}
-
-/// Packed results of a PF kernel call, job-major.
-#[derive(Default)]
-struct PfRunOut {
-    pos: Vec<[f32; 4]>,
-    weight: Vec<f32>,
-    out: Vec<[f32; 4]>,
-}
-
 /// The PF kernel entry points, in `pf.wgsl`.
 #[derive(Debug, Clone, Copy)]
-enum PfStep {
-    Predict = 0,
-    Seed = 1,
-    Gate = 2,
-    Weigh = 3,
-    Normalise = 4,
-    Resample = 5,
+enum PfEntry {
+    Seed = 0,
+    Update = 1,
 }
 
-const PF_ENTRIES: [&str; 6] = ["predict", "seed", "gate", "weigh", "normalise", "resample"];
+const PF_ENTRIES: [&str; 2] = ["seed", "update"];
 
 /// What adapter a backend runs on.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
@@ -242,7 +210,6 @@ struct Buffers {
     pf_pos: Grow,
     pf_weight: Grow,
     pf_out: Grow,
-    pf_scratch: Grow,
     staging: Grow,
 }
 
@@ -257,7 +224,7 @@ pub struct GpuBackend {
     nn: wgpu::ComputePipeline,
     sense_layout: wgpu::BindGroupLayout,
     sense: wgpu::ComputePipeline,
-    pf_layout: wgpu::BindGroupLayout,
+    pf_bind_layout: wgpu::BindGroupLayout,
     pf: Vec<wgpu::ComputePipeline>,
     buffers: Mutex<Buffers>,
     /// Most pixels one dispatch may cover (16-byte points under the binding limit).
@@ -422,7 +389,7 @@ impl GpuBackend {
             label: Some("pf.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADERS[3].1.into()),
         });
-        let pf_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        let pf_layout_bg = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("pf.wgsl"),
             entries: &[
                 uniform,
@@ -430,12 +397,11 @@ impl GpuBackend {
                 storage(2, false),
                 storage(3, false),
                 storage(4, false),
-                storage(5, false),
             ],
         });
         let pf_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("pf.wgsl"),
-            bind_group_layouts: &[Some(&pf_layout)],
+            bind_group_layouts: &[Some(&pf_layout_bg)],
             immediate_size: 0,
         });
         let pf: Vec<wgpu::ComputePipeline> = PF_ENTRIES
@@ -446,7 +412,11 @@ impl GpuBackend {
                     layout: Some(&pf_pl),
                     module: &pf_module,
                     entry_point: Some(e),
-                    compilation_options: Default::default(),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &[],
+                        // Every workgroup variable is written before it is read.
+                        zero_initialize_workgroup_memory: false,
+                    },
                     cache: None,
                 })
             })
@@ -491,8 +461,7 @@ impl GpuBackend {
             pf_jobs: Grow::new("pf jobs", st),
             pf_pos: Grow::new("pf positions", st | U::COPY_SRC),
             pf_weight: Grow::new("pf weights", st | U::COPY_SRC),
-            pf_out: Grow::new("pf per-job results", st | U::COPY_SRC),
-            pf_scratch: Grow::new("pf scratch", U::STORAGE),
+            pf_out: Grow::new("pf per-job results", out),
             staging: Grow::new("staging", U::MAP_READ | U::COPY_DST),
         };
         Ok(Self {
@@ -512,7 +481,7 @@ impl GpuBackend {
             nn,
             sense_layout,
             sense,
-            pf_layout,
+            pf_bind_layout: pf_layout_bg,
             pf,
             buffers: Mutex::new(buffers),
             max_pixels: (limits.max_storage_buffer_binding_size / 16).min(1 << 24) as usize,
@@ -765,28 +734,19 @@ impl GpuBackend {
     }
 
     /// Run one PF kernel over `jobs`: pack their particles job-major, upload, dispatch one
-    /// workgroup per job and read back the packed positions, weights and per-job results
-    /// (`out_in` seeds the latter: the ESS for resampling). [`scatter`] writes them back.
+    /// workgroup per job, read back the particles and the per-job results and write the
+    /// particles back into `pf`; returns the per-job results.
     fn pf_run(
         &self,
-        call: PfCall<'_>,
-        pf: &PfBatch,
+        entry: PfEntry,
+        params: &PfParams,
+        stream: Stream,
+        axes: u32,
+        pf: &mut PfBatch,
         jobs: &[PfJob],
-        out_in: Option<&[f32]>,
-    ) -> Result<PfRunOut> {
-        let (step, stream, axes) = (call.step, call.stream, call.axes);
-        let zeros = PfParams {
-            particles: pf.n,
-            base_sigma: [0.0; 3],
-            q: [0.0; 3],
-            obs_floor: [0.0; 2],
-            gate_sigma: 0.0,
-            collapse_frac: 0.0,
-            resample_frac: 0.0,
-        };
-        let params = call.params.unwrap_or(&zeros);
+    ) -> Result<Vec<[f32; 4]>> {
         if jobs.is_empty() {
-            return Ok(PfRunOut::default());
+            return Ok(Vec::new());
         }
         let n = pf.n;
         if n > 128 {
@@ -801,10 +761,6 @@ impl GpuBackend {
             pos.extend_from_slice(&pf.pos[o..o + n]);
             w.extend_from_slice(&pf.weight[o..o + n]);
         }
-        let out0: Vec<[f32; 4]> = match out_in {
-            Some(v) => v.iter().map(|&x| [x, 0.0, 0.0, 0.0]).collect(),
-            None => vec![[0.0; 4]; jobs.len()],
-        };
         let pod = PfParamsPod {
             base: [
                 params.base_sigma[0],
@@ -817,7 +773,7 @@ impl GpuBackend {
             collapse_frac: params.collapse_frac,
             resample_frac: params.resample_frac,
             n: n as u32,
-            stream,
+            stream: stream as u32,
             axes,
             zero: 0,
             _pad: 0,
@@ -837,21 +793,18 @@ impl GpuBackend {
         let (pb_len, wb_len, ob_len) = (
             (pos.len() * 16) as u64,
             (w.len() * 4) as u64,
-            (out0.len() * 16) as u64,
+            (jobs.len() * 16) as u64,
         );
         let pb = bufs.pf_pos.get(&self.device, pb_len).clone();
         self.queue.write_buffer(&pb, 0, bytemuck::cast_slice(&pos));
         let wb = bufs.pf_weight.get(&self.device, wb_len).clone();
         self.queue.write_buffer(&wb, 0, bytemuck::cast_slice(&w));
         let ob = bufs.pf_out.get(&self.device, ob_len).clone();
-        self.queue.write_buffer(&ob, 0, bytemuck::cast_slice(&out0));
-        let sb = bufs.pf_scratch.get(&self.device, pb_len).clone();
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some(PF_ENTRIES[step as usize]),
+                label: Some(PF_ENTRIES[entry as usize]),
             });
-
         for (ci, chunk) in jobs.chunks(JOB_CHUNK).enumerate() {
             let j0 = (ci * JOB_CHUNK) as u64;
             let m = chunk.len() as u64;
@@ -862,41 +815,27 @@ impl GpuBackend {
                 bind(&pb, j0 * np * 16, m * np * 16),
                 bind(&wb, j0 * np * 4, m * np * 4),
                 bind(&ob, j0 * 16, m * 16),
-                bind(&sb, j0 * np * 16, m * np * 16),
             ];
             self.record(
                 &mut enc,
-                &self.pf[step as usize],
-                &self.pf_layout,
+                &self.pf[entry as usize],
+                &self.pf_bind_layout,
                 &resources,
                 (chunk.len() as u32, 1, 1),
             );
         }
         let data =
             self.submit_and_read(bufs, enc, &[(&pb, pb_len), (&wb, wb_len), (&ob, ob_len)])?;
-        Ok(PfRunOut {
-            pos: bytemuck::cast_slice(&data[0]).to_vec(),
-            weight: bytemuck::cast_slice(&data[1]).to_vec(),
-            out: bytemuck::cast_slice(&data[2]).to_vec(),
-        })
-    }
-
-    /// Run a PF kernel that changes the particles and write them back into `pf`.
-    fn pf_update(
-        &self,
-        call: PfCall<'_>,
-        pf: &mut PfBatch,
-        jobs: &[PfJob],
-        out_in: Option<&[f32]>,
-    ) -> Result<Vec<[f32; 4]>> {
-        let r = self.pf_run(call, pf, jobs, out_in)?;
-        let n = pf.n;
+        let (rp, rw): (&[[f32; 4]], &[f32]) = (
+            bytemuck::cast_slice(&data[0]),
+            bytemuck::cast_slice(&data[1]),
+        );
         for (k, j) in jobs.iter().enumerate() {
             let o = j.offset as usize;
-            pf.pos[o..o + n].copy_from_slice(&r.pos[k * n..(k + 1) * n]);
-            pf.weight[o..o + n].copy_from_slice(&r.weight[k * n..(k + 1) * n]);
+            pf.pos[o..o + n].copy_from_slice(&rp[k * n..(k + 1) * n]);
+            pf.weight[o..o + n].copy_from_slice(&rw[k * n..(k + 1) * n]);
         }
-        Ok(r.out)
+        Ok(bytemuck::cast_slice(&data[2]).to_vec())
     }
 
     fn nn_chunk(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
@@ -1108,60 +1047,40 @@ impl Backend for GpuBackend {
         Ok(out)
     }
 
-    fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        self.pf_update(PfCall::new(PfStep::Predict, Some(params)), pf, jobs, None)
-            .map(|_| ())
-    }
-
-    fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<Gate>> {
-        let r = self.pf_run(PfCall::new(PfStep::Gate, Some(params)), pf, jobs, None)?;
-        Ok(r.out
-            .iter()
-            .map(|o| Gate {
-                teleport: o[0] != 0.0,
-                z_outlier: o[1] != 0.0,
-            })
-            .collect())
-    }
-
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
-        let call = PfCall {
-            stream: stream as u32,
-            axes: axes as u32,
-            ..PfCall::new(PfStep::Seed, None)
+        // Seeding reads no filter parameters beyond N.
+        let params = PfParams {
+            particles: pf.n,
+            base_sigma: [0.0; 3],
+            q: [0.0; 3],
+            obs_floor: [0.0; 2],
+            gate_sigma: 0.0,
+            collapse_frac: 0.0,
+            resample_frac: 0.0,
         };
-        self.pf_update(call, pf, jobs, None).map(|_| ())
-    }
-
-    fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()> {
-        self.pf_update(PfCall::new(PfStep::Weigh, None), pf, jobs, None)
+        self.pf_run(PfEntry::Seed, &params, stream, axes as u32, pf, jobs)
             .map(|_| ())
     }
 
-    fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>> {
-        Ok(self
-            .pf_update(PfCall::new(PfStep::Normalise, None), pf, jobs, None)?
-            .iter()
-            .map(|o| o[0])
-            .collect())
-    }
-
-    fn pf_resample(
+    fn pf_update(
         &self,
         params: &PfParams,
         pf: &mut PfBatch,
         jobs: &[PfJob],
-        ess: &[f32],
-    ) -> Result<Vec<bool>> {
-        Ok(self
-            .pf_update(
-                PfCall::new(PfStep::Resample, Some(params)),
-                pf,
-                jobs,
-                Some(ess),
-            )?
+    ) -> Result<Vec<PfStepReport>> {
+        let out = self.pf_run(PfEntry::Update, params, Stream::PfReseed, 2, pf, jobs)?;
+        Ok(out
             .iter()
-            .map(|o| o[1] != 0.0)
+            .map(|o| {
+                let flags = o[0] as u32;
+                PfStepReport {
+                    reseeded: flags & 1 != 0,
+                    z_outlier: flags & 2 != 0,
+                    resampled: flags & 4 != 0,
+                    ess_before: o[1],
+                    ess_after: o[2],
+                }
+            })
             .collect())
     }
 }

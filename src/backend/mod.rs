@@ -1,22 +1,26 @@
 //! The heavy, data-parallel stages behind one small trait, so that a GPU implementation can
-//! replace the CPU reference without reshaping the pipeline.
+//! replace the CPU path without reshaping the pipeline.
 //!
-//! Both implementations take and return the same plain records ([`Scene`], [`CameraPod`],
+//! [`ReferenceBackend`] is each stage's plain sequential definition; [`CpuBackend`] (rayon,
+//! k-d trees) and [`GpuBackend`] (wgpu) are held to it by one parity suite run per backend.
+//! All take and return the same plain records ([`Scene`], [`CameraPod`],
 //! [`DepthFrame`], [`SensedFrame`]); parity between backends is a comparison of those.
 
 mod cpu;
 mod gpu;
+mod reference;
 
 pub use cpu::CpuBackend;
 pub use gpu::{
     AdapterDescription, GpuBackend, NnJobPod, PfParamsPod, RayJobPod, SenseJobPod, SenseParamsPod,
     SHADERS,
 };
+pub use reference::ReferenceBackend;
 
 use crate::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
-use crate::pf::{Gate, PfBatch, PfJob, PfParams};
+use crate::pf::{PfBatch, PfJob, PfParams, PfStepReport};
 use crate::raycast::{CameraPod, DepthFrame};
 use crate::rng::Stream;
 use crate::scene::Scene;
@@ -70,29 +74,18 @@ pub trait Backend: Send + Sync {
     /// index, `icp::NO_MATCH` where none — exactly [`crate::icp::nearest_neighbours_ref`].
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>>;
 
-    /// PF step 1: lag-adaptive process noise for each job's particles.
-    fn pf_predict(&self, params: &PfParams, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()>;
-
-    /// PF step 2: is each job's measurement inconsistent with its whole belief (x, y: a
-    /// teleport; z: an outlier)?
-    fn pf_gate(&self, params: &PfParams, pf: &PfBatch, jobs: &[PfJob]) -> Result<Vec<Gate>>;
-
     /// Seed the first `axes` coordinates of each job's particles around its measurement
-    /// (3 at initialisation, 2 when re-seeding after a teleport); uniform weights.
+    /// (3 at initialisation, 2 when re-seeding after a teleport); uniform weights — exactly
+    /// [`crate::pf::seed_particles`] per job.
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()>;
 
-    /// PF step 3: multiply each job's weights by the measurement likelihood.
-    fn pf_weight(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<()>;
-
-    /// PF step 4: normalise each job's weights; returns its ESS.
-    fn pf_normalise(&self, pf: &mut PfBatch, jobs: &[PfJob]) -> Result<Vec<f32>>;
-
-    /// PF step 5: systematic resampling where ESS < threshold; returns whether it did.
-    fn pf_resample(
+    /// One whole particle-filter update (predict, gate, re-seed or weight, normalise/ESS,
+    /// resample) of each job's particles, in place; the per-job reports in job order —
+    /// exactly [`crate::pf::update_one`] per job.
+    fn pf_update(
         &self,
         params: &PfParams,
         pf: &mut PfBatch,
         jobs: &[PfJob],
-        ess: &[f32],
-    ) -> Result<Vec<bool>>;
+    ) -> Result<Vec<PfStepReport>>;
 }

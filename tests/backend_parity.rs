@@ -1,0 +1,509 @@
+//! One parity suite, written once and run per backend (burn's pattern): each test draws
+//! random inputs, runs them through [`ReferenceBackend`] (every stage's plain sequential
+//! definition) and through the backend under test, and compares with the tolerance the issue
+//! names — and bit for bit where the backend promises it (the CPU backend, and lavapipe, whose
+//! kernels avoid every contraction and reassociation). The `gpu` instances skip with a printed
+//! reason where no adapter exists, and fail where ULAG_REQUIRE_GPU=1 says one must (CI, on
+//! Mesa's lavapipe; a GL fallback does not count there).
+
+use std::sync::OnceLock;
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use ulag::backend::{Backend, CaptureJob, CpuBackend, GpuBackend, NnJob, ReferenceBackend};
+use ulag::camera::Camera;
+use ulag::kinematics::forward;
+use ulag::raycast::CameraPod;
+use ulag::scene::{build_scene, CubePose, Scene};
+use ulag::sensor::CaptureKey;
+use ulag::Config;
+
+/// The GPU backend, or None (printing why) where no adapter exists and none is required.
+fn gpu() -> Option<&'static GpuBackend> {
+    static GPU: OnceLock<Option<GpuBackend>> = OnceLock::new();
+    let required = std::env::var("ULAG_REQUIRE_GPU").is_ok_and(|v| v == "1");
+    let g = GPU.get_or_init(|| GpuBackend::new().expect("opening the GPU backend"));
+    match g {
+        Some(b) => {
+            if required
+                && std::env::var("WGPU_BACKEND").is_ok_and(|v| v.eq_ignore_ascii_case("vulkan"))
+            {
+                assert_eq!(
+                    b.adapter().backend,
+                    "Vulkan",
+                    "ULAG_REQUIRE_GPU=1 with WGPU_BACKEND=vulkan, but the adapter is {}",
+                    b.adapter()
+                );
+            }
+            eprintln!("gpu tests on {}", b.adapter());
+            Some(b)
+        }
+        None => {
+            assert!(
+                !required,
+                "ULAG_REQUIRE_GPU=1 but no wgpu adapter was found"
+            );
+            eprintln!("skipping: no wgpu adapter on this machine (set ULAG_REQUIRE_GPU=1 to make this a failure)");
+            None
+        }
+    }
+}
+
+/// Whether `b` promises results bit-identical to the reference.
+fn exact(b: &dyn Backend) -> bool {
+    b.name() == "cpu" || b.name().contains("llvmpipe")
+}
+
+/// The suite, instantiated once per backend: `name => expression giving
+/// Option<&'static dyn Backend>` (None: skip).
+macro_rules! backend_suite {
+    ($($name:ident => $backend:expr),* $(,)?) => {$(
+        mod $name {
+            use super::suite;
+            fn backend() -> Option<&'static dyn ulag::backend::Backend> {
+                $backend
+            }
+            #[test]
+            fn raycast_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::raycast(b)
+                }
+            }
+            #[test]
+            fn sensor_model_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::sensor_model(b)
+                }
+            }
+            #[test]
+            fn correspondences_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::correspondences(b)
+                }
+            }
+            #[test]
+            fn whole_icp_registrations_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::whole_icp(b)
+                }
+            }
+            #[test]
+            fn pf_updates_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::pf_updates(b)
+                }
+            }
+            #[test]
+            fn a_150_episode_grid_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::grid_150(b)
+                }
+            }
+        }
+    )*};
+}
+
+backend_suite! {
+    cpu => Some(&super::CpuBackend),
+    gpu => super::gpu().map(|g| g as &dyn ulag::backend::Backend),
+}
+
+/// The tests' bodies, each against any backend.
+mod suite {
+    use super::*;
+
+    /// Random scenes: random joint angles around neutral, cube poses and shifts, openings.
+    pub fn random_scenes(cfg: &Config, n: usize, seed: u64) -> Vec<Scene> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                let mut q = cfg.robot.neutral_q_rad;
+                for v in q.iter_mut() {
+                    *v += rng.random_range(-0.4..0.4);
+                }
+                let cube = CubePose {
+                    center: Vector3::new(
+                        rng.random_range(-0.15..0.15),
+                        rng.random_range(-0.15..0.15),
+                        0.02,
+                    ),
+                    yaw: rng.random_range(-0.7..0.7),
+                };
+                build_scene(
+                    cfg,
+                    &forward(&q, &Vector3::from(cfg.scene.robot_base_m)),
+                    rng.random_range(0.0..0.08),
+                    &cube,
+                )
+            })
+            .collect()
+    }
+
+    pub fn raycast(b: &dyn Backend) {
+        let cfg = Config::default();
+        let cam = Camera::new(&cfg.camera);
+        let pod = CameraPod::new(&cam);
+        let scenes = random_scenes(&cfg, 6, 1);
+        // Full frames and random regions, in one call.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+        let jobs: Vec<CaptureJob> = (0..scenes.len() * 2)
+            .map(|k| {
+                let roi = if k < scenes.len() {
+                    cam.full()
+                } else {
+                    let (r0, c0) = (rng.random_range(0..400), rng.random_range(0..560));
+                    ulag::camera::Roi {
+                        r0,
+                        c0,
+                        r1: r0 + rng.random_range(1..80),
+                        c1: c0 + rng.random_range(1..80),
+                    }
+                };
+                CaptureJob {
+                    env: k % scenes.len(),
+                    roi,
+                    key: CaptureKey {
+                        seed: 0,
+                        episode: k as u32,
+                        tick: 3,
+                    },
+                }
+            })
+            .collect();
+        let a = ReferenceBackend.raycast(&pod, &scenes, &jobs).unwrap();
+        let c = b.raycast(&pod, &scenes, &jobs).unwrap();
+        let (mut valid, mut worst) = (0usize, 0f32);
+        let mut bad = std::collections::BTreeMap::new();
+        for (x, y) in a.iter().zip(&c) {
+            for ((dx, dy), l) in x.depth.iter().zip(&y.depth).zip(&x.label) {
+                if *dx > 0.0 && (dx - dy).abs() > 1e-5 {
+                    *bad.entry(*l).or_insert(0) += 1;
+                }
+            }
+            assert_eq!(x.roi, y.roi);
+            assert_eq!(x.label, y.label, "segmentation differs");
+            for (dx, dy) in x.depth.iter().zip(&y.depth) {
+                assert_eq!(*dx > 0.0, *dy > 0.0, "validity differs");
+                if *dx > 0.0 {
+                    worst = worst.max((dx - dy).abs());
+                    valid += 1;
+                }
+            }
+        }
+        assert!(
+            worst <= 1e-5,
+            "depth differs by {worst} m; pixels over 1e-5 by label: {bad:?}"
+        );
+        assert!(valid > 1_000_000);
+        if exact(b) {
+            assert_eq!(a, c, "bit-identical depth expected on {}", b.name());
+        }
+        eprintln!("{valid} valid pixels, worst depth difference {worst:e} m");
+    }
+
+    pub fn correspondences(b: &dyn Backend) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+        type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+        let clouds: Vec<Pair> = (0..12)
+            .map(|k| {
+                let n = rng.random_range(0..700);
+                let m = rng.random_range(1..700);
+                let s = if k % 3 == 0 { 0.01 } else { 0.05 };
+                // Quantised coordinates make ties likely.
+                let mut p = || -> [f32; 3] {
+                    std::array::from_fn(|_| (rng.random_range(-s..s) * 500.0f32).round() / 500.0)
+                };
+                ((0..n).map(|_| p()).collect(), (0..m).map(|_| p()).collect())
+            })
+            .collect();
+        let jobs: Vec<NnJob> = clouds
+            .iter()
+            .enumerate()
+            .map(|(k, (q, r))| NnJob {
+                query: q,
+                reference: r,
+                max_d2: if k % 2 == 0 { 9e-4 } else { 1e-5 },
+            })
+            .collect();
+        let a = ReferenceBackend.nearest_neighbours(&jobs).unwrap();
+        let c = b.nearest_neighbours(&jobs).unwrap();
+        assert_eq!(a.len(), c.len());
+        for (k, (x, y)) in a.iter().zip(&c).enumerate() {
+            assert_eq!(x.len(), y.len());
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                assert_eq!(p.0, q.0, "job {k} query {i}: index");
+                if p.0 != u32::MAX {
+                    assert!(
+                        (p.1 - q.1).abs() <= 1e-6,
+                        "job {k} query {i}: {} vs {}",
+                        p.1,
+                        q.1
+                    );
+                }
+            }
+        }
+    }
+
+    pub fn whole_icp(b: &dyn Backend) {
+        let m = ulag::batch::Model::new(Config::default()).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        for trial in 0..4 {
+            let cube = |c: Vector3<f64>, rng: &mut rand::rngs::StdRng| -> Vec<[f32; 3]> {
+                (0..400)
+                    .map(|_| {
+                        let (u, v) = (rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02));
+                        let p = match rng.random_range(0..3) {
+                            0 => Vector3::new(u, v, 0.02),
+                            1 => Vector3::new(0.02, u, v),
+                            _ => Vector3::new(u, 0.02, v),
+                        } + c;
+                        [p.x as f32, p.y as f32, p.z as f32]
+                    })
+                    .collect()
+            };
+            let a = cube(Vector3::new(0.0, 0.0, 0.02), &mut rng);
+            let c = cube(Vector3::new(0.01 * trial as f64, -0.005, 0.02), &mut rng);
+            let p = ulag::icp::IcpParams {
+                max_dist: m.cfg.icp.max_dist_m,
+                max_iters: 30,
+                tolerance: 1e-6,
+            };
+            let x = ulag::icp::register(&ReferenceBackend, a.clone(), c.clone(), p).unwrap();
+            let y = ulag::icp::register(b, a, c, p).unwrap();
+            assert_eq!(x.iterations, y.iterations, "trial {trial}");
+            for r in 0..3 {
+                assert!(
+                    (x.transform[r][3] - y.transform[r][3]).abs() < 1e-5,
+                    "trial {trial}: translation"
+                );
+                for c in 0..3 {
+                    assert!(
+                        (x.transform[r][c] - y.transform[r][c]).abs() < 1e-4,
+                        "trial {trial}: rotation"
+                    );
+                }
+            }
+        }
+    }
+
+    pub fn grid_150(b: &dyn Backend) {
+        let model = ulag::batch::Model::new(Config::default()).unwrap();
+        let grid = ulag::grid::GridSpec {
+            modes: ulag::Mode::ALL.to_vec(),
+            shifts_cm: vec![2.0, 6.0, 10.0],
+            lags_ms: vec![0.0, 300.0],
+            seeds: 5,
+            seed_base: 0,
+        };
+        let specs = grid.episodes();
+        assert_eq!(specs.len(), 150);
+        let rows = |be: &dyn Backend| -> Vec<ulag::grid::EpisodeRow> {
+            let (out, _) =
+                ulag::run_batch(&model, be, &specs, &ulag::RunOptions::default()).unwrap();
+            out.iter()
+                .map(|o| {
+                    let mut r = ulag::grid::EpisodeRow::from_record(&o.record);
+                    r.retarget_compute_ms = 0.0;
+                    r
+                })
+                .collect()
+        };
+        let (a, c) = (rows(&ReferenceBackend), rows(b));
+        assert_eq!(a.len(), c.len());
+        for (x, y) in a.iter().zip(&c) {
+            assert_eq!(x.outcome, y.outcome, "{:?}", x.key());
+            assert_eq!(x.success, y.success);
+            let rel = |p: f64, q: f64| {
+                if p == q {
+                    0.0
+                } else {
+                    (p - q).abs() / p.abs().max(q.abs())
+                }
+            };
+            assert!(
+                rel(x.ee_travel_m, y.ee_travel_m) <= 1e-6
+                    && rel(x.final_error_m, y.final_error_m) <= 1e-6,
+                "{:?}",
+                x.key()
+            );
+        }
+        if exact(b) {
+            assert_eq!(
+                a,
+                c,
+                "every deterministic column bit-identical expected on {}",
+                b.name()
+            );
+        }
+    }
+
+    pub fn sensor_model(b: &dyn Backend) {
+        let cfg = Config::default();
+        let cam = Camera::new(&cfg.camera);
+        let pod = CameraPod::new(&cam);
+        let scenes = random_scenes(&cfg, 8, 4);
+        let mut jobs = Vec::new();
+        for (k, s) in scenes.iter().enumerate() {
+            // The cube's region (as the pipeline renders it) and a full frame, many ticks.
+            let cube = s.prims()[1];
+            let c = Vector3::new(
+                cube.center[0] as f64,
+                cube.center[1] as f64,
+                cube.center[2] as f64,
+            );
+            let pose = CubePose {
+                center: c,
+                yaw: 0.0,
+            };
+            let roi = cam.roi_of(&pose.corners(0.06), 3);
+            for tick in 0..6 {
+                jobs.push(CaptureJob {
+                    env: k,
+                    roi,
+                    key: CaptureKey {
+                        seed: 1,
+                        episode: k as u32,
+                        tick,
+                    },
+                });
+            }
+            jobs.push(CaptureJob {
+                env: k,
+                roi: cam.full(),
+                key: CaptureKey {
+                    seed: 2,
+                    episode: k as u32,
+                    tick: 9,
+                },
+            });
+        }
+        let frames = ReferenceBackend.raycast(&pod, &scenes, &jobs).unwrap();
+        for sensor in [
+            cfg.sensor.clone(),
+            ulag::config::SensorConfig::clean(),
+            ulag::config::SensorConfig {
+                frame_dropout_prob: 0.5,
+                seg_spurious_prob: 0.5,
+                ..cfg.sensor.clone()
+            },
+        ] {
+            let a = ReferenceBackend
+                .sense(&pod, &sensor, &jobs, &frames)
+                .unwrap();
+            let c = b.sense(&pod, &sensor, &jobs, &frames).unwrap();
+            let mut points = 0;
+            assert_eq!(a.len(), c.len());
+            for (k, (x, y)) in a.iter().zip(&c).enumerate() {
+                assert_eq!(x.dropped, y.dropped, "job {k}: dropout");
+                assert_eq!(x.label, y.label, "job {k}: segmentation");
+                assert_eq!(x.cloud.len(), y.cloud.len(), "job {k}: cloud size");
+                for (p, q) in x.depth.iter().zip(&y.depth) {
+                    assert!((p - q).abs() <= 1e-5, "job {k}: depth {p} vs {q}");
+                }
+                for (p, q) in x.cloud.iter().zip(&y.cloud) {
+                    for i in 0..3 {
+                        assert!((p[i] - q[i]).abs() <= 1e-5, "job {k}: point");
+                    }
+                }
+                if exact(b) {
+                    assert_eq!(x, y, "job {k}: bit-identical expected on {}", b.name());
+                }
+                points += x.cloud.len();
+            }
+            assert!(points > 1000);
+        }
+    }
+
+    pub fn pf_updates(b: &dyn Backend) {
+        use ulag::pf::{PfBatch, PfJob, PfParams};
+        let cfg = Config::default();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(31);
+        for n in [128usize, 64, 100] {
+            let params = PfParams {
+                particles: n,
+                ..PfParams::from_config(&cfg.pf)
+            };
+            let envs = 40;
+            let mut a = PfBatch::new(envs, n);
+            let truths: Vec<[f32; 3]> = (0..envs)
+                .map(|_| {
+                    [
+                        rng.random_range(-0.1..0.1),
+                        rng.random_range(-0.1..0.1),
+                        0.02,
+                    ]
+                })
+                .collect();
+            let job = |e: usize, tick: u32, z: [f32; 3], rng: &mut rand::rngs::StdRng| PfJob {
+                offset: (e * n) as u32,
+                seed: 3,
+                episode: e as u32,
+                tick,
+                z: [
+                    z[0] + rng.random_range(-0.002..0.002),
+                    z[1] + rng.random_range(-0.002..0.002),
+                    z[2],
+                ],
+                dt: 0.1 * (1 + tick % 5) as f32,
+                sigma: [0.0023, 0.0023, 0.0022],
+                use_z: 1.0,
+            };
+            let init: Vec<PfJob> = (0..envs).map(|e| job(e, 0, truths[e], &mut rng)).collect();
+            ReferenceBackend
+                .pf_seed(&mut a, &init, ulag::rng::Stream::PfInit, 3)
+                .unwrap();
+            let mut c = PfBatch::new(envs, n);
+            b.pf_seed(&mut c, &init, ulag::rng::Stream::PfInit, 3)
+                .unwrap();
+            assert_eq!(a, c, "n {n}: seeding");
+            for step in 1..=5u32 {
+                // Some environments teleport, some see an outlying z, some are left out.
+                let jobs: Vec<PfJob> = (0..envs)
+                    .filter(|e| (e + step as usize) % 7 != 0)
+                    .map(|e| {
+                        let mut z = truths[e];
+                        if e % 5 == 1 && step >= 3 {
+                            z[0] += 0.08;
+                        }
+                        if e % 6 == 2 && step == 2 {
+                            z[2] -= 0.03;
+                        }
+                        job(e, step * 10, z, &mut rng)
+                    })
+                    .collect();
+                let ra = ReferenceBackend.pf_update(&params, &mut a, &jobs).unwrap();
+                let rb = b.pf_update(&params, &mut c, &jobs).unwrap();
+                assert_eq!(ra.len(), rb.len());
+                for (x, y) in ra.iter().zip(&rb) {
+                    assert_eq!(
+                        (x.reseeded, x.resampled, x.z_outlier),
+                        (y.reseeded, y.resampled, y.z_outlier),
+                        "n {n} step {step}: decisions"
+                    );
+                    assert!(
+                        (x.ess_before - y.ess_before).abs() <= 1e-5 * x.ess_before.abs(),
+                        "n {n} step {step}: ESS"
+                    );
+                }
+                for (p, q) in a.pos.iter().zip(&c.pos) {
+                    for k in 0..3 {
+                        assert!(
+                            (p[k] - q[k]).abs() <= 1e-5 * p[k].abs().max(1e-3),
+                            "n {n} step {step}: particle"
+                        );
+                    }
+                }
+                for (p, q) in a.weight.iter().zip(&c.weight) {
+                    assert!(
+                        (p - q).abs() <= 1e-5 * p.abs().max(1e-12),
+                        "n {n} step {step}: weight"
+                    );
+                }
+                if exact(b) {
+                    assert_eq!(a, c, "n {n} step {step}: bit-identical expected");
+                    assert_eq!(ra, rb);
+                }
+            }
+        }
+    }
+}
