@@ -1,12 +1,16 @@
 // The particle filter for many environments at once (the WGSL twin of src/pf.rs): `seed`
 // (initialisation) and `update`, the whole update of pf::update_one — predict, gate, re-seed
 // or weight, normalise/ESS, resample — fused into one kernel: one load and one store per
-// particle. One workgroup of 128 invocations per job (environment), one invocation per
-// particle, reductions in workgroup memory. The jobs' particles are packed job-major (job j owns particles j*n .. j*n + n). Sums are the
-// same fixed pairwise tree over 128 slots as pf::tree_sum (zeros beyond n change nothing), and
-// resampling walks the cumulative weights in the CPU's order, so weights, ESS and every
-// decision match the CPU exactly. Every barrier is reached by the whole workgroup; the
-// decisions only select results. Requires fastmath.wgsl (prepended).
+// particle. The jobs' particles are packed job-major (job j owns particles j*n .. j*n + n).
+// `update` runs one workgroup of 32 invocations per job; invocation t holds the four particle
+// slots t, t + 32, t + 64, t + 96 (in registers). Sums are the same fixed pairwise tree over
+// 128 slots as pf::tree_sum (zeros beyond n change nothing): its first two levels pair slots
+// of one invocation, the last five run in workgroup memory. Resampling walks the cumulative
+// weights in the CPU's order. So weights, ESS and every decision match the CPU exactly.
+// Every barrier is reached by the whole workgroup; the decisions only select results. (Few
+// invocations per job keep barriers cheap on CPU adapters, where each one switches between
+// all of a workgroup's SIMD batches; 32 is one warp on a GPU.) Requires fastmath.wgsl
+// (prepended).
 
 struct PfParams {
     base: vec4<f32>,
@@ -44,33 +48,31 @@ struct PfJob {
 const PMAX: u32 = 128u;
 const BIG: f32 = 3.4028235e38;
 
-var<workgroup> buf: array<vec4<f32>, 128>;
+// Invocations per update workgroup; each holds PMAX / WG = 4 particle slots.
+const WG: u32 = 32u;
+
+var<workgroup> buf: array<vec4<f32>, 32>;
 var<workgroup> cum: array<f32, 128>;
 var<workgroup> old_pos: array<vec4<f32>, 128>;
 
-fn comp(v: vec4<f32>, k: u32) -> f32 {
-    if (k == 0u) {
-        return v.x;
-    } else if (k == 1u) {
-        return v.y;
-    }
-    return v.z;
-}
-
 // ---- Per-particle steps ----
+// Per-axis work is written out axis by axis: no private arrays or dynamic component
+// indexing, which a CPU adapter would spill to memory.
 
 // The key of the job's seeding draws.
 fn seed_key(job: PfJob) -> vec4<u32> {
     return rng_key(job.seed, job.episode, job.tick, params.stream);
 }
 
-// The `axes` first coordinates of particle i drawn around the job's measurement.
+// The `axes` (2 or 3) first coordinates of particle i drawn around the job's measurement.
 fn seeded(key: vec4<u32>, job: PfJob, i: u32, p: vec4<f32>, axes: u32) -> vec4<f32> {
-    var v = array<f32, 3>(p.x, p.y, p.z);
-    for (var k = 0u; k < axes; k++) {
-        v[k] = comp(vec4<f32>(job.z, 0.0), k) + mulz(comp(vec4<f32>(job.sigma, 0.0), k), rng_normal(key, i * 3u + k));
+    let x = job.z.x + mulz(job.sigma.x, rng_normal(key, i * 3u));
+    let y = job.z.y + mulz(job.sigma.y, rng_normal(key, i * 3u + 1u));
+    var z = p.z;
+    if (axes == 3u) {
+        z = job.z.z + mulz(job.sigma.z, rng_normal(key, i * 3u + 2u));
     }
-    return vec4<f32>(v[0], v[1], v[2], 0.0);
+    return vec4<f32>(x, y, z, 0.0);
 }
 
 // The key of the job's process-noise draws.
@@ -78,24 +80,27 @@ fn predict_key(job: PfJob) -> vec4<u32> {
     return rng_key(job.seed, job.episode, job.tick, 7u);
 }
 
+fn walk_sigma(b: f32, q: f32, dt: f32) -> f32 {
+    return sqrt(mulz(b, b) + mulz(mulz(q, q), dt));
+}
+
 // The process noise's σ per axis: √(base² + q²·Δt) (a random walk; lag-adaptive).
-fn process_sigma(job: PfJob) -> vec4<f32> {
-    var s = vec4<f32>(0.0);
-    for (var k = 0u; k < 3u; k++) {
-        let b = comp(params.base, k);
-        let q = comp(params.q, k);
-        s[k] = sqrt(mulz(b, b) + mulz(mulz(q, q), job.dt));
-    }
-    return s;
+fn process_sigma(job: PfJob) -> vec3<f32> {
+    return vec3<f32>(
+        walk_sigma(params.base.x, params.q.x, job.dt),
+        walk_sigma(params.base.y, params.q.y, job.dt),
+        walk_sigma(params.base.z, params.q.z, job.dt),
+    );
 }
 
 // Step 1 for particle i: add the process noise.
-fn predicted(key: vec4<u32>, s: vec4<f32>, i: u32, p: vec4<f32>) -> vec4<f32> {
-    var v = array<f32, 3>(p.x, p.y, p.z);
-    for (var k = 0u; k < 3u; k++) {
-        v[k] = v[k] + mulz(comp(s, k), rng_normal(key, i * 3u + k));
-    }
-    return vec4<f32>(v[0], v[1], v[2], p.w);
+fn predicted(key: vec4<u32>, s: vec3<f32>, i: u32, p: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(
+        p.x + mulz(s.x, rng_normal(key, i * 3u)),
+        p.y + mulz(s.y, rng_normal(key, i * 3u + 1u)),
+        p.z + mulz(s.z, rng_normal(key, i * 3u + 2u)),
+        p.w,
+    );
 }
 
 // Mean-term and variance-term contributions of one particle.
@@ -108,31 +113,32 @@ fn spread(p: vec4<f32>, m: vec4<f32>, w: f32) -> vec4<f32> {
     return vec4<f32>(mulz(mulz(d.x, d.x), w), mulz(mulz(d.y, d.y), w), mulz(mulz(d.z, d.z), w), 0.0);
 }
 
+// Squared distance of z from the mean m in units of the belief's variance plus σ².
+fn gate_d2(z: f32, m: f32, v: f32, s: f32) -> f32 {
+    let dz = z - m;
+    return mulz(dz, dz) / (v + mulz(s, s));
+}
+
 // Step 2 from the belief's mean and variance: (teleport, z outlier) as 0/1.
 fn gate_of(job: PfJob, m: vec4<f32>, var4: vec4<f32>) -> vec2<u32> {
-    var d2 = array<f32, 3>(0.0, 0.0, 0.0);
-    for (var k = 0u; k < 3u; k++) {
-        let sk = comp(vec4<f32>(job.sigma, 0.0), k);
-        let s2 = comp(var4, k) + mulz(sk, sk);
-        let dz = comp(vec4<f32>(job.z, 0.0), k) - comp(m, k);
-        d2[k] = mulz(dz, dz) / s2;
-    }
+    let dx = gate_d2(job.z.x, m.x, var4.x, job.sigma.x);
+    let dy = gate_d2(job.z.y, m.y, var4.y, job.sigma.y);
+    let dz = gate_d2(job.z.z, m.z, var4.z, job.sigma.z);
     let g2 = mulz(params.gate_sigma, params.gate_sigma);
-    return vec2<u32>(select(0u, 1u, d2[0] + d2[1] > g2), select(0u, 1u, d2[2] > g2));
+    return vec2<u32>(select(0u, 1u, dx + dy > g2), select(0u, 1u, dz > g2));
+}
+
+// acc − ½·d²·f for d = (x − z)/σ, the running sum guarded against reassociation.
+fn ll_term(acc: f32, x: f32, z: f32, s: f32, f: f32) -> f32 {
+    let d = (x - z) / s;
+    return bitcast<f32>(bitcast<u32>(acc - mulz(mulz(mulz(0.5, d), d), f)) ^ ZERO);
 }
 
 // Step 3 for one particle: log prior weight plus log likelihood (z term scaled by use_z).
 fn log_weight(job: PfJob, p: vec4<f32>, w: f32, use_z: f32) -> f32 {
-    var acc = 0.0;
-    for (var k = 0u; k < 3u; k++) {
-        let d = (comp(p, k) - comp(vec4<f32>(job.z, 0.0), k)) / comp(vec4<f32>(job.sigma, 0.0), k);
-        var f = 1.0;
-        if (k == 2u) {
-            f = use_z;
-        }
-        // Guard the running sum too, so that it is not reassociated across the loop.
-        acc = bitcast<f32>(bitcast<u32>(acc - mulz(mulz(mulz(0.5, d), d), f)) ^ ZERO);
-    }
+    var acc = ll_term(0.0, p.x, job.z.x, job.sigma.x, 1.0);
+    acc = ll_term(acc, p.y, job.z.y, job.sigma.y, 1.0);
+    acc = ll_term(acc, p.z, job.z.z, job.sigma.z, use_z);
     return acc + fm_ln(max(w, 1.1754944e-38));
 }
 
@@ -194,11 +200,13 @@ fn seed(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: v
 
 // ---- The update ----
 
-// Pairwise tree sum over the 128 slots, componentwise; every invocation gets the total.
-fn tree_sum4(t: u32, v: vec4<f32>) -> vec4<f32> {
-    buf[t] = v;
+// The pairwise tree sum over the 128 slots, componentwise, of slot values a, b, c, d (slots
+// t, t + 32, t + 64, t + 96); every invocation gets the total.
+fn tree_sum4(t: u32, a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, d: vec4<f32>) -> vec4<f32> {
+    // Levels 64 and 32 in registers.
+    buf[t] = (a + c) + (b + d);
     workgroupBarrier();
-    var half = PMAX / 2u;
+    var half = WG / 2u;
     loop {
         if (half == 0u) {
             break;
@@ -214,10 +222,11 @@ fn tree_sum4(t: u32, v: vec4<f32>) -> vec4<f32> {
     return s;
 }
 
-fn tree_max(t: u32, v: f32) -> f32 {
-    buf[t] = vec4<f32>(v);
+// The same tree with max, over one value per slot.
+fn tree_max(t: u32, v: vec4<f32>) -> f32 {
+    buf[t] = vec4<f32>(max(max(v.x, v.z), max(v.y, v.w)));
     workgroupBarrier();
-    var half = PMAX / 2u;
+    var half = WG / 2u;
     loop {
         if (half == 0u) {
             break;
@@ -233,46 +242,123 @@ fn tree_max(t: u32, v: f32) -> f32 {
     return s;
 }
 
-@compute @workgroup_size(128)
+fn splat_sum(t: u32, v: vec4<f32>) -> f32 {
+    return tree_sum4(t, vec4<f32>(v.x), vec4<f32>(v.y), vec4<f32>(v.z), vec4<f32>(v.w)).x;
+}
+
+// Particle i of the job at `base`, predicted; zero beyond n.
+fn load_predicted(key: vec4<u32>, s: vec3<f32>, base: u32, i: u32, live: bool) -> vec4<f32> {
+    if (live) {
+        return predicted(key, s, i, pos[base + i]);
+    }
+    return vec4<f32>(0.0);
+}
+
+fn load_weight(base: u32, i: u32, live: bool) -> f32 {
+    if (live) {
+        return weight[base + i];
+    }
+    return 0.0;
+}
+
+fn spread_live(p: vec4<f32>, m: vec4<f32>, w: f32, live: bool) -> vec4<f32> {
+    return select(vec4<f32>(0.0), spread(p, m, w), live);
+}
+
+fn log_weight_live(job: PfJob, p: vec4<f32>, w: f32, use_z: f32, live: bool) -> f32 {
+    if (live) {
+        return log_weight(job, p, w, use_z);
+    }
+    return -BIG;
+}
+
+fn exp_live(ll: f32, lmax: f32, live: bool) -> f32 {
+    if (live) {
+        return fm_exp(ll - lmax);
+    }
+    return 0.0;
+}
+
+// Particle i's new state after the decision: re-seeded, resampled from the cumulative
+// weights (the first index whose cumulative weight exceeds r + i/N, clamped), or kept with
+// its normalised weight.
+fn finish(job: PfJob, base: u32, i: u32, live: bool, p: vec4<f32>, wn: f32, d: Decision) {
+    if (!live) {
+        return;
+    }
+    let n = params.n;
+    let nf = f32(n);
+    var q = p;
+    var w = wn;
+    if (d.reseed) {
+        q = seeded(seed_key(job), job, i, p, 2u);
+        w = 1.0 / nf;
+    } else if (d.resample) {
+        let u = resample_offset(job, nf) + f32(i) / nf;
+        var lo = 0u;
+        var hi = n - 1u;
+        loop {
+            if (lo >= hi) {
+                break;
+            }
+            let mid = (lo + hi) / 2u;
+            if (u >= cum[mid]) {
+                lo = mid + 1u;
+            } else {
+                hi = mid;
+            }
+        }
+        q = old_pos[lo];
+        w = 1.0 / nf;
+    }
+    pos[base + i] = q;
+    weight[base + i] = w;
+}
+
+@compute @workgroup_size(32)
 fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
     ZERO = params.zero;
     let job = jobs[wg.x];
-    let i = l.x;
+    let t = l.x;
     let n = params.n;
     let nf = f32(n);
-    let live = i < n;
-    let g = wg.x * n + i;
-    var p = vec4<f32>(0.0);
-    var w = 0.0;
-    if (live) {
-        p = predicted(predict_key(job), process_sigma(job), i, pos[g]);
-        w = weight[g];
-    }
-    let m = tree_sum4(i, select(vec4<f32>(0.0), weighted(p, w), live));
-    let var4 = tree_sum4(i, select(vec4<f32>(0.0), spread(p, m, w), live));
+    let base = wg.x * n;
+    let i = vec4<u32>(t, t + WG, t + 2u * WG, t + 3u * WG);
+    let live = i < vec4<u32>(n);
+    // 1. Predict.
+    let key = predict_key(job);
+    let sg = process_sigma(job);
+    let p0 = load_predicted(key, sg, base, i.x, live.x);
+    let p1 = load_predicted(key, sg, base, i.y, live.y);
+    let p2 = load_predicted(key, sg, base, i.z, live.z);
+    let p3 = load_predicted(key, sg, base, i.w, live.w);
+    let w = vec4<f32>(load_weight(base, i.x, live.x), load_weight(base, i.y, live.y), load_weight(base, i.z, live.z), load_weight(base, i.w, live.w));
+    // 2. Gate (zero weights beyond n contribute nothing to the mean).
+    let m = tree_sum4(t, weighted(p0, w.x), weighted(p1, w.y), weighted(p2, w.z), weighted(p3, w.w));
+    let var4 = tree_sum4(t, spread_live(p0, m, w.x, live.x), spread_live(p1, m, w.y, live.y), spread_live(p2, m, w.z, live.z), spread_live(p3, m, w.w, live.w));
     let gate = gate_of(job, m, var4);
-    var ll = -BIG;
-    if (live) {
-        ll = log_weight(job, p, w, use_z_of(gate));
-    }
-    let lmax = tree_max(i, ll);
-    var wl = 0.0;
-    if (live) {
-        wl = fm_exp(ll - lmax);
-    }
-    let s = tree_sum4(i, vec4<f32>(wl)).x;
-    var wn = 0.0;
-    if (live) {
-        wn = wl / s;
-    }
-    let ess = 1.0 / tree_sum4(i, vec4<f32>(mulz(wn, wn))).x;
+    let uz = use_z_of(gate);
+    // 3. Weight (log space, maximum removed).
+    let ll = vec4<f32>(log_weight_live(job, p0, w.x, uz, live.x), log_weight_live(job, p1, w.y, uz, live.y), log_weight_live(job, p2, w.z, uz, live.z), log_weight_live(job, p3, w.w, uz, live.w));
+    let lmax = tree_max(t, ll);
+    let wl = vec4<f32>(exp_live(ll.x, lmax, live.x), exp_live(ll.y, lmax, live.y), exp_live(ll.z, lmax, live.z), exp_live(ll.w, lmax, live.w));
+    // 4. Normalise; ESS.
+    let s = splat_sum(t, wl);
+    let wn = select(vec4<f32>(0.0), wl / s, live);
+    let ess = 1.0 / splat_sum(t, vec4<f32>(mulz(wn.x, wn.x), mulz(wn.y, wn.y), mulz(wn.z, wn.z), mulz(wn.w, wn.w)));
     let d = decide(gate.x != 0u, ess, nf);
-    // Resampling: the cumulative weights in order (one invocation, as on the CPU), then
-    // particle i takes the first index whose cumulative weight exceeds r + i/N, clamped.
-    old_pos[i] = p;
-    cum[i] = wn;
+    // 5. Resampling's inputs: positions and cumulative weights in order (one invocation,
+    // as on the CPU).
+    old_pos[i.x] = p0;
+    old_pos[i.y] = p1;
+    old_pos[i.z] = p2;
+    old_pos[i.w] = p3;
+    cum[i.x] = wn.x;
+    cum[i.y] = wn.y;
+    cum[i.z] = wn.z;
+    cum[i.w] = wn.w;
     workgroupBarrier();
-    if (d.resample && i == 0u) {
+    if (d.resample && t == 0u) {
         var acc = cum[0];
         for (var j = 1u; j < n; j++) {
             acc = acc + cum[j];
@@ -280,34 +366,11 @@ fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l:
         }
     }
     workgroupBarrier();
-    if (live) {
-        if (d.reseed) {
-            p = seeded(seed_key(job), job, i, p, 2u);
-            w = 1.0 / nf;
-        } else if (d.resample) {
-            let u = resample_offset(job, nf) + f32(i) / nf;
-            var lo = 0u;
-            var hi = n - 1u;
-            loop {
-                if (lo >= hi) {
-                    break;
-                }
-                let mid = (lo + hi) / 2u;
-                if (u >= cum[mid]) {
-                    lo = mid + 1u;
-                } else {
-                    hi = mid;
-                }
-            }
-            p = old_pos[lo];
-            w = 1.0 / nf;
-        } else {
-            w = wn;
-        }
-        pos[g] = p;
-        weight[g] = w;
-    }
-    if (i == 0u) {
+    finish(job, base, i.x, live.x, p0, wn.x, d);
+    finish(job, base, i.y, live.y, p1, wn.y, d);
+    finish(job, base, i.z, live.z, p2, wn.z, d);
+    finish(job, base, i.w, live.w, p3, wn.w, d);
+    if (t == 0u) {
         out[wg.x] = report(gate, d, ess, nf);
     }
 }

@@ -54,28 +54,31 @@ fn mulv(v: vec3<f32>, s: f32) -> vec3<f32> {
     return vec3<f32>(mul(v.x, s), mul(v.y, s), mul(v.z, s));
 }
 
+// One slab of the box test: narrows (t0, t1) to the slab |(o − c)·axis + t·d·axis| ≤ h;
+// x = −1 marks a miss (a ray parallel to the slab and outside it).
+fn slab(oc: vec3<f32>, d: vec3<f32>, ax: vec3<f32>, h: f32, t: vec2<f32>) -> vec2<f32> {
+    let oo = mul(oc.x, ax.x) + mul(oc.y, ax.y) + mul(oc.z, ax.z);
+    let dd = mul(d.x, ax.x) + mul(d.y, ax.y) + mul(d.z, ax.z);
+    if (dd == 0.0) {
+        if (oo < -h || oo > h) {
+            return vec2<f32>(BIG, -BIG);
+        }
+        return t;
+    }
+    let a = (-h - oo) / dd;
+    let b = (h - oo) / dd;
+    return vec2<f32>(max(t.x, min(a, b)), min(t.y, max(a, b)));
+}
+
 fn hit_box(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
     let oc = o - p.center;
-    var axes = array<vec3<f32>, 3>(p.axis_x, p.axis_y, p.axis_z);
-    var half = array<f32, 3>(p.half.x, p.half.y, p.half.z);
-    var t0 = -BIG;
-    var t1 = BIG;
-    for (var k = 0u; k < 3u; k++) {
-        let ax = axes[k];
-        let oo = mul(oc.x, ax.x) + mul(oc.y, ax.y) + mul(oc.z, ax.z);
-        let dd = mul(d.x, ax.x) + mul(d.y, ax.y) + mul(d.z, ax.z);
-        let h = half[k];
-        if (dd == 0.0) {
-            if (oo < -h || oo > h) {
-                return -1.0;
-            }
-        } else {
-            let a = (-h - oo) / dd;
-            let b = (h - oo) / dd;
-            t0 = max(t0, min(a, b));
-            t1 = min(t1, max(a, b));
-        }
-    }
+    // The three slabs unrolled by hand (no private arrays: a CPU adapter would spill them).
+    var t = vec2<f32>(-BIG, BIG);
+    t = slab(oc, d, p.axis_x, p.half.x, t);
+    t = slab(oc, d, p.axis_y, p.half.y, t);
+    t = slab(oc, d, p.axis_z, p.half.z, t);
+    let t0 = t.x;
+    let t1 = t.y;
     if (t0 > t1 || t1 <= 0.0) {
         return -1.0;
     }
@@ -134,12 +137,20 @@ fn hit_capsule(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
             return t;
         }
     }
-    var best = -1.0;
-    var ends = array<f32, 2>(-h, h);
-    for (var k = 0u; k < 2u; k++) {
-        let t2 = sphere_hit(o, d, p.center + mulv(ax, ends[k]), p.radius);
-        if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
-            best = t2;
+    var best = sphere_hit(o, d, p.center + mulv(ax, -h), p.radius);
+    let t2 = sphere_hit(o, d, p.center + mulv(ax, h), p.radius);
+    if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
+        best = t2;
+    }
+    return best;
+}
+
+// A flat cap at ray parameter t2 of the cylinder of radius r: the nearer of it and `best`.
+fn cap_hit(op: vec3<f32>, dp: vec3<f32>, t2: f32, r: f32, best: f32) -> f32 {
+    if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
+        let q = op + mulv(dp, t2);
+        if (dot3(q, q) <= mul(r, r)) {
+            return t2;
         }
     }
     return best;
@@ -163,16 +174,8 @@ fn hit_cylinder(o: vec3<f32>, d: vec3<f32>, p: Prim) -> f32 {
         }
     }
     if (ad != 0.0) {
-        var caps = array<f32, 2>(-h, h);
-        for (var k = 0u; k < 2u; k++) {
-            let t2 = (caps[k] - ao) / ad;
-            if (t2 > 0.0 && (best < 0.0 || t2 < best)) {
-                let q = op + mulv(dp, t2);
-                if (dot3(q, q) <= mul(r, r)) {
-                    best = t2;
-                }
-            }
-        }
+        best = cap_hit(op, dp, (-h - ao) / ad, r, best);
+        best = cap_hit(op, dp, (h - ao) / ad, r, best);
     }
     return best;
 }

@@ -153,8 +153,9 @@ pub struct KernelBenchRow {
     pub rays_per_s: f64,
     /// Particle updates per second (one full PF update, N = 128, all six steps).
     pub particles_per_s: f64,
-    /// Correspondence candidate pairs per second (64 queries × 600 references per env).
-    pub pairs_per_s: f64,
+    /// ICP correspondences (nearest reference point of one query point) per second; 64
+    /// queries against 600 reference points per environment.
+    pub correspondences_per_s: f64,
 }
 
 /// Measure the batched kernels of `backend` on `envs` environments (best of `reps`).
@@ -252,6 +253,6 @@ pub fn bench_kernels(
         envs,
         rays_per_s: (envs * 1024) as f64 / t_ray,
         particles_per_s: (envs * n) as f64 / t_pf,
-        pairs_per_s: (envs * 64 * 600) as f64 / t_nn,
+        correspondences_per_s: (envs * 64) as f64 / t_nn,
     })
 }

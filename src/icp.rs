@@ -443,36 +443,89 @@ impl KdTree {
     }
 }
 
-/// The k-d tree of `reference`, reused when the same cloud is searched again (ICP searches the
-/// same target every iteration). Hits are verified point for point, so a reused tree is always
-/// the tree of exactly these points.
-fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<KdTree> {
-    use std::collections::HashMap;
-    use std::hash::{Hash, Hasher};
-    use std::sync::{Arc, Mutex, OnceLock};
-    static CACHE: OnceLock<Mutex<HashMap<u64, Arc<KdTree>>>> = OnceLock::new();
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    reference.len().hash(&mut h);
-    for p in reference {
-        p.map(f32::to_bits).hash(&mut h);
+/// A search structure built over one reference cloud, which keeps the points it was built on.
+trait OverPoints: Send + Sync + 'static {
+    fn points(&self) -> &[[f32; 3]];
+}
+
+impl OverPoints for KdTree {
+    fn points(&self) -> &[[f32; 3]] {
+        &self.pts
     }
-    let key = h.finish();
-    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+}
+
+type Cache<T> =
+    std::sync::OnceLock<std::sync::Mutex<std::collections::HashMap<u64, std::sync::Arc<T>>>>;
+
+/// The structure `build` makes over `reference`, reused when the same cloud is searched
+/// again (ICP searches the same target every iteration). Hits are verified point for point,
+/// so a reused structure is always the one of exactly these points.
+fn cached<T: OverPoints>(
+    cache: &'static Cache<T>,
+    reference: &[[f32; 3]],
+    build: impl FnOnce(&[[f32; 3]]) -> T,
+) -> std::sync::Arc<T> {
+    // A fast multiplicative hash (FxHash's step): a collision only costs a rebuild, since
+    // hits are verified point for point.
+    let mut key = reference.len() as u64;
+    for p in reference {
+        for c in p {
+            key = (key.rotate_left(5) ^ c.to_bits() as u64).wrapping_mul(0x517c_c1b7_2722_0a95);
+        }
+    }
+    let cache = cache.get_or_init(Default::default);
     if let Ok(c) = cache.lock() {
         if let Some(t) = c.get(&key) {
-            if t.pts.as_slice() == reference {
+            if t.points() == reference {
                 return t.clone();
             }
         }
     }
-    let tree = Arc::new(KdTree::new(reference));
+    let value = std::sync::Arc::new(build(reference));
     if let Ok(mut c) = cache.lock() {
         if c.len() > 16_384 {
             c.clear();
         }
-        c.insert(key, tree.clone());
+        c.insert(key, value.clone());
     }
-    tree
+    value
+}
+
+fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<KdTree> {
+    static TREES: Cache<KdTree> = Cache::new();
+    cached(&TREES, reference, KdTree::new)
+}
+
+/// Reference points in ascending x (ties by index): the order in which the GPU
+/// correspondence kernel sweeps outward from each query's x.
+#[derive(Debug)]
+pub struct XOrder {
+    pts: Vec<[f32; 3]>,
+    /// Indices into the points, by ascending x.
+    pub order: Vec<u32>,
+}
+
+impl OverPoints for XOrder {
+    fn points(&self) -> &[[f32; 3]] {
+        &self.pts
+    }
+}
+
+/// The x order of `reference` (cached like the k-d trees).
+pub fn x_order(reference: &[[f32; 3]]) -> std::sync::Arc<XOrder> {
+    static ORDERS: Cache<XOrder> = Cache::new();
+    cached(&ORDERS, reference, |pts| {
+        let mut order: Vec<u32> = (0..pts.len() as u32).collect();
+        order.sort_by(|&a, &b| {
+            pts[a as usize][0]
+                .total_cmp(&pts[b as usize][0])
+                .then(a.cmp(&b))
+        });
+        XOrder {
+            pts: pts.to_vec(),
+            order,
+        }
+    })
 }
 
 /// The same result as [`nearest_neighbours_ref`], found with a k-d tree over the reference

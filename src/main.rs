@@ -569,14 +569,14 @@ fn run() -> Result<()> {
             println!("{} threads, best of {reps}", pool.current_num_threads());
             println!(
                 "{:>8} {:>14} {:>16} {:>14}  backend",
-                "envs", "rays/s", "particles/s", "pairs/s"
+                "envs", "rays/s", "particles/s", "corresp./s"
             );
             for b in backends {
                 for envs in [1_000, 10_000, 100_000] {
                     let r = pool.install(|| ulag::bench::bench_kernels(&model, b, envs, reps))?;
                     println!(
                         "{:>8} {:>14.3e} {:>16.3e} {:>14.3e}  {}",
-                        r.envs, r.rays_per_s, r.particles_per_s, r.pairs_per_s, r.backend
+                        r.envs, r.rays_per_s, r.particles_per_s, r.correspondences_per_s, r.backend
                     );
                 }
             }

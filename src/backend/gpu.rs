@@ -17,6 +17,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use bytemuck::{Pod, Zeroable};
+use rayon::prelude::*;
 
 use super::{Backend, CaptureJob, NnJob};
 use crate::config::SensorConfig;
@@ -58,7 +59,9 @@ pub struct NnJobPod {
     pub ref_len: u32,
     pub out_offset: u32,
     pub max_d2: f32,
-    pub _pad: [u32; 2],
+    /// Always 0 (blocks multiply-add contraction in the kernel).
+    pub zero: u32,
+    pub _pad: u32,
 }
 
 /// The sensor kernel's per-job record (layout matches `SenseJob` in sense.wgsl).
@@ -229,6 +232,8 @@ pub struct GpuBackend {
     buffers: Mutex<Buffers>,
     /// Most pixels one dispatch may cover (16-byte points under the binding limit).
     max_pixels: usize,
+    /// The adapter's storage-binding limit (bytes).
+    max_binding: usize,
 }
 
 fn gpu_err(message: impl std::fmt::Display) -> Error {
@@ -485,6 +490,7 @@ impl GpuBackend {
             pf,
             buffers: Mutex::new(buffers),
             max_pixels: (limits.max_storage_buffer_binding_size / 16).min(1 << 24) as usize,
+            max_binding: limits.max_storage_buffer_binding_size as usize,
         })
     }
 
@@ -523,15 +529,22 @@ impl GpuBackend {
         if jobs.is_empty() {
             return Ok(Vec::new());
         }
+        // Upload only the scenes these jobs use, renumbered in order of first use.
+        let mut local = vec![u32::MAX; scenes.len()];
+        let mut used: Vec<Scene> = Vec::new();
         let mut pods = Vec::with_capacity(jobs.len());
         let mut total = 0u32;
         for j in jobs {
+            if local[j.env] == u32::MAX {
+                local[j.env] = used.len() as u32;
+                used.push(scenes[j.env]);
+            }
             pods.push(RayJobPod {
                 r0: j.roi.r0,
                 c0: j.roi.c0,
                 w: j.roi.width(),
                 h: j.roi.height(),
-                scene: j.env as u32,
+                scene: local[j.env],
                 offset: total,
                 _pad: [0; 2],
             });
@@ -546,10 +559,10 @@ impl GpuBackend {
             .write_buffer(&bufs.camera, 0, bytemuck::bytes_of(cam));
         let scene_buf = bufs
             .scenes
-            .get(&self.device, std::mem::size_of_val(scenes) as u64)
+            .get(&self.device, std::mem::size_of_val(used.as_slice()) as u64)
             .clone();
         self.queue
-            .write_buffer(&scene_buf, 0, bytemuck::cast_slice(scenes));
+            .write_buffer(&scene_buf, 0, bytemuck::cast_slice(&used));
         let out_bytes = total as u64 * 4;
         let depth = bufs.depth.get(&self.device, out_bytes).clone();
         let label = bufs.label.get(&self.device, out_bytes).clone();
@@ -842,25 +855,46 @@ impl GpuBackend {
         if jobs.is_empty() {
             return Ok(Vec::new());
         }
-        let mut points: Vec<[f32; 4]> = Vec::new();
+        // Layout: each job's queries, then its reference in x order, each reference point
+        // tagged with its index (as bits); filled in parallel.
         let mut pods = Vec::with_capacity(jobs.len());
-        let mut out_total = 0u32;
+        let (mut total, mut out_total) = (0u32, 0u32);
         for j in jobs {
-            let qo = points.len() as u32;
-            points.extend(j.query.iter().map(|p| [p[0], p[1], p[2], 0.0]));
-            let ro = points.len() as u32;
-            points.extend(j.reference.iter().map(|p| [p[0], p[1], p[2], 0.0]));
+            let (q, r) = (j.query.len() as u32, j.reference.len() as u32);
             pods.push(NnJobPod {
-                query_offset: qo,
-                query_len: j.query.len() as u32,
-                ref_offset: ro,
-                ref_len: j.reference.len() as u32,
+                query_offset: total,
+                query_len: q,
+                ref_offset: total + q,
+                ref_len: r,
                 out_offset: out_total,
                 max_d2: j.max_d2,
-                _pad: [0; 2],
+                zero: 0,
+                _pad: 0,
             });
-            out_total += j.query.len() as u32;
+            total += q + r;
+            out_total += q;
         }
+        let mut points = vec![[0.0f32; 4]; total as usize];
+        let mut parts: Vec<&mut [[f32; 4]]> = Vec::with_capacity(jobs.len());
+        let mut rest = points.as_mut_slice();
+        for j in jobs {
+            let (part, tail) = rest.split_at_mut(j.query.len() + j.reference.len());
+            parts.push(part);
+            rest = tail;
+        }
+        parts.into_par_iter().zip(jobs).for_each(|(part, j)| {
+            let (q, r) = part.split_at_mut(j.query.len());
+            for (o, p) in q.iter_mut().zip(j.query) {
+                *o = [p[0], p[1], p[2], 0.0];
+            }
+            if !j.reference.is_empty() {
+                let xo = crate::icp::x_order(j.reference);
+                for (o, &k) in r.iter_mut().zip(&xo.order) {
+                    let p = j.reference[k as usize];
+                    *o = [p[0], p[1], p[2], f32::from_bits(k)];
+                }
+            }
+        });
         if out_total == 0 {
             return Ok(jobs.iter().map(|_| Vec::new()).collect());
         }
@@ -1018,8 +1052,11 @@ impl Backend for GpuBackend {
         scenes: &[Scene],
         jobs: &[CaptureJob],
     ) -> Result<Vec<DepthFrame>> {
+        // Each job counts at least a scene's share of the budget, so that a group's scenes
+        // also fit one binding.
+        let per_scene = self.max_pixels / (self.max_binding / std::mem::size_of::<Scene>()).max(1);
         let mut out = Vec::with_capacity(jobs.len());
-        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len())) {
+        for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len().max(per_scene))) {
             out.extend(self.raycast_chunk(cam, scenes, &jobs[r])?);
         }
         Ok(out)
