@@ -1,6 +1,7 @@
 //! `cargo bench`: wall time of single episodes and batch throughput on the CPU backend (as
-//! `ulag bench`), then kernel throughput per backend at 1k and 10k environments (as
-//! `ulag bench kernels`; the GPU backend where wgpu finds an adapter).
+//! `ulag bench`), then, per backend (the GPU backend where wgpu finds an adapter) and at 1k,
+//! 10k and 100k environments, kernel throughput (as `ulag bench kernels`) and grid
+//! episodes per second (as `ulag bench grid`).
 
 fn main() {
     let model = ulag::Model::new(ulag::Config::default()).expect("default config");
@@ -22,15 +23,30 @@ fn main() {
     }
     let gpu = ulag::backend::GpuBackend::new().expect("opening the GPU backend");
     let mut backends: Vec<&dyn ulag::backend::Backend> = vec![&ulag::backend::CpuBackend];
-    if let Some(g) = &gpu {
-        backends.push(g);
+    match &gpu {
+        Some(g) => backends.push(g),
+        None => println!("no wgpu adapter: the CPU backend only"),
     }
     for b in backends {
-        for envs in [1_000, 10_000] {
+        for envs in [1_000, 10_000, 100_000] {
             let r = ulag::bench::bench_kernels(&model, b, envs, 3).expect("kernel bench");
             println!(
                 "{:>6} envs: {:.3e} rays/s, {:.3e} particle updates/s, {:.3e} correspondences/s | {}",
                 envs, r.rays_per_s, r.particles_per_s, r.correspondences_per_s, r.backend
+            );
+            let grid = ulag::grid::GridSpec {
+                seeds: envs.div_ceil(150) as u32,
+                ..ulag::grid::GridSpec::paper()
+            };
+            let n = grid.episodes().len();
+            let g = ulag::bench::bench_grid(&model, b, &grid, n, 1).expect("grid bench");
+            println!(
+                "{:>6} envs: grid {} episodes in {:.2} s, {:.0} episodes/s | {}",
+                envs,
+                g.episodes,
+                g.wall_s,
+                g.episodes_per_s,
+                b.name()
             );
         }
     }

@@ -106,6 +106,9 @@ pub struct GridBenchRow {
     pub episodes: usize,
     pub wall_s: f64,
     pub episodes_per_s: f64,
+    /// Share of the best repetition's stage time per stage, in pipeline order
+    /// (capture, retarget, servo+IK+FK, contact, fsm, log).
+    pub stage_share: [f64; 6],
 }
 
 /// Run `grid` in memory (no files) in batches of `batch_size`; the best of `reps` wall times.
@@ -118,11 +121,13 @@ pub fn bench_grid(
 ) -> Result<GridBenchRow> {
     let specs = grid.episodes();
     let mut best = f64::MAX;
+    let mut best_t = StageTimings::default();
     for _ in 0..reps.max(1) {
         let t = Instant::now();
         let mut n = 0usize;
+        let mut timings = StageTimings::default();
         for chunk in specs.chunks(batch_size.max(1)) {
-            crate::pipeline::run_batch_streaming(
+            let tc = crate::pipeline::run_batch_streaming(
                 model,
                 backend,
                 chunk,
@@ -132,15 +137,21 @@ pub fn bench_grid(
                     Ok(())
                 },
             )?;
+            timings.add(&tc);
         }
         debug_assert_eq!(n, specs.len());
-        best = best.min(t.elapsed().as_secs_f64());
+        let e = t.elapsed().as_secs_f64();
+        if e < best {
+            best = e;
+            best_t = timings;
+        }
     }
     Ok(GridBenchRow {
         seeds: grid.seeds,
         episodes: specs.len(),
         wall_s: best,
         episodes_per_s: specs.len() as f64 / best,
+        stage_share: shares(&best_t),
     })
 }
 
@@ -153,8 +164,9 @@ pub struct KernelBenchRow {
     pub rays_per_s: f64,
     /// Particle updates per second (one full PF update, N = 128, all six steps).
     pub particles_per_s: f64,
-    /// ICP correspondences (nearest reference point of one query point) per second; 64
-    /// queries against 600 reference points per environment.
+    /// ICP correspondences (nearest reference point of one query point) per second; 600
+    /// queries against 600 reference points per environment (one ICP iteration on cube
+    /// clouds 2 mm apart).
     pub correspondences_per_s: f64,
 }
 
@@ -228,18 +240,28 @@ pub fn bench_kernels(
         .collect();
     backend.pf_seed(&mut pf, &pf_jobs, crate::rng::Stream::PfInit, 3)?;
     let t_pf = time(&mut || backend.pf_update(&model.pf, &mut pf, &pf_jobs).map(|_| ()))?;
-    // Correspondences: 64 queries against 600 reference points per environment.
-    let cloud = |k: usize, m: usize| -> Vec<[f32; 3]> {
+    // Correspondences: one ICP iteration near convergence — 600 points on the three visible
+    // faces of the 4 cm cube matched against another 600-point sample of it, 2 mm away.
+    let cube_cloud = |k: usize, m: usize, off: [f32; 2]| -> Vec<[f32; 3]> {
         (0..m)
             .map(|i| {
-                let u = ((i * 7919 + k * 104_729) % 1000) as f32 / 1000.0;
-                let v = ((i * 6007 + k * 15_485_863) % 1000) as f32 / 1000.0;
-                [0.04 * u - 0.02, 0.04 * v - 0.02, 0.04]
+                let u = ((i * 7919 + k * 104_729) % 1000) as f32 / 1000.0 * 0.04 - 0.02;
+                let v = ((i * 6007 + k * 15_485_863) % 1000) as f32 / 1000.0 * 0.04 - 0.02;
+                let p = match i % 3 {
+                    0 => [u, v, 0.04],
+                    1 => [0.02, u, v + 0.02],
+                    _ => [u, 0.02, v + 0.02],
+                };
+                [p[0] + off[0], p[1] + off[1], p[2]]
             })
             .collect()
     };
-    let refs: Vec<Vec<[f32; 3]>> = (0..envs.min(64)).map(|k| cloud(k, 600)).collect();
-    let queries: Vec<Vec<[f32; 3]>> = (0..envs.min(64)).map(|k| cloud(k + 1000, 64)).collect();
+    let refs: Vec<Vec<[f32; 3]>> = (0..envs.min(64))
+        .map(|k| cube_cloud(k, 600, [0.0, 0.0]))
+        .collect();
+    let queries: Vec<Vec<[f32; 3]>> = (0..envs.min(64))
+        .map(|k| cube_cloud(k + 1000, 600, [0.0012, 0.0016]))
+        .collect();
     let nn_jobs: Vec<NnJob> = (0..envs)
         .map(|e| NnJob {
             query: &queries[e % queries.len()],
@@ -253,6 +275,6 @@ pub fn bench_kernels(
         envs,
         rays_per_s: (envs * 1024) as f64 / t_ray,
         particles_per_s: (envs * n) as f64 / t_pf,
-        correspondences_per_s: (envs * 64) as f64 / t_nn,
+        correspondences_per_s: (envs * 600) as f64 / t_nn,
     })
 }

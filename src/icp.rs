@@ -496,36 +496,64 @@ fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<KdTree> {
     cached(&TREES, reference, KdTree::new)
 }
 
-/// Reference points in ascending x (ties by index): the order in which the GPU
-/// correspondence kernel sweeps outward from each query's x.
-#[derive(Debug)]
-pub struct XOrder {
-    pts: Vec<[f32; 3]>,
-    /// Indices into the points, by ascending x.
-    pub order: Vec<u32>,
+/// Leaf size of the k-d trees (ranges of at most this many points are scanned).
+pub const KD_LEAF_SIZE: usize = KD_LEAF;
+
+/// The k-d tree of `reference` laid out for the GPU correspondence kernel (cached with the
+/// tree): per tree position k, the point `idx[k]` as (x, y, z, index as bits), and — where k
+/// is the pivot of inner node [lo, hi) — its box as (min.xyz, bits of axis | lo << 2),
+/// (max.xyz, bits of hi).
+pub fn kd_gpu_layout(reference: &[[f32; 3]]) -> std::sync::Arc<KdGpuLayout> {
+    static LAYOUTS: Cache<KdGpuLayout> = Cache::new();
+    cached(&LAYOUTS, reference, |pts| {
+        let t = cached_tree(pts);
+        let points = t
+            .idx
+            .iter()
+            .map(|&j| {
+                let p = t.pts[j as usize];
+                [p[0], p[1], p[2], f32::from_bits(j)]
+            })
+            .collect();
+        // Each inner node's record sits at its pivot: box, split axis and its own range.
+        let mut nodes = vec![[[0.0f32; 4]; 2]; pts.len()];
+        let mut todo = vec![(0usize, pts.len())];
+        while let Some((lo, hi)) = todo.pop() {
+            if hi - lo <= KD_LEAF {
+                continue;
+            }
+            let mid = (lo + hi) / 2;
+            let b = t.bbox[mid];
+            let tag = t.axis[mid] as u32 | (lo as u32) << 2;
+            nodes[mid] = [
+                [b[0][0], b[0][1], b[0][2], f32::from_bits(tag)],
+                [b[1][0], b[1][1], b[1][2], f32::from_bits(hi as u32)],
+            ];
+            todo.push((lo, mid));
+            todo.push((mid + 1, hi));
+        }
+        KdGpuLayout {
+            pts: pts.to_vec(),
+            points,
+            nodes,
+        }
+    })
 }
 
-impl OverPoints for XOrder {
+/// See [`kd_gpu_layout`].
+#[derive(Debug)]
+pub struct KdGpuLayout {
+    pts: Vec<[f32; 3]>,
+    /// Points in tree order, tagged with their index.
+    pub points: Vec<[f32; 4]>,
+    /// Node boxes and split axes, by tree position.
+    pub nodes: Vec<[[f32; 4]; 2]>,
+}
+
+impl OverPoints for KdGpuLayout {
     fn points(&self) -> &[[f32; 3]] {
         &self.pts
     }
-}
-
-/// The x order of `reference` (cached like the k-d trees).
-pub fn x_order(reference: &[[f32; 3]]) -> std::sync::Arc<XOrder> {
-    static ORDERS: Cache<XOrder> = Cache::new();
-    cached(&ORDERS, reference, |pts| {
-        let mut order: Vec<u32> = (0..pts.len() as u32).collect();
-        order.sort_by(|&a, &b| {
-            pts[a as usize][0]
-                .total_cmp(&pts[b as usize][0])
-                .then(a.cmp(&b))
-        });
-        XOrder {
-            pts: pts.to_vec(),
-            order,
-        }
-    })
 }
 
 /// The same result as [`nearest_neighbours_ref`], found with a k-d tree over the reference

@@ -70,6 +70,15 @@ enum BenchWhat {
     Kernels,
 }
 
+/// Which backends a benchmark measures.
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum BenchBackends {
+    /// The CPU backend, then the GPU backend where wgpu finds an adapter (software ones too).
+    All,
+    Cpu,
+    Gpu,
+}
+
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
 enum BackendChoice {
     Auto,
@@ -185,21 +194,28 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
-    /// Measure speed (release build): `ulag bench` times single episodes and batches per
-    /// mode; `ulag bench grid` times the full grid in memory at 10, 25 and 50 seeds;
-    /// `ulag bench kernels` measures rays, particle updates and correspondence pairs per
-    /// second for the CPU and (where an adapter exists) the GPU backend at 1k, 10k and 100k
-    /// environments.
+    /// Measure speed (release build), per backend: `ulag bench` times single episodes and
+    /// batches per mode; `ulag bench grid` runs the paper's cells with enough seeds for each
+    /// of --sizes episodes as one batch of that many environments (in memory) and reports
+    /// episodes/s; `ulag bench kernels` measures rays, particle updates and ICP
+    /// correspondences per second at --sizes environments.
     Bench {
-        /// What to measure: episodes or grid.
+        /// What to measure: episodes, grid or kernels.
         #[arg(value_enum, default_value_t = BenchWhat::Episodes)]
         what: BenchWhat,
+        /// Backends to measure.
+        #[arg(long, value_enum, default_value_t = BenchBackends::All)]
+        backend: BenchBackends,
+        /// Batch sizes (environments) for `grid` and `kernels`.
+        #[arg(long, value_delimiter = ',', default_values_t = [1_000usize, 10_000, 100_000])]
+        sizes: Vec<usize>,
         /// Episodes (seeds) per mode.
         #[arg(long, default_value_t = 50)]
         seeds: u32,
-        /// Repetitions; the median (single) and best (batch) are reported.
-        #[arg(long, default_value_t = 5)]
-        reps: usize,
+        /// Repetitions; the median (single) and best (batch) are reported (default: 5 for
+        /// episodes, 3 for kernels, 1 for grid).
+        #[arg(long)]
+        reps: Option<usize>,
         /// Shift (cm) and lag (ms) of the benchmarked cell.
         #[arg(long, default_value_t = 6.0)]
         shift_cm: f64,
@@ -264,6 +280,34 @@ fn open_backend(
             None => Ok(cpu()),
         },
     }
+}
+
+/// The backends a benchmark measures, each with its name and adapter.
+fn bench_backends(which: BenchBackends) -> Result<Vec<Box<dyn ulag::backend::Backend>>> {
+    Ok(match which {
+        BenchBackends::Cpu => vec![Box::new(ulag::backend::CpuBackend)],
+        BenchBackends::Gpu => vec![open_backend(BackendChoice::Gpu)?.0],
+        BenchBackends::All => {
+            let mut v: Vec<Box<dyn ulag::backend::Backend>> =
+                vec![Box::new(ulag::backend::CpuBackend)];
+            match ulag::backend::GpuBackend::new()? {
+                Some(g) => v.push(Box::new(g)),
+                None => eprintln!("no wgpu adapter: measuring the CPU backend only"),
+            }
+            v
+        }
+    })
+}
+
+/// Checked benchmark sizes.
+fn bench_sizes(sizes: &[usize], reps: usize) -> Result<()> {
+    if reps == 0 {
+        bail!("--reps must be at least 1");
+    }
+    if sizes.is_empty() || sizes.iter().any(|&s| s == 0 || s > 1_000_000) {
+        bail!("--sizes {sizes:?}: expected a comma-separated list of batch sizes in 1 ..= 1000000");
+    }
+    Ok(())
 }
 
 /// The model of the configuration options and a rayon pool of `threads` (default: all cores).
@@ -554,26 +598,26 @@ fn run() -> Result<()> {
         }
         Command::Bench {
             what: BenchWhat::Kernels,
+            backend,
+            sizes,
             reps,
             threads,
             cfg,
             ..
         } => {
+            let reps = reps.unwrap_or(3);
+            bench_sizes(&sizes, reps)?;
             let (model, pool) = model_and_pool(&cfg, threads)?;
-            let gpu = ulag::backend::GpuBackend::new()?;
-            let mut backends: Vec<&dyn ulag::backend::Backend> = vec![&ulag::backend::CpuBackend];
-            match &gpu {
-                Some(g) => backends.push(g),
-                None => eprintln!("no wgpu adapter: measuring the CPU backend only"),
-            }
+            let backends = bench_backends(backend)?;
             println!("{} threads, best of {reps}", pool.current_num_threads());
             println!(
                 "{:>8} {:>14} {:>16} {:>14}  backend",
                 "envs", "rays/s", "particles/s", "corresp./s"
             );
-            for b in backends {
-                for envs in [1_000, 10_000, 100_000] {
-                    let r = pool.install(|| ulag::bench::bench_kernels(&model, b, envs, reps))?;
+            for b in &backends {
+                for &envs in &sizes {
+                    let r = pool
+                        .install(|| ulag::bench::bench_kernels(&model, b.as_ref(), envs, reps))?;
                     println!(
                         "{:>8} {:>14.3e} {:>16.3e} {:>14.3e}  {}",
                         r.envs, r.rays_per_s, r.particles_per_s, r.correspondences_per_s, r.backend
@@ -583,86 +627,114 @@ fn run() -> Result<()> {
         }
         Command::Bench {
             what: BenchWhat::Grid,
+            backend,
+            sizes,
             reps,
             threads,
             cfg,
             ..
         } => {
+            let reps = reps.unwrap_or(1);
+            bench_sizes(&sizes, reps)?;
             let (model, pool) = model_and_pool(&cfg, threads)?;
+            let backends = bench_backends(backend)?;
             println!(
-                "full grid (5 modes x 6 shifts x 5 lags), backend cpu, {} threads, best of {reps}",
+                "the paper's cells (5 modes x 6 shifts x 5 lags) with ceil(size/150) seeds, one batch, {} threads, best of {reps}",
                 pool.current_num_threads()
             );
             println!(
-                "{:>6} {:>9} {:>10} {:>12}",
-                "seeds", "episodes", "wall (s)", "episodes/s"
+                "{:>6} {:>9} {:>10} {:>12}  {:<26} backend",
+                "seeds",
+                "episodes",
+                "wall (s)",
+                "episodes/s",
+                "stage share (capture retarget servo+ik+fk contact fsm log)"
             );
-            for seeds in [10, 25, 50] {
-                let grid = ulag::grid::GridSpec {
-                    seeds,
-                    ..ulag::grid::GridSpec::paper()
-                };
-                let r = pool.install(|| {
-                    ulag::bench::bench_grid(&model, &ulag::backend::CpuBackend, &grid, 8192, reps)
-                })?;
-                println!(
-                    "{:>6} {:>9} {:>10.2} {:>12.0}",
-                    r.seeds, r.episodes, r.wall_s, r.episodes_per_s
-                );
+            for b in &backends {
+                for &size in &sizes {
+                    let grid = ulag::grid::GridSpec {
+                        seeds: size.div_ceil(150) as u32,
+                        ..ulag::grid::GridSpec::paper()
+                    };
+                    let episodes = grid.episodes().len();
+                    let r = pool.install(|| {
+                        ulag::bench::bench_grid(&model, b.as_ref(), &grid, episodes, reps)
+                    })?;
+                    let sh: Vec<String> = r
+                        .stage_share
+                        .iter()
+                        .map(|s| format!("{:.0}%", s * 100.0))
+                        .collect();
+                    println!(
+                        "{:>6} {:>9} {:>10.2} {:>12.0}  {:<26} {}",
+                        r.seeds,
+                        r.episodes,
+                        r.wall_s,
+                        r.episodes_per_s,
+                        sh.join(" "),
+                        b.name()
+                    );
+                }
             }
         }
         Command::Bench {
             what: BenchWhat::Episodes,
+            backend,
             seeds,
             reps,
             shift_cm,
             lag_ms,
             threads,
             cfg,
+            ..
         } => {
+            let reps = reps.unwrap_or(5);
             if seeds == 0 || reps == 0 {
                 bail!("--seeds and --reps must be at least 1");
             }
             let (model, pool) = model_and_pool(&cfg, threads)?;
-            println!(
-                "threads {}, backend cpu, {seeds} episodes x {reps} reps",
-                pool.current_num_threads()
-            );
-            println!("{:<9} {:>18} {:>14} {:>12}  stage share (capture retarget servo+ik+fk contact fsm log)", "mode", "1 episode (ms)", "batch ep/s", "cube pts");
-            for mode in Mode::ALL {
-                let spec = EpisodeSpec {
-                    mode,
-                    shift_m: shift_cm / 100.0,
-                    lag_ms,
-                    seed_base: 0,
-                    seed: 0,
-                    direction_rad: None,
-                };
-                model.validate_spec(&spec)?;
-                let row = pool.install(|| {
-                    ulag::bench::bench_episodes(
-                        &model,
-                        &ulag::backend::CpuBackend,
-                        mode,
-                        shift_cm,
-                        lag_ms,
-                        seeds,
-                        reps,
-                    )
-                })?;
-                let sh: Vec<String> = row
-                    .stage_share
-                    .iter()
-                    .map(|s| format!("{:.0}%", s * 100.0))
-                    .collect();
+            for b in bench_backends(backend)? {
                 println!(
-                    "{:<9} {:>18.3} {:>14.0} {:>12.0}  {}",
-                    mode,
-                    row.single_episode_ms_median,
-                    row.batch_episodes_per_s,
-                    row.mean_cube_points,
-                    sh.join(" ")
+                    "threads {}, backend {}, {seeds} episodes x {reps} reps",
+                    pool.current_num_threads(),
+                    b.name()
                 );
+                println!("{:<9} {:>18} {:>14} {:>12}  stage share (capture retarget servo+ik+fk contact fsm log)", "mode", "1 episode (ms)", "batch ep/s", "cube pts");
+                for mode in Mode::ALL {
+                    let spec = EpisodeSpec {
+                        mode,
+                        shift_m: shift_cm / 100.0,
+                        lag_ms,
+                        seed_base: 0,
+                        seed: 0,
+                        direction_rad: None,
+                    };
+                    model.validate_spec(&spec)?;
+                    let row = pool.install(|| {
+                        ulag::bench::bench_episodes(
+                            &model,
+                            b.as_ref(),
+                            mode,
+                            shift_cm,
+                            lag_ms,
+                            seeds,
+                            reps,
+                        )
+                    })?;
+                    let sh: Vec<String> = row
+                        .stage_share
+                        .iter()
+                        .map(|s| format!("{:.0}%", s * 100.0))
+                        .collect();
+                    println!(
+                        "{:<9} {:>18.3} {:>14.0} {:>12.0}  {}",
+                        mode,
+                        row.single_episode_ms_median,
+                        row.batch_episodes_per_s,
+                        row.mean_cube_points,
+                        sh.join(" ")
+                    );
+                }
             }
         }
         Command::Icp {

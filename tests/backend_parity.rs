@@ -204,10 +204,16 @@ mod suite {
     pub fn correspondences(b: &dyn Backend) {
         let mut rng = rand::rngs::StdRng::seed_from_u64(8);
         type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>);
-        let clouds: Vec<Pair> = (0..12)
+        // Random sizes, then the edge cases: no reference points, a deep tree, and one
+        // point repeated (every distance a tie).
+        let mut clouds: Vec<Pair> = (0..15)
             .map(|k| {
                 let n = rng.random_range(0..700);
-                let m = rng.random_range(1..700);
+                let m = match k {
+                    12 => 0,
+                    13 => 6000,
+                    _ => rng.random_range(1..700),
+                };
                 let s = if k % 3 == 0 { 0.01 } else { 0.05 };
                 // Quantised coordinates make ties likely.
                 let mut p = || -> [f32; 3] {
@@ -216,6 +222,7 @@ mod suite {
                 ((0..n).map(|_| p()).collect(), (0..m).map(|_| p()).collect())
             })
             .collect();
+        clouds[14].1 = vec![[0.001, -0.002, 0.003]; 40];
         let jobs: Vec<NnJob> = clouds
             .iter()
             .enumerate()

@@ -132,6 +132,18 @@ fn host_and_wgsl_struct_layouts_agree() {
         );
     }
     let nn = module("nn.wgsl");
+    // The correspondence kernel walks the CPU's k-d trees: same leaf size.
+    let leaf = nn
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some("LEAF"))
+        .map(|(_, c)| &nn.global_expressions[c.init])
+        .expect("nn.wgsl: const LEAF");
+    assert!(
+        matches!(leaf, naga::Expression::Literal(naga::Literal::U32(v)) if *v as usize == ulag::icp::KD_LEAF_SIZE),
+        "nn.wgsl LEAF {leaf:?} vs icp::KD_LEAF_SIZE {}",
+        ulag::icp::KD_LEAF_SIZE
+    );
     let (size, members) = wgsl_layout(&nn, "NnJob");
     assert_eq!(size as usize, size_of::<NnJobPod>());
     assert_eq!(

@@ -200,6 +200,7 @@ struct Buffers {
     nn_jobs: Grow,
     nn_index: Grow,
     nn_d2: Grow,
+    nn_nodes: Grow,
     sense_params: wgpu::Buffer,
     sense_jobs: Grow,
     sense_in_depth: Grow,
@@ -368,6 +369,7 @@ impl GpuBackend {
                 storage(1, true),
                 storage(2, false),
                 storage(3, false),
+                storage(4, true),
             ],
         );
         let uniform1 = wgpu::BindGroupLayoutEntry {
@@ -444,6 +446,7 @@ impl GpuBackend {
             nn_jobs: Grow::new("nn jobs", st),
             nn_index: Grow::new("nn index", out),
             nn_d2: Grow::new("nn d2", out),
+            nn_nodes: Grow::new("nn k-d nodes", st),
             sense_params: device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("sense params"),
                 size: std::mem::size_of::<SenseParamsPod>() as u64,
@@ -857,6 +860,10 @@ impl GpuBackend {
         }
         // Layout: each job's queries, then its reference in x order, each reference point
         // tagged with its index (as bits); filled in parallel.
+        let trees: Vec<Option<std::sync::Arc<crate::icp::KdGpuLayout>>> = jobs
+            .par_iter()
+            .map(|j| (!j.reference.is_empty()).then(|| crate::icp::kd_gpu_layout(j.reference)))
+            .collect();
         let mut pods = Vec::with_capacity(jobs.len());
         let (mut total, mut out_total) = (0u32, 0u32);
         for j in jobs {
@@ -882,19 +889,37 @@ impl GpuBackend {
             parts.push(part);
             rest = tail;
         }
-        parts.into_par_iter().zip(jobs).for_each(|(part, j)| {
-            let (q, r) = part.split_at_mut(j.query.len());
-            for (o, p) in q.iter_mut().zip(j.query) {
-                *o = [p[0], p[1], p[2], 0.0];
-            }
-            if !j.reference.is_empty() {
-                let xo = crate::icp::x_order(j.reference);
-                for (o, &k) in r.iter_mut().zip(&xo.order) {
-                    let p = j.reference[k as usize];
-                    *o = [p[0], p[1], p[2], f32::from_bits(k)];
+        parts
+            .into_par_iter()
+            .zip(jobs)
+            .zip(&trees)
+            .for_each(|((part, j), t)| {
+                let (q, r) = part.split_at_mut(j.query.len());
+                for (o, p) in q.iter_mut().zip(j.query) {
+                    *o = [p[0], p[1], p[2], 0.0];
                 }
-            }
-        });
+                if let Some(t) = t {
+                    r.copy_from_slice(&t.points);
+                }
+            });
+        // Node records at the same positions as the reference points.
+        let mut nodes = vec![[[0.0f32; 4]; 2]; total as usize];
+        let mut parts: Vec<&mut [[[f32; 4]; 2]]> = Vec::with_capacity(jobs.len());
+        let mut rest = nodes.as_mut_slice();
+        for j in jobs {
+            let (part, tail) = rest.split_at_mut(j.query.len() + j.reference.len());
+            parts.push(part);
+            rest = tail;
+        }
+        parts
+            .into_par_iter()
+            .zip(jobs)
+            .zip(&trees)
+            .for_each(|((part, j), t)| {
+                if let Some(t) = t {
+                    part[j.query.len()..].copy_from_slice(&t.nodes);
+                }
+            });
         if out_total == 0 {
             return Ok(jobs.iter().map(|_| Vec::new()).collect());
         }
@@ -918,6 +943,12 @@ impl GpuBackend {
             .clone();
         self.queue
             .write_buffer(&jbuf, 0, bytemuck::cast_slice(&pods));
+        let nbuf = bufs
+            .nn_nodes
+            .get(&self.device, std::mem::size_of_val(nodes.as_slice()) as u64)
+            .clone();
+        self.queue
+            .write_buffer(&nbuf, 0, bytemuck::cast_slice(&nodes));
         let out_bytes = out_total as u64 * 4;
         let ibuf = bufs.nn_index.get(&self.device, out_bytes).clone();
         let dbuf = bufs.nn_d2.get(&self.device, out_bytes).clone();
@@ -933,6 +964,7 @@ impl GpuBackend {
                 bind(&jbuf, offset, size),
                 ibuf.as_entire_binding(),
                 dbuf.as_entire_binding(),
+                nbuf.as_entire_binding(),
             ];
             self.record(
                 &mut enc,
@@ -1078,7 +1110,7 @@ impl Backend for GpuBackend {
 
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         let mut out = Vec::with_capacity(jobs.len());
-        for r in self.pixel_groups(jobs.iter().map(|j| j.query.len() + j.reference.len())) {
+        for r in self.pixel_groups(jobs.iter().map(|j| 2 * (j.query.len() + j.reference.len()))) {
             out.extend(self.nn_chunk(&jobs[r])?);
         }
         Ok(out)
