@@ -1,6 +1,6 @@
 // ICP correspondence search: for every query point, its nearest reference point within
 // max_d2 (index, squared distance), ties to the lowest index — the WGSL twin of
-// icp::nearest_neighbours_ref, searched on the CPU's own k-d tree (icp::kd_gpu_layout): the
+// icp::nearest_neighbours_ref, searched on a k-d tree built on the CPU (icp::kd_gpu_layout): the
 // reference points in tree order (w = the point's original index, as bits) and, at each inner
 // node's pivot position, the node's box and split axis. The tree is implicit — node [lo, hi)
 // has its pivot at mid = (lo + hi)/2, children [lo, mid) and [mid + 1, hi), ranges of at most
@@ -33,7 +33,8 @@ struct NnJob {
 @group(0) @binding(4) var<storage, read> nodes: array<vec4<f32>>;
 
 const BIG: f32 = 3.4028235e38;
-const LEAF: u32 = 8u;
+// icp::KD_GPU_LEAF (a test holds them equal).
+const LEAF: u32 = 64u;
 
 fn sq(a: f32, zero: u32) -> f32 {
     return bitcast<f32>(bitcast<u32>(a * a) ^ zero);

@@ -85,17 +85,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
         }
     }
     let l = true_label[k];
-    var n_cube = false;
-    var n_other = false;
-    let nb = array<vec2<i32>, 4>(vec2<i32>(-1, 0), vec2<i32>(1, 0), vec2<i32>(0, -1), vec2<i32>(0, 1));
-    for (var q = 0u; q < 4u; q++) {
-        let nl = label_at(job, lr + nb[q].x, lc + nb[q].y);
-        if (nl == CUBE) {
-            n_cube = true;
-        } else {
-            n_other = true;
-        }
-    }
+    // The 4-neighbourhood, written out (no private array: a CPU adapter would spill it).
+    let n4 = vec4<u32>(label_at(job, lr - 1, lc), label_at(job, lr + 1, lc), label_at(job, lr, lc - 1), label_at(job, lr, lc + 1));
+    let n_cube = any(n4 == vec4<u32>(CUBE));
+    let n_other = any(n4 != vec4<u32>(CUBE));
     var sensed = l;
     let seg_key = rng_key(job.seed, job.episode, job.tick, 5u);
     if (l == CUBE) {

@@ -351,6 +351,8 @@ fn dist2(p: &[f32; 3], q: &[f32; 3]) -> f32 {
 /// the indices; node [lo, hi) has its pivot at mid = (lo + hi)/2, split on the axis of the
 /// widest extent, children [lo, mid) and [mid + 1, hi); small nodes are leaves.
 struct KdTree {
+    /// Ranges of at most this many points are leaves.
+    leaf: usize,
     pts: Vec<[f32; 3]>,
     idx: Vec<u32>,
     axis: Vec<u8>,
@@ -358,11 +360,13 @@ struct KdTree {
     bbox: Vec<[[f32; 3]; 2]>,
 }
 
+/// Leaf size of the CPU's k-d trees.
 const KD_LEAF: usize = 8;
 
 impl KdTree {
-    fn new(pts: &[[f32; 3]]) -> Self {
+    fn new(pts: &[[f32; 3]], leaf: usize) -> Self {
         let mut t = Self {
+            leaf,
             pts: pts.to_vec(),
             idx: (0..pts.len() as u32).collect(),
             axis: vec![0; pts.len()],
@@ -373,7 +377,7 @@ impl KdTree {
     }
 
     fn build(&mut self, lo: usize, hi: usize) {
-        if hi - lo <= KD_LEAF {
+        if hi - lo <= self.leaf {
             return;
         }
         let mut mn = [f32::MAX; 3];
@@ -409,7 +413,7 @@ impl KdTree {
     }
 
     fn search(&self, lo: usize, hi: usize, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) {
-        if hi - lo <= KD_LEAF {
+        if hi - lo <= self.leaf {
             for &j in &self.idx[lo..hi] {
                 self.consider(j, q, max_d2, best);
             }
@@ -493,20 +497,21 @@ fn cached<T: OverPoints>(
 
 fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<KdTree> {
     static TREES: Cache<KdTree> = Cache::new();
-    cached(&TREES, reference, KdTree::new)
+    cached(&TREES, reference, |p| KdTree::new(p, KD_LEAF))
 }
 
-/// Leaf size of the k-d trees (ranges of at most this many points are scanned).
-pub const KD_LEAF_SIZE: usize = KD_LEAF;
+/// Leaf size of the GPU kernel's k-d trees: larger than the CPU's, since SIMD lanes that
+/// scan leaves diverge less than lanes that walk nodes (the result does not depend on it).
+pub const KD_GPU_LEAF: usize = 64;
 
-/// The k-d tree of `reference` laid out for the GPU correspondence kernel (cached with the
-/// tree): per tree position k, the point `idx[k]` as (x, y, z, index as bits), and — where k
+/// A k-d tree of `reference` with leaves of [`KD_GPU_LEAF`], laid out for the GPU
+/// correspondence kernel (cached): per tree position k, the point `idx[k]` as (x, y, z, index as bits), and — where k
 /// is the pivot of inner node [lo, hi) — its box as (min.xyz, bits of axis | lo << 2),
 /// (max.xyz, bits of hi).
 pub fn kd_gpu_layout(reference: &[[f32; 3]]) -> std::sync::Arc<KdGpuLayout> {
     static LAYOUTS: Cache<KdGpuLayout> = Cache::new();
     cached(&LAYOUTS, reference, |pts| {
-        let t = cached_tree(pts);
+        let t = KdTree::new(pts, KD_GPU_LEAF);
         let points = t
             .idx
             .iter()
@@ -519,7 +524,7 @@ pub fn kd_gpu_layout(reference: &[[f32; 3]]) -> std::sync::Arc<KdGpuLayout> {
         let mut nodes = vec![[[0.0f32; 4]; 2]; pts.len()];
         let mut todo = vec![(0usize, pts.len())];
         while let Some((lo, hi)) = todo.pop() {
-            if hi - lo <= KD_LEAF {
+            if hi - lo <= KD_GPU_LEAF {
                 continue;
             }
             let mid = (lo + hi) / 2;

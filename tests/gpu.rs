@@ -132,7 +132,7 @@ fn host_and_wgsl_struct_layouts_agree() {
         );
     }
     let nn = module("nn.wgsl");
-    // The correspondence kernel walks the CPU's k-d trees: same leaf size.
+    // The correspondence kernel walks trees built with icp::KD_GPU_LEAF.
     let leaf = nn
         .constants
         .iter()
@@ -140,9 +140,9 @@ fn host_and_wgsl_struct_layouts_agree() {
         .map(|(_, c)| &nn.global_expressions[c.init])
         .expect("nn.wgsl: const LEAF");
     assert!(
-        matches!(leaf, naga::Expression::Literal(naga::Literal::U32(v)) if *v as usize == ulag::icp::KD_LEAF_SIZE),
-        "nn.wgsl LEAF {leaf:?} vs icp::KD_LEAF_SIZE {}",
-        ulag::icp::KD_LEAF_SIZE
+        matches!(leaf, naga::Expression::Literal(naga::Literal::U32(v)) if *v as usize == ulag::icp::KD_GPU_LEAF),
+        "nn.wgsl LEAF {leaf:?} vs icp::KD_GPU_LEAF {}",
+        ulag::icp::KD_GPU_LEAF
     );
     let (size, members) = wgsl_layout(&nn, "NnJob");
     assert_eq!(size as usize, size_of::<NnJobPod>());
