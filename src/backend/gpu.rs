@@ -1,5 +1,5 @@
-//! The wgpu backend: WGSL compute kernels for the batched stages, held to parity with the CPU
-//! reference by tests.
+//! The wgpu backend: WGSL compute kernels for the batched stages, held to parity with
+//! [`super::ReferenceBackend`] by the per-backend suite in `tests/backend_parity.rs`.
 //!
 //! On the GPU today: the depth raycast (`shaders/raycast.wgsl`), the sensor model and
 //! back-projection (`shaders/sense.wgsl`, with the reproducible random numbers and
