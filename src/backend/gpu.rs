@@ -119,6 +119,17 @@ fn bind(buffer: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::BindingResource<
     })
 }
 
+/// `buf` cut into consecutive slices of the given lengths.
+fn split_lens<T>(mut buf: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
+    let mut out = Vec::new();
+    for n in lens {
+        let (part, rest) = buf.split_at_mut(n);
+        out.push(part);
+        buf = rest;
+    }
+    out
+}
+
 /// Workgroups of 64 invocations along x for `items` per job, within one dispatch.
 fn x_groups(items: u32) -> Result<u32> {
     let groups = items.div_ceil(64).max(1);
@@ -881,43 +892,23 @@ impl GpuBackend {
             total += q + r;
             out_total += q;
         }
+        // Points, and node records at the same positions, filled per job in parallel.
         let mut points = vec![[0.0f32; 4]; total as usize];
-        let mut parts: Vec<&mut [[f32; 4]]> = Vec::with_capacity(jobs.len());
-        let mut rest = points.as_mut_slice();
-        for j in jobs {
-            let (part, tail) = rest.split_at_mut(j.query.len() + j.reference.len());
-            parts.push(part);
-            rest = tail;
-        }
-        parts
+        let mut nodes = vec![[[0.0f32; 4]; 2]; total as usize];
+        let lens = || jobs.iter().map(|j| j.query.len() + j.reference.len());
+        split_lens(&mut points, lens())
             .into_par_iter()
+            .zip(split_lens(&mut nodes, lens()))
             .zip(jobs)
             .zip(&trees)
-            .for_each(|((part, j), t)| {
-                let (q, r) = part.split_at_mut(j.query.len());
+            .for_each(|(((pts, nds), j), t)| {
+                let (q, r) = pts.split_at_mut(j.query.len());
                 for (o, p) in q.iter_mut().zip(j.query) {
                     *o = [p[0], p[1], p[2], 0.0];
                 }
                 if let Some(t) = t {
                     r.copy_from_slice(&t.points);
-                }
-            });
-        // Node records at the same positions as the reference points.
-        let mut nodes = vec![[[0.0f32; 4]; 2]; total as usize];
-        let mut parts: Vec<&mut [[[f32; 4]; 2]]> = Vec::with_capacity(jobs.len());
-        let mut rest = nodes.as_mut_slice();
-        for j in jobs {
-            let (part, tail) = rest.split_at_mut(j.query.len() + j.reference.len());
-            parts.push(part);
-            rest = tail;
-        }
-        parts
-            .into_par_iter()
-            .zip(jobs)
-            .zip(&trees)
-            .for_each(|((part, j), t)| {
-                if let Some(t) = t {
-                    part[j.query.len()..].copy_from_slice(&t.nodes);
+                    nds[j.query.len()..].copy_from_slice(&t.nodes);
                 }
             });
         if out_total == 0 {
