@@ -6,15 +6,17 @@
 //! reason where no adapter exists, and fail where ULAG_REQUIRE_GPU=1 says one must (CI, on
 //! Mesa's lavapipe; a GL fallback does not count there).
 
+mod common;
+
 use std::sync::OnceLock;
 
+use common::random_scene;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use ulag::backend::{Backend, CaptureJob, CpuBackend, GpuBackend, NnJob, ReferenceBackend};
 use ulag::camera::Camera;
-use ulag::kinematics::forward;
 use ulag::raycast::CameraPod;
-use ulag::scene::{build_scene, CubePose, Scene};
+use ulag::scene::{CubePose, Scene};
 use ulag::sensor::CaptureKey;
 use ulag::Config;
 
@@ -112,31 +114,10 @@ backend_suite! {
 mod suite {
     use super::*;
 
-    /// Random scenes: random joint angles around neutral, cube poses and shifts, openings.
+    /// `n` random scenes (joints within ±0.4 rad of neutral), from `seed`.
     pub fn random_scenes(cfg: &Config, n: usize, seed: u64) -> Vec<Scene> {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-        (0..n)
-            .map(|_| {
-                let mut q = cfg.robot.neutral_q_rad;
-                for v in q.iter_mut() {
-                    *v += rng.random_range(-0.4..0.4);
-                }
-                let cube = CubePose {
-                    center: Vector3::new(
-                        rng.random_range(-0.15..0.15),
-                        rng.random_range(-0.15..0.15),
-                        0.02,
-                    ),
-                    yaw: rng.random_range(-0.7..0.7),
-                };
-                build_scene(
-                    cfg,
-                    &forward(&q, &Vector3::from(cfg.scene.robot_base_m)),
-                    rng.random_range(0.0..0.08),
-                    &cube,
-                )
-            })
-            .collect()
+        (0..n).map(|_| random_scene(cfg, &mut rng, 0.4).0).collect()
     }
 
     pub fn raycast(b: &dyn Backend) {

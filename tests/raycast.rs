@@ -1,13 +1,16 @@
 //! The raycaster against analytic cases, the region of interest against the full frame, and
 //! the pose proxy of an unoccluded cube.
 
+mod common;
+
+use common::random_scene;
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use ulag::camera::{Camera, Roi};
-use ulag::kinematics::{forward, Pose};
+use ulag::kinematics::Pose;
 use ulag::proxy::pose_proxy;
 use ulag::raycast::{render, CameraPod};
-use ulag::scene::{build_scene, kind, CubePose, Label, Prim, Scene};
+use ulag::scene::{kind, CubePose, Label, Prim, Scene};
 use ulag::sensor::{sense, CaptureKey};
 use ulag::Config;
 
@@ -174,26 +177,6 @@ fn capsule_and_cylinder_against_analytic_depths() {
     }
 }
 
-fn random_scene(cfg: &Config, rng: &mut impl Rng) -> (Scene, CubePose) {
-    let mut q = cfg.robot.neutral_q_rad;
-    for v in q.iter_mut() {
-        *v += rng.random_range(-0.3..0.3);
-    }
-    let cube = CubePose {
-        center: Vector3::new(
-            rng.random_range(-0.15..0.15),
-            rng.random_range(-0.15..0.15),
-            0.02,
-        ),
-        yaw: rng.random_range(-0.7..0.7),
-    };
-    let fk = forward(&q, &Vector3::from(cfg.scene.robot_base_m));
-    (
-        build_scene(cfg, &fk, rng.random_range(0.0..0.08), &cube),
-        cube,
-    )
-}
-
 #[test]
 fn roi_contains_every_cube_pixel_and_matches_the_full_frame() {
     let cfg = Config::default();
@@ -201,7 +184,7 @@ fn roi_contains_every_cube_pixel_and_matches_the_full_frame() {
     let pod = CameraPod::new(&cam);
     let mut rng = rand::rngs::StdRng::seed_from_u64(11);
     for trial in 0..12 {
-        let (scene, cube) = random_scene(&cfg, &mut rng);
+        let (scene, cube) = random_scene(&cfg, &mut rng, 0.3);
         let full = render(&pod, &scene, cam.full());
         let roi = cam.roi_of(
             &cube.corners(cfg.scene.cube_edge_m),
