@@ -130,6 +130,15 @@ fn split_lens<T>(mut buf: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&m
     out
 }
 
+/// The binding of jobs `r` in a buffer holding `bytes` per job.
+fn bind_jobs<'a>(
+    buffer: &'a wgpu::Buffer,
+    r: &std::ops::Range<usize>,
+    bytes: usize,
+) -> wgpu::BindingResource<'a> {
+    bind(buffer, (r.start * bytes) as u64, (r.len() * bytes) as u64)
+}
+
 /// Workgroups of 64 invocations along x for `items` per job, within one dispatch.
 fn x_groups(items: u32) -> Result<u32> {
     let groups = items.div_ceil(64).max(1);
@@ -242,8 +251,6 @@ pub struct GpuBackend {
     pf_bind_layout: wgpu::BindGroupLayout,
     pf: Vec<wgpu::ComputePipeline>,
     buffers: Mutex<Buffers>,
-    /// Most pixels one dispatch may cover (16-byte points under the binding limit).
-    max_pixels: usize,
     /// The adapter's storage-binding limit (bytes).
     max_binding: usize,
 }
@@ -503,7 +510,6 @@ impl GpuBackend {
             pf_bind_layout: pf_layout_bg,
             pf,
             buffers: Mutex::new(buffers),
-            max_pixels: (limits.max_storage_buffer_binding_size / 16).min(1 << 24) as usize,
             max_binding: limits.max_storage_buffer_binding_size as usize,
         })
     }
@@ -513,10 +519,15 @@ impl GpuBackend {
         &self.adapter
     }
 
+    /// Most pixels one dispatch may cover (16-byte points under the binding limit).
+    fn max_pixels(&self) -> usize {
+        (self.max_binding / 16).min(1 << 24)
+    }
+
     /// Split consecutive jobs into groups whose pixels (or points) fit one binding of the
     /// largest per-item buffer (16-byte points) under the adapter's storage-binding limit.
     fn pixel_groups(&self, pixels: impl Iterator<Item = usize>) -> Vec<std::ops::Range<usize>> {
-        let budget = self.max_pixels.max(1);
+        let budget = self.max_pixels().max(1);
         let mut groups = Vec::new();
         let (mut start, mut sum, mut n) = (0usize, 0usize, 0usize);
         for (i, px) in pixels.enumerate() {
@@ -571,12 +582,7 @@ impl GpuBackend {
         let bufs = &mut *bufs;
         self.queue
             .write_buffer(&bufs.camera, 0, bytemuck::bytes_of(cam));
-        let scene_buf = bufs
-            .scenes
-            .get(&self.device, std::mem::size_of_val(used.as_slice()) as u64)
-            .clone();
-        self.queue
-            .write_buffer(&scene_buf, 0, bytemuck::cast_slice(&used));
+        let scene_buf = self.upload(&mut bufs.scenes, bytemuck::cast_slice(&used));
         let out_bytes = total as u64 * 4;
         let depth = bufs.depth.get(&self.device, out_bytes).clone();
         let label = bufs.label.get(&self.device, out_bytes).clone();
@@ -585,35 +591,27 @@ impl GpuBackend {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("raycast"),
             });
-        // Jobs in chunks under the workgroups-per-dimension limit.
-        let job_buf = bufs
-            .ray_jobs
-            .get(
-                &self.device,
-                (pods.len() * std::mem::size_of::<RayJobPod>()) as u64,
-            )
-            .clone();
-        self.queue
-            .write_buffer(&job_buf, 0, bytemuck::cast_slice(&pods));
-        for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
-            let offset = (ci * JOB_CHUNK * std::mem::size_of::<RayJobPod>()) as u64;
-            let size = std::mem::size_of_val(chunk) as u64;
-            let groups_x = x_groups(chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0))?;
-            let resources = [
-                bufs.camera.as_entire_binding(),
-                scene_buf.as_entire_binding(),
-                bind(&job_buf, offset, size),
-                depth.as_entire_binding(),
-                label.as_entire_binding(),
-            ];
-            self.record(
-                &mut enc,
-                &self.raycast,
-                &self.raycast_layout,
-                &resources,
-                (groups_x, chunk.len() as u32, 1),
-            );
-        }
+        let job_buf = self.upload(&mut bufs.ray_jobs, bytemuck::cast_slice(&pods));
+        self.record_jobs(
+            &mut enc,
+            &self.raycast,
+            &self.raycast_layout,
+            pods.len(),
+            |r| {
+                let groups_x =
+                    x_groups(pods[r.clone()].iter().map(|p| p.w * p.h).max().unwrap_or(0))?;
+                Ok((
+                    vec![
+                        bufs.camera.as_entire_binding(),
+                        scene_buf.as_entire_binding(),
+                        bind_jobs(&job_buf, &r, std::mem::size_of::<RayJobPod>()),
+                        depth.as_entire_binding(),
+                        label.as_entire_binding(),
+                    ],
+                    (groups_x, r.len() as u32, 1),
+                ))
+            },
+        )?;
         let data = self.submit_and_read(bufs, enc, &[(&depth, out_bytes), (&label, out_bytes)])?;
         let d: &[f32] = bytemuck::cast_slice(&data[0]);
         let l: &[u32] = bytemuck::cast_slice(&data[1]);
@@ -678,18 +676,9 @@ impl GpuBackend {
             .write_buffer(&bufs.camera, 0, bytemuck::bytes_of(cam));
         self.queue
             .write_buffer(&bufs.sense_params, 0, bytemuck::bytes_of(&params));
-        let dbuf = bufs.sense_in_depth.get(&self.device, total * 4).clone();
-        self.queue
-            .write_buffer(&dbuf, 0, bytemuck::cast_slice(&depth_in));
-        let lbuf = bufs.sense_in_label.get(&self.device, total * 4).clone();
-        self.queue
-            .write_buffer(&lbuf, 0, bytemuck::cast_slice(&label_in));
-        let jbuf = bufs
-            .sense_jobs
-            .get(&self.device, std::mem::size_of_val(pods.as_slice()) as u64)
-            .clone();
-        self.queue
-            .write_buffer(&jbuf, 0, bytemuck::cast_slice(&pods));
+        let dbuf = self.upload(&mut bufs.sense_in_depth, bytemuck::cast_slice(&depth_in));
+        let lbuf = self.upload(&mut bufs.sense_in_label, bytemuck::cast_slice(&label_in));
+        let jbuf = self.upload(&mut bufs.sense_jobs, bytemuck::cast_slice(&pods));
         let od = bufs.sense_depth.get(&self.device, total * 4).clone();
         let ol = bufs.sense_label.get(&self.device, total * 4).clone();
         let op = bufs.sense_point.get(&self.device, total * 16).clone();
@@ -702,29 +691,23 @@ impl GpuBackend {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("sense"),
             });
-        for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
-            let offset = (ci * JOB_CHUNK * std::mem::size_of::<SenseJobPod>()) as u64;
-            let dropped_offset = (ci * JOB_CHUNK * 4) as u64;
-            let groups_x = x_groups(chunk.iter().map(|p| p.w * p.h).max().unwrap_or(0))?;
-            let resources = [
-                bufs.camera.as_entire_binding(),
-                bufs.sense_params.as_entire_binding(),
-                bind(&jbuf, offset, std::mem::size_of_val(chunk) as u64),
-                dbuf.as_entire_binding(),
-                lbuf.as_entire_binding(),
-                od.as_entire_binding(),
-                ol.as_entire_binding(),
-                op.as_entire_binding(),
-                bind(&odr, dropped_offset, chunk.len() as u64 * 4),
-            ];
-            self.record(
-                &mut enc,
-                &self.sense,
-                &self.sense_layout,
-                &resources,
-                (groups_x, chunk.len() as u32, 1),
-            );
-        }
+        self.record_jobs(&mut enc, &self.sense, &self.sense_layout, pods.len(), |r| {
+            let groups_x = x_groups(pods[r.clone()].iter().map(|p| p.w * p.h).max().unwrap_or(0))?;
+            Ok((
+                vec![
+                    bufs.camera.as_entire_binding(),
+                    bufs.sense_params.as_entire_binding(),
+                    bind_jobs(&jbuf, &r, std::mem::size_of::<SenseJobPod>()),
+                    dbuf.as_entire_binding(),
+                    lbuf.as_entire_binding(),
+                    od.as_entire_binding(),
+                    ol.as_entire_binding(),
+                    op.as_entire_binding(),
+                    bind_jobs(&odr, &r, 4),
+                ],
+                (groups_x, r.len() as u32, 1),
+            ))
+        })?;
         let data = self.submit_and_read(
             bufs,
             enc,
@@ -766,9 +749,7 @@ impl GpuBackend {
     fn pf_run(
         &self,
         entry: PfEntry,
-        params: &PfParams,
-        stream: Stream,
-        axes: u32,
+        pod: PfParamsPod,
         pf: &mut PfBatch,
         jobs: &[PfJob],
     ) -> Result<Vec<[f32; 4]>> {
@@ -788,23 +769,6 @@ impl GpuBackend {
             pos.extend_from_slice(&pf.pos[o..o + n]);
             w.extend_from_slice(&pf.weight[o..o + n]);
         }
-        let pod = PfParamsPod {
-            base: [
-                params.base_sigma[0],
-                params.base_sigma[1],
-                params.base_sigma[2],
-                0.0,
-            ],
-            q: [params.q[0], params.q[1], params.q[2], 0.0],
-            gate_sigma: params.gate_sigma,
-            collapse_frac: params.collapse_frac,
-            resample_frac: params.resample_frac,
-            n: n as u32,
-            stream: stream as u32,
-            axes,
-            zero: 0,
-            _pad: 0,
-        };
         let mut bufs = self
             .buffers
             .lock()
@@ -812,45 +776,39 @@ impl GpuBackend {
         let bufs = &mut *bufs;
         self.queue
             .write_buffer(&bufs.pf_params, 0, bytemuck::bytes_of(&pod));
-        let jb = bufs
-            .pf_jobs
-            .get(&self.device, std::mem::size_of_val(jobs) as u64)
-            .clone();
-        self.queue.write_buffer(&jb, 0, bytemuck::cast_slice(jobs));
+        let jb = self.upload(&mut bufs.pf_jobs, bytemuck::cast_slice(jobs));
         let (pb_len, wb_len, ob_len) = (
             (pos.len() * 16) as u64,
             (w.len() * 4) as u64,
             (jobs.len() * 16) as u64,
         );
-        let pb = bufs.pf_pos.get(&self.device, pb_len).clone();
-        self.queue.write_buffer(&pb, 0, bytemuck::cast_slice(&pos));
-        let wb = bufs.pf_weight.get(&self.device, wb_len).clone();
-        self.queue.write_buffer(&wb, 0, bytemuck::cast_slice(&w));
+        let pb = self.upload(&mut bufs.pf_pos, bytemuck::cast_slice(&pos));
+        let wb = self.upload(&mut bufs.pf_weight, bytemuck::cast_slice(&w));
         let ob = bufs.pf_out.get(&self.device, ob_len).clone();
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some(PF_ENTRIES[entry as usize]),
             });
-        for (ci, chunk) in jobs.chunks(JOB_CHUNK).enumerate() {
-            let j0 = (ci * JOB_CHUNK) as u64;
-            let m = chunk.len() as u64;
-            let np = n as u64;
-            let resources = [
-                bufs.pf_params.as_entire_binding(),
-                bind(&jb, j0 * 48, m * 48),
-                bind(&pb, j0 * np * 16, m * np * 16),
-                bind(&wb, j0 * np * 4, m * np * 4),
-                bind(&ob, j0 * 16, m * 16),
-            ];
-            self.record(
-                &mut enc,
-                &self.pf[entry as usize],
-                &self.pf_bind_layout,
-                &resources,
-                (chunk.len() as u32, 1, 1),
-            );
-        }
+        // One workgroup per job.
+        self.record_jobs(
+            &mut enc,
+            &self.pf[entry as usize],
+            &self.pf_bind_layout,
+            jobs.len(),
+            |r| {
+                Ok((
+                    vec![
+                        bufs.pf_params.as_entire_binding(),
+                        bind_jobs(&jb, &r, std::mem::size_of::<PfJob>()),
+                        bind_jobs(&pb, &r, n * 16),
+                        bind_jobs(&wb, &r, n * 4),
+                        bind_jobs(&ob, &r, 16),
+                    ],
+                    (r.len() as u32, 1, 1),
+                ))
+            },
+        )?;
         let data =
             self.submit_and_read(bufs, enc, &[(&pb, pb_len), (&wb, wb_len), (&ob, ob_len)])?;
         let (rp, rw): (&[[f32; 4]], &[f32]) = (
@@ -919,52 +877,34 @@ impl GpuBackend {
             .lock()
             .map_err(|_| gpu_err("buffer lock poisoned"))?;
         let bufs = &mut *bufs;
-        let pbuf = bufs
-            .points
-            .get(&self.device, (points.len() * 16) as u64)
-            .clone();
-        self.queue
-            .write_buffer(&pbuf, 0, bytemuck::cast_slice(&points));
-        let jbuf = bufs
-            .nn_jobs
-            .get(
-                &self.device,
-                (pods.len() * std::mem::size_of::<NnJobPod>()) as u64,
-            )
-            .clone();
-        self.queue
-            .write_buffer(&jbuf, 0, bytemuck::cast_slice(&pods));
-        let nbuf = bufs
-            .nn_nodes
-            .get(&self.device, std::mem::size_of_val(nodes.as_slice()) as u64)
-            .clone();
-        self.queue
-            .write_buffer(&nbuf, 0, bytemuck::cast_slice(&nodes));
+        let pbuf = self.upload(&mut bufs.points, bytemuck::cast_slice(&points));
+        let jbuf = self.upload(&mut bufs.nn_jobs, bytemuck::cast_slice(&pods));
+        let nbuf = self.upload(&mut bufs.nn_nodes, bytemuck::cast_slice(&nodes));
         let out_bytes = out_total as u64 * 4;
         let ibuf = bufs.nn_index.get(&self.device, out_bytes).clone();
         let dbuf = bufs.nn_d2.get(&self.device, out_bytes).clone();
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn") });
-        for (ci, chunk) in pods.chunks(JOB_CHUNK).enumerate() {
-            let offset = (ci * JOB_CHUNK * std::mem::size_of::<NnJobPod>()) as u64;
-            let size = std::mem::size_of_val(chunk) as u64;
-            let groups_x = x_groups(chunk.iter().map(|p| p.query_len).max().unwrap_or(0))?;
-            let resources = [
-                pbuf.as_entire_binding(),
-                bind(&jbuf, offset, size),
-                ibuf.as_entire_binding(),
-                dbuf.as_entire_binding(),
-                nbuf.as_entire_binding(),
-            ];
-            self.record(
-                &mut enc,
-                &self.nn,
-                &self.nn_layout,
-                &resources,
-                (groups_x, chunk.len() as u32, 1),
-            );
-        }
+        self.record_jobs(&mut enc, &self.nn, &self.nn_layout, pods.len(), |r| {
+            let groups_x = x_groups(
+                pods[r.clone()]
+                    .iter()
+                    .map(|p| p.query_len)
+                    .max()
+                    .unwrap_or(0),
+            )?;
+            Ok((
+                vec![
+                    pbuf.as_entire_binding(),
+                    bind_jobs(&jbuf, &r, std::mem::size_of::<NnJobPod>()),
+                    ibuf.as_entire_binding(),
+                    dbuf.as_entire_binding(),
+                    nbuf.as_entire_binding(),
+                ],
+                (groups_x, r.len() as u32, 1),
+            ))
+        })?;
         let data = self.submit_and_read(bufs, enc, &[(&ibuf, out_bytes), (&dbuf, out_bytes)])?;
         let idx: &[u32] = bytemuck::cast_slice(&data[0]);
         let d2: &[f32] = bytemuck::cast_slice(&data[1]);
@@ -982,6 +922,33 @@ impl GpuBackend {
                     .collect()
             })
             .collect())
+    }
+
+    /// Write `data` into `grow` (grown to fit) and return the buffer.
+    fn upload(&self, grow: &mut Grow, data: &[u8]) -> wgpu::Buffer {
+        let b = grow.get(&self.device, data.len() as u64).clone();
+        self.queue.write_buffer(&b, 0, data);
+        b
+    }
+
+    /// Record `pipeline` over `n_jobs` jobs in dispatches of at most [`JOB_CHUNK`] jobs (under
+    /// the workgroups-per-dimension limit): `chunk(jobs)` gives one dispatch's bindings (binding
+    /// i of `layout` is entry i) and workgroup counts.
+    fn record_jobs<'b>(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        pipeline: &wgpu::ComputePipeline,
+        layout: &wgpu::BindGroupLayout,
+        n_jobs: usize,
+        mut chunk: impl FnMut(
+            std::ops::Range<usize>,
+        ) -> Result<(Vec<wgpu::BindingResource<'b>>, (u32, u32, u32))>,
+    ) -> Result<()> {
+        for start in (0..n_jobs).step_by(JOB_CHUNK) {
+            let (resources, groups) = chunk(start..(start + JOB_CHUNK).min(n_jobs))?;
+            self.record(enc, pipeline, layout, &resources, groups);
+        }
+        Ok(())
     }
 
     /// Record one compute pass of `pipeline`: binding i of `layout` is `resources[i]`.
@@ -1077,7 +1044,8 @@ impl Backend for GpuBackend {
     ) -> Result<Vec<DepthFrame>> {
         // Each job counts at least a scene's share of the budget, so that a group's scenes
         // also fit one binding.
-        let per_scene = self.max_pixels / (self.max_binding / std::mem::size_of::<Scene>()).max(1);
+        let per_scene =
+            self.max_pixels() / (self.max_binding / std::mem::size_of::<Scene>()).max(1);
         let mut out = Vec::with_capacity(jobs.len());
         for r in self.pixel_groups(jobs.iter().map(|j| j.roi.len().max(per_scene))) {
             out.extend(self.raycast_chunk(cam, scenes, &jobs[r])?);
@@ -1109,17 +1077,13 @@ impl Backend for GpuBackend {
 
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()> {
         // Seeding reads no filter parameters beyond N.
-        let params = PfParams {
-            particles: pf.n,
-            base_sigma: [0.0; 3],
-            q: [0.0; 3],
-            obs_floor: [0.0; 2],
-            gate_sigma: 0.0,
-            collapse_frac: 0.0,
-            resample_frac: 0.0,
+        let pod = PfParamsPod {
+            n: pf.n as u32,
+            stream: stream as u32,
+            axes: axes as u32,
+            ..PfParamsPod::zeroed()
         };
-        self.pf_run(PfEntry::Seed, &params, stream, axes as u32, pf, jobs)
-            .map(|_| ())
+        self.pf_run(PfEntry::Seed, pod, pf, jobs).map(|_| ())
     }
 
     fn pf_update(
@@ -1128,7 +1092,25 @@ impl Backend for GpuBackend {
         pf: &mut PfBatch,
         jobs: &[PfJob],
     ) -> Result<Vec<PfStepReport>> {
-        let out = self.pf_run(PfEntry::Update, params, Stream::PfReseed, 2, pf, jobs)?;
+        let pod = PfParamsPod {
+            base: [
+                params.base_sigma[0],
+                params.base_sigma[1],
+                params.base_sigma[2],
+                0.0,
+            ],
+            q: [params.q[0], params.q[1], params.q[2], 0.0],
+            gate_sigma: params.gate_sigma,
+            collapse_frac: params.collapse_frac,
+            resample_frac: params.resample_frac,
+            n: pf.n as u32,
+            // Re-seeding after a teleport or a collapse: x, y.
+            stream: Stream::PfReseed as u32,
+            axes: 2,
+            zero: 0,
+            _pad: 0,
+        };
+        let out = self.pf_run(PfEntry::Update, pod, pf, jobs)?;
         Ok(out
             .iter()
             .map(|o| {
