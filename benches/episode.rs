@@ -34,12 +34,7 @@ fn main() {
                 "{:>6} envs: {:.3e} rays/s, {:.3e} particle updates/s, {:.3e} correspondences/s | {}",
                 envs, r.rays_per_s, r.particles_per_s, r.correspondences_per_s, r.backend
             );
-            let grid = ulag::grid::GridSpec {
-                seeds: envs.div_ceil(150) as u32,
-                ..ulag::grid::GridSpec::paper()
-            };
-            let n = grid.episodes().len();
-            let g = ulag::bench::bench_grid(&model, b, &grid, n, 1).expect("grid bench");
+            let g = ulag::bench::bench_grid(&model, b, envs, 1).expect("grid bench");
             println!(
                 "{:>6} envs: grid {} episodes in {:.2} s, {:.0} episodes/s | {}",
                 envs,

@@ -111,34 +111,48 @@ pub struct GridBenchRow {
     pub stage_share: [f64; 6],
 }
 
-/// Run `grid` in memory (no files) in batches of `batch_size`; the best of `reps` wall times.
+/// Percentages of stage shares, space-separated ("43% 41% 15% 1% 0% 0%").
+pub fn shares_text(shares: &[f64; 6]) -> String {
+    shares
+        .iter()
+        .map(|s| format!("{:.0}%", s * 100.0))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The paper's 150 cells with enough seeds for at least `envs` episodes (ceil(envs/150)).
+pub fn grid_for(envs: usize) -> crate::grid::GridSpec {
+    crate::grid::GridSpec {
+        seeds: envs.div_ceil(150) as u32,
+        ..crate::grid::GridSpec::paper()
+    }
+}
+
+/// Run [`grid_for`]`(envs)` in memory (no files) as one batch of all its episodes; the best
+/// of `reps` wall times.
 pub fn bench_grid(
     model: &Model,
     backend: &dyn Backend,
-    grid: &crate::grid::GridSpec,
-    batch_size: usize,
+    envs: usize,
     reps: usize,
 ) -> Result<GridBenchRow> {
+    let grid = grid_for(envs);
     let specs = grid.episodes();
     let mut best = f64::MAX;
     let mut best_t = StageTimings::default();
     for _ in 0..reps.max(1) {
         let t = Instant::now();
         let mut n = 0usize;
-        let mut timings = StageTimings::default();
-        for chunk in specs.chunks(batch_size.max(1)) {
-            let tc = crate::pipeline::run_batch_streaming(
-                model,
-                backend,
-                chunk,
-                &RunOptions::default(),
-                &mut |done| {
-                    n += done.len();
-                    Ok(())
-                },
-            )?;
-            timings.add(&tc);
-        }
+        let timings = crate::pipeline::run_batch_streaming(
+            model,
+            backend,
+            &specs,
+            &RunOptions::default(),
+            &mut |done| {
+                n += done.len();
+                Ok(())
+            },
+        )?;
         debug_assert_eq!(n, specs.len());
         let e = t.elapsed().as_secs_f64();
         if e < best {

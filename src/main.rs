@@ -282,8 +282,11 @@ fn open_backend(
     }
 }
 
-/// The backends a benchmark measures, each with its name and adapter.
-fn bench_backends(which: BenchBackends) -> Result<Vec<Box<dyn ulag::backend::Backend>>> {
+/// The backends a benchmark measures.
+type Backends = Vec<Box<dyn ulag::backend::Backend>>;
+
+/// The backends `which` names (the GPU's where wgpu finds an adapter).
+fn bench_backends(which: BenchBackends) -> Result<Backends> {
     Ok(match which {
         BenchBackends::Cpu => vec![Box::new(ulag::backend::CpuBackend)],
         BenchBackends::Gpu => vec![open_backend(BackendChoice::Gpu)?.0],
@@ -299,15 +302,23 @@ fn bench_backends(which: BenchBackends) -> Result<Vec<Box<dyn ulag::backend::Bac
     })
 }
 
-/// Checked benchmark sizes.
-fn bench_sizes(sizes: &[usize], reps: usize) -> Result<()> {
+/// What a sized benchmark (grid, kernels) runs on, after checking `sizes` and `reps`: the
+/// model, a rayon pool and the backends.
+fn bench_setup(
+    cfg: &ConfigArgs,
+    threads: Option<usize>,
+    backend: BenchBackends,
+    sizes: &[usize],
+    reps: usize,
+) -> Result<(Model, rayon::ThreadPool, Backends)> {
     if reps == 0 {
         bail!("--reps must be at least 1");
     }
     if sizes.is_empty() || sizes.iter().any(|&s| s == 0 || s > 1_000_000) {
         bail!("--sizes {sizes:?}: expected a comma-separated list of batch sizes in 1 ..= 1000000");
     }
-    Ok(())
+    let (model, pool) = model_and_pool(cfg, threads)?;
+    Ok((model, pool, bench_backends(backend)?))
 }
 
 /// The model of the configuration options and a rayon pool of `threads` (default: all cores).
@@ -606,9 +617,7 @@ fn run() -> Result<()> {
             ..
         } => {
             let reps = reps.unwrap_or(3);
-            bench_sizes(&sizes, reps)?;
-            let (model, pool) = model_and_pool(&cfg, threads)?;
-            let backends = bench_backends(backend)?;
+            let (model, pool, backends) = bench_setup(&cfg, threads, backend, &sizes, reps)?;
             println!("{} threads, best of {reps}", pool.current_num_threads());
             println!(
                 "{:>8} {:>14} {:>16} {:>14}  backend",
@@ -635,9 +644,7 @@ fn run() -> Result<()> {
             ..
         } => {
             let reps = reps.unwrap_or(1);
-            bench_sizes(&sizes, reps)?;
-            let (model, pool) = model_and_pool(&cfg, threads)?;
-            let backends = bench_backends(backend)?;
+            let (model, pool, backends) = bench_setup(&cfg, threads, backend, &sizes, reps)?;
             println!(
                 "the paper's cells (5 modes x 6 shifts x 5 lags) with ceil(size/150) seeds, one batch, {} threads, best of {reps}",
                 pool.current_num_threads()
@@ -652,26 +659,15 @@ fn run() -> Result<()> {
             );
             for b in &backends {
                 for &size in &sizes {
-                    let grid = ulag::grid::GridSpec {
-                        seeds: size.div_ceil(150) as u32,
-                        ..ulag::grid::GridSpec::paper()
-                    };
-                    let episodes = grid.episodes().len();
-                    let r = pool.install(|| {
-                        ulag::bench::bench_grid(&model, b.as_ref(), &grid, episodes, reps)
-                    })?;
-                    let sh: Vec<String> = r
-                        .stage_share
-                        .iter()
-                        .map(|s| format!("{:.0}%", s * 100.0))
-                        .collect();
+                    let r =
+                        pool.install(|| ulag::bench::bench_grid(&model, b.as_ref(), size, reps))?;
                     println!(
                         "{:>6} {:>9} {:>10.2} {:>12.0}  {:<26} {}",
                         r.seeds,
                         r.episodes,
                         r.wall_s,
                         r.episodes_per_s,
-                        sh.join(" "),
+                        ulag::bench::shares_text(&r.stage_share),
                         b.name()
                     );
                 }
@@ -721,18 +717,13 @@ fn run() -> Result<()> {
                             reps,
                         )
                     })?;
-                    let sh: Vec<String> = row
-                        .stage_share
-                        .iter()
-                        .map(|s| format!("{:.0}%", s * 100.0))
-                        .collect();
                     println!(
                         "{:<9} {:>18.3} {:>14.0} {:>12.0}  {}",
                         mode,
                         row.single_episode_ms_median,
                         row.batch_episodes_per_s,
                         row.mean_cube_points,
-                        sh.join(" ")
+                        ulag::bench::shares_text(&row.stage_share)
                     );
                 }
             }

@@ -62,19 +62,6 @@ pub struct StageTimings {
     pub ticks: u32,
 }
 
-impl StageTimings {
-    /// Accumulate another batch's timings.
-    pub fn add(&mut self, o: &StageTimings) {
-        self.capture += o.capture;
-        self.retarget += o.retarget;
-        self.servo_ik_fk += o.servo_ik_fk;
-        self.contact += o.contact;
-        self.fsm += o.fsm;
-        self.log += o.log;
-        self.ticks += o.ticks;
-    }
-}
-
 /// Run every episode of `specs` as one batch to completion; outputs in `specs` order.
 pub fn run_batch(
     model: &Model,
