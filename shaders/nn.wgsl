@@ -21,14 +21,15 @@ struct NnJob {
     max_d2: f32,
     // Always 0.
     zero: u32,
-    pad0: u32,
+    // First node record of the job's reference (one per reference point).
+    node_offset: u32,
 }
 
 @group(0) @binding(0) var<storage, read> points: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> jobs: array<NnJob>;
 @group(0) @binding(2) var<storage, read_write> out_index: array<u32>;
 @group(0) @binding(3) var<storage, read_write> out_d2: array<f32>;
-// Per position, two entries: at an inner node [lo, hi)'s pivot, (box min.xyz, bits of
+// Per reference point (tree position), two entries: at an inner node [lo, hi)'s pivot, (box min.xyz, bits of
 // axis | lo << 2), (box max.xyz, bits of hi).
 @group(0) @binding(4) var<storage, read> nodes: array<vec4<f32>>;
 
@@ -77,7 +78,7 @@ fn axis_of(v: vec4<f32>, a: u32) -> f32 {
 
 // q's coordinate minus the pivot's along the split axis of the node pivoted at `mid`.
 fn split_diff(job: NnJob, q: vec4<f32>, mid: u32) -> f32 {
-    let a = bitcast<u32>(nodes[2u * (job.ref_offset + mid)].w) & 3u;
+    let a = bitcast<u32>(nodes[2u * (job.node_offset + mid)].w) & 3u;
     return axis_of(q, a) - axis_of(points[job.ref_offset + mid], a);
 }
 
@@ -106,8 +107,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
                 returning = true;
             } else {
                 let mid = (lo + hi) / 2u;
-                let mn = nodes[2u * (job.ref_offset + mid)];
-                let mx = nodes[2u * (job.ref_offset + mid) + 1u];
+                let mn = nodes[2u * (job.node_offset + mid)];
+                let mx = nodes[2u * (job.node_offset + mid) + 1u];
                 let g = max(max(mn.xyz - q.xyz, q.xyz - mx.xyz), vec3<f32>(0.0));
                 let box_d2 = sq(g.x, job.zero) + sq(g.y, job.zero) + sq(g.z, job.zero);
                 if (box_d2 > bound(job, best)) {
@@ -137,8 +138,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
         depth = depth - 1u;
         // The parent's pivot is just below a right child, just above a left one.
         let mid = select(hi, lo - 1u, came_right);
-        lo = bitcast<u32>(nodes[2u * (job.ref_offset + mid)].w) >> 2u;
-        hi = bitcast<u32>(nodes[2u * (job.ref_offset + mid) + 1u].w);
+        lo = bitcast<u32>(nodes[2u * (job.node_offset + mid)].w) >> 2u;
+        hi = bitcast<u32>(nodes[2u * (job.node_offset + mid) + 1u].w);
         let diff = split_diff(job, q, mid);
         let near_right = diff >= 0.0;
         if (came_right == near_right && sq(diff, job.zero) <= bound(job, best)) {

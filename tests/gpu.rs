@@ -146,8 +146,15 @@ fn host_and_wgsl_struct_layouts_agree() {
     );
     let (size, members) = wgsl_layout(&nn, "NnJob");
     assert_eq!(size as usize, size_of::<NnJobPod>());
-    assert_eq!(
-        members.iter().find(|m| m.0 == "max_d2").unwrap().1 as usize,
-        offset_of!(NnJobPod, max_d2)
-    );
+    for (n, o) in [
+        ("max_d2", offset_of!(NnJobPod, max_d2)),
+        ("zero", offset_of!(NnJobPod, zero)),
+        ("node_offset", offset_of!(NnJobPod, node_offset)),
+    ] {
+        assert_eq!(
+            members.iter().find(|m| m.0 == n).unwrap().1 as usize,
+            o,
+            "NnJob.{n}"
+        );
+    }
 }

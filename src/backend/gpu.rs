@@ -61,7 +61,8 @@ pub struct NnJobPod {
     pub max_d2: f32,
     /// Always 0 (blocks multiply-add contraction in the kernel).
     pub zero: u32,
-    pub _pad: u32,
+    /// First k-d node record of the job's reference (one per reference point).
+    pub node_offset: u32,
 }
 
 /// The sensor kernel's per-job record (layout matches `SenseJob` in sense.wgsl).
@@ -827,14 +828,14 @@ impl GpuBackend {
         if jobs.is_empty() {
             return Ok(Vec::new());
         }
-        // Layout: each job's queries, then its reference in x order, each reference point
-        // tagged with its index (as bits); filled in parallel.
+        // Layout: each job's queries, then its reference in k-d tree order, each reference
+        // point tagged with its index (as bits); node records per reference point.
         let trees: Vec<Option<std::sync::Arc<crate::icp::KdGpuLayout>>> = jobs
             .par_iter()
             .map(|j| (!j.reference.is_empty()).then(|| crate::icp::kd_gpu_layout(j.reference)))
             .collect();
         let mut pods = Vec::with_capacity(jobs.len());
-        let (mut total, mut out_total) = (0u32, 0u32);
+        let (mut total, mut out_total, mut node_total) = (0u32, 0u32, 0u32);
         for j in jobs {
             let (q, r) = (j.query.len() as u32, j.reference.len() as u32);
             pods.push(NnJobPod {
@@ -845,30 +846,36 @@ impl GpuBackend {
                 out_offset: out_total,
                 max_d2: j.max_d2,
                 zero: 0,
-                _pad: 0,
+                node_offset: node_total,
             });
             total += q + r;
             out_total += q;
+            node_total += r;
         }
-        // Points, and node records at the same positions, filled per job in parallel.
+        // Points and node records, filled per job in parallel.
         let mut points = vec![[0.0f32; 4]; total as usize];
-        let mut nodes = vec![[[0.0f32; 4]; 2]; total as usize];
-        let lens = || jobs.iter().map(|j| j.query.len() + j.reference.len());
-        split_lens(&mut points, lens())
-            .into_par_iter()
-            .zip(split_lens(&mut nodes, lens()))
-            .zip(jobs)
-            .zip(&trees)
-            .for_each(|(((pts, nds), j), t)| {
-                let (q, r) = pts.split_at_mut(j.query.len());
-                for (o, p) in q.iter_mut().zip(j.query) {
-                    *o = [p[0], p[1], p[2], 0.0];
-                }
-                if let Some(t) = t {
-                    r.copy_from_slice(&t.points);
-                    nds[j.query.len()..].copy_from_slice(&t.nodes);
-                }
-            });
+        let mut nodes = vec![[[0.0f32; 4]; 2]; node_total as usize];
+        split_lens(
+            &mut points,
+            jobs.iter().map(|j| j.query.len() + j.reference.len()),
+        )
+        .into_par_iter()
+        .zip(split_lens(
+            &mut nodes,
+            jobs.iter().map(|j| j.reference.len()),
+        ))
+        .zip(jobs)
+        .zip(&trees)
+        .for_each(|(((pts, nds), j), t)| {
+            let (q, r) = pts.split_at_mut(j.query.len());
+            for (o, p) in q.iter_mut().zip(j.query) {
+                *o = [p[0], p[1], p[2], 0.0];
+            }
+            if let Some(t) = t {
+                r.copy_from_slice(&t.points);
+                nds.copy_from_slice(&t.nodes);
+            }
+        });
         if out_total == 0 {
             return Ok(jobs.iter().map(|_| Vec::new()).collect());
         }
@@ -1069,7 +1076,10 @@ impl Backend for GpuBackend {
 
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         let mut out = Vec::with_capacity(jobs.len());
-        for r in self.pixel_groups(jobs.iter().map(|j| 2 * (j.query.len() + j.reference.len()))) {
+        // Points take 16 bytes per query and reference point, node records 32 per reference
+        // point: both bindings stay under the limit.
+        let items = |j: &NnJob<'_>| (j.query.len() + j.reference.len()).max(2 * j.reference.len());
+        for r in self.pixel_groups(jobs.iter().map(items)) {
             out.extend(self.nn_chunk(&jobs[r])?);
         }
         Ok(out)
