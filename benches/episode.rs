@@ -6,7 +6,7 @@
 fn main() {
     let model = ulag::Model::new(ulag::Config::default()).expect("default config");
     for mode in ulag::Mode::ALL {
-        let r = ulag::bench::bench_episodes(
+        let r = ulag::experiment::bench::bench_episodes(
             &model,
             &ulag::backend::CpuBackend,
             mode,
@@ -29,12 +29,12 @@ fn main() {
     }
     for b in backends {
         for envs in [1_000, 10_000, 100_000] {
-            let r = ulag::bench::bench_kernels(&model, b, envs, 3).expect("kernel bench");
+            let r = ulag::experiment::bench::bench_kernels(&model, b, envs, 3).expect("kernel bench");
             println!(
                 "{:>6} envs: {:.3e} rays/s, {:.3e} particle updates/s, {:.3e} correspondences/s | {}",
                 envs, r.rays_per_s, r.particles_per_s, r.correspondences_per_s, r.backend
             );
-            let g = ulag::bench::bench_grid(&model, b, envs, 1).expect("grid bench");
+            let g = ulag::experiment::bench::bench_grid(&model, b, envs, 1).expect("grid bench");
             println!(
                 "{:>6} envs: grid {} episodes in {:.2} s, {:.0} episodes/s | {}",
                 envs,

@@ -11,37 +11,21 @@
 //! stage pipeline of [`pipeline`]; the heavy stages sit behind [`backend::Backend`].
 
 pub mod backend;
-pub mod batch;
-pub mod bench;
-pub mod camera;
-pub mod compare;
 pub mod config;
-pub mod contact;
 pub mod error;
-pub mod fastmath;
-pub mod figures;
-pub mod grid;
-pub mod icp;
+pub mod experiment;
 pub mod io;
-pub mod kinematics;
-pub mod outcome;
-pub mod pf;
+pub mod perception;
 pub mod pipeline;
-pub mod ply;
-pub mod proxy;
-pub mod raycast;
-pub mod report;
 pub mod retarget;
-pub mod rng;
-pub mod scene;
-pub mod sensor;
-pub mod stats;
+pub mod sim;
 
-pub use batch::{EpisodeOutput, EpisodeRecord, EpisodeSpec, Model};
 pub use config::Config;
 pub use error::{Error, Result};
-pub use outcome::Outcome;
-pub use pipeline::{run_batch, run_batch_streaming, RunOptions};
+pub use pipeline::outcome::Outcome;
+pub use pipeline::{
+    run_batch, run_batch_streaming, EpisodeOutput, EpisodeRecord, EpisodeSpec, Model, RunOptions,
+};
 pub use retarget::Mode;
 
 /// Run one episode on the CPU reference backend.

@@ -14,10 +14,10 @@ use common::random_scene;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use ulag::backend::{Backend, CaptureJob, CpuBackend, GpuBackend, NnJob, ReferenceBackend};
-use ulag::camera::Camera;
-use ulag::raycast::CameraPod;
-use ulag::scene::{CubePose, Scene};
-use ulag::sensor::CaptureKey;
+use ulag::sim::camera::Camera;
+use ulag::sim::raycast::CameraPod;
+use ulag::sim::scene::{CubePose, Scene};
+use ulag::sim::sensor::CaptureKey;
 use ulag::Config;
 
 /// The GPU backend, or None (printing why) where no adapter exists and none is required.
@@ -133,7 +133,7 @@ mod suite {
                     cam.full()
                 } else {
                     let (r0, c0) = (rng.random_range(0..400), rng.random_range(0..560));
-                    ulag::camera::Roi {
+                    ulag::sim::camera::Roi {
                         r0,
                         c0,
                         r1: r0 + rng.random_range(1..80),
@@ -233,7 +233,7 @@ mod suite {
     }
 
     pub fn whole_icp(b: &dyn Backend) {
-        let m = ulag::batch::Model::new(Config::default()).unwrap();
+        let m = ulag::pipeline::Model::new(Config::default()).unwrap();
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         for trial in 0..4 {
             let cube = |c: Vector3<f64>, rng: &mut rand::rngs::StdRng| -> Vec<[f32; 3]> {
@@ -251,13 +251,13 @@ mod suite {
             };
             let a = cube(Vector3::new(0.0, 0.0, 0.02), &mut rng);
             let c = cube(Vector3::new(0.01 * trial as f64, -0.005, 0.02), &mut rng);
-            let p = ulag::icp::IcpParams {
+            let p = ulag::perception::icp::IcpParams {
                 max_dist: m.cfg.icp.max_dist_m,
                 max_iters: 30,
                 tolerance: 1e-6,
             };
-            let x = ulag::icp::register(&ReferenceBackend, a.clone(), c.clone(), p).unwrap();
-            let y = ulag::icp::register(b, a, c, p).unwrap();
+            let x = ulag::perception::icp::register(&ReferenceBackend, a.clone(), c.clone(), p).unwrap();
+            let y = ulag::perception::icp::register(b, a, c, p).unwrap();
             assert_eq!(x.iterations, y.iterations, "trial {trial}");
             for r in 0..3 {
                 assert!(
@@ -275,8 +275,8 @@ mod suite {
     }
 
     pub fn grid_150(b: &dyn Backend) {
-        let model = ulag::batch::Model::new(Config::default()).unwrap();
-        let grid = ulag::grid::GridSpec {
+        let model = ulag::pipeline::Model::new(Config::default()).unwrap();
+        let grid = ulag::experiment::grid::GridSpec {
             modes: ulag::Mode::ALL.to_vec(),
             shifts_cm: vec![2.0, 6.0, 10.0],
             lags_ms: vec![0.0, 300.0],
@@ -285,12 +285,12 @@ mod suite {
         };
         let specs = grid.episodes();
         assert_eq!(specs.len(), 150);
-        let rows = |be: &dyn Backend| -> Vec<ulag::grid::EpisodeRow> {
+        let rows = |be: &dyn Backend| -> Vec<ulag::experiment::grid::EpisodeRow> {
             let (out, _) =
                 ulag::run_batch(&model, be, &specs, &ulag::RunOptions::default()).unwrap();
             out.iter()
                 .map(|o| {
-                    let mut r = ulag::grid::EpisodeRow::from_record(&o.record);
+                    let mut r = ulag::experiment::grid::EpisodeRow::from_record(&o.record);
                     r.retarget_compute_ms = 0.0;
                     r
                 })
@@ -403,7 +403,7 @@ mod suite {
     }
 
     pub fn pf_updates(b: &dyn Backend) {
-        use ulag::pf::{PfBatch, PfJob, PfParams};
+        use ulag::perception::pf::{PfBatch, PfJob, PfParams};
         let cfg = Config::default();
         let mut rng = rand::rngs::StdRng::seed_from_u64(31);
         for n in [128usize, 64, 100] {
@@ -438,10 +438,10 @@ mod suite {
             };
             let init: Vec<PfJob> = (0..envs).map(|e| job(e, 0, truths[e], &mut rng)).collect();
             ReferenceBackend
-                .pf_seed(&mut a, &init, ulag::rng::Stream::PfInit, 3)
+                .pf_seed(&mut a, &init, ulag::sim::rng::Stream::PfInit, 3)
                 .unwrap();
             let mut c = PfBatch::new(envs, n);
-            b.pf_seed(&mut c, &init, ulag::rng::Stream::PfInit, 3)
+            b.pf_seed(&mut c, &init, ulag::sim::rng::Stream::PfInit, 3)
                 .unwrap();
             assert_eq!(a, c, "n {n}: seeding");
             for step in 1..=5u32 {

@@ -157,7 +157,7 @@ fn episode_writes_trace_and_frames() {
     }
     let mut rdr = csv::Reader::from_path(&trace).unwrap();
     let h = rdr.headers().unwrap().clone();
-    for col in ulag::io::TRACE_HEADER {
+    for col in ulag::io::dumps::TRACE_HEADER {
         assert!(h.iter().any(|c| c == col), "trace lacks {col}");
     }
     let rows: Vec<_> = rdr.records().map(|r| r.unwrap()).collect();
@@ -309,7 +309,7 @@ fn icp_command_registers_ply_files_and_rejects_bad_ones() {
         })
         .collect();
     let src = dir.path().join("src.ply");
-    ulag::io::write_ply(&src, &pts).unwrap();
+    ulag::io::dumps::write_ply(&src, &pts).unwrap();
     let tgt = dir.path().join("tgt.ply");
     let mut bin = format!("ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nend_header\n", pts.len()).into_bytes();
     for p in &pts {

@@ -2,8 +2,8 @@
 //! centred cube, and not capturing an off-centre one.
 
 use nalgebra::Vector3;
-use ulag::contact::{step, GraspEvent, HandState};
-use ulag::scene::CubePose;
+use ulag::sim::contact::{step, GraspEvent, HandState};
+use ulag::sim::scene::CubePose;
 use ulag::Config;
 
 fn cube() -> CubePose {

@@ -3,7 +3,7 @@
 //! thread counts.
 
 use ulag::backend::CpuBackend;
-use ulag::batch::{EpisodeOutput, Model};
+use ulag::pipeline::{EpisodeOutput, Model};
 use ulag::{run_batch, run_episode, Config, EpisodeSpec, Mode, Outcome, RunOptions};
 
 fn spec(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32, dir_deg: Option<f64>) -> EpisodeSpec {
@@ -125,7 +125,7 @@ fn same_seed_gives_a_bit_identical_trace() {
     assert!(!a.trace.is_empty());
     assert_eq!(a.trace.len(), b.trace.len());
     for (x, y) in a.trace.iter().zip(&b.trace) {
-        let bits = |r: &ulag::batch::TraceRow| {
+        let bits = |r: &ulag::pipeline::TraceRow| {
             r.q.iter()
                 .chain(&r.ee)
                 .chain(&r.goal)

@@ -4,8 +4,8 @@
 use std::mem::{offset_of, size_of};
 
 use ulag::backend::{NnJobPod, RayJobPod, SHADERS};
-use ulag::raycast::CameraPod;
-use ulag::scene::{Prim, Scene};
+use ulag::sim::raycast::CameraPod;
+use ulag::sim::scene::{Prim, Scene};
 
 fn module(name: &str) -> naga::Module {
     let src = SHADERS.iter().find(|s| s.0 == name).expect("shader").1;
@@ -102,12 +102,12 @@ fn host_and_wgsl_struct_layouts_agree() {
     );
     let pf = module("pf.wgsl");
     let (size, members) = wgsl_layout(&pf, "PfJob");
-    assert_eq!(size as usize, size_of::<ulag::pf::PfJob>());
+    assert_eq!(size as usize, size_of::<ulag::perception::pf::PfJob>());
     for (n, o) in [
-        ("z", offset_of!(ulag::pf::PfJob, z)),
-        ("dt", offset_of!(ulag::pf::PfJob, dt)),
-        ("sigma", offset_of!(ulag::pf::PfJob, sigma)),
-        ("use_z", offset_of!(ulag::pf::PfJob, use_z)),
+        ("z", offset_of!(ulag::perception::pf::PfJob, z)),
+        ("dt", offset_of!(ulag::perception::pf::PfJob, dt)),
+        ("sigma", offset_of!(ulag::perception::pf::PfJob, sigma)),
+        ("use_z", offset_of!(ulag::perception::pf::PfJob, use_z)),
     ] {
         assert_eq!(
             members.iter().find(|m| m.0 == n).unwrap().1 as usize,
@@ -140,9 +140,9 @@ fn host_and_wgsl_struct_layouts_agree() {
         .map(|(_, c)| &nn.global_expressions[c.init])
         .expect("nn.wgsl: const LEAF");
     assert!(
-        matches!(leaf, naga::Expression::Literal(naga::Literal::U32(v)) if *v as usize == ulag::icp::KD_GPU_LEAF),
+        matches!(leaf, naga::Expression::Literal(naga::Literal::U32(v)) if *v as usize == ulag::perception::icp::KD_GPU_LEAF),
         "nn.wgsl LEAF {leaf:?} vs icp::KD_GPU_LEAF {}",
-        ulag::icp::KD_GPU_LEAF
+        ulag::perception::icp::KD_GPU_LEAF
     );
     let (size, members) = wgsl_layout(&nn, "NnJob");
     assert_eq!(size as usize, size_of::<NnJobPod>());

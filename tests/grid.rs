@@ -147,7 +147,7 @@ fn a_killed_grid_resumes_to_exactly_the_clean_rows() {
         "{partial} rows before the kill"
     );
     // What was written is a valid CSV (a last line cut mid-write is tolerated).
-    let (rows, _) = ulag::grid::read_rows(&csv).unwrap();
+    let (rows, _) = ulag::experiment::grid::read_rows(&csv).unwrap();
     assert!(rows.len() + 1 >= partial);
     // A second run into it without --resume is refused.
     let o = ulag(&[&["grid", "--out", killed.to_str().unwrap()], &grid[..]].concat());
@@ -355,10 +355,10 @@ fn compare_reports_agreement_and_fails_past_the_tolerance() {
     );
     // Perturb one float and one outcome in b: compare must fail and name the columns.
     let csv = b.join("episodes.csv");
-    let (mut rows, _) = ulag::grid::read_rows(&csv).unwrap();
+    let (mut rows, _) = ulag::experiment::grid::read_rows(&csv).unwrap();
     rows[3].ee_travel_m *= 1.0 + 1e-3;
     rows[5].outcome = "timeout".into();
-    ulag::grid::write_rows(&csv, &rows).unwrap();
+    ulag::experiment::grid::write_rows(&csv, &rows).unwrap();
     let o = ulag(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(!o.status.success(), "{out}");

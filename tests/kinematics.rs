@@ -2,8 +2,8 @@
 //! the grid can reach.
 
 use nalgebra::Vector3;
-use ulag::batch::Model;
-use ulag::kinematics::{forward, solve_ik, top_down, JOINT_LIMITS};
+use ulag::pipeline::Model;
+use ulag::sim::robot::{forward, solve_ik, top_down, JOINT_LIMITS};
 use ulag::Config;
 
 #[test]

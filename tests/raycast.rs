@@ -6,12 +6,12 @@ mod common;
 use common::random_scene;
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
-use ulag::camera::{Camera, Roi};
-use ulag::kinematics::Pose;
-use ulag::proxy::pose_proxy;
-use ulag::raycast::{render, CameraPod};
-use ulag::scene::{kind, CubePose, Label, Prim, Scene};
-use ulag::sensor::{sense, CaptureKey};
+use ulag::sim::camera::{Camera, Roi};
+use ulag::sim::robot::Pose;
+use ulag::perception::proxy::pose_proxy;
+use ulag::sim::raycast::{render, CameraPod};
+use ulag::sim::scene::{kind, CubePose, Label, Prim, Scene};
+use ulag::sim::sensor::{sense, CaptureKey};
 use ulag::Config;
 
 /// A 320×240 camera at height `h` looking straight down (image x = world x, image y = −world y).

@@ -7,11 +7,11 @@ use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use ulag::backend::Backend;
 use ulag::backend::CpuBackend;
-use ulag::batch::Model;
-use ulag::icp::{register, rigid_solve, IcpParams};
-use ulag::pf::{ess, systematic_indices, PfBatch, PfJob, PfParams};
+use ulag::pipeline::Model;
+use ulag::perception::icp::{register, rigid_solve, IcpParams};
+use ulag::perception::pf::{ess, systematic_indices, PfBatch, PfJob, PfParams};
 use ulag::retarget::uar_margins;
-use ulag::rng::Stream;
+use ulag::sim::rng::Stream;
 use ulag::{run_episode, Config, EpisodeSpec, Mode, RunOptions};
 
 /// 600 points (as many as a capture at the default camera holds) drawn uniformly on a 4 cm cube's five upper faces (the bottom rests on the
@@ -362,7 +362,7 @@ fn every_retargeter_beats_none_at_large_shifts_with_a_clean_sensor() {
 
 #[test]
 fn kd_tree_nearest_neighbours_equal_brute_force() {
-    use ulag::icp::{nearest_neighbours_kd, nearest_neighbours_ref};
+    use ulag::perception::icp::{nearest_neighbours_kd, nearest_neighbours_ref};
     let mut rng = rand::rngs::StdRng::seed_from_u64(12);
     for trial in 0..20 {
         let n = rng.random_range(1..400);

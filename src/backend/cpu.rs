@@ -3,14 +3,14 @@
 use rayon::prelude::*;
 
 use super::{Backend, CaptureJob, NnJob};
-use crate::camera::Roi;
+use crate::sim::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
-use crate::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
-use crate::raycast::{render, trace_pixel, CameraPod, DepthFrame};
-use crate::rng::Stream;
-use crate::scene::Scene;
-use crate::sensor::{sense, SensedFrame};
+use crate::perception::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
+use crate::sim::raycast::{render, trace_pixel, CameraPod, DepthFrame};
+use crate::sim::rng::Stream;
+use crate::sim::scene::Scene;
+use crate::sim::sensor::{sense, SensedFrame};
 
 /// The reference implementation of every batched stage.
 #[derive(Debug, Clone, Copy, Default)]
@@ -99,7 +99,7 @@ impl Backend for CpuBackend {
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
             .par_iter()
-            .map(|j| crate::icp::nearest_neighbours_kd(j.query, j.reference, j.max_d2))
+            .map(|j| crate::perception::icp::nearest_neighbours_kd(j.query, j.reference, j.max_d2))
             .collect())
     }
 

@@ -22,11 +22,11 @@ use rayon::prelude::*;
 use super::{Backend, CaptureJob, NnJob};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
-use crate::pf::{PfBatch, PfJob, PfParams, PfStepReport};
-use crate::raycast::{CameraPod, DepthFrame};
-use crate::rng::Stream;
-use crate::scene::Scene;
-use crate::sensor::SensedFrame;
+use crate::perception::pf::{PfBatch, PfJob, PfParams, PfStepReport};
+use crate::sim::raycast::{CameraPod, DepthFrame};
+use crate::sim::rng::Stream;
+use crate::sim::scene::Scene;
+use crate::sim::sensor::SensedFrame;
 
 /// How long a readback may wait for the GPU.
 const READBACK_TIMEOUT: Duration = Duration::from_secs(60);
@@ -830,9 +830,9 @@ impl GpuBackend {
         }
         // Layout: each job's queries, then its reference in k-d tree order, each reference
         // point tagged with its index (as bits); node records per reference point.
-        let trees: Vec<Option<std::sync::Arc<crate::icp::KdGpuLayout>>> = jobs
+        let trees: Vec<Option<std::sync::Arc<crate::perception::icp::KdGpuLayout>>> = jobs
             .par_iter()
-            .map(|j| (!j.reference.is_empty()).then(|| crate::icp::kd_gpu_layout(j.reference)))
+            .map(|j| (!j.reference.is_empty()).then(|| crate::perception::icp::kd_gpu_layout(j.reference)))
             .collect();
         let mut pods = Vec::with_capacity(jobs.len());
         let (mut total, mut out_total, mut node_total) = (0u32, 0u32, 0u32);
@@ -921,7 +921,7 @@ impl GpuBackend {
                 (p.out_offset as usize..(p.out_offset + p.query_len) as usize)
                     .map(|i| {
                         if idx[i] == u32::MAX {
-                            crate::icp::NO_MATCH
+                            crate::perception::icp::NO_MATCH
                         } else {
                             (idx[i], d2[i])
                         }

@@ -17,14 +17,14 @@ pub use gpu::{
 };
 pub use reference::ReferenceBackend;
 
-use crate::camera::Roi;
+use crate::sim::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
-use crate::pf::{PfBatch, PfJob, PfParams, PfStepReport};
-use crate::raycast::{CameraPod, DepthFrame};
-use crate::rng::Stream;
-use crate::scene::Scene;
-use crate::sensor::{CaptureKey, SensedFrame};
+use crate::perception::pf::{PfBatch, PfJob, PfParams, PfStepReport};
+use crate::sim::raycast::{CameraPod, DepthFrame};
+use crate::sim::rng::Stream;
+use crate::sim::scene::Scene;
+use crate::sim::sensor::{CaptureKey, SensedFrame};
 
 /// One capture to make: which environment's scene, which pixels, which random key.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,17 +71,17 @@ pub trait Backend: Send + Sync {
 
     /// ICP correspondence search: for each job, (index, squared distance) of the nearest
     /// reference point of every query point within the job's radius, ties to the lowest
-    /// index, `icp::NO_MATCH` where none — exactly [`crate::icp::nearest_neighbours_ref`].
+    /// index, `icp::NO_MATCH` where none — exactly [`crate::perception::icp::nearest_neighbours_ref`].
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>>;
 
     /// Seed the first `axes` coordinates of each job's particles around its measurement
     /// (3 at initialisation, 2 when re-seeding after a teleport); uniform weights — exactly
-    /// [`crate::pf::seed_particles`] per job.
+    /// [`crate::perception::pf::seed_particles`] per job.
     fn pf_seed(&self, pf: &mut PfBatch, jobs: &[PfJob], stream: Stream, axes: usize) -> Result<()>;
 
     /// One whole particle-filter update (predict, gate, re-seed or weight, normalise/ESS,
     /// resample) of each job's particles, in place; the per-job reports in job order —
-    /// exactly [`crate::pf::update_one`] per job.
+    /// exactly [`crate::perception::pf::update_one`] per job.
     fn pf_update(
         &self,
         params: &PfParams,

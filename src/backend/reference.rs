@@ -6,11 +6,11 @@
 use super::{Backend, CaptureJob, NnJob};
 use crate::config::SensorConfig;
 use crate::error::Result;
-use crate::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
-use crate::raycast::{render, CameraPod, DepthFrame};
-use crate::rng::Stream;
-use crate::scene::Scene;
-use crate::sensor::{sense, SensedFrame};
+use crate::perception::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
+use crate::sim::raycast::{render, CameraPod, DepthFrame};
+use crate::sim::rng::Stream;
+use crate::sim::scene::Scene;
+use crate::sim::sensor::{sense, SensedFrame};
 
 /// The definitional implementation of every batched stage (single thread).
 #[derive(Debug, Clone, Copy, Default)]
@@ -56,7 +56,7 @@ impl Backend for ReferenceBackend {
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
             .iter()
-            .map(|j| crate::icp::nearest_neighbours_ref(j.query, j.reference, j.max_d2))
+            .map(|j| crate::perception::icp::nearest_neighbours_ref(j.query, j.reference, j.max_d2))
             .collect())
     }
 

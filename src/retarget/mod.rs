@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use crate::config::Config;
 use crate::error::{Error, Result};
-use crate::proxy::Proxy;
+use crate::perception::proxy::Proxy;
 
 /// A retargeting mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
@@ -141,15 +141,15 @@ pub struct RetargetInput<'a> {
     pub fresh: &'a Observation,
     pub current: &'a Goals,
     pub ee: [f64; 3],
-    pub icp: Option<&'a crate::icp::IcpResult>,
+    pub icp: Option<&'a crate::perception::icp::IcpResult>,
     pub belief: Option<&'a PfReport>,
 }
 
 /// The particle filter's state after the fresh update (for `retarget.json` and the CSV).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PfReport {
-    pub belief: crate::pf::Belief,
-    pub step: crate::pf::PfStepReport,
+    pub belief: crate::perception::pf::Belief,
+    pub step: crate::perception::pf::PfStepReport,
     pub particles: u32,
 }
 
@@ -158,7 +158,7 @@ pub struct PfReport {
 #[serde(rename_all = "snake_case")]
 pub enum RetargetDetail {
     None,
-    Icp(crate::icp::IcpResult),
+    Icp(crate::perception::icp::IcpResult),
     Pf(PfReport),
 }
 
@@ -268,7 +268,7 @@ pub fn two_stage_decision(
     let half = cfg.scene.cube_edge_m / 2.0;
     let top = est[2] + half;
     let r = cfg.gripper.finger_radius_m + cfg.two_stage.side_proximity_m;
-    let cube = crate::scene::CubePose {
+    let cube = crate::sim::scene::CubePose {
         center: Vector3::from(*est),
         yaw: 0.0,
     };
@@ -276,12 +276,12 @@ pub fn two_stage_decision(
     let w = width.max(cfg.gripper.max_width_m);
     for i in 0..=steps {
         let p = a + (b - a) * (i as f64 / steps as f64);
-        let (tip, _) = crate::contact::finger_z(cfg, p.z);
+        let (tip, _) = crate::sim::contact::finger_z(cfg, p.z);
         if tip >= top + cfg.two_stage.side_band_m {
             continue;
         }
-        for f in crate::contact::finger_xy(cfg, &p, w) {
-            if crate::contact::push_off_disc(&cube, half, f, r).is_some() {
+        for f in crate::sim::contact::finger_xy(cfg, &p, w) {
+            if crate::sim::contact::push_off_disc(&cube, half, f, r).is_some() {
                 return TwoStageReason::NearSide;
             }
         }

@@ -2,8 +2,8 @@
 
 use nalgebra::Vector3;
 use rand::Rng;
-use ulag::kinematics::forward;
-use ulag::scene::{build_scene, CubePose, Scene};
+use ulag::sim::robot::forward;
+use ulag::sim::scene::{build_scene, CubePose, Scene};
 use ulag::Config;
 
 /// A random scene: joint angles within ±`joint_spread` (rad) of neutral, a cube anywhere

@@ -90,7 +90,7 @@ impl CounterRng {
     }
 
     /// A standard normal draw (Box–Muller on lanes 2 and 3 of draw `counter`), with the
-    /// reproducible `ln` and `cos` of [`crate::fastmath`] so that the WGSL twin
+    /// reproducible `ln` and `cos` of [`crate::sim::fastmath`] so that the WGSL twin
     /// (`shaders/fastmath.wgsl`) draws the same bits.
     #[inline]
     pub fn normal(&self, counter: u32) -> f32 {
@@ -98,7 +98,7 @@ impl CounterRng {
         // u1 in (0, 1] so that ln(u1) is finite.
         let u1 = 1.0 - unit_f32(b[2]);
         let u2 = unit_f32(b[3]);
-        (-2.0 * crate::fastmath::ln(u1)).sqrt() * crate::fastmath::cos_turns(u2)
+        (-2.0 * crate::sim::fastmath::ln(u1)).sqrt() * crate::sim::fastmath::cos_turns(u2)
     }
 }
 

@@ -646,7 +646,7 @@ impl Config {
         for (i, (q, (lo, hi))) in r
             .neutral_q_rad
             .iter()
-            .zip(crate::kinematics::JOINT_LIMITS)
+            .zip(crate::sim::robot::JOINT_LIMITS)
             .enumerate()
         {
             range(

@@ -2,7 +2,7 @@
 //! appended as it finishes, resuming an interrupted run, shards and merging them.
 //!
 //! A run directory holds `run.json` (provenance), `episodes.csv` (one row per episode) and,
-//! once complete, the summaries and figures of [`crate::report`]. Rows are appended and
+//! once complete, the summaries and figures of [`crate::experiment::report`]. Rows are appended and
 //! flushed at the end of every tick in which episodes finished, so a killed run leaves a
 //! valid CSV of what finished; a complete run rewrites it in canonical order, so a resumed
 //! run ends with exactly the rows of a clean one.
@@ -15,7 +15,7 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use crate::backend::Backend;
-use crate::batch::{EpisodeRecord, EpisodeSpec, Model};
+use crate::pipeline::{EpisodeRecord, EpisodeSpec, Model};
 use crate::error::{Error, Result};
 use crate::pipeline::{run_batch_streaming, RunOptions};
 use crate::retarget::Mode;
@@ -413,7 +413,7 @@ pub fn run_grid(
                 std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
             }
         }
-        crate::report::remove_outputs(dir)?;
+        crate::experiment::report::remove_outputs(dir)?;
     }
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let done: HashSet<EpisodeKey> = done_rows.iter().map(EpisodeRow::key).collect();

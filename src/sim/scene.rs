@@ -8,7 +8,7 @@ use bytemuck::{Pod, Zeroable};
 use nalgebra::{Matrix3, Vector3};
 
 use crate::config::Config;
-use crate::kinematics::{Fk, Pose};
+use crate::sim::robot::{Fk, Pose};
 
 /// The most primitives one environment's scene holds.
 pub const MAX_PRIMS: usize = 16;
@@ -144,7 +144,7 @@ impl Scene {
     /// of its eight projected corners when all are in front of the camera; a primitive whose
     /// rectangle misses the region cannot be hit by any of its rays. Raycasting the result
     /// over `roi` gives exactly the same depths and labels (same order, same arithmetic).
-    pub fn culled_to(&self, cam: &crate::camera::Camera, roi: &crate::camera::Roi) -> Scene {
+    pub fn culled_to(&self, cam: &crate::sim::camera::Camera, roi: &crate::sim::camera::Roi) -> Scene {
         let mut out = Scene::default();
         for p in self.prims() {
             let c = Vector3::new(p.center[0] as f64, p.center[1] as f64, p.center[2] as f64);

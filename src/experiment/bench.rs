@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::Backend;
-use crate::batch::{EpisodeSpec, Model};
+use crate::pipeline::{EpisodeSpec, Model};
 use crate::error::Result;
 use crate::pipeline::{run_batch, RunOptions, StageTimings};
 use crate::retarget::Mode;
@@ -121,10 +121,10 @@ pub fn shares_text(shares: &[f64; 6]) -> String {
 }
 
 /// The paper's 150 cells with enough seeds for at least `envs` episodes (ceil(envs/150)).
-pub fn grid_for(envs: usize) -> crate::grid::GridSpec {
-    crate::grid::GridSpec {
+pub fn grid_for(envs: usize) -> crate::experiment::grid::GridSpec {
+    crate::experiment::grid::GridSpec {
         seeds: envs.div_ceil(150) as u32,
-        ..crate::grid::GridSpec::paper()
+        ..crate::experiment::grid::GridSpec::paper()
     }
 }
 
@@ -192,8 +192,8 @@ pub fn bench_kernels(
     reps: usize,
 ) -> Result<KernelBenchRow> {
     use crate::backend::{CaptureJob, NnJob};
-    use crate::camera::Roi;
-    use crate::sensor::CaptureKey;
+    use crate::sim::camera::Roi;
+    use crate::sim::sensor::CaptureKey;
     let cfg = &model.cfg;
     let time = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
         let mut best = f64::MAX;
@@ -205,10 +205,10 @@ pub fn bench_kernels(
         Ok(best)
     };
     // Raycast: every environment's scene at neutral, a 32×32 region around the cube.
-    let fk = crate::kinematics::forward(&cfg.robot.neutral_q_rad, &model.base);
-    let scenes: Vec<crate::scene::Scene> = (0..envs)
+    let fk = crate::sim::robot::forward(&cfg.robot.neutral_q_rad, &model.base);
+    let scenes: Vec<crate::sim::scene::Scene> = (0..envs)
         .map(|e| {
-            let cube = crate::scene::CubePose {
+            let cube = crate::sim::scene::CubePose {
                 center: nalgebra::Vector3::new(
                     -0.04 + 0.08 * (e % 97) as f64 / 97.0,
                     -0.04 + 0.08 * (e % 89) as f64 / 89.0,
@@ -216,7 +216,7 @@ pub fn bench_kernels(
                 ),
                 yaw: 0.0,
             };
-            crate::scene::build_scene(cfg, &fk, cfg.gripper.max_width_m, &cube)
+            crate::sim::scene::build_scene(cfg, &fk, cfg.gripper.max_width_m, &cube)
         })
         .collect();
     let (cr, cc) = (model.camera.height / 2 - 16, model.camera.width / 2 - 16);
@@ -239,9 +239,9 @@ pub fn bench_kernels(
     let t_ray = time(&mut || backend.raycast(&model.cam, &scenes, &jobs).map(|_| ()))?;
     // PF: one update of every environment.
     let n = cfg.pf.particles as usize;
-    let mut pf = crate::pf::PfBatch::new(envs, n);
-    let pf_jobs: Vec<crate::pf::PfJob> = (0..envs)
-        .map(|e| crate::pf::PfJob {
+    let mut pf = crate::perception::pf::PfBatch::new(envs, n);
+    let pf_jobs: Vec<crate::perception::pf::PfJob> = (0..envs)
+        .map(|e| crate::perception::pf::PfJob {
             offset: (e * n) as u32,
             seed: 0,
             episode: e as u32,
@@ -252,7 +252,7 @@ pub fn bench_kernels(
             use_z: 1.0,
         })
         .collect();
-    backend.pf_seed(&mut pf, &pf_jobs, crate::rng::Stream::PfInit, 3)?;
+    backend.pf_seed(&mut pf, &pf_jobs, crate::sim::rng::Stream::PfInit, 3)?;
     let t_pf = time(&mut || backend.pf_update(&model.pf, &mut pf, &pf_jobs).map(|_| ()))?;
     // Correspondences: one ICP iteration near convergence — 600 points on the three visible
     // faces of the 4 cm cube matched against another 600-point sample of it, 2 mm away.

@@ -14,12 +14,12 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::{Error, Result};
-use crate::grid::EpisodeRow;
-use crate::outcome::Outcome;
-use crate::report::Summary;
-use crate::stats::mean_std;
+use crate::experiment::grid::EpisodeRow;
+use crate::pipeline::outcome::Outcome;
+use crate::experiment::report::Summary;
+use crate::experiment::stats::mean_std;
 
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 const SANS: &str = "sans-serif";
 
 fn ensure_font() {

@@ -11,10 +11,10 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::grid::EpisodeRow;
-use crate::outcome::Outcome;
+use crate::experiment::grid::EpisodeRow;
+use crate::pipeline::outcome::Outcome;
 use crate::retarget::Mode;
-use crate::stats::{mcnemar_exact, mean_std, wilson, Z95};
+use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
 
 /// One summary row: a cell (mode × shift × lag) or a mode overall (shift, lag empty).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -408,6 +408,6 @@ pub fn write_report(dir: &Path, rows: &[EpisodeRow]) -> Result<Summary> {
     std::fs::write(&md, summary_markdown(&s)).map_err(|e| Error::io(&md, e))?;
     let figs = dir.join("figures");
     std::fs::create_dir_all(&figs).map_err(|e| Error::io(&figs, e))?;
-    crate::figures::write_all(&figs, rows, &s)?;
+    crate::experiment::figures::write_all(&figs, rows, &s)?;
     Ok(s)
 }

@@ -8,11 +8,11 @@
 //! (seed, episode, tick, stream) and the pixel's index r·W + c in the full image, so a
 //! region of interest sees exactly the values the full frame would.
 
-use crate::camera::Roi;
+use crate::sim::camera::Roi;
 use crate::config::SensorConfig;
-use crate::raycast::{CameraPod, DepthFrame};
-use crate::rng::{CounterRng, Stream};
-use crate::scene::Label;
+use crate::sim::raycast::{CameraPod, DepthFrame};
+use crate::sim::rng::{CounterRng, Stream};
+use crate::sim::scene::Label;
 
 /// The key of one capture's random draws.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

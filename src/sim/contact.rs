@@ -27,7 +27,7 @@
 use nalgebra::{Vector2, Vector3};
 
 use crate::config::Config;
-use crate::scene::CubePose;
+use crate::sim::scene::CubePose;
 
 /// The gripper as contact sees it: EE position (world, m) and pad opening (m).
 #[derive(Debug, Clone, Copy, PartialEq)]

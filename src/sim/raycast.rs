@@ -8,8 +8,8 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::camera::{Camera, Roi};
-use crate::scene::{kind, Label, Prim, Scene};
+use crate::sim::camera::{Camera, Roi};
+use crate::sim::scene::{kind, Label, Prim, Scene};
 
 /// The camera as the kernels see it (f32; world frame). Layout matches the WGSL.
 #[repr(C)]

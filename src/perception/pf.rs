@@ -29,7 +29,7 @@
 use bytemuck::{Pod, Zeroable};
 use serde::Serialize;
 
-use crate::rng::{CounterRng, Stream};
+use crate::sim::rng::{CounterRng, Stream};
 
 /// PF parameters (see [`crate::config::PfConfig`] for the documented defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -259,7 +259,7 @@ pub fn gate(params: &PfParams, pos: &[[f32; 4]], weight: &[f32], job: &PfJob) ->
 }
 
 /// Step 3 for one environment: multiply the weights by N(z; x_i, R) (log space, max removed;
-/// the reproducible `ln`/`exp` of [`crate::fastmath`], shared with the WGSL kernel).
+/// the reproducible `ln`/`exp` of [`crate::sim::fastmath`], shared with the WGSL kernel).
 pub fn weight(pos: &[[f32; 4]], weight: &mut [f32], job: &PfJob) {
     let ll: Vec<f32> = pos
         .iter()
@@ -270,12 +270,12 @@ pub fn weight(pos: &[[f32; 4]], weight: &mut [f32], job: &PfJob) {
                 let d = (p[k] - job.z[k]) / job.sigma[k];
                 l -= 0.5 * d * d * if k == 2 { job.use_z } else { 1.0 };
             }
-            l + crate::fastmath::ln(w.max(f32::MIN_POSITIVE))
+            l + crate::sim::fastmath::ln(w.max(f32::MIN_POSITIVE))
         })
         .collect();
     let m = ll.iter().copied().fold(f32::MIN, f32::max);
     for (w, l) in weight.iter_mut().zip(ll) {
-        *w = crate::fastmath::exp(l - m);
+        *w = crate::sim::fastmath::exp(l - m);
     }
 }
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use crate::batch::{EpisodeOutput, FrameRecord, Model, TraceRow};
+use crate::pipeline::{EpisodeOutput, FrameRecord, Model, TraceRow};
 use crate::error::{Error, Result};
 
 fn create(path: &Path) -> Result<BufWriter<File>> {

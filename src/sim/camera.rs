@@ -9,7 +9,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
 use crate::config::CameraConfig;
-use crate::kinematics::Pose;
+use crate::sim::robot::Pose;
 
 /// Intrinsics and extrinsics of the camera.
 #[derive(Debug, Clone, Copy)]

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::grid::{read_rows, EpisodeRow, EPISODES_CSV};
+use crate::experiment::grid::{read_rows, EpisodeRow, EPISODES_CSV};
 
 /// Agreement of one column.
 #[derive(Debug, Clone, Serialize)]

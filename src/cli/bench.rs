@@ -1,0 +1,216 @@
+//! `ulag bench`: speed per backend — single episodes and batches per mode, the paper's grid
+//! as one batch at several sizes, and the batched kernels.
+
+use anyhow::{bail, Result};
+use clap::ValueEnum;
+
+use ulag::backend::{Backend, CpuBackend, GpuBackend};
+use ulag::experiment::bench;
+use ulag::{EpisodeSpec, Mode, Model};
+
+use super::args::{model_and_pool, open_backend, BackendChoice, ConfigArgs};
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum BenchWhat {
+    Episodes,
+    Grid,
+    Kernels,
+}
+
+/// Which backends a benchmark measures.
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum BenchBackends {
+    /// The CPU backend, then the GPU backend where wgpu finds an adapter (software ones too).
+    All,
+    Cpu,
+    Gpu,
+}
+
+#[derive(clap::Args)]
+pub struct BenchCmd {
+    /// What to measure: episodes, grid or kernels.
+    #[arg(value_enum, default_value_t = BenchWhat::Episodes)]
+    what: BenchWhat,
+    /// Backends to measure.
+    #[arg(long, value_enum, default_value_t = BenchBackends::All)]
+    backend: BenchBackends,
+    /// Batch sizes (environments) for `grid` and `kernels`.
+    #[arg(long, value_delimiter = ',', default_values_t = [1_000usize, 10_000, 100_000])]
+    sizes: Vec<usize>,
+    /// Episodes (seeds) per mode.
+    #[arg(long, default_value_t = 50)]
+    seeds: u32,
+    /// Repetitions; the median (single) and best (batch) are reported (default: 5 for
+    /// episodes, 3 for kernels, 1 for grid).
+    #[arg(long)]
+    reps: Option<usize>,
+    /// Shift (cm) and lag (ms) of the benchmarked cell.
+    #[arg(long, default_value_t = 6.0)]
+    shift_cm: f64,
+    #[arg(long, default_value_t = 200.0)]
+    lag_ms: f64,
+    /// Rayon threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    #[command(flatten)]
+    cfg: ConfigArgs,
+}
+
+/// The backends a benchmark measures.
+type Backends = Vec<Box<dyn Backend>>;
+
+/// The backends `which` names (the GPU's where wgpu finds an adapter).
+fn bench_backends(which: BenchBackends) -> Result<Backends> {
+    Ok(match which {
+        BenchBackends::Cpu => vec![Box::new(CpuBackend)],
+        BenchBackends::Gpu => vec![open_backend(BackendChoice::Gpu)?.backend],
+        BenchBackends::All => {
+            let mut v: Backends = vec![Box::new(CpuBackend)];
+            match GpuBackend::new()? {
+                Some(g) => v.push(Box::new(g)),
+                None => eprintln!("no wgpu adapter: measuring the CPU backend only"),
+            }
+            v
+        }
+    })
+}
+
+/// Everything a benchmark runs on.
+struct Setup {
+    model: Model,
+    pool: rayon::ThreadPool,
+    backends: Backends,
+    reps: usize,
+}
+
+impl BenchCmd {
+    pub fn run(self) -> Result<()> {
+        let reps = self.reps.unwrap_or(match self.what {
+            BenchWhat::Episodes => 5,
+            BenchWhat::Kernels => 3,
+            BenchWhat::Grid => 1,
+        });
+        if reps == 0 {
+            bail!("--reps must be at least 1");
+        }
+        if self.what != BenchWhat::Episodes
+            && (self.sizes.is_empty() || self.sizes.iter().any(|&s| s == 0 || s > 1_000_000))
+        {
+            bail!(
+                "--sizes {:?}: expected a comma-separated list of batch sizes in 1 ..= 1000000",
+                self.sizes
+            );
+        }
+        if self.what == BenchWhat::Episodes && self.seeds == 0 {
+            bail!("--seeds must be at least 1");
+        }
+        let (model, pool) = model_and_pool(&self.cfg, self.threads)?;
+        let s = Setup {
+            model,
+            pool,
+            backends: bench_backends(self.backend)?,
+            reps,
+        };
+        match self.what {
+            BenchWhat::Kernels => self.kernels(&s),
+            BenchWhat::Grid => self.grid(&s),
+            BenchWhat::Episodes => self.episodes(&s),
+        }
+    }
+
+    fn kernels(&self, s: &Setup) -> Result<()> {
+        println!("{} threads, best of {}", s.pool.current_num_threads(), s.reps);
+        println!(
+            "{:>8} {:>14} {:>16} {:>14}  backend",
+            "envs", "rays/s", "particles/s", "corresp./s"
+        );
+        for b in &s.backends {
+            for &envs in &self.sizes {
+                let r = s
+                    .pool
+                    .install(|| bench::bench_kernels(&s.model, b.as_ref(), envs, s.reps))?;
+                println!(
+                    "{:>8} {:>14.3e} {:>16.3e} {:>14.3e}  {}",
+                    r.envs, r.rays_per_s, r.particles_per_s, r.correspondences_per_s, r.backend
+                );
+            }
+        }
+        Ok(())
+    }
+
+    fn grid(&self, s: &Setup) -> Result<()> {
+        println!(
+            "the paper's cells (5 modes x 6 shifts x 5 lags) with ceil(size/150) seeds, one batch, {} threads, best of {}",
+            s.pool.current_num_threads(), s.reps
+        );
+        println!(
+            "{:>6} {:>9} {:>10} {:>12}  {:<26} backend",
+            "seeds",
+            "episodes",
+            "wall (s)",
+            "episodes/s",
+            "stage share (capture retarget servo+ik+fk contact fsm log)"
+        );
+        for b in &s.backends {
+            for &size in &self.sizes {
+                let r = s
+                    .pool
+                    .install(|| bench::bench_grid(&s.model, b.as_ref(), size, s.reps))?;
+                println!(
+                    "{:>6} {:>9} {:>10.2} {:>12.0}  {:<26} {}",
+                    r.seeds,
+                    r.episodes,
+                    r.wall_s,
+                    r.episodes_per_s,
+                    bench::shares_text(&r.stage_share),
+                    b.name()
+                );
+            }
+        }
+        Ok(())
+    }
+
+    fn episodes(&self, s: &Setup) -> Result<()> {
+        for b in &s.backends {
+            println!(
+                "threads {}, backend {}, {} episodes x {} reps",
+                s.pool.current_num_threads(),
+                b.name(),
+                self.seeds,
+                s.reps
+            );
+            println!("{:<9} {:>18} {:>14} {:>12}  stage share (capture retarget servo+ik+fk contact fsm log)", "mode", "1 episode (ms)", "batch ep/s", "cube pts");
+            for mode in Mode::ALL {
+                let spec = EpisodeSpec {
+                    mode,
+                    shift_m: self.shift_cm / 100.0,
+                    lag_ms: self.lag_ms,
+                    seed_base: 0,
+                    seed: 0,
+                    direction_rad: None,
+                };
+                s.model.validate_spec(&spec)?;
+                let row = s.pool.install(|| {
+                    bench::bench_episodes(
+                        &s.model,
+                        b.as_ref(),
+                        mode,
+                        self.shift_cm,
+                        self.lag_ms,
+                        self.seeds,
+                        s.reps,
+                    )
+                })?;
+                println!(
+                    "{:<9} {:>18.3} {:>14.0} {:>12.0}  {}",
+                    mode,
+                    row.single_episode_ms_median,
+                    row.batch_episodes_per_s,
+                    row.mean_cube_points,
+                    bench::shares_text(&row.stage_share)
+                );
+            }
+        }
+        Ok(())
+    }
+}

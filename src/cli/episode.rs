@@ -1,0 +1,146 @@
+//! `ulag episode`: run one Shift×Lag episode and print its outcome.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+
+use ulag::{EpisodeOutput, EpisodeSpec, Mode, Model, RunOptions};
+
+use super::args::{open_backend, BackendChoice, ConfigArgs};
+
+#[derive(clap::Args)]
+pub struct EpisodeCmd {
+    /// Retargeting mode: none, nearest, icp, uar, uar-pf.
+    #[arg(long, default_value = "nearest")]
+    mode: String,
+    /// Teleport distance r at the trigger (cm).
+    #[arg(long, default_value_t = 6.0, allow_negative_numbers = true)]
+    shift_cm: f64,
+    /// Injected perception lag L (ms); the stale goals run for ⌊L/Δt⌋ ticks.
+    #[arg(long, default_value_t = 200.0, allow_negative_numbers = true)]
+    lag_ms: f64,
+    /// Episode seed index (with --seed-base 0 this is the grid's seed k).
+    #[arg(long, default_value_t = 0)]
+    seed: u32,
+    /// Run seed base.
+    #[arg(long, default_value_t = 0)]
+    seed_base: u32,
+    /// Fix the shift direction (degrees from world +x towards +y) instead of drawing it.
+    #[arg(long, allow_negative_numbers = true)]
+    direction_deg: Option<f64>,
+    /// Write one CSV row per control tick to FILE.
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
+    /// Write every capture (depth .npy/.png, segmentation, cloud .ply, metadata .json)
+    /// and retarget.json into DIR.
+    #[arg(long, value_name = "DIR")]
+    dump_frames: Option<PathBuf>,
+    /// Print the full record as JSON instead of a summary.
+    #[arg(long)]
+    json: bool,
+    /// Backend for the batched stages: auto, cpu, gpu (as for `ulag grid`).
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    #[command(flatten)]
+    cfg: ConfigArgs,
+}
+
+impl EpisodeCmd {
+    /// The episode these options name (checked against `model`).
+    fn spec(&self, model: &Model) -> Result<EpisodeSpec> {
+        let mode: Mode = self.mode.parse()?;
+        if let Some(d) = self.direction_deg {
+            if !d.is_finite() {
+                bail!("--direction-deg {d}: expected a finite angle in degrees");
+            }
+        }
+        let spec = EpisodeSpec {
+            mode,
+            shift_m: self.shift_cm / 100.0,
+            lag_ms: self.lag_ms,
+            seed_base: self.seed_base,
+            seed: self.seed,
+            direction_rad: self.direction_deg.map(f64::to_radians),
+        };
+        model.validate_spec(&spec).context("invalid episode")?;
+        if let Some(dir) = &self.dump_frames {
+            let non_empty = dir.exists()
+                && std::fs::read_dir(dir)
+                    .map(|mut d| d.next().is_some())
+                    .unwrap_or(true);
+            if non_empty {
+                bail!(
+                    "--dump-frames {}: directory exists and is not empty",
+                    dir.display()
+                );
+            }
+        }
+        Ok(spec)
+    }
+
+    pub fn run(self) -> Result<()> {
+        let model = Model::new(self.cfg.build()?)?;
+        let spec = self.spec(&model)?;
+        let opts = RunOptions {
+            trace: self.trace.is_some(),
+            dump_frames: self.dump_frames.is_some(),
+        };
+        let be = open_backend(self.backend)?;
+        eprintln!("backend: {} on {}", be.name, be.adapter);
+        let start = Instant::now();
+        let out = ulag::run_batch(&model, be.backend.as_ref(), &[spec], &opts)?
+            .0
+            .remove(0);
+        let wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        if let Some(path) = &self.trace {
+            write_trace(path, &out)?;
+        }
+        if let Some(dir) = &self.dump_frames {
+            ulag::io::dumps::dump_frames(&model, dir, &out)?;
+        }
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(&out.record)?);
+        } else {
+            print_summary(&model, &out, wall_ms);
+        }
+        Ok(())
+    }
+}
+
+fn write_trace(path: &Path, out: &EpisodeOutput) -> Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("--trace {}", path.display()))?;
+    }
+    ulag::io::dumps::write_trace_csv(path, &out.trace)?;
+    Ok(())
+}
+
+fn print_summary(model: &Model, out: &EpisodeOutput, wall_ms: f64) {
+    let r = &out.record;
+    println!("mode              {}", r.mode);
+    println!(
+        "shift, lag        {} cm, {} ms (seed {})",
+        r.shift_cm, r.lag_ms, r.seed
+    );
+    println!("success           {}", r.success);
+    println!("outcome           {}", r.outcome);
+    match r.retarget_latency_ms {
+        Some(l) => println!(
+            "retarget latency  {l:.1} ms (+ {:.3} ms compute)",
+            r.retarget_compute_ms
+        ),
+        None => println!("retarget latency  - (episode ended before the update)"),
+    }
+    println!("two-stage         {}", r.two_stage);
+    println!("guard rejected    {}", r.guard_rejected);
+    println!("EE travel         {:.4} m", r.ee_travel_m);
+    println!("final cube error  {:.4} m", r.final_error_m);
+    println!(
+        "ticks             {} ({:.2} s simulated)",
+        r.ticks,
+        r.ticks as f64 * model.cfg.dt()
+    );
+    println!("cube points       {:?} per capture", r.points_per_capture);
+    println!("wall time         {wall_ms:.2} ms");
+}

@@ -1,0 +1,192 @@
+//! `ulag grid`: run the Shift×Lag grid into a run directory (new, resumed or one shard).
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+
+use ulag::experiment::grid::{self, GridOptions, GridSpec, RunInfo, Shard};
+use ulag::{Config, Model};
+
+use super::args::{open_backend, thread_pool, BackendChoice, ConfigArgs};
+use super::report::print_overall;
+
+/// Which cells and seeds a grid runs.
+#[derive(clap::Args, Clone)]
+pub struct GridArgs {
+    /// Output directory (default: runs/<UTC timestamp>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Modes, comma-separated (default: none,nearest,icp,uar,uar-pf).
+    #[arg(long, value_delimiter = ',')]
+    modes: Option<Vec<String>>,
+    /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    shifts_cm: Option<Vec<f64>>,
+    /// Lags in ms, comma-separated (default: 0,100,200,300,400).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    lags_ms: Option<Vec<f64>>,
+    /// Seeds per cell (default: 50).
+    #[arg(long)]
+    seeds: Option<u32>,
+    /// Seed base (default: 0).
+    #[arg(long)]
+    seed_base: Option<u32>,
+    /// Run only shard K of N (K/N, 0-based): the episodes whose canonical index i has i mod N = K.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    #[command(flatten)]
+    cfg: ConfigArgs,
+}
+
+#[derive(clap::Args)]
+pub struct GridCmd {
+    #[command(flatten)]
+    grid: GridArgs,
+    /// Complete the interrupted run in DIR (grid, config and shard come from its run.json).
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    resume: Option<PathBuf>,
+    /// Overwrite the results of another run in the output directory.
+    #[arg(long)]
+    force: bool,
+    /// Rayon threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Backend for the batched stages: auto (a GPU when one is built and present, else the
+    /// CPU), cpu, gpu.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// Episodes per batch (bounds memory; results do not depend on it).
+    #[arg(long, default_value_t = 8192)]
+    batch_size: usize,
+    /// Do not show a progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// What a grid invocation runs: the configuration, the grid, the shard and the directory.
+struct Plan {
+    cfg: Config,
+    spec: GridSpec,
+    shard: Option<Shard>,
+    out: PathBuf,
+}
+
+impl GridArgs {
+    /// True if any grid, config or shard option was given.
+    fn given(&self) -> bool {
+        self.modes.is_some()
+            || self.shifts_cm.is_some()
+            || self.lags_ms.is_some()
+            || self.seeds.is_some()
+            || self.seed_base.is_some()
+            || self.shard.is_some()
+            || self.cfg.given()
+    }
+
+    /// The grid these options select (the paper's where they are silent).
+    fn spec(&self) -> Result<GridSpec> {
+        let mut spec = GridSpec::paper();
+        if let Some(m) = &self.modes {
+            spec.modes = m
+                .iter()
+                .map(|s| s.trim().parse())
+                .collect::<Result<_, _>>()?;
+        }
+        if let Some(v) = &self.shifts_cm {
+            spec.shifts_cm = v.clone();
+        }
+        if let Some(v) = &self.lags_ms {
+            spec.lags_ms = v.clone();
+        }
+        if let Some(v) = self.seeds {
+            spec.seeds = v;
+        }
+        if let Some(v) = self.seed_base {
+            spec.seed_base = v;
+        }
+        if spec.modes.is_empty()
+            || spec.shifts_cm.is_empty()
+            || spec.lags_ms.is_empty()
+            || spec.seeds == 0
+        {
+            bail!("the grid is empty: give at least one mode, shift, lag and seed");
+        }
+        Ok(spec)
+    }
+
+    /// A new run from these options.
+    fn plan(&self) -> Result<Plan> {
+        let out = self.out.clone().unwrap_or_else(|| {
+            PathBuf::from("runs")
+                .join(grid::utc_timestamp(std::time::SystemTime::now()).replace(':', "-"))
+        });
+        Ok(Plan {
+            cfg: self.cfg.build()?,
+            spec: self.spec()?,
+            shard: self.shard.as_deref().map(str::parse).transpose()?,
+            out,
+        })
+    }
+}
+
+/// The run to resume in `dir`, from its run.json.
+fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
+    let text = std::fs::read_to_string(dir.join("run.json"))
+        .with_context(|| format!("--resume {}: no run.json", dir.display()))?;
+    let info: RunInfo = serde_json::from_str(&text)
+        .with_context(|| format!("--resume {}: run.json is not valid", dir.display()))?;
+    let cfg = Config::from_toml_str(&info.config_toml, &dir.join("run.json"))?;
+    Ok(Plan {
+        cfg,
+        spec: info.grid,
+        shard: info.shard,
+        out: dir.to_path_buf(),
+    })
+}
+
+impl GridCmd {
+    pub fn run(self) -> Result<()> {
+        if self.batch_size == 0 {
+            bail!("--batch-size must be at least 1");
+        }
+        let plan = match &self.resume {
+            Some(dir) if self.grid.given() => bail!("--resume {}: the grid, config and shard come from its run.json; drop the other grid options", dir.display()),
+            Some(dir) => resumed_plan(dir)?,
+            None => self.grid.plan()?,
+        };
+        let model = Model::new(plan.cfg)?;
+        let pool = thread_pool(self.threads)?;
+        let be = open_backend(self.backend)?;
+        eprintln!(
+            "backend: {} on {}; {} threads",
+            be.name,
+            be.adapter,
+            pool.current_num_threads()
+        );
+        let opts = GridOptions {
+            out: plan.out.clone(),
+            resume: self.resume.is_some(),
+            force: self.force,
+            shard: plan.shard,
+            progress: !self.quiet,
+            batch_size: self.batch_size,
+            backend_name: be.name,
+            adapter: be.adapter,
+        };
+        let res =
+            pool.install(|| grid::run_grid(&model, be.backend.as_ref(), &plan.spec, &opts))?;
+        let summary = ulag::experiment::report::write_report(&plan.out, &res.rows)?;
+        let i = &res.info;
+        eprintln!(
+            "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",
+            i.episodes_planned,
+            i.episodes_run.unwrap_or(0),
+            i.episodes_resumed,
+            i.wall_s.unwrap_or(0.0),
+            i.episodes_per_s.unwrap_or(0.0),
+            plan.out.display()
+        );
+        print_overall(&summary);
+        Ok(())
+    }
+}

@@ -1,0 +1,70 @@
+//! The `ulag` command line: one file per command; this module parses and dispatches.
+
+mod adapters;
+mod args;
+mod bench;
+mod compare;
+mod config;
+mod episode;
+mod grid;
+mod icp;
+mod report;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "ulag",
+    version,
+    about = "U-LAG Shift×Lag goal-retargeting benchmark (batched, CPU/GPU)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the full resolved configuration as TOML (the defaults without options).
+    Config(config::ConfigCmd),
+    /// Run one Shift×Lag episode and print its outcome.
+    Episode(episode::EpisodeCmd),
+    /// Run the Shift×Lag grid (default: the paper's full grid, all five modes, 7,500
+    /// episodes) and write episodes.csv, summaries and figures into a run directory.
+    Grid(grid::GridCmd),
+    /// Compare two runs' episodes column by column (e.g. --backend gpu against cpu); exits
+    /// non-zero if any column disagrees past the tolerance.
+    Compare(compare::CompareCmd),
+    /// Regenerate summary.csv, summary.md, paired.csv and figures/ from DIR/episodes.csv.
+    Report(report::ReportCmd),
+    /// Merge the shard runs DIR... into --out DIR (one grid and config, every episode once).
+    Merge(report::MergeCmd),
+    /// Measure speed (release build), per backend: `ulag bench` times single episodes and
+    /// batches per mode; `ulag bench grid` runs the paper's cells with enough seeds for each
+    /// of --sizes episodes as one batch of that many environments (in memory) and reports
+    /// episodes/s; `ulag bench kernels` measures rays, particle updates and ICP
+    /// correspondences per second at --sizes environments.
+    Bench(bench::BenchCmd),
+    /// Register SOURCE onto TARGET with the project's point-to-point ICP (Open3D semantics)
+    /// and print one JSON object: transform (4x4 row-major), fitness, inlier_rmse,
+    /// iterations, converged.
+    Icp(icp::IcpCmd),
+    /// List the wgpu adapters this machine offers (honours WGPU_BACKEND).
+    Adapters,
+}
+
+/// Parse the command line and run the command it names.
+pub fn run() -> Result<()> {
+    match Cli::parse().command {
+        Command::Config(c) => c.run(),
+        Command::Episode(c) => c.run(),
+        Command::Grid(c) => c.run(),
+        Command::Compare(c) => c.run(),
+        Command::Report(c) => c.run(),
+        Command::Merge(c) => c.run(),
+        Command::Bench(c) => c.run(),
+        Command::Icp(c) => c.run(),
+        Command::Adapters => adapters::run(),
+    }
+}

@@ -1,0 +1,148 @@
+//! The per-tick stage pipeline over a whole batch.
+//!
+//! One control tick is, in order:
+//!
+//! 1. **capture** — environments due a capture (the plan capture until one is valid, one
+//!    every `camera.period_ticks` during the approach, the fresh capture after the lag)
+//!    build their scene, raycast the region of interest and run the sensor model on the
+//!    [`Backend`], then compute the pose proxy;
+//! 2. **retarget** — environments whose lag has elapsed run the guard, their retargeter
+//!    and the two-stage decision, exactly once;
+//! 3. **servo + IK + FK** — the Cartesian servo steps the EE target towards the active
+//!    waypoint by at most Δmax, the DLS IK tracks it, FK gives the EE actually reached;
+//! 4. **contact** — landing, closing and pushes against the cube; a captured cube follows;
+//! 5. **fsm** — waypoint arrival, the trigger (teleport by r), gripper waits, outcomes;
+//! 6. **log** — trace rows.
+//!
+//! Captures happen at the start of a tick, so the stale goals run for exactly N = ⌊L/Δt⌋
+//! ticks after the trigger and the new goals act from the tick of the fresh capture.
+//! Every stage is a function of the batch state alone; the order in which rayon visits
+//! environments cannot change a result.
+
+
+mod capture;
+mod contact;
+pub mod fsm;
+mod log;
+pub mod model;
+mod motion;
+pub mod outcome;
+pub mod output;
+mod retarget;
+pub mod state;
+
+pub use model::{EpisodeSpec, Model};
+pub use output::{EpisodeOutput, EpisodeRecord, FrameRecord, RetargetReport, TraceRow};
+pub use state::BatchState;
+
+use capture::stage_capture;
+use contact::stage_contact;
+use fsm::stage_fsm;
+use log::stage_log;
+use motion::stage_servo_ik_fk;
+use output::take_output;
+use retarget::stage_retarget;
+
+
+use crate::backend::Backend;
+use crate::error::Result;
+
+use std::time::{Duration, Instant};
+
+/// What to record besides the per-episode results.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RunOptions {
+    /// Keep one [`TraceRow`] per tick per episode.
+    pub trace: bool,
+    /// Also render every capture at full resolution for `--dump-frames`.
+    pub dump_frames: bool,
+}
+
+/// Wall time spent in each stage, summed over ticks.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StageTimings {
+    pub capture: Duration,
+    pub retarget: Duration,
+    pub servo_ik_fk: Duration,
+    pub contact: Duration,
+    pub fsm: Duration,
+    pub log: Duration,
+    pub ticks: u32,
+}
+
+/// Run every episode of `specs` as one batch to completion; outputs in `specs` order.
+pub fn run_batch(
+    model: &Model,
+    backend: &dyn Backend,
+    specs: &[EpisodeSpec],
+    opts: &RunOptions,
+) -> Result<(Vec<EpisodeOutput>, StageTimings)> {
+    let mut out: Vec<Option<EpisodeOutput>> = (0..specs.len()).map(|_| None).collect();
+    let timings = run_batch_streaming(model, backend, specs, opts, &mut |done| {
+        for (i, o) in done {
+            out[i] = Some(o);
+        }
+        Ok(())
+    })?;
+    Ok((
+        out.into_iter()
+            .map(|o| o.expect("every episode finishes"))
+            .collect(),
+        timings,
+    ))
+}
+
+/// Run `specs` as one batch; at the end of every tick, hand the episodes that finished in
+/// it (with their index in `specs`) to `sink`, and free their state. An error from `sink`
+/// stops the run.
+pub fn run_batch_streaming(
+    model: &Model,
+    backend: &dyn Backend,
+    specs: &[EpisodeSpec],
+    opts: &RunOptions,
+    sink: &mut dyn FnMut(Vec<(usize, EpisodeOutput)>) -> Result<()>,
+) -> Result<StageTimings> {
+    let mut st = BatchState::new(model, specs)?;
+    let mut emitted = vec![false; st.len()];
+    let mut timings = StageTimings::default();
+    while emitted.iter().any(|e| !e) {
+        let t0 = Instant::now();
+        stage_capture(model, backend, &mut st, opts)?;
+        let t1 = Instant::now();
+        stage_retarget(model, backend, &mut st)?;
+        let t2 = Instant::now();
+        stage_servo_ik_fk(model, &mut st);
+        let t3 = Instant::now();
+        stage_contact(model, &mut st);
+        let t4 = Instant::now();
+        stage_fsm(model, &mut st);
+        let t5 = Instant::now();
+        if opts.trace {
+            stage_log(model, &mut st);
+        }
+        let finished: Vec<usize> = (0..st.len())
+            .filter(|&i| st.task[i].done && !emitted[i])
+            .collect();
+        let end = st.tick + 1;
+        let done: Vec<(usize, EpisodeOutput)> = finished
+            .into_iter()
+            .map(|i| {
+                emitted[i] = true;
+                (i, take_output(model, &mut st, i, end))
+            })
+            .collect();
+        if !done.is_empty() {
+            sink(done)?;
+        }
+        timings.capture += t1 - t0;
+        timings.retarget += t2 - t1;
+        timings.servo_ik_fk += t3 - t2;
+        timings.contact += t4 - t3;
+        timings.fsm += t5 - t4;
+        timings.log += t5.elapsed();
+        st.tick += 1;
+        timings.ticks = st.tick;
+    }
+    Ok(timings)
+}
+

@@ -1,0 +1,140 @@
+//! The static model shared by every environment, and one episode's specification.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::perception::pf::PfParams;
+use crate::retarget::Mode;
+use crate::sim::camera::Camera;
+use crate::sim::raycast::CameraPod;
+use crate::sim::rng::{CounterRng, Stream};
+use crate::sim::robot::{self as kinematics};
+use crate::sim::scene::CubePose;
+
+/// Read-only data shared by every environment.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub cfg: Config,
+    pub camera: Camera,
+    pub cam: CameraPod,
+    /// Robot base (world, m).
+    pub base: Vector3<f64>,
+    /// The EE orientation held throughout (top-down).
+    pub ee_rot: Matrix3<f64>,
+    /// Particle-filter parameters.
+    pub pf: PfParams,
+}
+
+impl Model {
+    /// Build the model of a validated config.
+    pub fn new(cfg: Config) -> Result<Self> {
+        cfg.validate()?;
+        let camera = Camera::new(&cfg.camera);
+        Ok(Self {
+            cam: CameraPod::new(&camera),
+            camera,
+            base: Vector3::from(cfg.scene.robot_base_m),
+            ee_rot: kinematics::top_down(),
+            pf: PfParams::from_config(&cfg.pf),
+            cfg,
+        })
+    }
+
+    /// Lag in control ticks, N = ⌊L/Δt⌋.
+    pub fn lag_ticks(&self, lag_ms: f64) -> u32 {
+        let dt_ms = 1000.0 / self.cfg.servo.rate_hz;
+        (lag_ms / dt_ms + 1e-9).floor() as u32
+    }
+
+    /// The largest shift the reachable workspace allows (m).
+    pub fn max_shift_m(&self) -> f64 {
+        let s = &self.cfg.scene;
+        s.reach_radius_m - s.init_half_size_m * std::f64::consts::SQRT_2
+    }
+
+    /// Check an episode against this model: non-negative finite shift and lag, a shift that
+    /// keeps the cube in the reachable workspace, a lag shorter than the episode.
+    pub fn validate_spec(&self, spec: &EpisodeSpec) -> Result<()> {
+        if !(spec.shift_m.is_finite() && spec.shift_m >= 0.0) {
+            return Err(Error::range(
+                "shift",
+                format!("{} cm", spec.shift_m * 100.0),
+                "a non-negative shift in cm",
+            ));
+        }
+        let max = self.max_shift_m();
+        if spec.shift_m > max + 1e-12 {
+            return Err(Error::range(
+                "shift",
+                format!("{} cm", spec.shift_m * 100.0),
+                format!(
+                    "at most {:.2} cm: a larger shift can leave the reachable workspace (scene.reach_radius_m = {} m around the workspace centre, initial square ± {} m)",
+                    max * 100.0,
+                    self.cfg.scene.reach_radius_m,
+                    self.cfg.scene.init_half_size_m
+                ),
+            ));
+        }
+        if !(spec.lag_ms.is_finite() && spec.lag_ms >= 0.0) {
+            return Err(Error::range(
+                "lag",
+                format!("{} ms", spec.lag_ms),
+                "a non-negative lag in ms",
+            ));
+        }
+        if self.lag_ticks(spec.lag_ms) >= self.cfg.episode.max_ticks / 2 {
+            return Err(Error::range(
+                "lag",
+                format!("{} ms", spec.lag_ms),
+                format!(
+                    "less than half the episode ({} ticks)",
+                    self.cfg.episode.max_ticks
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One episode to run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EpisodeSpec {
+    pub mode: Mode,
+    /// Teleport distance r (m).
+    pub shift_m: f64,
+    /// Injected perception lag L (ms).
+    pub lag_ms: f64,
+    /// Run seed (the grid's `--seed-base`).
+    pub seed_base: u32,
+    /// Episode seed index k: with the same `seed_base`, seed k draws the same initial cube
+    /// pose, shift direction and sensor noise in every mode and cell (paired design).
+    pub seed: u32,
+    /// Shift direction (rad, world frame, from +x towards +y); `None` draws it.
+    pub direction_rad: Option<f64>,
+}
+
+impl EpisodeSpec {
+    /// The initial cube pose and the shift direction of this episode (world frame).
+    pub fn draws(&self, cfg: &Config) -> (CubePose, f64) {
+        let s = &cfg.scene;
+        let rng = CounterRng::new(self.seed_base, self.seed, 0, Stream::CubeInit);
+        let [u, v] = rng.uniform2(0);
+        let yaw = (2.0 * rng.uniform(1) as f64 - 1.0) * s.cube_yaw_max_rad;
+        let cube = CubePose {
+            center: Vector3::new(
+                s.workspace_center_m[0] + (2.0 * u as f64 - 1.0) * s.init_half_size_m,
+                s.workspace_center_m[1] + (2.0 * v as f64 - 1.0) * s.init_half_size_m,
+                s.cube_edge_m / 2.0,
+            ),
+            yaw,
+        };
+        let dir = self.direction_rad.unwrap_or_else(|| {
+            std::f64::consts::TAU
+                * CounterRng::new(self.seed_base, self.seed, 0, Stream::ShiftDirection).uniform(0)
+                    as f64
+        });
+        (cube, dir)
+    }
+}

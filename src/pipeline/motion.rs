@@ -1,0 +1,107 @@
+//! Stage 3, motion: the Cartesian servo, DLS IK and FK.
+
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+use crate::pipeline::model::*;
+use crate::pipeline::state::*;
+use crate::pipeline::fsm::*;
+use crate::pipeline::outcome::Outcome;
+use crate::sim::robot::{self as kinematics};
+
+/// Advance instantaneous gripper commands; returns the active waypoint, if any.
+fn active_target(
+    model: &Model,
+    task: &mut TaskState,
+    robot: &mut RobotState,
+    cube: &mut CubeState,
+) -> Option<[f64; 3]> {
+    while let Some(Step::Gripper { width, .. }) = task.steps.get(task.at).copied() {
+        robot.width_target = width;
+        if width > robot.width {
+            cube.ignore_until_open = false;
+            if cube.held {
+                cube.held = false;
+                cube.pose.center.z = model.cfg.scene.cube_edge_m / 2.0;
+            }
+        } else {
+            cube.close_event = None;
+        }
+        task.at += 1;
+    }
+    match task.steps.get(task.at) {
+        Some(Step::Move { goal, phase, .. }) => {
+            task.phase = *phase;
+            Some(*goal)
+        }
+        Some(Step::WaitGripper { phase }) => {
+            task.phase = *phase;
+            None
+        }
+        _ => None,
+    }
+}
+
+/// Stage 3: servo, IK and FK.
+pub fn stage_servo_ik_fk(model: &Model, st: &mut BatchState) {
+    let cfg = &model.cfg;
+    let dt = cfg.dt();
+    (
+        st.task.par_iter_mut(),
+        st.robot.par_iter_mut(),
+        st.cube.par_iter_mut(),
+        st.outcome.par_iter_mut(),
+    )
+        .into_par_iter()
+        .for_each(|(task, robot, cube, outcome)| {
+            if task.done {
+                return;
+            }
+            robot.ee_prev = robot.ee;
+            robot.width_prev = robot.width;
+            let target = active_target(model, task, robot, cube).unwrap_or(robot.ee);
+            let d = Vector3::from(target) - Vector3::from(robot.ee);
+            let n = d.norm();
+            let step = if n > cfg.servo.max_step_m {
+                d * (cfg.servo.max_step_m / n)
+            } else {
+                d
+            };
+            robot.cmd = (Vector3::from(robot.ee) + step).into();
+            let dw = cfg.gripper.speed_m_s * dt;
+            robot.width = if robot.width_target < robot.width {
+                (robot.width - dw).max(robot.width_target)
+            } else {
+                (robot.width + dw).min(robot.width_target)
+            };
+            if cube.held {
+                robot.width = robot.width.max(robot.width_prev);
+            }
+            track(model, robot, outcome, task);
+        });
+}
+
+/// Solve IK for `robot.cmd`, update q and the EE; mark the episode unreachable on failure.
+pub(crate) fn track(
+    model: &Model,
+    robot: &mut RobotState,
+    outcome: &mut Option<Outcome>,
+    task: &mut TaskState,
+) {
+    let cfg = &model.cfg;
+    let sol = kinematics::solve_ik(
+        &cfg.robot,
+        &model.base,
+        &robot.q,
+        &Vector3::from(robot.cmd),
+        &model.ee_rot,
+        cfg.robot.ik_max_iters,
+    );
+    robot.q = sol.q;
+    robot.ee = kinematics::forward(&sol.q, &model.base).ee.pos.into();
+    if sol.pos_err > cfg.robot.unreachable_tolerance_m {
+        *outcome = Some(Outcome::Unreachable);
+        task.done = true;
+        task.phase = Phase::Done;
+    }
+}

@@ -1,0 +1,12 @@
+//! The simulated world: the Franka Panda's kinematics, the scene (table, cube, gripper, arm
+//! links), the quasi-static contact model, the pinhole depth camera, its raycaster and sensor
+//! model, and the counter-keyed random numbers and reproducible maths they share with WGSL.
+
+pub mod camera;
+pub mod contact;
+pub mod fastmath;
+pub mod raycast;
+pub mod rng;
+pub mod robot;
+pub mod scene;
+pub mod sensor;
