@@ -758,9 +758,10 @@ impl GpuBackend {
             return Ok(Vec::new());
         }
         let n = pf.n;
-        if n > 128 {
+        if n > *crate::config::PF_PARTICLES.end() as usize {
             return Err(gpu_err(format!(
-                "{n} particles per environment; the PF kernels take at most 128"
+                "{n} particles per environment; the PF kernels take at most {}",
+                crate::config::PF_PARTICLES.end()
             )));
         }
         let mut pos: Vec<[f32; 4]> = Vec::with_capacity(jobs.len() * n);

@@ -453,6 +453,10 @@ impl Default for UarConfig {
     }
 }
 
+/// Particles per environment, inclusive range accepted by `pf.particles` on every backend
+/// (the paper's N ∈ [64, 128]; the WGSL PF kernel holds at most 128: 32 invocations × 4).
+pub const PF_PARTICLES: std::ops::RangeInclusive<u32> = 64..=128;
+
 /// The particle filter of UAR-PF (paper §II-D.4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
