@@ -256,7 +256,8 @@ mod suite {
                 max_iters: 30,
                 tolerance: 1e-6,
             };
-            let x = ulag::perception::icp::register(&ReferenceBackend, a.clone(), c.clone(), p).unwrap();
+            let x = ulag::perception::icp::register(&ReferenceBackend, a.clone(), c.clone(), p)
+                .unwrap();
             let y = ulag::perception::icp::register(b, a, c, p).unwrap();
             assert_eq!(x.iterations, y.iterations, "trial {trial}");
             for r in 0..3 {

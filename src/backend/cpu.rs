@@ -3,10 +3,10 @@
 use rayon::prelude::*;
 
 use super::{Backend, CaptureJob, NnJob};
-use crate::sim::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
 use crate::perception::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
+use crate::sim::camera::Roi;
 use crate::sim::raycast::{render, trace_pixel, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;

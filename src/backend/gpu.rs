@@ -833,7 +833,10 @@ impl GpuBackend {
         // point tagged with its index (as bits); node records per reference point.
         let trees: Vec<Option<std::sync::Arc<crate::perception::icp::KdGpuLayout>>> = jobs
             .par_iter()
-            .map(|j| (!j.reference.is_empty()).then(|| crate::perception::icp::kd_gpu_layout(j.reference)))
+            .map(|j| {
+                (!j.reference.is_empty())
+                    .then(|| crate::perception::icp::kd_gpu_layout(j.reference))
+            })
             .collect();
         let mut pods = Vec::with_capacity(jobs.len());
         let (mut total, mut out_total, mut node_total) = (0u32, 0u32, 0u32);

@@ -116,7 +116,10 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 }
 
 /// The model of the configuration options and a rayon pool of `threads`.
-pub fn model_and_pool(cfg: &ConfigArgs, threads: Option<usize>) -> Result<(Model, rayon::ThreadPool)> {
+pub fn model_and_pool(
+    cfg: &ConfigArgs,
+    threads: Option<usize>,
+) -> Result<(Model, rayon::ThreadPool)> {
     let model = Model::new(cfg.build()?)?;
     Ok((model, thread_pool(threads)?))
 }

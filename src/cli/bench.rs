@@ -119,7 +119,11 @@ impl BenchCmd {
     }
 
     fn kernels(&self, s: &Setup) -> Result<()> {
-        println!("{} threads, best of {}", s.pool.current_num_threads(), s.reps);
+        println!(
+            "{} threads, best of {}",
+            s.pool.current_num_threads(),
+            s.reps
+        );
         println!(
             "{:>8} {:>14} {:>16} {:>14}  backend",
             "envs", "rays/s", "particles/s", "corresp./s"

@@ -6,9 +6,9 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::Backend;
-use crate::pipeline::{EpisodeSpec, Model};
 use crate::error::Result;
 use crate::pipeline::{run_batch, RunOptions, StageTimings};
+use crate::pipeline::{EpisodeSpec, Model};
 use crate::retarget::Mode;
 
 /// One benchmark row.

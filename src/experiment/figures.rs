@@ -15,9 +15,9 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::{Error, Result};
 use crate::experiment::grid::EpisodeRow;
-use crate::pipeline::outcome::Outcome;
 use crate::experiment::report::Summary;
 use crate::experiment::stats::mean_std;
+use crate::pipeline::outcome::Outcome;
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 const SANS: &str = "sans-serif";

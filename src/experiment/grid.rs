@@ -15,9 +15,9 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use crate::backend::Backend;
-use crate::pipeline::{EpisodeRecord, EpisodeSpec, Model};
 use crate::error::{Error, Result};
 use crate::pipeline::{run_batch_streaming, RunOptions};
+use crate::pipeline::{EpisodeRecord, EpisodeSpec, Model};
 use crate::retarget::Mode;
 
 /// The cells and seeds of a run.

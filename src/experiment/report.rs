@@ -12,9 +12,9 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::experiment::grid::EpisodeRow;
+use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
 use crate::pipeline::outcome::Outcome;
 use crate::retarget::Mode;
-use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
 
 /// One summary row: a cell (mode × shift × lag) or a mode overall (shift, lag empty).
 #[derive(Debug, Clone, PartialEq, Serialize)]

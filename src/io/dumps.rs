@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use crate::pipeline::{EpisodeOutput, FrameRecord, Model, TraceRow};
 use crate::error::{Error, Result};
+use crate::pipeline::{EpisodeOutput, FrameRecord, Model, TraceRow};
 
 fn create(path: &Path) -> Result<BufWriter<File>> {
     Ok(BufWriter::new(

@@ -7,14 +7,12 @@ use crate::backend::{Backend, CaptureJob};
 use crate::error::Result;
 use crate::perception::pf::PfJob;
 use crate::perception::proxy::pose_proxy;
-use crate::pipeline::model::*;
-use crate::pipeline::state::*;
 use crate::pipeline::fsm::*;
-use crate::pipeline::output::*;
+use crate::pipeline::model::*;
 use crate::pipeline::outcome::Outcome;
-use crate::retarget::{
-    goals_at, Margins, Mode, Observation,
-};
+use crate::pipeline::output::*;
+use crate::pipeline::state::*;
+use crate::retarget::{goals_at, Margins, Mode, Observation};
 use crate::sim::rng::Stream;
 use crate::sim::robot::{self as kinematics};
 use crate::sim::scene::build_scene;

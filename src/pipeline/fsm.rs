@@ -6,8 +6,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::pipeline::model::*;
-use crate::pipeline::state::*;
 use crate::pipeline::outcome::Outcome;
+use crate::pipeline::state::*;
 use crate::retarget::Goals;
 use crate::sim::contact::GraspEvent;
 

@@ -19,7 +19,6 @@
 //! Every stage is a function of the batch state alone; the order in which rayon visits
 //! environments cannot change a result.
 
-
 mod capture;
 mod contact;
 pub mod fsm;
@@ -42,7 +41,6 @@ use log::stage_log;
 use motion::stage_servo_ik_fk;
 use output::take_output;
 use retarget::stage_retarget;
-
 
 use crate::backend::Backend;
 use crate::error::Result;
@@ -145,4 +143,3 @@ pub fn run_batch_streaming(
     }
     Ok(timings)
 }
-

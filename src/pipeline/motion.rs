@@ -3,10 +3,10 @@
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
-use crate::pipeline::model::*;
-use crate::pipeline::state::*;
 use crate::pipeline::fsm::*;
+use crate::pipeline::model::*;
 use crate::pipeline::outcome::Outcome;
+use crate::pipeline::state::*;
 use crate::sim::robot::{self as kinematics};
 
 /// Advance instantaneous gripper commands; returns the active waypoint, if any.

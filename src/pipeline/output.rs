@@ -6,12 +6,9 @@ use serde::Serialize;
 
 use crate::perception::proxy::Proxy;
 use crate::pipeline::model::*;
-use crate::pipeline::state::*;
 use crate::pipeline::outcome::{Events, Outcome};
-use crate::retarget::{
-    Goals, GuardVerdict, Margins, Mode,
-    RetargetDetail, TwoStageReason,
-};
+use crate::pipeline::state::*;
+use crate::retarget::{Goals, GuardVerdict, Margins, Mode, RetargetDetail, TwoStageReason};
 use crate::sim::camera::Roi;
 use crate::sim::robot::JointVec;
 use crate::sim::scene::CubePose;
@@ -120,7 +117,12 @@ pub struct EpisodeOutput {
 
 /// Build the output of finished environment `i` (which ended before tick `end_tick`),
 /// moving its trace, frames and clouds out of the batch.
-pub(crate) fn take_output(model: &Model, st: &mut BatchState, i: usize, end_tick: u32) -> EpisodeOutput {
+pub(crate) fn take_output(
+    model: &Model,
+    st: &mut BatchState,
+    i: usize,
+    end_tick: u32,
+) -> EpisodeOutput {
     let cfg = &model.cfg;
     let dt_ms = 1000.0 / cfg.servo.rate_hz;
     let spec = st.spec[i];

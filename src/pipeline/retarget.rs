@@ -8,10 +8,10 @@ use crate::backend::Backend;
 use crate::error::Result;
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
-use crate::pipeline::model::*;
-use crate::pipeline::state::*;
 use crate::pipeline::fsm::*;
+use crate::pipeline::model::*;
 use crate::pipeline::output::*;
+use crate::pipeline::state::*;
 use crate::retarget::{
     guard, two_stage_decision, GuardVerdict, Mode, Observation, PfReport, RetargetInput,
 };

@@ -1,17 +1,14 @@
 //! The struct-of-arrays [`BatchState`]: one row per environment. Stage functions are verbs
 //! over the whole batch.
 
-
 use crate::error::Result;
 use crate::perception::pf::PfBatch;
 use crate::perception::proxy::Proxy;
-use crate::pipeline::model::*;
 use crate::pipeline::fsm::*;
-use crate::pipeline::output::*;
+use crate::pipeline::model::*;
 use crate::pipeline::outcome::{Events, Outcome};
-use crate::retarget::{
-    Mode, Observation,
-};
+use crate::pipeline::output::*;
+use crate::retarget::{Mode, Observation};
 use crate::sim::robot::{self as kinematics, JointVec};
 use crate::sim::scene::CubePose;
 

@@ -144,7 +144,11 @@ impl Scene {
     /// of its eight projected corners when all are in front of the camera; a primitive whose
     /// rectangle misses the region cannot be hit by any of its rays. Raycasting the result
     /// over `roi` gives exactly the same depths and labels (same order, same arithmetic).
-    pub fn culled_to(&self, cam: &crate::sim::camera::Camera, roi: &crate::sim::camera::Roi) -> Scene {
+    pub fn culled_to(
+        &self,
+        cam: &crate::sim::camera::Camera,
+        roi: &crate::sim::camera::Roi,
+    ) -> Scene {
         let mut out = Scene::default();
         for p in self.prims() {
             let c = Vector3::new(p.center[0] as f64, p.center[1] as f64, p.center[2] as f64);
