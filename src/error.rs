@@ -57,6 +57,14 @@ pub enum Error {
     /// A backend (CPU or GPU) failed to run a stage.
     #[error("backend `{backend}`: {message}")]
     Backend { backend: String, message: String },
+
+    /// A value in a configuration file has the wrong type; names the file and the key.
+    #[error("{}: {key}: {message}", path.display())]
+    ConfigFileType {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
 }
 
 impl Error {

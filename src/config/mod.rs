@@ -9,9 +9,9 @@
 //! values are errors that name the key and the allowed range.
 
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
-use crate::error::{Error, Result};
+mod overrides;
+mod validate;
 
 /// The full configuration. `Config::default()` is the documented default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -40,7 +40,9 @@ pub struct Config {
 pub struct SceneConfig {
     /// Cube edge a (m). Paper Table I: 0.04.
     pub cube_edge_m: f64,
-    /// Centre of the square the initial cube centre is drawn from (world x, y; m).
+    /// Centre of the square the initial cube centre is drawn from (world x, y; m). Each
+    /// element lies within ±(`table_half_extent_m` − `reach_radius_m`): the reach disc stays
+    /// on the table.
     pub workspace_center_m: [f64; 2],
     /// Half-size of that square (m): the initial centre is uniform in centre ± this.
     pub init_half_size_m: f64,
@@ -51,9 +53,11 @@ pub struct SceneConfig {
     pub cube_yaw_max_rad: f64,
     /// The table top is the square ± this around the world origin, at z = 0 (m).
     pub table_half_extent_m: f64,
-    /// Robot base position in the world (m). panda-gym places it at (−0.6, 0, 0).
+    /// Robot base position in the world (m). panda-gym places it at (−0.6, 0, 0). x, y lie
+    /// within ±`table_half_extent_m`, z within ±1 m of the table top.
     pub robot_base_m: [f64; 3],
-    /// Where the cube is placed (world x, y; m); the cube is released above it.
+    /// Where the cube is placed (world x, y; m); the cube is released above it. Each
+    /// element lies within ±(`table_half_extent_m` − `cube_edge_m`/2): on the table.
     pub place_xy_m: [f64; 2],
 }
 
@@ -76,7 +80,8 @@ impl Default for SceneConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotConfig {
-    /// Neutral joint configuration (rad); the episode starts here.
+    /// Neutral joint configuration (rad); the episode starts here. Each joint lies within
+    /// its limits `crate::sim::robot::JOINT_LIMITS`.
     pub neutral_q_rad: [f64; 7],
     /// DLS damping λ (m-equivalent); larger is more robust near singularities, slower.
     pub ik_damping: f64,
@@ -152,7 +157,7 @@ pub struct GripperConfig {
     /// How far the finger tips reach below the EE (grasp-frame) point (m).
     pub finger_tip_below_ee_m: f64,
     /// Half extents of the hand box (x, y, z; m), in the EE frame; the box sits on the
-    /// finger tops.
+    /// finger tops. Each in 0.005 ..= 0.3 m.
     pub hand_half_extents_m: [f64; 3],
 }
 
@@ -270,9 +275,10 @@ pub struct CameraConfig {
     pub height_px: u32,
     /// Vertical field of view (degrees). Paper: 60.
     pub fov_y_deg: f64,
-    /// Camera centre in the world (m).
+    /// Camera centre in the world (m); each element within ±10 m.
     pub position_m: [f64; 3],
-    /// World point on the optical axis (m).
+    /// World point on the optical axis (m); each element within ±10 m, and not the camera
+    /// centre nor straight above or below it.
     pub look_at_m: [f64; 3],
     /// Depths below this are invalid (m).
     pub near_m: f64,
@@ -383,7 +389,7 @@ impl Default for ContactConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EpisodeConfig {
-    /// The episode times out after this many control ticks.
+    /// The episode times out after this many control ticks: 10 ..= [`EPISODE_MAX_TICKS`].
     pub max_ticks: u32,
     /// Success: the released cube's centre lies within this XY distance of the place
     /// target (m).
@@ -402,16 +408,31 @@ impl Default for EpisodeConfig {
     }
 }
 
+/// Largest `episode.max_ticks`: 100 000 ticks are 1000 s at 100 Hz (100 s at the fastest
+/// `servo.rate_hz`, 1000 Hz), far beyond a pick and place (default 1500 ticks, 15 s); a
+/// larger cap only lets an episode that cannot finish run for hours.
+pub const EPISODE_MAX_TICKS: u32 = 100_000;
+
+/// Largest `icp.max_iters`. The paper caps ICP at I ≤ 30 (Open3D's default); 1000 leaves
+/// room to study the cap while keeping one registration's cost bounded (each iteration is a
+/// nearest-neighbour pass over the cloud).
+pub const ICP_MAX_ITERS: u32 = 1000;
+
 /// Point-to-point ICP (paper §II-D.2, Open3D semantics).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IcpConfig {
     /// Maximum correspondence distance (m): farther pairs are rejected as outliers. 3 cm is
     /// under the cube's edge, so a wrong face cannot pair up, and over the proxy noise.
+    /// Range 0.001 ..= 0.5 m: at 0 no pair is kept (every registration falls back), and
+    /// 0.5 m already spans the whole reachable workspace (`scene.reach_radius_m` ≤ 0.25 m).
     pub max_dist_m: f64,
-    /// Iteration cap. Paper: I ≤ 30 (Open3D's default).
+    /// Iteration cap. Paper: I ≤ 30 (Open3D's default). Range 1 ..= [`ICP_MAX_ITERS`]
+    /// (0 would never apply a rigid update).
     pub max_iters: u32,
     /// Early stop when both |Δfitness| and |Δinlier_rmse| fall below this. Open3D: 1e-6.
+    /// Range 1e-12 ..= 0.01 (fitness is a fraction in [0, 1]: a larger tolerance stops after
+    /// the first update; 0 would stop only on exact equality).
     pub tolerance: f64,
 }
 
@@ -432,13 +453,17 @@ pub struct UarConfig {
     /// Margin slope λ (m of margin per m of σ_xy). A clean 4 cm cube cloud has
     /// σ_xy ≈ a/√12 ≈ 11.5 mm, so λ = 0.5 adds ≈ 6 mm of hover clearance and grasp depth;
     /// noisier or biased clouds (spurious pixels widen the spread) add more, up to the clamps.
+    /// Range 0 ..= 10 (0 = the nominal offsets; a negative slope would be clamped away).
     pub lambda: f64,
-    /// Upper clamp of δ_hover (m); the lower clamp is `offsets.hover_m`.
+    /// Upper clamp of δ_hover (m); the lower clamp is `offsets.hover_m`. Range
+    /// `offsets.hover_m` ..= 0.2 m (the largest `offsets.hover_m`).
     pub hover_max_m: f64,
     /// Upper clamp of δ_approach (m); the lower clamp is `offsets.approach_m`. 12 mm keeps
-    /// the finger tips above the table and the grasp above the cube's centre.
+    /// the finger tips above the table and the grasp above the cube's centre. Range
+    /// `offsets.approach_m` ..= `scene.cube_edge_m`/2.
     pub approach_max_m: f64,
     /// Upper clamp of δ_lift (m; the lift uses λ/2); the lower clamp is `offsets.lift_m`.
+    /// Range `offsets.lift_m` ..= 0.3 m (the largest `offsets.lift_m`).
     pub lift_max_m: f64,
 }
 
@@ -461,35 +486,42 @@ pub const PF_PARTICLES: std::ops::RangeInclusive<u32> = 64..=128;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PfConfig {
-    /// Particles N per environment. Paper: N ∈ [64, 128].
+    /// Particles N per environment. Paper: N ∈ [64, 128]; range [`PF_PARTICLES`].
     pub particles: u32,
-    /// Process-noise floor σ per update in x, y (m).
+    /// Process-noise floor σ per update in x, y (m). Range 0 ..= 0.05 m (0 = none; more
+    /// than the largest cube's size per update makes the belief meaningless).
     pub process_base_xy_m: f64,
-    /// Process-noise floor σ per update in z (m).
+    /// Process-noise floor σ per update in z (m). Range 0 ..= 0.05 m.
     pub process_base_z_m: f64,
     /// Lag-adaptive growth of the x, y process noise: σ = √(base² + q²·Δt), Δt the time
     /// since the last update (m/√s). 0.02 gives 6 mm after a 0.1 s camera period and
-    /// 13 mm after a 400 ms lag.
+    /// 13 mm after a 400 ms lag. Range 0 ..= 0.2 m/√s (0.2 gives 13 cm after 400 ms, more
+    /// than the largest shift).
     pub q_xy_m_per_sqrt_s: f64,
     /// Lag-adaptive growth of the z process noise (m/√s): small, the stressor is in-plane.
+    /// Range 0 ..= 0.2 m/√s.
     pub q_z_m_per_sqrt_s: f64,
     /// The likelihood's covariance is diag(σ_xy², σ_xy², σ_z²) of the cloud (paper), scaled by
     /// this factor squared. σ_xy measures the cloud's spread (≈ 11.5 mm for a 4 cm cube), not
     /// the error of its box centre (≈ 1–2 mm here); 0.2 calibrates one to the other. 1.0 is
-    /// the paper's covariance as written.
+    /// the paper's covariance as written. Range 0 ..= 5 (0 leaves only the floors).
     pub obs_sigma_scale: f64,
-    /// Floor of the likelihood's σ in x, y (m).
+    /// Floor of the likelihood's σ in x, y (m). Range 1e-4 ..= 0.1 m: the likelihood divides
+    /// by σ, so it must stay positive even for a degenerate cloud (σ_xy = 0).
     pub obs_floor_xy_m: f64,
-    /// Floor of the likelihood's σ in z (m).
+    /// Floor of the likelihood's σ in z (m). Range 1e-4 ..= 0.1 m.
     pub obs_floor_z_m: f64,
     /// A measurement farther than this many σ (diagonal Mahalanobis distance against the
     /// belief covariance plus the likelihood's) is inconsistent with the whole belief (a
-    /// teleport): the particles are re-seeded around it.
+    /// teleport): the particles are re-seeded around it. Range 1 ..= 100 σ (below 1σ,
+    /// consistent measurements re-seed the belief; 0 re-seeds at every update).
     pub gate_sigma: f64,
     /// Weighting that leaves ESS below this × N is a collapse: re-seed around the measurement
-    /// instead.
+    /// instead. Range 0 ..= `resample_frac` (ESS/N lies in [1/N, 1]; a collapse threshold
+    /// above the resampling one would leave no weighting to resample).
     pub collapse_frac: f64,
-    /// Low-variance resampling when ESS < this × N. Paper: N/2.
+    /// Low-variance resampling when ESS < this × N. Paper: N/2. Range 0 ..= 1 (0 = never
+    /// resample; ESS never exceeds N).
     pub resample_frac: f64,
 }
 
@@ -523,508 +555,5 @@ impl Config {
     /// Control period Δt (s).
     pub fn dt(&self) -> f64 {
         1.0 / self.servo.rate_hz
-    }
-
-    /// Parse a TOML document (missing keys keep their defaults) and validate it.
-    pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
-        let table: toml::Table =
-            text.parse()
-                .map_err(|e: toml::de::Error| Error::ConfigSyntax {
-                    path: origin.to_path_buf(),
-                    message: e.to_string(),
-                })?;
-        let defaults = toml::Value::try_from(Config::default()).expect("default config serialises");
-        check_known_keys(&toml::Value::Table(table.clone()), &defaults, "")?;
-        let cfg: Config = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| Error::ConfigType {
-                key: origin.display().to_string(),
-                message: e.message().to_string(),
-            })?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Load and validate a TOML file.
-    pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        Self::from_toml_str(&text, path)
-    }
-
-    /// The config as a TOML document.
-    pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("config serialises to TOML")
-    }
-
-    /// Apply one `section.key=value` override (value in TOML syntax; bare words are taken
-    /// as strings), then validate.
-    pub fn set(&mut self, assignment: &str) -> Result<()> {
-        let (key, raw) = assignment
-            .split_once('=')
-            .ok_or_else(|| Error::BadOverride(assignment.to_string()))?;
-        let key = key.trim();
-        let raw = raw.trim();
-        if key.is_empty() {
-            return Err(Error::BadOverride(assignment.to_string()));
-        }
-        let mut root = toml::Value::try_from(&*self).expect("config serialises");
-        let path: Vec<&str> = key.split('.').collect();
-        let mut node = &mut root;
-        for (i, part) in path.iter().enumerate() {
-            let table = node.as_table_mut().ok_or_else(|| Error::UnknownKey {
-                key: key.to_string(),
-                known: "(a value, not a section)".into(),
-            })?;
-            if !table.contains_key(*part) {
-                return Err(Error::UnknownKey {
-                    key: key.to_string(),
-                    known: known_keys(table, &path[..i].join(".")),
-                });
-            }
-            node = table.get_mut(*part).expect("checked above");
-        }
-        let parsed: toml::Value = format!("v = {raw}")
-            .parse::<toml::Table>()
-            .ok()
-            .and_then(|mut t| t.remove("v"))
-            .unwrap_or_else(|| toml::Value::String(raw.to_string()));
-        let new = coerce_like(node, parsed).ok_or_else(|| Error::ConfigType {
-            key: key.to_string(),
-            message: format!("`{raw}` is not a {}", node.type_str()),
-        })?;
-        *node = new;
-        let cfg: Config = root
-            .try_into()
-            .map_err(|e: toml::de::Error| Error::ConfigType {
-                key: key.to_string(),
-                message: e.message().to_string(),
-            })?;
-        cfg.validate()?;
-        *self = cfg;
-        Ok(())
-    }
-
-    /// Check every value against its allowed range.
-    pub fn validate(&self) -> Result<()> {
-        let s = &self.scene;
-        range("scene.cube_edge_m", s.cube_edge_m, 0.01, 0.08, "metres")?;
-        range(
-            "scene.init_half_size_m",
-            s.init_half_size_m,
-            0.0,
-            0.1,
-            "metres",
-        )?;
-        range(
-            "scene.reach_radius_m",
-            s.reach_radius_m,
-            0.0,
-            0.25,
-            "metres",
-        )?;
-        range(
-            "scene.cube_yaw_max_rad",
-            s.cube_yaw_max_rad,
-            0.0,
-            std::f64::consts::FRAC_PI_4,
-            "radians",
-        )?;
-        range(
-            "scene.table_half_extent_m",
-            s.table_half_extent_m,
-            0.3,
-            5.0,
-            "metres",
-        )?;
-        if s.init_half_size_m * std::f64::consts::SQRT_2 > s.reach_radius_m {
-            return Err(Error::range(
-                "scene.init_half_size_m",
-                s.init_half_size_m,
-                format!(
-                    "a square whose corners lie inside scene.reach_radius_m = {}",
-                    s.reach_radius_m
-                ),
-            ));
-        }
-        let r = &self.robot;
-        for (i, (q, (lo, hi))) in r
-            .neutral_q_rad
-            .iter()
-            .zip(crate::sim::robot::JOINT_LIMITS)
-            .enumerate()
-        {
-            range(
-                &format!("robot.neutral_q_rad[{i}]"),
-                *q,
-                lo,
-                hi,
-                "radians (Franka joint limits)",
-            )?;
-        }
-        range("robot.ik_damping", r.ik_damping, 1e-6, 1.0, "")?;
-        range_u("robot.ik_max_iters", r.ik_max_iters, 1, 1000)?;
-        range(
-            "robot.ik_tolerance_m",
-            r.ik_tolerance_m,
-            1e-9,
-            1e-3,
-            "metres",
-        )?;
-        range(
-            "robot.ik_orientation_tolerance_rad",
-            r.ik_orientation_tolerance_rad,
-            1e-9,
-            1e-2,
-            "radians",
-        )?;
-        range("robot.ik_nullspace_gain", r.ik_nullspace_gain, 0.0, 1.0, "")?;
-        range(
-            "robot.unreachable_tolerance_m",
-            r.unreachable_tolerance_m,
-            1e-5,
-            0.05,
-            "metres",
-        )?;
-        let v = &self.servo;
-        range("servo.rate_hz", v.rate_hz, 10.0, 1000.0, "Hz")?;
-        range(
-            "servo.max_step_m",
-            v.max_step_m,
-            1e-4,
-            0.05,
-            "metres per tick",
-        )?;
-        range("servo.arrival_xy_m", v.arrival_xy_m, 1e-4, 0.1, "metres")?;
-        range("servo.arrival_z_m", v.arrival_z_m, 1e-4, 0.1, "metres")?;
-        range("servo.direct_xy_m", v.direct_xy_m, 1e-4, 0.1, "metres")?;
-        range("servo.direct_z_m", v.direct_z_m, 1e-4, 0.1, "metres")?;
-        let g = &self.gripper;
-        range(
-            "gripper.max_width_m",
-            g.max_width_m,
-            s.cube_edge_m + 0.005,
-            0.2,
-            "metres (wider than the cube)",
-        )?;
-        range("gripper.speed_m_s", g.speed_m_s, 0.01, 2.0, "m/s")?;
-        range(
-            "gripper.finger_radius_m",
-            g.finger_radius_m,
-            0.001,
-            0.03,
-            "metres",
-        )?;
-        range(
-            "gripper.finger_length_m",
-            g.finger_length_m,
-            0.01,
-            0.2,
-            "metres",
-        )?;
-        range(
-            "gripper.finger_tip_below_ee_m",
-            g.finger_tip_below_ee_m,
-            0.0,
-            g.finger_length_m,
-            "metres (within the finger)",
-        )?;
-        for (i, h) in g.hand_half_extents_m.iter().enumerate() {
-            range(
-                &format!("gripper.hand_half_extents_m[{i}]"),
-                *h,
-                0.005,
-                0.3,
-                "metres",
-            )?;
-        }
-        let o = &self.offsets;
-        range("offsets.hover_m", o.hover_m, 0.0, 0.2, "metres")?;
-        range(
-            "offsets.approach_m",
-            o.approach_m,
-            0.0,
-            s.cube_edge_m / 2.0,
-            "metres (above the cube centre)",
-        )?;
-        range("offsets.lift_m", o.lift_m, 0.0, 0.3, "metres")?;
-        range("offsets.clearance_m", o.clearance_m, 0.0, 0.1, "metres")?;
-        let t = &self.two_stage;
-        range(
-            "two_stage.jump_threshold_m",
-            t.jump_threshold_m,
-            0.0,
-            0.5,
-            "metres",
-        )?;
-        range("two_stage.side_band_m", t.side_band_m, 0.0, 0.05, "metres")?;
-        range(
-            "two_stage.side_proximity_m",
-            t.side_proximity_m,
-            0.0,
-            0.05,
-            "metres",
-        )?;
-        range("guard.tau_xy_m", self.guard.tau_xy_m, 1e-3, 10.0, "metres")?;
-        range("guard.tau_z_m", self.guard.tau_z_m, 1e-3, 10.0, "metres")?;
-        let p = &self.perception;
-        range_u("perception.min_points", p.min_points, 3, 1_000_000)?;
-        range(
-            "perception.clip_low_pct",
-            p.clip_low_pct,
-            0.0,
-            49.0,
-            "percent",
-        )?;
-        range(
-            "perception.clip_high_pct",
-            p.clip_high_pct,
-            51.0,
-            100.0,
-            "percent",
-        )?;
-        let c = &self.camera;
-        range_u("camera.width_px", c.width_px, 8, 8192)?;
-        range_u("camera.height_px", c.height_px, 8, 8192)?;
-        range("camera.fov_y_deg", c.fov_y_deg, 1.0, 170.0, "degrees")?;
-        range("camera.near_m", c.near_m, 0.0, 1.0, "metres")?;
-        range(
-            "camera.far_m",
-            c.far_m,
-            c.near_m + 0.01,
-            100.0,
-            "metres (beyond camera.near_m)",
-        )?;
-        range_u("camera.period_ticks", c.period_ticks, 1, 10_000)?;
-        range_u("camera.roi_margin_px", c.roi_margin_px, 1, 1000)?;
-        let axis: Vec<f64> = (0..3).map(|i| c.look_at_m[i] - c.position_m[i]).collect();
-        let len = axis.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let horiz = (axis[0] * axis[0] + axis[1] * axis[1]).sqrt();
-        if len < 1e-6 || horiz < 1e-3 * len {
-            return Err(Error::range(
-                "camera.look_at_m",
-                format!("{:?}", c.look_at_m),
-                "a point away from camera.position_m, not straight above or below it",
-            ));
-        }
-        let n = &self.sensor;
-        range(
-            "sensor.depth_noise_base_m",
-            n.depth_noise_base_m,
-            0.0,
-            0.05,
-            "metres",
-        )?;
-        range(
-            "sensor.depth_noise_quad_per_m",
-            n.depth_noise_quad_per_m,
-            0.0,
-            0.05,
-            "metres per m²",
-        )?;
-        range(
-            "sensor.invalid_pixel_prob",
-            n.invalid_pixel_prob,
-            0.0,
-            1.0,
-            "a probability",
-        )?;
-        range(
-            "sensor.seg_drop_prob",
-            n.seg_drop_prob,
-            0.0,
-            1.0,
-            "a probability",
-        )?;
-        range(
-            "sensor.seg_spurious_prob",
-            n.seg_spurious_prob,
-            0.0,
-            1.0,
-            "a probability",
-        )?;
-        range(
-            "sensor.frame_dropout_prob",
-            n.frame_dropout_prob,
-            0.0,
-            1.0,
-            "a probability",
-        )?;
-        let k = &self.contact;
-        range(
-            "contact.capture_min_overlap_x_m",
-            k.capture_min_overlap_x_m,
-            0.0,
-            s.cube_edge_m / 2.0,
-            "metres (up to half the cube edge)",
-        )?;
-        range(
-            "contact.capture_min_overlap_z_m",
-            k.capture_min_overlap_z_m,
-            0.0,
-            s.cube_edge_m,
-            "metres (up to the cube edge)",
-        )?;
-        range(
-            "contact.edge_slip_m",
-            k.edge_slip_m,
-            0.0,
-            s.cube_edge_m,
-            "metres",
-        )?;
-        range("contact.push_event_m", k.push_event_m, 0.0, 0.1, "metres")?;
-        range_u("contact.jam_abort_ticks", k.jam_abort_ticks, 1, 100_000)?;
-        let e = &self.episode;
-        range_u("episode.max_ticks", e.max_ticks, 10, 10_000_000)?;
-        range(
-            "episode.place_tolerance_m",
-            e.place_tolerance_m,
-            1e-4,
-            1.0,
-            "metres",
-        )?;
-        range_u(
-            "episode.initial_capture_ticks",
-            e.initial_capture_ticks,
-            1,
-            10_000,
-        )?;
-        Ok(())
-    }
-}
-
-fn range(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(())
-    } else {
-        let unit = if unit.is_empty() {
-            String::new()
-        } else {
-            format!(" {unit}")
-        };
-        Err(Error::range(key, v, format!("{lo} ..= {hi}{unit}")))
-    }
-}
-
-fn range_u(key: &str, v: u32, lo: u32, hi: u32) -> Result<()> {
-    if (lo..=hi).contains(&v) {
-        Ok(())
-    } else {
-        Err(Error::range(key, v, format!("an integer in {lo} ..= {hi}")))
-    }
-}
-
-fn known_keys(table: &toml::Table, prefix: &str) -> String {
-    table
-        .keys()
-        .map(|k| {
-            if prefix.is_empty() {
-                k.clone()
-            } else {
-                format!("{prefix}.{k}")
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
-/// Every key of `given` must exist in `reference` (recursively through tables).
-fn check_known_keys(given: &toml::Value, reference: &toml::Value, prefix: &str) -> Result<()> {
-    if let (Some(g), Some(r)) = (given.as_table(), reference.as_table()) {
-        for (k, v) in g {
-            let path = if prefix.is_empty() {
-                k.clone()
-            } else {
-                format!("{prefix}.{k}")
-            };
-            match r.get(k) {
-                None => {
-                    return Err(Error::UnknownKey {
-                        key: path,
-                        known: known_keys(r, prefix),
-                    })
-                }
-                Some(rv) => check_known_keys(v, rv, &path)?,
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Convert `new` to the type of `old` where TOML would accept it (integer for a float);
-/// `None` if the types do not match.
-fn coerce_like(old: &toml::Value, new: toml::Value) -> Option<toml::Value> {
-    use toml::Value as V;
-    match (old, new) {
-        (V::Float(_), V::Integer(i)) => Some(V::Float(i as f64)),
-        (V::Float(_), n @ V::Float(_)) => Some(n),
-        (V::Integer(_), n @ V::Integer(_)) => Some(n),
-        (V::Boolean(_), n @ V::Boolean(_)) => Some(n),
-        (V::String(_), n @ V::String(_)) => Some(n),
-        (V::Array(o), V::Array(n)) if o.len() == n.len() => {
-            let items: Option<Vec<_>> = o.iter().zip(n).map(|(a, b)| coerce_like(a, b)).collect();
-            items.map(V::Array)
-        }
-        _ => None,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn default_validates_and_round_trips_through_toml() {
-        let c = Config::default();
-        c.validate().unwrap();
-        let back = Config::from_toml_str(&c.to_toml(), Path::new("mem")).unwrap();
-        assert_eq!(back, c);
-    }
-
-    #[test]
-    fn partial_file_keeps_defaults() {
-        let c = Config::from_toml_str("[servo]\nmax_step_m = 0.002\n", Path::new("mem")).unwrap();
-        assert_eq!(c.servo.max_step_m, 0.002);
-        assert_eq!(c.servo.rate_hz, 100.0);
-    }
-
-    #[test]
-    fn set_overrides_one_key_and_coerces_integers() {
-        let mut c = Config::default();
-        c.set("servo.max_step_m=0.004").unwrap();
-        assert_eq!(c.servo.max_step_m, 0.004);
-        c.set("guard.tau_xy_m=1").unwrap();
-        assert_eq!(c.guard.tau_xy_m, 1.0);
-        c.set("two_stage.enabled=false").unwrap();
-        assert!(!c.two_stage.enabled);
-    }
-
-    #[test]
-    fn errors_name_the_key() {
-        let mut c = Config::default();
-        let e = c.set("servo.max_stepp=0.1").unwrap_err().to_string();
-        assert!(
-            e.contains("servo.max_stepp") && e.contains("servo.max_step_m"),
-            "{e}"
-        );
-        let e = c.set("servo.max_step_m=-1").unwrap_err().to_string();
-        assert!(
-            e.contains("servo.max_step_m") && e.contains("0.0001 ..= 0.05"),
-            "{e}"
-        );
-        let e = c.set("servo.max_step_m=fast").unwrap_err().to_string();
-        assert!(e.contains("servo.max_step_m") && e.contains("float"), "{e}");
-        let e = Config::from_toml_str("[sensor]\nnoise = 1\n", Path::new("f.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("sensor.noise"), "{e}");
-        let e = Config::from_toml_str("[sensor\n", Path::new("f.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("f.toml") && e.contains("malformed"), "{e}");
-        assert_eq!(
-            c,
-            Config::default(),
-            "failed overrides leave the config unchanged"
-        );
     }
 }
