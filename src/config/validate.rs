@@ -561,7 +561,20 @@ fn range(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
         } else {
             format!(" {unit}")
         };
-        Err(Error::range(key, v, format!("{lo} ..= {hi}{unit}")))
+        let (lo, hi) = (show(lo), show(hi));
+        Err(Error::range(key, show(v), format!("{lo} ..= {hi}{unit}")))
+    }
+}
+
+/// A number as printed in a message: 13 significant digits, so that a derived bound such as
+/// 0.8 − 0.16 reads 0.64 rather than 0.6400000000000001, and exponent notation outside
+/// 1e-4 ..< 1e7 (1e-12, not 0.000000000001).
+fn show(x: f64) -> String {
+    let r: f64 = format!("{x:.12e}").parse().unwrap_or(x);
+    if r != 0.0 && r.is_finite() && !(1e-4..1e7).contains(&r.abs()) {
+        format!("{r:e}")
+    } else {
+        r.to_string()
     }
 }
 
@@ -632,7 +645,7 @@ mod tests {
         s.workspace_center_m = [0.65, 0.0];
         let e = err(s.validate());
         assert!(
-            e.contains("scene.workspace_center_m[0]") && e.contains("0.64"),
+            e.contains("scene.workspace_center_m[0]") && e.contains("-0.64 ..= 0.64 metres"),
             "{e}"
         );
     }
