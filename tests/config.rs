@@ -415,7 +415,13 @@ fn the_finiteness_walk_finds_nan_and_inf_that_json_would_hide() {
     m.insert("a", vec![f64::NEG_INFINITY]);
     let v = toml::Value::try_from(&m).unwrap();
     assert_eq!(first_non_finite(&v, "r").as_deref(), Some("r.a[0] = -inf"));
-    assert_eq!(serde_json::to_value(f64::NAN).unwrap(), serde_json::Value::Null);
+    assert_eq!(
+        serde_json::to_value(f64::NAN).unwrap(),
+        serde_json::Value::Null
+    );
     m.insert("a", vec![0.5]);
-    assert_eq!(first_non_finite(&toml::Value::try_from(&m).unwrap(), "r"), None);
+    assert_eq!(
+        first_non_finite(&toml::Value::try_from(&m).unwrap(), "r"),
+        None
+    );
 }

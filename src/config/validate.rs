@@ -639,8 +639,10 @@ mod tests {
 
     #[test]
     fn workspace_centre_keeps_the_reach_disc_on_the_table() {
-        let mut s = SceneConfig::default();
-        s.workspace_center_m = [0.64, 0.0];
+        let mut s = SceneConfig {
+            workspace_center_m: [0.64, 0.0],
+            ..SceneConfig::default()
+        };
         s.validate().unwrap();
         s.workspace_center_m = [0.65, 0.0];
         let e = err(s.validate());
