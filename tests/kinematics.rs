@@ -3,7 +3,9 @@
 
 use nalgebra::Vector3;
 use ulag::pipeline::Model;
-use ulag::sim::robot::{forward, solve_ik, top_down, JOINT_LIMITS};
+use ulag::sim::robot::{
+    forward, jacobian, rotation_error, solve_ik, top_down, IkParams, JOINT_LIMITS,
+};
 use ulag::Config;
 
 #[test]
@@ -49,14 +51,11 @@ fn ik_round_trips_over_every_reachable_goal() {
                     s.workspace_center_m[1] + radius * th.sin(),
                     z,
                 );
-                let sol = solve_ik(
-                    &cfg.robot,
-                    &model.base,
-                    &cfg.robot.neutral_q_rad,
-                    &target,
-                    &top_down(),
-                    500,
-                );
+                let ik = IkParams {
+                    max_iters: 500,
+                    ..model.ik
+                };
+                let sol = solve_ik(&ik, &model.base, &cfg.robot.neutral_q_rad, &target, &top_down());
                 for (q, (lo, hi)) in sol.q.iter().zip(JOINT_LIMITS) {
                     assert!(*q >= lo && *q <= hi, "joint limit violated at {target:?}");
                 }
@@ -93,14 +92,7 @@ fn warm_started_ik_tracks_a_servo_path() {
             d
         };
         x += step;
-        let sol = solve_ik(
-            &cfg.robot,
-            &model.base,
-            &q,
-            &x,
-            &top_down(),
-            cfg.robot.ik_max_iters,
-        );
+        let sol = solve_ik(&model.ik, &model.base, &q, &x, &top_down());
         q = sol.q;
         assert!(
             sol.pos_err < 1e-5,
@@ -109,4 +101,65 @@ fn warm_started_ik_tracks_a_servo_path() {
         );
     }
     assert!((forward(&q, &model.base).ee.pos - goal).norm() < 1e-5);
+}
+
+#[test]
+fn model_ik_params_are_the_robot_section() {
+    let mut cfg = Config::default();
+    cfg.robot.ik_damping = 0.03;
+    cfg.robot.ik_max_iters = 17;
+    cfg.robot.ik_tolerance_m = 2e-6;
+    cfg.robot.ik_orientation_tolerance_rad = 3e-5;
+    cfg.robot.ik_nullspace_gain = 0.07;
+    cfg.robot.neutral_q_rad[0] = 0.1;
+    let ik = Model::new(cfg.clone()).unwrap().ik;
+    assert_eq!(
+        ik,
+        IkParams {
+            damping: 0.03,
+            max_iters: 17,
+            tolerance_m: 2e-6,
+            orientation_tolerance_rad: 3e-5,
+            nullspace_gain: 0.07,
+            neutral_q_rad: cfg.robot.neutral_q_rad,
+        }
+    );
+}
+
+#[test]
+fn neutral_pose_is_top_down() {
+    let cfg = Config::default();
+    let fk = forward(&cfg.robot.neutral_q_rad, &Vector3::zeros());
+    let err = rotation_error(&top_down(), &fk.ee.rot).norm();
+    assert!(err < 0.01, "neutral EE orientation is {err} rad from top-down");
+}
+
+#[test]
+fn rotation_error_is_the_rotation_vector() {
+    let target = top_down();
+    for angle in [0.0, 1e-12, 1e-6, 0.3, 3.0, std::f64::consts::PI] {
+        let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+        let r = nalgebra::Rotation3::from_scaled_axis(axis * angle).into_inner();
+        let e = rotation_error(&target, &(r.transpose() * target));
+        assert!(e.iter().all(|x| x.is_finite()));
+        assert!((e.norm() - angle).abs() < 1e-9, "{angle}: {}", e.norm());
+        if angle > 1e-3 {
+            assert!((e.normalize().dot(&axis).abs() - 1.0).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn jacobian_matches_finite_differences() {
+    let q = Config::default().robot.neutral_q_rad;
+    let j = jacobian(&forward(&q, &Vector3::zeros()));
+    let h = 1e-6;
+    for i in 0..7 {
+        let mut qp = q;
+        qp[i] += h;
+        let d = (forward(&qp, &Vector3::zeros()).ee.pos - forward(&q, &Vector3::zeros()).ee.pos) / h;
+        for r in 0..3 {
+            assert!((d[r] - j[(r, i)]).abs() < 1e-5, "J[{r},{i}]");
+        }
+    }
 }

@@ -362,7 +362,7 @@ fn every_retargeter_beats_none_at_large_shifts_with_a_clean_sensor() {
 
 #[test]
 fn kd_tree_nearest_neighbours_equal_brute_force() {
-    use ulag::perception::icp::{nearest_neighbours_kd, nearest_neighbours_ref};
+    use ulag::perception::kdtree::{nearest_neighbours_kd, nearest_neighbours_ref};
     let mut rng = rand::rngs::StdRng::seed_from_u64(12);
     for trial in 0..20 {
         let n = rng.random_range(1..400);

@@ -99,7 +99,7 @@ impl Backend for CpuBackend {
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
             .par_iter()
-            .map(|j| crate::perception::icp::nearest_neighbours_kd(j.query, j.reference, j.max_d2))
+            .map(|j| crate::perception::kdtree::nearest_neighbours_kd(j.query, j.reference, j.max_d2))
             .collect())
     }
 

@@ -71,7 +71,7 @@ pub trait Backend: Send + Sync {
 
     /// ICP correspondence search: for each job, (index, squared distance) of the nearest
     /// reference point of every query point within the job's radius, ties to the lowest
-    /// index, `icp::NO_MATCH` where none — exactly [`crate::perception::icp::nearest_neighbours_ref`].
+    /// index, [`crate::perception::kdtree::NO_MATCH`] where none — exactly [`crate::perception::kdtree::nearest_neighbours_ref`].
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>>;
 
     /// Seed the first `axes` coordinates of each job's particles around its measurement

@@ -187,8 +187,8 @@ pub fn dump_frames(model: &Model, dir: &Path, out: &EpisodeOutput) -> Result<()>
         let stale = out
             .frames
             .iter()
-            .rfind(|f| f.purpose != "fresh" && f.proxy.valid);
-        let fresh = out.frames.iter().find(|f| f.purpose == "fresh");
+            .rfind(|f| f.purpose != crate::pipeline::CapturePurpose::Fresh && f.proxy.valid);
+        let fresh = out.frames.iter().find(|f| f.purpose == crate::pipeline::CapturePurpose::Fresh);
         let name = |f: Option<&FrameRecord>| f.map(|f| format!("frame_{}_cloud.ply", f.index));
         let mut v =
             serde_json::to_value(r).map_err(|e| encode_err(&dir.join("retarget.json"), e))?;

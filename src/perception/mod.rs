@@ -2,5 +2,6 @@
 //! k-d tree correspondences, and the particle filter of UAR-PF.
 
 pub mod icp;
+pub mod kdtree;
 pub mod pf;
 pub mod proxy;

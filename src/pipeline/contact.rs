@@ -1,12 +1,55 @@
 //! Stage 4, contact: landing, closing and pushes against the cube; a captured cube follows.
 
-use crate::pipeline::motion::track;
 use nalgebra::Vector3;
 use rayon::prelude::*;
+use serde::Serialize;
 
 use crate::pipeline::model::*;
+use crate::pipeline::motion::track;
 use crate::pipeline::state::*;
 use crate::sim::contact::{self, GraspEvent, HandState};
+
+/// What the contact stage saw in one tick, as written to traces. Where several apply in one
+/// tick the later check wins: top, then push, then grasp or pads, then table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactFlag {
+    /// No contact.
+    None,
+    /// The cube is held and follows the EE.
+    Held,
+    /// A finger rests on the cube's top: the descent is blocked.
+    Top,
+    /// The gripper pushed the cube sideways.
+    Push,
+    /// A closing reached the cube (captured, under-reach or edge pinch).
+    Grasp,
+    /// The closing pads centred the cube without grasping it yet.
+    Pads,
+    /// The finger tips rest on the table.
+    Table,
+}
+
+impl ContactFlag {
+    /// The name written to traces.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ContactFlag::None => "none",
+            ContactFlag::Held => "held",
+            ContactFlag::Top => "top",
+            ContactFlag::Push => "push",
+            ContactFlag::Grasp => "grasp",
+            ContactFlag::Pads => "pads",
+            ContactFlag::Table => "table",
+        }
+    }
+}
+
+impl std::fmt::Display for ContactFlag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// Stage 4: contact.
 pub fn stage_contact(model: &Model, st: &mut BatchState) {
@@ -25,11 +68,11 @@ pub fn stage_contact(model: &Model, st: &mut BatchState) {
             if task.done {
                 return;
             }
-            *flag = "none";
+            *flag = ContactFlag::None;
             if cube.held {
                 cube.pose.center = Vector3::from(robot.ee) + Vector3::from(cube.offset);
                 cube.blocked_ticks = 0;
-                *flag = "held";
+                *flag = ContactFlag::Held;
                 return;
             }
             let table_floor = cfg.gripper.finger_tip_below_ee_m;
@@ -47,14 +90,14 @@ pub fn stage_contact(model: &Model, st: &mut BatchState) {
                 if let Some(floor) = step.ee_z_floor {
                     blocked = true;
                     events.landed_on_top_tick.get_or_insert(tick);
-                    *flag = "top";
+                    *flag = ContactFlag::Top;
                     if robot.ee[2] < floor {
                         robot.cmd[2] = floor;
                         track(model, robot, outcome, task);
                     }
                 }
                 if step.push_m > 0.0 {
-                    *flag = "push";
+                    *flag = ContactFlag::Push;
                     events.push_total_m += step.push_m;
                     if events.push_total_m > cfg.contact.push_event_m
                         && events.side_contact_tick.is_none()
@@ -63,7 +106,7 @@ pub fn stage_contact(model: &Model, st: &mut BatchState) {
                     }
                 }
                 if let Some(g) = step.grasp {
-                    *flag = "grasp";
+                    *flag = ContactFlag::Grasp;
                     cube.close_event = Some(g);
                     match g {
                         GraspEvent::Captured => {
@@ -75,7 +118,7 @@ pub fn stage_contact(model: &Model, st: &mut BatchState) {
                         GraspEvent::EdgePinch => {}
                     }
                 } else if step.centering_m > 0.0 {
-                    *flag = "pads";
+                    *flag = ContactFlag::Pads;
                 }
             }
             if robot.cmd[2] < table_floor - 1e-9 && !task.done {
@@ -83,7 +126,7 @@ pub fn stage_contact(model: &Model, st: &mut BatchState) {
                 robot.cmd[2] = table_floor;
                 track(model, robot, outcome, task);
                 blocked = true;
-                *flag = "table";
+                *flag = ContactFlag::Table;
             }
             cube.blocked_ticks = if blocked { cube.blocked_ticks + 1 } else { 0 };
         });

@@ -1,14 +1,16 @@
-//! The gripper FSM: phases, waypoint steps, the plan and retarget queues, and stage 5
-//! (arrival, the trigger, gripper waits, outcomes, jams and timeouts).
+//! The gripper FSM, the one place where a task advances: its phases, waypoint steps, the
+//! plan and retarget queues, which capture a task is due, the transitions the other stages
+//! call (plan made, retarget update, instantaneous gripper commands, an episode ending), and
+//! stage 5 itself (arrival, the trigger, gripper waits, outcomes, jams and timeouts).
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::pipeline::model::*;
+use crate::pipeline::outcome::{Events, Outcome};
 use crate::pipeline::state::*;
-use crate::pipeline::outcome::Outcome;
-use crate::retarget::Goals;
+use crate::retarget::{Goals, Needs};
 use crate::sim::contact::GraspEvent;
 
 /// Phases as written to traces.
@@ -46,6 +48,66 @@ impl Phase {
     }
 }
 
+/// The phase a trace row shows: the task's phase, or `lag` while the injected lag runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TracePhase {
+    Task(Phase),
+    /// After the trigger, before the retarget update (see [`TaskState::in_lag`]).
+    Lag,
+}
+
+impl TracePhase {
+    /// The name written to traces: the phase's name, or "lag".
+    pub fn name(&self) -> &'static str {
+        match self {
+            TracePhase::Task(p) => p.name(),
+            TracePhase::Lag => "lag",
+        }
+    }
+}
+
+impl std::fmt::Display for TracePhase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Serialize for TracePhase {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+/// Why a capture is taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CapturePurpose {
+    /// The first capture, repeated every tick until its proxy is valid: the plan comes from it.
+    Plan,
+    /// One every `camera.period_ticks` during the approach (for modes that need them):
+    /// refreshes C_stale and feeds the PF.
+    Approach,
+    /// The capture after the lag, C_fresh, taken at the start of the retarget tick.
+    Fresh,
+}
+
+impl CapturePurpose {
+    /// The name written to frame dumps: "plan", "approach" or "fresh".
+    pub fn name(&self) -> &'static str {
+        match self {
+            CapturePurpose::Plan => "plan",
+            CapturePurpose::Approach => "approach",
+            CapturePurpose::Fresh => "fresh",
+        }
+    }
+}
+
+impl std::fmt::Display for CapturePurpose {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// One step of the gripper FSM's waypoint queue.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Step {
@@ -65,14 +127,18 @@ pub enum Step {
     Finish,
 }
 
-/// Task (FSM) state of one environment.
+/// Task (FSM) state of one environment. Ticks are control ticks.
 #[derive(Debug, Clone)]
 pub struct TaskState {
+    /// The waypoint queue in force and the index of the current step.
     pub steps: Vec<Step>,
     pub at: usize,
+    /// The goals the queue was built from (world, m); `None` until the plan.
     pub goals: Option<Goals>,
     pub phase: Phase,
+    /// The tick of the capture the plan came from.
     pub plan_tick: Option<u32>,
+    /// The first arrival at the pre-grasp, which fired the Shift×Lag stressor.
     pub trigger_tick: Option<u32>,
     /// The tick whose start holds the fresh capture and the one retarget update.
     pub retarget_tick: Option<u32>,
@@ -81,10 +147,114 @@ pub struct TaskState {
 }
 
 impl TaskState {
+    /// The task before its plan: no queue, waiting for the first valid capture.
+    pub fn new() -> Self {
+        Self {
+            steps: Vec::new(),
+            at: 0,
+            goals: None,
+            phase: Phase::Plan,
+            plan_tick: None,
+            trigger_tick: None,
+            retarget_tick: None,
+            retargeted: false,
+            done: false,
+        }
+    }
+
     /// True during the injected lag: after the trigger, before the retarget update.
     pub fn in_lag(&self, tick: u32) -> bool {
         matches!((self.trigger_tick, self.retarget_tick), (Some(t), Some(r)) if tick > t && tick < r)
             && !self.retargeted
+    }
+
+    /// The phase a trace row of `tick` shows.
+    pub fn trace_phase(&self, tick: u32) -> TracePhase {
+        if self.done {
+            TracePhase::Task(Phase::Done)
+        } else if self.in_lag(tick) {
+            TracePhase::Lag
+        } else {
+            TracePhase::Task(self.phase)
+        }
+    }
+
+    /// End the episode with outcome `o`.
+    pub fn finish(&mut self, outcome: &mut Option<Outcome>, o: Outcome) {
+        *outcome = Some(o);
+        self.done = true;
+        self.phase = Phase::Done;
+    }
+
+    /// The capture this task is due at the start of `tick`, for a mode with `needs`: the
+    /// plan capture until one is valid, one every `camera.period_ticks` during the approach
+    /// (if the mode needs them), the fresh capture at the retarget tick. A task still without
+    /// a plan at `episode.initial_capture_ticks` ends as `no_detection` instead.
+    pub fn due_capture(
+        &mut self,
+        model: &Model,
+        needs: &Needs,
+        tick: u32,
+        outcome: &mut Option<Outcome>,
+    ) -> Option<CapturePurpose> {
+        if self.done {
+            return None;
+        }
+        let purpose = match (self.plan_tick, self.trigger_tick) {
+            (None, _) => CapturePurpose::Plan,
+            (Some(p), None)
+                if needs.approach_captures && (tick - p) % model.cfg.camera.period_ticks == 0 =>
+            {
+                CapturePurpose::Approach
+            }
+            _ if self.retarget_tick == Some(tick) => CapturePurpose::Fresh,
+            _ => return None,
+        };
+        if purpose == CapturePurpose::Plan && tick >= model.cfg.episode.initial_capture_ticks {
+            self.finish(outcome, Outcome::NoDetection);
+            return None;
+        }
+        Some(purpose)
+    }
+
+    /// The plan from the first valid capture (taken at `tick`): execute [`plan_steps`].
+    pub fn start_plan(&mut self, model: &Model, goals: Goals, tick: u32) {
+        self.steps = plan_steps(model, &goals);
+        self.at = 0;
+        self.goals = Some(goals);
+        self.plan_tick = Some(tick);
+    }
+
+    /// True if the one retarget update is due at `tick`.
+    pub fn retarget_due(&self, tick: u32) -> bool {
+        !self.done && self.retarget_tick == Some(tick)
+    }
+
+    /// The retarget update has been made (whatever it decided): the lag is over.
+    pub fn mark_retargeted(&mut self) {
+        self.retargeted = true;
+    }
+
+    /// New goals from the retarget update, reached from the EE at `ee` (world, m) by
+    /// [`retarget_steps`].
+    pub fn replan(&mut self, model: &Model, ee: &[f64; 3], goals: Goals, two_stage: bool) {
+        self.steps = retarget_steps(model, ee, &goals, two_stage);
+        self.at = 0;
+        self.goals = Some(goals);
+    }
+
+    /// The goal of the current step if it is a move (world, m).
+    pub fn current_goal(&self) -> Option<[f64; 3]> {
+        match self.steps.get(self.at) {
+            Some(Step::Move { goal, .. }) => Some(*goal),
+            _ => None,
+        }
+    }
+}
+
+impl Default for TaskState {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
@@ -206,15 +376,155 @@ fn arrived(ee: &[f64; 3], goal: &[f64; 3], tol: &[f64; 2]) -> bool {
     dxy <= tol[0] && (ee[2] - goal[2]).abs() <= tol[1]
 }
 
-fn finish(task: &mut TaskState, outcome: &mut Option<Outcome>, o: Outcome) {
-    *outcome = Some(o);
-    task.done = true;
-    task.phase = Phase::Done;
+/// Execute the instantaneous gripper commands at the head of the queue (opening releases a
+/// held cube onto the table and re-arms contact; closing clears the last grasp event), then
+/// return the active waypoint (world, m), if the current step is a move, and set the phase.
+pub(crate) fn active_target(
+    model: &Model,
+    task: &mut TaskState,
+    robot: &mut RobotState,
+    cube: &mut CubeState,
+) -> Option<[f64; 3]> {
+    while let Some(Step::Gripper { width, .. }) = task.steps.get(task.at).copied() {
+        robot.width_target = width;
+        if width > robot.width {
+            cube.ignore_until_open = false;
+            if cube.held {
+                cube.held = false;
+                cube.pose.center.z = model.cfg.scene.cube_edge_m / 2.0;
+            }
+        } else {
+            cube.close_event = None;
+        }
+        task.at += 1;
+    }
+    match task.steps.get(task.at) {
+        Some(Step::Move { goal, phase, .. }) => {
+            task.phase = *phase;
+            Some(*goal)
+        }
+        Some(Step::WaitGripper { phase }) => {
+            task.phase = *phase;
+            None
+        }
+        _ => None,
+    }
+}
+
+/// One environment's view for stage 5.
+struct FsmEnv<'a> {
+    task: &'a mut TaskState,
+    robot: &'a mut RobotState,
+    cube: &'a mut CubeState,
+    events: &'a mut Events,
+    outcome: &'a mut Option<Outcome>,
+    spec: &'a EpisodeSpec,
+    shift_dir: f64,
+}
+
+/// First arrival at the pre-grasp: the trigger. The lag starts; unless the cube is already
+/// held it jumps by r along the episode's shift direction (world xy).
+fn fire_trigger(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
+    let (task, cube, spec) = (&mut *env.task, &mut *env.cube, env.spec);
+    task.trigger_tick = Some(tick);
+    task.retarget_tick = Some(tick + model.lag_ticks(spec.lag_ms) + 1);
+    if !cube.held {
+        cube.pose.center.x += spec.shift_m * env.shift_dir.cos();
+        cube.pose.center.y += spec.shift_m * env.shift_dir.sin();
+    }
+}
+
+/// A gripper wait: advance once the gripper reached its opening or holds the cube. A closing
+/// on nothing ends the episode, except during the lag, where it is recorded as a premature
+/// closure and the queue goes on. Returns true if the episode ended.
+fn wait_gripper(env: &mut FsmEnv<'_>, tick: u32) -> bool {
+    let (task, robot, cube) = (&mut *env.task, &*env.robot, &*env.cube);
+    let closing = robot.width_target < robot.width_prev
+        || (robot.width_target == 0.0 && robot.width <= 0.0);
+    if cube.held && robot.width_target <= robot.width {
+        task.at += 1;
+    } else if closing && robot.width <= 0.0 {
+        let kind = match cube.close_event {
+            Some(GraspEvent::EdgePinch) => Outcome::EdgePinch,
+            Some(GraspEvent::UnderReach) => Outcome::UnderReach,
+            _ => Outcome::Miss,
+        };
+        if task.trigger_tick.is_some() && !task.retargeted {
+            env.events.premature_closure_tick.get_or_insert(tick);
+            task.at += 1;
+        } else {
+            task.finish(env.outcome, Outcome::label_failure(env.events, kind));
+            return true;
+        }
+    } else if !closing && robot.width >= robot.width_target {
+        task.at += 1;
+    }
+    false
+}
+
+/// The end of the queue: success if the released cube lies within tolerance of the place
+/// target, else the labelled failure.
+fn judge(model: &Model, env: &mut FsmEnv<'_>) {
+    let cfg = &model.cfg;
+    let p = &cfg.scene.place_xy_m;
+    let c = &env.cube.pose.center;
+    let err = ((c.x - p[0]).powi(2) + (c.y - p[1]).powi(2)).sqrt();
+    let o = if !env.cube.held && err <= cfg.episode.place_tolerance_m {
+        Outcome::Success
+    } else {
+        Outcome::label_failure(env.events, Outcome::Miss)
+    };
+    env.task.finish(env.outcome, o);
+}
+
+/// A descent blocked for `contact.jam_abort_ticks` (outside the lag) ends as a jam (or a
+/// guard fallback); the last tick of the episode ends it as a timeout.
+fn abort_checks(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
+    let cfg = &model.cfg;
+    if env.cube.blocked_ticks >= cfg.contact.jam_abort_ticks && !env.task.in_lag(tick) {
+        let o = if env.events.guard_rejected {
+            Outcome::GuardFallback
+        } else {
+            Outcome::Jam
+        };
+        env.task.finish(env.outcome, o);
+    } else if tick + 1 >= cfg.episode.max_ticks {
+        env.task.finish(env.outcome, Outcome::Timeout);
+    }
+}
+
+/// Stage 5 for one environment.
+fn step_fsm(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
+    if env.task.done {
+        return;
+    }
+    let robot = &mut *env.robot;
+    robot.travel += (Vector3::from(robot.ee) - Vector3::from(robot.ee_prev)).norm();
+    match env.task.steps.get(env.task.at).copied() {
+        Some(Step::Move {
+            goal, tol, trigger, ..
+        }) if arrived(&env.robot.ee, &goal, &tol) => {
+            env.task.at += 1;
+            if trigger && env.task.trigger_tick.is_none() {
+                fire_trigger(model, env, tick);
+            }
+        }
+        Some(Step::WaitGripper { .. }) => {
+            if wait_gripper(env, tick) {
+                return;
+            }
+        }
+        Some(Step::Finish) => {
+            judge(model, env);
+            return;
+        }
+        _ => {}
+    }
+    abort_checks(model, env, tick);
 }
 
 /// Stage 5: the FSM — arrival, the trigger, gripper waits, outcomes, jams and timeouts.
 pub fn stage_fsm(model: &Model, st: &mut BatchState) {
-    let cfg = &model.cfg;
     let tick = st.tick;
     (
         st.task.par_iter_mut(),
@@ -227,69 +537,15 @@ pub fn stage_fsm(model: &Model, st: &mut BatchState) {
     )
         .into_par_iter()
         .for_each(|(task, robot, cube, events, outcome, spec, dir)| {
-            if task.done {
-                return;
-            }
-            robot.travel += (Vector3::from(robot.ee) - Vector3::from(robot.ee_prev)).norm();
-            match task.steps.get(task.at).copied() {
-                Some(Step::Move {
-                    goal, tol, trigger, ..
-                }) if arrived(&robot.ee, &goal, &tol) => {
-                    task.at += 1;
-                    if trigger && task.trigger_tick.is_none() {
-                        task.trigger_tick = Some(tick);
-                        task.retarget_tick = Some(tick + model.lag_ticks(spec.lag_ms) + 1);
-                        if !cube.held {
-                            cube.pose.center.x += spec.shift_m * dir.cos();
-                            cube.pose.center.y += spec.shift_m * dir.sin();
-                        }
-                    }
-                }
-                Some(Step::WaitGripper { .. }) => {
-                    let closing = robot.width_target < robot.width_prev
-                        || (robot.width_target == 0.0 && robot.width <= 0.0);
-                    if cube.held && robot.width_target <= robot.width {
-                        task.at += 1;
-                    } else if closing && robot.width <= 0.0 {
-                        let kind = match cube.close_event {
-                            Some(GraspEvent::EdgePinch) => Outcome::EdgePinch,
-                            Some(GraspEvent::UnderReach) => Outcome::UnderReach,
-                            _ => Outcome::Miss,
-                        };
-                        if task.trigger_tick.is_some() && !task.retargeted {
-                            events.premature_closure_tick.get_or_insert(tick);
-                            task.at += 1;
-                        } else {
-                            finish(task, outcome, Outcome::label_failure(events, kind));
-                            return;
-                        }
-                    } else if !closing && robot.width >= robot.width_target {
-                        task.at += 1;
-                    }
-                }
-                Some(Step::Finish) => {
-                    let p = &cfg.scene.place_xy_m;
-                    let c = &cube.pose.center;
-                    let err = ((c.x - p[0]).powi(2) + (c.y - p[1]).powi(2)).sqrt();
-                    let o = if !cube.held && err <= cfg.episode.place_tolerance_m {
-                        Outcome::Success
-                    } else {
-                        Outcome::label_failure(events, Outcome::Miss)
-                    };
-                    finish(task, outcome, o);
-                    return;
-                }
-                _ => {}
-            }
-            if cube.blocked_ticks >= cfg.contact.jam_abort_ticks && !task.in_lag(tick) {
-                let o = if events.guard_rejected {
-                    Outcome::GuardFallback
-                } else {
-                    Outcome::Jam
-                };
-                finish(task, outcome, o);
-            } else if tick + 1 >= cfg.episode.max_ticks {
-                finish(task, outcome, Outcome::Timeout);
-            }
+            let mut env = FsmEnv {
+                task,
+                robot,
+                cube,
+                events,
+                outcome,
+                spec,
+                shift_dir: *dir,
+            };
+            step_fsm(model, &mut env, tick);
         });
 }

@@ -2,10 +2,10 @@
 
 use rayon::prelude::*;
 
+use crate::pipeline::fsm::{Phase, TracePhase};
 use crate::pipeline::model::*;
-use crate::pipeline::state::*;
-use crate::pipeline::fsm::*;
 use crate::pipeline::output::*;
+use crate::pipeline::state::*;
 
 /// Stage 6: trace rows.
 pub fn stage_log(model: &Model, st: &mut BatchState) {
@@ -21,31 +21,21 @@ pub fn stage_log(model: &Model, st: &mut BatchState) {
     )
         .into_par_iter()
         .for_each(|(trace, task, robot, cube, flag, outcome)| {
-            if task.done && outcome.is_some() && trace.last().is_some_and(|r| r.phase == "done") {
+            let done = TracePhase::Task(Phase::Done);
+            if task.done && outcome.is_some() && trace.last().is_some_and(|r| r.phase == done) {
                 return;
             }
-            let goal = match task.steps.get(task.at) {
-                Some(Step::Move { goal, .. }) => *goal,
-                _ => robot.cmd,
-            };
-            let phase = if task.done {
-                "done"
-            } else if task.in_lag(tick) {
-                "lag"
-            } else {
-                task.phase.name()
-            };
             trace.push(TraceRow {
                 tick,
                 t_s: tick as f64 * dt,
-                phase,
+                phase: task.trace_phase(tick),
                 q: robot.q,
                 ee: robot.ee,
-                goal,
+                goal: task.current_goal().unwrap_or(robot.cmd),
                 gripper_width_m: robot.width,
                 cube: cube.pose.center.into(),
                 cube_yaw: cube.pose.yaw,
-                contact: flag,
+                contact: *flag,
             });
         });
 }

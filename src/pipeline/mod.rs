@@ -31,6 +31,8 @@ pub mod output;
 mod retarget;
 pub mod state;
 
+pub use contact::ContactFlag;
+pub use fsm::{CapturePurpose, Phase, TracePhase};
 pub use model::{EpisodeSpec, Model};
 pub use output::{EpisodeOutput, EpisodeRecord, FrameRecord, RetargetReport, TraceRow};
 pub use state::BatchState;

@@ -3,14 +3,14 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
-use crate::config::Config;
+use crate::config::{Config, RobotConfig};
 use crate::error::{Error, Result};
 use crate::perception::pf::PfParams;
 use crate::retarget::Mode;
 use crate::sim::camera::Camera;
 use crate::sim::raycast::CameraPod;
 use crate::sim::rng::{CounterRng, Stream};
-use crate::sim::robot::{self as kinematics};
+use crate::sim::robot::{self as kinematics, IkParams};
 use crate::sim::scene::CubePose;
 
 /// Read-only data shared by every environment.
@@ -25,6 +25,8 @@ pub struct Model {
     pub ee_rot: Matrix3<f64>,
     /// Particle-filter parameters.
     pub pf: PfParams,
+    /// IK parameters (from `[robot]`).
+    pub ik: IkParams,
 }
 
 impl Model {
@@ -38,6 +40,7 @@ impl Model {
             base: Vector3::from(cfg.scene.robot_base_m),
             ee_rot: kinematics::top_down(),
             pf: PfParams::from_config(&cfg.pf),
+            ik: ik_params(&cfg.robot),
             cfg,
         })
     }
@@ -95,6 +98,18 @@ impl Model {
             ));
         }
         Ok(())
+    }
+}
+
+/// The IK parameters of a `[robot]` section.
+pub fn ik_params(robot: &RobotConfig) -> IkParams {
+    IkParams {
+        damping: robot.ik_damping,
+        max_iters: robot.ik_max_iters,
+        tolerance_m: robot.ik_tolerance_m,
+        orientation_tolerance_rad: robot.ik_orientation_tolerance_rad,
+        nullspace_gain: robot.ik_nullspace_gain,
+        neutral_q_rad: robot.neutral_q_rad,
     }
 }
 

@@ -3,44 +3,11 @@
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
+use crate::pipeline::fsm::{active_target, TaskState};
 use crate::pipeline::model::*;
-use crate::pipeline::state::*;
-use crate::pipeline::fsm::*;
 use crate::pipeline::outcome::Outcome;
+use crate::pipeline::state::*;
 use crate::sim::robot::{self as kinematics};
-
-/// Advance instantaneous gripper commands; returns the active waypoint, if any.
-fn active_target(
-    model: &Model,
-    task: &mut TaskState,
-    robot: &mut RobotState,
-    cube: &mut CubeState,
-) -> Option<[f64; 3]> {
-    while let Some(Step::Gripper { width, .. }) = task.steps.get(task.at).copied() {
-        robot.width_target = width;
-        if width > robot.width {
-            cube.ignore_until_open = false;
-            if cube.held {
-                cube.held = false;
-                cube.pose.center.z = model.cfg.scene.cube_edge_m / 2.0;
-            }
-        } else {
-            cube.close_event = None;
-        }
-        task.at += 1;
-    }
-    match task.steps.get(task.at) {
-        Some(Step::Move { goal, phase, .. }) => {
-            task.phase = *phase;
-            Some(*goal)
-        }
-        Some(Step::WaitGripper { phase }) => {
-            task.phase = *phase;
-            None
-        }
-        _ => None,
-    }
-}
 
 /// Stage 3: servo, IK and FK.
 pub fn stage_servo_ik_fk(model: &Model, st: &mut BatchState) {
@@ -88,20 +55,16 @@ pub(crate) fn track(
     outcome: &mut Option<Outcome>,
     task: &mut TaskState,
 ) {
-    let cfg = &model.cfg;
     let sol = kinematics::solve_ik(
-        &cfg.robot,
+        &model.ik,
         &model.base,
         &robot.q,
         &Vector3::from(robot.cmd),
         &model.ee_rot,
-        cfg.robot.ik_max_iters,
     );
     robot.q = sol.q;
     robot.ee = kinematics::forward(&sol.q, &model.base).ee.pos.into();
-    if sol.pos_err > cfg.robot.unreachable_tolerance_m {
-        *outcome = Some(Outcome::Unreachable);
-        task.done = true;
-        task.phase = Phase::Done;
+    if sol.pos_err > model.cfg.robot.unreachable_tolerance_m {
+        task.finish(outcome, Outcome::Unreachable);
     }
 }

@@ -5,6 +5,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::perception::proxy::Proxy;
+use crate::pipeline::contact::ContactFlag;
+use crate::pipeline::fsm::{CapturePurpose, TracePhase};
 use crate::pipeline::model::*;
 use crate::pipeline::state::*;
 use crate::pipeline::outcome::{Events, Outcome};
@@ -80,16 +82,22 @@ pub struct EpisodeRecord {
 /// A state snapshot written per tick to a trace.
 #[derive(Debug, Clone, Serialize)]
 pub struct TraceRow {
+    /// Control tick and its time (s).
     pub tick: u32,
     pub t_s: f64,
-    pub phase: &'static str,
+    pub phase: TracePhase,
+    /// Joint angles (rad).
     pub q: JointVec,
+    /// EE position reached (world, m).
     pub ee: [f64; 3],
+    /// The active waypoint (world, m), or the servo command when none is active.
     pub goal: [f64; 3],
+    /// Pad opening (m).
     pub gripper_width_m: f64,
+    /// Cube centre (world, m) and yaw about world z (rad).
     pub cube: [f64; 3],
     pub cube_yaw: f64,
-    pub contact: &'static str,
+    pub contact: ContactFlag,
 }
 
 /// A full-resolution capture kept for `--dump-frames`.
@@ -97,8 +105,8 @@ pub struct TraceRow {
 pub struct FrameRecord {
     pub index: usize,
     pub tick: u32,
-    /// Why it was taken: "plan", "approach" or "fresh".
-    pub purpose: &'static str,
+    /// Why it was taken.
+    pub purpose: CapturePurpose,
     pub full: crate::sim::sensor::SensedFrame,
     /// The region the pipeline raycast and the cloud it produced.
     pub roi: Roi,

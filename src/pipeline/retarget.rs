@@ -1,54 +1,97 @@
 //! Stage 2, retarget: the one update after the lag, wrapped in the guard and the two-stage
 //! decision; ICP and PF run batched over every environment retargeting this tick.
 
-use crate::pipeline::capture::pf_job;
 use std::time::Instant;
 
 use crate::backend::Backend;
 use crate::error::Result;
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
+use crate::pipeline::capture::pf_job;
 use crate::pipeline::model::*;
-use crate::pipeline::state::*;
-use crate::pipeline::fsm::*;
 use crate::pipeline::output::*;
+use crate::pipeline::state::*;
 use crate::retarget::{
-    guard, two_stage_decision, GuardVerdict, Mode, Observation, PfReport, RetargetInput,
+    guard, two_stage_decision, GuardVerdict, Observation, PfReport, RetargetInput,
 };
+
+/// What the batched parts of the stage produced for the environments retargeting this tick
+/// (indexed like `due`), and their wall time per environment (ms).
+struct Batched {
+    verdict: Vec<GuardVerdict>,
+    /// The guard accepted, the cube is not held, the mode retargets and has goals to replace.
+    apply: Vec<bool>,
+    icp: Vec<Option<IcpResult>>,
+    pf: Vec<Option<PfReport>>,
+    guard_ms: f64,
+    icp_ms: f64,
+    pf_ms: f64,
+}
 
 /// Stage 2: the one retarget update, wrapped in the guard and the two-stage decision. The
 /// heavy parts run batched over every environment retargeting this tick: ICP registrations
 /// share one nearest-neighbour call per iteration, PF updates share the PF stages.
 pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState) -> Result<()> {
-    let cfg = &model.cfg;
     let tick = st.tick;
     let due: Vec<usize> = (0..st.len())
-        .filter(|&i| !st.task[i].done && st.task[i].retarget_tick == Some(tick))
+        .filter(|&i| st.task[i].retarget_due(tick))
         .collect();
     if due.is_empty() {
         return Ok(());
     }
     let t = Instant::now();
+    let (verdict, apply) = guard_verdicts(model, st, &due);
+    let guard_ms = t.elapsed().as_secs_f64() * 1e3 / due.len() as f64;
+    let (icp, icp_ms) = batched_icp(model, backend, st, &due, &apply)?;
+    let (pf, pf_ms) = batched_pf(model, backend, st, &due, &apply)?;
+    let batched = Batched {
+        verdict,
+        apply,
+        icp,
+        pf,
+        guard_ms,
+        icp_ms,
+        pf_ms,
+    };
+    for (k, &i) in due.iter().enumerate() {
+        apply_goals(model, st, i, k, &batched);
+    }
+    Ok(())
+}
+
+/// The guard's verdict on each due environment's fresh capture, and whether its update goes
+/// ahead; marks every due task retargeted (the lag is over whatever the verdict).
+fn guard_verdicts(model: &Model, st: &mut BatchState, due: &[usize]) -> (Vec<GuardVerdict>, Vec<bool>) {
     let mut verdict = vec![GuardVerdict::NoValidProxy; due.len()];
     let mut apply = vec![false; due.len()];
     for (k, &i) in due.iter().enumerate() {
-        st.task[i].retargeted = true;
+        st.task[i].mark_retargeted();
         let per = &st.perception[i];
         if let (Some(fresh), Some(trusted)) = (&per.fresh, &per.trusted) {
-            verdict[k] = guard(cfg, &fresh.proxy, trusted);
+            verdict[k] = guard(&model.cfg, &fresh.proxy, trusted);
         }
         apply[k] = verdict[k] == GuardVerdict::Accepted
             && !st.cube[i].held
-            && st.spec[i].mode != Mode::None
+            && st.spec[i].mode.retargeter().needs().retargets
             && per.stale.is_some()
             && st.task[i].goals.is_some();
     }
-    let guard_ms = t.elapsed().as_secs_f64() * 1e3 / due.len() as f64;
+    (verdict, apply)
+}
 
-    // Batched ICP: the stale cloud onto the fresh one.
+/// Batched ICP of the stale cloud onto the fresh one, for the applied updates whose mode needs
+/// the registration; results indexed like `due`, and the wall time per registration (ms).
+fn batched_icp(
+    model: &Model,
+    backend: &dyn Backend,
+    st: &BatchState,
+    due: &[usize],
+    apply: &[bool],
+) -> Result<(Vec<Option<IcpResult>>, f64)> {
     let t = Instant::now();
+    let cfg = &model.cfg;
     let icp_k: Vec<usize> = (0..due.len())
-        .filter(|&k| apply[k] && st.spec[due[k]].mode == Mode::Icp)
+        .filter(|&k| apply[k] && st.spec[due[k]].mode.retargeter().needs().icp_registration)
         .collect();
     let params = IcpParams {
         max_dist: cfg.icp.max_dist_m,
@@ -69,10 +112,20 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
     for (p, &k) in problems.iter().zip(&icp_k) {
         icp[k] = Some(p.result());
     }
-    let icp_ms = t.elapsed().as_secs_f64() * 1e3 / icp_k.len().max(1) as f64;
+    Ok((icp, t.elapsed().as_secs_f64() * 1e3 / icp_k.len().max(1) as f64))
+}
 
-    // Batched PF update with the fresh capture.
+/// Batched PF update with the fresh capture, for the applied updates whose mode keeps a PF
+/// belief; the beliefs indexed like `due`, and the wall time per update (ms).
+fn batched_pf(
+    model: &Model,
+    backend: &dyn Backend,
+    st: &mut BatchState,
+    due: &[usize],
+    apply: &[bool],
+) -> Result<(Vec<Option<PfReport>>, f64)> {
     let t = Instant::now();
+    let tick = st.tick;
     let pf_k: Vec<usize> = (0..due.len())
         .filter(|&k| apply[k] && st.pf_offset[due[k]].is_some())
         .collect();
@@ -80,20 +133,14 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
         .iter()
         .map(|&k| {
             let i = due[k];
-            let dt = (tick - st.pf_last_tick[i]) as f32 * cfg.dt() as f32;
+            let dt = (tick - st.pf_last_tick[i]) as f32 * model.cfg.dt() as f32;
             st.pf_last_tick[i] = tick;
             let fresh = st.perception[i]
                 .fresh
                 .as_ref()
                 .expect("guard accepted a fresh capture");
-            pf_job(
-                model,
-                &st.spec[i],
-                st.pf_offset[i].expect("filtered"),
-                tick,
-                dt,
-                &fresh.proxy,
-            )
+            let offset = st.pf_offset[i].expect("filtered");
+            pf_job(model, &st.spec[i], offset, tick, dt, &fresh.proxy)
         })
         .collect();
     let steps = backend.pf_update(&model.pf, &mut st.pf, &jobs)?;
@@ -105,79 +152,80 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
             particles: st.pf.n as u32,
         });
     }
-    let pf_ms = t.elapsed().as_secs_f64() * 1e3 / pf_k.len().max(1) as f64;
+    Ok((pf, t.elapsed().as_secs_f64() * 1e3 / pf_k.len().max(1) as f64))
+}
 
-    for (k, &i) in due.iter().enumerate() {
-        let t = Instant::now();
-        let (task, per, robot, spec) = (
-            &mut st.task[i],
-            &st.perception[i],
-            &st.robot[i],
-            &st.spec[i],
+/// Environment `i` (the `k`-th due): ask its retargeter for goals if the update goes ahead,
+/// decide two-stage or direct, replan, and keep the report.
+fn apply_goals(model: &Model, st: &mut BatchState, i: usize, k: usize, b: &Batched) {
+    let cfg = &model.cfg;
+    let t = Instant::now();
+    let (task, per, robot, spec) = (
+        &mut st.task[i],
+        &st.perception[i],
+        &st.robot[i],
+        &st.spec[i],
+    );
+    let retargeter = spec.mode.retargeter();
+    let mut r = RetargetReport {
+        mode: spec.mode,
+        tick: st.tick,
+        guard: b.verdict[k],
+        skipped: None,
+        stale_proxy: per.stale.as_ref().map(|o| o.proxy),
+        fresh_proxy: per.fresh.as_ref().map(|o| o.proxy),
+        goals_before: task.goals,
+        goals_after: None,
+        estimate: None,
+        margins: None,
+        two_stage: None,
+        detail: None,
+        compute_ms: 0.0,
+    };
+    let mut shared = b.guard_ms;
+    if st.cube[i].held {
+        r.skipped = Some("the cube was grasped during the lag".into());
+    } else if !retargeter.needs().retargets {
+        r.skipped = Some(format!("mode {} keeps the stale goals", spec.mode));
+    } else if !b.apply[k] {
+        st.events[i].guard_rejected = true;
+        r.skipped = Some("the guard discarded the fresh capture; the stale goals stay".into());
+    } else {
+        let (stale, fresh, current) = (
+            per.stale.as_ref().unwrap(),
+            per.fresh.as_ref().unwrap(),
+            task.goals.unwrap(),
         );
-        let mut r = RetargetReport {
-            mode: spec.mode,
-            tick,
-            guard: verdict[k],
-            skipped: None,
-            stale_proxy: per.stale.as_ref().map(|o| o.proxy),
-            fresh_proxy: per.fresh.as_ref().map(|o| o.proxy),
-            goals_before: task.goals,
-            goals_after: None,
-            estimate: None,
-            margins: None,
-            two_stage: None,
-            detail: None,
-            compute_ms: 0.0,
+        shared += if b.icp[k].is_some() { b.icp_ms } else { 0.0 }
+            + if b.pf[k].is_some() { b.pf_ms } else { 0.0 };
+        let input = RetargetInput {
+            stale,
+            fresh,
+            current: &current,
+            ee: robot.ee,
+            icp: b.icp[k].as_ref(),
+            belief: b.pf[k].as_ref(),
         };
-        let mut shared = guard_ms;
-        if st.cube[i].held {
-            r.skipped = Some("the cube was grasped during the lag".into());
-        } else if spec.mode == Mode::None {
-            r.skipped = Some("mode none keeps the stale goals".into());
-        } else if !apply[k] {
-            st.events[i].guard_rejected = true;
-            r.skipped = Some("the guard discarded the fresh capture; the stale goals stay".into());
-        } else {
-            let (stale, fresh, current) = (
-                per.stale.as_ref().unwrap(),
-                per.fresh.as_ref().unwrap(),
-                task.goals.unwrap(),
-            );
-            shared += if icp[k].is_some() { icp_ms } else { 0.0 }
-                + if pf[k].is_some() { pf_ms } else { 0.0 };
-            let input = RetargetInput {
-                stale,
-                fresh,
-                current: &current,
-                ee: robot.ee,
-                icp: icp[k].as_ref(),
-                belief: pf[k].as_ref(),
-            };
-            match spec.mode.retargeter().retarget(cfg, &input) {
-                Some(out) => {
-                    let reason = two_stage_decision(
-                        cfg,
-                        &robot.ee,
-                        robot.width,
-                        &current,
-                        &out.goals,
-                        &out.estimate,
-                    );
-                    task.steps = retarget_steps(model, &robot.ee, &out.goals, reason.fires());
-                    task.at = 0;
-                    task.goals = Some(out.goals);
-                    r.goals_after = Some(out.goals);
-                    r.estimate = Some(out.estimate);
-                    r.margins = Some(out.margins);
-                    r.two_stage = Some(reason);
-                    r.detail = Some(out.detail);
-                }
-                None => r.skipped = Some("the retargeter proposed no goals".into()),
+        match retargeter.retarget(cfg, &input) {
+            Some(out) => {
+                let reason = two_stage_decision(
+                    cfg,
+                    &robot.ee,
+                    robot.width,
+                    &current,
+                    &out.goals,
+                    &out.estimate,
+                );
+                task.replan(model, &robot.ee, out.goals, reason.fires());
+                r.goals_after = Some(out.goals);
+                r.estimate = Some(out.estimate);
+                r.margins = Some(out.margins);
+                r.two_stage = Some(reason);
+                r.detail = Some(out.detail);
             }
+            None => r.skipped = Some("the retargeter proposed no goals".into()),
         }
-        r.compute_ms = t.elapsed().as_secs_f64() * 1e3 + shared;
-        st.report[i] = Some(r);
     }
-    Ok(())
+    r.compute_ms = t.elapsed().as_secs_f64() * 1e3 + shared;
+    st.report[i] = Some(r);
 }

@@ -5,13 +5,12 @@
 use crate::error::Result;
 use crate::perception::pf::PfBatch;
 use crate::perception::proxy::Proxy;
+use crate::pipeline::contact::ContactFlag;
+use crate::pipeline::fsm::{CapturePurpose, TaskState};
 use crate::pipeline::model::*;
-use crate::pipeline::fsm::*;
-use crate::pipeline::output::*;
 use crate::pipeline::outcome::{Events, Outcome};
-use crate::retarget::{
-    Mode, Observation,
-};
+use crate::pipeline::output::*;
+use crate::retarget::Observation;
 use crate::sim::robot::{self as kinematics, JointVec};
 use crate::sim::scene::CubePose;
 
@@ -63,6 +62,30 @@ pub struct PerceptionState {
     pub points_per_capture: Vec<u32>,
 }
 
+impl PerceptionState {
+    /// Keep a capture taken for `purpose`: a valid plan capture becomes the plan, the trusted
+    /// reference of the guard and C_stale; a valid approach capture refreshes C_stale; the
+    /// fresh capture is kept whatever its proxy (the guard judges it). Invalid plan and
+    /// approach captures are dropped.
+    pub fn store(&mut self, purpose: CapturePurpose, obs: Observation) {
+        match purpose {
+            CapturePurpose::Plan => {
+                if obs.proxy.valid {
+                    self.trusted = Some(obs.proxy);
+                    self.plan = Some(obs.clone());
+                    self.stale = Some(obs);
+                }
+            }
+            CapturePurpose::Approach => {
+                if obs.proxy.valid {
+                    self.stale = Some(obs);
+                }
+            }
+            CapturePurpose::Fresh => self.fresh = Some(obs),
+        }
+    }
+}
+
 /// The struct-of-arrays state of a batch: column `i` of every field is environment `i`.
 pub struct BatchState {
     pub tick: u32,
@@ -72,15 +95,17 @@ pub struct BatchState {
     pub cube: Vec<CubeState>,
     pub task: Vec<TaskState>,
     pub perception: Vec<PerceptionState>,
-    /// Particle-filter states of the `uar-pf` environments; `pf_offset[i]` is environment
-    /// i's first particle (None for other modes), `pf_last_tick[i]` its last update.
+    /// Particle-filter states of the environments whose mode needs a PF belief;
+    /// `pf_offset[i]` is environment i's first particle (None for the other modes),
+    /// `pf_last_tick[i]` its last update.
     pub pf: PfBatch,
     pub pf_offset: Vec<Option<u32>>,
     pub pf_last_tick: Vec<u32>,
     pub events: Vec<Events>,
     pub outcome: Vec<Option<Outcome>>,
     pub report: Vec<Option<RetargetReport>>,
-    pub contact_flag: Vec<&'static str>,
+    /// What the contact stage saw this tick (for traces).
+    pub contact_flag: Vec<ContactFlag>,
     pub trace: Vec<Vec<TraceRow>>,
     pub frames: Vec<Vec<FrameRecord>>,
 }
@@ -101,7 +126,7 @@ impl BatchState {
         let pf_offset = specs
             .iter()
             .map(|s| {
-                (s.mode == Mode::UarPf).then(|| {
+                s.mode.retargeter().needs().pf_belief.then(|| {
                     pf_envs += 1;
                     ((pf_envs - 1) * n_particles) as u32
                 })
@@ -135,20 +160,7 @@ impl BatchState {
                     blocked_ticks: 0,
                 })
                 .collect(),
-            task: vec![
-                TaskState {
-                    steps: Vec::new(),
-                    at: 0,
-                    goals: None,
-                    phase: Phase::Plan,
-                    plan_tick: None,
-                    trigger_tick: None,
-                    retarget_tick: None,
-                    retargeted: false,
-                    done: false,
-                };
-                n
-            ],
+            task: vec![TaskState::new(); n],
             perception: (0..n).map(|_| PerceptionState::default()).collect(),
             pf: PfBatch::new(pf_envs, n_particles),
             pf_offset,
@@ -156,7 +168,7 @@ impl BatchState {
             events: vec![Events::default(); n],
             outcome: vec![None; n],
             report: vec![None; n],
-            contact_flag: vec!["none"; n],
+            contact_flag: vec![ContactFlag::None; n],
             trace: vec![Vec::new(); n],
             frames: (0..n).map(|_| Vec::new()).collect(),
         })
@@ -170,10 +182,5 @@ impl BatchState {
     /// True if the batch holds no environment.
     pub fn is_empty(&self) -> bool {
         self.spec.is_empty()
-    }
-
-    /// True once every episode has an outcome.
-    pub fn all_done(&self) -> bool {
-        self.task.iter().all(|t| t.done)
     }
 }

@@ -1,7 +1,7 @@
 //! `icp` (paper §II-D.2): transport the stale pre-grasp through the registration of the
 //! stale cloud onto the fresh one; grasp and post from the latest proxy.
 
-use super::{goals_at, Margins, Mode, RetargetDetail, RetargetInput, RetargetOutput, Retargeter};
+use super::{goals_at, Margins, Needs, RetargetDetail, RetargetInput, RetargetOutput, Retargeter};
 use crate::config::Config;
 
 /// ICP retargeting. If registration fell back (too few points or correspondences, a
@@ -11,11 +11,13 @@ use crate::config::Config;
 pub struct IcpRetarget;
 
 impl Retargeter for IcpRetarget {
-    fn uses_approach_captures(&self) -> bool {
-        true
-    }
-    fn mode(&self) -> Mode {
-        Mode::Icp
+    fn needs(&self) -> Needs {
+        Needs {
+            retargets: true,
+            approach_captures: true,
+            icp_registration: true,
+            pf_belief: false,
+        }
     }
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {
         let reg = input.icp?;

@@ -1,18 +1,24 @@
-//! The retargeting map R(C_stale, C_fresh, state) → (g_pre, g_grasp, g_post) of paper §II-D,
-//! its goal geometry (§II-C), the shared vision guard and the two-stage decision (§II-E).
+//! The retargeting map R(C_stale, C_fresh, state) → (g_pre, g_grasp, g_post) of paper §II-D
+//! and its goal geometry (§II-C); the shared vision guard and the two-stage decision (§II-E)
+//! sit beside it in [`guard`](mod@guard) and [`two_stage`].
 //!
 //! Every mode implements [`Retargeter`]; the episode wraps each call in the same guard and
-//! the same two-stage waypointing, so modes differ only in the goals they propose.
+//! the same two-stage waypointing, so modes differ only in the goals they propose and in
+//! what they declare they need ([`Needs`]).
 
+pub mod guard;
 mod icp;
 mod nearest;
+pub mod two_stage;
 mod uar;
 
+pub use guard::{guard, GuardVerdict};
 pub use icp::IcpRetarget;
 pub use nearest::{Nearest, NoRetarget};
+pub use two_stage::{two_stage_decision, TwoStageReason};
 pub use uar::{uar_margins, Uar, UarPf};
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::config::Config;
@@ -175,116 +181,30 @@ pub struct RetargetOutput {
     pub detail: RetargetDetail,
 }
 
+/// What a mode needs from the pipeline besides the stale and fresh observations. The
+/// pipeline asks for this instead of testing which mode an episode runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Needs {
+    /// The mode proposes new goals at all; `false` keeps the stale goals (and the retarget
+    /// report says so).
+    pub retargets: bool,
+    /// The captures taken every `camera.period_ticks` during the approach (they refresh
+    /// C_stale and feed the PF). Modes that do not need them are spared them; their
+    /// outcomes are the same either way, because every random draw is keyed by tick.
+    pub approach_captures: bool,
+    /// The batched ICP registration of the stale cloud onto the fresh one
+    /// ([`RetargetInput::icp`]).
+    pub icp_registration: bool,
+    /// A particle-filter belief, initialised at the plan capture and updated at every valid
+    /// capture after it ([`RetargetInput::belief`]).
+    pub pf_belief: bool,
+}
+
 /// A realisation of the retargeting map, asked for goals exactly once per episode,
 /// immediately after the injected lag.
 pub trait Retargeter: Send + Sync {
-    /// The mode this retargeter implements.
-    fn mode(&self) -> Mode;
+    /// What the pipeline must compute for this mode.
+    fn needs(&self) -> Needs;
     /// New goals, or `None` to keep executing the current ones.
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput>;
-    /// Whether this mode uses the captures taken every `camera.period_ticks` during the
-    /// approach (the PF's belief, ICP's stale cloud). Modes that do not are spared them;
-    /// their outcomes are the same either way, because every random draw is keyed by tick.
-    fn uses_approach_captures(&self) -> bool {
-        false
-    }
-}
-
-/// The guard's verdict on a fresh capture.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GuardVerdict {
-    /// The fresh proxy is trusted.
-    Accepted,
-    /// The fresh frame was dropped or its proxy had too few points; fall back.
-    NoValidProxy,
-    /// The fresh proxy jumped by more than τ_xy or τ_z from the trusted reference.
-    Outlier,
-}
-
-/// The vision guard of §II-E: compare the fresh proxy with the trusted reference (m).
-pub fn guard(cfg: &Config, fresh: &Proxy, reference: &Proxy) -> GuardVerdict {
-    if !fresh.valid {
-        return GuardVerdict::NoValidProxy;
-    }
-    let dxy = Vector2::new(
-        fresh.center[0] - reference.center[0],
-        fresh.center[1] - reference.center[1],
-    )
-    .norm();
-    let dz = (fresh.center[2] - reference.center[2]).abs();
-    if dxy > cfg.guard.tau_xy_m || dz > cfg.guard.tau_z_m {
-        GuardVerdict::Outlier
-    } else {
-        GuardVerdict::Accepted
-    }
-}
-
-/// Why two-stage waypointing fired (or did not).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TwoStageReason {
-    /// Direct approach: the correction is small and the path clears the cube's sides.
-    Direct,
-    /// The XY correction exceeds the jump threshold.
-    LargeJump,
-    /// A finger would pass within the side margins of the cube on the direct path.
-    NearSide,
-    /// Two-stage is disabled in the config.
-    Disabled,
-}
-
-impl TwoStageReason {
-    /// True if the UP→XY→DOWN sequence is used.
-    pub fn fires(&self) -> bool {
-        matches!(self, TwoStageReason::LargeJump | TwoStageReason::NearSide)
-    }
-}
-
-/// Decide between two-stage and direct for moving from `ee` (opening `width`) to the new
-/// grasp, given the cube-centre estimate `est` (all world frame, m). The direct path is the
-/// straight line the servo follows; it is sampled every millimetre and a finger that passes
-/// below the estimated top plus the side band within `side_proximity` of the estimated
-/// cube footprint fires two-stage.
-pub fn two_stage_decision(
-    cfg: &Config,
-    ee: &[f64; 3],
-    width: f64,
-    old: &Goals,
-    new: &Goals,
-    est: &[f64; 3],
-) -> TwoStageReason {
-    if !cfg.two_stage.enabled {
-        return TwoStageReason::Disabled;
-    }
-    let jump = Vector2::new(new.grasp[0] - old.grasp[0], new.grasp[1] - old.grasp[1]).norm();
-    if jump > cfg.two_stage.jump_threshold_m {
-        return TwoStageReason::LargeJump;
-    }
-    let a = Vector3::from(*ee);
-    let b = Vector3::from(new.grasp);
-    let len = (b - a).norm();
-    let steps = (len / 1e-3).ceil().max(1.0) as usize;
-    let half = cfg.scene.cube_edge_m / 2.0;
-    let top = est[2] + half;
-    let r = cfg.gripper.finger_radius_m + cfg.two_stage.side_proximity_m;
-    let cube = crate::sim::scene::CubePose {
-        center: Vector3::from(*est),
-        yaw: 0.0,
-    };
-    // The gripper opens to its maximum before descending.
-    let w = width.max(cfg.gripper.max_width_m);
-    for i in 0..=steps {
-        let p = a + (b - a) * (i as f64 / steps as f64);
-        let (tip, _) = crate::sim::contact::finger_z(cfg, p.z);
-        if tip >= top + cfg.two_stage.side_band_m {
-            continue;
-        }
-        for f in crate::sim::contact::finger_xy(cfg, &p, w) {
-            if crate::sim::contact::push_off_disc(&cube, half, f, r).is_some() {
-                return TwoStageReason::NearSide;
-            }
-        }
-    }
-    TwoStageReason::Direct
 }

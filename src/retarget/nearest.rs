@@ -1,6 +1,6 @@
 //! `none` and `nearest` (paper §II-D.1).
 
-use super::{goals_at, Margins, Mode, RetargetDetail, RetargetInput, RetargetOutput, Retargeter};
+use super::{goals_at, Margins, Needs, RetargetDetail, RetargetInput, RetargetOutput, Retargeter};
 use crate::config::Config;
 
 /// The no-retarget baseline: the stale goals stay in force.
@@ -8,8 +8,8 @@ use crate::config::Config;
 pub struct NoRetarget;
 
 impl Retargeter for NoRetarget {
-    fn mode(&self) -> Mode {
-        Mode::None
+    fn needs(&self) -> Needs {
+        Needs::default()
     }
     fn retarget(&self, _cfg: &Config, _input: &RetargetInput<'_>) -> Option<RetargetOutput> {
         None
@@ -21,8 +21,11 @@ impl Retargeter for NoRetarget {
 pub struct Nearest;
 
 impl Retargeter for Nearest {
-    fn mode(&self) -> Mode {
-        Mode::Nearest
+    fn needs(&self) -> Needs {
+        Needs {
+            retargets: true,
+            ..Needs::default()
+        }
     }
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {
         let o = input.fresh.proxy.center_v();

@@ -1,6 +1,6 @@
 //! `uar` and `uar-pf` (paper §II-D.3, §II-D.4).
 
-use super::{goals_at, Margins, Mode, RetargetDetail, RetargetInput, RetargetOutput, Retargeter};
+use super::{goals_at, Margins, Needs, RetargetDetail, RetargetInput, RetargetOutput, Retargeter};
 use crate::config::Config;
 use nalgebra::Vector3;
 
@@ -26,8 +26,11 @@ pub fn uar_margins(cfg: &Config, sigma_xy: f64) -> Margins {
 pub struct Uar;
 
 impl Retargeter for Uar {
-    fn mode(&self) -> Mode {
-        Mode::Uar
+    fn needs(&self) -> Needs {
+        Needs {
+            retargets: true,
+            ..Needs::default()
+        }
     }
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {
         let p = &input.fresh.proxy;
@@ -47,11 +50,13 @@ impl Retargeter for Uar {
 pub struct UarPf;
 
 impl Retargeter for UarPf {
-    fn uses_approach_captures(&self) -> bool {
-        true
-    }
-    fn mode(&self) -> Mode {
-        Mode::UarPf
+    fn needs(&self) -> Needs {
+        Needs {
+            retargets: true,
+            approach_captures: true,
+            icp_registration: false,
+            pf_belief: true,
+        }
     }
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {
         let pf = input.belief?;

@@ -122,11 +122,6 @@ impl Camera {
         ))
     }
 
-    /// Back-project pixel (r, c) at z-depth `depth` to the world frame (m).
-    pub fn back_project(&self, r: u32, c: u32, depth: f64) -> Vector3<f64> {
-        self.world_from_camera.pos + self.ray_dir(r, c) * depth
-    }
-
     /// The region of interest for a convex object with the given world-frame corners: the
     /// bounding rectangle of their projections grown by `margin` pixels. Because the object
     /// is convex and every corner lies in front of the camera, every pixel whose ray hits

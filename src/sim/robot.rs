@@ -9,7 +9,6 @@
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 use std::f64::consts::FRAC_PI_2;
 
-use crate::config::RobotConfig;
 
 /// a_{i−1} of the modified-DH table (m).
 pub const DH_A: [f64; 7] = [0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088];
@@ -169,21 +168,38 @@ pub struct IkSolution {
     pub iters: u32,
 }
 
+/// Parameters of the damped-least-squares IK (built once from the config's `[robot]`
+/// section by the pipeline's model).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkParams {
+    /// DLS damping λ (m-equivalent).
+    pub damping: f64,
+    /// Iterations per solve at most.
+    pub max_iters: u32,
+    /// Stop once the position error is at most this (m) ...
+    pub tolerance_m: f64,
+    /// ... and the orientation error at most this (rad).
+    pub orientation_tolerance_rad: f64,
+    /// Gain of the null-space pull towards `neutral_q_rad` (first iteration only; 0 = off).
+    pub nullspace_gain: f64,
+    /// The posture the null-space term pulls towards (rad).
+    pub neutral_q_rad: JointVec,
+}
+
 /// Damped-least-squares IK for the EE position `target` (world, m) with the orientation
 /// `target_rot`, warm-started from `q0`. Joint limits are enforced by clamping each step;
-/// a null-space term (first iteration only) pulls towards `cfg.neutral_q_rad`. Never panics: an unreachable
-/// target returns the best found configuration with its residual error.
+/// a null-space term (first iteration only) pulls towards `ik.neutral_q_rad`. Never panics:
+/// an unreachable target returns the best found configuration with its residual error.
 pub fn solve_ik(
-    cfg: &RobotConfig,
+    ik: &IkParams,
     base: &Vector3<f64>,
     q0: &JointVec,
     target: &Vector3<f64>,
     target_rot: &Matrix3<f64>,
-    max_iters: u32,
 ) -> IkSolution {
     let mut q = SVector::<f64, 7>::from_column_slice(q0);
-    let neutral = SVector::<f64, 7>::from_column_slice(&cfg.neutral_q_rad);
-    let lambda2 = cfg.ik_damping * cfg.ik_damping;
+    let neutral = SVector::<f64, 7>::from_column_slice(&ik.neutral_q_rad);
+    let lambda2 = ik.damping * ik.damping;
     let mut iters = 0;
     loop {
         let qa: JointVec = q.into();
@@ -191,9 +207,7 @@ pub fn solve_ik(
         let ep = target - fk.ee.pos;
         let er = rotation_error(target_rot, &fk.ee.rot);
         let (pe, re) = (ep.norm(), er.norm());
-        if (pe <= cfg.ik_tolerance_m && re <= cfg.ik_orientation_tolerance_rad)
-            || iters >= max_iters
-        {
+        if (pe <= ik.tolerance_m && re <= ik.orientation_tolerance_rad) || iters >= ik.max_iters {
             return IkSolution {
                 q: qa,
                 pos_err: pe,
@@ -216,63 +230,14 @@ pub fn solve_ik(
         let mut dq = jpinv * e;
         // The posture pull acts once per solve: DLS's damped pseudo-inverse makes I − J⁺J an
         // inexact projector, so applying it every iteration would leave a task-space bias.
-        if iters == 0 && cfg.ik_nullspace_gain > 0.0 {
+        if iters == 0 && ik.nullspace_gain > 0.0 {
             let null = SMatrix::<f64, 7, 7>::identity() - jpinv * j;
-            dq += null * ((neutral - q) * cfg.ik_nullspace_gain);
+            dq += null * ((neutral - q) * ik.nullspace_gain);
         }
         q += dq;
         for (i, (lo, hi)) in JOINT_LIMITS.iter().enumerate() {
             q[i] = q[i].clamp(*lo, *hi);
         }
         iters += 1;
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn neutral_pose_is_top_down() {
-        let cfg = RobotConfig::default();
-        let fk = forward(&cfg.neutral_q_rad, &Vector3::zeros());
-        let err = rotation_error(&top_down(), &fk.ee.rot).norm();
-        assert!(
-            err < 0.01,
-            "neutral EE orientation is {err} rad from top-down"
-        );
-    }
-
-    #[test]
-    fn rotation_error_is_the_rotation_vector() {
-        let target = top_down();
-        for angle in [0.0, 1e-12, 1e-6, 0.3, 3.0, std::f64::consts::PI] {
-            let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
-            let r = nalgebra::Rotation3::from_scaled_axis(axis * angle).into_inner();
-            let e = rotation_error(&target, &(r.transpose() * target));
-            assert!(e.iter().all(|x| x.is_finite()));
-            assert!((e.norm() - angle).abs() < 1e-9, "{angle}: {}", e.norm());
-            if angle > 1e-3 {
-                assert!((e.normalize().dot(&axis).abs() - 1.0).abs() < 1e-9);
-            }
-        }
-    }
-
-    #[test]
-    fn jacobian_matches_finite_differences() {
-        let cfg = RobotConfig::default();
-        let q = cfg.neutral_q_rad;
-        let j = jacobian(&forward(&q, &Vector3::zeros()));
-        let h = 1e-6;
-        for i in 0..7 {
-            let mut qp = q;
-            qp[i] += h;
-            let d = (forward(&qp, &Vector3::zeros()).ee.pos
-                - forward(&q, &Vector3::zeros()).ee.pos)
-                / h;
-            for r in 0..3 {
-                assert!((d[r] - j[(r, i)]).abs() < 1e-5, "J[{r},{i}]");
-            }
-        }
     }
 }

@@ -1,0 +1,80 @@
+//! Two-stage waypointing of paper §II-E: after a retarget update, go UP to a safe height,
+//! across in XY, then DOWN, when the correction is large or the direct path would brush the
+//! cube's sides; otherwise go straight to the new grasp.
+
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+
+use super::Goals;
+use crate::config::Config;
+use crate::sim::contact;
+use crate::sim::scene::CubePose;
+
+/// Why two-stage waypointing fired (or did not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TwoStageReason {
+    /// Direct approach: the correction is small and the path clears the cube's sides.
+    Direct,
+    /// The XY correction exceeds the jump threshold.
+    LargeJump,
+    /// A finger would pass within the side margins of the cube on the direct path.
+    NearSide,
+    /// Two-stage is disabled in the config.
+    Disabled,
+}
+
+impl TwoStageReason {
+    /// True if the UP→XY→DOWN sequence is used.
+    pub fn fires(&self) -> bool {
+        matches!(self, TwoStageReason::LargeJump | TwoStageReason::NearSide)
+    }
+}
+
+/// Decide between two-stage and direct for moving from `ee` (opening `width`) to the new
+/// grasp, given the cube-centre estimate `est` (all world frame, m). The direct path is the
+/// straight line the servo follows; it is sampled every millimetre and a finger that passes
+/// below the estimated top plus the side band within `side_proximity` of the estimated
+/// cube footprint fires two-stage.
+pub fn two_stage_decision(
+    cfg: &Config,
+    ee: &[f64; 3],
+    width: f64,
+    old: &Goals,
+    new: &Goals,
+    est: &[f64; 3],
+) -> TwoStageReason {
+    if !cfg.two_stage.enabled {
+        return TwoStageReason::Disabled;
+    }
+    let jump = Vector2::new(new.grasp[0] - old.grasp[0], new.grasp[1] - old.grasp[1]).norm();
+    if jump > cfg.two_stage.jump_threshold_m {
+        return TwoStageReason::LargeJump;
+    }
+    let a = Vector3::from(*ee);
+    let b = Vector3::from(new.grasp);
+    let len = (b - a).norm();
+    let steps = (len / 1e-3).ceil().max(1.0) as usize;
+    let half = cfg.scene.cube_edge_m / 2.0;
+    let top = est[2] + half;
+    let r = cfg.gripper.finger_radius_m + cfg.two_stage.side_proximity_m;
+    let cube = CubePose {
+        center: Vector3::from(*est),
+        yaw: 0.0,
+    };
+    // The gripper opens to its maximum before descending.
+    let w = width.max(cfg.gripper.max_width_m);
+    for i in 0..=steps {
+        let p = a + (b - a) * (i as f64 / steps as f64);
+        let (tip, _) = contact::finger_z(cfg, p.z);
+        if tip >= top + cfg.two_stage.side_band_m {
+            continue;
+        }
+        for f in contact::finger_xy(cfg, &p, w) {
+            if contact::push_off_disc(&cube, half, f, r).is_some() {
+                return TwoStageReason::NearSide;
+            }
+        }
+    }
+    TwoStageReason::Direct
+}
