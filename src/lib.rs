@@ -28,7 +28,8 @@ pub use pipeline::{
 };
 pub use retarget::Mode;
 
-/// Run one episode on the CPU reference backend.
+/// Run one episode on the CPU backend ([`backend::CpuBackend`]: rayon and k-d trees, held
+/// to [`backend::ReferenceBackend`], the stages' definition, by the parity suite).
 pub fn run_episode(model: &Model, spec: EpisodeSpec, opts: &RunOptions) -> Result<EpisodeOutput> {
     let (mut out, _) = run_batch(model, &backend::CpuBackend, &[spec], opts)?;
     Ok(out.remove(0))

@@ -3,7 +3,7 @@
 //! thread counts.
 
 use ulag::backend::CpuBackend;
-use ulag::pipeline::{EpisodeOutput, Model};
+use ulag::pipeline::{CapturePurpose, ContactFlag, EpisodeOutput, Model, Phase, TracePhase};
 use ulag::{run_batch, run_episode, Config, EpisodeSpec, Mode, Outcome, RunOptions};
 
 fn spec(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32, dir_deg: Option<f64>) -> EpisodeSpec {
@@ -185,4 +185,75 @@ fn paired_seeds_share_the_initial_pose_and_direction_across_modes() {
         spec(Mode::None, 2.0, 0.0, 0, None).draws(&cfg),
         spec(Mode::None, 2.0, 0.0, 1, None).draws(&cfg)
     );
+}
+
+#[test]
+fn typed_trace_and_frame_names_are_the_documented_text() {
+    let json = |v: serde_json::Value| v.as_str().map(str::to_string);
+    for (p, name) in [
+        (CapturePurpose::Plan, "plan"),
+        (CapturePurpose::Approach, "approach"),
+        (CapturePurpose::Fresh, "fresh"),
+    ] {
+        assert_eq!((p.name(), p.to_string()), (name, name.to_string()));
+        assert_eq!(json(serde_json::to_value(p).unwrap()).as_deref(), Some(name));
+    }
+    for (f, name) in [
+        (ContactFlag::None, "none"),
+        (ContactFlag::Held, "held"),
+        (ContactFlag::Top, "top"),
+        (ContactFlag::Push, "push"),
+        (ContactFlag::Grasp, "grasp"),
+        (ContactFlag::Pads, "pads"),
+        (ContactFlag::Table, "table"),
+    ] {
+        assert_eq!((f.name(), f.to_string()), (name, name.to_string()));
+        assert_eq!(json(serde_json::to_value(f).unwrap()).as_deref(), Some(name));
+    }
+    for (p, name) in [
+        (TracePhase::Lag, "lag"),
+        (TracePhase::Task(Phase::Descend), "descend"),
+        (TracePhase::Task(Phase::Done), "done"),
+        (TracePhase::Task(Phase::Xy), "xy"),
+    ] {
+        assert_eq!((p.name(), p.to_string()), (name, name.to_string()));
+        assert_eq!(json(serde_json::to_value(p).unwrap()).as_deref(), Some(name));
+    }
+}
+
+#[test]
+fn an_icp_episode_traces_its_phases_contacts_and_capture_purposes_by_name() {
+    let m = clean();
+    let opts = RunOptions {
+        trace: true,
+        dump_frames: true,
+    };
+    let out = run_episode(&m, spec(Mode::Icp, 4.0, 200.0, 1, Some(30.0)), &opts).unwrap();
+    assert_eq!(out.record.outcome, Outcome::Success, "{:?}", out.record);
+    let phases: Vec<String> = out.trace.iter().map(|r| r.phase.to_string()).collect();
+    let contacts: Vec<String> = out.trace.iter().map(|r| r.contact.to_string()).collect();
+    let known_phases = [
+        "plan", "approach", "lag", "descend", "close", "lift", "place", "release", "up", "xy",
+        "down", "done",
+    ];
+    let known_contacts = ["none", "held", "top", "push", "grasp", "pads", "table"];
+    assert!(phases.iter().all(|p| known_phases.contains(&p.as_str())), "{phases:?}");
+    assert!(contacts.iter().all(|c| known_contacts.contains(&c.as_str())), "{contacts:?}");
+    for want in ["approach", "lag", "close", "lift", "place", "release", "done"] {
+        assert!(phases.iter().any(|p| p == want), "no {want} row: {phases:?}");
+    }
+    for want in ["none", "grasp", "held"] {
+        assert!(contacts.iter().any(|c| c == want), "no {want} contact: {contacts:?}");
+    }
+    assert_eq!(phases.last().map(String::as_str), Some("done"));
+    // The JSON form of a trace row carries the same text.
+    let row = serde_json::to_value(&out.trace[0]).unwrap();
+    assert_eq!(row["phase"], phases[0].as_str());
+    assert_eq!(row["contact"], contacts[0].as_str());
+    // Frames: the plan first, approach captures (icp needs them), the fresh capture last.
+    let purposes: Vec<String> = out.frames.iter().map(|f| f.purpose.to_string()).collect();
+    assert_eq!(purposes.first().map(String::as_str), Some("plan"), "{purposes:?}");
+    assert_eq!(purposes.last().map(String::as_str), Some("fresh"), "{purposes:?}");
+    assert!(purposes.iter().any(|p| p == "approach"), "{purposes:?}");
+    assert_eq!(purposes.len(), out.record.points_per_capture.len());
 }

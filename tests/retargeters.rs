@@ -10,7 +10,7 @@ use ulag::backend::CpuBackend;
 use ulag::pipeline::Model;
 use ulag::perception::icp::{register, rigid_solve, IcpParams};
 use ulag::perception::pf::{ess, systematic_indices, PfBatch, PfJob, PfParams};
-use ulag::retarget::uar_margins;
+use ulag::retarget::{uar_margins, Needs};
 use ulag::sim::rng::Stream;
 use ulag::{run_episode, Config, EpisodeSpec, Mode, RunOptions};
 
@@ -335,6 +335,59 @@ fn every_mode_runs_whole_episodes_with_a_logged_outcome() {
             ok += r.success as u32;
         }
         println!("{mode}: {ok}/20 at (4 cm, 200 ms)");
+    }
+}
+
+#[test]
+fn each_mode_declares_what_it_needs() {
+    let needs = |retargets, approach_captures, icp_registration, pf_belief| Needs {
+        retargets,
+        approach_captures,
+        icp_registration,
+        pf_belief,
+    };
+    let expected = [
+        (Mode::None, needs(false, false, false, false)),
+        (Mode::Nearest, needs(true, false, false, false)),
+        (Mode::Icp, needs(true, true, true, false)),
+        (Mode::Uar, needs(true, false, false, false)),
+        (Mode::UarPf, needs(true, true, false, true)),
+    ];
+    assert_eq!(expected.len(), Mode::ALL.len());
+    for (mode, want) in expected {
+        assert_eq!(mode.retargeter().needs(), want, "{mode}");
+    }
+}
+
+#[test]
+fn the_pipeline_computes_what_each_mode_needs_and_nothing_else() {
+    let m = Model::new(Config::clean()).unwrap();
+    for mode in Mode::ALL {
+        let needs = mode.retargeter().needs();
+        for seed in 0..6 {
+            let out = run_episode(&m, spec(mode, 4.0, 200.0, seed), &RunOptions::default()).unwrap();
+            let (r, report) = (&out.record, out.retarget.as_ref().expect("the update ran"));
+            // Clean sensor: the plan comes from the first capture, then approach captures
+            // (if needed) and the one fresh capture.
+            let captures = r.points_per_capture.len();
+            assert_eq!(captures > 2, needs.approach_captures, "{mode} seed {seed}: {captures} captures");
+            assert!(r.icp_fitness.is_none() || needs.icp_registration, "{mode} seed {seed}");
+            assert!(r.pf_ess.is_none() || needs.pf_belief, "{mode} seed {seed}");
+            if report.skipped.is_none() {
+                assert!(needs.retargets, "{mode} seed {seed}: {report:?}");
+                assert_eq!(r.icp_fitness.is_some(), needs.icp_registration, "{mode} seed {seed}");
+                assert_eq!(r.pf_ess.is_some(), needs.pf_belief, "{mode} seed {seed}");
+            }
+            if !needs.retargets {
+                assert!(report.goals_after.is_none(), "{mode} seed {seed}: {report:?}");
+                let skipped = report.skipped.as_deref().unwrap_or_default();
+                assert!(
+                    skipped == "mode none keeps the stale goals"
+                        || skipped == "the cube was grasped during the lag",
+                    "{mode} seed {seed}: {skipped}"
+                );
+            }
+        }
     }
 }
 

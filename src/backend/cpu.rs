@@ -1,4 +1,6 @@
-//! The CPU reference backend (rayon).
+//! The CPU backend: every batched stage with rayon over environments (and over rows of large
+//! regions), k-d tree correspondences. It is held to [`super::ReferenceBackend`] (the plain
+//! sequential definition) by the parity suite.
 
 use rayon::prelude::*;
 
@@ -12,7 +14,7 @@ use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;
 use crate::sim::sensor::{sense, SensedFrame};
 
-/// The reference implementation of every batched stage.
+/// The parallel CPU implementation of every batched stage.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuBackend;
 

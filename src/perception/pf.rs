@@ -19,8 +19,9 @@
 //!    tree over a power-of-two padding, so that a GPU reduction can reproduce them exactly;
 //! 5. **resample** — low-variance (systematic) resampling when ESS < threshold·N.
 //!
-//! The CPU functions here are the reference; [`crate::backend::Backend::pf_update`] runs the
-//! whole update for a batch (one fused kernel on the GPU).
+//! The functions here define one environment's update; [`crate::backend::ReferenceBackend`]
+//! runs them one environment after another, [`crate::backend::Backend::pf_update`] runs the
+//! whole update for a batch on any backend (rayon on the CPU, one fused kernel on the GPU).
 //! All randomness is counter-based: (seed, episode, tick, stream), counter = particle index.
 
 // Per-axis index loops mirror the WGSL kernels these functions are the reference for.

@@ -36,6 +36,75 @@ pub struct SensedFrame {
     pub cloud: Vec<[f32; 3]>,
 }
 
+/// The random streams and probabilities of one capture's per-pixel sensor model.
+struct PixelModel {
+    noise: CounterRng,
+    invalid: CounterRng,
+    seg: CounterRng,
+    /// σ(d) = base + quad·d² (m).
+    base: f32,
+    quad: f32,
+    p_inv: f32,
+    p_drop: f32,
+    p_spur: f32,
+}
+
+impl PixelModel {
+    /// Sensed z-depth (m; 0 = invalid) of a pixel with true depth `d` and draw index `counter`.
+    fn depth(&self, cam: &CameraPod, d: f32, counter: u32) -> f32 {
+        let mut d = d;
+        if d > 0.0 {
+            if self.p_inv > 0.0 && self.invalid.uniform(counter) < self.p_inv {
+                d = 0.0;
+            } else if self.base > 0.0 || self.quad > 0.0 {
+                d += (self.base + self.quad * d * d) * self.noise.normal(counter);
+                if d < cam.near || d > cam.far {
+                    d = 0.0;
+                }
+            }
+        }
+        d
+    }
+
+    /// Sensed label of ROI pixel `i` (true label `frame.label[i]`, draw index `counter`):
+    /// segmentation errors on the cube's silhouette, judged on the true labels.
+    fn label(&self, frame: &DepthFrame, i: usize, counter: u32) -> u8 {
+        let roi = frame.roi;
+        let w = roi.width() as usize;
+        let cube = Label::Cube as u8;
+        let true_label = |dr: i32, dc: i32| -> u8 {
+            let r = (i / w) as i32 + dr;
+            let c = (i % w) as i32 + dc;
+            if r < 0 || c < 0 || r >= roi.height() as i32 || c >= w as i32 {
+                Label::Background as u8
+            } else {
+                frame.label[r as usize * w + c as usize]
+            }
+        };
+        let on_silhouette = |want_other: bool| {
+            [(-1, 0), (1, 0), (0, -1), (0, 1)]
+                .iter()
+                .any(|&(dr, dc)| (true_label(dr, dc) == cube) != want_other)
+        };
+        let l = frame.label[i];
+        if l == cube {
+            if self.p_drop > 0.0 && on_silhouette(true) && self.seg.uniform(counter) < self.p_drop
+            {
+                Label::Background as u8
+            } else {
+                cube
+            }
+        } else if self.p_spur > 0.0
+            && on_silhouette(false)
+            && self.seg.uniform(counter) < self.p_spur
+        {
+            cube
+        } else {
+            l
+        }
+    }
+}
+
 /// Apply the sensor model to `frame` and back-project the cube pixels.
 pub fn sense(
     cam: &CameraPod,
@@ -56,31 +125,18 @@ pub fn sense(
             cloud: Vec::new(),
         };
     }
-    let (noise, invalid, seg) = (
-        rng(Stream::DepthNoise),
-        rng(Stream::InvalidPixel),
-        rng(Stream::Segmentation),
-    );
-    let (base, quad) = (
-        cfg.depth_noise_base_m as f32,
-        cfg.depth_noise_quad_per_m as f32,
-    );
-    let (p_inv, p_drop, p_spur) = (
-        cfg.invalid_pixel_prob as f32,
-        cfg.seg_drop_prob as f32,
-        cfg.seg_spurious_prob as f32,
-    );
+    let model = PixelModel {
+        noise: rng(Stream::DepthNoise),
+        invalid: rng(Stream::InvalidPixel),
+        seg: rng(Stream::Segmentation),
+        base: cfg.depth_noise_base_m as f32,
+        quad: cfg.depth_noise_quad_per_m as f32,
+        p_inv: cfg.invalid_pixel_prob as f32,
+        p_drop: cfg.seg_drop_prob as f32,
+        p_spur: cfg.seg_spurious_prob as f32,
+    };
     let w = roi.width() as usize;
     let cube = Label::Cube as u8;
-    let true_label = |i: usize, dr: i32, dc: i32| -> u8 {
-        let r = (i / w) as i32 + dr;
-        let c = (i % w) as i32 + dc;
-        if r < 0 || c < 0 || r >= roi.height() as i32 || c >= w as i32 {
-            Label::Background as u8
-        } else {
-            frame.label[r as usize * w + c as usize]
-        }
-    };
     let mut depth = Vec::with_capacity(roi.len());
     let mut label = Vec::with_capacity(roi.len());
     let mut cloud = Vec::new();
@@ -88,34 +144,8 @@ pub fn sense(
         let r = roi.r0 + (i / w) as u32;
         let c = roi.c0 + (i % w) as u32;
         let counter = r * cam.width + c;
-        let mut d = frame.depth[i];
-        if d > 0.0 {
-            if p_inv > 0.0 && invalid.uniform(counter) < p_inv {
-                d = 0.0;
-            } else if base > 0.0 || quad > 0.0 {
-                d += (base + quad * d * d) * noise.normal(counter);
-                if d < cam.near || d > cam.far {
-                    d = 0.0;
-                }
-            }
-        }
-        let l = frame.label[i];
-        let on_silhouette = |want_other: bool| {
-            [(-1, 0), (1, 0), (0, -1), (0, 1)]
-                .iter()
-                .any(|&(dr, dc)| (true_label(i, dr, dc) == cube) != want_other)
-        };
-        let sensed = if l == cube {
-            if p_drop > 0.0 && on_silhouette(true) && seg.uniform(counter) < p_drop {
-                Label::Background as u8
-            } else {
-                cube
-            }
-        } else if p_spur > 0.0 && on_silhouette(false) && seg.uniform(counter) < p_spur {
-            cube
-        } else {
-            l
-        };
+        let d = model.depth(cam, frame.depth[i], counter);
+        let sensed = model.label(frame, i, counter);
         if sensed == cube && d > 0.0 {
             let o = cam.origin();
             let dir = cam.ray_dir(r, c);
