@@ -4,8 +4,10 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::pipeline::fsm::TaskState;
 use crate::pipeline::model::*;
 use crate::pipeline::motion::track;
+use crate::pipeline::outcome::{Events, Outcome};
 use crate::pipeline::state::*;
 use crate::sim::contact::{self, GraspEvent, HandState};
 
@@ -51,9 +53,96 @@ impl std::fmt::Display for ContactFlag {
     }
 }
 
+/// One environment's view for stage 4.
+struct ContactEnv<'a> {
+    task: &'a mut TaskState,
+    robot: &'a mut RobotState,
+    cube: &'a mut CubeState,
+    events: &'a mut Events,
+    outcome: &'a mut Option<Outcome>,
+    flag: &'a mut ContactFlag,
+}
+
+/// The hand against the cube over this tick's motion: landing on its top (the EE is held at
+/// the floor it gives), pushes, closing on it. Returns true if the descent was blocked.
+fn cube_contact(model: &Model, env: &mut ContactEnv<'_>, tick: u32) -> bool {
+    let cfg = &model.cfg;
+    let (robot, cube, events) = (&mut *env.robot, &mut *env.cube, &mut *env.events);
+    let prev = HandState {
+        ee: Vector3::from(robot.ee_prev),
+        width: robot.width_prev,
+    };
+    let new = HandState {
+        ee: Vector3::from(robot.ee),
+        width: robot.width,
+    };
+    let step = contact::step(cfg, &prev, &new, &mut cube.pose);
+    let mut blocked = false;
+    if let Some(floor) = step.ee_z_floor {
+        blocked = true;
+        events.landed_on_top_tick.get_or_insert(tick);
+        *env.flag = ContactFlag::Top;
+        if robot.ee[2] < floor {
+            robot.cmd[2] = floor;
+            track(model, robot, env.outcome, env.task);
+        }
+    }
+    if step.push_m > 0.0 {
+        *env.flag = ContactFlag::Push;
+        events.push_total_m += step.push_m;
+        if events.push_total_m > cfg.contact.push_event_m && events.side_contact_tick.is_none() {
+            events.side_contact_tick = Some(tick);
+        }
+    }
+    if let Some(g) = step.grasp {
+        *env.flag = ContactFlag::Grasp;
+        cube.close_event = Some(g);
+        match g {
+            GraspEvent::Captured => {
+                cube.held = true;
+                cube.offset = (cube.pose.center - Vector3::from(robot.ee)).into();
+                robot.width_target = robot.width;
+            }
+            GraspEvent::UnderReach => cube.ignore_until_open = true,
+            GraspEvent::EdgePinch => {}
+        }
+    } else if step.centering_m > 0.0 {
+        *env.flag = ContactFlag::Pads;
+    }
+    blocked
+}
+
+/// Stage 4 for one environment.
+fn step_contact(model: &Model, env: &mut ContactEnv<'_>, tick: u32) {
+    if env.task.done {
+        return;
+    }
+    *env.flag = ContactFlag::None;
+    let cube = &mut *env.cube;
+    if cube.held {
+        cube.pose.center = Vector3::from(env.robot.ee) + Vector3::from(cube.offset);
+        cube.blocked_ticks = 0;
+        *env.flag = ContactFlag::Held;
+        return;
+    }
+    let table_floor = model.cfg.gripper.finger_tip_below_ee_m;
+    let mut blocked = false;
+    if !env.cube.ignore_until_open {
+        blocked = cube_contact(model, env, tick);
+    }
+    if env.robot.cmd[2] < table_floor - 1e-9 && !env.task.done {
+        // The finger tips rest on the table: a fixture jam if it persists.
+        env.robot.cmd[2] = table_floor;
+        track(model, env.robot, env.outcome, env.task);
+        blocked = true;
+        *env.flag = ContactFlag::Table;
+    }
+    let cube = &mut *env.cube;
+    cube.blocked_ticks = if blocked { cube.blocked_ticks + 1 } else { 0 };
+}
+
 /// Stage 4: contact.
 pub fn stage_contact(model: &Model, st: &mut BatchState) {
-    let cfg = &model.cfg;
     let tick = st.tick;
     (
         st.task.par_iter_mut(),
@@ -65,69 +154,14 @@ pub fn stage_contact(model: &Model, st: &mut BatchState) {
     )
         .into_par_iter()
         .for_each(|(task, robot, cube, events, outcome, flag)| {
-            if task.done {
-                return;
-            }
-            *flag = ContactFlag::None;
-            if cube.held {
-                cube.pose.center = Vector3::from(robot.ee) + Vector3::from(cube.offset);
-                cube.blocked_ticks = 0;
-                *flag = ContactFlag::Held;
-                return;
-            }
-            let table_floor = cfg.gripper.finger_tip_below_ee_m;
-            let mut blocked = false;
-            if !cube.ignore_until_open {
-                let prev = HandState {
-                    ee: Vector3::from(robot.ee_prev),
-                    width: robot.width_prev,
-                };
-                let new = HandState {
-                    ee: Vector3::from(robot.ee),
-                    width: robot.width,
-                };
-                let step = contact::step(cfg, &prev, &new, &mut cube.pose);
-                if let Some(floor) = step.ee_z_floor {
-                    blocked = true;
-                    events.landed_on_top_tick.get_or_insert(tick);
-                    *flag = ContactFlag::Top;
-                    if robot.ee[2] < floor {
-                        robot.cmd[2] = floor;
-                        track(model, robot, outcome, task);
-                    }
-                }
-                if step.push_m > 0.0 {
-                    *flag = ContactFlag::Push;
-                    events.push_total_m += step.push_m;
-                    if events.push_total_m > cfg.contact.push_event_m
-                        && events.side_contact_tick.is_none()
-                    {
-                        events.side_contact_tick = Some(tick);
-                    }
-                }
-                if let Some(g) = step.grasp {
-                    *flag = ContactFlag::Grasp;
-                    cube.close_event = Some(g);
-                    match g {
-                        GraspEvent::Captured => {
-                            cube.held = true;
-                            cube.offset = (cube.pose.center - Vector3::from(robot.ee)).into();
-                            robot.width_target = robot.width;
-                        }
-                        GraspEvent::UnderReach => cube.ignore_until_open = true,
-                        GraspEvent::EdgePinch => {}
-                    }
-                } else if step.centering_m > 0.0 {
-                    *flag = ContactFlag::Pads;
-                }
-            }
-            if robot.cmd[2] < table_floor - 1e-9 && !task.done {
-                // The finger tips rest on the table: a fixture jam if it persists.
-                robot.cmd[2] = table_floor;
-                track(model, robot, outcome, task);
-                blocked = true;
-                *flag = ContactFlag::Table;
-            }
-            cube.blocked_ticks = if blocked { cube.blocked_ticks + 1 } else { 0 };
+            let mut env = ContactEnv {
+                task,
+                robot,
+                cube,
+                events,
+                outcome,
+                flag,
+            };
+            step_contact(model, &mut env, tick);
         });
 }
