@@ -29,7 +29,8 @@ fn main() {
     }
     for b in backends {
         for envs in [1_000, 10_000, 100_000] {
-            let r = ulag::experiment::bench::bench_kernels(&model, b, envs, 3).expect("kernel bench");
+            let r =
+                ulag::experiment::bench::bench_kernels(&model, b, envs, 3).expect("kernel bench");
             println!(
                 "{:>6} envs: {:.3e} rays/s, {:.3e} particle updates/s, {:.3e} correspondences/s | {}",
                 envs, r.rays_per_s, r.particles_per_s, r.correspondences_per_s, r.backend

@@ -196,7 +196,10 @@ fn typed_trace_and_frame_names_are_the_documented_text() {
         (CapturePurpose::Fresh, "fresh"),
     ] {
         assert_eq!((p.name(), p.to_string()), (name, name.to_string()));
-        assert_eq!(json(serde_json::to_value(p).unwrap()).as_deref(), Some(name));
+        assert_eq!(
+            json(serde_json::to_value(p).unwrap()).as_deref(),
+            Some(name)
+        );
     }
     for (f, name) in [
         (ContactFlag::None, "none"),
@@ -208,7 +211,10 @@ fn typed_trace_and_frame_names_are_the_documented_text() {
         (ContactFlag::Table, "table"),
     ] {
         assert_eq!((f.name(), f.to_string()), (name, name.to_string()));
-        assert_eq!(json(serde_json::to_value(f).unwrap()).as_deref(), Some(name));
+        assert_eq!(
+            json(serde_json::to_value(f).unwrap()).as_deref(),
+            Some(name)
+        );
     }
     for (p, name) in [
         (TracePhase::Lag, "lag"),
@@ -217,7 +223,10 @@ fn typed_trace_and_frame_names_are_the_documented_text() {
         (TracePhase::Task(Phase::Xy), "xy"),
     ] {
         assert_eq!((p.name(), p.to_string()), (name, name.to_string()));
-        assert_eq!(json(serde_json::to_value(p).unwrap()).as_deref(), Some(name));
+        assert_eq!(
+            json(serde_json::to_value(p).unwrap()).as_deref(),
+            Some(name)
+        );
     }
 }
 
@@ -237,13 +246,29 @@ fn an_icp_episode_traces_its_phases_contacts_and_capture_purposes_by_name() {
         "down", "done",
     ];
     let known_contacts = ["none", "held", "top", "push", "grasp", "pads", "table"];
-    assert!(phases.iter().all(|p| known_phases.contains(&p.as_str())), "{phases:?}");
-    assert!(contacts.iter().all(|c| known_contacts.contains(&c.as_str())), "{contacts:?}");
-    for want in ["approach", "lag", "close", "lift", "place", "release", "done"] {
-        assert!(phases.iter().any(|p| p == want), "no {want} row: {phases:?}");
+    assert!(
+        phases.iter().all(|p| known_phases.contains(&p.as_str())),
+        "{phases:?}"
+    );
+    assert!(
+        contacts
+            .iter()
+            .all(|c| known_contacts.contains(&c.as_str())),
+        "{contacts:?}"
+    );
+    for want in [
+        "approach", "lag", "close", "lift", "place", "release", "done",
+    ] {
+        assert!(
+            phases.iter().any(|p| p == want),
+            "no {want} row: {phases:?}"
+        );
     }
     for want in ["none", "grasp", "held"] {
-        assert!(contacts.iter().any(|c| c == want), "no {want} contact: {contacts:?}");
+        assert!(
+            contacts.iter().any(|c| c == want),
+            "no {want} contact: {contacts:?}"
+        );
     }
     assert_eq!(phases.last().map(String::as_str), Some("done"));
     // The JSON form of a trace row carries the same text.
@@ -252,8 +277,16 @@ fn an_icp_episode_traces_its_phases_contacts_and_capture_purposes_by_name() {
     assert_eq!(row["contact"], contacts[0].as_str());
     // Frames: the plan first, approach captures (icp needs them), the fresh capture last.
     let purposes: Vec<String> = out.frames.iter().map(|f| f.purpose.to_string()).collect();
-    assert_eq!(purposes.first().map(String::as_str), Some("plan"), "{purposes:?}");
-    assert_eq!(purposes.last().map(String::as_str), Some("fresh"), "{purposes:?}");
+    assert_eq!(
+        purposes.first().map(String::as_str),
+        Some("plan"),
+        "{purposes:?}"
+    );
+    assert_eq!(
+        purposes.last().map(String::as_str),
+        Some("fresh"),
+        "{purposes:?}"
+    );
     assert!(purposes.iter().any(|p| p == "approach"), "{purposes:?}");
     assert_eq!(purposes.len(), out.record.points_per_capture.len());
 }

@@ -55,7 +55,13 @@ fn ik_round_trips_over_every_reachable_goal() {
                     max_iters: 500,
                     ..model.ik
                 };
-                let sol = solve_ik(&ik, &model.base, &cfg.robot.neutral_q_rad, &target, &top_down());
+                let sol = solve_ik(
+                    &ik,
+                    &model.base,
+                    &cfg.robot.neutral_q_rad,
+                    &target,
+                    &top_down(),
+                );
                 for (q, (lo, hi)) in sol.q.iter().zip(JOINT_LIMITS) {
                     assert!(*q >= lo && *q <= hi, "joint limit violated at {target:?}");
                 }
@@ -131,7 +137,10 @@ fn neutral_pose_is_top_down() {
     let cfg = Config::default();
     let fk = forward(&cfg.robot.neutral_q_rad, &Vector3::zeros());
     let err = rotation_error(&top_down(), &fk.ee.rot).norm();
-    assert!(err < 0.01, "neutral EE orientation is {err} rad from top-down");
+    assert!(
+        err < 0.01,
+        "neutral EE orientation is {err} rad from top-down"
+    );
 }
 
 #[test]
@@ -157,7 +166,8 @@ fn jacobian_matches_finite_differences() {
     for i in 0..7 {
         let mut qp = q;
         qp[i] += h;
-        let d = (forward(&qp, &Vector3::zeros()).ee.pos - forward(&q, &Vector3::zeros()).ee.pos) / h;
+        let d =
+            (forward(&qp, &Vector3::zeros()).ee.pos - forward(&q, &Vector3::zeros()).ee.pos) / h;
         for r in 0..3 {
             assert!((d[r] - j[(r, i)]).abs() < 1e-5, "J[{r},{i}]");
         }

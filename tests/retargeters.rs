@@ -7,9 +7,9 @@ use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use ulag::backend::Backend;
 use ulag::backend::CpuBackend;
-use ulag::pipeline::Model;
 use ulag::perception::icp::{register, rigid_solve, IcpParams};
 use ulag::perception::pf::{ess, systematic_indices, PfBatch, PfJob, PfParams};
+use ulag::pipeline::Model;
 use ulag::retarget::{uar_margins, Needs};
 use ulag::sim::rng::Stream;
 use ulag::{run_episode, Config, EpisodeSpec, Mode, RunOptions};
@@ -93,7 +93,7 @@ fn icp_recovers_in_plane_shifts_and_yaws() {
 
 #[test]
 fn icp_degenerate_clouds_are_reported_fallbacks() {
-    let p = IcpParams::default();
+    let p = IcpParams::from_config(&Config::default().icp);
     let r = register(&CpuBackend, vec![[0.0; 3]; 2], vec![[0.0; 3]; 10], p).unwrap();
     assert!(r.fallback.is_some() && r.iterations == 0 && r.matrix() == Matrix4::identity());
     let line: Vec<[f32; 3]> = (0..20).map(|i| [i as f32 * 0.001, 0.0, 0.0]).collect();
@@ -365,21 +365,36 @@ fn the_pipeline_computes_what_each_mode_needs_and_nothing_else() {
     for mode in Mode::ALL {
         let needs = mode.retargeter().needs();
         for seed in 0..6 {
-            let out = run_episode(&m, spec(mode, 4.0, 200.0, seed), &RunOptions::default()).unwrap();
+            let out =
+                run_episode(&m, spec(mode, 4.0, 200.0, seed), &RunOptions::default()).unwrap();
             let (r, report) = (&out.record, out.retarget.as_ref().expect("the update ran"));
             // Clean sensor: the plan comes from the first capture, then approach captures
             // (if needed) and the one fresh capture.
             let captures = r.points_per_capture.len();
-            assert_eq!(captures > 2, needs.approach_captures, "{mode} seed {seed}: {captures} captures");
-            assert!(r.icp_fitness.is_none() || needs.icp_registration, "{mode} seed {seed}");
+            assert_eq!(
+                captures > 2,
+                needs.approach_captures,
+                "{mode} seed {seed}: {captures} captures"
+            );
+            assert!(
+                r.icp_fitness.is_none() || needs.icp_registration,
+                "{mode} seed {seed}"
+            );
             assert!(r.pf_ess.is_none() || needs.pf_belief, "{mode} seed {seed}");
             if report.skipped.is_none() {
                 assert!(needs.retargets, "{mode} seed {seed}: {report:?}");
-                assert_eq!(r.icp_fitness.is_some(), needs.icp_registration, "{mode} seed {seed}");
+                assert_eq!(
+                    r.icp_fitness.is_some(),
+                    needs.icp_registration,
+                    "{mode} seed {seed}"
+                );
                 assert_eq!(r.pf_ess.is_some(), needs.pf_belief, "{mode} seed {seed}");
             }
             if !needs.retargets {
-                assert!(report.goals_after.is_none(), "{mode} seed {seed}: {report:?}");
+                assert!(
+                    report.goals_after.is_none(),
+                    "{mode} seed {seed}: {report:?}"
+                );
                 let skipped = report.skipped.as_deref().unwrap_or_default();
                 assert!(
                     skipped == "mode none keeps the stale goals"

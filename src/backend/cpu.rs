@@ -5,10 +5,10 @@
 use rayon::prelude::*;
 
 use super::{Backend, CaptureJob, NnJob};
-use crate::sim::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
 use crate::perception::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
+use crate::sim::camera::Roi;
 use crate::sim::raycast::{render, trace_pixel, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;
@@ -101,7 +101,9 @@ impl Backend for CpuBackend {
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
             .par_iter()
-            .map(|j| crate::perception::kdtree::nearest_neighbours_kd(j.query, j.reference, j.max_d2))
+            .map(|j| {
+                crate::perception::kdtree::nearest_neighbours_kd(j.query, j.reference, j.max_d2)
+            })
             .collect())
     }
 

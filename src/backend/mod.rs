@@ -17,10 +17,10 @@ pub use gpu::{
 };
 pub use reference::ReferenceBackend;
 
-use crate::sim::camera::Roi;
 use crate::config::SensorConfig;
 use crate::error::Result;
 use crate::perception::pf::{PfBatch, PfJob, PfParams, PfStepReport};
+use crate::sim::camera::Roi;
 use crate::sim::raycast::{CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;

@@ -56,7 +56,9 @@ impl Backend for ReferenceBackend {
     fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
             .iter()
-            .map(|j| crate::perception::kdtree::nearest_neighbours_ref(j.query, j.reference, j.max_d2))
+            .map(|j| {
+                crate::perception::kdtree::nearest_neighbours_ref(j.query, j.reference, j.max_d2)
+            })
             .collect())
     }
 

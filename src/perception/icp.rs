@@ -37,12 +37,13 @@ pub struct IcpParams {
     pub tolerance: f64,
 }
 
-impl Default for IcpParams {
-    fn default() -> Self {
+impl IcpParams {
+    /// The parameters of a validated config's `[icp]` section.
+    pub fn from_config(c: &crate::config::IcpConfig) -> Self {
         Self {
-            max_dist: 0.03,
-            max_iters: 30,
-            tolerance: 1e-6,
+            max_dist: c.max_dist_m,
+            max_iters: c.max_iters,
+            tolerance: c.tolerance,
         }
     }
 }

@@ -54,7 +54,9 @@ pub fn stage_capture(
             proxy,
             dropped: s.dropped,
         };
-        st.perception[i].points_per_capture.push(obs.cloud.len() as u32);
+        st.perception[i]
+            .points_per_capture
+            .push(obs.cloud.len() as u32);
         if let Some(full) = &full {
             record_frame(st, i, purpose, &full[j], &jobs[j], &obs);
         }

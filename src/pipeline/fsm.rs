@@ -439,8 +439,8 @@ fn fire_trigger(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
 /// closure and the queue goes on. Returns true if the episode ended.
 fn wait_gripper(env: &mut FsmEnv<'_>, tick: u32) -> bool {
     let (task, robot, cube) = (&mut *env.task, &*env.robot, &*env.cube);
-    let closing = robot.width_target < robot.width_prev
-        || (robot.width_target == 0.0 && robot.width <= 0.0);
+    let closing =
+        robot.width_target < robot.width_prev || (robot.width_target == 0.0 && robot.width <= 0.0);
     if cube.held && robot.width_target <= robot.width {
         task.at += 1;
     } else if closing && robot.width <= 0.0 {
@@ -500,7 +500,7 @@ fn step_fsm(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
     }
     let robot = &mut *env.robot;
     robot.travel += (Vector3::from(robot.ee) - Vector3::from(robot.ee_prev)).norm();
-    match env.task.steps.get(env.task.at).copied() {
+    let ended = match env.task.steps.get(env.task.at).copied() {
         Some(Step::Move {
             goal, tol, trigger, ..
         }) if arrived(&env.robot.ee, &goal, &tol) => {
@@ -508,19 +508,18 @@ fn step_fsm(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
             if trigger && env.task.trigger_tick.is_none() {
                 fire_trigger(model, env, tick);
             }
+            false
         }
-        Some(Step::WaitGripper { .. }) => {
-            if wait_gripper(env, tick) {
-                return;
-            }
-        }
+        Some(Step::WaitGripper { .. }) => wait_gripper(env, tick),
         Some(Step::Finish) => {
             judge(model, env);
-            return;
+            true
         }
-        _ => {}
+        _ => false,
+    };
+    if !ended {
+        abort_checks(model, env, tick);
     }
-    abort_checks(model, env, tick);
 }
 
 /// Stage 5: the FSM — arrival, the trigger, gripper waits, outcomes, jams and timeouts.

@@ -147,4 +147,3 @@ pub fn run_batch_streaming(
     }
     Ok(timings)
 }
-

@@ -61,7 +61,11 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
 
 /// The guard's verdict on each due environment's fresh capture, and whether its update goes
 /// ahead; marks every due task retargeted (the lag is over whatever the verdict).
-fn guard_verdicts(model: &Model, st: &mut BatchState, due: &[usize]) -> (Vec<GuardVerdict>, Vec<bool>) {
+fn guard_verdicts(
+    model: &Model,
+    st: &mut BatchState,
+    due: &[usize],
+) -> (Vec<GuardVerdict>, Vec<bool>) {
     let mut verdict = vec![GuardVerdict::NoValidProxy; due.len()];
     let mut apply = vec![false; due.len()];
     for (k, &i) in due.iter().enumerate() {
@@ -93,11 +97,7 @@ fn batched_icp(
     let icp_k: Vec<usize> = (0..due.len())
         .filter(|&k| apply[k] && st.spec[due[k]].mode.retargeter().needs().icp_registration)
         .collect();
-    let params = IcpParams {
-        max_dist: cfg.icp.max_dist_m,
-        max_iters: cfg.icp.max_iters,
-        tolerance: cfg.icp.tolerance,
-    };
+    let params = IcpParams::from_config(&cfg.icp);
     let mut problems: Vec<IcpProblem> = icp_k
         .iter()
         .map(|&k| {
@@ -112,7 +112,10 @@ fn batched_icp(
     for (p, &k) in problems.iter().zip(&icp_k) {
         icp[k] = Some(p.result());
     }
-    Ok((icp, t.elapsed().as_secs_f64() * 1e3 / icp_k.len().max(1) as f64))
+    Ok((
+        icp,
+        t.elapsed().as_secs_f64() * 1e3 / icp_k.len().max(1) as f64,
+    ))
 }
 
 /// Batched PF update with the fresh capture, for the applied updates whose mode keeps a PF
@@ -152,7 +155,10 @@ fn batched_pf(
             particles: st.pf.n as u32,
         });
     }
-    Ok((pf, t.elapsed().as_secs_f64() * 1e3 / pf_k.len().max(1) as f64))
+    Ok((
+        pf,
+        t.elapsed().as_secs_f64() * 1e3 / pf_k.len().max(1) as f64,
+    ))
 }
 
 /// Environment `i` (the `k`-th due): ask its retargeter for goals if the update goes ahead,

@@ -1,7 +1,6 @@
 //! The struct-of-arrays [`BatchState`]: one row per environment. Stage functions are verbs
 //! over the whole batch.
 
-
 use crate::error::Result;
 use crate::perception::pf::PfBatch;
 use crate::perception::proxy::Proxy;

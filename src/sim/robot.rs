@@ -9,7 +9,6 @@
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 use std::f64::consts::FRAC_PI_2;
 
-
 /// a_{i−1} of the modified-DH table (m).
 pub const DH_A: [f64; 7] = [0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088];
 /// d_i of the modified-DH table (m).

@@ -8,8 +8,8 @@
 //! (seed, episode, tick, stream) and the pixel's index r·W + c in the full image, so a
 //! region of interest sees exactly the values the full frame would.
 
-use crate::sim::camera::Roi;
 use crate::config::SensorConfig;
+use crate::sim::camera::Roi;
 use crate::sim::raycast::{CameraPod, DepthFrame};
 use crate::sim::rng::{CounterRng, Stream};
 use crate::sim::scene::Label;
@@ -88,8 +88,7 @@ impl PixelModel {
         };
         let l = frame.label[i];
         if l == cube {
-            if self.p_drop > 0.0 && on_silhouette(true) && self.seg.uniform(counter) < self.p_drop
-            {
+            if self.p_drop > 0.0 && on_silhouette(true) && self.seg.uniform(counter) < self.p_drop {
                 Label::Background as u8
             } else {
                 cube
