@@ -46,6 +46,10 @@ pub enum Error {
     #[error("{path}: could not write: {message}")]
     Encode { path: PathBuf, message: String },
 
+    /// A file (CSV, JSON) could not be decoded while reading it.
+    #[error("could not read {path}: {message}")]
+    Decode { path: PathBuf, message: String },
+
     /// A PLY file is malformed or unsupported.
     #[error("{path}: {message}")]
     Ply { path: PathBuf, message: String },

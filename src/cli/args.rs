@@ -108,8 +108,14 @@ pub fn open_backend(choice: BackendChoice) -> Result<OpenBackend> {
     }
 }
 
-/// A rayon pool of `threads` (default: all cores).
+/// The most rayon threads `--threads` accepts.
+pub const MAX_THREADS: usize = 1024;
+
+/// A rayon pool of `threads` (default: all cores); `--threads` must lie in 1 ..= 1024.
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    if let Some(n) = threads.filter(|n| !(1..=MAX_THREADS).contains(n)) {
+        bail!("--threads {n}: expected 1 ..= {MAX_THREADS} (leave --threads out to use all cores)");
+    }
     Ok(rayon::ThreadPoolBuilder::new()
         .num_threads(threads.unwrap_or(0))
         .build()?)

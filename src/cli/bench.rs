@@ -49,7 +49,7 @@ pub struct BenchCmd {
     shift_cm: f64,
     #[arg(long, default_value_t = 200.0)]
     lag_ms: f64,
-    /// Rayon threads (default: all cores).
+    /// Rayon threads, at least 1 (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
     #[command(flatten)]

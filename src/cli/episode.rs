@@ -100,7 +100,13 @@ impl EpisodeCmd {
             ulag::io::dumps::dump_frames(&model, dir, &out)?;
         }
         if self.json {
-            println!("{}", serde_json::to_string_pretty(&out.record)?);
+            // The CSV row, plus what the row only summarises: event ticks and points per capture.
+            let mut v = serde_json::to_value(&out.record)?;
+            if let Some(m) = v.as_object_mut() {
+                m.insert("events".into(), serde_json::to_value(out.events)?);
+                m.insert("points_per_capture".into(), serde_json::to_value(&out.points_per_capture)?);
+            }
+            println!("{}", serde_json::to_string_pretty(&v)?);
         } else {
             print_summary(&model, &out, wall_ms);
         }
@@ -141,6 +147,6 @@ fn print_summary(model: &Model, out: &EpisodeOutput, wall_ms: f64) {
         r.ticks,
         r.ticks as f64 * model.cfg.dt()
     );
-    println!("cube points       {:?} per capture", r.points_per_capture);
+    println!("cube points       {:?} per capture", out.points_per_capture);
     println!("wall time         {wall_ms:.2} ms");
 }

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 
-use ulag::experiment::grid::{self, GridOptions, GridSpec, RunInfo, Shard};
+use ulag::experiment::grid::{self, GridOptions, GridSpec, Shard, DEFAULT_BATCH_SIZE};
+use ulag::experiment::{outputs, run_dir};
 use ulag::{Config, Model};
 
 use super::args::{open_backend, thread_pool, BackendChoice, ConfigArgs};
@@ -13,7 +14,8 @@ use super::report::print_overall;
 /// Which cells and seeds a grid runs.
 #[derive(clap::Args, Clone)]
 pub struct GridArgs {
-    /// Output directory (default: runs/<UTC timestamp>).
+    /// Output directory (default: a new runs/<UTC timestamp>, with -2, -3, … appended if
+    /// another run started in the same second).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Modes, comma-separated (default: none,nearest,icp,uar,uar-pf).
@@ -45,18 +47,20 @@ pub struct GridCmd {
     /// Complete the interrupted run in DIR (grid, config and shard come from its run.json).
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
     resume: Option<PathBuf>,
-    /// Overwrite the results of another run in the output directory.
+    /// Delete the results of another run in the output directory first (its episodes.csv,
+    /// run.json, summaries and the figure files ulag writes; nothing else).
     #[arg(long)]
     force: bool,
-    /// Rayon threads (default: all cores).
+    /// Rayon threads, at least 1 (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
     /// Backend for the batched stages: auto (a GPU when one is built and present, else the
     /// CPU), cpu, gpu.
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
-    /// Episodes per batch (bounds memory; results do not depend on it).
-    #[arg(long, default_value_t = 8192)]
+    /// Episodes per batch (bounds memory and sets how often rows reach disk; results do not
+    /// depend on it).
+    #[arg(long, default_value_t = DEFAULT_BATCH_SIZE)]
     batch_size: usize,
     /// Do not show a progress bar.
     #[arg(long)]
@@ -69,6 +73,8 @@ struct Plan {
     spec: GridSpec,
     shard: Option<Shard>,
     out: PathBuf,
+    /// `out` is the stem of a new directory (the default `--out`).
+    unique_out: bool,
 }
 
 impl GridArgs {
@@ -104,13 +110,7 @@ impl GridArgs {
         if let Some(v) = self.seed_base {
             spec.seed_base = v;
         }
-        if spec.modes.is_empty()
-            || spec.shifts_cm.is_empty()
-            || spec.lags_ms.is_empty()
-            || spec.seeds == 0
-        {
-            bail!("the grid is empty: give at least one mode, shift, lag and seed");
-        }
+        spec.check()?;
         Ok(spec)
     }
 
@@ -118,29 +118,29 @@ impl GridArgs {
     fn plan(&self) -> Result<Plan> {
         let out = self.out.clone().unwrap_or_else(|| {
             PathBuf::from("runs")
-                .join(grid::utc_timestamp(std::time::SystemTime::now()).replace(':', "-"))
+                .join(run_dir::utc_timestamp(std::time::SystemTime::now()).replace(':', "-"))
         });
         Ok(Plan {
             cfg: self.cfg.build()?,
             spec: self.spec()?,
             shard: self.shard.as_deref().map(str::parse).transpose()?,
             out,
+            unique_out: self.out.is_none(),
         })
     }
 }
 
 /// The run to resume in `dir`, from its run.json.
 fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
-    let text = std::fs::read_to_string(dir.join("run.json"))
-        .with_context(|| format!("--resume {}: no run.json", dir.display()))?;
-    let info: RunInfo = serde_json::from_str(&text)
-        .with_context(|| format!("--resume {}: run.json is not valid", dir.display()))?;
-    let cfg = Config::from_toml_str(&info.config_toml, &dir.join("run.json"))?;
+    let info = run_dir::read_info(dir).with_context(|| format!("--resume {}", dir.display()))?;
+    let cfg = Config::from_toml_str(&info.config_toml, &dir.join(run_dir::RUN_JSON))?;
+    info.grid.check().with_context(|| format!("--resume {}: the grid of its run.json", dir.display()))?;
     Ok(Plan {
         cfg,
         spec: info.grid,
         shard: info.shard,
         out: dir.to_path_buf(),
+        unique_out: false,
     })
 }
 
@@ -165,6 +165,7 @@ impl GridCmd {
         );
         let opts = GridOptions {
             out: plan.out.clone(),
+            unique_out: plan.unique_out,
             resume: self.resume.is_some(),
             force: self.force,
             shard: plan.shard,
@@ -175,7 +176,14 @@ impl GridCmd {
         };
         let res =
             pool.install(|| grid::run_grid(&model, be.backend.as_ref(), &plan.spec, &opts))?;
-        let summary = ulag::experiment::report::write_report(&plan.out, &res.rows)?;
+        if res.duplicates_dropped > 0 {
+            eprintln!(
+                "note: dropped {} repeated rows of {} (identical in every deterministic column; two processes ran the same episodes)",
+                res.duplicates_dropped,
+                res.dir.join(run_dir::EPISODES_CSV).display()
+            );
+        }
+        let summary = outputs::write_report(&res.dir, &res.rows)?;
         let i = &res.info;
         eprintln!(
             "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",
@@ -184,7 +192,7 @@ impl GridCmd {
             i.episodes_resumed,
             i.wall_s.unwrap_or(0.0),
             i.episodes_per_s.unwrap_or(0.0),
-            plan.out.display()
+            res.dir.display()
         );
         print_overall(&summary);
         Ok(())

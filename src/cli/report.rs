@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use ulag::experiment::{grid, report};
+use ulag::experiment::{grid, outputs, report, run_dir};
 
 #[derive(clap::Args)]
 pub struct ReportCmd {
@@ -13,17 +13,28 @@ pub struct ReportCmd {
 }
 
 impl ReportCmd {
+    /// Check `DIR/episodes.csv` against `DIR/run.json` (refusing, with the summaries left as
+    /// they were, on any bad row), then rewrite the summaries and figures.
     pub fn run(self) -> Result<()> {
         let dir = self.dir;
-        let (rows, cut) = grid::read_rows(&dir.join("episodes.csv"))?;
+        let (info, placed, cut) = run_dir::read_checked(&dir, "report")?;
         if cut {
             eprintln!(
                 "warning: {} ends with a partial row (an interrupted run); it is left out",
-                dir.join("episodes.csv").display()
+                dir.join(run_dir::EPISODES_CSV).display()
             );
         }
-        let summary = report::write_report(&dir, &rows)?;
-        eprintln!("{} episodes -> {}", rows.len(), dir.display());
+        if info.status != run_dir::RunStatus::Complete {
+            eprintln!(
+                "warning: the run in {} is {} ({} of {} episodes); the report covers those",
+                dir.display(),
+                info.status,
+                placed.rows.len(),
+                info.episodes_planned
+            );
+        }
+        let summary = outputs::write_report(&dir, &placed.rows)?;
+        eprintln!("{} episodes -> {}", placed.rows.len(), dir.display());
         print_overall(&summary);
         Ok(())
     }
@@ -40,7 +51,7 @@ pub struct MergeCmd {
 impl MergeCmd {
     pub fn run(self) -> Result<()> {
         let res = grid::merge(&self.dirs, &self.out)?;
-        let summary = report::write_report(&self.out, &res.rows)?;
+        let summary = outputs::write_report(&self.out, &res.rows)?;
         eprintln!(
             "merged {} episodes from {} shards -> {}",
             res.rows.len(),

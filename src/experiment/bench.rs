@@ -70,7 +70,7 @@ pub fn bench_episodes(
             let t = Instant::now();
             let (out, _) = run_batch(model, backend, std::slice::from_ref(s), &opts)?;
             single.push(t.elapsed().as_secs_f64() * 1e3);
-            for p in &out[0].record.points_per_capture {
+            for p in &out[0].points_per_capture {
                 points.0 += *p as u64;
                 points.1 += 1;
             }

@@ -6,7 +6,8 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::experiment::grid::{read_rows, EpisodeRow, EPISODES_CSV};
+use crate::experiment::run_dir::{key_text, read_rows, row_key, EPISODES_CSV};
+use crate::pipeline::EpisodeRecord;
 
 /// Agreement of one column.
 #[derive(Debug, Clone, Serialize)]
@@ -21,7 +22,7 @@ pub struct ColumnAgreement {
 /// The measured column, excluded from comparisons.
 pub const MEASURED: &str = "retarget_compute_ms";
 
-fn fields(r: &EpisodeRow) -> Vec<(String, String)> {
+fn fields(r: &EpisodeRecord) -> Vec<(String, String)> {
     let mut w = csv::WriterBuilder::new()
         .has_headers(true)
         .from_writer(Vec::new());
@@ -49,8 +50,8 @@ fn fields(r: &EpisodeRow) -> Vec<(String, String)> {
 pub fn compare(a: &Path, b: &Path, rel_tol: f64) -> Result<Vec<ColumnAgreement>> {
     let (ra, _) = read_rows(&a.join(EPISODES_CSV))?;
     let (rb, _) = read_rows(&b.join(EPISODES_CSV))?;
-    let mut mb: std::collections::HashMap<_, &EpisodeRow> =
-        rb.iter().map(|r| (r.key(), r)).collect();
+    let mut mb: std::collections::HashMap<_, &EpisodeRecord> =
+        rb.iter().map(|r| (row_key(r), r)).collect();
     if ra.len() != rb.len() {
         return Err(Error::Run {
             context: "compare".into(),
@@ -65,11 +66,11 @@ pub fn compare(a: &Path, b: &Path, rel_tol: f64) -> Result<Vec<ColumnAgreement>>
     }
     let mut cols: Vec<ColumnAgreement> = Vec::new();
     for x in &ra {
-        let y = mb.remove(&x.key()).ok_or_else(|| Error::Run {
+        let y = mb.remove(&row_key(x)).ok_or_else(|| Error::Run {
             context: "compare".into(),
             message: format!(
-                "episode {:?} of {} is missing from {}",
-                x.key(),
+                "episode {} of {} is missing from {}",
+                key_text(&row_key(x)),
                 a.display(),
                 b.display()
             ),

@@ -14,7 +14,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::{Error, Result};
-use crate::experiment::grid::EpisodeRow;
+use crate::pipeline::EpisodeRecord;
 use crate::pipeline::outcome::Outcome;
 use crate::experiment::report::Summary;
 use crate::experiment::stats::mean_std;
@@ -204,7 +204,7 @@ fn heatmap<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Summary) -> Dr
 
 fn latency<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    rows: &[EpisodeRow],
+    rows: &[EpisodeRecord],
     s: &Summary,
 ) -> DrawResult {
     root.fill(&WHITE).map_err(e)?;
@@ -217,7 +217,7 @@ fn latency<DB: DrawingBackend>(
             .filter_map(|&l| {
                 let v: Vec<f64> = rows
                     .iter()
-                    .filter(|r| &r.mode == m && r.lag_ms == l)
+                    .filter(|r| r.mode.name() == m && r.lag_ms == l)
                     .filter_map(|r| r.retarget_latency_ms.map(|x| x + r.retarget_compute_ms))
                     .collect();
                 let (mean, std) = mean_std(&v);
@@ -454,7 +454,7 @@ fn both(
 }
 
 /// Write all four figures, PNG and SVG, into `dir`.
-pub fn write_all(dir: &Path, rows: &[EpisodeRow], s: &Summary) -> Result<()> {
+pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> {
     ensure_font();
     let w = 300 * s.modes.len().max(1) as u32 + 90;
     both(

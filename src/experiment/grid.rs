@@ -1,246 +1,42 @@
-//! The Shift×Lag grid: which episodes a run holds, running them as batches with every result
-//! appended as it finishes, resuming an interrupted run, shards and merging them.
+//! The Shift×Lag grid: running a run's episodes as batches with every result appended as it
+//! finishes, resuming an interrupted run, shards and merging them.
 //!
-//! A run directory holds `run.json` (provenance), `episodes.csv` (one row per episode) and,
-//! once complete, the summaries and figures of [`crate::experiment::report`]. Rows are appended and
-//! flushed at the end of every tick in which episodes finished, so a killed run leaves a
-//! valid CSV of what finished; a complete run rewrites it in canonical order, so a resumed
-//! run ends with exactly the rows of a clean one.
+//! A run directory ([`crate::experiment::run_dir`]) holds `run.json` (provenance),
+//! `episodes.csv` (one row per episode) and, once complete, the summaries and figures of
+//! [`crate::experiment::outputs`]. Rows are appended and flushed at the end of every tick in
+//! which episodes finished, and batches are small enough ([`DEFAULT_BATCH_SIZE`]) that
+//! episodes finish throughout the run, so a killed run leaves a valid CSV of most of what it
+//! did; a complete run rewrites it in canonical order, so a resumed run ends with exactly the
+//! rows of a clean one. One process at a time writes a run directory ([`RunLock`]).
 
-use std::collections::{HashMap, HashSet};
-use std::fs::OpenOptions;
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
-
-use serde::{Deserialize, Serialize};
+use std::time::{Instant, SystemTime};
 
 use crate::backend::Backend;
-use crate::pipeline::{EpisodeRecord, EpisodeSpec, Model};
 use crate::error::{Error, Result};
-use crate::pipeline::{run_batch_streaming, RunOptions};
-use crate::retarget::Mode;
+use crate::experiment::outputs;
+use crate::experiment::run_dir::{
+    check_row, create_unique_dir, place, read_csv, read_info, remove_run_files, row_key,
+    spec_key, utc_timestamp, write_info, write_rows, CsvRow, Duplicates, EpisodeKey, Placed,
+    RowAppender, RunInfo, RunLock, RunStatus, EPISODES_CSV, RUN_JSON,
+};
+pub use crate::experiment::run_dir::{GridSpec, Shard};
+use crate::pipeline::{run_batch_streaming, EpisodeRecord, EpisodeSpec, Model, RunOptions};
 
-/// The cells and seeds of a run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GridSpec {
-    pub modes: Vec<Mode>,
-    /// Shifts r (cm).
-    pub shifts_cm: Vec<f64>,
-    /// Lags L (ms).
-    pub lags_ms: Vec<f64>,
-    /// Seeds per cell: k = 0 .. seeds.
-    pub seeds: u32,
-    pub seed_base: u32,
-}
-
-impl GridSpec {
-    /// The paper's grid (§III-A) for all five modes: 6 shifts × 5 lags × 50 seeds × 5 modes.
-    pub fn paper() -> Self {
-        Self {
-            modes: Mode::ALL.to_vec(),
-            shifts_cm: vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0],
-            lags_ms: vec![0.0, 100.0, 200.0, 300.0, 400.0],
-            seeds: 50,
-            seed_base: 0,
-        }
-    }
-
-    /// Every episode in canonical order: mode, shift, lag, seed.
-    pub fn episodes(&self) -> Vec<EpisodeSpec> {
-        let mut v = Vec::new();
-        for &mode in &self.modes {
-            for &s in &self.shifts_cm {
-                for &l in &self.lags_ms {
-                    for seed in 0..self.seeds {
-                        v.push(EpisodeSpec {
-                            mode,
-                            shift_m: s / 100.0,
-                            lag_ms: l,
-                            seed_base: self.seed_base,
-                            seed,
-                            direction_rad: None,
-                        });
-                    }
-                }
-            }
-        }
-        v
-    }
-}
-
-/// Shard K of N: the episodes whose canonical index i has i mod N = K.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Shard {
-    pub index: u32,
-    pub count: u32,
-}
-
-impl std::str::FromStr for Shard {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        let bad = || Error::range("--shard", s, "K/N with 0 ≤ K < N, e.g. 0/4");
-        let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count): (u32, u32) = (
-            k.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
-        if count == 0 || index >= count {
-            return Err(bad());
-        }
-        Ok(Self { index, count })
-    }
-}
-
-impl std::fmt::Display for Shard {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}/{}", self.index, self.count)
-    }
-}
-
-/// One row of `episodes.csv`. Every column but `retarget_compute_ms` is deterministic.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct EpisodeRow {
-    pub mode: String,
-    pub shift_cm: f64,
-    pub lag_ms: f64,
-    pub seed: u32,
-    pub success: bool,
-    pub outcome: String,
-    pub retarget_latency_ms: Option<f64>,
-    pub retarget_compute_ms: f64,
-    pub ee_travel_m: f64,
-    pub final_error_m: f64,
-    pub two_stage: bool,
-    pub guard_rejected: bool,
-    pub icp_fitness: Option<f64>,
-    pub icp_rmse_m: Option<f64>,
-    pub icp_iterations: Option<u32>,
-    pub pf_ess: Option<f64>,
-    pub pf_reseeded: Option<bool>,
-    pub fresh_points: u32,
-    pub ticks: u32,
-    pub side_contact: bool,
-    pub premature_closure: bool,
-    pub landed_on_top: bool,
-    pub push_total_m: f64,
-    pub cube_x0_m: f64,
-    pub cube_y0_m: f64,
-    pub shift_dir_rad: f64,
-}
-
-/// The identity of an episode within a run: mode, shift, lag (as written), seed.
-pub type EpisodeKey = (String, String, String, u32);
-
-impl EpisodeRow {
-    /// The row of a finished episode.
-    pub fn from_record(r: &EpisodeRecord) -> Self {
-        Self {
-            mode: r.mode.name().to_string(),
-            shift_cm: r.shift_cm,
-            lag_ms: r.lag_ms,
-            seed: r.seed,
-            success: r.success,
-            outcome: r.outcome.name().to_string(),
-            retarget_latency_ms: r.retarget_latency_ms,
-            retarget_compute_ms: r.retarget_compute_ms,
-            ee_travel_m: r.ee_travel_m,
-            final_error_m: r.final_error_m,
-            two_stage: r.two_stage,
-            guard_rejected: r.guard_rejected,
-            icp_fitness: r.icp_fitness,
-            icp_rmse_m: r.icp_rmse_m,
-            icp_iterations: r.icp_iterations,
-            pf_ess: r.pf_ess,
-            pf_reseeded: r.pf_reseeded,
-            fresh_points: r.fresh_points,
-            ticks: r.ticks,
-            side_contact: r.events.side_contact_tick.is_some(),
-            premature_closure: r.events.premature_closure_tick.is_some(),
-            landed_on_top: r.events.landed_on_top_tick.is_some(),
-            push_total_m: r.events.push_total_m,
-            cube_x0_m: r.initial_cube_xy_m[0],
-            cube_y0_m: r.initial_cube_xy_m[1],
-            shift_dir_rad: r.shift_dir_rad,
-        }
-    }
-
-    /// This row's episode identity.
-    pub fn key(&self) -> EpisodeKey {
-        (
-            self.mode.clone(),
-            self.shift_cm.to_string(),
-            self.lag_ms.to_string(),
-            self.seed,
-        )
-    }
-}
-
-/// The identity of a planned episode (matches [`EpisodeRow::key`] of its row).
-pub fn spec_key(s: &EpisodeSpec) -> EpisodeKey {
-    let shift_cm = (s.shift_m * 100.0 * 1e9).round() / 1e9;
-    (
-        s.mode.name().to_string(),
-        shift_cm.to_string(),
-        s.lag_ms.to_string(),
-        s.seed,
-    )
-}
-
-/// Provenance of a run (`run.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RunInfo {
-    pub crate_version: String,
-    pub git_revision: String,
-    /// The full resolved configuration, as TOML.
-    pub config_toml: String,
-    pub grid: GridSpec,
-    pub shard: Option<Shard>,
-    pub backend: String,
-    pub adapter: String,
-    pub threads: usize,
-    pub episodes_planned: usize,
-    /// "running" until the last episode is written, then "complete".
-    pub status: String,
-    pub started_utc: String,
-    pub finished_utc: Option<String>,
-    /// Wall time of this invocation (s) and its episodes per second.
-    pub wall_s: Option<f64>,
-    pub episodes_run: Option<usize>,
-    pub episodes_per_s: Option<f64>,
-    /// Episodes found already finished when the run was resumed.
-    pub episodes_resumed: usize,
-}
-
-/// Seconds since the Unix epoch as an ISO 8601 UTC timestamp.
-pub fn utc_timestamp(t: SystemTime) -> String {
-    let secs = t
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0) as i64;
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    // Civil from days (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = if m <= 2 { y + 1 } else { y };
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
-}
+/// Episodes per batch unless told otherwise. Results do not depend on it; it bounds memory
+/// and sets how often rows reach disk: the paper grid (7,500 episodes) runs as 8 batches,
+/// the first rows are written after ~10 % of the run (measured cost over one 8192-episode
+/// batch: see the README's grid table).
+pub const DEFAULT_BATCH_SIZE: usize = 1024;
 
 /// How to run a grid.
 #[derive(Debug, Clone)]
 pub struct GridOptions {
+    /// The run directory; with `unique_out`, the stem of a new one (see
+    /// [`create_unique_dir`]).
     pub out: PathBuf,
+    pub unique_out: bool,
     pub resume: bool,
     pub force: bool,
     pub shard: Option<Shard>,
@@ -252,113 +48,22 @@ pub struct GridOptions {
     pub adapter: String,
 }
 
-/// File names inside a run directory.
-pub const EPISODES_CSV: &str = "episodes.csv";
-pub const RUN_JSON: &str = "run.json";
-
-fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::Encode {
-        path: path.to_path_buf(),
-        message: format!("not a valid run.json: {e}"),
-    })
-}
-
-fn write_json_atomic<T: Serialize>(path: &Path, v: &T) -> Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    let text = serde_json::to_string_pretty(v).expect("serialisable");
-    std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-}
-
-/// Read the rows of an `episodes.csv`. A last line cut short by an interrupted write is
-/// dropped (and reported through the returned flag); any other malformed row is an error.
-pub fn read_rows(path: &Path) -> Result<(Vec<EpisodeRow>, bool)> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let cut = !bytes.is_empty() && !bytes.ends_with(b"\n");
-    let end = if cut {
-        bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
-    } else {
-        bytes.len()
-    };
-    let mut rdr = csv::Reader::from_reader(&bytes[..end]);
-    let mut rows = Vec::new();
-    for (i, r) in rdr.deserialize::<EpisodeRow>().enumerate() {
-        rows.push(r.map_err(|e| Error::Encode {
-            path: path.to_path_buf(),
-            message: format!("row {}: {e}", i + 2),
-        })?);
-    }
-    Ok((rows, cut))
-}
-
-/// Write rows as a complete `episodes.csv` (atomically: a temporary file, then rename).
-pub fn write_rows(path: &Path, rows: &[EpisodeRow]) -> Result<()> {
-    let tmp = path.with_extension("csv.tmp");
-    {
-        let mut w = csv::Writer::from_path(&tmp).map_err(|e| Error::Encode {
-            path: tmp.clone(),
-            message: e.to_string(),
-        })?;
-        for r in rows {
-            w.serialize(r).map_err(|e| Error::Encode {
-                path: tmp.clone(),
-                message: e.to_string(),
-            })?;
-        }
-        w.flush().map_err(|e| Error::io(&tmp, e))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-}
-
-/// Sort rows into the canonical order of `plan`, refusing duplicates, rows outside the plan
-/// and (if `complete`) missing episodes.
-pub fn canonical(
-    rows: Vec<EpisodeRow>,
-    plan: &[EpisodeSpec],
-    complete: bool,
-    origin: &str,
-) -> Result<Vec<EpisodeRow>> {
-    let order: HashMap<EpisodeKey, usize> = plan
-        .iter()
-        .enumerate()
-        .map(|(i, s)| (spec_key(s), i))
-        .collect();
-    let mut slots: Vec<Option<EpisodeRow>> = vec![None; plan.len()];
-    for r in rows {
-        let k = r.key();
-        let i = *order.get(&k).ok_or_else(|| Error::Run {
-            context: origin.into(),
-            message: format!("row {k:?} is not an episode of this run's grid"),
-        })?;
-        if slots[i].is_some() {
-            return Err(Error::Run {
-                context: origin.into(),
-                message: format!("episode {k:?} appears twice"),
-            });
-        }
-        slots[i] = Some(r);
-    }
-    let missing: Vec<usize> = (0..plan.len()).filter(|&i| slots[i].is_none()).collect();
-    if complete && !missing.is_empty() {
-        return Err(Error::Run {
-            context: origin.into(),
-            message: format!(
-                "{} of {} episodes are missing, e.g. {:?}",
-                missing.len(),
-                plan.len(),
-                spec_key(&plan[missing[0]])
-            ),
-        });
-    }
-    Ok(slots.into_iter().flatten().collect())
-}
-
 /// What a grid invocation did.
 #[derive(Debug, Clone)]
 pub struct GridOutcome {
+    /// The run directory (for a unique `--out`, the one created).
+    pub dir: PathBuf,
     pub info: RunInfo,
-    pub rows: Vec<EpisodeRow>,
+    /// Every episode of the run, in canonical order.
+    pub rows: Vec<EpisodeRecord>,
+    /// Rows found twice with identical results when resuming, and dropped.
+    pub duplicates_dropped: usize,
+}
+
+/// The results a run directory already held.
+struct Prior {
+    info: Option<RunInfo>,
+    placed: Placed,
 }
 
 /// Run (or resume) a grid into `opts.out`. Returns the complete, canonical rows.
@@ -368,62 +73,112 @@ pub fn run_grid(
     grid: &GridSpec,
     opts: &GridOptions,
 ) -> Result<GridOutcome> {
-    let dir = &opts.out;
-    let csv_path = dir.join(EPISODES_CSV);
-    let json_path = dir.join(RUN_JSON);
-    let mut plan = grid.episodes();
-    if let Some(sh) = opts.shard {
-        plan = plan
-            .into_iter()
-            .enumerate()
-            .filter(|(i, _)| *i as u32 % sh.count == sh.index)
-            .map(|(_, s)| s)
-            .collect();
-    }
+    let plan = grid.plan(opts.shard)?;
     for s in &plan {
         model.validate_spec(s)?;
     }
     let config_toml = model.cfg.to_toml();
-    let has_results = csv_path.exists() || json_path.exists();
-    if has_results && !opts.resume && !opts.force {
-        return Err(Error::Run { context: "grid".into(),
-            message: format!("{} holds another run's results; pass --resume to complete it or --force to overwrite it", dir.display()),
-        });
-    }
-    let mut done_rows = Vec::new();
-    if has_results && opts.resume {
-        let prev: RunInfo = read_json(&json_path)?;
-        if prev.config_toml != config_toml || prev.grid != *grid || prev.shard != opts.shard {
-            return Err(Error::Run { context: "grid".into(),
-                message: format!("--resume {}: the run there has a different config, grid or shard; resume it with the same options", dir.display()),
-            });
-        }
-        if csv_path.exists() {
-            let (rows, cut) = read_rows(&csv_path)?;
-            if cut {
-                // Drop the partial last line so that appends start on a fresh line.
-                write_rows(&csv_path, &rows)?;
-            }
-            done_rows = canonical(rows, &plan, false, &csv_path.display().to_string())?;
-        }
-    } else if has_results {
-        for f in [EPISODES_CSV, RUN_JSON] {
-            let p = dir.join(f);
-            if p.exists() {
-                std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
-            }
-        }
-        crate::experiment::report::remove_outputs(dir)?;
-    }
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let done: HashSet<EpisodeKey> = done_rows.iter().map(EpisodeRow::key).collect();
+    let (dir, _lock) = open_out_dir(opts)?;
+    let prior = prior_results(&dir, opts, grid, &config_toml, &plan)?;
+    let dropped = prior.placed.dropped;
+    let done: HashSet<EpisodeKey> = prior.placed.rows.iter().map(row_key).collect();
     let todo: Vec<EpisodeSpec> = plan
         .iter()
         .filter(|s| !done.contains(&spec_key(s)))
         .copied()
         .collect();
-    let started = SystemTime::now();
-    let mut info = RunInfo {
+    if let Some(prev) = prior.info.filter(|i| i.status == RunStatus::Complete && todo.is_empty()) {
+        // Nothing to run: the run and its provenance stay as they were.
+        return Ok(GridOutcome { dir, info: prev, rows: prior.placed.rows, duplicates_dropped: dropped });
+    }
+    let mut info = new_info(grid, opts, config_toml, plan.len(), done.len());
+    write_info(&dir, &info)?;
+    let t0 = Instant::now();
+    let new_rows = run_episodes(model, backend, &todo, &dir.join(EPISODES_CSV), opts)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let all = prior.placed.rows.into_iter().chain(new_rows);
+    let rows = place(
+        all.map(|record| CsvRow { at: "a finished episode".into(), record }).collect(),
+        &plan,
+        Duplicates::Refuse,
+        true,
+        &dir.join(EPISODES_CSV).display().to_string(),
+    )?
+    .rows;
+    write_rows(&dir.join(EPISODES_CSV), &rows)?;
+    info.status = RunStatus::Complete;
+    info.finished_utc = Some(utc_timestamp(SystemTime::now()));
+    info.wall_s = Some(wall);
+    info.episodes_run = Some(todo.len());
+    info.episodes_per_s = Some(if wall > 0.0 { todo.len() as f64 / wall } else { 0.0 });
+    write_info(&dir, &info)?;
+    Ok(GridOutcome { dir, info, rows, duplicates_dropped: dropped })
+}
+
+/// Create (or open) the run directory and take its lock.
+fn open_out_dir(opts: &GridOptions) -> Result<(PathBuf, RunLock)> {
+    let dir = if opts.unique_out {
+        create_unique_dir(&opts.out)?
+    } else {
+        std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+        opts.out.clone()
+    };
+    let lock = RunLock::acquire(&dir)?;
+    Ok((dir, lock))
+}
+
+/// The rows `dir` already holds: those of the run to resume, none for a new run (after
+/// removing another run's files with `force`), or the refusal to overwrite another run.
+fn prior_results(dir: &Path, opts: &GridOptions, grid: &GridSpec, config_toml: &str, plan: &[EpisodeSpec]) -> Result<Prior> {
+    let none = || Prior { info: None, placed: Placed { rows: Vec::new(), missing: plan.len(), dropped: 0 } };
+    let has_results = dir.join(EPISODES_CSV).exists() || dir.join(RUN_JSON).exists();
+    if !has_results {
+        return Ok(none());
+    }
+    if opts.resume {
+        return resumed_rows(dir, grid, config_toml, opts.shard, plan);
+    }
+    if !opts.force {
+        let what = read_info(dir).map_or(String::new(), |i| format!(" (a {} run of {} episodes)", i.status, i.episodes_planned));
+        return Err(Error::Run { context: "grid".into(),
+            message: format!("{} holds another run's results{what}; pass --resume {} to complete it or choose another --out (--force would delete that run's episodes.csv, run.json, summaries and figures)", dir.display(), dir.display()),
+        });
+    }
+    remove_run_files(dir)?;
+    outputs::remove_outputs(dir)?;
+    Ok(none())
+}
+
+/// The rows of the interrupted (or complete) run in `dir`, which must have this config,
+/// grid and shard. Rows repeated with identical results (two processes that ran the same
+/// episodes) are dropped; a cut last line is dropped; either rewrites the file.
+fn resumed_rows(dir: &Path, grid: &GridSpec, config_toml: &str, shard: Option<Shard>, plan: &[EpisodeSpec]) -> Result<Prior> {
+    let prev = read_info(dir)?;
+    if prev.config_toml != config_toml || prev.grid != *grid || prev.shard != shard {
+        return Err(Error::Run { context: "grid".into(),
+            message: format!("--resume {}: the run there has a different config, grid or shard; resume it with the same options", dir.display()),
+        });
+    }
+    let csv_path = dir.join(EPISODES_CSV);
+    if !csv_path.exists() {
+        return Ok(Prior { info: Some(prev), placed: Placed { rows: Vec::new(), missing: plan.len(), dropped: 0 } });
+    }
+    let context = format!("--resume {}", dir.display());
+    let read = read_csv(&csv_path)?;
+    for r in &read.rows {
+        check_row(r).map_err(|message| Error::Run { context: context.clone(), message })?;
+    }
+    let placed = place(read.rows, plan, Duplicates::DropIdentical, prev.status == RunStatus::Complete, &context)?;
+    if read.cut || placed.dropped > 0 {
+        // Appends must start on a fresh line, and a repeated row must not stay on disk.
+        write_rows(&csv_path, &placed.rows)?;
+    }
+    Ok(Prior { info: Some(prev), placed })
+}
+
+/// The provenance of a run starting now.
+fn new_info(grid: &GridSpec, opts: &GridOptions, config_toml: String, planned: usize, resumed: usize) -> RunInfo {
+    RunInfo {
         crate_version: env!("CARGO_PKG_VERSION").into(),
         git_revision: option_env!("ULAG_GIT_REVISION").unwrap_or("unknown").into(),
         config_toml,
@@ -432,97 +187,40 @@ pub fn run_grid(
         backend: opts.backend_name.clone(),
         adapter: opts.adapter.clone(),
         threads: rayon::current_num_threads(),
-        episodes_planned: plan.len(),
-        status: "running".into(),
-        started_utc: utc_timestamp(started),
+        episodes_planned: planned,
+        status: RunStatus::Running,
+        started_utc: utc_timestamp(SystemTime::now()),
         finished_utc: None,
         wall_s: None,
         episodes_run: None,
         episodes_per_s: None,
-        episodes_resumed: done_rows.len(),
-    };
-    write_json_atomic(&json_path, &info)?;
-
-    let fresh_file = !csv_path.exists()
-        || std::fs::metadata(&csv_path)
-            .map(|m| m.len() == 0)
-            .unwrap_or(true);
-    let file = OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&csv_path)
-        .map_err(|e| Error::io(&csv_path, e))?;
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(fresh_file)
-        .from_writer(file);
-    if fresh_file && todo.is_empty() {
-        // An empty run still gets a header.
-        w.write_record(csv_header()).map_err(|e| Error::Encode {
-            path: csv_path.clone(),
-            message: e.to_string(),
-        })?;
+        episodes_resumed: resumed,
+        merged_from: Vec::new(),
     }
+}
+
+/// Run `todo` in batches of `opts.batch_size`, appending every row to `csv_path` at the end
+/// of the tick its episode finished in. Returns the new rows in finishing order.
+fn run_episodes(model: &Model, backend: &dyn Backend, todo: &[EpisodeSpec], csv_path: &Path, opts: &GridOptions) -> Result<Vec<EpisodeRecord>> {
+    let mut w = RowAppender::open(csv_path)?;
     let bar = progress_bar(opts.progress, todo.len() as u64);
-    let t0 = Instant::now();
     let mut new_rows = Vec::with_capacity(todo.len());
     for chunk in todo.chunks(opts.batch_size.max(1)) {
-        run_batch_streaming(
-            model,
-            backend,
-            chunk,
-            &RunOptions::default(),
-            &mut |finished| {
-                for (_, out) in &finished {
-                    let row = EpisodeRow::from_record(&out.record);
-                    w.serialize(&row).map_err(|e| Error::Encode {
-                        path: csv_path.clone(),
-                        message: e.to_string(),
-                    })?;
-                    new_rows.push(row);
-                }
-                w.flush().map_err(|e| Error::io(&csv_path, e))?;
-                if let Some(b) = &bar {
-                    b.inc(finished.len() as u64);
-                }
-                Ok(())
-            },
-        )?;
+        run_batch_streaming(model, backend, chunk, &RunOptions::default(), &mut |finished| {
+            let n = finished.len();
+            let start = new_rows.len();
+            new_rows.extend(finished.into_iter().map(|(_, out)| out.record));
+            w.append(&new_rows[start..])?;
+            if let Some(b) = &bar {
+                b.inc(n as u64);
+            }
+            Ok(())
+        })?;
     }
-    drop(w);
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let wall = t0.elapsed().as_secs_f64();
-    let mut all = done_rows;
-    all.extend(new_rows);
-    let rows = canonical(all, &plan, true, &csv_path.display().to_string())?;
-    write_rows(&csv_path, &rows)?;
-    info.status = "complete".into();
-    info.finished_utc = Some(utc_timestamp(SystemTime::now()));
-    info.wall_s = Some(wall);
-    info.episodes_run = Some(todo.len());
-    info.episodes_per_s = Some(if wall > 0.0 {
-        todo.len() as f64 / wall
-    } else {
-        0.0
-    });
-    write_json_atomic(&json_path, &info)?;
-    Ok(GridOutcome { info, rows })
-}
-
-/// The CSV header: the field names of [`EpisodeRow`], as serde writes them.
-pub fn csv_header() -> Vec<String> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.serialize(EpisodeRow::default())
-        .expect("a row serialises");
-    let bytes = w.into_inner().expect("in-memory writer");
-    let text = String::from_utf8(bytes).expect("utf-8 header");
-    text.lines()
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .map(str::to_string)
-        .collect()
+    Ok(new_rows)
 }
 
 fn progress_bar(enabled: bool, total: u64) -> Option<indicatif::ProgressBar> {
@@ -540,67 +238,72 @@ fn progress_bar(enabled: bool, total: u64) -> Option<indicatif::ProgressBar> {
     Some(b)
 }
 
-/// Merge shard directories into `out`: all shards of one grid and config, every episode
-/// exactly once.
+
+/// Merge shard directories into `out`: all shards of one grid and config, each complete,
+/// every episode exactly once. `out` is locked while it is written.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
-    let err = |m: String| Error::Run {
-        context: "merge".into(),
-        message: m,
-    };
+    let err = |m: String| Error::Run { context: "merge".into(), message: m };
     if dirs.is_empty() {
         return Err(err("no shard directories given".into()));
     }
-    let infos: Vec<RunInfo> = dirs
-        .iter()
-        .map(|d| read_json(&d.join(RUN_JSON)))
-        .collect::<Result<_>>()?;
+    let infos: Vec<RunInfo> = dirs.iter().map(|d| read_info(d)).collect::<Result<_>>()?;
     let first = &infos[0];
     for (d, i) in dirs.iter().zip(&infos) {
         if i.config_toml != first.config_toml || i.grid != first.grid {
-            return Err(err(format!(
-                "{} has a different config or grid than {}",
-                d.display(),
-                dirs[0].display()
-            )));
+            return Err(err(format!("{} has a different config or grid than {}", d.display(), dirs[0].display())));
         }
-        if i.status != "complete" {
-            return Err(err(format!(
-                "{} is not complete (status {}); finish it with --resume",
-                d.display(),
-                i.status
-            )));
+        if i.status != RunStatus::Complete {
+            return Err(err(format!("{} is not complete (status {}); finish it with --resume", d.display(), i.status)));
         }
     }
     let mut rows = Vec::new();
     for d in dirs {
-        let (r, cut) = read_rows(&d.join(EPISODES_CSV))?;
-        if cut {
-            return Err(err(format!(
-                "{} ends with a partial row",
-                d.join(EPISODES_CSV).display()
-            )));
+        let read = read_csv(&d.join(EPISODES_CSV))?;
+        if read.cut {
+            return Err(err(format!("{} ends with a partial row", d.join(EPISODES_CSV).display())));
         }
-        rows.extend(r);
+        for r in &read.rows {
+            check_row(r).map_err(err)?;
+        }
+        rows.extend(read.rows);
     }
-    let plan = first.grid.episodes();
-    let rows = canonical(rows, &plan, true, "merge")?;
-    if out.join(EPISODES_CSV).exists() || out.join(RUN_JSON).exists() {
-        return Err(err(format!(
-            "{} already holds a run's results",
-            out.display()
-        )));
-    }
+    let plan = first.grid.plan(None)?;
+    let rows = place(rows, &plan, Duplicates::Refuse, true, "merge")?.rows;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let _lock = RunLock::acquire(out)?;
+    if out.join(EPISODES_CSV).exists() || out.join(RUN_JSON).exists() {
+        return Err(err(format!("{} already holds a run's results", out.display())));
+    }
     write_rows(&out.join(EPISODES_CSV), &rows)?;
-    let mut info = first.clone();
+    let info = merged_info(dirs, &infos, rows.len());
+    write_info(out, &info)?;
+    Ok(GridOutcome { dir: out.to_path_buf(), info, rows, duplicates_dropped: 0 })
+}
+
+/// The provenance of a merge: every shard's backend, adapter and threads (joined where they
+/// differ), the earliest start, the latest finish and the longest shard wall time.
+fn merged_info(dirs: &[PathBuf], infos: &[RunInfo], episodes: usize) -> RunInfo {
+    let distinct = |f: fn(&RunInfo) -> &str| {
+        let mut v: Vec<&str> = Vec::new();
+        for i in infos {
+            if !v.contains(&f(i)) {
+                v.push(f(i));
+            }
+        }
+        v.join(" + ")
+    };
+    let mut info = infos[0].clone();
     info.shard = None;
-    info.episodes_planned = plan.len();
+    info.backend = distinct(|i| &i.backend);
+    info.adapter = distinct(|i| &i.adapter);
+    info.threads = infos.iter().map(|i| i.threads).max().unwrap_or(0);
+    info.episodes_planned = episodes;
     info.episodes_resumed = 0;
+    info.started_utc = infos.iter().map(|i| i.started_utc.clone()).min().unwrap_or_default();
+    info.finished_utc = infos.iter().filter_map(|i| i.finished_utc.clone()).max();
     info.wall_s = Some(infos.iter().filter_map(|i| i.wall_s).fold(0.0, f64::max));
-    info.episodes_run = Some(rows.len());
-    info.episodes_per_s = info
-        .wall_s
-        .map(|w| if w > 0.0 { rows.len() as f64 / w } else { 0.0 });
-    write_json_atomic(&out.join(RUN_JSON), &info)?;
-    Ok(GridOutcome { info, rows })
+    info.episodes_run = Some(episodes);
+    info.episodes_per_s = info.wall_s.map(|w| if w > 0.0 { episodes as f64 / w } else { 0.0 });
+    info.merged_from = dirs.iter().zip(infos).map(|(d, i)| i.as_shard(d)).collect();
+    info
 }

@@ -11,7 +11,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::experiment::grid::EpisodeRow;
+use crate::pipeline::EpisodeRecord;
 use crate::pipeline::outcome::Outcome;
 use crate::retarget::Mode;
 use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
@@ -56,7 +56,7 @@ pub struct PairedRow {
     pub p_value: f64,
 }
 
-/// Everything [`write_report`] writes.
+/// Everything [`crate::experiment::outputs::write_report`] writes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
     pub cells: Vec<SummaryRow>,
@@ -78,7 +78,7 @@ fn summarise(
     mode: &str,
     shift: Option<f64>,
     lag: Option<f64>,
-    rows: &[&EpisodeRow],
+    rows: &[&EpisodeRecord],
 ) -> SummaryRow {
     let n = rows.len() as u64;
     let k = rows.iter().filter(|r| r.success).count() as u64;
@@ -110,27 +110,27 @@ fn summarise(
         ee_travel_mean_m: mean_std(&travel).0,
         outcomes: Outcome::ALL
             .iter()
-            .map(|o| rows.iter().filter(|r| r.outcome == o.name()).count() as u64)
+            .map(|o| rows.iter().filter(|r| r.outcome == *o).count() as u64)
             .collect(),
     }
 }
 
 /// Summarise rows (any subset of a grid).
-pub fn summarize(rows: &[EpisodeRow]) -> Summary {
+pub fn summarize(rows: &[EpisodeRecord]) -> Summary {
     let present: Vec<String> = Mode::ALL
         .iter()
         .map(|m| m.name().to_string())
-        .filter(|m| rows.iter().any(|r| &r.mode == m))
+        .filter(|m| rows.iter().any(|r| r.mode.name() == m))
         .collect();
     let shifts = sorted_unique(rows.iter().map(|r| r.shift_cm).collect());
     let lags = sorted_unique(rows.iter().map(|r| r.lag_ms).collect());
     let mut cells = Vec::new();
     let mut overall = Vec::new();
     for m in &present {
-        let of_mode: Vec<&EpisodeRow> = rows.iter().filter(|r| &r.mode == m).collect();
+        let of_mode: Vec<&EpisodeRecord> = rows.iter().filter(|r| r.mode.name() == m).collect();
         for &s in &shifts {
             for &l in &lags {
-                let sel: Vec<&EpisodeRow> = of_mode
+                let sel: Vec<&EpisodeRecord> = of_mode
                     .iter()
                     .copied()
                     .filter(|r| r.shift_cm == s && r.lag_ms == l)
@@ -146,7 +146,7 @@ pub fn summarize(rows: &[EpisodeRow]) -> Summary {
     let mut paired = Vec::new();
     let pf: BTreeMap<(String, String, u32), bool> = rows
         .iter()
-        .filter(|r| r.mode == Mode::UarPf.name())
+        .filter(|r| r.mode == Mode::UarPf)
         .map(|r| {
             (
                 (r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed),
@@ -159,7 +159,7 @@ pub fn summarize(rows: &[EpisodeRow]) -> Summary {
             let tally = |shift: Option<f64>, lag: Option<f64>| {
                 let (mut b, mut c, mut both, mut neither) = (0, 0, 0, 0);
                 for r in rows.iter().filter(|r| {
-                    &r.mode == other
+                    r.mode.name() == other
                         && shift.is_none_or(|s| r.shift_cm == s)
                         && lag.is_none_or(|l| r.lag_ms == l)
                 }) {
@@ -381,33 +381,4 @@ pub fn summary_markdown(s: &Summary) -> String {
         let _ = writeln!(md, "| {} | {} |", r.mode, counts.join(" | "));
     }
     md
-}
-
-/// Files and folders [`write_report`] creates.
-pub const OUTPUTS: [&str; 4] = ["summary.csv", "summary.md", "paired.csv", "figures"];
-
-/// Remove a previous report's outputs from `dir`.
-pub fn remove_outputs(dir: &Path) -> Result<()> {
-    for f in OUTPUTS {
-        let p = dir.join(f);
-        if p.is_dir() {
-            std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
-        } else if p.exists() {
-            std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
-        }
-    }
-    Ok(())
-}
-
-/// Write every summary and figure of `rows` into `dir`.
-pub fn write_report(dir: &Path, rows: &[EpisodeRow]) -> Result<Summary> {
-    let s = summarize(rows);
-    write_summary_csv(&dir.join("summary.csv"), &s)?;
-    write_paired_csv(&dir.join("paired.csv"), &s)?;
-    let md = dir.join("summary.md");
-    std::fs::write(&md, summary_markdown(&s)).map_err(|e| Error::io(&md, e))?;
-    let figs = dir.join("figures");
-    std::fs::create_dir_all(&figs).map_err(|e| Error::io(&figs, e))?;
-    crate::experiment::figures::write_all(&figs, rows, &s)?;
-    Ok(s)
 }

@@ -1,9 +1,9 @@
 //! Episode outcomes, the failure taxonomy, and the per-episode record.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How an episode ended. Failures are labelled by the rule in [`Outcome::label_failure`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// The cube was picked, carried and released within tolerance of the place target.

@@ -1,8 +1,9 @@
-//! What an episode produces: its record (one `episodes.csv` row), the retarget report,
+//! What an episode produces: its record (one `episodes.csv` row, the one record type that
+//! the pipeline writes and the experiment reads back), the retarget report,
 //! trace rows and frame records, and the stage that moves them out of a finished batch row.
 
 use nalgebra::Vector3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::perception::proxy::Proxy;
 use crate::pipeline::model::*;
@@ -38,11 +39,15 @@ pub struct RetargetReport {
     pub compute_ms: f64,
 }
 
-/// The per-episode result (one CSV row).
-#[derive(Debug, Clone, Serialize)]
+/// The per-episode result: one row of `episodes.csv`, its fields in the CSV's column order
+/// (serde names are the column names). Every field but `retarget_compute_ms` is a
+/// deterministic function of the configuration and the episode's spec.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
     pub mode: Mode,
+    /// Shift r (cm), rounded to 1e-9 cm so that it reads back as written.
     pub shift_cm: f64,
+    /// Lag L (ms).
     pub lag_ms: f64,
     pub seed: u32,
     pub success: bool,
@@ -58,10 +63,6 @@ pub struct EpisodeRecord {
     pub final_error_m: f64,
     pub two_stage: bool,
     pub guard_rejected: bool,
-    /// Control ticks simulated.
-    pub ticks: u32,
-    /// Cube points in the fresh capture (0 if dropped or never taken).
-    pub fresh_points: u32,
     /// ICP fitness, inlier RMSE (m) and iterations (mode `icp`).
     pub icp_fitness: Option<f64>,
     pub icp_rmse_m: Option<f64>,
@@ -69,12 +70,78 @@ pub struct EpisodeRecord {
     /// PF ESS after weighting the fresh capture, and whether it re-seeded (mode `uar-pf`).
     pub pf_ess: Option<f64>,
     pub pf_reseeded: Option<bool>,
-    /// Cube points of every capture, in order.
-    pub points_per_capture: Vec<u32>,
+    /// Cube points in the fresh capture (0 if dropped or never taken).
+    pub fresh_points: u32,
+    /// Control ticks simulated.
+    pub ticks: u32,
+    /// Whether the cube was pushed sideways, a closure on stale goals failed, a finger
+    /// landed on the cube's top (the ticks are in [`EpisodeOutput::events`]).
+    pub side_contact: bool,
+    pub premature_closure: bool,
+    pub landed_on_top: bool,
+    /// Total lateral push of the cube by the gripper (m).
+    pub push_total_m: f64,
     /// The paired draws: initial cube centre (world x, y; m) and shift direction (rad).
-    pub initial_cube_xy_m: [f64; 2],
+    pub cube_x0_m: f64,
+    pub cube_y0_m: f64,
     pub shift_dir_rad: f64,
-    pub events: Events,
+}
+
+impl EpisodeRecord {
+    /// The column names of `episodes.csv`, in order (the serde names of the fields).
+    pub const COLUMNS: [&'static str; 26] = [
+        "mode",
+        "shift_cm",
+        "lag_ms",
+        "seed",
+        "success",
+        "outcome",
+        "retarget_latency_ms",
+        "retarget_compute_ms",
+        "ee_travel_m",
+        "final_error_m",
+        "two_stage",
+        "guard_rejected",
+        "icp_fitness",
+        "icp_rmse_m",
+        "icp_iterations",
+        "pf_ess",
+        "pf_reseeded",
+        "fresh_points",
+        "ticks",
+        "side_contact",
+        "premature_closure",
+        "landed_on_top",
+        "push_total_m",
+        "cube_x0_m",
+        "cube_y0_m",
+        "shift_dir_rad",
+    ];
+
+    /// Every float field with its column name (`None`: an empty optional column).
+    pub fn floats(&self) -> [(&'static str, Option<f64>); 13] {
+        [
+            ("shift_cm", Some(self.shift_cm)),
+            ("lag_ms", Some(self.lag_ms)),
+            ("retarget_latency_ms", self.retarget_latency_ms),
+            ("retarget_compute_ms", Some(self.retarget_compute_ms)),
+            ("ee_travel_m", Some(self.ee_travel_m)),
+            ("final_error_m", Some(self.final_error_m)),
+            ("icp_fitness", self.icp_fitness),
+            ("icp_rmse_m", self.icp_rmse_m),
+            ("pf_ess", self.pf_ess),
+            ("push_total_m", Some(self.push_total_m)),
+            ("cube_x0_m", Some(self.cube_x0_m)),
+            ("cube_y0_m", Some(self.cube_y0_m)),
+            ("shift_dir_rad", Some(self.shift_dir_rad)),
+        ]
+    }
+}
+
+/// A shift in metres as the `shift_cm` of its record: centimetres rounded to 1e-9 cm, so
+/// that `0.07 m` is written `7.0`, not `7.000000000000001`.
+pub fn shift_cm_of(shift_m: f64) -> f64 {
+    (shift_m * 100.0 * 1e9).round() / 1e9
 }
 
 /// A state snapshot written per tick to a trace.
@@ -112,7 +179,12 @@ pub struct FrameRecord {
 /// Everything one episode produced.
 pub struct EpisodeOutput {
     pub spec: EpisodeSpec,
+    /// The `episodes.csv` row.
     pub record: EpisodeRecord,
+    /// What happened during the episode, with the control ticks of each event.
+    pub events: Events,
+    /// Cube points of every capture, in order.
+    pub points_per_capture: Vec<u32>,
     pub retarget: Option<RetargetReport>,
     pub trace: Vec<TraceRow>,
     pub frames: Vec<FrameRecord>,
@@ -139,9 +211,10 @@ pub(crate) fn take_output(model: &Model, st: &mut BatchState, i: usize, end_tick
         Some(RetargetDetail::Pf(d)) => Some(d),
         _ => None,
     };
+    let initial_cube = spec.draws(cfg).0.center;
     let record = EpisodeRecord {
         mode: spec.mode,
-        shift_cm: (spec.shift_m * 100.0 * 1e9).round() / 1e9,
+        shift_cm: shift_cm_of(spec.shift_m),
         lag_ms: spec.lag_ms,
         seed: spec.seed,
         success: outcome == Outcome::Success,
@@ -157,24 +230,26 @@ pub(crate) fn take_output(model: &Model, st: &mut BatchState, i: usize, end_tick
             .and_then(|r| r.two_stage)
             .is_some_and(|r| r.fires()),
         guard_rejected: events.guard_rejected,
-        ticks: end_tick,
-        fresh_points: per.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
         icp_fitness: icp_detail.map(|d| d.fitness),
         icp_rmse_m: icp_detail.map(|d| d.inlier_rmse),
         icp_iterations: icp_detail.map(|d| d.iterations),
         pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
         pf_reseeded: pf_detail.map(|d| d.step.reseeded),
-        points_per_capture: per.points_per_capture,
-        initial_cube_xy_m: {
-            let c = spec.draws(cfg).0.center;
-            [c.x, c.y]
-        },
+        fresh_points: per.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
+        ticks: end_tick,
+        side_contact: events.side_contact_tick.is_some(),
+        premature_closure: events.premature_closure_tick.is_some(),
+        landed_on_top: events.landed_on_top_tick.is_some(),
+        push_total_m: events.push_total_m,
+        cube_x0_m: initial_cube.x,
+        cube_y0_m: initial_cube.y,
         shift_dir_rad: st.shift_dir[i],
-        events,
     };
     EpisodeOutput {
         spec,
         record,
+        events,
+        points_per_capture: per.points_per_capture,
         retarget: report,
         trace: std::mem::take(&mut st.trace[i]),
         frames: std::mem::take(&mut st.frames[i]),
