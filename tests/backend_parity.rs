@@ -18,6 +18,7 @@ use ulag::sim::camera::Camera;
 use ulag::sim::raycast::CameraPod;
 use ulag::sim::scene::{CubePose, Scene};
 use ulag::sim::sensor::CaptureKey;
+use ulag::experiment::run_dir::{key_text, row_key};
 use ulag::Config;
 
 /// The GPU backend, or None (printing why) where no adapter exists and none is required.
@@ -285,12 +286,12 @@ mod suite {
         };
         let specs = grid.episodes();
         assert_eq!(specs.len(), 150);
-        let rows = |be: &dyn Backend| -> Vec<ulag::experiment::grid::EpisodeRow> {
+        let rows = |be: &dyn Backend| -> Vec<ulag::EpisodeRecord> {
             let (out, _) =
                 ulag::run_batch(&model, be, &specs, &ulag::RunOptions::default()).unwrap();
             out.iter()
                 .map(|o| {
-                    let mut r = ulag::experiment::grid::EpisodeRow::from_record(&o.record);
+                    let mut r = o.record.clone();
                     r.retarget_compute_ms = 0.0;
                     r
                 })
@@ -299,7 +300,7 @@ mod suite {
         let (a, c) = (rows(&ReferenceBackend), rows(b));
         assert_eq!(a.len(), c.len());
         for (x, y) in a.iter().zip(&c) {
-            assert_eq!(x.outcome, y.outcome, "{:?}", x.key());
+            assert_eq!(x.outcome, y.outcome, "{}", key_text(&row_key(x)));
             assert_eq!(x.success, y.success);
             let rel = |p: f64, q: f64| {
                 if p == q {
@@ -311,8 +312,8 @@ mod suite {
             assert!(
                 rel(x.ee_travel_m, y.ee_travel_m) <= 1e-6
                     && rel(x.final_error_m, y.final_error_m) <= 1e-6,
-                "{:?}",
-                x.key()
+                "{}",
+                key_text(&row_key(x))
             );
         }
         if exact(b) {

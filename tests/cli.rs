@@ -74,6 +74,15 @@ fn bad_input_is_a_clear_error_and_writes_nothing() {
 }
 
 #[test]
+fn bench_refuses_zero_threads() {
+    let o = ulag(&["bench", "--threads", "0"]);
+    let e = stderr(&o);
+    assert!(!o.status.success(), "{e}");
+    assert!(e.contains("--threads 0") && e.contains("1 ..= 1024"), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+}
+
+#[test]
 fn config_prints_the_full_default_toml() {
     let o = ulag(&["config"]);
     assert!(o.status.success());

@@ -84,15 +84,16 @@ fn stale_descent_during_the_lag_jams_or_pushes_at_mid_shifts() {
     let m = clean();
     let mut disturbed = 0;
     for k in 0..16 {
-        let r = run_episode(
+        let out = run_episode(
             &m,
             spec(Mode::None, 5.0, 300.0, k, Some(k as f64 * 22.5)),
             &RunOptions::default(),
         )
-        .unwrap()
-        .record;
-        disturbed +=
-            (r.events.landed_on_top_tick.is_some() || r.events.side_contact_tick.is_some()) as u32;
+        .unwrap();
+        let e = out.events;
+        assert_eq!(out.record.landed_on_top, e.landed_on_top_tick.is_some());
+        assert_eq!(out.record.side_contact, e.side_contact_tick.is_some());
+        disturbed += (e.landed_on_top_tick.is_some() || e.side_contact_tick.is_some()) as u32;
     }
     assert!(
         disturbed >= 4,
@@ -104,8 +105,10 @@ fn strip(out: &EpisodeOutput) -> String {
     let mut r = out.record.clone();
     r.retarget_compute_ms = 0.0;
     format!(
-        "{}|{:?}",
+        "{}|{:?}|{:?}|{:?}",
         serde_json::to_string(&r).unwrap(),
+        out.events,
+        out.points_per_capture,
         out.trace
             .iter()
             .map(|t| serde_json::to_string(t).unwrap())

@@ -147,7 +147,7 @@ fn a_killed_grid_resumes_to_exactly_the_clean_rows() {
         "{partial} rows before the kill"
     );
     // What was written is a valid CSV (a last line cut mid-write is tolerated).
-    let (rows, _) = ulag::experiment::grid::read_rows(&csv).unwrap();
+    let (rows, _) = ulag::experiment::run_dir::read_rows(&csv).unwrap();
     assert!(rows.len() + 1 >= partial);
     // A second run into it without --resume is refused.
     let o = ulag(&[&["grid", "--out", killed.to_str().unwrap()], &grid[..]].concat());
@@ -317,6 +317,13 @@ fn bad_grid_options_are_clear_errors() {
         (vec!["--shifts-cm", "0,30"], "reachable workspace"),
         (vec!["--lags-ms", "-10"], "non-negative"),
         (vec!["--seeds", "0"], "empty"),
+        (vec!["--modes", "icp,none,icp"], "--modes: icp is given twice"),
+        (vec!["--shifts-cm", "0,2,2.0"], "--shifts-cm: 2 is given twice"),
+        (vec!["--lags-ms", "100,0,100"], "--lags-ms: 100 is given twice"),
+        (vec!["--threads", "0"], "--threads 0: expected 1 ..= 1024"),
+        (vec!["--seeds", "4294967295"], "at most 10000000"),
+        (vec!["--modes", "none", "--shifts-cm", "0", "--lags-ms", "0", "--seeds", "4294967295"], "--seeds"),
+        (vec!["--batch-size", "0"], "--batch-size"),
     ] {
         let o = ulag(
             &[
@@ -327,7 +334,8 @@ fn bad_grid_options_are_clear_errors() {
         );
         let e = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success() && e.contains(needle), "{args:?}: {e}");
-        assert!(!d.join("episodes.csv").exists(), "{args:?} wrote results");
+        assert!(!e.contains("panicked"), "{args:?}: {e}");
+        assert!(!d.exists(), "{args:?} created the run directory");
     }
 }
 
@@ -355,10 +363,10 @@ fn compare_reports_agreement_and_fails_past_the_tolerance() {
     );
     // Perturb one float and one outcome in b: compare must fail and name the columns.
     let csv = b.join("episodes.csv");
-    let (mut rows, _) = ulag::experiment::grid::read_rows(&csv).unwrap();
+    let (mut rows, _) = ulag::experiment::run_dir::read_rows(&csv).unwrap();
     rows[3].ee_travel_m *= 1.0 + 1e-3;
-    rows[5].outcome = "timeout".into();
-    ulag::experiment::grid::write_rows(&csv, &rows).unwrap();
+    rows[5].outcome = ulag::Outcome::Timeout;
+    ulag::experiment::run_dir::write_rows(&csv, &rows).unwrap();
     let o = ulag(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(!o.status.success(), "{out}");
