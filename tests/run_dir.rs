@@ -249,7 +249,7 @@ fn resuming_a_complete_run_keeps_its_provenance() {
     let before = json();
     std::thread::sleep(Duration::from_millis(1100));
     let o = ok(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]);
-    assert!(stderr(&o).contains("0 run now"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("all complete already"), "{}", stderr(&o));
     let after = json();
     for k in ["started_utc", "finished_utc", "wall_s", "episodes_run", "episodes_per_s", "status"] {
         assert_eq!(after[k], before[k], "{k}");

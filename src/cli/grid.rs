@@ -185,15 +185,19 @@ impl GridCmd {
         }
         let summary = outputs::write_report(&res.dir, &res.rows)?;
         let i = &res.info;
-        eprintln!(
-            "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",
-            i.episodes_planned,
-            i.episodes_run.unwrap_or(0),
-            i.episodes_resumed,
-            i.wall_s.unwrap_or(0.0),
-            i.episodes_per_s.unwrap_or(0.0),
-            res.dir.display()
-        );
+        if res.was_complete {
+            eprintln!("{} episodes, all complete already (run.json kept as it was) -> {}", i.episodes_planned, res.dir.display());
+        } else {
+            eprintln!(
+                "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",
+                i.episodes_planned,
+                res.ran_now,
+                i.episodes_planned - res.ran_now,
+                i.wall_s.unwrap_or(0.0),
+                i.episodes_per_s.unwrap_or(0.0),
+                res.dir.display()
+            );
+        }
         print_overall(&summary);
         Ok(())
     }

@@ -56,6 +56,10 @@ pub struct GridOutcome {
     pub info: RunInfo,
     /// Every episode of the run, in canonical order.
     pub rows: Vec<EpisodeRecord>,
+    /// Episodes this invocation ran (0 when it resumed a complete run).
+    pub ran_now: usize,
+    /// The run was complete already: its rows and `run.json` were kept as they were.
+    pub was_complete: bool,
     /// Rows found twice with identical results when resuming, and dropped.
     pub duplicates_dropped: usize,
 }
@@ -89,7 +93,7 @@ pub fn run_grid(
         .collect();
     if let Some(prev) = prior.info.filter(|i| i.status == RunStatus::Complete && todo.is_empty()) {
         // Nothing to run: the run and its provenance stay as they were.
-        return Ok(GridOutcome { dir, info: prev, rows: prior.placed.rows, duplicates_dropped: dropped });
+        return Ok(GridOutcome { dir, info: prev, rows: prior.placed.rows, ran_now: 0, was_complete: true, duplicates_dropped: dropped });
     }
     let mut info = new_info(grid, opts, config_toml, plan.len(), done.len());
     write_info(&dir, &info)?;
@@ -112,7 +116,7 @@ pub fn run_grid(
     info.episodes_run = Some(todo.len());
     info.episodes_per_s = Some(if wall > 0.0 { todo.len() as f64 / wall } else { 0.0 });
     write_info(&dir, &info)?;
-    Ok(GridOutcome { dir, info, rows, duplicates_dropped: dropped })
+    Ok(GridOutcome { dir, info, rows, ran_now: todo.len(), was_complete: false, duplicates_dropped: dropped })
 }
 
 /// Create (or open) the run directory and take its lock.
@@ -277,7 +281,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
     write_rows(&out.join(EPISODES_CSV), &rows)?;
     let info = merged_info(dirs, &infos, rows.len());
     write_info(out, &info)?;
-    Ok(GridOutcome { dir: out.to_path_buf(), info, rows, duplicates_dropped: 0 })
+    Ok(GridOutcome { dir: out.to_path_buf(), ran_now: 0, was_complete: false, info, rows, duplicates_dropped: 0 })
 }
 
 /// The provenance of a merge: every shard's backend, adapter and threads (joined where they

@@ -348,7 +348,7 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
         let line = rec.position().map_or(0, |p| p.line());
         let record: EpisodeRecord = rec
             .deserialize(Some(&headers))
-            .map_err(|e| decode(path, format!("row {line}: {}", deser_message(&e))))?;
+            .map_err(|e| decode(path, format!("row {line}: {}", deser_message(&e, &rec))))?;
         rows.push(CsvRow {
             at: format!("{} row {line}", path.display()),
             record,
@@ -357,18 +357,34 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
     Ok(ReadRows { rows, cut, empty: bytes.is_empty() })
 }
 
-/// A csv deserialisation error without its position (the caller names the row).
-fn deser_message(e: &csv::Error) -> String {
-    match e.kind() {
-        csv::ErrorKind::Deserialize { err, .. } => match err.field() {
-            Some(i) => format!(
-                "column {}: {}",
-                EpisodeRecord::COLUMNS.get(i as usize).unwrap_or(&"?"),
-                err.kind()
-            ),
-            None => err.kind().to_string(),
-        },
-        _ => e.to_string(),
+/// A csv deserialisation error without its position (the caller names the row), naming
+/// the column: csv reports it for most fields, not for an unknown enum name.
+fn deser_message(e: &csv::Error, rec: &csv::StringRecord) -> String {
+    let csv::ErrorKind::Deserialize { err, .. } = e.kind() else {
+        return e.to_string();
+    };
+    let column = err
+        .field()
+        .and_then(|i| EpisodeRecord::COLUMNS.get(i as usize).copied())
+        .or_else(|| bad_name_column(rec));
+    match column {
+        Some(c) => format!("column {c}: {}", err.kind()),
+        None => err.kind().to_string(),
+    }
+}
+
+/// The `mode` or `outcome` column if its text is not a known name.
+fn bad_name_column(rec: &csv::StringRecord) -> Option<&'static str> {
+    let text = |c: &str| {
+        let i = EpisodeRecord::COLUMNS.iter().position(|x| *x == c)?;
+        Some(serde_json::Value::String(rec.get(i)?.to_string()))
+    };
+    if text("mode").is_some_and(|v| serde_json::from_value::<Mode>(v).is_err()) {
+        Some("mode")
+    } else if text("outcome").is_some_and(|v| serde_json::from_value::<Outcome>(v).is_err()) {
+        Some("outcome")
+    } else {
+        None
     }
 }
 
