@@ -317,12 +317,33 @@ fn bad_grid_options_are_clear_errors() {
         (vec!["--shifts-cm", "0,30"], "reachable workspace"),
         (vec!["--lags-ms", "-10"], "non-negative"),
         (vec!["--seeds", "0"], "empty"),
-        (vec!["--modes", "icp,none,icp"], "--modes: icp is given twice"),
-        (vec!["--shifts-cm", "0,2,2.0"], "--shifts-cm: 2 is given twice"),
-        (vec!["--lags-ms", "100,0,100"], "--lags-ms: 100 is given twice"),
+        (
+            vec!["--modes", "icp,none,icp"],
+            "--modes: icp is given twice",
+        ),
+        (
+            vec!["--shifts-cm", "0,2,2.0"],
+            "--shifts-cm: 2 is given twice",
+        ),
+        (
+            vec!["--lags-ms", "100,0,100"],
+            "--lags-ms: 100 is given twice",
+        ),
         (vec!["--threads", "0"], "--threads 0: expected 1 ..= 1024"),
         (vec!["--seeds", "4294967295"], "at most 10000000"),
-        (vec!["--modes", "none", "--shifts-cm", "0", "--lags-ms", "0", "--seeds", "4294967295"], "--seeds"),
+        (
+            vec![
+                "--modes",
+                "none",
+                "--shifts-cm",
+                "0",
+                "--lags-ms",
+                "0",
+                "--seeds",
+                "4294967295",
+            ],
+            "--seeds",
+        ),
         (vec!["--batch-size", "0"], "--batch-size"),
     ] {
         let o = ulag(

@@ -31,8 +31,17 @@ fn ok(args: &[&str]) -> Output {
 
 /// 24 episodes.
 const SMALL: [&str; 11] = [
-    "--modes", "none,uar-pf", "--shifts-cm", "2,8", "--lags-ms", "0,300", "--seeds", "3",
-    "--quiet", "--threads", "1",
+    "--modes",
+    "none,uar-pf",
+    "--shifts-cm",
+    "2,8",
+    "--lags-ms",
+    "0,300",
+    "--seeds",
+    "3",
+    "--quiet",
+    "--threads",
+    "1",
 ];
 
 fn grid_into(dir: &Path, extra: &[&str]) {
@@ -80,7 +89,13 @@ fn deterministic(dir: &Path) -> Vec<Vec<String>> {
     let (h, rows) = read_table(dir);
     let skip = col(&h, "retarget_compute_ms");
     rows.into_iter()
-        .map(|r| r.into_iter().enumerate().filter(|(i, _)| *i != skip).map(|(_, v)| v).collect())
+        .map(|r| {
+            r.into_iter()
+                .enumerate()
+                .filter(|(i, _)| *i != skip)
+                .map(|(_, v)| v)
+                .collect()
+        })
         .collect()
 }
 
@@ -104,32 +119,92 @@ fn report_refuses_corrupted_rows_and_leaves_the_summaries_untouched() {
     let good = t.path().join("good");
     grid_into(&good, &[]);
     let (h, rows) = read_table(&good);
-    let (succ, outc, seed, travel) =
-        (col(&h, "success"), col(&h, "outcome"), col(&h, "seed"), col(&h, "ee_travel_m"));
+    let (succ, outc, seed, travel) = (
+        col(&h, "success"),
+        col(&h, "outcome"),
+        col(&h, "seed"),
+        col(&h, "ee_travel_m"),
+    );
     let won = rows.iter().position(|r| r[outc] == "success").unwrap();
     let lost = rows.iter().position(|r| r[outc] != "success").unwrap();
     type Edit = Box<dyn Fn(&mut Vec<Vec<String>>)>;
     // (what, edit, words the message must hold). Data row i is CSV row i + 2.
     let cases: Vec<(&str, Edit, Vec<String>)> = vec![
-        ("duplicate", Box::new(|r: &mut Vec<Vec<String>>| { let x = r[4].clone(); r.push(x) }),
-            vec!["row 26".into(), "appears twice".into(), "first at".into(), "row 6".into()]),
-        ("outside the grid", Box::new(move |r: &mut Vec<Vec<String>>| r[2][seed] = "99".into()),
-            vec!["row 4".into(), "seed=99".into(), "not an episode of this run's grid".into()]),
-        ("missing", Box::new(|r: &mut Vec<Vec<String>>| { r.remove(7); }),
-            vec!["1 of 24 episodes".into(), "missing".into()]),
-        ("unknown mode", Box::new(|r: &mut Vec<Vec<String>>| r[1][0] = "magic".into()),
-            vec!["could not read".into(), "row 3".into(), "column mode".into(), "magic".into()]),
-        ("unknown outcome", Box::new(move |r: &mut Vec<Vec<String>>| r[5][outc] = "winning".into()),
-            vec!["row 7".into(), "column outcome".into(), "winning".into()]),
-        ("success=false with outcome=success", Box::new(move |r: &mut Vec<Vec<String>>| r[won][succ] = "false".into()),
-            vec![format!("row {}", won + 2), "success = false but outcome = success".into()]),
-        ("success=true with a failure", Box::new(move |r: &mut Vec<Vec<String>>| r[lost][succ] = "true".into()),
-            vec![format!("row {}", lost + 2), "success = true but outcome =".into()]),
-        ("NaN", Box::new(move |r: &mut Vec<Vec<String>>| r[3][travel] = "NaN".into()),
-            vec!["row 5".into(), "ee_travel_m = NaN".into(), "finite".into()]),
-        ("inf", Box::new(move |r: &mut Vec<Vec<String>>| r[0][travel] = "-inf".into()),
-            vec!["row 2".into(), "ee_travel_m = -inf".into()]),
-        ("header only", Box::new(|r: &mut Vec<Vec<String>>| r.clear()), vec!["holds no episodes".into()]),
+        (
+            "duplicate",
+            Box::new(|r: &mut Vec<Vec<String>>| {
+                let x = r[4].clone();
+                r.push(x)
+            }),
+            vec![
+                "row 26".into(),
+                "appears twice".into(),
+                "first at".into(),
+                "row 6".into(),
+            ],
+        ),
+        (
+            "outside the grid",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[2][seed] = "99".into()),
+            vec![
+                "row 4".into(),
+                "seed=99".into(),
+                "not an episode of this run's grid".into(),
+            ],
+        ),
+        (
+            "missing",
+            Box::new(|r: &mut Vec<Vec<String>>| {
+                r.remove(7);
+            }),
+            vec!["1 of 24 episodes".into(), "missing".into()],
+        ),
+        (
+            "unknown mode",
+            Box::new(|r: &mut Vec<Vec<String>>| r[1][0] = "magic".into()),
+            vec![
+                "could not read".into(),
+                "row 3".into(),
+                "column mode".into(),
+                "magic".into(),
+            ],
+        ),
+        (
+            "unknown outcome",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[5][outc] = "winning".into()),
+            vec!["row 7".into(), "column outcome".into(), "winning".into()],
+        ),
+        (
+            "success=false with outcome=success",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[won][succ] = "false".into()),
+            vec![
+                format!("row {}", won + 2),
+                "success = false but outcome = success".into(),
+            ],
+        ),
+        (
+            "success=true with a failure",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[lost][succ] = "true".into()),
+            vec![
+                format!("row {}", lost + 2),
+                "success = true but outcome =".into(),
+            ],
+        ),
+        (
+            "NaN",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[3][travel] = "NaN".into()),
+            vec!["row 5".into(), "ee_travel_m = NaN".into(), "finite".into()],
+        ),
+        (
+            "inf",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[0][travel] = "-inf".into()),
+            vec!["row 2".into(), "ee_travel_m = -inf".into()],
+        ),
+        (
+            "header only",
+            Box::new(|r: &mut Vec<Vec<String>>| r.clear()),
+            vec!["holds no episodes".into()],
+        ),
     ];
     for (what, edit, needles) in cases {
         let d = t.path().join(what.replace(' ', "_"));
@@ -144,14 +219,21 @@ fn report_refuses_corrupted_rows_and_leaves_the_summaries_untouched() {
         for n in &needles {
             assert!(e.contains(n.as_str()), "{what}: stderr lacks {n:?}: {e}");
         }
-        assert!(!e.contains("panicked") && !e.contains("could not write"), "{what}: {e}");
+        assert!(
+            !e.contains("panicked") && !e.contains("could not write"),
+            "{what}: {e}"
+        );
         assert_eq!(report_outputs(&d), before, "{what}: the summaries changed");
     }
     let d = t.path().join("empty");
     copy_dir(&good, &d);
     std::fs::write(d.join("episodes.csv"), "").unwrap();
     let o = ulag(&["report", d.to_str().unwrap()]);
-    assert!(!o.status.success() && stderr(&o).contains("the file is empty"), "{}", stderr(&o));
+    assert!(
+        !o.status.success() && stderr(&o).contains("the file is empty"),
+        "{}",
+        stderr(&o)
+    );
     // The good run still reports, to the same bytes.
     let before = report_outputs(&good);
     ok(&["report", good.to_str().unwrap()]);
@@ -169,15 +251,35 @@ fn a_locked_run_directory_is_refused_at_once() {
     let o = ulag(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]);
     let e = stderr(&o);
     assert!(!o.status.success(), "{e}");
-    assert!(e.contains("another ulag process holds") && e.contains(d.to_str().unwrap()), "{e}");
-    assert!(start.elapsed() < Duration::from_secs(20), "not refused at once");
-    let o = ulag(&[&["grid", "--force", "--out", d.to_str().unwrap()], &SMALL[..]].concat());
-    assert!(!o.status.success() && stderr(&o).contains("another ulag process holds"), "{}", stderr(&o));
+    assert!(
+        e.contains("another ulag process holds") && e.contains(d.to_str().unwrap()),
+        "{e}"
+    );
+    assert!(
+        start.elapsed() < Duration::from_secs(20),
+        "not refused at once"
+    );
+    let o = ulag(
+        &[
+            &["grid", "--force", "--out", d.to_str().unwrap()],
+            &SMALL[..],
+        ]
+        .concat(),
+    );
+    assert!(
+        !o.status.success() && stderr(&o).contains("another ulag process holds"),
+        "{}",
+        stderr(&o)
+    );
     let m = t.path().join("merged");
     std::fs::create_dir_all(&m).unwrap();
     let mlock = ulag::experiment::run_dir::RunLock::acquire(&m).unwrap();
     let o = ulag(&["merge", d.to_str().unwrap(), "--out", m.to_str().unwrap()]);
-    assert!(!o.status.success() && stderr(&o).contains("another ulag process holds"), "{}", stderr(&o));
+    assert!(
+        !o.status.success() && stderr(&o).contains("another ulag process holds"),
+        "{}",
+        stderr(&o)
+    );
     assert!(!m.join("episodes.csv").exists());
     assert_eq!(std::fs::read(d.join("episodes.csv")).unwrap(), before);
     drop((lock, mlock));
@@ -187,7 +289,8 @@ fn a_locked_run_directory_is_refused_at_once() {
 /// Mark a complete run as interrupted, as a kill would have left it.
 fn mark_running(d: &Path) {
     let p = d.join("run.json");
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
     v["status"] = "running".into();
     std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
 }
@@ -211,7 +314,11 @@ fn resume_drops_identical_repeated_rows_and_refuses_conflicting_ones() {
     mark_running(&d);
     write_table(&d, &h, &twice);
     let o = ok(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]);
-    assert!(stderr(&o).contains("dropped 2 repeated rows"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("dropped 2 repeated rows"),
+        "{}",
+        stderr(&o)
+    );
     assert_eq!(deterministic(&d), deterministic(&clean));
     // A repeated row whose results differ is refused, and the file is left as it was.
     let mut conflict = rows[..10].to_vec();
@@ -226,16 +333,29 @@ fn resume_drops_identical_repeated_rows_and_refuses_conflicting_ones() {
     let o = ulag(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]);
     let e = stderr(&o);
     assert!(!o.status.success(), "{e}");
-    assert!(e.contains("row 12") && e.contains("different results") && e.contains("row 6"), "{e}");
+    assert!(
+        e.contains("row 12") && e.contains("different results") && e.contains("row 6"),
+        "{e}"
+    );
     assert_eq!(std::fs::read(d.join("episodes.csv")).unwrap(), before);
     // A corrupted row is a read error.
     let mut bad = rows[..10].to_vec();
     bad[2][0] = "magic".into();
     write_table(&d, &h, &bad);
     let e = stderr(&ulag(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]));
-    assert!(e.contains("could not read") && e.contains("row 4") && !e.contains("could not write"), "{e}");
-    let e = stderr(&ulag(&["compare", clean.to_str().unwrap(), d.to_str().unwrap()]));
-    assert!(e.contains("could not read") && e.contains("row 4") && !e.contains("could not write"), "{e}");
+    assert!(
+        e.contains("could not read") && e.contains("row 4") && !e.contains("could not write"),
+        "{e}"
+    );
+    let e = stderr(&ulag(&[
+        "compare",
+        clean.to_str().unwrap(),
+        d.to_str().unwrap(),
+    ]));
+    assert!(
+        e.contains("could not read") && e.contains("row 4") && !e.contains("could not write"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -249,9 +369,20 @@ fn resuming_a_complete_run_keeps_its_provenance() {
     let before = json();
     std::thread::sleep(Duration::from_millis(1100));
     let o = ok(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]);
-    assert!(stderr(&o).contains("all complete already"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("all complete already"),
+        "{}",
+        stderr(&o)
+    );
     let after = json();
-    for k in ["started_utc", "finished_utc", "wall_s", "episodes_run", "episodes_per_s", "status"] {
+    for k in [
+        "started_utc",
+        "finished_utc",
+        "wall_s",
+        "episodes_run",
+        "episodes_per_s",
+        "status",
+    ] {
         assert_eq!(after[k], before[k], "{k}");
     }
 }
@@ -266,12 +397,36 @@ fn force_removes_only_the_files_a_run_writes() {
     let o = ulag(&[&["grid", "--out", d.to_str().unwrap()], &SMALL[..]].concat());
     let e = stderr(&o);
     assert!(!o.status.success(), "{e}");
-    assert!(e.contains("--resume") && e.contains("--force would delete"), "{e}");
+    assert!(
+        e.contains("--resume") && e.contains("--force would delete"),
+        "{e}"
+    );
     let d_ = d.to_str().unwrap();
-    ok(&["grid", "--out", d_, "--force", "--modes", "none", "--shifts-cm", "2,8", "--lags-ms", "0,300", "--seeds", "3", "--quiet"]);
-    assert_eq!(std::fs::read(d.join("figures").join("my_plot.png")).unwrap(), b"mine");
+    ok(&[
+        "grid",
+        "--out",
+        d_,
+        "--force",
+        "--modes",
+        "none",
+        "--shifts-cm",
+        "2,8",
+        "--lags-ms",
+        "0,300",
+        "--seeds",
+        "3",
+        "--quiet",
+    ]);
+    assert_eq!(
+        std::fs::read(d.join("figures").join("my_plot.png")).unwrap(),
+        b"mine"
+    );
     assert_eq!(std::fs::read(d.join("notes.txt")).unwrap(), b"mine too");
-    assert_eq!(read_table(&d).1.len(), 12, "the forced run replaced the old rows");
+    assert_eq!(
+        read_table(&d).1.len(),
+        12,
+        "the forced run replaced the old rows"
+    );
     // What --force removes is exactly what a report writes.
     let mut figs: Vec<String> = std::fs::read_dir(d.join("figures"))
         .unwrap()
@@ -279,7 +434,9 @@ fn force_removes_only_the_files_a_run_writes() {
         .filter(|f| f != "my_plot.png")
         .collect();
     figs.sort();
-    let mut known = ulag::experiment::outputs::FIGURE_FILES.map(str::to_string).to_vec();
+    let mut known = ulag::experiment::outputs::FIGURE_FILES
+        .map(str::to_string)
+        .to_vec();
     known.sort();
     assert_eq!(figs, known);
 }
@@ -287,7 +444,20 @@ fn force_removes_only_the_files_a_run_writes() {
 #[test]
 fn default_out_is_unique_for_runs_started_together() {
     let t = tempfile::tempdir().unwrap();
-    let args = ["grid", "--modes", "none", "--shifts-cm", "2,8", "--lags-ms", "0,300", "--seeds", "1", "--quiet", "--threads", "1"];
+    let args = [
+        "grid",
+        "--modes",
+        "none",
+        "--shifts-cm",
+        "2,8",
+        "--lags-ms",
+        "0,300",
+        "--seeds",
+        "1",
+        "--quiet",
+        "--threads",
+        "1",
+    ];
     let spawn = || {
         Command::new(env!("CARGO_BIN_EXE_ulag"))
             .current_dir(t.path())
@@ -317,10 +487,40 @@ fn a_merge_records_every_shards_backend_and_threads() {
     let t = tempfile::tempdir().unwrap();
     let (a, b) = (t.path().join("a"), t.path().join("b"));
     let base: Vec<&str> = SMALL[..9].to_vec();
-    ok(&[&["grid", "--out", a.to_str().unwrap(), "--shard", "0/2", "--threads", "1"], &base[..]].concat());
-    ok(&[&["grid", "--out", b.to_str().unwrap(), "--shard", "1/2", "--threads", "2"], &base[..]].concat());
+    ok(&[
+        &[
+            "grid",
+            "--out",
+            a.to_str().unwrap(),
+            "--shard",
+            "0/2",
+            "--threads",
+            "1",
+        ],
+        &base[..],
+    ]
+    .concat());
+    ok(&[
+        &[
+            "grid",
+            "--out",
+            b.to_str().unwrap(),
+            "--shard",
+            "1/2",
+            "--threads",
+            "2",
+        ],
+        &base[..],
+    ]
+    .concat());
     let m = t.path().join("m");
-    ok(&["merge", a.to_str().unwrap(), b.to_str().unwrap(), "--out", m.to_str().unwrap()]);
+    ok(&[
+        "merge",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+    ]);
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(m.join("run.json")).unwrap()).unwrap();
     let shards = v["merged_from"].as_array().unwrap();

@@ -104,7 +104,10 @@ impl EpisodeCmd {
             let mut v = serde_json::to_value(&out.record)?;
             if let Some(m) = v.as_object_mut() {
                 m.insert("events".into(), serde_json::to_value(out.events)?);
-                m.insert("points_per_capture".into(), serde_json::to_value(&out.points_per_capture)?);
+                m.insert(
+                    "points_per_capture".into(),
+                    serde_json::to_value(&out.points_per_capture)?,
+                );
             }
             println!("{}", serde_json::to_string_pretty(&v)?);
         } else {

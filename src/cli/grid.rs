@@ -45,6 +45,8 @@ pub struct GridCmd {
     #[command(flatten)]
     grid: GridArgs,
     /// Complete the interrupted run in DIR (grid, config and shard come from its run.json).
+    /// Rows repeated with identical results are dropped with a note; repeated rows that
+    /// differ are refused. One process at a time may write DIR.
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
     resume: Option<PathBuf>,
     /// Delete the results of another run in the output directory first (its episodes.csv,
@@ -134,7 +136,9 @@ impl GridArgs {
 fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
     let info = run_dir::read_info(dir).with_context(|| format!("--resume {}", dir.display()))?;
     let cfg = Config::from_toml_str(&info.config_toml, &dir.join(run_dir::RUN_JSON))?;
-    info.grid.check().with_context(|| format!("--resume {}: the grid of its run.json", dir.display()))?;
+    info.grid
+        .check()
+        .with_context(|| format!("--resume {}: the grid of its run.json", dir.display()))?;
     Ok(Plan {
         cfg,
         spec: info.grid,
@@ -186,7 +190,11 @@ impl GridCmd {
         let summary = outputs::write_report(&res.dir, &res.rows)?;
         let i = &res.info;
         if res.was_complete {
-            eprintln!("{} episodes, all complete already (run.json kept as it was) -> {}", i.episodes_planned, res.dir.display());
+            eprintln!(
+                "{} episodes, all complete already (run.json kept as it was) -> {}",
+                i.episodes_planned,
+                res.dir.display()
+            );
         } else {
             eprintln!(
                 "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",

@@ -17,17 +17,20 @@ use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::experiment::outputs;
 use crate::experiment::run_dir::{
-    check_row, create_unique_dir, place, read_csv, read_info, remove_run_files, row_key,
-    spec_key, utc_timestamp, write_info, write_rows, CsvRow, Duplicates, EpisodeKey, Placed,
-    RowAppender, RunInfo, RunLock, RunStatus, EPISODES_CSV, RUN_JSON,
+    check_row, create_unique_dir, place, read_csv, read_info, remove_run_files, row_key, spec_key,
+    utc_timestamp, write_info, write_rows, CsvRow, Duplicates, EpisodeKey, Placed, RowAppender,
+    RunInfo, RunLock, RunStatus, EPISODES_CSV, RUN_JSON,
 };
 pub use crate::experiment::run_dir::{GridSpec, Shard};
 use crate::pipeline::{run_batch_streaming, EpisodeRecord, EpisodeSpec, Model, RunOptions};
 
 /// Episodes per batch unless told otherwise. Results do not depend on it; it bounds memory
-/// and sets how often rows reach disk: the paper grid (7,500 episodes) runs as 8 batches,
-/// the first rows are written after ~10 % of the run (measured cost over one 8192-episode
-/// batch: see the README's grid table).
+/// and how much a kill loses: rows reach disk as episodes finish, but most episodes of a
+/// batch finish near its end, so at most one batch is lost. The paper grid (7,500
+/// episodes) runs as 8 batches of 1024. Measured on the full grid (CPU backend, 2 cores
+/// shared with other work, two runs each): 8192 (one batch, first row after ~90 % of
+/// the run) 39.7 / 35.7 s; 2048 29.9 / 41.3 s; 1024 35.6 / 36.8 s (first row after ~2 s);
+/// 512 41.3 / 40.9 s. 1024 costs nothing measurable against 8192; 512 costs ~9 %.
 pub const DEFAULT_BATCH_SIZE: usize = 1024;
 
 /// How to run a grid.
@@ -91,9 +94,19 @@ pub fn run_grid(
         .filter(|s| !done.contains(&spec_key(s)))
         .copied()
         .collect();
-    if let Some(prev) = prior.info.filter(|i| i.status == RunStatus::Complete && todo.is_empty()) {
+    if let Some(prev) = prior
+        .info
+        .filter(|i| i.status == RunStatus::Complete && todo.is_empty())
+    {
         // Nothing to run: the run and its provenance stay as they were.
-        return Ok(GridOutcome { dir, info: prev, rows: prior.placed.rows, ran_now: 0, was_complete: true, duplicates_dropped: dropped });
+        return Ok(GridOutcome {
+            dir,
+            info: prev,
+            rows: prior.placed.rows,
+            ran_now: 0,
+            was_complete: true,
+            duplicates_dropped: dropped,
+        });
     }
     let mut info = new_info(grid, opts, config_toml, plan.len(), done.len());
     write_info(&dir, &info)?;
@@ -102,7 +115,11 @@ pub fn run_grid(
     let wall = t0.elapsed().as_secs_f64();
     let all = prior.placed.rows.into_iter().chain(new_rows);
     let rows = place(
-        all.map(|record| CsvRow { at: "a finished episode".into(), record }).collect(),
+        all.map(|record| CsvRow {
+            at: "a finished episode".into(),
+            record,
+        })
+        .collect(),
         &plan,
         Duplicates::Refuse,
         true,
@@ -114,9 +131,20 @@ pub fn run_grid(
     info.finished_utc = Some(utc_timestamp(SystemTime::now()));
     info.wall_s = Some(wall);
     info.episodes_run = Some(todo.len());
-    info.episodes_per_s = Some(if wall > 0.0 { todo.len() as f64 / wall } else { 0.0 });
+    info.episodes_per_s = Some(if wall > 0.0 {
+        todo.len() as f64 / wall
+    } else {
+        0.0
+    });
     write_info(&dir, &info)?;
-    Ok(GridOutcome { dir, info, rows, ran_now: todo.len(), was_complete: false, duplicates_dropped: dropped })
+    Ok(GridOutcome {
+        dir,
+        info,
+        rows,
+        ran_now: todo.len(),
+        was_complete: false,
+        duplicates_dropped: dropped,
+    })
 }
 
 /// Create (or open) the run directory and take its lock.
@@ -133,8 +161,21 @@ fn open_out_dir(opts: &GridOptions) -> Result<(PathBuf, RunLock)> {
 
 /// The rows `dir` already holds: those of the run to resume, none for a new run (after
 /// removing another run's files with `force`), or the refusal to overwrite another run.
-fn prior_results(dir: &Path, opts: &GridOptions, grid: &GridSpec, config_toml: &str, plan: &[EpisodeSpec]) -> Result<Prior> {
-    let none = || Prior { info: None, placed: Placed { rows: Vec::new(), missing: plan.len(), dropped: 0 } };
+fn prior_results(
+    dir: &Path,
+    opts: &GridOptions,
+    grid: &GridSpec,
+    config_toml: &str,
+    plan: &[EpisodeSpec],
+) -> Result<Prior> {
+    let none = || Prior {
+        info: None,
+        placed: Placed {
+            rows: Vec::new(),
+            missing: plan.len(),
+            dropped: 0,
+        },
+    };
     let has_results = dir.join(EPISODES_CSV).exists() || dir.join(RUN_JSON).exists();
     if !has_results {
         return Ok(none());
@@ -143,7 +184,9 @@ fn prior_results(dir: &Path, opts: &GridOptions, grid: &GridSpec, config_toml: &
         return resumed_rows(dir, grid, config_toml, opts.shard, plan);
     }
     if !opts.force {
-        let what = read_info(dir).map_or(String::new(), |i| format!(" (a {} run of {} episodes)", i.status, i.episodes_planned));
+        let what = read_info(dir).map_or(String::new(), |i| {
+            format!(" (a {} run of {} episodes)", i.status, i.episodes_planned)
+        });
         return Err(Error::Run { context: "grid".into(),
             message: format!("{} holds another run's results{what}; pass --resume {} to complete it or choose another --out (--force would delete that run's episodes.csv, run.json, summaries and figures)", dir.display(), dir.display()),
         });
@@ -156,7 +199,13 @@ fn prior_results(dir: &Path, opts: &GridOptions, grid: &GridSpec, config_toml: &
 /// The rows of the interrupted (or complete) run in `dir`, which must have this config,
 /// grid and shard. Rows repeated with identical results (two processes that ran the same
 /// episodes) are dropped; a cut last line is dropped; either rewrites the file.
-fn resumed_rows(dir: &Path, grid: &GridSpec, config_toml: &str, shard: Option<Shard>, plan: &[EpisodeSpec]) -> Result<Prior> {
+fn resumed_rows(
+    dir: &Path,
+    grid: &GridSpec,
+    config_toml: &str,
+    shard: Option<Shard>,
+    plan: &[EpisodeSpec],
+) -> Result<Prior> {
     let prev = read_info(dir)?;
     if prev.config_toml != config_toml || prev.grid != *grid || prev.shard != shard {
         return Err(Error::Run { context: "grid".into(),
@@ -165,23 +214,48 @@ fn resumed_rows(dir: &Path, grid: &GridSpec, config_toml: &str, shard: Option<Sh
     }
     let csv_path = dir.join(EPISODES_CSV);
     if !csv_path.exists() {
-        return Ok(Prior { info: Some(prev), placed: Placed { rows: Vec::new(), missing: plan.len(), dropped: 0 } });
+        return Ok(Prior {
+            info: Some(prev),
+            placed: Placed {
+                rows: Vec::new(),
+                missing: plan.len(),
+                dropped: 0,
+            },
+        });
     }
     let context = format!("--resume {}", dir.display());
     let read = read_csv(&csv_path)?;
     for r in &read.rows {
-        check_row(r).map_err(|message| Error::Run { context: context.clone(), message })?;
+        check_row(r).map_err(|message| Error::Run {
+            context: context.clone(),
+            message,
+        })?;
     }
-    let placed = place(read.rows, plan, Duplicates::DropIdentical, prev.status == RunStatus::Complete, &context)?;
+    let placed = place(
+        read.rows,
+        plan,
+        Duplicates::DropIdentical,
+        prev.status == RunStatus::Complete,
+        &context,
+    )?;
     if read.cut || placed.dropped > 0 {
         // Appends must start on a fresh line, and a repeated row must not stay on disk.
         write_rows(&csv_path, &placed.rows)?;
     }
-    Ok(Prior { info: Some(prev), placed })
+    Ok(Prior {
+        info: Some(prev),
+        placed,
+    })
 }
 
 /// The provenance of a run starting now.
-fn new_info(grid: &GridSpec, opts: &GridOptions, config_toml: String, planned: usize, resumed: usize) -> RunInfo {
+fn new_info(
+    grid: &GridSpec,
+    opts: &GridOptions,
+    config_toml: String,
+    planned: usize,
+    resumed: usize,
+) -> RunInfo {
     RunInfo {
         crate_version: env!("CARGO_PKG_VERSION").into(),
         git_revision: option_env!("ULAG_GIT_REVISION").unwrap_or("unknown").into(),
@@ -205,21 +279,33 @@ fn new_info(grid: &GridSpec, opts: &GridOptions, config_toml: String, planned: u
 
 /// Run `todo` in batches of `opts.batch_size`, appending every row to `csv_path` at the end
 /// of the tick its episode finished in. Returns the new rows in finishing order.
-fn run_episodes(model: &Model, backend: &dyn Backend, todo: &[EpisodeSpec], csv_path: &Path, opts: &GridOptions) -> Result<Vec<EpisodeRecord>> {
+fn run_episodes(
+    model: &Model,
+    backend: &dyn Backend,
+    todo: &[EpisodeSpec],
+    csv_path: &Path,
+    opts: &GridOptions,
+) -> Result<Vec<EpisodeRecord>> {
     let mut w = RowAppender::open(csv_path)?;
     let bar = progress_bar(opts.progress, todo.len() as u64);
     let mut new_rows = Vec::with_capacity(todo.len());
     for chunk in todo.chunks(opts.batch_size.max(1)) {
-        run_batch_streaming(model, backend, chunk, &RunOptions::default(), &mut |finished| {
-            let n = finished.len();
-            let start = new_rows.len();
-            new_rows.extend(finished.into_iter().map(|(_, out)| out.record));
-            w.append(&new_rows[start..])?;
-            if let Some(b) = &bar {
-                b.inc(n as u64);
-            }
-            Ok(())
-        })?;
+        run_batch_streaming(
+            model,
+            backend,
+            chunk,
+            &RunOptions::default(),
+            &mut |finished| {
+                let n = finished.len();
+                let start = new_rows.len();
+                new_rows.extend(finished.into_iter().map(|(_, out)| out.record));
+                w.append(&new_rows[start..])?;
+                if let Some(b) = &bar {
+                    b.inc(n as u64);
+                }
+                Ok(())
+            },
+        )?;
     }
     if let Some(b) = &bar {
         b.finish_and_clear();
@@ -242,11 +328,13 @@ fn progress_bar(enabled: bool, total: u64) -> Option<indicatif::ProgressBar> {
     Some(b)
 }
 
-
 /// Merge shard directories into `out`: all shards of one grid and config, each complete,
 /// every episode exactly once. `out` is locked while it is written.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
-    let err = |m: String| Error::Run { context: "merge".into(), message: m };
+    let err = |m: String| Error::Run {
+        context: "merge".into(),
+        message: m,
+    };
     if dirs.is_empty() {
         return Err(err("no shard directories given".into()));
     }
@@ -254,17 +342,28 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
     let first = &infos[0];
     for (d, i) in dirs.iter().zip(&infos) {
         if i.config_toml != first.config_toml || i.grid != first.grid {
-            return Err(err(format!("{} has a different config or grid than {}", d.display(), dirs[0].display())));
+            return Err(err(format!(
+                "{} has a different config or grid than {}",
+                d.display(),
+                dirs[0].display()
+            )));
         }
         if i.status != RunStatus::Complete {
-            return Err(err(format!("{} is not complete (status {}); finish it with --resume", d.display(), i.status)));
+            return Err(err(format!(
+                "{} is not complete (status {}); finish it with --resume",
+                d.display(),
+                i.status
+            )));
         }
     }
     let mut rows = Vec::new();
     for d in dirs {
         let read = read_csv(&d.join(EPISODES_CSV))?;
         if read.cut {
-            return Err(err(format!("{} ends with a partial row", d.join(EPISODES_CSV).display())));
+            return Err(err(format!(
+                "{} ends with a partial row",
+                d.join(EPISODES_CSV).display()
+            )));
         }
         for r in &read.rows {
             check_row(r).map_err(err)?;
@@ -276,12 +375,22 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let _lock = RunLock::acquire(out)?;
     if out.join(EPISODES_CSV).exists() || out.join(RUN_JSON).exists() {
-        return Err(err(format!("{} already holds a run's results", out.display())));
+        return Err(err(format!(
+            "{} already holds a run's results",
+            out.display()
+        )));
     }
     write_rows(&out.join(EPISODES_CSV), &rows)?;
     let info = merged_info(dirs, &infos, rows.len());
     write_info(out, &info)?;
-    Ok(GridOutcome { dir: out.to_path_buf(), ran_now: 0, was_complete: false, info, rows, duplicates_dropped: 0 })
+    Ok(GridOutcome {
+        dir: out.to_path_buf(),
+        ran_now: 0,
+        was_complete: false,
+        info,
+        rows,
+        duplicates_dropped: 0,
+    })
 }
 
 /// The provenance of a merge: every shard's backend, adapter and threads (joined where they
@@ -303,11 +412,17 @@ fn merged_info(dirs: &[PathBuf], infos: &[RunInfo], episodes: usize) -> RunInfo 
     info.threads = infos.iter().map(|i| i.threads).max().unwrap_or(0);
     info.episodes_planned = episodes;
     info.episodes_resumed = 0;
-    info.started_utc = infos.iter().map(|i| i.started_utc.clone()).min().unwrap_or_default();
+    info.started_utc = infos
+        .iter()
+        .map(|i| i.started_utc.clone())
+        .min()
+        .unwrap_or_default();
     info.finished_utc = infos.iter().filter_map(|i| i.finished_utc.clone()).max();
     info.wall_s = Some(infos.iter().filter_map(|i| i.wall_s).fold(0.0, f64::max));
     info.episodes_run = Some(episodes);
-    info.episodes_per_s = info.wall_s.map(|w| if w > 0.0 { episodes as f64 / w } else { 0.0 });
+    info.episodes_per_s = info
+        .wall_s
+        .map(|w| if w > 0.0 { episodes as f64 / w } else { 0.0 });
     info.merged_from = dirs.iter().zip(infos).map(|(d, i)| i.as_shard(d)).collect();
     info
 }

@@ -5,7 +5,9 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::experiment::figures;
-use crate::experiment::report::{summarize, summary_markdown, write_paired_csv, write_summary_csv, Summary};
+use crate::experiment::report::{
+    summarize, summary_markdown, write_paired_csv, write_summary_csv, Summary,
+};
 use crate::pipeline::EpisodeRecord;
 
 /// The summary files [`write_report`] writes into a run directory.

@@ -79,17 +79,33 @@ impl GridSpec {
             context: context.into(),
             message,
         };
-        if self.modes.is_empty() || self.shifts_cm.is_empty() || self.lags_ms.is_empty() || self.seeds == 0 {
-            return Err(err("grid", "the grid is empty: give at least one mode, shift, lag and seed".into()));
+        if self.modes.is_empty()
+            || self.shifts_cm.is_empty()
+            || self.lags_ms.is_empty()
+            || self.seeds == 0
+        {
+            return Err(err(
+                "grid",
+                "the grid is empty: give at least one mode, shift, lag and seed".into(),
+            ));
         }
         if let Some(m) = first_repeat(&self.modes) {
-            return Err(err("--modes", format!("{} is given twice; give each mode once", m.name())));
+            return Err(err(
+                "--modes",
+                format!("{} is given twice; give each mode once", m.name()),
+            ));
         }
         if let Some(s) = first_repeat(&self.shifts_cm) {
-            return Err(err("--shifts-cm", format!("{s} is given twice; give each shift once")));
+            return Err(err(
+                "--shifts-cm",
+                format!("{s} is given twice; give each shift once"),
+            ));
         }
         if let Some(l) = first_repeat(&self.lags_ms) {
-            return Err(err("--lags-ms", format!("{l} is given twice; give each lag once")));
+            return Err(err(
+                "--lags-ms",
+                format!("{l} is given twice; give each lag once"),
+            ));
         }
         let n = self.episode_count();
         if n > MAX_EPISODES {
@@ -335,12 +351,18 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
         bytes.len()
     };
     let mut rdr = csv::Reader::from_reader(&bytes[..end]);
-    let headers = rdr.headers().map_err(|e| decode(path, format!("row 1: {e}")))?.clone();
+    let headers = rdr
+        .headers()
+        .map_err(|e| decode(path, format!("row 1: {e}")))?
+        .clone();
     if end > 0 && !headers.iter().eq(EpisodeRecord::COLUMNS) {
-        return Err(decode(path, format!(
-            "row 1: not the episodes.csv header; expected {}",
-            EpisodeRecord::COLUMNS.join(",")
-        )));
+        return Err(decode(
+            path,
+            format!(
+                "row 1: not the episodes.csv header; expected {}",
+                EpisodeRecord::COLUMNS.join(",")
+            ),
+        ));
     }
     let mut rows = Vec::new();
     for rec in rdr.records() {
@@ -354,7 +376,11 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
             record,
         });
     }
-    Ok(ReadRows { rows, cut, empty: bytes.is_empty() })
+    Ok(ReadRows {
+        rows,
+        cut,
+        empty: bytes.is_empty(),
+    })
 }
 
 /// A csv deserialisation error without its position (the caller names the row), naming
@@ -402,7 +428,8 @@ pub fn write_rows(path: &Path, rows: &[EpisodeRecord]) -> Result<()> {
             .has_headers(false)
             .from_path(&tmp)
             .map_err(|e| encode(&tmp, e))?;
-        w.write_record(EpisodeRecord::COLUMNS).map_err(|e| encode(&tmp, e))?;
+        w.write_record(EpisodeRecord::COLUMNS)
+            .map_err(|e| encode(&tmp, e))?;
         for r in rows {
             w.serialize(r).map_err(|e| encode(&tmp, e))?;
         }
@@ -428,12 +455,18 @@ impl RowAppender {
             .append(true)
             .open(path)
             .map_err(|e| Error::io(path, e))?;
-        let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(file);
+        let mut w = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(file);
         if fresh {
-            w.write_record(EpisodeRecord::COLUMNS).map_err(|e| encode(path, e))?;
+            w.write_record(EpisodeRecord::COLUMNS)
+                .map_err(|e| encode(path, e))?;
             w.flush().map_err(|e| Error::io(path, e))?;
         }
-        Ok(Self { path: path.to_path_buf(), w })
+        Ok(Self {
+            path: path.to_path_buf(),
+            w,
+        })
     }
 
     /// Append `rows` and flush them to the file.
@@ -455,12 +488,23 @@ pub fn row_key(r: &EpisodeRecord) -> EpisodeKey {
 
 /// The identity of a planned episode (equal to [`row_key`] of its row).
 pub fn spec_key(s: &EpisodeSpec) -> EpisodeKey {
-    (s.mode, shift_cm_of(s.shift_m).to_string(), s.lag_ms.to_string(), s.seed)
+    (
+        s.mode,
+        shift_cm_of(s.shift_m).to_string(),
+        s.lag_ms.to_string(),
+        s.seed,
+    )
 }
 
 /// An episode key as text: `mode=icp shift_cm=2 lag_ms=100 seed=3`.
 pub fn key_text(k: &EpisodeKey) -> String {
-    format!("mode={} shift_cm={} lag_ms={} seed={}", k.0.name(), k.1, k.2, k.3)
+    format!(
+        "mode={} shift_cm={} lag_ms={} seed={}",
+        k.0.name(),
+        k.1,
+        k.2,
+        k.3
+    )
 }
 
 /// Refuse a row with a NaN or infinite number, or whose `success` disagrees with its
@@ -473,7 +517,10 @@ pub fn check_row(r: &CsvRow) -> std::result::Result<(), String> {
         .into_iter()
         .find_map(|(c, v)| v.filter(|x| !x.is_finite()).map(|x| (c, x)))
     {
-        return Err(format!("{}: {col} = {v}; expected a finite number", where_()));
+        return Err(format!(
+            "{}: {col} = {v}; expected a finite number",
+            where_()
+        ));
     }
     if rec.success != (rec.outcome == Outcome::Success) {
         return Err(format!(
@@ -515,23 +562,53 @@ fn same_episode_result(a: &EpisodeRecord, b: &EpisodeRecord) -> bool {
 
 /// Sort rows into the canonical order of `plan`, refusing rows outside it and (by `dups`)
 /// repeated episodes, and (if `complete`) missing episodes. `context` starts every message.
-pub fn place(rows: Vec<CsvRow>, plan: &[EpisodeSpec], dups: Duplicates, complete: bool, context: &str) -> Result<Placed> {
-    let err = |message: String| Error::Run { context: context.into(), message };
-    let order: HashMap<EpisodeKey, usize> =
-        plan.iter().enumerate().map(|(i, s)| (spec_key(s), i)).collect();
+pub fn place(
+    rows: Vec<CsvRow>,
+    plan: &[EpisodeSpec],
+    dups: Duplicates,
+    complete: bool,
+    context: &str,
+) -> Result<Placed> {
+    let err = |message: String| Error::Run {
+        context: context.into(),
+        message,
+    };
+    let order: HashMap<EpisodeKey, usize> = plan
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (spec_key(s), i))
+        .collect();
     let mut slots: Vec<Option<CsvRow>> = vec![None; plan.len()];
     let mut dropped = 0;
     for r in rows {
         let k = row_key(&r.record);
         let Some(&i) = order.get(&k) else {
-            return Err(err(format!("{} ({}): not an episode of this run's grid and shard", r.at, key_text(&k))));
+            return Err(err(format!(
+                "{} ({}): not an episode of this run's grid and shard",
+                r.at,
+                key_text(&k)
+            )));
         };
         match &slots[i] {
             None => slots[i] = Some(r),
-            Some(first) if dups == Duplicates::DropIdentical && same_episode_result(&first.record, &r.record) => dropped += 1,
+            Some(first)
+                if dups == Duplicates::DropIdentical
+                    && same_episode_result(&first.record, &r.record) =>
+            {
+                dropped += 1
+            }
             Some(first) => {
-                let how = if dups == Duplicates::DropIdentical { "with different results" } else { "twice" };
-                return Err(err(format!("{} ({}): the episode appears {how} (first at {})", r.at, key_text(&k), first.at)));
+                let how = if dups == Duplicates::DropIdentical {
+                    "with different results"
+                } else {
+                    "twice"
+                };
+                return Err(err(format!(
+                    "{} ({}): the episode appears {how} (first at {})",
+                    r.at,
+                    key_text(&k),
+                    first.at
+                )));
             }
         }
     }
@@ -545,7 +622,11 @@ pub fn place(rows: Vec<CsvRow>, plan: &[EpisodeSpec], dups: Duplicates, complete
         )));
     }
     let rows = slots.into_iter().flatten().map(|r| r.record).collect();
-    Ok(Placed { rows, missing: missing.len(), dropped })
+    Ok(Placed {
+        rows,
+        missing: missing.len(),
+        dropped,
+    })
 }
 
 /// The rows of run directory `dir`, checked against its `run.json`: every row well formed
@@ -559,11 +640,22 @@ pub fn read_checked(dir: &Path, context: &str) -> Result<(RunInfo, Placed, bool)
     if read.empty || read.rows.is_empty() {
         return Err(Error::Run {
             context: context.into(),
-            message: format!("{} holds no episodes{}", path.display(), if read.empty { " (the file is empty)" } else { "" }),
+            message: format!(
+                "{} holds no episodes{}",
+                path.display(),
+                if read.empty {
+                    " (the file is empty)"
+                } else {
+                    ""
+                }
+            ),
         });
     }
     for r in &read.rows {
-        check_row(r).map_err(|message| Error::Run { context: context.into(), message })?;
+        check_row(r).map_err(|message| Error::Run {
+            context: context.into(),
+            message,
+        })?;
     }
     let plan = info.grid.plan(info.shard)?;
     let complete = info.status == RunStatus::Complete;
@@ -627,7 +719,11 @@ pub fn create_unique_dir(stem: &Path) -> Result<PathBuf> {
     }
     Err(Error::Run {
         context: "--out".into(),
-        message: format!("{}-2 … {}-10000 all exist; pass --out DIR", stem.display(), stem.display()),
+        message: format!(
+            "{}-2 … {}-10000 all exist; pass --out DIR",
+            stem.display(),
+            stem.display()
+        ),
     })
 }
 
@@ -690,7 +786,10 @@ mod tests {
 
     #[test]
     fn the_episode_cap_is_checked_without_allocating() {
-        let g = GridSpec { seeds: u32::MAX, ..GridSpec::paper() };
+        let g = GridSpec {
+            seeds: u32::MAX,
+            ..GridSpec::paper()
+        };
         assert_eq!(g.episode_count(), 150 * u32::MAX as u64);
         let e = g.plan(None).unwrap_err().to_string();
         assert!(e.contains("--seeds") && e.contains("10000000"), "{e}");
@@ -698,12 +797,24 @@ mod tests {
 
     #[test]
     fn repeated_grid_values_name_their_option() {
-        let g = GridSpec { shifts_cm: vec![0.0, 2.0, 2.0], ..GridSpec::paper() };
+        let g = GridSpec {
+            shifts_cm: vec![0.0, 2.0, 2.0],
+            ..GridSpec::paper()
+        };
         let e = g.check().unwrap_err().to_string();
-        assert!(e.contains("--shifts-cm") && e.contains("2 is given twice"), "{e}");
-        let g = GridSpec { modes: vec![Mode::Icp, Mode::UarPf, Mode::Icp], ..GridSpec::paper() };
+        assert!(
+            e.contains("--shifts-cm") && e.contains("2 is given twice"),
+            "{e}"
+        );
+        let g = GridSpec {
+            modes: vec![Mode::Icp, Mode::UarPf, Mode::Icp],
+            ..GridSpec::paper()
+        };
         let e = g.check().unwrap_err().to_string();
-        assert!(e.contains("--modes") && e.contains("icp is given twice"), "{e}");
+        assert!(
+            e.contains("--modes") && e.contains("icp is given twice"),
+            "{e}"
+        );
     }
 
     #[test]
