@@ -1,5 +1,7 @@
 //! A small PLY reader for point clouds: ASCII or binary little-endian, with float (or double)
-//! `x`, `y`, `z` vertex properties; other vertex properties and elements are skipped.
+//! `x`, `y`, `z` vertex properties; other vertex properties and elements are skipped. Lines may
+//! end in `\n` or `\r\n`. The declared vertex count is checked against the file's size before
+//! anything is allocated for it.
 
 use std::path::Path;
 
@@ -12,9 +14,40 @@ fn bad(path: &Path, msg: impl Into<String>) -> Error {
     }
 }
 
-/// A header element: name, count, properties (name, type).
-type Element = (String, usize, Vec<(String, String)>);
+/// The body encodings this reader supports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Format {
+    Ascii,
+    BinaryLittleEndian,
+}
 
+/// A scalar property of an element: its name and its PLY type (`float`, `uchar`, …), or a
+/// `list` property (allowed on elements other than `vertex`, which are never read).
+#[derive(Debug, Clone)]
+struct Property {
+    name: String,
+    ty: String,
+}
+
+/// A header element: its name, declared count and properties, in file order.
+#[derive(Debug, Clone)]
+struct Element {
+    name: String,
+    count: u64,
+    props: Vec<Property>,
+}
+
+/// What the body reader needs from the header: the format, the vertex count and properties,
+/// and the columns of `x`, `y`, `z` among them.
+#[derive(Debug)]
+struct VertexLayout {
+    format: Format,
+    count: u64,
+    props: Vec<Property>,
+    xyz: [usize; 3],
+}
+
+/// Size in bytes of a scalar PLY type; `None` for an unknown type.
 fn type_size(t: &str) -> Option<usize> {
     Some(match t {
         "char" | "uchar" | "int8" | "uint8" => 1,
@@ -25,151 +58,216 @@ fn type_size(t: &str) -> Option<usize> {
     })
 }
 
-/// Read the vertices of a PLY file as world-frame points (m).
-pub fn read_points(path: &Path) -> Result<Vec<[f32; 3]>> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let end = bytes
-        .windows(11)
-        .position(|w| w == b"end_header\n")
-        .ok_or_else(|| bad(path, "not a PLY file: no `end_header` line"))?;
-    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| bad(path, "header is not text"))?;
-    let body = &bytes[end + 11..];
-    let mut lines = header.lines();
-    if lines.next().map(str::trim) != Some("ply") {
+/// Split a file into its header text (the lines before `end_header`, `\r` removed) and its body
+/// (the bytes after the `end_header` line's terminator, `\n` or `\r\n`).
+fn split_header<'a>(path: &Path, bytes: &'a [u8]) -> Result<(Vec<&'a str>, &'a [u8])> {
+    let mut lines = Vec::new();
+    let mut start = 0;
+    while let Some(len) = bytes[start..].iter().position(|&b| b == b'\n') {
+        let raw = &bytes[start..start + len];
+        let raw = raw.strip_suffix(b"\r").unwrap_or(raw);
+        let line = std::str::from_utf8(raw).map_err(|_| bad(path, "header is not text"))?;
+        start += len + 1;
+        if line.trim_end() == "end_header" {
+            return Ok((lines, &bytes[start..]));
+        }
+        lines.push(line);
+    }
+    Err(bad(path, "not a PLY file: no `end_header` line"))
+}
+
+/// Parse the header lines (after `split_header`): the format and the elements in order.
+fn parse_header(path: &Path, lines: &[&str]) -> Result<(Format, Vec<Element>)> {
+    if lines.first().map(|l| l.trim()) != Some("ply") {
         return Err(bad(path, "not a PLY file: the first line is not `ply`"));
     }
     let mut format = None;
-    // Elements in order: (name, count, properties (name, type)).
     let mut elements: Vec<Element> = Vec::new();
-    for line in lines {
+    for line in &lines[1..] {
         let w: Vec<&str> = line.split_whitespace().collect();
         match w.as_slice() {
-            ["format", f, _] => format = Some(f.to_string()),
-            ["element", name, count] => {
-                let n = count
-                    .parse()
-                    .map_err(|_| bad(path, format!("bad element count `{count}`")))?;
-                elements.push((name.to_string(), n, Vec::new()));
-            }
-            ["property", "list", ..] => {
+            ["format", f, _] => format = Some(parse_format(path, f)?),
+            ["element", name, count] => elements.push(Element {
+                name: name.to_string(),
+                count: count.parse().map_err(|_| {
+                    bad(path, format!("element `{name}`: bad count `{count}` (expected 0 ..= {})", u64::MAX))
+                })?,
+                props: Vec::new(),
+            }),
+            ["property", rest @ ..] => {
                 let e = elements
                     .last_mut()
                     .ok_or_else(|| bad(path, "property before any element"))?;
-                if e.0 == "vertex" {
-                    return Err(bad(path, "list properties on vertices are not supported"));
-                }
-                e.2.push(("list".into(), "list".into()));
-            }
-            ["property", t, name] => {
-                let e = elements
-                    .last_mut()
-                    .ok_or_else(|| bad(path, "property before any element"))?;
-                if type_size(t).is_none() {
-                    return Err(bad(path, format!("unknown property type `{t}`")));
-                }
-                e.2.push((name.to_string(), t.to_string()));
+                e.props.push(parse_property(path, e, rest)?);
             }
             _ => {}
         }
     }
     let format = format.ok_or_else(|| bad(path, "no `format` line"))?;
+    Ok((format, elements))
+}
+
+fn parse_format(path: &Path, f: &str) -> Result<Format> {
+    match f {
+        "ascii" => Ok(Format::Ascii),
+        "binary_little_endian" => Ok(Format::BinaryLittleEndian),
+        f => Err(bad(
+            path,
+            format!("format `{f}` is not supported (ascii or binary_little_endian)"),
+        )),
+    }
+}
+
+/// One `property …` line (the words after `property`) of element `e`.
+fn parse_property(path: &Path, e: &Element, words: &[&str]) -> Result<Property> {
+    match words {
+        ["list", ..] if e.name == "vertex" => {
+            Err(bad(path, "list properties on vertices are not supported"))
+        }
+        ["list", ..] => Ok(Property {
+            name: "list".into(),
+            ty: "list".into(),
+        }),
+        [t, name] if type_size(t).is_some() => Ok(Property {
+            name: name.to_string(),
+            ty: t.to_string(),
+        }),
+        [t, _] => Err(bad(path, format!("unknown property type `{t}`"))),
+        _ => Err(bad(
+            path,
+            format!("bad property line `property {}`", words.join(" ")),
+        )),
+    }
+}
+
+/// Find the vertex element and its `x`, `y`, `z` float columns.
+fn vertex_layout(path: &Path, format: Format, elements: Vec<Element>) -> Result<VertexLayout> {
     let vi = elements
         .iter()
-        .position(|e| e.0 == "vertex")
+        .position(|e| e.name == "vertex")
         .ok_or_else(|| bad(path, "no `element vertex`"))?;
-    if elements[..vi].iter().any(|e| e.1 > 0) {
+    if elements[..vi].iter().any(|e| e.count > 0) {
         return Err(bad(path, "elements before `vertex` are not supported"));
     }
-    let (_, count, props) = &elements[vi];
-    let col = |n: &str| {
-        props
+    let Element { count, props, .. } = elements.into_iter().nth(vi).expect("found above");
+    let col = |n: &str| -> Result<usize> {
+        let i = props
             .iter()
-            .position(|p| p.0 == n)
-            .ok_or_else(|| bad(path, format!("vertex has no `{n}` property")))
-    };
-    let (ix, iy, iz) = (col("x")?, col("y")?, col("z")?);
-    for &i in &[ix, iy, iz] {
-        if !matches!(
-            props[i].1.as_str(),
-            "float" | "float32" | "double" | "float64"
-        ) {
+            .position(|p| p.name == n)
+            .ok_or_else(|| bad(path, format!("vertex has no `{n}` property")))?;
+        if !matches!(props[i].ty.as_str(), "float" | "float32" | "double" | "float64") {
             return Err(bad(
                 path,
-                format!(
-                    "vertex `{}` is of type `{}`; expected float",
-                    props[i].0, props[i].1
-                ),
+                format!("vertex `{n}` is of type `{}`; expected float", props[i].ty),
             ));
         }
+        Ok(i)
+    };
+    let xyz = [col("x")?, col("y")?, col("z")?];
+    Ok(VertexLayout {
+        format,
+        count,
+        props,
+        xyz,
+    })
+}
+
+/// The declared vertex count, once it is known to fit in `body`: a binary body needs
+/// `count × stride` bytes, an ASCII body at least one byte per vertex line.
+fn checked_count(path: &Path, layout: &VertexLayout, body: &[u8]) -> Result<usize> {
+    let count = layout.count;
+    let have = body.len() as u64;
+    match layout.format {
+        Format::BinaryLittleEndian => {
+            let stride = layout.stride() as u64;
+            let need = count.checked_mul(stride);
+            if need.is_none_or(|n| n > have) {
+                let need = need.map_or(format!("more than {}", u64::MAX), |n| n.to_string());
+                return Err(bad(path, format!(
+                    "element vertex {count}: {count} vertices of {stride} bytes need {need} bytes, the binary body holds {have}"
+                )));
+            }
+        }
+        Format::Ascii if count > have => {
+            return Err(bad(path, format!(
+                "element vertex {count}: the ASCII body holds {have} bytes, too few for {count} vertex lines"
+            )));
+        }
+        Format::Ascii => {}
     }
-    let mut out = Vec::with_capacity(*count);
-    match format.as_str() {
-        "ascii" => {
-            let text =
-                std::str::from_utf8(body).map_err(|_| bad(path, "ASCII body is not text"))?;
-            let mut rows = text.lines().filter(|l| !l.trim().is_empty());
-            for k in 0..*count {
-                let row = rows
-                    .next()
-                    .ok_or_else(|| bad(path, format!("expected {count} vertices, found {k}")))?;
-                let v: Vec<&str> = row.split_whitespace().collect();
-                if v.len() < props.len() {
-                    return Err(bad(
-                        path,
-                        format!("vertex {k}: {} values, expected {}", v.len(), props.len()),
-                    ));
-                }
-                let get = |i: usize| {
-                    v[i].parse::<f32>()
-                        .map_err(|_| bad(path, format!("vertex {k}: `{}` is not a number", v[i])))
-                };
-                out.push([get(ix)?, get(iy)?, get(iz)?]);
-            }
-        }
-        "binary_little_endian" => {
-            let sizes: Vec<usize> = props
-                .iter()
-                .map(|p| type_size(&p.1).expect("checked"))
-                .collect();
-            let stride: usize = sizes.iter().sum();
-            let offs: Vec<usize> = sizes
-                .iter()
-                .scan(0, |a, s| {
-                    let o = *a;
-                    *a += s;
-                    Some(o)
-                })
-                .collect();
-            if body.len() < stride * count {
-                return Err(bad(
-                    path,
-                    format!(
-                        "binary body holds {} bytes, {count} vertices need {}",
-                        body.len(),
-                        stride * count
-                    ),
-                ));
-            }
-            for k in 0..*count {
-                let row = &body[k * stride..(k + 1) * stride];
-                let get = |i: usize| -> f32 {
-                    let b = &row[offs[i]..offs[i] + sizes[i]];
-                    if sizes[i] == 8 {
-                        f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32
-                    } else {
-                        f32::from_le_bytes(b.try_into().expect("4 bytes"))
-                    }
-                };
-                out.push([get(ix), get(iy), get(iz)]);
-            }
-        }
-        f => {
+    usize::try_from(count)
+        .map_err(|_| bad(path, format!("element vertex {count}: too many vertices")))
+}
+
+impl VertexLayout {
+    /// Bytes per vertex in a binary body.
+    fn stride(&self) -> usize {
+        self.props.iter().map(|p| Self::size(p)).sum()
+    }
+
+    fn size(p: &Property) -> usize {
+        type_size(&p.ty).expect("vertex properties are scalar; checked in parse_property")
+    }
+}
+
+/// Read `count` vertex lines of an ASCII body (blank lines skipped).
+fn read_ascii(path: &Path, l: &VertexLayout, count: usize, body: &[u8]) -> Result<Vec<[f32; 3]>> {
+    let text = std::str::from_utf8(body).map_err(|_| bad(path, "ASCII body is not text"))?;
+    let mut rows = text.lines().filter(|r| !r.trim().is_empty());
+    let mut out = Vec::with_capacity(count);
+    for k in 0..count {
+        let row = rows
+            .next()
+            .ok_or_else(|| bad(path, format!("expected {count} vertices, found {k}")))?;
+        let v: Vec<&str> = row.split_whitespace().collect();
+        if v.len() < l.props.len() {
             return Err(bad(
                 path,
-                format!("format `{f}` is not supported (ascii or binary_little_endian)"),
-            ))
+                format!("vertex {k}: {} values, expected {}", v.len(), l.props.len()),
+            ));
         }
+        let get = |i: usize| {
+            v[i].parse::<f32>()
+                .map_err(|_| bad(path, format!("vertex {k}: `{}` is not a number", v[i])))
+        };
+        out.push([get(l.xyz[0])?, get(l.xyz[1])?, get(l.xyz[2])?]);
     }
+    Ok(out)
+}
+
+/// Read `count` vertices of a binary little-endian body that `checked_count` has sized.
+fn read_binary(l: &VertexLayout, count: usize, body: &[u8]) -> Vec<[f32; 3]> {
+    let stride = l.stride();
+    let mut offsets = Vec::with_capacity(l.props.len());
+    let mut at = 0;
+    for p in &l.props {
+        offsets.push(at);
+        at += VertexLayout::size(p);
+    }
+    let get = |row: &[u8], i: usize| -> f32 {
+        let b = &row[offsets[i]..offsets[i] + VertexLayout::size(&l.props[i])];
+        match b.len() {
+            8 => f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32,
+            _ => f32::from_le_bytes(b.try_into().expect("4 bytes")),
+        }
+    };
+    body.chunks_exact(stride)
+        .take(count)
+        .map(|row| l.xyz.map(|i| get(row, i)))
+        .collect()
+}
+
+/// Read the vertices of a PLY file as world-frame points (m).
+pub fn read_points(path: &Path) -> Result<Vec<[f32; 3]>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let (header, body) = split_header(path, &bytes)?;
+    let (format, elements) = parse_header(path, &header)?;
+    let layout = vertex_layout(path, format, elements)?;
+    let count = checked_count(path, &layout, body)?;
+    let out = match layout.format {
+        Format::Ascii => read_ascii(path, &layout, count, body)?,
+        Format::BinaryLittleEndian => read_binary(&layout, count, body),
+    };
     if let Some(k) = out.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
         return Err(bad(path, format!("vertex {k} is not finite")));
     }
