@@ -124,12 +124,31 @@ pub fn summarize(rows: &[EpisodeRow]) -> Summary {
         .collect();
     let shifts = sorted_unique(rows.iter().map(|r| r.shift_cm).collect());
     let lags = sorted_unique(rows.iter().map(|r| r.lag_ms).collect());
+    let (cells, overall) = mode_summaries(rows, &present, &shifts, &lags);
+    let paired = paired_rows(rows, &present, &shifts, &lags);
+    Summary {
+        cells,
+        overall,
+        paired,
+        modes: present,
+        shifts,
+        lags,
+    }
+}
+
+/// Per mode in `modes`: one summary per (shift, lag) cell that has rows, and one overall.
+fn mode_summaries(
+    rows: &[EpisodeRow],
+    modes: &[String],
+    shifts: &[f64],
+    lags: &[f64],
+) -> (Vec<SummaryRow>, Vec<SummaryRow>) {
     let mut cells = Vec::new();
     let mut overall = Vec::new();
-    for m in &present {
+    for m in modes {
         let of_mode: Vec<&EpisodeRow> = rows.iter().filter(|r| &r.mode == m).collect();
-        for &s in &shifts {
-            for &l in &lags {
+        for &s in shifts {
+            for &l in lags {
                 let sel: Vec<&EpisodeRow> = of_mode
                     .iter()
                     .copied()
@@ -142,69 +161,79 @@ pub fn summarize(rows: &[EpisodeRow]) -> Summary {
         }
         overall.push(summarise("mode", m, None, None, &of_mode));
     }
-    // Paired: uar-pf against each other mode, matched on (shift, lag, seed).
-    let mut paired = Vec::new();
-    let pf: BTreeMap<(String, String, u32), bool> = rows
+    (cells, overall)
+}
+
+/// The episodes' (shift, lag, seed) key, on which `uar-pf` and another mode are paired.
+type PairKey = (String, String, u32);
+
+fn pair_key(r: &EpisodeRow) -> PairKey {
+    (r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed)
+}
+
+/// Paired rows of `uar-pf` against each other mode: overall, then per cell with pairs.
+fn paired_rows(
+    rows: &[EpisodeRow],
+    modes: &[String],
+    shifts: &[f64],
+    lags: &[f64],
+) -> Vec<PairedRow> {
+    let pf: BTreeMap<PairKey, bool> = rows
         .iter()
         .filter(|r| r.mode == Mode::UarPf.name())
-        .map(|r| {
-            (
-                (r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed),
-                r.success,
-            )
-        })
+        .map(|r| (pair_key(r), r.success))
         .collect();
-    if !pf.is_empty() {
-        for other in present.iter().filter(|m| m.as_str() != Mode::UarPf.name()) {
-            let tally = |shift: Option<f64>, lag: Option<f64>| {
-                let (mut b, mut c, mut both, mut neither) = (0, 0, 0, 0);
-                for r in rows.iter().filter(|r| {
-                    &r.mode == other
-                        && shift.is_none_or(|s| r.shift_cm == s)
-                        && lag.is_none_or(|l| r.lag_ms == l)
-                }) {
-                    if let Some(&p) =
-                        pf.get(&(r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed))
-                    {
-                        match (p, r.success) {
-                            (true, false) => b += 1,
-                            (false, true) => c += 1,
-                            (true, true) => both += 1,
-                            (false, false) => neither += 1,
-                        }
-                    }
-                }
-                PairedRow {
-                    scope: if shift.is_some() { "cell" } else { "overall" },
-                    other: other.clone(),
-                    shift_cm: shift,
-                    lag_ms: lag,
-                    pairs: b + c + both + neither,
-                    pf_only: b,
-                    other_only: c,
-                    both,
-                    neither,
-                    p_value: mcnemar_exact(b, c),
-                }
-            };
-            paired.push(tally(None, None));
-            for &s in &shifts {
-                for &l in &lags {
-                    let row = tally(Some(s), Some(l));
-                    if row.pairs > 0 {
-                        paired.push(row);
-                    }
+    let mut paired = Vec::new();
+    if pf.is_empty() {
+        return paired;
+    }
+    for other in modes.iter().filter(|m| m.as_str() != Mode::UarPf.name()) {
+        paired.push(tally(rows, &pf, other, None, None));
+        for &s in shifts {
+            for &l in lags {
+                let row = tally(rows, &pf, other, Some(s), Some(l));
+                if row.pairs > 0 {
+                    paired.push(row);
                 }
             }
         }
     }
-    Summary {
-        cells,
-        overall,
-        paired,
-        modes: present,
-        shifts,
-        lags,
+    paired
+}
+
+/// The McNemar tally of `other`'s episodes against `uar-pf`'s (`pf`: success by pair key),
+/// over one cell (`shift`, `lag`) or, with both `None`, over all of them.
+fn tally(
+    rows: &[EpisodeRow],
+    pf: &BTreeMap<PairKey, bool>,
+    other: &str,
+    shift: Option<f64>,
+    lag: Option<f64>,
+) -> PairedRow {
+    let (mut b, mut c, mut both, mut neither) = (0, 0, 0, 0);
+    for r in rows.iter().filter(|r| {
+        r.mode == other && shift.is_none_or(|s| r.shift_cm == s) && lag.is_none_or(|l| r.lag_ms == l)
+    }) {
+        if let Some(&p) = pf.get(&pair_key(r)) {
+            match (p, r.success) {
+                (true, false) => b += 1,
+                (false, true) => c += 1,
+                (true, true) => both += 1,
+                (false, false) => neither += 1,
+            }
+        }
+    }
+    PairedRow {
+        scope: if shift.is_some() { "cell" } else { "overall" },
+        other: other.to_string(),
+        shift_cm: shift,
+        lag_ms: lag,
+        pairs: b + c + both + neither,
+        pf_only: b,
+        other_only: c,
+        both,
+        neither,
+        p_value: mcnemar_exact(b, c),
     }
 }
 
@@ -297,22 +326,48 @@ pub fn summary_markdown(s: &Summary) -> String {
     let mut md = String::new();
     let total: u64 = s.overall.iter().map(|r| r.n).sum();
     let _ = writeln!(md, "# Shift×Lag summary\n\n{total} episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n");
+    md_overall(&mut md, s);
+    md_paired_overall(&mut md, s);
+    for m in &s.modes {
+        let _ = writeln!(
+            md,
+            "\n## {m}: success rate by cell (rows: shift, columns: lag)\n"
+        );
+        shift_lag_table(&mut md, s, |sh, l| {
+            s.cells
+                .iter()
+                .find(|c| &c.mode == m && c.shift_cm == Some(sh) && c.lag_ms == Some(l))
+                .map(|c| format!("{:.2} [{:.2}, {:.2}]", c.success_rate, c.ci_low, c.ci_high))
+        });
+    }
+    md_paired_cells(&mut md, s);
+    md_outcomes(&mut md, s);
+    md
+}
+
+/// The three most frequent failures of a mode, most frequent first: `miss 12, jam 3`.
+fn main_failures(r: &SummaryRow) -> String {
+    let mut fails: Vec<(u64, &str)> = r
+        .outcomes
+        .iter()
+        .zip(Outcome::ALL)
+        .skip(1)
+        .filter(|(c, _)| **c > 0)
+        .map(|(c, o)| (*c, o.name()))
+        .collect();
+    fails.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(b.1)));
+    let f: Vec<String> = fails
+        .iter()
+        .take(3)
+        .map(|(c, o)| format!("{o} {c}"))
+        .collect();
+    f.join(", ")
+}
+
+/// The "Overall by mode" table.
+fn md_overall(md: &mut String, s: &Summary) {
     let _ = writeln!(md, "## Overall by mode\n\n| mode | n | successes | success rate | 95 % CI | latency (ms) | compute (ms) | EE travel (m) | main failures |\n|---|---|---|---|---|---|---|---|---|");
     for r in &s.overall {
-        let mut fails: Vec<(u64, &str)> = r
-            .outcomes
-            .iter()
-            .zip(Outcome::ALL)
-            .skip(1)
-            .filter(|(c, _)| **c > 0)
-            .map(|(c, o)| (*c, o.name()))
-            .collect();
-        fails.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(b.1)));
-        let f: Vec<String> = fails
-            .iter()
-            .take(3)
-            .map(|(c, o)| format!("{o} {c}"))
-            .collect();
         let _ = writeln!(
             md,
             "| {} | {} | {} | {:.3} | [{:.3}, {:.3}] | {:.1} ± {:.1} | {:.3} | {:.3} | {} |",
@@ -326,48 +381,50 @@ pub fn summary_markdown(s: &Summary) -> String {
             r.latency_std_ms,
             r.compute_mean_ms,
             r.ee_travel_mean_m,
-            f.join(", ")
+            main_failures(r)
         );
     }
+}
+
+/// The overall paired comparison of `uar-pf` with each mode (nothing without `uar-pf`).
+fn md_paired_overall(md: &mut String, s: &Summary) {
     let overall_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "overall").collect();
-    if !overall_pairs.is_empty() {
-        let _ = writeln!(md, "\n## Paired comparison: uar-pf against each mode (exact McNemar)\n\n| other mode | pairs | only uar-pf succeeded | only other succeeded | both | neither | p |\n|---|---|---|---|---|---|---|");
-        for p in overall_pairs {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} | {} | {} | {:.3e} |",
-                p.other, p.pairs, p.pf_only, p.other_only, p.both, p.neither, p.p_value
-            );
-        }
+    if overall_pairs.is_empty() {
+        return;
     }
-    for m in &s.modes {
+    let _ = writeln!(md, "\n## Paired comparison: uar-pf against each mode (exact McNemar)\n\n| other mode | pairs | only uar-pf succeeded | only other succeeded | both | neither | p |\n|---|---|---|---|---|---|---|");
+    for p in overall_pairs {
         let _ = writeln!(
             md,
-            "\n## {m}: success rate by cell (rows: shift, columns: lag)\n"
+            "| {} | {} | {} | {} | {} | {} | {:.3e} |",
+            p.other, p.pairs, p.pf_only, p.other_only, p.both, p.neither, p.p_value
         );
-        shift_lag_table(&mut md, s, |sh, l| {
-            s.cells
+    }
+}
+
+/// Per other mode, a shift × lag table of the paired counts and McNemar p.
+fn md_paired_cells(md: &mut String, s: &Summary) {
+    let cell_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "cell").collect();
+    if cell_pairs.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "\n## Paired comparison per cell: uar-pf only / other only (McNemar p)\n"
+    );
+    for other in s.modes.iter().filter(|m| m.as_str() != Mode::UarPf.name()) {
+        let _ = writeln!(md, "\n### uar-pf vs {other}\n");
+        shift_lag_table(md, s, |sh, l| {
+            cell_pairs
                 .iter()
-                .find(|c| &c.mode == m && c.shift_cm == Some(sh) && c.lag_ms == Some(l))
-                .map(|c| format!("{:.2} [{:.2}, {:.2}]", c.success_rate, c.ci_low, c.ci_high))
+                .find(|p| &p.other == other && p.shift_cm == Some(sh) && p.lag_ms == Some(l))
+                .map(|p| format!("{}/{} ({:.2})", p.pf_only, p.other_only, p.p_value))
         });
     }
-    let cell_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "cell").collect();
-    if !cell_pairs.is_empty() {
-        let _ = writeln!(
-            md,
-            "\n## Paired comparison per cell: uar-pf only / other only (McNemar p)\n"
-        );
-        for other in s.modes.iter().filter(|m| m.as_str() != Mode::UarPf.name()) {
-            let _ = writeln!(md, "\n### uar-pf vs {other}\n");
-            shift_lag_table(&mut md, s, |sh, l| {
-                cell_pairs
-                    .iter()
-                    .find(|p| &p.other == other && p.shift_cm == Some(sh) && p.lag_ms == Some(l))
-                    .map(|p| format!("{}/{} ({:.2})", p.pf_only, p.other_only, p.p_value))
-            });
-        }
-    }
+}
+
+/// The outcome counts of each mode, one column per outcome.
+fn md_outcomes(md: &mut String, s: &Summary) {
     let _ = writeln!(md, "\n## Outcomes by mode\n");
     let mut head = "| mode |".to_string();
     let mut rule = "|---|".to_string();
@@ -380,7 +437,6 @@ pub fn summary_markdown(s: &Summary) -> String {
         let counts: Vec<String> = r.outcomes.iter().map(|c| c.to_string()).collect();
         let _ = writeln!(md, "| {} | {} |", r.mode, counts.join(" | "));
     }
-    md
 }
 
 /// Files and folders [`write_report`] creates.
