@@ -6,7 +6,7 @@ use anyhow::{bail, Result};
 
 #[derive(clap::Args)]
 pub struct IcpCmd {
-    /// Source cloud (PLY: ASCII or binary little-endian, float x y z).
+    /// Source cloud (PLY: ASCII or binary little-endian, float x y z; LF or CRLF line ends).
     source: PathBuf,
     /// Target cloud.
     target: PathBuf,
