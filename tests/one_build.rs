@@ -31,7 +31,9 @@ fn features(edges: &str) -> BTreeMap<String, BTreeSet<String>> {
         let mut w = line.splitn(3, ' ');
         let (name, version) = (w.next().unwrap(), w.next().unwrap_or(""));
         let rest = w.next().unwrap_or("").to_string();
-        map.entry(format!("{name} {version}")).or_default().insert(rest);
+        map.entry(format!("{name} {version}"))
+            .or_default()
+            .insert(rest);
     }
     map
 }

@@ -121,8 +121,14 @@ fn a_count_larger_than_the_file_is_refused_naming_file_and_count() {
     ] {
         let p = write(dir.path(), name, &bytes);
         let (e, largest) = error_and_largest_alloc(&p);
-        assert!(e.contains(name) && e.contains("element vertex 4000000000"), "{e}");
-        assert!(largest < 1 << 20, "{name}: allocated {largest} bytes at once");
+        assert!(
+            e.contains(name) && e.contains("element vertex 4000000000"),
+            "{e}"
+        );
+        assert!(
+            largest < 1 << 20,
+            "{name}: allocated {largest} bytes at once"
+        );
     }
     // u64::MAX × 17 bytes overflows: still a clean error, not a capacity-overflow panic.
     for (name, bytes) in [
@@ -131,7 +137,10 @@ fn a_count_larger_than_the_file_is_refused_naming_file_and_count() {
     ] {
         let p = write(dir.path(), name, &bytes);
         let e = error(&p);
-        assert!(e.contains(name) && e.contains("18446744073709551615"), "{e}");
+        assert!(
+            e.contains(name) && e.contains("18446744073709551615"),
+            "{e}"
+        );
     }
     let p = write(dir.path(), "over.ply", &ascii("18446744073709551616", "\n"));
     let e = error(&p);
@@ -146,7 +155,10 @@ fn a_truncated_binary_body_is_refused() {
     let p = write(dir.path(), "short.ply", &b);
     let e = error(&p);
     // 3 vertices × (4 + 4 + 8 + 1) bytes.
-    assert!(e.contains("short.ply") && e.contains("need 51 bytes") && e.contains("holds 50"), "{e}");
+    assert!(
+        e.contains("short.ply") && e.contains("need 51 bytes") && e.contains("holds 50"),
+        "{e}"
+    );
     // One vertex fewer than declared is fine for the count check but not for ASCII parsing.
     let p = write(dir.path(), "few.ply", &ascii("4", "\n"));
     let e = error(&p);
@@ -157,14 +169,21 @@ fn a_truncated_binary_body_is_refused() {
 fn icp_command_refuses_a_huge_count_and_reads_crlf() {
     let dir = tempfile::tempdir().unwrap();
     let good = write(dir.path(), "good.ply", &ascii("3", "\r\n"));
-    let huge = write(dir.path(), "huge.ply", &binary("18446744073709551615", "\r\n"));
+    let huge = write(
+        dir.path(),
+        "huge.ply",
+        &binary("18446744073709551615", "\r\n"),
+    );
     let o = Command::new(env!("CARGO_BIN_EXE_ulag"))
         .args(["icp", huge.to_str().unwrap(), good.to_str().unwrap()])
         .output()
         .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{e}");
-    assert!(e.contains("huge.ply") && e.contains("element vertex 18446744073709551615"), "{e}");
+    assert!(
+        e.contains("huge.ply") && e.contains("element vertex 18446744073709551615"),
+        "{e}"
+    );
     assert!(!e.contains("panicked"), "{e}");
     // The CRLF file is read: registering it onto itself runs and converges.
     let o = Command::new(env!("CARGO_BIN_EXE_ulag"))

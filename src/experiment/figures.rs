@@ -9,8 +9,8 @@
 
 use std::path::Path;
 
-use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -641,11 +641,17 @@ mod tests {
     fn millisecond_axes_have_whole_number_labels() {
         let lags = [0.0, 100.0, 200.0, 300.0, 400.0];
         let (x, y) = latency_axes(&lags, 401.5);
-        assert_eq!((x.range.clone(), x.ticks), (-30.0..430.0, TickLabels::Whole));
+        assert_eq!(
+            (x.range.clone(), x.ticks),
+            (-30.0..430.0, TickLabels::Whole)
+        );
         assert_eq!(y.ticks, TickLabels::Whole);
         assert!((y.range.end - 441.65).abs() < 1e-9, "{:?}", y.range);
         let xl = tick_labels(&x);
-        assert_eq!(xl, ["0", "50", "100", "150", "200", "250", "300", "350", "400"]);
+        assert_eq!(
+            xl,
+            ["0", "50", "100", "150", "200", "250", "300", "350", "400"]
+        );
         let yl = tick_labels(&y);
         assert!(yl.contains(&"100".to_string()), "{yl:?}");
         for l in yl {
@@ -663,8 +669,14 @@ mod tests {
                 .into_iter()
                 .map(|v| (v, a.ticks.label(v)))
             {
-                assert!(l.is_empty() || l.parse::<i64>().is_ok(), "{lo}..{hi}: {v} -> {l:?}");
-                assert!(l.is_empty() == (v.fract() != 0.0), "{lo}..{hi}: {v} -> {l:?}");
+                assert!(
+                    l.is_empty() || l.parse::<i64>().is_ok(),
+                    "{lo}..{hi}: {v} -> {l:?}"
+                );
+                assert!(
+                    l.is_empty() == (v.fract() != 0.0),
+                    "{lo}..{hi}: {v} -> {l:?}"
+                );
             }
         }
         assert_eq!(TickLabels::Whole.label(50.0), "50");
@@ -679,7 +691,10 @@ mod tests {
         assert_eq!(TickLabels::Plain.label(0.1 + 0.2), "0.3");
         assert_eq!(TickLabels::Plain.label(-0.0), "0");
         let (x, y) = shift_axes(&[0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
-        assert_eq!(tick_labels(&x), (0..=10).map(|k| k.to_string()).collect::<Vec<_>>());
+        assert_eq!(
+            tick_labels(&x),
+            (0..=10).map(|k| k.to_string()).collect::<Vec<_>>()
+        );
         assert_eq!(y.range, 0.0..1.05);
     }
 }

@@ -212,7 +212,9 @@ fn tally(
 ) -> PairedRow {
     let (mut b, mut c, mut both, mut neither) = (0, 0, 0, 0);
     for r in rows.iter().filter(|r| {
-        r.mode == other && shift.is_none_or(|s| r.shift_cm == s) && lag.is_none_or(|l| r.lag_ms == l)
+        r.mode == other
+            && shift.is_none_or(|s| r.shift_cm == s)
+            && lag.is_none_or(|l| r.lag_ms == l)
     }) {
         if let Some(&p) = pf.get(&pair_key(r)) {
             match (p, r.success) {

@@ -90,7 +90,13 @@ fn parse_header(path: &Path, lines: &[&str]) -> Result<(Format, Vec<Element>)> {
             ["element", name, count] => elements.push(Element {
                 name: name.to_string(),
                 count: count.parse().map_err(|_| {
-                    bad(path, format!("element `{name}`: bad count `{count}` (expected 0 ..= {})", u64::MAX))
+                    bad(
+                        path,
+                        format!(
+                            "element `{name}`: bad count `{count}` (expected 0 ..= {})",
+                            u64::MAX
+                        ),
+                    )
                 })?,
                 props: Vec::new(),
             }),
@@ -155,7 +161,10 @@ fn vertex_layout(path: &Path, format: Format, elements: Vec<Element>) -> Result<
             .iter()
             .position(|p| p.name == n)
             .ok_or_else(|| bad(path, format!("vertex has no `{n}` property")))?;
-        if !matches!(props[i].ty.as_str(), "float" | "float32" | "double" | "float64") {
+        if !matches!(
+            props[i].ty.as_str(),
+            "float" | "float32" | "double" | "float64"
+        ) {
             return Err(bad(
                 path,
                 format!("vertex `{n}` is of type `{}`; expected float", props[i].ty),
