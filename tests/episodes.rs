@@ -291,5 +291,5 @@ fn an_icp_episode_traces_its_phases_contacts_and_capture_purposes_by_name() {
         "{purposes:?}"
     );
     assert!(purposes.iter().any(|p| p == "approach"), "{purposes:?}");
-    assert_eq!(purposes.len(), out.record.points_per_capture.len());
+    assert_eq!(purposes.len(), out.points_per_capture.len());
 }

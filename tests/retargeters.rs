@@ -370,7 +370,7 @@ fn the_pipeline_computes_what_each_mode_needs_and_nothing_else() {
             let (r, report) = (&out.record, out.retarget.as_ref().expect("the update ran"));
             // Clean sensor: the plan comes from the first capture, then approach captures
             // (if needed) and the one fresh capture.
-            let captures = r.points_per_capture.len();
+            let captures = out.points_per_capture.len();
             assert_eq!(
                 captures > 2,
                 needs.approach_captures,
