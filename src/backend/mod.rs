@@ -12,8 +12,8 @@ mod reference;
 
 pub use cpu::CpuBackend;
 pub use gpu::{
-    AdapterDescription, GpuBackend, NnJobPod, PfParamsPod, RayJobPod, SenseJobPod, SenseParamsPod,
-    SHADERS,
+    compute_instance, AdapterDescription, GpuBackend, NnJobPod, PfParamsPod, RayJobPod,
+    SenseJobPod, SenseParamsPod, SHADERS,
 };
 pub use reference::ReferenceBackend;
 

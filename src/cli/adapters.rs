@@ -3,8 +3,8 @@
 use anyhow::Result;
 
 pub fn run() -> Result<()> {
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    // The same quiet compute-only instance the GPU backend probes with.
+    let instance = ulag::backend::compute_instance();
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     if adapters.is_empty() {
         println!("no wgpu adapter found");

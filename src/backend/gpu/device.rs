@@ -1,0 +1,240 @@
+//! Setup, done once per backend: the wgpu instance (probed quietly), the adapter's device and
+//! queue, and every kernel's pipeline with its explicit bind-group layout. The work itself
+//! (the kernels' host sides in `raycast.rs`, `sense.rs`, `nn.rs` and `pf.rs`) only borrows
+//! what is built here.
+
+use std::sync::Mutex;
+
+use super::{gpu_err, nn, pf, raycast, sense};
+use crate::error::Result;
+
+/// The env variable that turns off Mesa's implicit Vulkan device-selection layer
+/// (`VK_LAYER_MESA_device_select`; it is the layer manifest's `disable_environment`).
+const NO_DEVICE_SELECT: &str = "NODEVICE_SELECT";
+/// The env variables that ask that layer for a device: when either is set, the layer stays.
+const DEVICE_SELECT_REQUESTS: [&str; 2] = ["MESA_VK_DEVICE_SELECT", "DRI_PRIME"];
+
+/// Serialises the probes, so that the env variable set for one is never seen by another.
+static PROBE: Mutex<()> = Mutex::new(());
+
+/// A wgpu instance for compute only (no display handle), configured from the environment
+/// like `wgpu::InstanceDescriptor::new_without_display_handle_from_env` (`WGPU_BACKEND`, …).
+///
+/// wgpu enables every window-system instance extension the Vulkan driver offers
+/// (`VK_KHR_wayland_surface`, `…_xcb_surface`, …) and has no option to leave them out. Mesa's
+/// implicit device-selection layer, seeing `VK_KHR_wayland_surface` enabled, connects to the
+/// Wayland display to find its GPU, and libwayland prints `error: XDG_RUNTIME_DIR is invalid
+/// or not set in the environment.` on every headless run, although nothing failed. A compute
+/// run needs neither the display nor the layer's choice (wgpu picks the adapter itself), so
+/// the layer is turned off for the instance's creation only (the Vulkan loader reads its
+/// layers' env variables when an instance is created): `NODEVICE_SELECT=1` is set while the
+/// instance is made and removed afterwards, and only when the user has not set
+/// `NODEVICE_SELECT` and asks the layer for no device (`MESA_VK_DEVICE_SELECT`, `DRI_PRIME`).
+/// Nothing else is silenced: adapter and device errors are reported as before.
+pub fn compute_instance() -> wgpu::Instance {
+    let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    // A poisoned lock only means another probe panicked; the guard protects no data.
+    let _probe = PROBE.lock().unwrap_or_else(|e| e.into_inner());
+    let quiet = std::env::var_os(NO_DEVICE_SELECT).is_none()
+        && DEVICE_SELECT_REQUESTS
+            .iter()
+            .all(|v| std::env::var_os(v).is_none());
+    if !quiet {
+        return wgpu::Instance::new(desc);
+    }
+    std::env::set_var(NO_DEVICE_SELECT, "1");
+    let instance = wgpu::Instance::new(desc);
+    std::env::remove_var(NO_DEVICE_SELECT);
+    instance
+}
+
+/// What adapter a backend runs on.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct AdapterDescription {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+}
+
+impl AdapterDescription {
+    fn of(info: &wgpu::AdapterInfo) -> Self {
+        Self {
+            name: info.name.clone(),
+            backend: format!("{:?}", info.backend),
+            device_type: format!("{:?}", info.device_type),
+            driver: format!("{} {}", info.driver, info.driver_info)
+                .trim()
+                .to_string(),
+        }
+    }
+}
+
+impl std::fmt::Display for AdapterDescription {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} ({}, {}, {})",
+            self.name, self.backend, self.device_type, self.driver
+        )
+    }
+}
+
+/// The device and queue the work runs on, and the adapter limit the work is cut to.
+pub(super) struct Context {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    /// The adapter's storage-binding limit (bytes).
+    pub max_binding: usize,
+}
+
+impl Context {
+    /// Open a device on `adapter` with all of the adapter's limits.
+    pub fn open(adapter: &wgpu::Adapter) -> Result<(Self, AdapterDescription)> {
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        if limits.max_storage_buffers_per_shader_stage < 8 {
+            return Err(gpu_err(format!(
+                "{}: the kernels need 8 storage buffers per stage, the adapter offers {}",
+                info.name, limits.max_storage_buffers_per_shader_stage
+            )));
+        }
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("ulag"),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| gpu_err(format!("cannot open a device on {}: {e}", info.name)))?;
+        let ctx = Self {
+            device,
+            queue,
+            max_binding: limits.max_storage_buffer_binding_size as usize,
+        };
+        Ok((ctx, AdapterDescription::of(&info)))
+    }
+}
+
+/// A compute pipeline with the bind-group layout its dispatches bind.
+pub(super) struct Kernel {
+    pub layout: wgpu::BindGroupLayout,
+    pub pipeline: wgpu::ComputePipeline,
+}
+
+/// Every kernel's pipeline, built once.
+pub(super) struct Kernels {
+    pub raycast: Kernel,
+    pub nn: Kernel,
+    pub sense: Kernel,
+    /// The PF entry points (`pf::PF_ENTRIES`), sharing one layout.
+    pub pf_layout: wgpu::BindGroupLayout,
+    pub pf: Vec<wgpu::ComputePipeline>,
+}
+
+impl Kernels {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let (pf_layout, pf) = pf_pipelines(device);
+        Self {
+            raycast: kernel(device, "raycast.wgsl", raycast::SOURCE, &raycast::LAYOUT),
+            nn: kernel(device, "nn.wgsl", nn::SOURCE, &nn::LAYOUT),
+            sense: kernel(device, "sense.wgsl", sense::SOURCE, &sense::LAYOUT),
+            pf_layout,
+            pf,
+        }
+    }
+}
+
+/// A storage-buffer binding visible to compute.
+pub(super) const fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// A uniform-buffer binding visible to compute.
+pub(super) const fn uniform(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// The layout `entries` and a pipeline layout with it as group 0.
+fn layouts(
+    device: &wgpu::Device,
+    name: &str,
+    entries: &[wgpu::BindGroupLayoutEntry],
+) -> (wgpu::BindGroupLayout, wgpu::PipelineLayout) {
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(name),
+        entries,
+    });
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(name),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    (layout, pl)
+}
+
+/// The `main` entry point of the WGSL `src`, bound through `entries`.
+fn kernel(
+    device: &wgpu::Device,
+    name: &str,
+    src: &str,
+    entries: &[wgpu::BindGroupLayoutEntry],
+) -> Kernel {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(name),
+        source: wgpu::ShaderSource::Wgsl(src.into()),
+    });
+    let (layout, pl) = layouts(device, name, entries);
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(name),
+        layout: Some(&pl),
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    Kernel { layout, pipeline }
+}
+
+/// The PF kernels: the entry points of one module, one layout.
+fn pf_pipelines(device: &wgpu::Device) -> (wgpu::BindGroupLayout, Vec<wgpu::ComputePipeline>) {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("pf.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(pf::SOURCE.into()),
+    });
+    let (layout, pl) = layouts(device, "pf.wgsl", &pf::LAYOUT);
+    let pipelines = pf::PF_ENTRIES
+        .iter()
+        .map(|e| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(e),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some(e),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[],
+                    // Every workgroup variable is written before it is read.
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            })
+        })
+        .collect();
+    (layout, pipelines)
+}
