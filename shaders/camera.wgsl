@@ -1,6 +1,6 @@
 // The camera as the kernels see it (the WGSL twin of raycast::CameraPod): axes and centre
 // in the world frame (m), intrinsics (px), valid depth range (m). Prepended to the kernels
-// that need it.
+// that need it (by src/backend/gpu/raycast.rs and sense.rs).
 
 struct Camera {
     axis_x: vec4<f32>,

@@ -1,7 +1,8 @@
 // Counter-based random numbers (pcg4d) and reproducible ln / exp / cos(2πu): the WGSL twins of
-// src/rng.rs and src/fastmath.rs, operation for operation. Constants are given as bit
+// src/sim/rng.rs and src/sim/fastmath.rs, operation for operation. Constants are given as bit
 // patterns so that both sides use the same f32 values; products go through mulz, which hides
 // them from multiply-add contraction (ZERO is set to 0 from a uniform by each entry point).
+// Prepended to sense.wgsl and pf.wgsl by their host sides, src/backend/gpu/sense.rs and pf.rs.
 
 const INV11: f32 = 0x1.745d18p-4f;
 const INV9: f32 = 0x1.c71c72p-4f;

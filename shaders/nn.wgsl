@@ -11,6 +11,7 @@
 // the same pruning in the same arithmetic, and finds the exact brute-force result. Dispatch
 // (ceil(max_queries/64), jobs). Products are XORed with the job's zero field so that the
 // compiler cannot contract them into multiply-adds: each is rounded on its own, as in Rust.
+// Host side: src/backend/gpu/nn.rs.
 
 struct NnJob {
     query_offset: u32,

@@ -1,7 +1,7 @@
-// The particle filter for many environments at once (the WGSL twin of src/pf.rs): `seed`
-// (initialisation) and `update`, the whole update of pf::update_one — predict, gate, re-seed
-// or weight, normalise/ESS, resample — fused into one kernel: one load and one store per
-// particle. The jobs' particles are packed job-major (job j owns particles j*n .. j*n + n).
+// The particle filter for many environments at once (the WGSL twin of
+// src/perception/pf.rs): `seed` (initialisation) and `update`, the whole update of
+// pf::update_one — predict, gate, re-seed or weight, normalise/ESS, resample — fused into one
+// kernel: one load and one store per particle. The jobs' particles are packed job-major (job j owns particles j*n .. j*n + n).
 // `update` runs one workgroup of 32 invocations per job; invocation t holds the four particle
 // slots t, t + 32, t + 64, t + 96 (in registers). Sums are the same fixed pairwise tree over
 // 128 slots as pf::tree_sum (zeros beyond n change nothing): its first two levels pair slots
@@ -10,7 +10,7 @@
 // Every barrier is reached by the whole workgroup; the decisions only select results. (Few
 // invocations per job keep barriers cheap on CPU adapters, where each one switches between
 // all of a workgroup's SIMD batches; 32 is one warp on a GPU.) Requires fastmath.wgsl
-// (prepended).
+// (prepended). Host side: src/backend/gpu/pf.rs.
 
 struct PfParams {
     base: vec4<f32>,
@@ -44,7 +44,8 @@ struct PfJob {
 // Per job: (flags: 1 re-seeded | 2 z outlier | 4 resampled, ESS before, ESS after, 0).
 @group(0) @binding(4) var<storage, read_write> out: array<vec4<f32>>;
 
-// Particle slots per job (the most particles a job may have).
+// Particle slots per job (the most particles a job may have: config::PF_PARTICLES' end;
+// tests/gpu.rs checks it).
 const PMAX: u32 = 128u;
 const BIG: f32 = 3.4028235e38;
 
@@ -52,8 +53,8 @@ const BIG: f32 = 3.4028235e38;
 const WG: u32 = 32u;
 
 var<workgroup> buf: array<vec4<f32>, 32>;
-var<workgroup> cum: array<f32, 128>;
-var<workgroup> old_pos: array<vec4<f32>, 128>;
+var<workgroup> cum: array<f32, PMAX>;
+var<workgroup> old_pos: array<vec4<f32>, PMAX>;
 
 // ---- Per-particle steps ----
 // Per-axis work is written out axis by axis: no private arrays or dynamic component
@@ -185,7 +186,7 @@ fn use_z_of(gate: vec2<u32>) -> f32 {
 
 // ---- Seeding: one invocation per particle ----
 
-@compute @workgroup_size(128)
+@compute @workgroup_size(PMAX)
 fn seed(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
     ZERO = params.zero;
     let job = jobs[wg.x];

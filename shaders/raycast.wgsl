@@ -1,4 +1,5 @@
-// Depth raycast over each environment's scene: the WGSL twin of src/raycast.rs.
+// Depth raycast over each environment's scene: the WGSL twin of src/sim/raycast.rs.
+// Host side: src/backend/gpu/raycast.rs (camera.wgsl is prepended).
 // One invocation per pixel of a job's region of interest; dispatch (ceil(max_pixels/64), jobs).
 // Only + - * / sqrt min max, in the same order as the Rust reference. Every product goes
 // through `mul`, which hides it from the compiler's multiply-add contraction (XOR with a
@@ -44,6 +45,13 @@ struct Job {
 @group(0) @binding(4) var<storage, read_write> out_label: array<u32>;
 
 const BIG: f32 = 3.4028235e38;
+
+// Primitive kinds (scene::kind) and the label of a pixel with no surface in range
+// (scene::Label::Background); tests/gpu.rs checks them against the Rust constants.
+const KIND_BOX: u32 = 0u;
+const KIND_CAPSULE: u32 = 1u;
+const KIND_CYLINDER: u32 = 2u;
+const BACKGROUND: u32 = 0u;
 
 // a * b, rounded before any later addition (cam.axis_x.w is always 0).
 fn mul(a: f32, b: f32) -> f32 {
@@ -198,16 +206,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
     );
     let o = cam.pos.xyz;
     var best = BIG;
-    var label = 0u;
+    var label = BACKGROUND;
     let n = scenes[job.scene].count;
     for (var k = 0u; k < n; k++) {
         let p = scenes[job.scene].prims[k];
         var t = -1.0;
-        if (p.kind == 0u) {
+        if (p.kind == KIND_BOX) {
             t = hit_box(o, d, p);
-        } else if (p.kind == 1u) {
+        } else if (p.kind == KIND_CAPSULE) {
             t = hit_capsule(o, d, p);
-        } else if (p.kind == 2u) {
+        } else if (p.kind == KIND_CYLINDER) {
             t = hit_cylinder(o, d, p);
         }
         if (t > 0.0 && t < best) {
@@ -219,7 +227,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
     if (best >= cam.near && best <= cam.far) {
         depth = best;
     } else {
-        label = 0u;
+        label = BACKGROUND;
     }
     out_depth[job.offset + i] = depth;
     out_label[job.offset + i] = label;

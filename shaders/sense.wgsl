@@ -1,8 +1,9 @@
-// The sensor model over every job's rendered region (the WGSL twin of src/sensor.rs):
+// The sensor model over every job's rendered region (the WGSL twin of src/sim/sensor.rs):
 // whole-frame dropout, invalid pixels, depth noise σ(d) = base + quad·d², silhouette
 // segmentation errors judged on the true labels, and back-projection of the sensed cube
 // pixels. One invocation per pixel; dispatch (ceil(max_pixels/64), jobs). Requires
-// fastmath.wgsl (prepended when the module is built).
+// fastmath.wgsl and camera.wgsl (prepended when the module is built).
+// Host side: src/backend/gpu/sense.rs.
 
 struct SenseParams {
     base: f32,
@@ -36,11 +37,14 @@ struct SenseJob {
 @group(0) @binding(7) var<storage, read_write> out_point: array<vec4<f32>>;
 @group(0) @binding(8) var<storage, read_write> out_dropped: array<u32>;
 
+// Segmentation labels (scene::Label::Cube, ::Background); tests/gpu.rs checks them against
+// the Rust enum.
 const CUBE: u32 = 2u;
+const BACKGROUND: u32 = 0u;
 
 fn label_at(job: SenseJob, r: i32, c: i32) -> u32 {
     if (r < 0 || c < 0 || r >= i32(job.h) || c >= i32(job.w)) {
-        return 0u;
+        return BACKGROUND;
     }
     return true_label[job.offset + u32(r) * job.w + u32(c)];
 }
@@ -63,7 +67,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
     }
     if (dropped) {
         out_depth[k] = 0.0;
-        out_label[k] = 0u;
+        out_label[k] = BACKGROUND;
         out_point[k] = vec4<f32>(0.0);
         return;
     }
@@ -93,7 +97,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg
     let seg_key = rng_key(job.seed, job.episode, job.tick, 5u);
     if (l == CUBE) {
         if (params.p_drop > 0.0 && n_other && rng_uniform(seg_key, counter) < params.p_drop) {
-            sensed = 0u;
+            sensed = BACKGROUND;
         }
     } else if (params.p_spurious > 0.0 && n_cube && rng_uniform(seg_key, counter) < params.p_spurious) {
         sensed = CUBE;

@@ -5,7 +5,7 @@ use std::mem::{offset_of, size_of};
 
 use ulag::backend::{NnJobPod, RayJobPod, SHADERS};
 use ulag::sim::raycast::CameraPod;
-use ulag::sim::scene::{Prim, Scene};
+use ulag::sim::scene::{kind, Label, Prim, Scene};
 
 fn module(name: &str) -> naga::Module {
     let src = SHADERS.iter().find(|s| s.0 == name).expect("shader").1;
@@ -24,6 +24,63 @@ fn every_shader_validates_with_naga() {
         .validate(&m)
         .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)));
     }
+}
+
+/// The value of the module-scope `const NAME: u32` of `file`, from the parsed module.
+fn const_u32(file: &str, name: &str) -> u32 {
+    let m = module(file);
+    let init = m
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .map(|(_, c)| &m.global_expressions[c.init])
+        .unwrap_or_else(|| panic!("{file}: no const {name}"));
+    match init {
+        naga::Expression::Literal(naga::Literal::U32(v)) => *v,
+        other => panic!("{file}: const {name} is {other:?}, not a u32 literal"),
+    }
+}
+
+/// Constants the kernels share with the host, read from the parsed WGSL and compared with
+/// the Rust definitions.
+#[test]
+fn shared_constants_agree_with_rust() {
+    let shared: [(&str, &str, u32); 9] = [
+        // The correspondence kernel walks trees built with icp::KD_GPU_LEAF.
+        (
+            "nn.wgsl",
+            "LEAF",
+            ulag::perception::icp::KD_GPU_LEAF as u32,
+        ),
+        ("raycast.wgsl", "KIND_BOX", kind::BOX),
+        ("raycast.wgsl", "KIND_CAPSULE", kind::CAPSULE),
+        ("raycast.wgsl", "KIND_CYLINDER", kind::CYLINDER),
+        ("raycast.wgsl", "BACKGROUND", Label::Background as u32),
+        ("sense.wgsl", "CUBE", Label::Cube as u32),
+        ("sense.wgsl", "BACKGROUND", Label::Background as u32),
+        // The PF kernels hold up to PMAX particles per job in workgroup memory.
+        ("pf.wgsl", "PMAX", *ulag::config::PF_PARTICLES.end()),
+        // pf.wgsl's update workgroup holds four particle slots per invocation.
+        ("pf.wgsl", "WG", *ulag::config::PF_PARTICLES.end() / 4),
+    ];
+    for (file, name, rust) in shared {
+        assert_eq!(const_u32(file, name), rust, "{file}: const {name} vs Rust");
+    }
+}
+
+/// The kernels name the kinds, not their numbers: no bare `p.kind == <literal>`.
+#[test]
+fn raycast_dispatches_on_named_kinds() {
+    let src = SHADERS.iter().find(|s| s.0 == "raycast.wgsl").unwrap().1;
+    for (i, _) in src.match_indices("p.kind ==") {
+        let rest = src[i + "p.kind ==".len()..].trim_start();
+        assert!(
+            rest.starts_with("KIND_"),
+            "raycast.wgsl compares p.kind with a literal: {}",
+            &rest[..rest.len().min(20)]
+        );
+    }
+    assert_eq!(src.matches("p.kind == KIND_").count(), 3);
 }
 
 /// (size, [(member, offset)]) of a WGSL struct, from naga's layouter.
@@ -132,18 +189,6 @@ fn host_and_wgsl_struct_layouts_agree() {
         );
     }
     let nn = module("nn.wgsl");
-    // The correspondence kernel walks trees built with icp::KD_GPU_LEAF.
-    let leaf = nn
-        .constants
-        .iter()
-        .find(|(_, c)| c.name.as_deref() == Some("LEAF"))
-        .map(|(_, c)| &nn.global_expressions[c.init])
-        .expect("nn.wgsl: const LEAF");
-    assert!(
-        matches!(leaf, naga::Expression::Literal(naga::Literal::U32(v)) if *v as usize == ulag::perception::icp::KD_GPU_LEAF),
-        "nn.wgsl LEAF {leaf:?} vs icp::KD_GPU_LEAF {}",
-        ulag::perception::icp::KD_GPU_LEAF
-    );
     let (size, members) = wgsl_layout(&nn, "NnJob");
     assert_eq!(size as usize, size_of::<NnJobPod>());
     for (n, o) in [
