@@ -157,7 +157,7 @@ fn episode_writes_trace_and_frames() {
     }
     let mut rdr = csv::Reader::from_path(&trace).unwrap();
     let h = rdr.headers().unwrap().clone();
-    for col in ulag::io::dumps::TRACE_HEADER {
+    for col in ulag::io::trace::TRACE_HEADER {
         assert!(h.iter().any(|c| c == col), "trace lacks {col}");
     }
     let rows: Vec<_> = rdr.records().map(|r| r.unwrap()).collect();

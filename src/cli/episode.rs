@@ -112,7 +112,7 @@ fn write_trace(path: &Path, out: &EpisodeOutput) -> Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("--trace {}", path.display()))?;
     }
-    ulag::io::dumps::write_trace_csv(path, &out.trace)?;
+    ulag::io::trace::write_trace_csv(path, &out.trace)?;
     Ok(())
 }
 

@@ -5,11 +5,16 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::backend::Backend;
-use crate::pipeline::{EpisodeSpec, Model};
+use crate::backend::{Backend, CaptureJob, NnJob};
 use crate::error::Result;
+use crate::perception::pf::{PfBatch, PfJob};
 use crate::pipeline::{run_batch, RunOptions, StageTimings};
+use crate::pipeline::{EpisodeSpec, Model};
 use crate::retarget::Mode;
+use crate::sim::camera::Roi;
+use crate::sim::rng::Stream;
+use crate::sim::scene::{build_scene, CubePose, Scene};
+use crate::sim::sensor::CaptureKey;
 
 /// One benchmark row.
 #[derive(Debug, Clone, Serialize)]
@@ -184,31 +189,32 @@ pub struct KernelBenchRow {
     pub correspondences_per_s: f64,
 }
 
-/// Measure the batched kernels of `backend` on `envs` environments (best of `reps`).
-pub fn bench_kernels(
-    model: &Model,
-    backend: &dyn Backend,
-    envs: usize,
-    reps: usize,
-) -> Result<KernelBenchRow> {
-    use crate::backend::{CaptureJob, NnJob};
-    use crate::sim::camera::Roi;
-    use crate::sim::sensor::CaptureKey;
+/// The best wall time (s) of `reps` (at least 1) runs of `f`.
+fn best_of(reps: usize, f: &mut dyn FnMut() -> Result<()>) -> Result<f64> {
+    let mut best = f64::MAX;
+    for _ in 0..reps.max(1) {
+        let t = Instant::now();
+        f()?;
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    Ok(best)
+}
+
+/// Pixels of each raycast job: a 32×32 region of interest, as the pipeline casts them.
+const RAY_ROI_PX: u32 = 32;
+/// Points of each correspondence job's query and reference clouds.
+const NN_POINTS: usize = 600;
+/// Distinct clouds the correspondence jobs cycle through.
+const NN_CLOUDS: usize = 64;
+
+/// Every environment's scene with the arm at neutral and the cube spread over ±4 cm (world
+/// frame), and one capture job per environment: a 32×32-pixel region at the image centre.
+fn raycast_workload(model: &Model, envs: usize) -> (Vec<Scene>, Vec<CaptureJob>) {
     let cfg = &model.cfg;
-    let time = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
-        let mut best = f64::MAX;
-        for _ in 0..reps.max(1) {
-            let t = Instant::now();
-            f()?;
-            best = best.min(t.elapsed().as_secs_f64());
-        }
-        Ok(best)
-    };
-    // Raycast: every environment's scene at neutral, a 32×32 region around the cube.
     let fk = crate::sim::robot::forward(&cfg.robot.neutral_q_rad, &model.base);
-    let scenes: Vec<crate::sim::scene::Scene> = (0..envs)
+    let scenes: Vec<Scene> = (0..envs)
         .map(|e| {
-            let cube = crate::sim::scene::CubePose {
+            let cube = CubePose {
                 center: nalgebra::Vector3::new(
                     -0.04 + 0.08 * (e % 97) as f64 / 97.0,
                     -0.04 + 0.08 * (e % 89) as f64 / 89.0,
@@ -216,18 +222,22 @@ pub fn bench_kernels(
                 ),
                 yaw: 0.0,
             };
-            crate::sim::scene::build_scene(cfg, &fk, cfg.gripper.max_width_m, &cube)
+            build_scene(cfg, &fk, cfg.gripper.max_width_m, &cube)
         })
         .collect();
-    let (cr, cc) = (model.camera.height / 2 - 16, model.camera.width / 2 - 16);
+    let half = RAY_ROI_PX / 2;
+    let (cr, cc) = (
+        model.camera.height / 2 - half,
+        model.camera.width / 2 - half,
+    );
     let jobs: Vec<CaptureJob> = (0..envs)
         .map(|e| CaptureJob {
             env: e,
             roi: Roi {
                 r0: cr,
                 c0: cc,
-                r1: cr + 32,
-                c1: cc + 32,
+                r1: cr + RAY_ROI_PX,
+                c1: cc + RAY_ROI_PX,
             },
             key: CaptureKey {
                 seed: 0,
@@ -236,12 +246,14 @@ pub fn bench_kernels(
             },
         })
         .collect();
-    let t_ray = time(&mut || backend.raycast(&model.cam, &scenes, &jobs).map(|_| ()))?;
-    // PF: one update of every environment.
-    let n = cfg.pf.particles as usize;
-    let mut pf = crate::perception::pf::PfBatch::new(envs, n);
-    let pf_jobs: Vec<crate::perception::pf::PfJob> = (0..envs)
-        .map(|e| crate::perception::pf::PfJob {
+    (scenes, jobs)
+}
+
+/// One PF job per environment of `n` particles, all with the same measurement (m, world
+/// frame) and measurement σ (m).
+fn pf_jobs(envs: usize, n: usize) -> Vec<PfJob> {
+    (0..envs)
+        .map(|e| PfJob {
             offset: (e * n) as u32,
             seed: 0,
             episode: e as u32,
@@ -251,30 +263,54 @@ pub fn bench_kernels(
             sigma: [0.0023, 0.0023, 0.0022],
             use_z: 1.0,
         })
-        .collect();
-    backend.pf_seed(&mut pf, &pf_jobs, crate::sim::rng::Stream::PfInit, 3)?;
-    let t_pf = time(&mut || backend.pf_update(&model.pf, &mut pf, &pf_jobs).map(|_| ()))?;
+        .collect()
+}
+
+/// `m` points on the three visible faces of the 4 cm cube (world frame, m), sample `k`,
+/// shifted by `off` in x, y.
+fn cube_cloud(k: usize, m: usize, off: [f32; 2]) -> Vec<[f32; 3]> {
+    (0..m)
+        .map(|i| {
+            let u = ((i * 7919 + k * 104_729) % 1000) as f32 / 1000.0 * 0.04 - 0.02;
+            let v = ((i * 6007 + k * 15_485_863) % 1000) as f32 / 1000.0 * 0.04 - 0.02;
+            let p = match i % 3 {
+                0 => [u, v, 0.04],
+                1 => [0.02, u, v + 0.02],
+                _ => [u, 0.02, v + 0.02],
+            };
+            [p[0] + off[0], p[1] + off[1], p[2]]
+        })
+        .collect()
+}
+
+/// Measure the batched kernels of `backend` on `envs` environments (best of `reps`).
+pub fn bench_kernels(
+    model: &Model,
+    backend: &dyn Backend,
+    envs: usize,
+    reps: usize,
+) -> Result<KernelBenchRow> {
+    // Raycast: every environment's scene at neutral, a 32×32 region around the cube.
+    let (scenes, jobs) = raycast_workload(model, envs);
+    let t_ray = best_of(reps, &mut || {
+        backend.raycast(&model.cam, &scenes, &jobs).map(|_| ())
+    })?;
+    // PF: one update of every environment.
+    let n = model.cfg.pf.particles as usize;
+    let mut pf = PfBatch::new(envs, n);
+    let pf_jobs = pf_jobs(envs, n);
+    backend.pf_seed(&mut pf, &pf_jobs, Stream::PfInit, 3)?;
+    let t_pf = best_of(reps, &mut || {
+        backend.pf_update(&model.pf, &mut pf, &pf_jobs).map(|_| ())
+    })?;
     // Correspondences: one ICP iteration near convergence — 600 points on the three visible
     // faces of the 4 cm cube matched against another 600-point sample of it, 2 mm away.
-    let cube_cloud = |k: usize, m: usize, off: [f32; 2]| -> Vec<[f32; 3]> {
-        (0..m)
-            .map(|i| {
-                let u = ((i * 7919 + k * 104_729) % 1000) as f32 / 1000.0 * 0.04 - 0.02;
-                let v = ((i * 6007 + k * 15_485_863) % 1000) as f32 / 1000.0 * 0.04 - 0.02;
-                let p = match i % 3 {
-                    0 => [u, v, 0.04],
-                    1 => [0.02, u, v + 0.02],
-                    _ => [u, 0.02, v + 0.02],
-                };
-                [p[0] + off[0], p[1] + off[1], p[2]]
-            })
-            .collect()
-    };
-    let refs: Vec<Vec<[f32; 3]>> = (0..envs.min(64))
-        .map(|k| cube_cloud(k, 600, [0.0, 0.0]))
+    let clouds = envs.min(NN_CLOUDS);
+    let refs: Vec<Vec<[f32; 3]>> = (0..clouds)
+        .map(|k| cube_cloud(k, NN_POINTS, [0.0, 0.0]))
         .collect();
-    let queries: Vec<Vec<[f32; 3]>> = (0..envs.min(64))
-        .map(|k| cube_cloud(k + 1000, 600, [0.0012, 0.0016]))
+    let queries: Vec<Vec<[f32; 3]>> = (0..clouds)
+        .map(|k| cube_cloud(k + 1000, NN_POINTS, [0.0012, 0.0016]))
         .collect();
     let nn_jobs: Vec<NnJob> = (0..envs)
         .map(|e| NnJob {
@@ -283,12 +319,14 @@ pub fn bench_kernels(
             max_d2: 9e-4,
         })
         .collect();
-    let t_nn = time(&mut || backend.nearest_neighbours(&nn_jobs).map(|_| ()))?;
+    let t_nn = best_of(reps, &mut || {
+        backend.nearest_neighbours(&nn_jobs).map(|_| ())
+    })?;
     Ok(KernelBenchRow {
         backend: backend.name(),
         envs,
-        rays_per_s: (envs * 1024) as f64 / t_ray,
+        rays_per_s: (envs * (RAY_ROI_PX * RAY_ROI_PX) as usize) as f64 / t_ray,
         particles_per_s: (envs * n) as f64 / t_pf,
-        correspondences_per_s: (envs * 600) as f64 / t_nn,
+        correspondences_per_s: (envs * NN_POINTS) as f64 / t_nn,
     })
 }

@@ -1,4 +1,26 @@
-//! Files in and out: PLY clouds, traces and frame dumps.
+//! Files in and out: PLY clouds, per-tick traces and frame dumps.
 
 pub mod dumps;
 pub mod ply;
+pub mod trace;
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+/// A buffered writer on a new (or truncated) file at `path`.
+fn create(path: &Path) -> Result<BufWriter<File>> {
+    Ok(BufWriter::new(
+        File::create(path).map_err(|e| Error::io(path, e))?,
+    ))
+}
+
+/// An encoding error of the file at `path`.
+fn encode_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Encode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
