@@ -366,3 +366,75 @@ fn icp_command_registers_ply_files_and_rejects_bad_ones() {
     );
     assert!(!stderr(&o).contains("panicked"));
 }
+
+/// Run ulag with the window-system environment of a headless machine: no XDG_RUNTIME_DIR and
+/// nothing that would turn Mesa's device-select layer off or ask it for a device (the probe
+/// itself must keep it quiet).
+fn ulag_headless(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .args(args)
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("NODEVICE_SELECT")
+        .env_remove("MESA_VK_DEVICE_SELECT")
+        .env_remove("DRI_PRIME")
+        .output()
+        .expect("run ulag")
+}
+
+#[test]
+fn probing_wgpu_prints_no_window_system_errors() {
+    let o = ulag_headless(&["adapters"]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "ulag adapters failed: {err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "ulag adapters: {err}");
+    let listed = String::from_utf8_lossy(&o.stdout).into_owned();
+    if listed.contains("no wgpu adapter found") {
+        eprintln!("no wgpu adapter: the GPU grid run is skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = ulag_headless(&[
+        "grid",
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "gpu",
+        "--modes",
+        "uar-pf",
+        "--shifts-cm",
+        "4",
+        "--lags-ms",
+        "200",
+        "--seeds",
+        "1",
+        "--quiet",
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "1-episode GPU grid failed: {err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "grid --backend gpu: {err}");
+    let rows = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
+    assert_eq!(rows.lines().count(), 2, "{rows}");
+}
+
+#[test]
+fn a_missing_adapter_is_still_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .args(["grid", "--out", out.to_str().unwrap(), "--backend", "gpu"])
+        .args(["--seeds", "1", "--modes", "none", "--shifts-cm", "0", "--lags-ms", "0"])
+        .env("WGPU_ADAPTER_NAME", "no adapter has this name")
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .expect("run ulag");
+    let err = stderr(&o);
+    assert!(!o.status.success(), "an unknown adapter name ran: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("WGPU_ADAPTER_NAME=\"no adapter has this name\" matches no adapter"),
+        "{err}"
+    );
+    assert!(!out.exists(), "wrote {}", out.display());
+}

@@ -48,6 +48,48 @@ pub fn compute_instance() -> wgpu::Instance {
     instance
 }
 
+/// The env variable that names the adapter to take (a case-insensitive part of its name).
+const ADAPTER_NAME: &str = "WGPU_ADAPTER_NAME";
+
+/// The adapter `WGPU_ADAPTER_NAME` names — the first whose name contains it, ignoring case,
+/// as in `wgpu::util::initialize_adapter_from_env`, which panics where none does: here that
+/// is an error listing the adapters there are — or, without the variable, wgpu's default
+/// adapter (honouring `WGPU_POWER_PREF`); `Ok(None)` if there is none.
+pub(super) fn choose_adapter(instance: &wgpu::Instance) -> Result<Option<wgpu::Adapter>> {
+    let wanted = match std::env::var(ADAPTER_NAME) {
+        Ok(name) => name,
+        Err(std::env::VarError::NotPresent) => {
+            let options = wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::from_env().unwrap_or_default(),
+                ..Default::default()
+            };
+            return Ok(pollster::block_on(instance.request_adapter(&options)).ok());
+        }
+        Err(e) => return Err(gpu_err(format!("{ADAPTER_NAME}: {e}"))),
+    };
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    let infos: Vec<wgpu::AdapterInfo> = adapters.iter().map(|a| a.get_info()).collect();
+    let found = infos
+        .iter()
+        .position(|i| i.name.to_lowercase().contains(&wanted.to_lowercase()));
+    let names: Vec<String> = infos
+        .iter()
+        .map(|i| format!("{} [{:?}]", i.name, i.backend))
+        .collect();
+    match found {
+        Some(i) => Ok(adapters.into_iter().nth(i)),
+        None => Err(gpu_err(format!(
+            "{ADAPTER_NAME}={wanted:?} matches no adapter; expected part of one of: {} \
+             (`ulag adapters` lists them)",
+            if names.is_empty() {
+                "(none found)".to_string()
+            } else {
+                names.join(", ")
+            }
+        ))),
+    }
+}
+
 /// What adapter a backend runs on.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct AdapterDescription {

@@ -71,16 +71,13 @@ fn gpu_err(message: impl std::fmt::Display) -> Error {
 
 impl GpuBackend {
     /// Open the first adapter wgpu offers (honouring `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`,
-    /// `WGPU_POWER_PREF`); `Ok(None)` if there is none.
+    /// `WGPU_POWER_PREF`); `Ok(None)` if there is none, an error if `WGPU_ADAPTER_NAME`
+    /// matches none.
     pub fn new() -> Result<Option<Self>> {
-        let instance = compute_instance();
-        let adapter = match pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
-            &instance, None,
-        )) {
-            Ok(a) => a,
-            Err(_) => return Ok(None),
-        };
-        Self::with_adapter(adapter).map(Some)
+        match device::choose_adapter(&compute_instance())? {
+            Some(adapter) => Self::with_adapter(adapter).map(Some),
+            None => Ok(None),
+        }
     }
 
     /// Build the backend on a given adapter: open a device, build the kernels, set up the
