@@ -30,7 +30,9 @@ static PROBE: Mutex<()> = Mutex::new(());
 /// layers' env variables when an instance is created): `NODEVICE_SELECT=1` is set while the
 /// instance is made and removed afterwards, and only when the user has not set
 /// `NODEVICE_SELECT` and asks the layer for no device (`MESA_VK_DEVICE_SELECT`, `DRI_PRIME`).
-/// Nothing else is silenced: adapter and device errors are reported as before.
+/// Nothing else is silenced: adapter and device errors are reported as before. The variable
+/// is process-wide while it is set: probes are serialised by a lock, so probe before starting
+/// threads that read the environment outside Rust's `std::env`.
 pub fn compute_instance() -> wgpu::Instance {
     let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     // A poisoned lock only means another probe panicked; the guard protects no data.
