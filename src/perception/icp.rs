@@ -19,12 +19,7 @@ use serde::Serialize;
 
 use crate::backend::{Backend, NnJob};
 use crate::error::Result;
-
-// The GPU backend reads the k-d tree's layout through these paths.
-pub use super::kdtree::{
-    kd_gpu_layout, nearest_neighbours_kd, nearest_neighbours_ref, KdGpuLayout, KD_GPU_LEAF,
-    NO_MATCH,
-};
+use crate::perception::kdtree::NO_MATCH;
 
 /// ICP parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
