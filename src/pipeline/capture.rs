@@ -6,7 +6,7 @@ use crate::backend::{Backend, CaptureJob};
 use crate::error::Result;
 use crate::perception::pf::PfJob;
 use crate::perception::proxy::{pose_proxy, Proxy};
-use crate::pipeline::fsm::CapturePurpose;
+use crate::pipeline::batch::BatchState;
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
 use crate::pipeline::state::*;

@@ -2,56 +2,14 @@
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
-use serde::Serialize;
 
+use crate::pipeline::batch::BatchState;
 use crate::pipeline::fsm::TaskState;
 use crate::pipeline::model::*;
 use crate::pipeline::motion::track;
 use crate::pipeline::outcome::{Events, Outcome};
 use crate::pipeline::state::*;
 use crate::sim::contact::{self, GraspEvent, HandState};
-
-/// What the contact stage saw in one tick, as written to traces. Where several apply in one
-/// tick the later check wins: top, then push, then grasp or pads, then table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ContactFlag {
-    /// No contact.
-    None,
-    /// The cube is held and follows the EE.
-    Held,
-    /// A finger rests on the cube's top: the descent is blocked.
-    Top,
-    /// The gripper pushed the cube sideways.
-    Push,
-    /// A closing reached the cube (captured, under-reach or edge pinch).
-    Grasp,
-    /// The closing pads centred the cube without grasping it yet.
-    Pads,
-    /// The finger tips rest on the table.
-    Table,
-}
-
-impl ContactFlag {
-    /// The name written to traces.
-    pub fn name(&self) -> &'static str {
-        match self {
-            ContactFlag::None => "none",
-            ContactFlag::Held => "held",
-            ContactFlag::Top => "top",
-            ContactFlag::Push => "push",
-            ContactFlag::Grasp => "grasp",
-            ContactFlag::Pads => "pads",
-            ContactFlag::Table => "table",
-        }
-    }
-}
-
-impl std::fmt::Display for ContactFlag {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
 
 /// One environment's view for stage 4.
 struct ContactEnv<'a> {

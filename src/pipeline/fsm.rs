@@ -78,36 +78,6 @@ impl Serialize for TracePhase {
     }
 }
 
-/// Why a capture is taken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum CapturePurpose {
-    /// The first capture, repeated every tick until its proxy is valid: the plan comes from it.
-    Plan,
-    /// One every `camera.period_ticks` during the approach (for modes that need them):
-    /// refreshes C_stale and feeds the PF.
-    Approach,
-    /// The capture after the lag, C_fresh, taken at the start of the retarget tick.
-    Fresh,
-}
-
-impl CapturePurpose {
-    /// The name written to frame dumps: "plan", "approach" or "fresh".
-    pub fn name(&self) -> &'static str {
-        match self {
-            CapturePurpose::Plan => "plan",
-            CapturePurpose::Approach => "approach",
-            CapturePurpose::Fresh => "fresh",
-        }
-    }
-}
-
-impl std::fmt::Display for CapturePurpose {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 /// One step of the gripper FSM's waypoint queue.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Step {
@@ -522,8 +492,20 @@ fn step_fsm(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
     }
 }
 
+/// The columns of the batch that stage 5 reads and writes (environment `i` in row `i`).
+pub struct FsmColumns<'a> {
+    pub tick: u32,
+    pub task: &'a mut [TaskState],
+    pub robot: &'a mut [RobotState],
+    pub cube: &'a mut [CubeState],
+    pub events: &'a mut [Events],
+    pub outcome: &'a mut [Option<Outcome>],
+    pub spec: &'a [EpisodeSpec],
+    pub shift_dir: &'a [f64],
+}
+
 /// Stage 5: the FSM — arrival, the trigger, gripper waits, outcomes, jams and timeouts.
-pub fn stage_fsm(model: &Model, st: &mut BatchState) {
+pub fn stage_fsm(model: &Model, st: FsmColumns<'_>) {
     let tick = st.tick;
     (
         st.task.par_iter_mut(),

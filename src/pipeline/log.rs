@@ -2,10 +2,10 @@
 
 use rayon::prelude::*;
 
+use crate::pipeline::batch::BatchState;
 use crate::pipeline::fsm::{Phase, TracePhase};
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
-use crate::pipeline::state::*;
 
 /// Stage 6: trace rows.
 pub fn stage_log(model: &Model, st: &mut BatchState) {

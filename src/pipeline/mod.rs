@@ -21,6 +21,7 @@
 //! other stages ask it which capture is due, hand it the plan and the retarget goals, and let
 //! it end an episode.
 
+pub mod batch;
 mod capture;
 mod contact;
 pub mod fsm;
@@ -32,18 +33,18 @@ pub mod output;
 mod retarget;
 pub mod state;
 
-pub use contact::ContactFlag;
-pub use fsm::{CapturePurpose, Phase, TracePhase};
+pub use batch::BatchState;
+pub use fsm::{Phase, TracePhase};
 pub use model::{EpisodeSpec, Model};
 pub use output::{EpisodeOutput, EpisodeRecord, FrameRecord, RetargetReport, TraceRow};
-pub use state::BatchState;
+pub use state::{CapturePurpose, ContactFlag};
 
+use batch::take_output;
 use capture::stage_capture;
 use contact::stage_contact;
 use fsm::stage_fsm;
 use log::stage_log;
 use motion::stage_servo_ik_fk;
-use output::take_output;
 use retarget::stage_retarget;
 
 use crate::backend::Backend;
@@ -117,7 +118,7 @@ pub fn run_batch_streaming(
         let t3 = Instant::now();
         stage_contact(model, &mut st);
         let t4 = Instant::now();
-        stage_fsm(model, &mut st);
+        stage_fsm(model, st.fsm_columns());
         let t5 = Instant::now();
         if opts.trace {
             stage_log(model, &mut st);

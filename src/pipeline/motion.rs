@@ -3,6 +3,7 @@
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
+use crate::pipeline::batch::BatchState;
 use crate::pipeline::fsm::{active_target, TaskState};
 use crate::pipeline::model::*;
 use crate::pipeline::outcome::Outcome;

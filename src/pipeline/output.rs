@@ -2,12 +2,10 @@
 //! the pipeline writes and the experiment reads back), the retarget report,
 //! trace rows and frame records, and the stage that moves them out of a finished batch row.
 
-use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::perception::proxy::Proxy;
-use crate::pipeline::contact::ContactFlag;
-use crate::pipeline::fsm::{CapturePurpose, TracePhase};
+use crate::pipeline::fsm::TracePhase;
 use crate::pipeline::model::*;
 use crate::pipeline::outcome::{Events, Outcome};
 use crate::pipeline::state::*;
@@ -193,75 +191,4 @@ pub struct EpisodeOutput {
     pub retarget: Option<RetargetReport>,
     pub trace: Vec<TraceRow>,
     pub frames: Vec<FrameRecord>,
-}
-
-/// Build the output of finished environment `i` (which ended before tick `end_tick`),
-/// moving its trace, frames and clouds out of the batch.
-pub(crate) fn take_output(
-    model: &Model,
-    st: &mut BatchState,
-    i: usize,
-    end_tick: u32,
-) -> EpisodeOutput {
-    let cfg = &model.cfg;
-    let dt_ms = 1000.0 / cfg.servo.rate_hz;
-    let spec = st.spec[i];
-    let per = std::mem::take(&mut st.perception[i]);
-    let report = st.report[i].take();
-    let (robot, cube, events) = (&st.robot[i], &st.cube[i], st.events[i]);
-    let outcome = st.outcome[i].unwrap_or(Outcome::Timeout);
-    let p = &cfg.scene.place_xy_m;
-    let target = Vector3::new(p[0], p[1], cfg.scene.cube_edge_m / 2.0);
-    let detail = report.as_ref().and_then(|r| r.detail.as_ref());
-    let icp_detail = match detail {
-        Some(RetargetDetail::Icp(d)) => Some(d),
-        _ => None,
-    };
-    let pf_detail = match detail {
-        Some(RetargetDetail::Pf(d)) => Some(d),
-        _ => None,
-    };
-    let initial_cube = spec.draws(cfg).0.center;
-    let record = EpisodeRecord {
-        mode: spec.mode,
-        shift_cm: shift_cm_of(spec.shift_m),
-        lag_ms: spec.lag_ms,
-        seed: spec.seed,
-        success: outcome == Outcome::Success,
-        outcome,
-        retarget_latency_ms: report
-            .as_ref()
-            .map(|_| model.lag_ticks(spec.lag_ms) as f64 * dt_ms),
-        retarget_compute_ms: report.as_ref().map_or(0.0, |r| r.compute_ms),
-        ee_travel_m: robot.travel,
-        final_error_m: (cube.pose.center - target).norm(),
-        two_stage: report
-            .as_ref()
-            .and_then(|r| r.two_stage)
-            .is_some_and(|r| r.fires()),
-        guard_rejected: events.guard_rejected,
-        icp_fitness: icp_detail.map(|d| d.fitness),
-        icp_rmse_m: icp_detail.map(|d| d.inlier_rmse),
-        icp_iterations: icp_detail.map(|d| d.iterations),
-        pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
-        pf_reseeded: pf_detail.map(|d| d.step.reseeded),
-        fresh_points: per.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
-        ticks: end_tick,
-        side_contact: events.side_contact_tick.is_some(),
-        premature_closure: events.premature_closure_tick.is_some(),
-        landed_on_top: events.landed_on_top_tick.is_some(),
-        push_total_m: events.push_total_m,
-        cube_x0_m: initial_cube.x,
-        cube_y0_m: initial_cube.y,
-        shift_dir_rad: st.shift_dir[i],
-    };
-    EpisodeOutput {
-        spec,
-        record,
-        events,
-        points_per_capture: per.points_per_capture,
-        retarget: report,
-        trace: std::mem::take(&mut st.trace[i]),
-        frames: std::mem::take(&mut st.frames[i]),
-    }
 }

@@ -7,10 +7,10 @@ use crate::backend::Backend;
 use crate::error::Result;
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
+use crate::pipeline::batch::BatchState;
 use crate::pipeline::capture::pf_job;
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
-use crate::pipeline::state::*;
 use crate::retarget::{
     guard, two_stage_decision, GuardVerdict, Observation, PfReport, RetargetInput,
 };

@@ -1,16 +1,11 @@
-//! The struct-of-arrays [`BatchState`]: one row per environment. Stage functions are verbs
-//! over the whole batch.
+//! The state of one environment: robot, cube and perception, why a capture was taken and
+//! what the contact stage saw. [`super::batch::BatchState`] holds one row of each per environment.
 
-use crate::error::Result;
-use crate::perception::pf::PfBatch;
+use serde::Serialize;
+
 use crate::perception::proxy::Proxy;
-use crate::pipeline::contact::ContactFlag;
-use crate::pipeline::fsm::{CapturePurpose, TaskState};
-use crate::pipeline::model::*;
-use crate::pipeline::outcome::{Events, Outcome};
-use crate::pipeline::output::*;
 use crate::retarget::Observation;
-use crate::sim::robot::{self as kinematics, JointVec};
+use crate::sim::robot::JointVec;
 use crate::sim::scene::CubePose;
 
 /// Robot state of one environment.
@@ -44,6 +39,36 @@ pub struct CubeState {
     pub close_event: Option<crate::sim::contact::GraspEvent>,
     /// Consecutive ticks the descent was blocked on the cube's top.
     pub blocked_ticks: u32,
+}
+
+/// Why a capture is taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CapturePurpose {
+    /// The first capture, repeated every tick until its proxy is valid: the plan comes from it.
+    Plan,
+    /// One every `camera.period_ticks` during the approach (for modes that need them):
+    /// refreshes C_stale and feeds the PF.
+    Approach,
+    /// The capture after the lag, C_fresh, taken at the start of the retarget tick.
+    Fresh,
+}
+
+impl CapturePurpose {
+    /// The name written to frame dumps: "plan", "approach" or "fresh".
+    pub fn name(&self) -> &'static str {
+        match self {
+            CapturePurpose::Plan => "plan",
+            CapturePurpose::Approach => "approach",
+            CapturePurpose::Fresh => "fresh",
+        }
+    }
+}
+
+impl std::fmt::Display for CapturePurpose {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// Perception state of one environment.
@@ -85,101 +110,44 @@ impl PerceptionState {
     }
 }
 
-/// The struct-of-arrays state of a batch: column `i` of every field is environment `i`.
-pub struct BatchState {
-    pub tick: u32,
-    pub spec: Vec<EpisodeSpec>,
-    pub shift_dir: Vec<f64>,
-    pub robot: Vec<RobotState>,
-    pub cube: Vec<CubeState>,
-    pub task: Vec<TaskState>,
-    pub perception: Vec<PerceptionState>,
-    /// Particle-filter states of the environments whose mode needs a PF belief;
-    /// `pf_offset[i]` is environment i's first particle (None for the other modes),
-    /// `pf_last_tick[i]` its last update.
-    pub pf: PfBatch,
-    pub pf_offset: Vec<Option<u32>>,
-    pub pf_last_tick: Vec<u32>,
-    pub events: Vec<Events>,
-    pub outcome: Vec<Option<Outcome>>,
-    pub report: Vec<Option<RetargetReport>>,
-    /// What the contact stage saw this tick (for traces).
-    pub contact_flag: Vec<ContactFlag>,
-    pub trace: Vec<Vec<TraceRow>>,
-    pub frames: Vec<Vec<FrameRecord>>,
+/// What the contact stage saw in one tick, as written to traces. Where several apply in one
+/// tick the later check wins: top, then push, then grasp or pads, then table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactFlag {
+    /// No contact.
+    None,
+    /// The cube is held and follows the EE.
+    Held,
+    /// A finger rests on the cube's top: the descent is blocked.
+    Top,
+    /// The gripper pushed the cube sideways.
+    Push,
+    /// A closing reached the cube (captured, under-reach or edge pinch).
+    Grasp,
+    /// The closing pads centred the cube without grasping it yet.
+    Pads,
+    /// The finger tips rest on the table.
+    Table,
 }
 
-impl BatchState {
-    /// The initial state of every episode in `specs` (validated against `model`).
-    pub fn new(model: &Model, specs: &[EpisodeSpec]) -> Result<Self> {
-        for s in specs {
-            model.validate_spec(s)?;
+impl ContactFlag {
+    /// The name written to traces.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ContactFlag::None => "none",
+            ContactFlag::Held => "held",
+            ContactFlag::Top => "top",
+            ContactFlag::Push => "push",
+            ContactFlag::Grasp => "grasp",
+            ContactFlag::Pads => "pads",
+            ContactFlag::Table => "table",
         }
-        let cfg = &model.cfg;
-        let q = cfg.robot.neutral_q_rad;
-        let ee: [f64; 3] = kinematics::forward(&q, &model.base).ee.pos.into();
-        let n = specs.len();
-        let (cubes, dirs): (Vec<_>, Vec<_>) = specs.iter().map(|s| s.draws(cfg)).unzip();
-        let n_particles = cfg.pf.particles as usize;
-        let mut pf_envs = 0usize;
-        let pf_offset = specs
-            .iter()
-            .map(|s| {
-                s.mode.retargeter().needs().pf_belief.then(|| {
-                    pf_envs += 1;
-                    ((pf_envs - 1) * n_particles) as u32
-                })
-            })
-            .collect();
-        Ok(Self {
-            tick: 0,
-            spec: specs.to_vec(),
-            shift_dir: dirs,
-            robot: vec![
-                RobotState {
-                    q,
-                    ee,
-                    ee_prev: ee,
-                    width: cfg.gripper.max_width_m,
-                    width_prev: cfg.gripper.max_width_m,
-                    width_target: cfg.gripper.max_width_m,
-                    cmd: ee,
-                    travel: 0.0,
-                };
-                n
-            ],
-            cube: cubes
-                .into_iter()
-                .map(|pose| CubeState {
-                    pose,
-                    held: false,
-                    offset: [0.0; 3],
-                    ignore_until_open: false,
-                    close_event: None,
-                    blocked_ticks: 0,
-                })
-                .collect(),
-            task: vec![TaskState::new(); n],
-            perception: (0..n).map(|_| PerceptionState::default()).collect(),
-            pf: PfBatch::new(pf_envs, n_particles),
-            pf_offset,
-            pf_last_tick: vec![0; n],
-            events: vec![Events::default(); n],
-            outcome: vec![None; n],
-            report: vec![None; n],
-            contact_flag: vec![ContactFlag::None; n],
-            trace: vec![Vec::new(); n],
-            frames: (0..n).map(|_| Vec::new()).collect(),
-        })
     }
+}
 
-    /// Number of environments.
-    pub fn len(&self) -> usize {
-        self.spec.len()
-    }
-
-    /// True if the batch holds no environment.
-    pub fn is_empty(&self) -> bool {
-        self.spec.is_empty()
+impl std::fmt::Display for ContactFlag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }

@@ -1,0 +1,200 @@
+//! The struct-of-arrays [`BatchState`]: column `i` of every field is environment `i`. Stage
+//! functions are verbs over the whole batch; finished rows are moved out as [`EpisodeOutput`]s.
+
+use nalgebra::Vector3;
+
+use crate::error::Result;
+use crate::perception::pf::PfBatch;
+use crate::pipeline::fsm::{FsmColumns, TaskState};
+use crate::pipeline::model::*;
+use crate::pipeline::outcome::{Events, Outcome};
+use crate::pipeline::output::*;
+use crate::pipeline::state::*;
+use crate::retarget::RetargetDetail;
+use crate::sim::robot as kinematics;
+
+/// The struct-of-arrays state of a batch: column `i` of every field is environment `i`.
+pub struct BatchState {
+    pub tick: u32,
+    pub spec: Vec<EpisodeSpec>,
+    pub shift_dir: Vec<f64>,
+    pub robot: Vec<RobotState>,
+    pub cube: Vec<CubeState>,
+    pub task: Vec<TaskState>,
+    pub perception: Vec<PerceptionState>,
+    /// Particle-filter states of the environments whose mode needs a PF belief;
+    /// `pf_offset[i]` is environment i's first particle (None for the other modes),
+    /// `pf_last_tick[i]` its last update.
+    pub pf: PfBatch,
+    pub pf_offset: Vec<Option<u32>>,
+    pub pf_last_tick: Vec<u32>,
+    pub events: Vec<Events>,
+    pub outcome: Vec<Option<Outcome>>,
+    pub report: Vec<Option<RetargetReport>>,
+    /// What the contact stage saw this tick (for traces).
+    pub contact_flag: Vec<ContactFlag>,
+    pub trace: Vec<Vec<TraceRow>>,
+    pub frames: Vec<Vec<FrameRecord>>,
+}
+
+impl BatchState {
+    /// The initial state of every episode in `specs` (validated against `model`).
+    pub fn new(model: &Model, specs: &[EpisodeSpec]) -> Result<Self> {
+        for s in specs {
+            model.validate_spec(s)?;
+        }
+        let cfg = &model.cfg;
+        let q = cfg.robot.neutral_q_rad;
+        let ee: [f64; 3] = kinematics::forward(&q, &model.base).ee.pos.into();
+        let n = specs.len();
+        let (cubes, dirs): (Vec<_>, Vec<_>) = specs.iter().map(|s| s.draws(cfg)).unzip();
+        let n_particles = cfg.pf.particles as usize;
+        let mut pf_envs = 0usize;
+        let pf_offset = specs
+            .iter()
+            .map(|s| {
+                s.mode.retargeter().needs().pf_belief.then(|| {
+                    pf_envs += 1;
+                    ((pf_envs - 1) * n_particles) as u32
+                })
+            })
+            .collect();
+        Ok(Self {
+            tick: 0,
+            spec: specs.to_vec(),
+            shift_dir: dirs,
+            robot: vec![
+                RobotState {
+                    q,
+                    ee,
+                    ee_prev: ee,
+                    width: cfg.gripper.max_width_m,
+                    width_prev: cfg.gripper.max_width_m,
+                    width_target: cfg.gripper.max_width_m,
+                    cmd: ee,
+                    travel: 0.0,
+                };
+                n
+            ],
+            cube: cubes
+                .into_iter()
+                .map(|pose| CubeState {
+                    pose,
+                    held: false,
+                    offset: [0.0; 3],
+                    ignore_until_open: false,
+                    close_event: None,
+                    blocked_ticks: 0,
+                })
+                .collect(),
+            task: vec![TaskState::new(); n],
+            perception: (0..n).map(|_| PerceptionState::default()).collect(),
+            pf: PfBatch::new(pf_envs, n_particles),
+            pf_offset,
+            pf_last_tick: vec![0; n],
+            events: vec![Events::default(); n],
+            outcome: vec![None; n],
+            report: vec![None; n],
+            contact_flag: vec![ContactFlag::None; n],
+            trace: vec![Vec::new(); n],
+            frames: (0..n).map(|_| Vec::new()).collect(),
+        })
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.spec.len()
+    }
+
+    /// True if the batch holds no environment.
+    pub fn is_empty(&self) -> bool {
+        self.spec.is_empty()
+    }
+}
+
+impl BatchState {
+    /// The columns stage 5 (the FSM) works on.
+    pub fn fsm_columns(&mut self) -> FsmColumns<'_> {
+        FsmColumns {
+            tick: self.tick,
+            task: &mut self.task,
+            robot: &mut self.robot,
+            cube: &mut self.cube,
+            events: &mut self.events,
+            outcome: &mut self.outcome,
+            spec: &self.spec,
+            shift_dir: &self.shift_dir,
+        }
+    }
+}
+
+/// Build the output of finished environment `i` (which ended before tick `end_tick`),
+/// moving its trace, frames and clouds out of the batch.
+pub(crate) fn take_output(
+    model: &Model,
+    st: &mut BatchState,
+    i: usize,
+    end_tick: u32,
+) -> EpisodeOutput {
+    let cfg = &model.cfg;
+    let dt_ms = 1000.0 / cfg.servo.rate_hz;
+    let spec = st.spec[i];
+    let per = std::mem::take(&mut st.perception[i]);
+    let report = st.report[i].take();
+    let (robot, cube, events) = (&st.robot[i], &st.cube[i], st.events[i]);
+    let outcome = st.outcome[i].unwrap_or(Outcome::Timeout);
+    let p = &cfg.scene.place_xy_m;
+    let target = Vector3::new(p[0], p[1], cfg.scene.cube_edge_m / 2.0);
+    let detail = report.as_ref().and_then(|r| r.detail.as_ref());
+    let icp_detail = match detail {
+        Some(RetargetDetail::Icp(d)) => Some(d),
+        _ => None,
+    };
+    let pf_detail = match detail {
+        Some(RetargetDetail::Pf(d)) => Some(d),
+        _ => None,
+    };
+    let initial_cube = spec.draws(cfg).0.center;
+    let record = EpisodeRecord {
+        mode: spec.mode,
+        shift_cm: shift_cm_of(spec.shift_m),
+        lag_ms: spec.lag_ms,
+        seed: spec.seed,
+        success: outcome == Outcome::Success,
+        outcome,
+        retarget_latency_ms: report
+            .as_ref()
+            .map(|_| model.lag_ticks(spec.lag_ms) as f64 * dt_ms),
+        retarget_compute_ms: report.as_ref().map_or(0.0, |r| r.compute_ms),
+        ee_travel_m: robot.travel,
+        final_error_m: (cube.pose.center - target).norm(),
+        two_stage: report
+            .as_ref()
+            .and_then(|r| r.two_stage)
+            .is_some_and(|r| r.fires()),
+        guard_rejected: events.guard_rejected,
+        icp_fitness: icp_detail.map(|d| d.fitness),
+        icp_rmse_m: icp_detail.map(|d| d.inlier_rmse),
+        icp_iterations: icp_detail.map(|d| d.iterations),
+        pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
+        pf_reseeded: pf_detail.map(|d| d.step.reseeded),
+        fresh_points: per.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
+        ticks: end_tick,
+        side_contact: events.side_contact_tick.is_some(),
+        premature_closure: events.premature_closure_tick.is_some(),
+        landed_on_top: events.landed_on_top_tick.is_some(),
+        push_total_m: events.push_total_m,
+        cube_x0_m: initial_cube.x,
+        cube_y0_m: initial_cube.y,
+        shift_dir_rad: st.shift_dir[i],
+    };
+    EpisodeOutput {
+        spec,
+        record,
+        events,
+        points_per_capture: per.points_per_capture,
+        retarget: report,
+        trace: std::mem::take(&mut st.trace[i]),
+        frames: std::mem::take(&mut st.frames[i]),
+    }
+}
