@@ -461,7 +461,7 @@ fn default_out_is_unique_for_runs_started_together() {
     let spawn = || {
         Command::new(env!("CARGO_BIN_EXE_ulag"))
             .current_dir(t.path())
-            .args(&args)
+            .args(args)
             .output()
             .unwrap()
     };

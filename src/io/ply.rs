@@ -211,7 +211,7 @@ fn checked_count(path: &Path, layout: &VertexLayout, body: &[u8]) -> Result<usiz
 impl VertexLayout {
     /// Bytes per vertex in a binary body.
     fn stride(&self) -> usize {
-        self.props.iter().map(|p| Self::size(p)).sum()
+        self.props.iter().map(Self::size).sum()
     }
 
     fn size(p: &Property) -> usize {
