@@ -17,8 +17,10 @@ pub struct ConfigArgs {
     /// Override one key, e.g. --set servo.max_step_m=0.003 (repeatable; after --config).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Sensor profile: `default` (noise, invalid pixels, segmentation errors, dropouts) or
-    /// `clean` (a perfect sensor). Applied before --set.
+    /// Perception profile: `default` (noise, invalid pixels, segmentation errors, dropouts),
+    /// `clean` (a perfect sensor) or `oracle` (a clean sensor, nothing occluding the cube, and
+    /// every proxy the true cube pose: perception taken out, control and contact left).
+    /// Applied after --config, before --set.
     #[arg(long, value_enum, default_value_t = Profile::Default)]
     pub profile: Profile,
 }
@@ -27,6 +29,7 @@ pub struct ConfigArgs {
 pub enum Profile {
     Default,
     Clean,
+    Oracle,
 }
 
 impl ConfigArgs {
@@ -37,8 +40,13 @@ impl ConfigArgs {
             Some(p) => Config::load(p)?,
             None => Config::default(),
         };
-        if self.profile == Profile::Clean {
-            cfg.sensor = ulag::config::SensorConfig::clean();
+        match self.profile {
+            Profile::Default => {}
+            Profile::Clean => cfg.sensor = ulag::config::SensorConfig::clean(),
+            Profile::Oracle => {
+                cfg.sensor = Config::oracle().sensor;
+                cfg.perception.oracle = true;
+            }
         }
         for s in &self.set {
             cfg.set(s).with_context(|| format!("--set {s}"))?;

@@ -253,6 +253,13 @@ pub struct PerceptionConfig {
     pub clip_low_pct: f64,
     /// Upper percentile of the per-axis clipping (percent). Paper: 99.
     pub clip_high_pct: f64,
+    /// Oracle perception (`--profile oracle`, with a clean sensor): every capture sees the
+    /// table and the cube alone (the robot is left out of the rendered scene, so nothing
+    /// occludes the cube) and its proxy is valid and centred on the true cube pose (world, m),
+    /// whatever the cloud; the proxy's dispersions σ_xy, σ_z are still measured from that
+    /// cloud (0 where it has too few points). It separates a mode's perception failures from
+    /// its control and contact failures.
+    pub oracle: bool,
 }
 
 impl Default for PerceptionConfig {
@@ -261,6 +268,7 @@ impl Default for PerceptionConfig {
             min_points: 30,
             clip_low_pct: 1.0,
             clip_high_pct: 99.0,
+            oracle: false,
         }
     }
 }
@@ -550,6 +558,14 @@ impl Config {
             sensor: SensorConfig::clean(),
             ..Self::default()
         }
+    }
+
+    /// The default config with the `oracle` perception profile: a clean sensor, and every
+    /// capture's proxy the true cube pose, unoccluded (see [`PerceptionConfig::oracle`]).
+    pub fn oracle() -> Self {
+        let mut c = Self::clean();
+        c.perception.oracle = true;
+        c
     }
 
     /// Control period Δt (s).

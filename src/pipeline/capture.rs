@@ -14,7 +14,7 @@ use crate::pipeline::RunOptions;
 use crate::retarget::{goals_at, Margins, Observation};
 use crate::sim::rng::Stream;
 use crate::sim::robot::{self as kinematics};
-use crate::sim::scene::{build_scene, Scene};
+use crate::sim::scene::{build_scene, table_and_cube, CubePose, Scene};
 use crate::sim::sensor::{CaptureKey, SensedFrame};
 
 /// Stage 1: captures.
@@ -44,7 +44,15 @@ pub fn stage_capture(
     let cfg = &model.cfg;
     let proxies: Vec<_> = sensed
         .par_iter()
-        .map(|s| pose_proxy(&s.cloud, cfg.scene.cube_edge_m, &cfg.perception))
+        .zip(&due)
+        .map(|(s, &(i, _))| {
+            let p = pose_proxy(&s.cloud, cfg.scene.cube_edge_m, &cfg.perception);
+            if cfg.perception.oracle {
+                oracle_proxy(&st.cube[i].pose, cfg.scene.cube_edge_m, &p)
+            } else {
+                p
+            }
+        })
         .collect();
     let (mut pf_init, mut pf_update) = (Vec::new(), Vec::new());
     for (j, ((&(i, purpose), s), proxy)) in due.iter().zip(sensed).zip(proxies).enumerate() {
@@ -77,6 +85,22 @@ pub fn stage_capture(
     Ok(())
 }
 
+/// The oracle's proxy: valid and centred on the true cube pose `cube` (world, m; edge `edge`),
+/// with the dispersions and point count of the cloud's own proxy `measured` (σ = 0 where the
+/// cloud gave none).
+fn oracle_proxy(cube: &CubePose, edge: f64, measured: &Proxy) -> Proxy {
+    let c = cube.center;
+    let or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
+    Proxy {
+        valid: true,
+        center: [c.x, c.y, c.z],
+        top_z: c.z + edge / 2.0,
+        n: measured.n,
+        sigma_xy: or_zero(measured.sigma_xy),
+        sigma_z: or_zero(measured.sigma_z),
+    }
+}
+
 /// The environments due a capture this tick and why (the FSM decides; a task that never
 /// found the cube ends here as `no_detection`).
 fn due_captures(model: &Model, st: &mut BatchState) -> Vec<(usize, CapturePurpose)> {
@@ -102,6 +126,9 @@ fn capture_jobs(
     let scenes: Vec<_> = due
         .par_iter()
         .map(|&(i, _)| {
+            if cfg.perception.oracle {
+                return table_and_cube(cfg, &st.cube[i].pose);
+            }
             let fk = kinematics::forward(&st.robot[i].q, &model.base);
             build_scene(cfg, &fk, st.robot[i].width, &st.cube[i].pose)
         })

@@ -254,6 +254,14 @@ pub fn gripper_geometry(cfg: &Config, ee: &Pose, width: f64) -> GripperGeometry 
 
 /// Build the scene of one environment: table, cube, hand, fingers and arm links.
 pub fn build_scene(cfg: &Config, fk: &Fk, gripper_width: f64, cube: &CubePose) -> Scene {
+    let mut s = table_and_cube(cfg, cube);
+    push_robot(cfg, &mut s, fk, gripper_width);
+    s
+}
+
+/// The table and the cube alone (world frame): what an oracle camera sees, with nothing
+/// between it and the cube.
+pub fn table_and_cube(cfg: &Config, cube: &CubePose) -> Scene {
     let mut s = Scene::default();
     let t = cfg.scene.table_half_extent_m;
     s.push(Prim::oriented_box(
@@ -269,6 +277,12 @@ pub fn build_scene(cfg: &Config, fk: &Fk, gripper_width: f64, cube: &CubePose) -
         [h, h, h],
         Label::Cube,
     ));
+    s
+}
+
+/// Add the hand, the two fingers (opening `gripper_width`, m) and the arm links of the robot
+/// at `fk` to `s` (world frame).
+fn push_robot(cfg: &Config, s: &mut Scene, fk: &Fk, gripper_width: f64) {
     let gg = gripper_geometry(cfg, &fk.ee, gripper_width);
     s.push(Prim::oriented_box(
         gg.hand_center,
@@ -308,5 +322,4 @@ pub fn build_scene(cfg: &Config, fk: &Fk, gripper_width: f64, cube: &CubePose) -
             Label::Arm,
         ));
     }
-    s
 }
