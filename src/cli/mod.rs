@@ -3,6 +3,7 @@
 mod adapters;
 mod args;
 mod bench;
+mod calibrate;
 mod compare;
 mod config;
 mod episode;
@@ -50,6 +51,9 @@ enum Command {
     /// and print one JSON object: transform (4x4 row-major), fitness, inlier_rmse,
     /// iterations, converged.
     Icp(icp::IcpCmd),
+    /// Compare ulag's contact model with the PyBullet calibration tables (grasps at an offset,
+    /// open descents), case by case: outcome agreement and push errors per family and split.
+    Calibrate(calibrate::CalibrateCmd),
     /// List the wgpu adapters this machine offers (honours WGPU_BACKEND).
     Adapters,
 }
@@ -65,6 +69,7 @@ pub fn run() -> Result<()> {
         Command::Merge(c) => c.run(),
         Command::Bench(c) => c.run(),
         Command::Icp(c) => c.run(),
+        Command::Calibrate(c) => c.run(),
         Command::Adapters => adapters::run(),
     }
 }

@@ -6,6 +6,7 @@
 //! [`crate::pipeline::EpisodeRecord`].
 
 pub mod bench;
+pub mod calibrate;
 pub mod compare;
 pub mod figures;
 pub mod grid;

@@ -1,0 +1,64 @@
+//! `ulag calibrate`: ulag's contact model against the PyBullet calibration tables.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use ulag::experiment::calibrate::{compare_with_tables, Report};
+
+use super::args::ConfigArgs;
+
+#[derive(clap::Args)]
+pub struct CalibrateCmd {
+    /// The harness's tables (calibration/harness.py writes them).
+    #[arg(long, value_name = "DIR", default_value = "assets/calibration")]
+    tables: PathBuf,
+    /// Also write calibration.md into DIR.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    cfg: ConfigArgs,
+}
+
+/// The agreement table as Markdown.
+fn markdown(report: &Report) -> String {
+    let mut md = String::from(
+        "| family | split | cases | outcome agreement | push error median / worst (mm) |\n|---|---|---|---|---|\n",
+    );
+    for ((family, split), a) in report {
+        let push = a.push_median_worst_m().map_or("-".to_string(), |(m, w)| {
+            format!("{:.1} / {:.1}", m * 1e3, w * 1e3)
+        });
+        let _ = writeln!(
+            md,
+            "| {family} | {split} | {} | {:.1} % ({}/{}) | {push} |",
+            a.cases,
+            100.0 * a.rate(),
+            a.agree,
+            a.cases
+        );
+    }
+    md
+}
+
+impl CalibrateCmd {
+    pub fn run(self) -> Result<()> {
+        let cfg = self.cfg.build()?;
+        ulag::Model::new(cfg.clone())?;
+        let report = compare_with_tables(&cfg, &self.tables)
+            .with_context(|| format!("--tables {}", self.tables.display()))?;
+        let md = markdown(&report);
+        print!("{md}");
+        if let Some(dir) = &self.out {
+            std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
+            let text = format!(
+                "# ulag's contact model against PyBullet (panda-gym's scene)\n\nTables: `{}`. Families a (grasp at an offset) and b (open descent); `fit` cases are yaw 0°, `held_out` the rest.\n\n{md}",
+                self.tables.display()
+            );
+            let p = dir.join("calibration.md");
+            std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+        }
+        Ok(())
+    }
+}

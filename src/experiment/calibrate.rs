@@ -1,0 +1,420 @@
+//! `ulag calibrate`: the scripted primitives of `calibration/harness.py` (PyBullet, panda-gym's
+//! scene) run through ulag's own contact model, and compared case by case with the tables the
+//! harness wrote (`assets/calibration/*.csv`).
+//!
+//! Here: family a (grasp at an offset) and family b (open descent onto the cube). The hand is
+//! moved directly (EE position and pad opening, world frame), at the servo's speed
+//! (`servo.max_step_m` per tick) and the gripper's (`gripper.speed_m_s`), with the same hover
+//! (`offsets.hover_m`), grasp depth (`offsets.approach_m` below the top face), 8 cm lift and
+//! 0.5 s hold as the harness; IK is left out, as it is not what is being calibrated. The cube
+//! rests at the world origin (centre at half its edge), yawed by the case's angle; offsets
+//! (dx, dy) place the EE relative to the cube centre. Each case is labelled `fit` or
+//! `held_out` by the harness (yaw 0° of families a and b are the fit cases).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::sim::contact::{self, GraspEvent, HandState};
+use crate::sim::scene::CubePose;
+
+/// The harness's table of grasps at an offset (family a).
+pub const GRASP_CSV: &str = "grasp.csv";
+/// The harness's table of open descents (family b).
+pub const DESCENT_CSV: &str = "descent.csv";
+
+/// The protocol variant of the harness's grasp table that matches ulag's gripper: both
+/// fingers driven to the same opening independently, grasp depth `offsets.approach_m`.
+const GRASP_FINGERS: &str = "independent";
+
+/// How the cube moved and ended in one simulated primitive.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspResult {
+    /// Held by the gripper after the lift and the hold.
+    pub captured: bool,
+    /// What the closing reported, if it reached the cube.
+    pub event: Option<GraspEvent>,
+    /// Cube displacement while closing (world x, y; m).
+    pub closing_shift_m: [f64; 2],
+}
+
+/// The outcome of an open descent onto the cube.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum DescentOutcome {
+    /// The fingers went down beside the cube without touching it.
+    Clear,
+    /// A finger landed on the top face and the descent stopped there.
+    LandsOnTop,
+    /// A finger touched the cube and pushed it aside.
+    SlidesOff,
+}
+
+impl DescentOutcome {
+    /// The harness's name for the outcome.
+    pub fn name(&self) -> &'static str {
+        match self {
+            DescentOutcome::Clear => "clear",
+            DescentOutcome::LandsOnTop => "lands_on_top",
+            DescentOutcome::SlidesOff => "slides_off",
+        }
+    }
+
+    fn parse(s: &str) -> Option<Self> {
+        [Self::Clear, Self::LandsOnTop, Self::SlidesOff]
+            .into_iter()
+            .find(|o| o.name() == s)
+    }
+}
+
+/// An open descent: its outcome and how far the cube was pushed (world xy, m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DescentResult {
+    pub outcome: DescentOutcome,
+    pub push_m: f64,
+}
+
+/// The simulated hand and cube of one primitive.
+struct Bench<'a> {
+    cfg: &'a Config,
+    hand: HandState,
+    cube: CubePose,
+    held: Option<Vector3<f64>>,
+    event: Option<GraspEvent>,
+    floor_hit: bool,
+    push_m: f64,
+}
+
+impl<'a> Bench<'a> {
+    /// The open hand at the hover above cube centre + (dx, dy), the cube at rest.
+    fn new(cfg: &'a Config, dx: f64, dy: f64, yaw_rad: f64) -> Self {
+        let h = cfg.scene.cube_edge_m / 2.0;
+        Self {
+            cfg,
+            hand: HandState {
+                ee: Vector3::new(dx, dy, 2.0 * h + cfg.offsets.hover_m),
+                width: cfg.gripper.max_width_m,
+            },
+            cube: CubePose {
+                center: Vector3::new(0.0, 0.0, h),
+                yaw: yaw_rad,
+            },
+            held: None,
+            event: None,
+            floor_hit: false,
+            push_m: 0.0,
+        }
+    }
+
+    /// One control tick towards `new`: contact resolves it, a held cube follows the EE.
+    fn tick(&mut self, mut new: HandState) {
+        if let Some(offset) = self.held {
+            new.width = new.width.max(self.hand.width);
+            self.cube.center = new.ee + offset;
+            self.hand = new;
+            return;
+        }
+        let step = contact::step(self.cfg, &self.hand, &new, &mut self.cube);
+        if let Some(floor) = step.ee_z_floor {
+            self.floor_hit = true;
+            new.ee.z = new.ee.z.max(floor);
+        }
+        self.push_m += step.push_m;
+        if let Some(g) = step.grasp {
+            self.event = Some(g);
+            if g == GraspEvent::Captured {
+                self.held = Some(self.cube.center - new.ee);
+            }
+        }
+        self.hand = new;
+    }
+
+    /// Move the EE in a straight line to `goal` (world, m) at the servo's step, then stop.
+    fn move_to(&mut self, goal: Vector3<f64>) {
+        let step = self.cfg.servo.max_step_m;
+        for _ in 0..10_000 {
+            let d = goal - self.hand.ee;
+            if d.norm() <= 1e-9 {
+                return;
+            }
+            let ee = self.hand.ee
+                + if d.norm() > step {
+                    d * (step / d.norm())
+                } else {
+                    d
+                };
+            let before = self.hand.ee;
+            self.tick(HandState { ee, ..self.hand });
+            if (self.hand.ee - before).norm() < 1e-12 {
+                return; // blocked (resting on the cube's top)
+            }
+        }
+    }
+
+    /// Drive the opening to `width` (m) at the gripper's speed, then hold for `settle` ticks.
+    fn grip_to(&mut self, width: f64, settle: u32) {
+        let dw = self.cfg.gripper.speed_m_s * self.cfg.dt();
+        while (self.hand.width - width).abs() > 1e-12 {
+            let w = if width < self.hand.width {
+                (self.hand.width - dw).max(width)
+            } else {
+                (self.hand.width + dw).min(width)
+            };
+            let before = self.hand.width;
+            self.tick(HandState {
+                width: w,
+                ..self.hand
+            });
+            if self.held.is_some() || self.hand.width == before {
+                break;
+            }
+        }
+        for _ in 0..settle {
+            self.tick(self.hand);
+        }
+    }
+}
+
+/// Ticks of the 0.5 s hold after the lift.
+fn hold_ticks(cfg: &Config) -> u32 {
+    (0.5 / cfg.dt()).round() as u32
+}
+
+/// Family a: hover over cube centre + (dx, dy) (m), descend to the grasp depth, close, lift
+/// 8 cm, hold 0.5 s.
+pub fn grasp_at_offset(cfg: &Config, dx: f64, dy: f64, yaw_rad: f64) -> GraspResult {
+    let mut b = Bench::new(cfg, dx, dy, yaw_rad);
+    let top = cfg.scene.cube_edge_m;
+    b.move_to(Vector3::new(dx, dy, top - cfg.offsets.approach_m));
+    let before = b.cube.center;
+    b.grip_to(0.0, 0);
+    let closing_shift_m = [b.cube.center.x - before.x, b.cube.center.y - before.y];
+    let ee = b.hand.ee;
+    b.move_to(Vector3::new(ee.x, ee.y, ee.z + 0.08));
+    for _ in 0..hold_ticks(cfg) {
+        b.tick(b.hand);
+    }
+    GraspResult {
+        captured: b.held.is_some() && b.cube.center.z > cfg.scene.cube_edge_m,
+        event: b.event,
+        closing_shift_m,
+    }
+}
+
+/// Family b: the open gripper from the hover above cube centre + (dx, dy) (m) down to the
+/// grasp depth.
+pub fn descent_onto_cube(cfg: &Config, dx: f64, dy: f64, yaw_rad: f64) -> DescentResult {
+    let mut b = Bench::new(cfg, dx, dy, yaw_rad);
+    let goal_z = cfg.scene.cube_edge_m - cfg.offsets.approach_m;
+    b.move_to(Vector3::new(dx, dy, goal_z));
+    let moved = b.cube.center.xy().norm();
+    let outcome = if b.floor_hit && b.hand.ee.z > goal_z + 1e-3 {
+        DescentOutcome::LandsOnTop
+    } else if moved > 0.0 {
+        DescentOutcome::SlidesOff
+    } else {
+        DescentOutcome::Clear
+    };
+    DescentResult {
+        outcome,
+        push_m: moved,
+    }
+}
+
+/// One row of the harness's tables, the columns both families share.
+#[derive(Debug, Clone, Deserialize)]
+struct CaseRow {
+    split: String,
+    dx_m: f64,
+    dy_m: f64,
+    yaw_deg: f64,
+    #[serde(default)]
+    fingers: Option<String>,
+    #[serde(default)]
+    approach_m: Option<f64>,
+    #[serde(default)]
+    captured: Option<u8>,
+    #[serde(default)]
+    outcome: Option<String>,
+    #[serde(default)]
+    push_m: Option<f64>,
+}
+
+fn read_cases(path: &Path) -> Result<Vec<CaseRow>> {
+    let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::Decode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    rdr.deserialize()
+        .enumerate()
+        .map(|(i, r)| {
+            r.map_err(|e| Error::Decode {
+                path: path.to_path_buf(),
+                message: format!("row {}: {e}", i + 2),
+            })
+        })
+        .collect()
+}
+
+/// Agreement of one family on one split.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Agreement {
+    /// Cases compared.
+    pub cases: usize,
+    /// Cases whose outcome agrees.
+    pub agree: usize,
+    /// Push distance errors |ulag − PyBullet| (m) over the cases where either pushed.
+    pub push_errors_m: Vec<f64>,
+}
+
+impl Agreement {
+    /// Outcome agreement, 0 ..= 1 (NaN with no case).
+    pub fn rate(&self) -> f64 {
+        self.agree as f64 / self.cases as f64
+    }
+
+    /// Median and worst push error (m), if any push was compared.
+    pub fn push_median_worst_m(&self) -> Option<(f64, f64)> {
+        let mut v = self.push_errors_m.clone();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let mid = v.len() / 2;
+        let median = if v.len() % 2 == 0 {
+            (v[mid - 1] + v[mid]) / 2.0
+        } else {
+            v[mid]
+        };
+        Some((median, v[v.len() - 1]))
+    }
+
+    fn add(&mut self, agree: bool, push: Option<(f64, f64)>) {
+        self.cases += 1;
+        self.agree += agree as usize;
+        if let Some((a, b)) = push.filter(|(a, b)| *a > 0.0 || *b > 0.0) {
+            self.push_errors_m.push((a - b).abs());
+        }
+    }
+}
+
+/// Agreement per family, then per split (`fit`, `held_out`).
+pub type Report = BTreeMap<(&'static str, String), Agreement>;
+
+/// Run families a and b through ulag's contact model and compare them case by case with the
+/// harness's tables in `dir`.
+pub fn compare_with_tables(cfg: &Config, dir: &Path) -> Result<Report> {
+    let mut report = Report::new();
+    let approach = cfg.offsets.approach_m;
+    for r in read_cases(&dir.join(GRASP_CSV))? {
+        let same_protocol = r.fingers.as_deref().is_none_or(|f| f == GRASP_FINGERS)
+            && r.approach_m.is_none_or(|a| (a - approach).abs() < 1e-9);
+        let Some(pb) = r.captured.filter(|_| same_protocol) else {
+            continue;
+        };
+        let u = grasp_at_offset(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
+        report
+            .entry(("grasp", r.split.clone()))
+            .or_default()
+            .add(u.captured == (pb == 1), None);
+    }
+    for r in read_cases(&dir.join(DESCENT_CSV))? {
+        let pb = r
+            .outcome
+            .as_deref()
+            .and_then(DescentOutcome::parse)
+            .ok_or_else(|| Error::Decode {
+                path: dir.join(DESCENT_CSV),
+                message: format!("unknown descent outcome {:?}", r.outcome),
+            })?;
+        let u = descent_onto_cube(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
+        report
+            .entry(("descent", r.split.clone()))
+            .or_default()
+            .add(u.outcome == pb, Some((u.push_m, r.push_m.unwrap_or(0.0))));
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_centred_grasp_captures_without_moving_the_cube() {
+        let cfg = Config::default();
+        let r = grasp_at_offset(&cfg, 0.0, 0.0, 0.0);
+        assert!(r.captured, "{r:?}");
+        assert_eq!(r.event, Some(GraspEvent::Captured));
+        assert!(r.closing_shift_m[0].abs() < 1e-12 && r.closing_shift_m[1].abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_grasp_beside_the_cube_does_not_capture() {
+        let cfg = Config::default();
+        // 30 mm along x: the finger axes lie outside the 20 mm half face.
+        let r = grasp_at_offset(&cfg, 0.03, 0.0, 0.0);
+        assert!(!r.captured, "{r:?}");
+        assert_ne!(r.event, Some(GraspEvent::Captured));
+    }
+
+    #[test]
+    fn descents_are_clear_between_the_fingers_and_land_on_top_over_the_face() {
+        let cfg = Config::default();
+        let centred = descent_onto_cube(&cfg, 0.0, 0.0, 0.0);
+        assert_eq!(centred.outcome, DescentOutcome::Clear);
+        assert_eq!(centred.push_m, 0.0);
+        // The open fingers sit 47.5 mm either side of the EE along y: 45 mm puts one over
+        // the middle of the top face.
+        let over = descent_onto_cube(&cfg, 0.0, 0.045, 0.0);
+        assert_eq!(over.outcome, DescentOutcome::LandsOnTop, "{over:?}");
+    }
+
+    #[test]
+    fn tables_are_compared_case_by_case_per_split() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join(GRASP_CSV),
+            "split,fingers,approach_m,dx_m,dy_m,yaw_deg,captured\n\
+             fit,independent,0.002,0,0,0,1\n\
+             fit,independent,0.002,0.03,0,0,1\n\
+             held_out,independent,0.002,0,0,15,1\n\
+             fit,coupled,0.002,0,0,0,0\n",
+        )
+        .unwrap();
+        std::fs::write(
+            dir.path().join(DESCENT_CSV),
+            "split,dx_m,dy_m,yaw_deg,outcome,push_m\n\
+             fit,0,0,0,clear,0\n\
+             held_out,0,0.045,0,lands_on_top,0\n",
+        )
+        .unwrap();
+        let r = compare_with_tables(&Config::default(), dir.path()).unwrap();
+        let fit = &r[&("grasp", "fit".to_string())];
+        // The coupled-finger row is another protocol: left out.
+        assert_eq!((fit.cases, fit.agree), (2, 1));
+        assert_eq!(r[&("grasp", "held_out".to_string())].cases, 1);
+        assert_eq!(r[&("descent", "fit".to_string())].agree, 1);
+        assert_eq!(r[&("descent", "held_out".to_string())].agree, 1);
+    }
+
+    #[test]
+    fn an_unknown_descent_outcome_is_an_error_naming_the_table() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join(GRASP_CSV),
+            "split,dx_m,dy_m,yaw_deg,captured\n",
+        )
+        .unwrap();
+        std::fs::write(
+            dir.path().join(DESCENT_CSV),
+            "split,dx_m,dy_m,yaw_deg,outcome,push_m\nfit,0,0,0,flew_away,0\n",
+        )
+        .unwrap();
+        let e = compare_with_tables(&Config::default(), dir.path()).unwrap_err();
+        assert!(e.to_string().contains("descent.csv") && e.to_string().contains("flew_away"));
+    }
+}
