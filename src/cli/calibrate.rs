@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use ulag::experiment::calibrate::{compare_with_tables, Report};
+use ulag::experiment::calibrate::{compare_cases, compare_with_tables, Report};
 
 use super::args::ConfigArgs;
 
@@ -17,6 +17,9 @@ pub struct CalibrateCmd {
     /// Also write calibration.md into DIR.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Write every compared case (PyBullet's and ulag's outcome, push) to FILE.csv.
+    #[arg(long, value_name = "FILE")]
+    cases: Option<PathBuf>,
     #[command(flatten)]
     cfg: ConfigArgs,
 }
@@ -50,6 +53,14 @@ impl CalibrateCmd {
             .with_context(|| format!("--tables {}", self.tables.display()))?;
         let md = markdown(&report);
         print!("{md}");
+        if let Some(path) = &self.cases {
+            let mut w = csv::Writer::from_path(path)
+                .with_context(|| format!("--cases {}", path.display()))?;
+            for c in compare_cases(&cfg, &self.tables)? {
+                w.serialize(c)?;
+            }
+            w.flush()?;
+        }
         if let Some(dir) = &self.out {
             std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
             let text = format!(

@@ -304,10 +304,45 @@ impl Agreement {
 /// Agreement per family, then per split (`fit`, `held_out`).
 pub type Report = BTreeMap<(&'static str, String), Agreement>;
 
+/// One case of a family, as PyBullet and ulag judged it (for `ulag calibrate --cases`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CaseComparison {
+    pub family: &'static str,
+    pub split: String,
+    /// EE offset from the cube centre (world x, y; m) and the cube's yaw (degrees).
+    pub dx_m: f64,
+    pub dy_m: f64,
+    pub yaw_deg: f64,
+    /// Outcome names: `captured`/`not_captured` (grasps), the descent outcomes.
+    pub pybullet: String,
+    pub ulag: String,
+    /// Lateral push of the cube (world xy, m); empty for grasps.
+    pub pybullet_push_m: Option<f64>,
+    pub ulag_push_m: Option<f64>,
+}
+
+fn captured_name(c: bool) -> String {
+    if c { "captured" } else { "not_captured" }.to_string()
+}
+
 /// Run families a and b through ulag's contact model and compare them case by case with the
-/// harness's tables in `dir`.
+/// harness's tables in `dir`: the agreement per family and split.
 pub fn compare_with_tables(cfg: &Config, dir: &Path) -> Result<Report> {
     let mut report = Report::new();
+    for c in compare_cases(cfg, dir)? {
+        let push = c.pybullet_push_m.zip(c.ulag_push_m);
+        report
+            .entry((c.family, c.split.clone()))
+            .or_default()
+            .add(c.pybullet == c.ulag, push);
+    }
+    Ok(report)
+}
+
+/// Every case of families a and b in the tables in `dir`, with ulag's outcome beside
+/// PyBullet's.
+pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
+    let mut out = Vec::new();
     let approach = cfg.offsets.approach_m;
     for r in read_cases(&dir.join(GRASP_CSV))? {
         let same_protocol = r.fingers.as_deref().is_none_or(|f| f == GRASP_FINGERS)
@@ -316,10 +351,17 @@ pub fn compare_with_tables(cfg: &Config, dir: &Path) -> Result<Report> {
             continue;
         };
         let u = grasp_at_offset(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
-        report
-            .entry(("grasp", r.split.clone()))
-            .or_default()
-            .add(u.captured == (pb == 1), None);
+        out.push(CaseComparison {
+            family: "grasp",
+            split: r.split,
+            dx_m: r.dx_m,
+            dy_m: r.dy_m,
+            yaw_deg: r.yaw_deg,
+            pybullet: captured_name(pb == 1),
+            ulag: captured_name(u.captured),
+            pybullet_push_m: None,
+            ulag_push_m: None,
+        });
     }
     for r in read_cases(&dir.join(DESCENT_CSV))? {
         let pb = r
@@ -331,12 +373,19 @@ pub fn compare_with_tables(cfg: &Config, dir: &Path) -> Result<Report> {
                 message: format!("unknown descent outcome {:?}", r.outcome),
             })?;
         let u = descent_onto_cube(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
-        report
-            .entry(("descent", r.split.clone()))
-            .or_default()
-            .add(u.outcome == pb, Some((u.push_m, r.push_m.unwrap_or(0.0))));
+        out.push(CaseComparison {
+            family: "descent",
+            split: r.split,
+            dx_m: r.dx_m,
+            dy_m: r.dy_m,
+            yaw_deg: r.yaw_deg,
+            pybullet: pb.name().to_string(),
+            ulag: u.outcome.name().to_string(),
+            pybullet_push_m: Some(r.push_m.unwrap_or(0.0)),
+            ulag_push_m: Some(u.push_m),
+        });
     }
-    Ok(report)
+    Ok(out)
 }
 
 #[cfg(test)]
