@@ -34,12 +34,12 @@ pub enum Error {
     #[error("unknown mode `{0}`; expected one of: none, nearest, icp, uar, uar-pf")]
     UnknownMode(String),
 
-    /// An I/O error on a named file.
-    #[error("{path}: {source}")]
+    /// An I/O error on a named file. The cause is part of the message (and not also a
+    /// `source`, which `{:#}` would print a second time).
+    #[error("{path}: {cause}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 
     /// An encoder failed (PNG, CSV, JSON) while writing a named file.
@@ -73,10 +73,10 @@ pub enum Error {
 
 impl Error {
     /// Wrap an `std::io::Error` with the path it concerns.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, cause: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            cause,
         }
     }
 

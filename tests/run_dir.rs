@@ -496,6 +496,8 @@ fn a_merge_records_every_shards_backend_and_threads() {
             "0/2",
             "--threads",
             "1",
+            "--backend",
+            "cpu",
         ],
         &base[..],
     ]
@@ -509,6 +511,8 @@ fn a_merge_records_every_shards_backend_and_threads() {
             "1/2",
             "--threads",
             "2",
+            "--backend",
+            "cpu",
         ],
         &base[..],
     ]

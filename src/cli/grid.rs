@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 
 use ulag::experiment::grid::{self, GridOptions, GridSpec, Shard, DEFAULT_BATCH_SIZE};
 use ulag::experiment::{outputs, run_dir};
-use ulag::{Config, Model};
+use ulag::{Config, EpisodeSpec, Mode, Model};
 
 use super::args::{open_backend, thread_pool, BackendChoice, ConfigArgs};
 use super::report::print_overall;
@@ -47,7 +47,7 @@ pub struct GridCmd {
     /// Complete the interrupted run in DIR (grid, config and shard come from its run.json).
     /// Rows repeated with identical results are dropped with a note; repeated rows that
     /// differ are refused. One process at a time may write DIR.
-    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "force"])]
     resume: Option<PathBuf>,
     /// Delete the results of another run in the output directory first (its episodes.csv,
     /// run.json, summaries and the figure files ulag writes; nothing else).
@@ -148,6 +148,30 @@ fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
     })
 }
 
+/// Check every shift and lag of `spec` against the model (reachable shift, lag shorter than
+/// half an episode) before anything is opened or written, naming the option.
+fn check_cells(model: &Model, spec: &GridSpec) -> Result<()> {
+    let cell = |shift_cm: f64, lag_ms: f64| EpisodeSpec {
+        mode: Mode::None,
+        shift_m: shift_cm / 100.0,
+        lag_ms,
+        seed_base: spec.seed_base,
+        seed: 0,
+        direction_rad: None,
+    };
+    for &s in &spec.shifts_cm {
+        model
+            .validate_spec(&cell(s, 0.0))
+            .with_context(|| format!("--shifts-cm {s}"))?;
+    }
+    for &l in &spec.lags_ms {
+        model
+            .validate_spec(&cell(0.0, l))
+            .with_context(|| format!("--lags-ms {l}"))?;
+    }
+    Ok(())
+}
+
 impl GridCmd {
     pub fn run(self) -> Result<()> {
         if self.batch_size == 0 {
@@ -159,6 +183,7 @@ impl GridCmd {
             None => self.grid.plan()?,
         };
         let model = Model::new(plan.cfg)?;
+        check_cells(&model, &plan.spec)?;
         let pool = thread_pool(self.threads)?;
         let be = open_backend(self.backend)?;
         eprintln!(
@@ -182,7 +207,7 @@ impl GridCmd {
             pool.install(|| grid::run_grid(&model, be.backend.as_ref(), &plan.spec, &opts))?;
         if res.duplicates_dropped > 0 {
             eprintln!(
-                "note: dropped {} repeated rows of {} (identical in every deterministic column; two processes ran the same episodes)",
+                "note: dropped {} repeated rows of {} (identical in every deterministic column, e.g. written twice by an interrupted rewrite or by two processes before the lock)",
                 res.duplicates_dropped,
                 res.dir.join(run_dir::EPISODES_CSV).display()
             );

@@ -17,6 +17,13 @@ impl ReportCmd {
     /// they were, on any bad row), then rewrite the summaries and figures.
     pub fn run(self) -> Result<()> {
         let dir = self.dir;
+        // Hold the run's lock: a grid still writing DIR (or a --force replacing it) refuses
+        // this report instead of racing it.
+        let _lock = if dir.is_dir() {
+            Some(run_dir::RunLock::acquire(&dir)?)
+        } else {
+            None
+        };
         let (info, placed, cut) = run_dir::read_checked(&dir, "report")?;
         if cut {
             eprintln!(

@@ -27,10 +27,9 @@ use crate::pipeline::{run_batch_streaming, EpisodeRecord, EpisodeSpec, Model, Ru
 /// Episodes per batch unless told otherwise. Results do not depend on it; it bounds memory
 /// and how much a kill loses: rows reach disk as episodes finish, but most episodes of a
 /// batch finish near its end, so at most one batch is lost. The paper grid (7,500
-/// episodes) runs as 8 batches of 1024. Measured on the full grid (CPU backend, 2 cores
-/// shared with other work, two runs each): 8192 (one batch, first row after ~90 % of
-/// the run) 39.7 / 35.7 s; 2048 29.9 / 41.3 s; 1024 35.6 / 36.8 s (first row after ~2 s);
-/// 512 41.3 / 40.9 s. 1024 costs nothing measurable against 8192; 512 costs ~9 %.
+/// episodes) runs as 8 batches of 1024: its first rows reach disk ~2 s into the run, against
+/// ~90 % of it with one batch of 8192. Cost, full grid, CPU backend, 2-core machine,
+/// alternating runs in one session: 8192 → 7.53, 7.78 s; 1024 → 8.03, 8.13 s (≈ 5 %).
 pub const DEFAULT_BATCH_SIZE: usize = 1024;
 
 /// How to run a grid.
@@ -52,7 +51,7 @@ pub struct GridOptions {
 }
 
 /// What a grid invocation did.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct GridOutcome {
     /// The run directory (for a unique `--out`, the one created).
     pub dir: PathBuf,
@@ -65,6 +64,10 @@ pub struct GridOutcome {
     pub was_complete: bool,
     /// Rows found twice with identical results when resuming, and dropped.
     pub duplicates_dropped: usize,
+    /// The run directory's lock, still held: keep it while writing the summaries and figures
+    /// (`outputs::write_report`), so that no other process reads or replaces a half-written
+    /// report; dropping it releases the directory.
+    pub lock: RunLock,
 }
 
 /// The results a run directory already held.
@@ -85,7 +88,7 @@ pub fn run_grid(
         model.validate_spec(s)?;
     }
     let config_toml = model.cfg.to_toml();
-    let (dir, _lock) = open_out_dir(opts)?;
+    let (dir, lock) = open_out_dir(opts)?;
     let prior = prior_results(&dir, opts, grid, &config_toml, &plan)?;
     let dropped = prior.placed.dropped;
     let done: HashSet<EpisodeKey> = prior.placed.rows.iter().map(row_key).collect();
@@ -106,6 +109,7 @@ pub fn run_grid(
             ran_now: 0,
             was_complete: true,
             duplicates_dropped: dropped,
+            lock,
         });
     }
     let mut info = new_info(grid, opts, config_toml, plan.len(), done.len());
@@ -144,6 +148,7 @@ pub fn run_grid(
         ran_now: todo.len(),
         was_complete: false,
         duplicates_dropped: dropped,
+        lock,
     })
 }
 
@@ -373,7 +378,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
     let plan = first.grid.plan(None)?;
     let rows = place(rows, &plan, Duplicates::Refuse, true, "merge")?.rows;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let _lock = RunLock::acquire(out)?;
+    let lock = RunLock::acquire(out)?;
     if out.join(EPISODES_CSV).exists() || out.join(RUN_JSON).exists() {
         return Err(err(format!(
             "{} already holds a run's results",
@@ -390,6 +395,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
         info,
         rows,
         duplicates_dropped: 0,
+        lock,
     })
 }
 
