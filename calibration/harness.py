@@ -1,0 +1,481 @@
+#!/usr/bin/env python3
+"""PyBullet calibration harness for ulag's contact model (issue 10, item 1).
+
+Builds panda-gym 3.0.7's PickAndPlace scene with panda-gym's own classes (PyBullet wrapper,
+Panda robot, PickAndPlace task), drives the Panda top-down through panda-gym's own
+`Panda.set_action` (IK on `ee_link` 11 = panda_grasptarget, orientation (1, 0, 0, 0),
+position control with panda-gym's joint forces, fingers by panda-gym's width rule) and
+`PyBullet.step` (20 substeps of 1/500 s), and runs four scripted, deterministic primitive
+families. Every case is simulated in a fresh PyBullet client, so results do not depend on
+case order or on how cases are split across processes.
+
+Usage: python calibration/harness.py --out assets/calibration [--jobs 2] [--families a,b,c,d]
+See calibration/README.md for what each primitive does and the table schemas.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import json
+import math
+import multiprocessing as mp
+import os
+import platform
+import sys
+import time
+from typing import Dict, List, Tuple
+
+import numpy as np
+
+# panda-gym imports pybullet and prints its build banner; keep stdout for our own log.
+import pybullet as p  # noqa: E402
+from panda_gym.pybullet import PyBullet  # noqa: E402
+from panda_gym.envs.robots.panda import Panda  # noqa: E402
+from panda_gym.envs.tasks.pick_and_place import PickAndPlace  # noqa: E402
+
+# ---------------------------------------------------------------------------------------------
+# Constants. Values marked "panda-gym" are what panda-gym 3.0.7 sets; see README for file:line.
+# ---------------------------------------------------------------------------------------------
+CUBE_EDGE = 0.04                      # panda-gym PickAndPlace.object_size
+CUBE_Z = CUBE_EDGE / 2                # cube centre height at rest (table top z = 0)
+Z_TOP = CUBE_EDGE                     # top face of the resting cube
+BASE_POS = np.array([-0.6, 0.0, 0.0])  # panda-gym PandaPickAndPlaceEnv robot base
+DT_CTRL = 20 * (1.0 / 500.0)          # panda-gym: n_substeps 20 x timestep 1/500 = 0.04 s
+EE_STEP_MAX = 0.05                    # panda-gym: EE displacement per step = action * 0.05
+FINGER_CTRL = 0.2                     # panda-gym: finger width change = action * 0.2
+MAX_WIDTH = 0.08                      # 2 x finger joint upper limit 0.04 (panda.urdf)
+
+# ulag / paper Table I values used to script the primitives.
+HOVER = 0.030                         # delta_hover: pre-grasp 30 mm above the top face
+APPROACH = 0.002                      # delta_approach: grasp depth 2 mm below the top face
+LIFT = 0.080                          # lift 8 cm
+SPEED = 0.3                           # ulag servo: 3 mm per 10 ms tick = 0.3 m/s
+Z_HOVER = Z_TOP + HOVER               # EE (grasp-target) height at the hover: 0.070 m
+Z_GRASP = Z_TOP - APPROACH            # EE height at the grasp depth: 0.038 m
+
+# Durations (s).
+SETTLE_START = 0.2                    # after teleporting to the start pose
+GRIP_SPEED = 0.2                      # finger-gap command ramp (m/s): ulag gripper.speed_m_s;
+                                      # also panda.urdf's finger joint velocity limit (0.2)
+GRIP_MODE = "ramp"                    # "ramp" (default) or "full" (panda-gym action +-1 at once)
+CLOSE_TIME = 0.6                      # closing: 0.4 s ramp 0.08 -> 0 plus 0.2 s squeeze
+OPEN_TIME = 0.6                       # opening: 0.4 s ramp plus 0.2 s
+HOLD_TIME = 0.5                       # hold after the lift
+MOVE_SETTLE_MAX = 1.0                 # max extra time after the commanded point arrives
+ARRIVE_TOL = 0.001                    # arrival: actual EE within 1 mm of the goal
+STALL_TOL = 0.001                     # descent "stopped": EE ends > 1 mm above its goal while
+                                      # a robot link touches the cube
+PUSH_TOL = 0.002                      # cube moved less than 2 mm in xy = not pushed
+FINGER_TIP_BELOW_EE = None            # measured from the collision mesh at start-up
+
+
+def _quat_yaw(q) -> float:
+    return p.getEulerFromQuaternion(q)[2]
+
+
+class Scene:
+    """One fresh panda-gym PickAndPlace scene in its own PyBullet DIRECT client."""
+
+    def __init__(self, cube_xy=(0.0, 0.0), cube_yaw_deg=0.0, fingers="independent"):
+        # render_mode rgb_array + renderer Tiny = p.DIRECT (panda_gym/pybullet.py)
+        self.sim = PyBullet(render_mode="rgb_array", renderer="Tiny")
+        self.robot = Panda(self.sim, block_gripper=False, base_position=BASE_POS, control_type="ee")
+        self.task = PickAndPlace(self.sim)
+        self.pc = self.sim.physics_client
+        self.rid = self.sim._bodies_idx["panda"]
+        self.cid = self.sim._bodies_idx["object"]
+        self.robot.reset()  # neutral joints
+        if fingers == "coupled":
+            # Not panda-gym: the mechanical coupling of the real Franka Hand, added the way
+            # PyBullet's own Panda example does it (examples/pybullet/gym/pybullet_robots/panda/
+            # panda_sim_grasp.py): a gear constraint between the finger joints, ratio -1.
+            c = self.pc.createConstraint(self.rid, 9, self.rid, 10, jointType=p.JOINT_GEAR,
+                                         jointAxis=[1, 0, 0], parentFramePosition=[0, 0, 0],
+                                         childFramePosition=[0, 0, 0])
+            self.pc.changeConstraint(c, gearRatio=-1, erp=0.1, maxForce=50)
+        elif fingers != "independent":
+            raise ValueError(fingers)
+        q = p.getQuaternionFromEuler([0.0, 0.0, math.radians(cube_yaw_deg)])
+        self.sim.set_base_pose("object", np.array([cube_xy[0], cube_xy[1], CUBE_Z]), np.array(q))
+        self.width_cmd = 0.0
+        self.t = 0.0
+
+    def close(self):
+        self.sim.close()
+
+    # --- state ---------------------------------------------------------------------------
+    def ee(self) -> np.ndarray:
+        return np.array(self.robot.get_ee_position())
+
+    def cube(self) -> Tuple[np.ndarray, float, float]:
+        """Cube centre (world, m), yaw (rad), tilt (rad: angle between its z axis and world z)."""
+        pos, q = self.pc.getBasePositionAndOrientation(self.cid)
+        m = np.array(self.pc.getMatrixFromQuaternion(q)).reshape(3, 3)
+        tilt = math.acos(max(-1.0, min(1.0, m[2, 2])))
+        return np.array(pos), _quat_yaw(q), tilt
+
+    def finger_q(self) -> Tuple[float, float]:
+        return (float(self.sim.get_joint_angle("panda", 9)), float(self.sim.get_joint_angle("panda", 10)))
+
+    def width(self) -> float:
+        return float(self.robot.get_fingers_width())
+
+    def finger_tips(self) -> np.ndarray:
+        """World positions of the two finger links' frames (left, right)."""
+        return np.array([self.pc.getLinkState(self.rid, i)[0] for i in (9, 10)])
+
+    def contacts(self) -> List[int]:
+        """Robot link indices touching the cube now."""
+        return sorted({c[3] for c in self.pc.getContactPoints(self.rid, self.cid)})
+
+    # --- control -------------------------------------------------------------------------
+    def teleport(self, ee_goal, width):
+        """Put the arm at ee_goal (IK iterated on reset joints) with the fingers at width."""
+        q = self.robot.neutral_joint_values.copy()
+        q[7] = q[8] = width / 2
+        self.robot.set_joint_angles(q)
+        for _ in range(30):
+            sol = self.robot.inverse_kinematics(link=self.robot.ee_link, position=np.asarray(ee_goal),
+                                                orientation=np.array([1.0, 0.0, 0.0, 0.0]))
+            q[:7] = sol[:7]
+            self.robot.set_joint_angles(q)
+        self.width_cmd = width
+        self.hold(SETTLE_START, grip=1.0 if width > 0.04 else -1.0, goal=ee_goal)
+
+    def step(self, ee_goal, grip: float):
+        """One panda-gym env step: Panda.set_action then PyBullet.step (20 substeps).
+
+        grip +1 = open, -1 = close. panda-gym's finger rule is target width = current width +
+        0.2 * action. In "full" mode the action is +-1 every step (the fingers snap at several
+        m/s); in "ramp" mode a commanded width moves toward 0 / 0.08 at GRIP_SPEED and the
+        action is chosen so that the target width is that command; once the command has
+        arrived the action is +-1 (full force, 170 N per finger, as panda-gym saturates)."""
+        disp = np.clip((np.asarray(ee_goal) - self.ee()) / EE_STEP_MAX, -1.0, 1.0)
+        if GRIP_MODE == "full":
+            a = grip
+        else:
+            end = MAX_WIDTH if grip > 0 else 0.0
+            stepw = GRIP_SPEED * DT_CTRL
+            self.width_cmd = min(end, self.width_cmd + stepw) if grip > 0 else max(end, self.width_cmd - stepw)
+            if self.width_cmd == end:
+                a = grip
+            else:
+                a = float(np.clip((self.width_cmd - self.width()) / FINGER_CTRL, -1.0, 1.0))
+        self.robot.set_action(np.concatenate([disp, [a]]))
+        self.sim.step()
+        self.t += DT_CTRL
+
+    def hold(self, duration, grip, goal=None):
+        goal = self.ee() if goal is None else np.asarray(goal, dtype=float)
+        for _ in range(int(round(duration / DT_CTRL))):
+            self.step(goal, grip)
+        return goal
+
+    def move(self, start, goal, grip, speed=SPEED, settle_max=MOVE_SETTLE_MAX, tol=ARRIVE_TOL):
+        """Move the commanded point from start to goal in a straight line at `speed`, then
+        keep commanding the goal until the EE is within `tol` or `settle_max` passes."""
+        start, goal = np.asarray(start, float), np.asarray(goal, float)
+        dist = float(np.linalg.norm(goal - start))
+        n = max(1, int(math.ceil(dist / (speed * DT_CTRL))))
+        for k in range(1, n + 1):
+            self.step(start + (goal - start) * (k / n), grip)
+        for _ in range(int(round(settle_max / DT_CTRL))):
+            if np.linalg.norm(self.ee() - goal) <= tol:
+                break
+            self.step(goal, grip)
+        return float(np.linalg.norm(self.ee() - goal))
+
+
+def measure_tip_below_ee() -> float:
+    """Finger tip (lowest collision-mesh vertex) below the grasp-target link, top-down."""
+    import pybullet_data
+    path = os.path.join(pybullet_data.getDataPath(), "franka_panda/meshes/collision/finger.obj")
+    v = np.array([[float(x) for x in l.split()[1:4]] for l in open(path) if l.startswith("v ")])
+    # finger joint origin at hand z 0.0584, mesh z grows toward the tip, grasp target at hand z 0.105
+    return float(0.0584 + v[:, 2].max() - 0.105)
+
+
+# ---------------------------------------------------------------------------------------------
+# Primitives. Each returns one dict (one CSV row). Cube rests at (0, 0) unless stated.
+# ---------------------------------------------------------------------------------------------
+def _r(x, nd=6):
+    return round(float(x), nd)
+
+
+def grasp_attempt(s: Scene, aim_xy, record_prefix="", approach=APPROACH) -> Dict:
+    """From the hover over aim_xy: descend, close, lift 8 cm, hold. Returns measurements."""
+    aim = np.array([aim_xy[0], aim_xy[1]])
+    hover = np.array([aim[0], aim[1], Z_HOVER])
+    grasp = np.array([aim[0], aim[1], Z_TOP - approach])
+    s.move(s.ee(), hover, grip=1.0)
+    cd0, _, _ = s.cube()
+    err_grasp = s.move(hover, grasp, grip=1.0)
+    ee_at_close = s.ee()
+    c0, yaw0, _ = s.cube()
+    s.hold(CLOSE_TIME, grip=-1.0, goal=grasp)
+    c1, yaw1, tilt1 = s.cube()
+    w_closed = s.width()
+    q1, q2 = s.finger_q()
+    touch = s.contacts()
+    lift_goal = grasp + np.array([0.0, 0.0, LIFT])
+    s.move(grasp, lift_goal, grip=-1.0)
+    c2, _, _ = s.cube()
+    s.hold(HOLD_TIME, grip=-1.0, goal=lift_goal)
+    c3, yaw3, tilt3 = s.cube()
+    ee3 = s.ee()
+    held = bool(c3[2] > CUBE_Z + LIFT / 2 and np.linalg.norm(c3[:2] - ee3[:2]) < CUBE_EDGE)
+    lifted = bool(c2[2] > CUBE_Z + 0.01)
+    outcome = "captured" if held else ("dropped" if lifted else "not_lifted")
+    off = c3 - ee3
+    pf = record_prefix
+    return {
+        f"{pf}captured": int(held),
+        f"{pf}outcome": outcome,
+        f"{pf}ee_z_at_close_m": _r(ee_at_close[2]),
+        f"{pf}ee_err_at_close_m": _r(err_grasp),
+        f"{pf}descent_dx_m": _r(c0[0] - cd0[0]),
+        f"{pf}descent_dy_m": _r(c0[1] - cd0[1]),
+        f"{pf}close_dx_m": _r(c1[0] - c0[0]),
+        f"{pf}close_dy_m": _r(c1[1] - c0[1]),
+        f"{pf}close_dyaw_deg": _r(math.degrees(_wrap(yaw1 - yaw0)), 3),
+        f"{pf}tilt_after_close_deg": _r(math.degrees(tilt1), 3),
+        f"{pf}width_after_close_m": _r(w_closed),
+        f"{pf}finger1_q_after_close_m": _r(q1),
+        f"{pf}finger2_q_after_close_m": _r(q2),
+        f"{pf}fingers_touching_after_close": len([l for l in touch if l in (9, 10)]),
+        f"{pf}cube_z_after_lift_m": _r(c2[2]),
+        f"{pf}cube_z_after_hold_m": _r(c3[2]),
+        f"{pf}hand_off_x_m": _r(off[0]) if held else "",
+        f"{pf}hand_off_y_m": _r(off[1]) if held else "",
+        f"{pf}hand_off_z_m": _r(off[2]) if held else "",
+        f"{pf}hand_dyaw_deg": _r(math.degrees(_wrap(yaw3 - yaw0)), 3) if held else "",
+        f"{pf}tilt_after_hold_deg": _r(math.degrees(tilt3), 3),
+    }
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def case_grasp(dx, dy, yaw_deg, fingers="independent", approach=APPROACH):
+    s = Scene(cube_yaw_deg=yaw_deg, fingers=fingers)
+    try:
+        s.teleport([dx, dy, Z_HOVER], MAX_WIDTH)
+        row = {"family": "grasp", "split": "fit" if yaw_deg == 0 else "held_out", "fingers": fingers,
+               "approach_m": approach, "ee_goal_z_m": _r(Z_TOP - approach),
+               "dx_m": _r(dx), "dy_m": _r(dy), "yaw_deg": yaw_deg}
+        row.update(grasp_attempt(s, (dx, dy), approach=approach))
+        return row
+    finally:
+        s.close()
+
+
+def case_descent(dx, dy, yaw_deg):
+    s = Scene(cube_yaw_deg=yaw_deg)
+    try:
+        start = np.array([dx, dy, Z_HOVER])
+        goal = np.array([dx, dy, Z_GRASP])
+        s.teleport(start, MAX_WIDTH)
+        c0, yaw0, _ = s.cube()
+        s.move(start, goal, grip=1.0)
+        s.hold(0.2, grip=1.0, goal=goal)
+        ee1 = s.ee()
+        c1, yaw1, tilt1 = s.cube()
+        touch = s.contacts()
+        push = c1[:2] - c0[:2]
+        pm = float(np.linalg.norm(push))
+        stopped = bool(ee1[2] > Z_GRASP + STALL_TOL and len(touch) > 0)
+        if stopped:
+            outcome = "lands_on_top"
+        elif pm > PUSH_TOL:
+            outcome = "slides_off"
+        else:
+            outcome = "clear"
+        return {"family": "descent", "split": "fit" if yaw_deg == 0 else "held_out",
+                "dx_m": _r(dx), "dy_m": _r(dy), "yaw_deg": yaw_deg, "outcome": outcome,
+                "ee_z_end_m": _r(ee1[2]), "stop_above_goal_m": _r(ee1[2] - Z_GRASP),
+                "finger_tip_z_end_m": _r(ee1[2] - FINGER_TIP_BELOW_EE),
+                "push_x_m": _r(push[0]), "push_y_m": _r(push[1]), "push_m": _r(pm),
+                "push_dir_deg": _r(math.degrees(math.atan2(push[1], push[0])), 2) if pm > PUSH_TOL else "",
+                "cube_dz_m": _r(c1[2] - c0[2]), "cube_dyaw_deg": _r(math.degrees(_wrap(yaw1 - yaw0)), 3),
+                "cube_tilt_deg": _r(math.degrees(tilt1), 3),
+                "links_touching": " ".join(str(l) for l in touch)}
+    finally:
+        s.close()
+
+
+SWEEP_LEN = 0.10
+
+
+def case_sweep(axis, lateral, tip_h, speed=SPEED):
+    """Open gripper, finger tips at tip_h above the table, moving +axis from SWEEP_LEN before
+    the cube centre to the cube centre, at `lateral` offset on the other axis."""
+    s = Scene()
+    try:
+        ee_z = tip_h + FINGER_TIP_BELOW_EE
+        if axis == "x":
+            start, goal = np.array([-SWEEP_LEN, lateral, ee_z]), np.array([0.0, lateral, ee_z])
+        else:
+            start, goal = np.array([lateral, -SWEEP_LEN, ee_z]), np.array([lateral, 0.0, ee_z])
+        s.teleport(start, MAX_WIDTH)
+        c0, yaw0, _ = s.cube()
+        err = s.move(start, goal, grip=1.0, speed=speed)
+        s.hold(0.3, grip=1.0, goal=goal)
+        c1, yaw1, tilt1 = s.cube()
+        ee1 = s.ee()
+        push = c1[:2] - c0[:2]
+        pm = float(np.linalg.norm(push))
+        return {"family": "sweep", "split": "held_out", "axis": axis, "lateral_m": _r(lateral),
+                "tip_h_m": _r(tip_h), "ee_z_m": _r(ee_z), "speed_m_s": speed,
+                "start_x_m": _r(start[0]), "start_y_m": _r(start[1]),
+                "end_x_m": _r(goal[0]), "end_y_m": _r(goal[1]),
+                "ee_err_end_m": _r(np.linalg.norm(ee1 - goal)),
+                "pushed": int(pm > PUSH_TOL),
+                "push_x_m": _r(push[0]), "push_y_m": _r(push[1]), "push_m": _r(pm),
+                "push_dir_deg": _r(math.degrees(math.atan2(push[1], push[0])), 2) if pm > PUSH_TOL else "",
+                "cube_dz_m": _r(c1[2] - c0[2]), "cube_dyaw_deg": _r(math.degrees(_wrap(yaw1 - yaw0)), 3),
+                "cube_tilt_deg": _r(math.degrees(tilt1), 3)}
+    finally:
+        s.close()
+
+
+def case_stale(dx, dy, yaw_deg=0.0, fingers="independent"):
+    """Premature closure at the stale goal (cube centre + (dx, dy)), re-open, rise to the hover,
+    re-aim over the cube's true (simulated) centre, grasp again."""
+    s = Scene(cube_yaw_deg=yaw_deg, fingers=fingers)
+    try:
+        stale = np.array([dx, dy])
+        s.teleport([dx, dy, Z_HOVER], MAX_WIDTH)
+        c0, yaw0, _ = s.cube()
+        first = grasp_attempt_close_only(s, stale)
+        c1, yaw1, tilt1 = s.cube()
+        # re-open at the stale goal, rise to the hover height, re-aim
+        s.hold(OPEN_TIME, grip=1.0, goal=np.array([dx, dy, Z_GRASP]))
+        c1b, _, _ = s.cube()
+        s.move(s.ee(), np.array([dx, dy, Z_HOVER]), grip=1.0)
+        c2, yaw2, _ = s.cube()
+        row = {"family": "stale_grasp", "split": "held_out", "fingers": fingers,
+               "dx_m": _r(dx), "dy_m": _r(dy), "yaw_deg": yaw_deg}
+        row.update(first)
+        row.update({"first_disp_x_m": _r(c1[0] - c0[0]), "first_disp_y_m": _r(c1[1] - c0[1]),
+                    "first_disp_m": _r(np.linalg.norm(c1[:2] - c0[:2])),
+                    "first_dyaw_deg": _r(math.degrees(_wrap(yaw1 - yaw0)), 3),
+                    "first_tilt_deg": _r(math.degrees(tilt1), 3),
+                    "reopen_disp_x_m": _r(c2[0] - c0[0]), "reopen_disp_y_m": _r(c2[1] - c0[1]),
+                    "reopen_disp_m": _r(np.linalg.norm(c2[:2] - c0[:2])),
+                    "cube_z_before_reaim_m": _r(c2[2]),
+                    "reaim_x_m": _r(c2[0]), "reaim_y_m": _r(c2[1])})
+        row.update(grasp_attempt(s, (c2[0], c2[1]), record_prefix="second_"))
+        return row
+    finally:
+        s.close()
+
+
+def grasp_attempt_close_only(s: Scene, aim_xy) -> Dict:
+    hover = np.array([aim_xy[0], aim_xy[1], Z_HOVER])
+    grasp = np.array([aim_xy[0], aim_xy[1], Z_GRASP])
+    s.move(hover, grasp, grip=1.0)
+    ee0 = s.ee()
+    s.hold(CLOSE_TIME, grip=-1.0, goal=grasp)
+    q1, q2 = s.finger_q()
+    return {"first_ee_z_at_close_m": _r(ee0[2]), "first_width_after_close_m": _r(s.width()),
+            "first_finger1_q_m": _r(q1), "first_finger2_q_m": _r(q2),
+            "first_fingers_touching": len([l for l in s.contacts() if l in (9, 10)])}
+
+
+# ---------------------------------------------------------------------------------------------
+def mm_range(lo, hi, step):
+    return [k / 1000.0 for k in range(lo, hi + 1, step)]
+
+
+def family_cases(fam: str, quick: bool = False):
+    if fam == "a":
+        offs = mm_range(-30, 30, 5)
+        return [("grasp", (dx, dy, yaw, fingers, appr))
+                for fingers, appr in (("independent", APPROACH), ("independent", 0.012), ("coupled", APPROACH))
+                for yaw in (0, 15, 30, 45) for dy in offs for dx in offs]
+    if fam == "b":
+        return [("descent", (dx, dy, yaw)) for yaw in (0, 15, 30, 45)
+                for dy in mm_range(-70, 70, 5) for dx in mm_range(-40, 40, 5)]
+    if fam == "c":
+        out = []
+        for speed in (SPEED, 0.1):
+            for h in (0.005, 0.020, 0.035):
+                out += [("sweep", ("x", lat, h, speed)) for lat in mm_range(-70, 70, 5)]
+                out += [("sweep", ("y", lat, h, speed)) for lat in mm_range(-40, 40, 5)]
+        return out
+    if fam == "d":
+        offs = mm_range(-60, 60, 10)
+        return [("stale", (dx, dy, 0.0, fingers)) for fingers in ("independent", "coupled")
+                for dy in offs for dx in offs]
+    raise ValueError(fam)
+
+
+FUNCS = {"grasp": case_grasp, "descent": case_descent, "sweep": case_sweep, "stale": case_stale}
+FILES = {"a": "grasp.csv", "b": "descent.csv", "c": "sweep.csv", "d": "stale_grasp.csv"}
+
+
+def _init_worker():
+    global FINGER_TIP_BELOW_EE
+    FINGER_TIP_BELOW_EE = measure_tip_below_ee()
+
+
+def _run(job):
+    name, args = job
+    return FUNCS[name](*args)
+
+
+def main():
+    global FINGER_TIP_BELOW_EE
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="assets/calibration")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--families", default="a,b,c,d")
+    ap.add_argument("--limit", type=int, default=0, help="run only the first N cases of each family (testing)")
+    args = ap.parse_args()
+    FINGER_TIP_BELOW_EE = measure_tip_below_ee()
+    os.makedirs(args.out, exist_ok=True)
+    prov_path = os.path.join(args.out, "provenance.json")
+    prov = json.load(open(prov_path)) if os.path.exists(prov_path) else {}
+    import pybullet_data  # noqa: F401
+    import importlib.metadata as md
+    prov.update({
+        "python": platform.python_version(),
+        "pybullet": md.version("pybullet"),
+        "panda_gym": md.version("panda-gym"),
+        "numpy": np.__version__,
+        "gymnasium": md.version("gymnasium"),
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "jobs": args.jobs,
+        "command": "python " + " ".join(sys.argv),
+        "finger_tip_below_ee_m": FINGER_TIP_BELOW_EE,
+    })
+    prov.setdefault("families", {})
+    with mp.Pool(args.jobs, initializer=_init_worker) as pool:
+        for fam in args.families.split(","):
+            cases = family_cases(fam)
+            if args.limit:
+                cases = cases[: args.limit]
+            t0 = time.time()
+            rows = pool.map(_run, cases, chunksize=1)
+            wall = time.time() - t0
+            path = os.path.join(args.out, FILES[fam])
+            keys = list(rows[0].keys())
+            with open(path, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=keys, lineterminator="\n")
+                w.writeheader()
+                w.writerows(rows)
+            prov["families"][FILES[fam]] = {
+                "cases": len(rows), "wall_time_s": round(wall, 1),
+                "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+            print(f"family {fam}: {len(rows)} cases in {wall:.1f} s -> {path}", flush=True)
+            prov["date_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            with open(prov_path, "w") as f:
+                json.dump(prov, f, indent=2, sort_keys=True)
+                f.write("\n")
+
+
+if __name__ == "__main__":
+    main()
