@@ -77,7 +77,10 @@ def _quat_yaw(q) -> float:
 class Scene:
     """One fresh panda-gym PickAndPlace scene in its own PyBullet DIRECT client."""
 
-    def __init__(self, cube_xy=(0.0, 0.0), cube_yaw_deg=0.0, fingers="independent"):
+    def __init__(self, cube_xy=(0.0, 0.0), cube_yaw_deg=0.0, fingers="independent", grip_mode=None):
+        self.grip_mode = GRIP_MODE if grip_mode is None else grip_mode
+        if self.grip_mode not in ("ramp", "full"):
+            raise ValueError(self.grip_mode)
         # render_mode rgb_array + renderer Tiny = p.DIRECT (panda_gym/pybullet.py)
         self.sim = PyBullet(render_mode="rgb_array", renderer="Tiny")
         self.robot = Panda(self.sim, block_gripper=False, base_position=BASE_POS, control_type="ee")
@@ -152,7 +155,7 @@ class Scene:
         action is chosen so that the target width is that command; once the command has
         arrived the action is +-1 (full force, 170 N per finger, as panda-gym saturates)."""
         disp = np.clip((np.asarray(ee_goal) - self.ee()) / EE_STEP_MAX, -1.0, 1.0)
-        if GRIP_MODE == "full":
+        if self.grip_mode == "full":
             a = grip
         else:
             end = MAX_WIDTH if grip > 0 else 0.0
@@ -258,11 +261,12 @@ def _wrap(a):
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def case_grasp(dx, dy, yaw_deg, fingers="independent", approach=APPROACH):
-    s = Scene(cube_yaw_deg=yaw_deg, fingers=fingers)
+def case_grasp(dx, dy, yaw_deg, fingers="independent", approach=APPROACH, grip_mode="ramp"):
+    s = Scene(cube_yaw_deg=yaw_deg, fingers=fingers, grip_mode=grip_mode)
     try:
         s.teleport([dx, dy, Z_HOVER], MAX_WIDTH)
         row = {"family": "grasp", "split": "fit" if yaw_deg == 0 else "held_out", "fingers": fingers,
+               "grip": grip_mode,
                "approach_m": approach, "ee_goal_z_m": _r(Z_TOP - approach),
                "dx_m": _r(dx), "dy_m": _r(dy), "yaw_deg": yaw_deg}
         row.update(grasp_attempt(s, (dx, dy), approach=approach))
@@ -355,7 +359,7 @@ def case_stale(dx, dy, yaw_deg=0.0, fingers="independent"):
         c1b, _, _ = s.cube()
         s.move(s.ee(), np.array([dx, dy, Z_HOVER]), grip=1.0)
         c2, yaw2, _ = s.cube()
-        row = {"family": "stale_grasp", "split": "held_out", "fingers": fingers,
+        row = {"family": "stale_grasp", "split": "held_out", "fingers": fingers, "grip": s.grip_mode,
                "dx_m": _r(dx), "dy_m": _r(dy), "yaw_deg": yaw_deg}
         row.update(first)
         row.update({"first_disp_x_m": _r(c1[0] - c0[0]), "first_disp_y_m": _r(c1[1] - c0[1]),
@@ -392,8 +396,9 @@ def mm_range(lo, hi, step):
 def family_cases(fam: str, quick: bool = False):
     if fam == "a":
         offs = mm_range(-30, 30, 5)
-        return [("grasp", (dx, dy, yaw, fingers, appr))
-                for fingers, appr in (("independent", APPROACH), ("independent", 0.012), ("coupled", APPROACH))
+        return [("grasp", (dx, dy, yaw, fingers, appr, grip))
+                for fingers, appr, grip in (("independent", APPROACH, "ramp"), ("independent", 0.012, "ramp"),
+                                            ("coupled", APPROACH, "ramp"), ("independent", APPROACH, "full"))
                 for yaw in (0, 15, 30, 45) for dy in offs for dx in offs]
     if fam == "b":
         return [("descent", (dx, dy, yaw)) for yaw in (0, 15, 30, 45)
