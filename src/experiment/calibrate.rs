@@ -28,8 +28,10 @@ pub const GRASP_CSV: &str = "grasp.csv";
 pub const DESCENT_CSV: &str = "descent.csv";
 
 /// The protocol variant of the harness's grasp table that matches ulag's gripper: both
-/// fingers driven to the same opening independently, grasp depth `offsets.approach_m`.
+/// fingers driven to the same opening independently, on a ramp at the gripper's speed, at
+/// the grasp depth `offsets.approach_m`.
 const GRASP_FINGERS: &str = "independent";
+const GRASP_GRIP: &str = "ramp";
 
 /// How the cube moved and ended in one simulated primitive.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -234,6 +236,8 @@ struct CaseRow {
     #[serde(default)]
     fingers: Option<String>,
     #[serde(default)]
+    grip: Option<String>,
+    #[serde(default)]
     approach_m: Option<f64>,
     #[serde(default)]
     captured: Option<u8>,
@@ -346,6 +350,7 @@ pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
     let approach = cfg.offsets.approach_m;
     for r in read_cases(&dir.join(GRASP_CSV))? {
         let same_protocol = r.fingers.as_deref().is_none_or(|f| f == GRASP_FINGERS)
+            && r.grip.as_deref().is_none_or(|g| g == GRASP_GRIP)
             && r.approach_m.is_none_or(|a| (a - approach).abs() < 1e-9);
         let Some(pb) = r.captured.filter(|_| same_protocol) else {
             continue;

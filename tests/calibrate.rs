@@ -1,0 +1,88 @@
+//! `ulag calibrate` against the committed PyBullet tables (`assets/calibration/`): every case
+//! of the matching protocol is compared, per family and split, and the files are written.
+//! (The agreement targets are not asserted here yet: today's contact model does not
+//! reach them; the numbers are in the README's Fidelity section.)
+
+use std::path::Path;
+use std::process::Command;
+
+/// Rows of `table` whose columns `filters` hold the given values, per split.
+fn rows_per_split(table: &Path, filters: &[(&str, &str)]) -> (usize, usize) {
+    let mut rdr = csv::Reader::from_path(table).unwrap();
+    let h = rdr.headers().unwrap().clone();
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let split = col("split");
+    let filters: Vec<(usize, &str)> = filters.iter().map(|(k, v)| (col(k), *v)).collect();
+    let (mut fit, mut held) = (0, 0);
+    for r in rdr.records() {
+        let r = r.unwrap();
+        if filters.iter().all(|&(c, v)| &r[c] == v) {
+            match &r[split] {
+                "fit" => fit += 1,
+                "held_out" => held += 1,
+                s => panic!("unknown split {s}"),
+            }
+        }
+    }
+    (fit, held)
+}
+
+#[test]
+fn calibrate_compares_every_case_of_the_committed_tables() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tables = root.join("assets/calibration");
+    let dir = tempfile::tempdir().unwrap();
+    let cases = dir.path().join("cases.csv");
+    let o = Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .current_dir(root)
+        .args(["calibrate", "--out", dir.path().to_str().unwrap()])
+        .args(["--cases", cases.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+
+    let grasp = rows_per_split(
+        &tables.join("grasp.csv"),
+        &[
+            ("fingers", "independent"),
+            ("grip", "ramp"),
+            ("approach_m", "0.002"),
+        ],
+    );
+    let descent = rows_per_split(&tables.join("descent.csv"), &[]);
+    assert!(grasp.0 > 100 && descent.0 > 100, "{grasp:?} {descent:?}");
+    for (family, (fit, held)) in [("grasp", grasp), ("descent", descent)] {
+        for (split, n) in [("fit", fit), ("held_out", held)] {
+            let line = text
+                .lines()
+                .find(|l| l.starts_with(&format!("| {family} | {split} | ")))
+                .unwrap_or_else(|| panic!("no {family}/{split} row in\n{text}"));
+            assert!(
+                line.contains(&format!("| {n} |")),
+                "{line}: expected {n} cases"
+            );
+            assert!(line.contains(&format!("/{n})")), "{line}");
+        }
+    }
+    let md = std::fs::read_to_string(dir.path().join("calibration.md")).unwrap();
+    assert!(md.contains("| grasp | held_out |"));
+    let compared = csv::Reader::from_path(&cases).unwrap().records().count();
+    assert_eq!(compared, grasp.0 + grasp.1 + descent.0 + descent.1);
+}
+
+#[test]
+fn calibrate_without_tables_names_the_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .args(["calibrate", "--tables", dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--tables") && err.contains("grasp.csv"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
