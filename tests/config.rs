@@ -353,8 +353,26 @@ proptest! {
     ) {
         let leaf = &leaves()[pick % leaves().len()];
         let assignment = assignment(leaf, &value_text(&leaf.default, kind, u));
-        let Ok(cfg) = configured(&assignment, via_file) else { return Ok(()) };
-        let Ok(model) = Model::new(cfg) else { return Ok(()) };
+        // A refusal is clean if it names a key: the one set, or (for a cross-section rule such
+        // as `uar.hover_max_m` ≥ `offsets.hover_m`) the key it conflicts with.
+        let named = |e: &ulag::Error| {
+            let m = e.to_string();
+            m.contains(&leaf.key) || leaves().iter().any(|l| m.contains(&l.key))
+        };
+        let cfg = match configured(&assignment, via_file) {
+            Ok(c) => c,
+            Err(e) => {
+                prop_assert!(named(&e), "{}: {}", assignment, e);
+                return Ok(());
+            }
+        };
+        let model = match Model::new(cfg) {
+            Ok(m) => m,
+            Err(e) => {
+                prop_assert!(named(&e), "{}: {}", assignment, e);
+                return Ok(());
+            }
+        };
         for mode in [Mode::UarPf, Mode::Icp] {
             let spec = EpisodeSpec {
                 mode,

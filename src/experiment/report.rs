@@ -16,10 +16,30 @@ use crate::pipeline::outcome::Outcome;
 use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
 
+/// What a summary or paired row covers: one (shift, lag) cell, one mode overall (summaries),
+/// or every cell at once (paired rows). Written as `cell`, `mode`, `overall`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scope {
+    Cell,
+    Mode,
+    Overall,
+}
+
+impl std::fmt::Display for Scope {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Scope::Cell => "cell",
+            Scope::Mode => "mode",
+            Scope::Overall => "overall",
+        })
+    }
+}
+
 /// One summary row: a cell (mode × shift × lag) or a mode overall (shift, lag empty).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SummaryRow {
-    pub scope: &'static str,
+    pub scope: Scope,
     pub mode: String,
     pub shift_cm: Option<f64>,
     pub lag_ms: Option<f64>,
@@ -42,7 +62,7 @@ pub struct SummaryRow {
 /// The paired comparison of `uar-pf` with another mode over the same episodes.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PairedRow {
-    pub scope: &'static str,
+    pub scope: Scope,
     pub other: String,
     pub shift_cm: Option<f64>,
     pub lag_ms: Option<f64>,
@@ -74,7 +94,7 @@ fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
 }
 
 fn summarise(
-    scope: &'static str,
+    scope: Scope,
     mode: &str,
     shift: Option<f64>,
     lag: Option<f64>,
@@ -155,11 +175,11 @@ fn mode_summaries(
                     .filter(|r| r.shift_cm == s && r.lag_ms == l)
                     .collect();
                 if !sel.is_empty() {
-                    cells.push(summarise("cell", m, Some(s), Some(l), &sel));
+                    cells.push(summarise(Scope::Cell, m, Some(s), Some(l), &sel));
                 }
             }
         }
-        overall.push(summarise("mode", m, None, None, &of_mode));
+        overall.push(summarise(Scope::Mode, m, None, None, &of_mode));
     }
     (cells, overall)
 }
@@ -226,7 +246,11 @@ fn tally(
         }
     }
     PairedRow {
-        scope: if shift.is_some() { "cell" } else { "overall" },
+        scope: if shift.is_some() {
+            Scope::Cell
+        } else {
+            Scope::Overall
+        },
         other: other.to_string(),
         shift_cm: shift,
         lag_ms: lag,
@@ -390,7 +414,11 @@ fn md_overall(md: &mut String, s: &Summary) {
 
 /// The overall paired comparison of `uar-pf` with each mode (nothing without `uar-pf`).
 fn md_paired_overall(md: &mut String, s: &Summary) {
-    let overall_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "overall").collect();
+    let overall_pairs: Vec<&PairedRow> = s
+        .paired
+        .iter()
+        .filter(|p| p.scope == Scope::Overall)
+        .collect();
     if overall_pairs.is_empty() {
         return;
     }
@@ -406,7 +434,7 @@ fn md_paired_overall(md: &mut String, s: &Summary) {
 
 /// Per other mode, a shift × lag table of the paired counts and McNemar p.
 fn md_paired_cells(md: &mut String, s: &Summary) {
-    let cell_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == "cell").collect();
+    let cell_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == Scope::Cell).collect();
     if cell_pairs.is_empty() {
         return;
     }
