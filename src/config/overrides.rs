@@ -69,14 +69,29 @@ impl Config {
             }
             node = table.get_mut(*part).expect("checked above");
         }
-        let parsed: toml::Value = format!("v = {raw}")
-            .parse::<toml::Table>()
-            .ok()
-            .and_then(|mut t| t.remove("v"))
-            .unwrap_or_else(|| toml::Value::String(raw.to_string()));
-        let new = coerce_like(node, parsed).ok_or_else(|| Error::ConfigType {
-            key: key.to_string(),
-            message: format!("`{raw}` is not a {}", node.type_str()),
+        // A value TOML cannot parse is taken as a bare string (for string keys); for any other
+        // key the parser's complaint is kept for the message.
+        let (parsed, parse_err) = match format!("v = {raw}").parse::<toml::Table>() {
+            Ok(mut t) => (t.remove("v").expect("one key"), None),
+            Err(e) => (
+                toml::Value::String(raw.to_string()),
+                Some(e.message().to_string()),
+            ),
+        };
+        let new = coerce_like(node, parsed).ok_or_else(|| {
+            let ty = node.type_str();
+            let article = if ty.starts_with(['a', 'e', 'i', 'o', 'u']) {
+                "an"
+            } else {
+                "a"
+            };
+            Error::ConfigType {
+                key: key.to_string(),
+                message: match parse_err {
+                    Some(e) => format!("`{raw}` is not {article} {ty} ({e})"),
+                    None => format!("`{raw}` is not {article} {ty}"),
+                },
+            }
         })?;
         *node = new;
         let cfg: Config = root
@@ -222,6 +237,11 @@ mod tests {
         );
         let e = c.set("servo.max_step_m=fast").unwrap_err().to_string();
         assert!(e.contains("servo.max_step_m") && e.contains("float"), "{e}");
+        // The TOML parser's reason is kept, with the right article.
+        let e = c.set("servo.max_step_m=1e400").unwrap_err().to_string();
+        assert!(e.contains("is not a float") && e.contains("overflow"), "{e}");
+        let e = c.set("camera.position_m=[0,0").unwrap_err().to_string();
+        assert!(e.contains("is not an array") && e.contains("unclosed"), "{e}");
         let e = Config::from_toml_str("[sensor]\nnoise = 1\n", Path::new("f.toml"))
             .unwrap_err()
             .to_string();
