@@ -345,6 +345,23 @@ fn bad_grid_options_are_clear_errors() {
             "--seeds",
         ),
         (vec!["--batch-size", "0"], "--batch-size"),
+        (
+            vec![
+                "--modes",
+                "none",
+                "--shifts-cm",
+                "0",
+                "--lags-ms",
+                "0",
+                "--seeds",
+                "1",
+                "--shard",
+                "1/2",
+            ],
+            "--shard 1/2: the grid has 1 episodes",
+        ),
+        (vec!["--shifts-cm", "-2"], "--shifts-cm -2"),
+        (vec!["--lags-ms", "9000"], "--lags-ms 9000"),
     ] {
         let o = ulag(
             &[

@@ -388,6 +388,27 @@ fn resuming_a_complete_run_keeps_its_provenance() {
 }
 
 #[test]
+fn resuming_a_complete_run_that_lost_rows_runs_them_again() {
+    let t = tempfile::tempdir().unwrap();
+    let clean = t.path().join("clean");
+    grid_into(&clean, &[]);
+    let (h, rows) = read_table(&clean);
+    let d = t.path().join("lost");
+    copy_dir(&clean, &d);
+    let kept: Vec<Vec<String>> = rows
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % 5 != 2)
+        .map(|(_, r)| r.clone())
+        .collect();
+    assert!(kept.len() < rows.len());
+    write_table(&d, &h, &kept);
+    let o = ok(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]);
+    assert!(stderr(&o).contains("run now"), "{}", stderr(&o));
+    assert_eq!(deterministic(&d), deterministic(&clean));
+}
+
+#[test]
 fn force_removes_only_the_files_a_run_writes() {
     let t = tempfile::tempdir().unwrap();
     let d = t.path().join("run");

@@ -182,6 +182,17 @@ impl GridCmd {
             Some(dir) => resumed_plan(dir)?,
             None => self.grid.plan()?,
         };
+        if let Some(sh) = plan.shard {
+            if plan.spec.episode_count() <= sh.index as u64 {
+                bail!(
+                    "--shard {sh}: the grid has {} episodes, so shard {} of {} would hold none; use at most {} shards",
+                    plan.spec.episode_count(),
+                    sh.index,
+                    sh.count,
+                    plan.spec.episode_count()
+                );
+            }
+        }
         let model = Model::new(plan.cfg)?;
         check_cells(&model, &plan.spec)?;
         let pool = thread_pool(self.threads)?;

@@ -239,9 +239,15 @@ mod tests {
         assert!(e.contains("servo.max_step_m") && e.contains("float"), "{e}");
         // The TOML parser's reason is kept, with the right article.
         let e = c.set("servo.max_step_m=1e400").unwrap_err().to_string();
-        assert!(e.contains("is not a float") && e.contains("overflow"), "{e}");
+        assert!(
+            e.contains("is not a float") && e.contains("overflow"),
+            "{e}"
+        );
         let e = c.set("camera.position_m=[0,0").unwrap_err().to_string();
-        assert!(e.contains("is not an array") && e.contains("unclosed"), "{e}");
+        assert!(
+            e.contains("is not an array") && e.contains("unclosed"),
+            "{e}"
+        );
         let e = Config::from_toml_str("[sensor]\nnoise = 1\n", Path::new("f.toml"))
             .unwrap_err()
             .to_string();

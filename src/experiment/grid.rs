@@ -236,13 +236,9 @@ fn resumed_rows(
             message,
         })?;
     }
-    let placed = place(
-        read.rows,
-        plan,
-        Duplicates::DropIdentical,
-        prev.status == RunStatus::Complete,
-        &context,
-    )?;
+    // A complete run whose file lost rows (deleted or cut by hand) gets them back: the missing
+    // episodes are run again, as for an interrupted run.
+    let placed = place(read.rows, plan, Duplicates::DropIdentical, false, &context)?;
     if read.cut || placed.dropped > 0 {
         // Appends must start on a fresh line, and a repeated row must not stay on disk.
         write_rows(&csv_path, &placed.rows)?;
