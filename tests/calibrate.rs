@@ -51,6 +51,13 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
         ],
     );
     let descent = rows_per_split(&tables.join("descent.csv"), &[]);
+    let sweep = rows_per_split(&tables.join("sweep.csv"), &[("speed_m_s", "0.3")]);
+    assert!(sweep.0 == 0 && sweep.1 > 100, "{sweep:?}");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("| sweep | held_out | "))
+        .unwrap_or_else(|| panic!("no sweep row in\n{text}"));
+    assert!(line.contains(&format!("| {} |", sweep.1)), "{line}");
     assert!(grasp.0 > 100 && descent.0 > 100, "{grasp:?} {descent:?}");
     for (family, (fit, held)) in [("grasp", grasp), ("descent", descent)] {
         for (split, n) in [("fit", fit), ("held_out", held)] {
@@ -68,7 +75,10 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
     let md = std::fs::read_to_string(dir.path().join("calibration.md")).unwrap();
     assert!(md.contains("| grasp | held_out |"));
     let compared = csv::Reader::from_path(&cases).unwrap().records().count();
-    assert_eq!(compared, grasp.0 + grasp.1 + descent.0 + descent.1);
+    assert_eq!(
+        compared,
+        grasp.0 + grasp.1 + descent.0 + descent.1 + sweep.1
+    );
 }
 
 #[test]

@@ -64,7 +64,7 @@ impl CalibrateCmd {
         if let Some(dir) = &self.out {
             std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
             let text = format!(
-                "# ulag's contact model against PyBullet (panda-gym's scene)\n\nTables: `{}`. Families a (grasp at an offset) and b (open descent); `fit` cases are yaw 0°, `held_out` the rest.\n\n{md}",
+                "# ulag's contact model against PyBullet (panda-gym's scene)\n\nTables: `{}`. Families a (grasp at an offset), b (open descent) and c (sweeps at 0.3 m/s); `fit` cases are yaw 0° of a and b, `held_out` the rest.\n\n{md}",
                 self.tables.display()
             );
             let p = dir.join("calibration.md");

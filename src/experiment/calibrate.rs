@@ -2,7 +2,8 @@
 //! scene) run through ulag's own contact model, and compared case by case with the tables the
 //! harness wrote (`assets/calibration/*.csv`).
 //!
-//! Here: family a (grasp at an offset) and family b (open descent onto the cube). The hand is
+//! Here: family a (grasp at an offset), family b (open descent onto the cube) and family c
+//! (sideways sweeps of the open gripper, at ulag's servo speed). The hand is
 //! moved directly (EE position and pad opening, world frame), at the servo's speed
 //! (`servo.max_step_m` per tick) and the gripper's (`gripper.speed_m_s`), with the same hover
 //! (`offsets.hover_m`), grasp depth (`offsets.approach_m` below the top face), 8 cm lift and
@@ -26,6 +27,14 @@ use crate::sim::scene::CubePose;
 pub const GRASP_CSV: &str = "grasp.csv";
 /// The harness's table of open descents (family b).
 pub const DESCENT_CSV: &str = "descent.csv";
+/// The harness's table of sideways sweeps (family c).
+pub const SWEEP_CSV: &str = "sweep.csv";
+
+/// The harness's threshold for "pushed" (descents sliding off, sweeps): the cube moved more
+/// than this in xy (m).
+pub const PUSH_TOL_M: f64 = 0.002;
+/// The sweep speed of the harness's rows that match ulag's servo (m/s; 3 mm per 10 ms tick).
+const SWEEP_SPEED_M_S: f64 = 0.3;
 
 /// The protocol variant of the harness's grasp table that matches ulag's gripper: both
 /// fingers driven to the same opening independently, on a ramp at the gripper's speed, at
@@ -215,7 +224,7 @@ pub fn descent_onto_cube(cfg: &Config, dx: f64, dy: f64, yaw_rad: f64) -> Descen
     let moved = b.cube.center.xy().norm();
     let outcome = if b.floor_hit && b.hand.ee.z > goal_z + 1e-3 {
         DescentOutcome::LandsOnTop
-    } else if moved > 0.0 {
+    } else if moved > PUSH_TOL_M {
         DescentOutcome::SlidesOff
     } else {
         DescentOutcome::Clear
@@ -224,6 +233,32 @@ pub fn descent_onto_cube(cfg: &Config, dx: f64, dy: f64, yaw_rad: f64) -> Descen
         outcome,
         push_m: moved,
     }
+}
+
+/// Family c: the open gripper with its finger tips `tip_h` (m) above the table, moved in a
+/// straight line from `start` to `end` (world xy, m); returns how far the cube was pushed
+/// (world xy, m).
+pub fn sweep(cfg: &Config, tip_h: f64, start: [f64; 2], end: [f64; 2]) -> f64 {
+    let z = tip_h + cfg.gripper.finger_tip_below_ee_m;
+    let mut b = Bench::new(cfg, start[0], start[1], 0.0);
+    b.hand.ee = Vector3::new(start[0], start[1], z);
+    b.move_to(Vector3::new(end[0], end[1], z));
+    b.cube.center.xy().norm()
+}
+
+/// One row of the sweep table.
+#[derive(Debug, Clone, Deserialize)]
+struct SweepRow {
+    split: String,
+    axis: String,
+    lateral_m: f64,
+    tip_h_m: f64,
+    speed_m_s: f64,
+    start_x_m: f64,
+    start_y_m: f64,
+    end_x_m: f64,
+    end_y_m: f64,
+    push_m: f64,
 }
 
 /// One row of the harness's tables, the columns both families share.
@@ -390,6 +425,57 @@ pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag_push_m: Some(u.push_m),
         });
     }
+    out.extend(sweep_cases(cfg, dir)?);
+    Ok(out)
+}
+
+/// Family c, the sweeps at ulag's servo speed: pushed (> [`PUSH_TOL_M`]) or not, and how far.
+fn sweep_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
+    let path = dir.join(SWEEP_CSV);
+    let mut rdr = csv::Reader::from_path(&path).map_err(|e| Error::Decode {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+    for (i, r) in rdr.deserialize::<SweepRow>().enumerate() {
+        let r = r.map_err(|e| Error::Decode {
+            path: path.clone(),
+            message: format!("row {}: {e}", i + 2),
+        })?;
+        if (r.speed_m_s - SWEEP_SPEED_M_S).abs() > 1e-9 {
+            continue;
+        }
+        let u = sweep(
+            cfg,
+            r.tip_h_m,
+            [r.start_x_m, r.start_y_m],
+            [r.end_x_m, r.end_y_m],
+        );
+        let name = |m: f64| {
+            if m > PUSH_TOL_M {
+                "pushed"
+            } else {
+                "not_pushed"
+            }
+            .to_string()
+        };
+        let (dx, dy) = if r.axis == "x" {
+            (0.0, r.lateral_m)
+        } else {
+            (r.lateral_m, 0.0)
+        };
+        out.push(CaseComparison {
+            family: "sweep",
+            split: r.split,
+            dx_m: dx,
+            dy_m: dy,
+            yaw_deg: 0.0,
+            pybullet: name(r.push_m),
+            ulag: name(u),
+            pybullet_push_m: Some(r.push_m),
+            ulag_push_m: Some(u),
+        });
+    }
     Ok(out)
 }
 
@@ -413,6 +499,18 @@ mod tests {
         let r = grasp_at_offset(&cfg, 0.03, 0.0, 0.0);
         assert!(!r.captured, "{r:?}");
         assert_ne!(r.event, Some(GraspEvent::Captured));
+    }
+
+    #[test]
+    fn a_sweep_pushes_the_cube_only_when_a_finger_meets_it() {
+        let cfg = Config::default();
+        // Along x, fingers at y = ±47.5 mm pass either side of the 40 mm cube.
+        assert_eq!(sweep(&cfg, 0.005, [-0.1, 0.0], [0.0, 0.0]), 0.0);
+        // Along y the leading finger meets the −y face and pushes the cube ahead of it.
+        let pushed = sweep(&cfg, 0.005, [0.0, -0.1], [0.0, 0.0]);
+        assert!(pushed > PUSH_TOL_M, "{pushed}");
+        // Above the cube's top nothing touches it.
+        assert_eq!(sweep(&cfg, 0.045, [0.0, -0.1], [0.0, 0.0]), 0.0);
     }
 
     #[test]
@@ -446,7 +544,19 @@ mod tests {
              held_out,0,0.045,0,lands_on_top,0\n",
         )
         .unwrap();
+        std::fs::write(
+            dir.path().join(SWEEP_CSV),
+            "split,axis,lateral_m,tip_h_m,speed_m_s,start_x_m,start_y_m,end_x_m,end_y_m,push_m\n\
+             held_out,x,0.0,0.005,0.3,-0.1,0.0,0.0,0.0,0.0\n\
+             held_out,x,0.0,0.005,0.1,-0.1,0.0,0.0,0.0,0.0\n\
+             held_out,y,0.0,0.005,0.3,0.0,-0.1,0.0,0.0,0.08\n",
+        )
+        .unwrap();
         let r = compare_with_tables(&Config::default(), dir.path()).unwrap();
+        // Sweeps at 0.1 m/s are another protocol; along x the open fingers straddle the cube,
+        // along y the leading finger pushes it.
+        let sw = &r[&("sweep", "held_out".to_string())];
+        assert_eq!((sw.cases, sw.agree), (2, 2));
         let fit = &r[&("grasp", "fit".to_string())];
         // The coupled-finger row is another protocol: left out.
         assert_eq!((fit.cases, fit.agree), (2, 1));
