@@ -14,7 +14,7 @@ pub struct CalibrateCmd {
     /// The harness's tables (calibration/harness.py writes them).
     #[arg(long, value_name = "DIR", default_value = "assets/calibration")]
     tables: PathBuf,
-    /// Also write calibration.md into DIR.
+    /// Also write calibration.md and the figures (calibration_grasp_maps.png/.svg) into DIR.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Write every compared case (PyBullet's and ulag's outcome, push) to FILE.csv.
@@ -69,6 +69,8 @@ impl CalibrateCmd {
             );
             let p = dir.join("calibration.md");
             std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+            let cases = compare_cases(&cfg, &self.tables)?;
+            ulag::experiment::figures::write_calibration(dir, &cases)?;
         }
         Ok(())
     }

@@ -15,6 +15,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::{Error, Result};
+use crate::experiment::calibrate::CaseComparison;
 use crate::experiment::report::{Summary, SummaryRow};
 use crate::experiment::stats::mean_std;
 use crate::pipeline::outcome::Outcome;
@@ -614,6 +615,83 @@ pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> 
         |r| failures(r, s),
     )?;
     Ok(())
+}
+
+/// The four classes of a grasp case in the calibration maps, and their colours.
+const MAP_CLASSES: [(&str, RGBColor); 4] = [
+    ("both capture", RGBColor(46, 139, 87)),
+    ("PyBullet only", RGBColor(230, 145, 56)),
+    ("ulag only", RGBColor(65, 105, 225)),
+    ("neither", RGBColor(225, 225, 225)),
+];
+
+/// The class (index into [`MAP_CLASSES`]) of one grasp case.
+fn map_class(c: &CaseComparison) -> usize {
+    match (c.pybullet == "captured", c.ulag == "captured") {
+        (true, true) => 0,
+        (true, false) => 1,
+        (false, true) => 2,
+        (false, false) => 3,
+    }
+}
+
+/// The grasp capture maps: one panel per cube yaw, EE offset (dx, dy) from the cube centre
+/// (mm, world) on the axes, each case coloured by who captured it.
+fn grasp_maps<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    cases: &[CaseComparison],
+) -> DrawResult {
+    let legend: Vec<String> = MAP_CLASSES.iter().map(|(n, _)| n.to_string()).collect();
+    let body = titled(
+        root,
+        &format!(
+            "Grasp at an offset: PyBullet (panda-gym) beside ulag — green {}, orange {}, blue {}, grey {}",
+            legend[0], legend[1], legend[2], legend[3]
+        ),
+    )?;
+    let grasps: Vec<&CaseComparison> = cases.iter().filter(|c| c.family == "grasp").collect();
+    let mut yaws: Vec<f64> = grasps.iter().map(|c| c.yaw_deg).collect();
+    yaws.sort_by(f64::total_cmp);
+    yaws.dedup();
+    let areas = body.split_evenly((1, yaws.len().max(1)));
+    for (area, yaw) in areas.iter().zip(&yaws) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("yaw {yaw}°"), (SANS, 16))
+            .margin(6)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(-33.0..33.0, -33.0..33.0)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("dx (mm)")
+            .y_desc("dy (mm)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((SANS, 12))
+            .draw()
+            .map_err(e)?;
+        let cells = grasps.iter().filter(|c| c.yaw_deg == *yaw).map(|c| {
+            let (x, y) = (c.dx_m * 1e3, c.dy_m * 1e3);
+            let colour = MAP_CLASSES[map_class(c)].1;
+            Rectangle::new([(x - 2.3, y - 2.3), (x + 2.3, y + 2.3)], colour.filled())
+        });
+        chart.draw_series(cells).map_err(e)?;
+    }
+    Ok(())
+}
+
+/// Write the calibration figures (PNG and SVG) into `dir`: `calibration_grasp_maps`.
+pub fn write_calibration(dir: &Path, cases: &[CaseComparison]) -> Result<()> {
+    ensure_font();
+    both(
+        dir,
+        "calibration_grasp_maps",
+        (1400, 420),
+        |r| grasp_maps(r, cases),
+        |r| grasp_maps(r, cases),
+    )
 }
 
 #[cfg(test)]
