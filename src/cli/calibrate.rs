@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use ulag::experiment::calibrate::{compare_cases, compare_with_tables, Report};
+use ulag::experiment::calibrate::{agreement, compare_cases, Report};
 
 use super::args::ConfigArgs;
 
@@ -48,15 +48,15 @@ fn markdown(report: &Report) -> String {
 impl CalibrateCmd {
     pub fn run(self) -> Result<()> {
         let cfg = self.cfg.build()?;
-        ulag::Model::new(cfg.clone())?;
-        let report = compare_with_tables(&cfg, &self.tables)
+        cfg.validate()?;
+        let cases = compare_cases(&cfg, &self.tables)
             .with_context(|| format!("--tables {}", self.tables.display()))?;
-        let md = markdown(&report);
+        let md = markdown(&agreement(&cases));
         print!("{md}");
         if let Some(path) = &self.cases {
             let mut w = csv::Writer::from_path(path)
                 .with_context(|| format!("--cases {}", path.display()))?;
-            for c in compare_cases(&cfg, &self.tables)? {
+            for c in &cases {
                 w.serialize(c)?;
             }
             w.flush()?;
@@ -69,7 +69,6 @@ impl CalibrateCmd {
             );
             let p = dir.join("calibration.md");
             std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
-            let cases = compare_cases(&cfg, &self.tables)?;
             ulag::experiment::figures::write_calibration(dir, &cases)?;
         }
         Ok(())

@@ -282,7 +282,9 @@ struct CaseRow {
     push_m: Option<f64>,
 }
 
-fn read_cases(path: &Path) -> Result<Vec<CaseRow>> {
+/// Every row of the harness table at `path`, decoded as `T`; a bad row is an error naming the
+/// file and the row.
+fn read_cases<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
     let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::Decode {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -364,26 +366,25 @@ fn captured_name(c: bool) -> String {
     if c { "captured" } else { "not_captured" }.to_string()
 }
 
-/// Run families a and b through ulag's contact model and compare them case by case with the
-/// harness's tables in `dir`: the agreement per family and split.
-pub fn compare_with_tables(cfg: &Config, dir: &Path) -> Result<Report> {
+/// The agreement per family and split of compared `cases`.
+pub fn agreement(cases: &[CaseComparison]) -> Report {
     let mut report = Report::new();
-    for c in compare_cases(cfg, dir)? {
+    for c in cases {
         let push = c.pybullet_push_m.zip(c.ulag_push_m);
         report
             .entry((c.family, c.split.clone()))
             .or_default()
             .add(c.pybullet == c.ulag, push);
     }
-    Ok(report)
+    report
 }
 
-/// Every case of families a and b in the tables in `dir`, with ulag's outcome beside
-/// PyBullet's.
+/// Run families a, b and c through ulag's contact model: every case of the harness's tables
+/// in `dir` (of the protocol ulag matches), with ulag's outcome beside PyBullet's.
 pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
     let mut out = Vec::new();
     let approach = cfg.offsets.approach_m;
-    for r in read_cases(&dir.join(GRASP_CSV))? {
+    for r in read_cases::<CaseRow>(&dir.join(GRASP_CSV))? {
         let same_protocol = r.fingers.as_deref().is_none_or(|f| f == GRASP_FINGERS)
             && r.grip.as_deref().is_none_or(|g| g == GRASP_GRIP)
             && r.approach_m.is_none_or(|a| (a - approach).abs() < 1e-9);
@@ -403,7 +404,7 @@ pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag_push_m: None,
         });
     }
-    for r in read_cases(&dir.join(DESCENT_CSV))? {
+    for r in read_cases::<CaseRow>(&dir.join(DESCENT_CSV))? {
         let pb = r
             .outcome
             .as_deref()
@@ -431,17 +432,8 @@ pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
 
 /// Family c, the sweeps at ulag's servo speed: pushed (> [`PUSH_TOL_M`]) or not, and how far.
 fn sweep_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
-    let path = dir.join(SWEEP_CSV);
-    let mut rdr = csv::Reader::from_path(&path).map_err(|e| Error::Decode {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
     let mut out = Vec::new();
-    for (i, r) in rdr.deserialize::<SweepRow>().enumerate() {
-        let r = r.map_err(|e| Error::Decode {
-            path: path.clone(),
-            message: format!("row {}: {e}", i + 2),
-        })?;
+    for r in read_cases::<SweepRow>(&dir.join(SWEEP_CSV))? {
         if (r.speed_m_s - SWEEP_SPEED_M_S).abs() > 1e-9 {
             continue;
         }
@@ -552,7 +544,7 @@ mod tests {
              held_out,y,0.0,0.005,0.3,0.0,-0.1,0.0,0.0,0.08\n",
         )
         .unwrap();
-        let r = compare_with_tables(&Config::default(), dir.path()).unwrap();
+        let r = agreement(&compare_cases(&Config::default(), dir.path()).unwrap());
         // Sweeps at 0.1 m/s are another protocol; along x the open fingers straddle the cube,
         // along y the leading finger pushes it.
         let sw = &r[&("sweep", "held_out".to_string())];
@@ -578,7 +570,7 @@ mod tests {
             "split,dx_m,dy_m,yaw_deg,outcome,push_m\nfit,0,0,0,flew_away,0\n",
         )
         .unwrap();
-        let e = compare_with_tables(&Config::default(), dir.path()).unwrap_err();
+        let e = compare_cases(&Config::default(), dir.path()).unwrap_err();
         assert!(e.to_string().contains("descent.csv") && e.to_string().contains("flew_away"));
     }
 }

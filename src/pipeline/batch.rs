@@ -4,7 +4,8 @@
 use nalgebra::Vector3;
 
 use crate::error::Result;
-use crate::perception::pf::PfBatch;
+use crate::perception::pf::{PfBatch, PfJob};
+use crate::perception::proxy::Proxy;
 use crate::pipeline::fsm::{FsmColumns, TaskState};
 use crate::pipeline::model::*;
 use crate::pipeline::outcome::{Events, Outcome};
@@ -113,6 +114,28 @@ impl BatchState {
 }
 
 impl BatchState {
+    /// The PF update request of environment `i` for a proxy measurement taken this tick, if
+    /// its mode keeps a PF belief; marks its filter updated now (the next request predicts
+    /// over the time since).
+    pub fn pf_measurement(&mut self, model: &Model, i: usize, proxy: &Proxy) -> Option<PfJob> {
+        let offset = self.pf_offset[i]?;
+        let spec = &self.spec[i];
+        let dt = (self.tick - self.pf_last_tick[i]) as f32 * model.cfg.dt() as f32;
+        self.pf_last_tick[i] = self.tick;
+        Some(PfJob {
+            offset,
+            seed: spec.seed_base,
+            episode: spec.seed,
+            tick: self.tick,
+            z: proxy.center.map(|v| v as f32),
+            dt,
+            sigma: model
+                .pf
+                .obs_sigma(model.cfg.pf.obs_sigma_scale, proxy.sigma_xy, proxy.sigma_z),
+            use_z: 1.0,
+        })
+    }
+
     /// The columns stage 5 (the FSM) works on.
     pub fn fsm_columns(&mut self) -> FsmColumns<'_> {
         FsmColumns {

@@ -196,7 +196,7 @@ fn record_frame(
 }
 
 /// The PF request of environment `i` for a valid plan or approach capture, if its mode keeps
-/// a PF belief (the fresh capture is the retarget stage's); marks the PF updated now.
+/// a PF belief (the fresh capture is the retarget stage's).
 fn pf_request(
     model: &Model,
     st: &mut BatchState,
@@ -204,32 +204,8 @@ fn pf_request(
     purpose: CapturePurpose,
     proxy: &Proxy,
 ) -> Option<PfJob> {
-    let offset = st.pf_offset[i].filter(|_| proxy.valid && purpose != CapturePurpose::Fresh)?;
-    let tick = st.tick;
-    let dt = (tick - st.pf_last_tick[i]) as f32 * model.cfg.dt() as f32;
-    st.pf_last_tick[i] = tick;
-    Some(pf_job(model, &st.spec[i], offset, tick, dt, proxy))
-}
-
-/// The PF update request of one environment for a proxy measurement.
-pub(crate) fn pf_job(
-    model: &Model,
-    spec: &EpisodeSpec,
-    offset: u32,
-    tick: u32,
-    dt: f32,
-    proxy: &Proxy,
-) -> PfJob {
-    PfJob {
-        offset,
-        seed: spec.seed_base,
-        episode: spec.seed,
-        tick,
-        z: proxy.center.map(|v| v as f32),
-        dt,
-        sigma: model
-            .pf
-            .obs_sigma(model.cfg.pf.obs_sigma_scale, proxy.sigma_xy, proxy.sigma_z),
-        use_z: 1.0,
+    if !proxy.valid || purpose == CapturePurpose::Fresh {
+        return None;
     }
+    st.pf_measurement(model, i, proxy)
 }

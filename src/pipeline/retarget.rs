@@ -8,7 +8,6 @@ use crate::error::Result;
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
 use crate::pipeline::batch::BatchState;
-use crate::pipeline::capture::pf_job;
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
 use crate::retarget::{
@@ -128,7 +127,6 @@ fn batched_pf(
     apply: &[bool],
 ) -> Result<(Vec<Option<PfReport>>, f64)> {
     let t = Instant::now();
-    let tick = st.tick;
     let pf_k: Vec<usize> = (0..due.len())
         .filter(|&k| apply[k] && st.pf_offset[due[k]].is_some())
         .collect();
@@ -136,14 +134,12 @@ fn batched_pf(
         .iter()
         .map(|&k| {
             let i = due[k];
-            let dt = (tick - st.pf_last_tick[i]) as f32 * model.cfg.dt() as f32;
-            st.pf_last_tick[i] = tick;
-            let fresh = st.perception[i]
+            let proxy = st.perception[i]
                 .fresh
                 .as_ref()
-                .expect("guard accepted a fresh capture");
-            let offset = st.pf_offset[i].expect("filtered");
-            pf_job(model, &st.spec[i], offset, tick, dt, &fresh.proxy)
+                .expect("guard accepted a fresh capture")
+                .proxy;
+            st.pf_measurement(model, i, &proxy).expect("filtered")
         })
         .collect();
     let steps = backend.pf_update(&model.pf, &mut st.pf, &jobs)?;
