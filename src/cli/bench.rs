@@ -1,12 +1,12 @@
 //! `ulag bench`: speed per backend — single episodes and batches per mode, the paper's grid
 //! as one batch at several sizes, and the batched kernels.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 
 use ulag::backend::{Backend, CpuBackend, GpuBackend};
 use ulag::experiment::bench;
-use ulag::{EpisodeSpec, Mode, Model};
+use ulag::{Mode, Model};
 
 use super::args::{model_and_pool, open_backend, BackendChoice, ConfigArgs};
 
@@ -185,26 +185,22 @@ impl BenchCmd {
             );
             println!("{:<9} {:>18} {:>14} {:>12}  stage share (capture retarget servo+ik+fk contact fsm log)", "mode", "1 episode (ms)", "batch ep/s", "cube pts");
             for mode in Mode::ALL {
-                let spec = EpisodeSpec {
-                    mode,
-                    shift_m: self.shift_cm / 100.0,
-                    lag_ms: self.lag_ms,
-                    seed_base: 0,
-                    seed: 0,
-                    direction_rad: None,
-                };
-                s.model.validate_spec(&spec)?;
-                let row = s.pool.install(|| {
-                    bench::bench_episodes(
-                        &s.model,
-                        b.as_ref(),
-                        mode,
-                        self.shift_cm,
-                        self.lag_ms,
-                        self.seeds,
-                        s.reps,
-                    )
-                })?;
+                let row = s
+                    .pool
+                    .install(|| {
+                        bench::bench_episodes(
+                            &s.model,
+                            b.as_ref(),
+                            mode,
+                            self.shift_cm,
+                            self.lag_ms,
+                            self.seeds,
+                            s.reps,
+                        )
+                    })
+                    .with_context(|| {
+                        format!("--shift-cm {} --lag-ms {}", self.shift_cm, self.lag_ms)
+                    })?;
                 println!(
                     "{:<9} {:>18.3} {:>14.0} {:>12.0}  {}",
                     mode,

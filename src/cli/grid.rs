@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 
 use ulag::experiment::grid::{self, GridOptions, GridSpec, Shard, DEFAULT_BATCH_SIZE};
 use ulag::experiment::{outputs, run_dir};
-use ulag::{Config, EpisodeSpec, Mode, Model};
+use ulag::{Config, Model};
 
 use super::args::{open_backend, thread_pool, BackendChoice, ConfigArgs};
 use super::report::print_overall;
@@ -148,30 +148,6 @@ fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
     })
 }
 
-/// Check every shift and lag of `spec` against the model (reachable shift, lag shorter than
-/// half an episode) before anything is opened or written, naming the option.
-fn check_cells(model: &Model, spec: &GridSpec) -> Result<()> {
-    let cell = |shift_cm: f64, lag_ms: f64| EpisodeSpec {
-        mode: Mode::None,
-        shift_m: shift_cm / 100.0,
-        lag_ms,
-        seed_base: spec.seed_base,
-        seed: 0,
-        direction_rad: None,
-    };
-    for &s in &spec.shifts_cm {
-        model
-            .validate_spec(&cell(s, 0.0))
-            .with_context(|| format!("--shifts-cm {s}"))?;
-    }
-    for &l in &spec.lags_ms {
-        model
-            .validate_spec(&cell(0.0, l))
-            .with_context(|| format!("--lags-ms {l}"))?;
-    }
-    Ok(())
-}
-
 impl GridCmd {
     pub fn run(self) -> Result<()> {
         if self.batch_size == 0 {
@@ -182,19 +158,9 @@ impl GridCmd {
             Some(dir) => resumed_plan(dir)?,
             None => self.grid.plan()?,
         };
-        if let Some(sh) = plan.shard {
-            if plan.spec.episode_count() <= sh.index as u64 {
-                bail!(
-                    "--shard {sh}: the grid has {} episodes, so shard {} of {} would hold none; use at most {} shards",
-                    plan.spec.episode_count(),
-                    sh.index,
-                    sh.count,
-                    plan.spec.episode_count()
-                );
-            }
-        }
+        plan.spec.check_shard(plan.shard)?;
         let model = Model::new(plan.cfg)?;
-        check_cells(&model, &plan.spec)?;
+        plan.spec.check_cells(&model)?;
         let pool = thread_pool(self.threads)?;
         let be = open_backend(self.backend)?;
         eprintln!(

@@ -84,9 +84,7 @@ pub fn run_grid(
     opts: &GridOptions,
 ) -> Result<GridOutcome> {
     let plan = grid.plan(opts.shard)?;
-    for s in &plan {
-        model.validate_spec(s)?;
-    }
+    grid.check_cells(model)?;
     let config_toml = model.cfg.to_toml();
     let (dir, lock) = open_out_dir(opts)?;
     let prior = prior_results(&dir, opts, grid, &config_toml, &plan)?;

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::pipeline::output::shift_cm_of;
-use crate::pipeline::{EpisodeRecord, EpisodeSpec};
+use crate::pipeline::{EpisodeRecord, EpisodeSpec, Model};
 use crate::retarget::Mode;
 use crate::Outcome;
 
@@ -140,9 +140,54 @@ impl GridSpec {
         v
     }
 
+    /// Refuse a shard that would hold no episode of this grid.
+    pub fn check_shard(&self, shard: Option<Shard>) -> Result<()> {
+        let n = self.episode_count();
+        match shard {
+            Some(sh) if n <= sh.index as u64 => Err(Error::Run {
+                context: format!("--shard {sh}"),
+                message: format!(
+                    "the grid has {n} episodes, so shard {} of {} would hold none; use at most {n} shards",
+                    sh.index, sh.count
+                ),
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Check every shift and lag against `model` (a reachable shift, a lag shorter than half
+    /// an episode: [`Model::validate_spec`]), naming the option. Episodes of one cell differ
+    /// only in mode and seed, which the check does not depend on.
+    pub fn check_cells(&self, model: &Model) -> Result<()> {
+        let cell = |shift_cm: f64, lag_ms: f64| EpisodeSpec {
+            mode: Mode::None,
+            shift_m: shift_cm / 100.0,
+            lag_ms,
+            seed_base: self.seed_base,
+            seed: 0,
+            direction_rad: None,
+        };
+        let named = |option: String, e: Error| Error::Run {
+            context: option,
+            message: e.to_string(),
+        };
+        for &s in &self.shifts_cm {
+            model
+                .validate_spec(&cell(s, 0.0))
+                .map_err(|e| named(format!("--shifts-cm {s}"), e))?;
+        }
+        for &l in &self.lags_ms {
+            model
+                .validate_spec(&cell(0.0, l))
+                .map_err(|e| named(format!("--lags-ms {l}"), e))?;
+        }
+        Ok(())
+    }
+
     /// The checked episodes of `shard` (all of them without one), in canonical order.
     pub fn plan(&self, shard: Option<Shard>) -> Result<Vec<EpisodeSpec>> {
         self.check()?;
+        self.check_shard(shard)?;
         let all = self.episodes();
         Ok(match shard {
             None => all,
