@@ -80,6 +80,22 @@ impl Error {
         }
     }
 
+    /// An encoder (PNG, CSV, JSON, SVG) failed writing `path`.
+    pub fn encode(path: impl Into<PathBuf>, e: impl std::fmt::Display) -> Self {
+        Error::Encode {
+            path: path.into(),
+            message: e.to_string(),
+        }
+    }
+
+    /// `path` could not be read as expected: `message` says where and why.
+    pub fn decode(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
+        Error::Decode {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
     /// An out-of-range error for `key`.
     pub fn range(key: &str, value: impl std::fmt::Display, expected: impl Into<String>) -> Self {
         Error::OutOfRange {

@@ -285,18 +285,10 @@ struct CaseRow {
 /// Every row of the harness table at `path`, decoded as `T`; a bad row is an error naming the
 /// file and the row.
 fn read_cases<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
-    let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::Decode {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::decode(path, e.to_string()))?;
     rdr.deserialize()
         .enumerate()
-        .map(|(i, r)| {
-            r.map_err(|e| Error::Decode {
-                path: path.to_path_buf(),
-                message: format!("row {}: {e}", i + 2),
-            })
-        })
+        .map(|(i, r)| r.map_err(|e| Error::decode(path, format!("row {}: {e}", i + 2))))
         .collect()
 }
 
@@ -409,9 +401,11 @@ pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             .outcome
             .as_deref()
             .and_then(DescentOutcome::parse)
-            .ok_or_else(|| Error::Decode {
-                path: dir.join(DESCENT_CSV),
-                message: format!("unknown descent outcome {:?}", r.outcome),
+            .ok_or_else(|| {
+                Error::decode(
+                    dir.join(DESCENT_CSV),
+                    format!("unknown descent outcome {:?}", r.outcome),
+                )
             })?;
         let u = descent_onto_cube(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
         out.push(CaseComparison {

@@ -563,20 +563,16 @@ fn both(
     draw_svg: impl Fn(&DrawingArea<SVGBackend, Shift>) -> DrawResult,
 ) -> Result<()> {
     let png = dir.join(format!("{name}.png"));
-    let fail = |p: &Path, m: String| Error::Encode {
-        path: p.to_path_buf(),
-        message: m,
-    };
     {
         let root = BitMapBackend::new(&png, size).into_drawing_area();
-        draw(&root).map_err(|m| fail(&png, m))?;
-        root.present().map_err(|x| fail(&png, e(x)))?;
+        draw(&root).map_err(|m| Error::encode(&png, m))?;
+        root.present().map_err(|x| Error::encode(&png, e(x)))?;
     }
     let svg = dir.join(format!("{name}.svg"));
     {
         let root = SVGBackend::new(&svg, size).into_drawing_area();
-        draw_svg(&root).map_err(|m| fail(&svg, m))?;
-        root.present().map_err(|x| fail(&svg, e(x)))?;
+        draw_svg(&root).map_err(|m| Error::encode(&svg, m))?;
+        root.present().map_err(|x| Error::encode(&svg, e(x)))?;
     }
     Ok(())
 }

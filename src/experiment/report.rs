@@ -263,20 +263,13 @@ fn tally(
     }
 }
 
-fn enc(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Encode {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
 /// Write `summary.csv`.
 pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| enc(path, e))?;
+    let mut w = csv::Writer::from_path(path).map_err(|e| Error::encode(path, e))?;
     let mut header: Vec<String> = [
         "scope",
         "mode",
@@ -296,7 +289,8 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     .map(|h| h.to_string())
     .collect();
     header.extend(Outcome::ALL.iter().map(|o| format!("n_{}", o.name())));
-    w.write_record(&header).map_err(|e| enc(path, e))?;
+    w.write_record(&header)
+        .map_err(|e| Error::encode(path, e))?;
     for r in s.cells.iter().chain(&s.overall) {
         let mut rec = vec![
             r.scope.to_string(),
@@ -314,16 +308,16 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
             r.ee_travel_mean_m.to_string(),
         ];
         rec.extend(r.outcomes.iter().map(|c| c.to_string()));
-        w.write_record(&rec).map_err(|e| enc(path, e))?;
+        w.write_record(&rec).map_err(|e| Error::encode(path, e))?;
     }
     w.flush().map_err(|e| Error::io(path, e))
 }
 
 /// Write `paired.csv`.
 pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| enc(path, e))?;
+    let mut w = csv::Writer::from_path(path).map_err(|e| Error::encode(path, e))?;
     for r in &s.paired {
-        w.serialize(r).map_err(|e| enc(path, e))?;
+        w.serialize(r).map_err(|e| Error::encode(path, e))?;
     }
     w.flush().map_err(|e| Error::io(path, e))
 }

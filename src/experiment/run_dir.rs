@@ -335,32 +335,19 @@ pub fn utc_timestamp(t: SystemTime) -> String {
     )
 }
 
-fn decode(path: &Path, message: impl Into<String>) -> Error {
-    Error::Decode {
-        path: path.to_path_buf(),
-        message: message.into(),
-    }
-}
-
-fn encode(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Encode {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 /// Read `dir/run.json`.
 pub fn read_info(dir: &Path) -> Result<RunInfo> {
     let path = dir.join(RUN_JSON);
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    serde_json::from_str(&text).map_err(|e| decode(&path, format!("not a valid run.json: {e}")))
+    serde_json::from_str(&text)
+        .map_err(|e| Error::decode(&path, format!("not a valid run.json: {e}")))
 }
 
 /// Write `dir/run.json` atomically (a temporary file, then rename).
 pub fn write_info(dir: &Path, info: &RunInfo) -> Result<()> {
     let path = dir.join(RUN_JSON);
     let tmp = path.with_extension("json.tmp");
-    let text = serde_json::to_string_pretty(info).map_err(|e| encode(&tmp, e))?;
+    let text = serde_json::to_string_pretty(info).map_err(|e| Error::encode(&tmp, e))?;
     std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, e))
 }
@@ -398,10 +385,10 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
     let mut rdr = csv::Reader::from_reader(&bytes[..end]);
     let headers = rdr
         .headers()
-        .map_err(|e| decode(path, format!("row 1: {e}")))?
+        .map_err(|e| Error::decode(path, format!("row 1: {e}")))?
         .clone();
     if end > 0 && !headers.iter().eq(EpisodeRecord::COLUMNS) {
-        return Err(decode(
+        return Err(Error::decode(
             path,
             format!(
                 "row 1: not the episodes.csv header; expected {}",
@@ -411,11 +398,11 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
     }
     let mut rows = Vec::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|e| decode(path, e.to_string()))?;
+        let rec = rec.map_err(|e| Error::decode(path, e.to_string()))?;
         let line = rec.position().map_or(0, |p| p.line());
         let record: EpisodeRecord = rec
             .deserialize(Some(&headers))
-            .map_err(|e| decode(path, format!("row {line}: {}", deser_message(&e, &rec))))?;
+            .map_err(|e| Error::decode(path, format!("row {line}: {}", deser_message(&e, &rec))))?;
         rows.push(CsvRow {
             at: format!("{} row {line}", path.display()),
             record,
@@ -472,11 +459,11 @@ pub fn write_rows(path: &Path, rows: &[EpisodeRecord]) -> Result<()> {
         let mut w = csv::WriterBuilder::new()
             .has_headers(false)
             .from_path(&tmp)
-            .map_err(|e| encode(&tmp, e))?;
+            .map_err(|e| Error::encode(&tmp, e))?;
         w.write_record(EpisodeRecord::COLUMNS)
-            .map_err(|e| encode(&tmp, e))?;
+            .map_err(|e| Error::encode(&tmp, e))?;
         for r in rows {
-            w.serialize(r).map_err(|e| encode(&tmp, e))?;
+            w.serialize(r).map_err(|e| Error::encode(&tmp, e))?;
         }
         w.flush().map_err(|e| Error::io(&tmp, e))?;
     }
@@ -505,7 +492,7 @@ impl RowAppender {
             .from_writer(file);
         if fresh {
             w.write_record(EpisodeRecord::COLUMNS)
-                .map_err(|e| encode(path, e))?;
+                .map_err(|e| Error::encode(path, e))?;
             w.flush().map_err(|e| Error::io(path, e))?;
         }
         Ok(Self {
@@ -517,7 +504,9 @@ impl RowAppender {
     /// Append `rows` and flush them to the file.
     pub fn append<'a>(&mut self, rows: impl IntoIterator<Item = &'a EpisodeRecord>) -> Result<()> {
         for r in rows {
-            self.w.serialize(r).map_err(|e| encode(&self.path, e))?;
+            self.w
+                .serialize(r)
+                .map_err(|e| Error::encode(&self.path, e))?;
         }
         self.w.flush().map_err(|e| Error::io(&self.path, e))
     }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use super::{create, encode_err};
+use super::create;
 use crate::error::{Error, Result};
 use crate::pipeline::{EpisodeOutput, FrameRecord, Model};
 
@@ -35,9 +35,10 @@ pub fn write_png16(path: &Path, w: u32, h: u32, data: &[u16]) -> Result<()> {
     let mut enc = png::Encoder::new(create(path)?, w, h);
     enc.set_color(png::ColorType::Grayscale);
     enc.set_depth(png::BitDepth::Sixteen);
-    let mut wr = enc.write_header().map_err(|e| encode_err(path, e))?;
+    let mut wr = enc.write_header().map_err(|e| Error::encode(path, e))?;
     let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
-    wr.write_image_data(&bytes).map_err(|e| encode_err(path, e))
+    wr.write_image_data(&bytes)
+        .map_err(|e| Error::encode(path, e))
 }
 
 /// Colours of the segmentation palette, indexed by [`Label`].
@@ -56,8 +57,9 @@ pub fn write_png_labels(path: &Path, w: u32, h: u32, labels: &[u8]) -> Result<()
     enc.set_color(png::ColorType::Indexed);
     enc.set_depth(png::BitDepth::Eight);
     enc.set_palette(PALETTE.iter().flatten().copied().collect::<Vec<u8>>());
-    let mut wr = enc.write_header().map_err(|e| encode_err(path, e))?;
-    wr.write_image_data(labels).map_err(|e| encode_err(path, e))
+    let mut wr = enc.write_header().map_err(|e| Error::encode(path, e))?;
+    wr.write_image_data(labels)
+        .map_err(|e| Error::encode(path, e))
 }
 
 /// Write points as an ASCII PLY with float x, y, z.
@@ -74,7 +76,7 @@ pub fn write_ply(path: &Path, points: &[[f32; 3]]) -> Result<()> {
 /// Write a JSON value, pretty-printed.
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
     let mut f = create(path)?;
-    serde_json::to_writer_pretty(&mut f, value).map_err(|e| encode_err(path, e))?;
+    serde_json::to_writer_pretty(&mut f, value).map_err(|e| Error::encode(path, e))?;
     writeln!(f).map_err(|e| Error::io(path, e))
 }
 
@@ -134,7 +136,7 @@ pub fn dump_frames(model: &Model, dir: &Path, out: &EpisodeOutput) -> Result<()>
             .find(|f| f.purpose == crate::pipeline::CapturePurpose::Fresh);
         let name = |f: Option<&FrameRecord>| f.map(|f| format!("frame_{}_cloud.ply", f.index));
         let mut v =
-            serde_json::to_value(r).map_err(|e| encode_err(&dir.join("retarget.json"), e))?;
+            serde_json::to_value(r).map_err(|e| Error::encode(dir.join("retarget.json"), e))?;
         v["stale_cloud"] = json!(name(stale));
         v["fresh_cloud"] = json!(name(fresh));
         write_json(&dir.join("retarget.json"), &v)?;

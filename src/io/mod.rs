@@ -16,11 +16,3 @@ fn create(path: &Path) -> Result<BufWriter<File>> {
         File::create(path).map_err(|e| Error::io(path, e))?,
     ))
 }
-
-/// An encoding error of the file at `path`.
-fn encode_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Encode {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}

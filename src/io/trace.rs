@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use super::{create, encode_err};
+use super::create;
 use crate::error::{Error, Result};
 use crate::pipeline::TraceRow;
 
@@ -36,7 +36,7 @@ pub const TRACE_HEADER: [&str; 22] = [
 pub fn write_trace_csv(path: &Path, rows: &[TraceRow]) -> Result<()> {
     let mut w = csv::Writer::from_writer(create(path)?);
     w.write_record(TRACE_HEADER)
-        .map_err(|e| encode_err(path, e))?;
+        .map_err(|e| Error::encode(path, e))?;
     for r in rows {
         let mut rec: Vec<String> = Vec::with_capacity(TRACE_HEADER.len());
         rec.push(format!("{}", r.t_s));
@@ -49,7 +49,7 @@ pub fn write_trace_csv(path: &Path, rows: &[TraceRow]) -> Result<()> {
         rec.push(r.cube_yaw.to_string());
         rec.push(r.contact.to_string());
         rec.push(r.tick.to_string());
-        w.write_record(&rec).map_err(|e| encode_err(path, e))?;
+        w.write_record(&rec).map_err(|e| Error::encode(path, e))?;
     }
     w.flush().map_err(|e| Error::io(path, e))
 }
