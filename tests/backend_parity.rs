@@ -252,11 +252,7 @@ mod suite {
             };
             let a = cube(Vector3::new(0.0, 0.0, 0.02), &mut rng);
             let c = cube(Vector3::new(0.01 * trial as f64, -0.005, 0.02), &mut rng);
-            let p = ulag::perception::icp::IcpParams {
-                max_dist: m.cfg.icp.max_dist_m,
-                max_iters: 30,
-                tolerance: 1e-6,
-            };
+            let p = ulag::perception::icp::IcpParams::from_config(&m.cfg.icp);
             let x = ulag::perception::icp::register(&ReferenceBackend, a.clone(), c.clone(), p)
                 .unwrap();
             let y = ulag::perception::icp::register(b, a, c, p).unwrap();

@@ -46,7 +46,7 @@ fn const_u32(file: &str, name: &str) -> u32 {
 #[test]
 fn shared_constants_agree_with_rust() {
     let shared: [(&str, &str, u32); 9] = [
-        // The correspondence kernel walks trees built with icp::KD_GPU_LEAF.
+        // The correspondence kernel walks trees built with kdtree::KD_GPU_LEAF.
         (
             "nn.wgsl",
             "LEAF",
@@ -66,6 +66,12 @@ fn shared_constants_agree_with_rust() {
     for (file, name, rust) in shared {
         assert_eq!(const_u32(file, name), rust, "{file}: const {name} vs Rust");
     }
+    // The kernel's own rule: four particle slots per invocation fill PMAX.
+    assert_eq!(
+        4 * const_u32("pf.wgsl", "WG"),
+        const_u32("pf.wgsl", "PMAX"),
+        "pf.wgsl: PMAX vs 4 × WG"
+    );
 }
 
 /// The kernels name the kinds, not their numbers: no bare `p.kind == <literal>`.

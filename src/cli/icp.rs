@@ -29,10 +29,11 @@ impl IcpCmd {
         }
         let src = ulag::io::ply::read_points(&self.source)?;
         let tgt = ulag::io::ply::read_points(&self.target)?;
+        // Open3D's convergence tolerance, as the grid's default `icp.tolerance`.
         let params = ulag::perception::icp::IcpParams {
             max_dist,
             max_iters: self.max_iter,
-            tolerance: 1e-6,
+            ..ulag::perception::icp::IcpParams::from_config(&ulag::Config::default().icp)
         };
         let r = ulag::perception::icp::register(&ulag::backend::CpuBackend, src, tgt, params)?;
         println!("{}", serde_json::to_string_pretty(&r)?);

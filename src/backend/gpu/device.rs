@@ -44,10 +44,16 @@ pub fn compute_instance() -> wgpu::Instance {
     if !quiet {
         return wgpu::Instance::new(desc);
     }
+    /// Removes the variable again when dropped, on return or on a panic inside wgpu.
+    struct Unset;
+    impl Drop for Unset {
+        fn drop(&mut self) {
+            std::env::remove_var(NO_DEVICE_SELECT);
+        }
+    }
     std::env::set_var(NO_DEVICE_SELECT, "1");
-    let instance = wgpu::Instance::new(desc);
-    std::env::remove_var(NO_DEVICE_SELECT);
-    instance
+    let _unset = Unset;
+    wgpu::Instance::new(desc)
 }
 
 /// The env variable that names the adapter to take (a case-insensitive part of its name).
