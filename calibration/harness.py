@@ -393,13 +393,20 @@ def mm_range(lo, hi, step):
     return [k / 1000.0 for k in range(lo, hi + 1, step)]
 
 
+def depth_cases():
+    """Family a's grasp-depth variant: yaw 0, grasp depths from 8 mm above the top face to 1 mm
+    below it (2 mm is the main variant), at a few offsets: how little pad height holds the cube."""
+    return [("grasp", (dx, dy, 0, "independent", k / 1000.0, "ramp"))
+            for k in range(-8, 2) for dy in (0.0, 0.01) for dx in (0.0, 0.01, 0.02)]
+
+
 def family_cases(fam: str, quick: bool = False):
     if fam == "a":
         offs = mm_range(-30, 30, 5)
         return [("grasp", (dx, dy, yaw, fingers, appr, grip))
                 for fingers, appr, grip in (("independent", APPROACH, "ramp"), ("independent", 0.012, "ramp"),
                                             ("coupled", APPROACH, "ramp"), ("independent", APPROACH, "full"))
-                for yaw in (0, 15, 30, 45) for dy in offs for dx in offs]
+                for yaw in (0, 15, 30, 45) for dy in offs for dx in offs] + depth_cases()
     if fam == "b":
         return [("descent", (dx, dy, yaw)) for yaw in (0, 15, 30, 45)
                 for dy in mm_range(-70, 70, 5) for dx in mm_range(-40, 40, 5)]

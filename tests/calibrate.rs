@@ -1,7 +1,7 @@
 //! `ulag calibrate` against the committed PyBullet tables (`assets/calibration/`): every case
-//! of the matching protocol is compared, per family and split, and the files are written.
-//! (The agreement targets are not asserted here yet: today's contact model does not
-//! reach them; the numbers are in the README's Fidelity section.)
+//! of the matching protocol is compared, per family and split, and the files are written;
+//! the held-out agreement is held to the targets where the model reaches them and to
+//! today's measured level where it does not (README "Fidelity").
 
 use std::path::Path;
 use std::process::Command;
@@ -50,6 +50,14 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
             ("approach_m", "0.002"),
         ],
     );
+    let all_grasps = rows_per_split(
+        &tables.join("grasp.csv"),
+        &[("fingers", "independent"), ("grip", "ramp")],
+    );
+    let stale = rows_per_split(
+        &tables.join("stale_grasp.csv"),
+        &[("fingers", "independent")],
+    );
     let descent = rows_per_split(&tables.join("descent.csv"), &[]);
     let sweep = rows_per_split(&tables.join("sweep.csv"), &[("speed_m_s", "0.3")]);
     assert!(sweep.0 == 0 && sweep.1 > 100, "{sweep:?}");
@@ -81,10 +89,39 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
         assert!(len > 1000, "{f}: {len} bytes");
     }
     let compared = csv::Reader::from_path(&cases).unwrap().records().count();
+    assert!(stale.1 > 100, "{stale:?}");
     assert_eq!(
         compared,
-        grasp.0 + grasp.1 + descent.0 + descent.1 + sweep.1
+        all_grasps.0 + all_grasps.1 + descent.0 + descent.1 + sweep.1 + stale.1
     );
+}
+
+#[test]
+fn held_out_agreement_meets_the_targets_it_reaches() {
+    use ulag::experiment::calibrate::{agreement, compare_cases};
+    let tables = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calibration");
+    let report = agreement(&compare_cases(&ulag::Config::default(), &tables).unwrap());
+    let held = |family: &'static str| &report[&(family, "held_out".to_string())];
+    let push_median_mm = |family| held(family).push_median_worst_m().unwrap().0 * 1e3;
+    // The targets: ≥ 95 % outcome agreement on held-out grasps (yaw 15–45°), at the
+    // nominal depth and at the others, and on the premature closures' second tries.
+    for family in ["grasp", "grasp_depth", "stale_grasp"] {
+        assert!(held(family).rate() >= 0.95, "{family}: {:?}", held(family));
+    }
+    // Push distances within 3 mm median: descents and the premature closures.
+    for family in ["descent", "stale_grasp"] {
+        let m = push_median_mm(family);
+        assert!(m <= 3.0, "{family}: median push error {m} mm");
+    }
+    // Not reached (README "Fidelity"): held-out descents agree 93.6 % (target 95 %), sweeps
+    // err 6.1 mm median (target 3 mm). Held at today's level so that they cannot regress.
+    assert!(
+        held("descent").rate() >= 0.935,
+        "{:?}",
+        held("descent").rate()
+    );
+    let m = push_median_mm("sweep");
+    assert!(m <= 6.5, "sweep: median push error {m} mm");
 }
 
 #[test]

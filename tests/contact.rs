@@ -1,8 +1,8 @@
-//! The contact model's four behaviours: landing on the top, pushing sideways, capturing a
-//! centred cube, and not capturing an off-centre one.
+//! The contact model's behaviours: landing on the top, sliding off an edge, pushing sideways
+//! and coasting, capturing a centred cube, not capturing an off-centre one, yawed cubes.
 
-use nalgebra::Vector3;
-use ulag::sim::contact::{step, GraspEvent, HandState};
+use nalgebra::{Vector2, Vector3};
+use ulag::sim::contact::{step, ContactStep, GraspEvent, HandState};
 use ulag::sim::scene::CubePose;
 use ulag::Config;
 
@@ -13,13 +13,19 @@ fn cube() -> CubePose {
     }
 }
 
-#[test]
-fn finger_lowered_onto_the_top_stops_on_it() {
-    let cfg = Config::default();
+/// One step from rest (no push velocity carried in).
+fn step1(cfg: &Config, prev: &HandState, new: &HandState, c: &mut CubePose) -> ContactStep {
+    step(cfg, prev, new, c, &mut Vector2::zeros())
+}
+
+/// The EE y at which the −y pad's footprint overlaps the cube's +y edge by `ov` (m).
+fn ee_y_for_overlap(cfg: &Config, ov: f64) -> f64 {
+    cfg.gripper.max_width_m / 2.0 + cfg.gripper.pad_thickness_m + 0.02 - ov
+}
+
+/// Lower the open hand at `ee_y` from just above to just below the top landing height.
+fn descend(cfg: &Config, ee_y: f64, c: &mut CubePose) -> ContactStep {
     let w = cfg.gripper.max_width_m;
-    // EE offset along y so that one finger (at y = ee_y − w/2 − r) sits over the cube's middle.
-    let ee_y = w / 2.0 + cfg.gripper.finger_radius_m;
-    let mut c = cube();
     let tip = cfg.gripper.finger_tip_below_ee_m;
     let prev = HandState {
         ee: Vector3::new(0.0, ee_y, 0.04 + tip + 0.001),
@@ -29,7 +35,16 @@ fn finger_lowered_onto_the_top_stops_on_it() {
         ee: Vector3::new(0.0, ee_y, 0.04 + tip - 0.002),
         width: w,
     };
-    let s = step(&cfg, &prev, &new, &mut c);
+    step1(cfg, &prev, &new, c)
+}
+
+#[test]
+fn finger_lowered_onto_the_top_stops_on_it() {
+    let cfg = Config::default();
+    let tip = cfg.gripper.finger_tip_below_ee_m;
+    // The −y pad fully over the top face.
+    let mut c = cube();
+    let s = descend(&cfg, ee_y_for_overlap(&cfg, 0.014), &mut c);
     let floor = s.ee_z_floor.expect("the finger lands on the top");
     assert!(
         (floor - (0.04 + tip)).abs() < 1e-12,
@@ -40,15 +55,32 @@ fn finger_lowered_onto_the_top_stops_on_it() {
 }
 
 #[test]
-fn finger_swept_sideways_into_the_cube_pushes_it() {
+fn a_pad_over_the_edge_slides_off_and_kicks_the_cube() {
+    let cfg = Config::default();
+    // 3 mm of pad over the edge (≤ edge_slip_m): the pad slides down beside the cube and
+    // pushes it away by the overlap plus the measured kick.
+    let mut c = cube();
+    let s = descend(&cfg, ee_y_for_overlap(&cfg, 0.003), &mut c);
+    assert!(s.ee_z_floor.is_none());
+    let want = 0.003 + cfg.contact.slide_kick_m;
+    assert!((s.push_m - want).abs() < 1e-12, "{} vs {want}", s.push_m);
+    assert!(
+        (c.center.y + want).abs() < 1e-12,
+        "pushed along −y: {:?}",
+        c.center
+    );
+}
+
+#[test]
+fn finger_swept_sideways_into_the_cube_pushes_it_then_it_coasts() {
     let cfg = Config::default();
     let w = cfg.gripper.max_width_m;
-    let r = cfg.gripper.finger_radius_m;
-    let off = w / 2.0 + r;
-    // Low sweep along world y (the finger axis): the −y finger drives into the cube's +y face.
+    let off = w / 2.0;
+    // Low sweep along world y (the closing axis): the −y pad's outer face drives into the
+    // cube's +y face.
     let z = 0.02 + cfg.gripper.finger_tip_below_ee_m;
     let mut c = cube();
-    let y0 = off + 0.02 + r + 0.001;
+    let y0 = off + cfg.gripper.pad_thickness_m + 0.02 + 0.001;
     let prev = HandState {
         ee: Vector3::new(0.0, y0, z),
         width: w,
@@ -57,24 +89,26 @@ fn finger_swept_sideways_into_the_cube_pushes_it() {
         ee: Vector3::new(0.0, y0 - 0.004, z),
         width: w,
     };
-    let s = step(&cfg, &prev, &new, &mut c);
+    let mut v = Vector2::zeros();
+    let s = step(&cfg, &prev, &new, &mut c, &mut v);
     assert!(s.ee_z_floor.is_none());
+    assert!((s.push_m - 0.003).abs() < 1e-12, "pushed {} m", s.push_m);
     assert!(
-        s.push_m > 0.0025 && s.push_m < 0.0035,
-        "pushed {} m",
-        s.push_m
-    );
-    assert!(
-        c.center.y < -0.0025,
-        "the cube moves along −y: {:?}",
+        (c.center.y + 0.003).abs() < 1e-12,
+        "along −y: {:?}",
         c.center
     );
     assert_eq!(c.center.z, 0.02, "pushes never lift or sink the cube");
-    // After the push the finger just touches the face: a second identical step does nothing.
-    let mut again = c;
-    let s2 = step(&cfg, &new, &new, &mut again);
-    assert!(s2.push_m < 1e-9);
-    // A sweep along x straddles the cube: the fingers pass on either side.
+    // The hand moved 4 mm in a tick: the cube now slides at 0.4 m/s along −y.
+    assert!((v.y + 0.004 / cfg.dt()).abs() < 1e-9 && v.x == 0.0, "{v:?}");
+    // The hand stops: the cube coasts on v² / (2 μ g).
+    let y1 = c.center.y;
+    let s2 = step(&cfg, &new, &new, &mut c, &mut v);
+    let coast = 0.4f64.powi(2) / (2.0 * cfg.contact.cube_table_friction * 9.81);
+    assert!((s2.push_m - coast).abs() < 1e-9, "{} vs {coast}", s2.push_m);
+    assert!((c.center.y - (y1 - coast)).abs() < 1e-9);
+    assert_eq!(v, Vector2::zeros(), "the coast ends the slide");
+    // A sweep along x straddles the cube: the pads pass on either side.
     let mut c = cube();
     let prev = HandState {
         ee: Vector3::new(0.05, 0.0, z),
@@ -84,7 +118,7 @@ fn finger_swept_sideways_into_the_cube_pushes_it() {
         ee: Vector3::new(0.0, 0.0, z),
         width: w,
     };
-    let s = step(&cfg, &prev, &new, &mut c);
+    let s = step1(&cfg, &prev, &new, &mut c);
     assert_eq!(s.push_m, 0.0);
     assert_eq!(c, cube());
 }
@@ -94,7 +128,7 @@ fn close_at(cfg: &Config, ee: Vector3<f64>, c: &mut CubePose) -> Option<GraspEve
     let mut w = cfg.gripper.max_width_m;
     while w > 0.0 {
         let nw = (w - 0.002).max(0.0);
-        let s = step(
+        let s = step1(
             cfg,
             &HandState { ee, width: w },
             &HandState { ee, width: nw },
@@ -109,7 +143,7 @@ fn close_at(cfg: &Config, ee: Vector3<f64>, c: &mut CubePose) -> Option<GraspEve
 }
 
 #[test]
-fn closing_captures_a_centred_cube_but_not_one_3cm_off_along_x() {
+fn closing_captures_within_the_pad_band_and_pinches_beyond_it() {
     let cfg = Config::default();
     let z = 0.04 - cfg.offsets.approach_m;
     let mut c = cube();
@@ -122,24 +156,47 @@ fn closing_captures_a_centred_cube_but_not_one_3cm_off_along_x() {
         c.center.y.abs() < 1e-12,
         "the pads centre the cube between them"
     );
-    let mut c = cube();
-    let e = close_at(&cfg, Vector3::new(0.03, 0.0, z), &mut c);
-    assert_ne!(
-        e,
-        Some(GraspEvent::Captured),
-        "3 cm off along x is not a grasp"
-    );
-    // 1.5 cm off: the finger axes lie 5 mm inside the face, less than the 6 mm required.
+    // Half a cube off along x (2 cm): the 8.7 mm half-pad still covers 8.7 mm of the face.
     let mut c = cube();
     assert_eq!(
-        close_at(&cfg, Vector3::new(0.015, 0.0, z), &mut c),
+        close_at(&cfg, Vector3::new(0.02, 0.0, z), &mut c),
+        Some(GraspEvent::Captured)
+    );
+    // 2.5 cm off: 3.7 mm of face under the pads, below the 6.2 mm patch: an edge pinch that
+    // squeezes the cube out along +x, clear of the pads.
+    let mut c = cube();
+    assert_eq!(
+        close_at(&cfg, Vector3::new(-0.025, 0.0, z), &mut c),
         Some(GraspEvent::EdgePinch)
     );
-    // Too high: the pads overlap the cube by 5 mm only.
+    assert!(c.center.x > 0.0, "{:?}", c.center);
+    // Too high: the pads overlap the cube by 3 mm only.
     let mut c = cube();
-    let high = 0.04 - 0.005 + cfg.gripper.finger_tip_below_ee_m;
+    let high = 0.04 - 0.003 + cfg.gripper.finger_tip_below_ee_m;
     assert_eq!(
         close_at(&cfg, Vector3::new(0.0, 0.0, high), &mut c),
         Some(GraspEvent::UnderReach)
+    );
+}
+
+#[test]
+fn a_cube_at_45_degrees_is_held_by_its_corners_only_near_the_pad_centre() {
+    let cfg = Config::default();
+    let z = 0.04 - cfg.offsets.approach_m;
+    let diamond = || CubePose {
+        yaw: std::f64::consts::FRAC_PI_4,
+        ..cube()
+    };
+    // Corner within 5 mm of the pad centre: a 9 mm patch (2 × penetration), captured.
+    let mut c = diamond();
+    assert_eq!(
+        close_at(&cfg, Vector3::new(0.005, 0.0, z), &mut c),
+        Some(GraspEvent::Captured)
+    );
+    // 1 cm: the corner lies outside the 8.7 mm half-pad; the pad edge meets the slanted face.
+    let mut c = diamond();
+    assert_eq!(
+        close_at(&cfg, Vector3::new(0.01, 0.0, z), &mut c),
+        Some(GraspEvent::EdgePinch)
     );
 }

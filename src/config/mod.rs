@@ -150,11 +150,21 @@ pub struct GripperConfig {
     pub max_width_m: f64,
     /// Opening/closing speed of the pad gap (m/s).
     pub speed_m_s: f64,
-    /// Finger radius (m): fingers are vertical cylinders. Table I: 7.5 mm.
+    /// The paper's "finger radius" (m), a parameter of its two-stage test only (Table I:
+    /// 7.5 mm): the direct path is refused where a disc of this radius plus
+    /// `two_stage.side_proximity_m` at a finger would touch the cube. Contact and rendering
+    /// use the pad geometry below.
     pub finger_radius_m: f64,
+    /// Half width of a finger pad along the hand x axis (world x when top-down; m). Panda
+    /// (`meshes/collision/finger.obj` at the tip, as PyBullet collides with it): 8.7 mm.
+    pub pad_half_width_m: f64,
+    /// Thickness of a finger along the closing axis (hand y, world y top-down), from its inner
+    /// pad face outwards (m). Panda collision mesh at the tip: 14 mm.
+    pub pad_thickness_m: f64,
     /// Finger length from tip to the hand (m).
     pub finger_length_m: f64,
-    /// How far the finger tips reach below the EE (grasp-frame) point (m).
+    /// How far the finger tips reach below the EE (grasp-frame) point (m). Panda
+    /// (`panda_grasptarget` and the finger collision mesh, measured in PyBullet): 7.25 mm.
     pub finger_tip_below_ee_m: f64,
     /// Half extents of the hand box (x, y, z; m), in the EE frame; the box sits on the
     /// finger tops. Each in 0.005 ..= 0.3 m.
@@ -167,8 +177,10 @@ impl Default for GripperConfig {
             max_width_m: 0.08,
             speed_m_s: 0.2,
             finger_radius_m: 0.0075,
+            pad_half_width_m: 0.0087,
+            pad_thickness_m: 0.014,
             finger_length_m: 0.05,
-            finger_tip_below_ee_m: 0.02,
+            finger_tip_below_ee_m: 0.00725,
             hand_half_extents_m: [0.03, 0.1, 0.03],
         }
     }
@@ -365,15 +377,34 @@ impl SensorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContactConfig {
-    /// Closing captures the cube only if each finger's axis lies at least this far inside
-    /// the cube's face along the hand x axis (m); less, but touching, is an edge pinch.
-    pub capture_min_overlap_x_m: f64,
-    /// ... and the finger overlaps the cube by at least this much in z (m); less is an
-    /// under-reach.
+    /// How far the squeezed pads sink into the cube's outline (m): the depth of the contact
+    /// patch on each pad. Measured in PyBullet (panda-gym's finger contact stiffness): a
+    /// centred grasp closes to a 30.9 mm gap on the 40 mm cube, 4.5 mm per pad.
+    pub pad_penetration_m: f64,
+    /// Closing captures the cube only if, on both pads, the patch where the cube's outline
+    /// lies within `pad_penetration_m` of its extreme (along world y, inside the pad's x
+    /// band) is at least this long along world x (m); less, but touching, is an edge pinch.
+    /// Fit: the yaw-0° PyBullet grasps allow 3.7 ..= 8.7 mm (the face left under the pad at
+    /// 25 and 20 mm offsets); 6.2 mm is the middle.
+    pub capture_min_patch_m: f64,
+    /// ... and the pads overlap the cube by at least this much in z (m); less is an
+    /// under-reach (the pads slip over the top). Fit: PyBullet's grasp-depth variant holds
+    /// the cube with 5.0 mm of pad on its sides and drops it with 4.0 mm; 4.5 mm between.
     pub capture_min_overlap_z_m: f64,
-    /// A finger descending onto the cube whose horizontal overlap with the cube is at most
-    /// this slides off and pushes the cube instead of landing on its top (m).
+    /// A finger descending onto the cube whose footprint overlaps the cube's by at most this
+    /// (the minimal separating translation, m) slides off and pushes the cube instead of
+    /// landing on its top. Fit: every value in 5.1 ..= 8 mm gives the best agreement on the
+    /// yaw-0° PyBullet descents (93.9 %); 6.5 mm is the middle.
     pub edge_slip_m: f64,
+    /// A pad that slides off the cube's edge while descending kicks the cube this much
+    /// further than the overlap along its push (m). Measured: the median, over the yaw-0°
+    /// slide-offs of the PyBullet descent table (fit split), of PyBullet's push minus the
+    /// overlap: 2.5 mm.
+    pub slide_kick_m: f64,
+    /// Coulomb friction between the cube and the table: a pushed cube coasts
+    /// v² / (2 μ g) once the hand stops touching it. panda-gym: lateral friction 0.5 on the
+    /// cube and on the table, combined by Bullet as their product, 0.25.
+    pub cube_table_friction: f64,
     /// A lateral push larger than this (m, summed over the episode) is a side-contact event.
     pub push_event_m: f64,
     /// A descent blocked on the cube's top this many consecutive ticks (outside the lag)
@@ -384,9 +415,12 @@ pub struct ContactConfig {
 impl Default for ContactConfig {
     fn default() -> Self {
         Self {
-            capture_min_overlap_x_m: 0.006,
-            capture_min_overlap_z_m: 0.010,
-            edge_slip_m: 0.004,
+            pad_penetration_m: 0.0045,
+            capture_min_patch_m: 0.0062,
+            capture_min_overlap_z_m: 0.0045,
+            edge_slip_m: 0.0065,
+            slide_kick_m: 0.0025,
+            cube_table_friction: 0.25,
             push_event_m: 0.001,
             jam_abort_ticks: 50,
         }

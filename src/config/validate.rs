@@ -53,8 +53,15 @@ impl Config {
             "metres (above the cube centre)",
         )?;
         range(
-            "contact.capture_min_overlap_x_m",
-            k.capture_min_overlap_x_m,
+            "contact.capture_min_patch_m",
+            k.capture_min_patch_m,
+            0.0,
+            a,
+            "metres (up to the cube edge)",
+        )?;
+        range(
+            "contact.pad_penetration_m",
+            k.pad_penetration_m,
             0.0,
             a / 2.0,
             "metres (up to half the cube edge)",
@@ -235,6 +242,20 @@ impl GripperConfig {
             "metres",
         )?;
         range(
+            "gripper.pad_half_width_m",
+            self.pad_half_width_m,
+            0.001,
+            0.05,
+            "metres",
+        )?;
+        range(
+            "gripper.pad_thickness_m",
+            self.pad_thickness_m,
+            0.001,
+            0.05,
+            "metres",
+        )?;
+        range(
             "gripper.finger_length_m",
             self.finger_length_m,
             0.01,
@@ -407,8 +428,15 @@ impl ContactConfig {
     pub fn validate(&self) -> Result<()> {
         let most = CUBE_EDGE_MAX_M;
         range(
-            "contact.capture_min_overlap_x_m",
-            self.capture_min_overlap_x_m,
+            "contact.capture_min_patch_m",
+            self.capture_min_patch_m,
+            0.0,
+            most,
+            "metres",
+        )?;
+        range(
+            "contact.pad_penetration_m",
+            self.pad_penetration_m,
             0.0,
             most / 2.0,
             "metres",
@@ -421,6 +449,20 @@ impl ContactConfig {
             "metres",
         )?;
         range("contact.edge_slip_m", self.edge_slip_m, 0.0, most, "metres")?;
+        range(
+            "contact.slide_kick_m",
+            self.slide_kick_m,
+            0.0,
+            most,
+            "metres",
+        )?;
+        range(
+            "contact.cube_table_friction",
+            self.cube_table_friction,
+            0.01,
+            2.0,
+            "(a friction coefficient)",
+        )?;
         range(
             "contact.push_event_m",
             self.push_event_m,

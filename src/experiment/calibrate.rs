@@ -15,7 +15,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use serde::Deserialize;
 
 use crate::config::Config;
@@ -29,6 +29,8 @@ pub const GRASP_CSV: &str = "grasp.csv";
 pub const DESCENT_CSV: &str = "descent.csv";
 /// The harness's table of sideways sweeps (family c).
 pub const SWEEP_CSV: &str = "sweep.csv";
+/// The harness's table of premature closures and second tries (family d).
+pub const STALE_CSV: &str = "stale_grasp.csv";
 
 /// The harness's threshold for "pushed" (descents sliding off, sweeps): the cube moved more
 /// than this in xy (m).
@@ -97,6 +99,7 @@ struct Bench<'a> {
     event: Option<GraspEvent>,
     floor_hit: bool,
     push_m: f64,
+    push_v: Vector2<f64>,
 }
 
 impl<'a> Bench<'a> {
@@ -117,6 +120,7 @@ impl<'a> Bench<'a> {
             event: None,
             floor_hit: false,
             push_m: 0.0,
+            push_v: Vector2::zeros(),
         }
     }
 
@@ -128,7 +132,7 @@ impl<'a> Bench<'a> {
             self.hand = new;
             return;
         }
-        let step = contact::step(self.cfg, &self.hand, &new, &mut self.cube);
+        let step = contact::step(self.cfg, &self.hand, &new, &mut self.cube, &mut self.push_v);
         if let Some(floor) = step.ee_z_floor {
             self.floor_hit = true;
             new.ee.z = new.ee.z.max(floor);
@@ -165,6 +169,38 @@ impl<'a> Bench<'a> {
         }
     }
 
+    /// From the hover over the current EE xy: descend to `approach` below the top face,
+    /// close, lift 8 cm, hold 0.5 s.
+    fn grasp_here(&mut self, approach: f64) -> GraspResult {
+        let (cfg, ee) = (self.cfg, self.hand.ee);
+        self.move_to(Vector3::new(ee.x, ee.y, cfg.scene.cube_edge_m - approach));
+        let before = self.cube.center;
+        self.grip_to(0.0, 0);
+        let closing_shift_m = [self.cube.center.x - before.x, self.cube.center.y - before.y];
+        let ee = self.hand.ee;
+        self.move_to(Vector3::new(ee.x, ee.y, ee.z + 0.08));
+        self.hold(LIFT_HOLD_S);
+        GraspResult {
+            captured: self.held.is_some() && self.cube.center.z > cfg.scene.cube_edge_m,
+            event: self.event,
+            closing_shift_m,
+        }
+    }
+
+    /// Let go of a held cube: it drops straight onto the table.
+    fn release(&mut self) {
+        if self.held.take().is_some() {
+            self.cube.center.z = self.cfg.scene.cube_edge_m / 2.0;
+        }
+    }
+
+    /// Keep the hand where it is for `secs` (s).
+    fn hold(&mut self, secs: f64) {
+        for _ in 0..(secs / self.cfg.dt()).round() as u32 {
+            self.tick(self.hand);
+        }
+    }
+
     /// Drive the opening to `width` (m) at the gripper's speed, then hold for `settle` ticks.
     fn grip_to(&mut self, width: f64, settle: u32) {
         let dw = self.cfg.gripper.speed_m_s * self.cfg.dt();
@@ -189,29 +225,57 @@ impl<'a> Bench<'a> {
     }
 }
 
-/// Ticks of the 0.5 s hold after the lift.
-fn hold_ticks(cfg: &Config) -> u32 {
-    (0.5 / cfg.dt()).round() as u32
+/// The harness's holds (s): after the lift, after an open descent, after a sweep.
+const LIFT_HOLD_S: f64 = 0.5;
+const DESCENT_HOLD_S: f64 = 0.2;
+const SWEEP_HOLD_S: f64 = 0.3;
+/// The squeeze after the closing ramp (s): the harness closes for 0.6 s, 0.4 s of ramp.
+const SQUEEZE_S: f64 = 0.2;
+
+/// Family a: hover over cube centre + (dx, dy) (m), descend to the grasp depth
+/// `approach_m` below the top face (negative: above it), close, lift 8 cm, hold 0.5 s.
+pub fn grasp_at_offset(
+    cfg: &Config,
+    dx: f64,
+    dy: f64,
+    yaw_rad: f64,
+    approach_m: f64,
+) -> GraspResult {
+    let mut b = Bench::new(cfg, dx, dy, yaw_rad);
+    b.grasp_here(approach_m)
 }
 
-/// Family a: hover over cube centre + (dx, dy) (m), descend to the grasp depth, close, lift
-/// 8 cm, hold 0.5 s.
-pub fn grasp_at_offset(cfg: &Config, dx: f64, dy: f64, yaw_rad: f64) -> GraspResult {
+/// What the premature closure of family d did, and the second try.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaleResult {
+    /// How far the cube was moved by the closure on the stale goal and the re-opening
+    /// (world xy, m).
+    pub displaced_m: f64,
+    /// The re-aimed grasp held the cube after the lift and the hold.
+    pub second: GraspResult,
+}
+
+/// Family d: descend over the stale goal cube centre + (dx, dy) (m) to the grasp depth,
+/// close, re-open where it is, rise to the hover height, then re-aim over the cube's true
+/// centre and grasp there (family a's sequence).
+pub fn stale_grasp(cfg: &Config, dx: f64, dy: f64, yaw_rad: f64) -> StaleResult {
     let mut b = Bench::new(cfg, dx, dy, yaw_rad);
     let top = cfg.scene.cube_edge_m;
+    let hover = top + cfg.offsets.hover_m;
     b.move_to(Vector3::new(dx, dy, top - cfg.offsets.approach_m));
-    let before = b.cube.center;
     b.grip_to(0.0, 0);
-    let closing_shift_m = [b.cube.center.x - before.x, b.cube.center.y - before.y];
+    b.hold(SQUEEZE_S);
+    b.release();
+    b.grip_to(cfg.gripper.max_width_m, 0);
     let ee = b.hand.ee;
-    b.move_to(Vector3::new(ee.x, ee.y, ee.z + 0.08));
-    for _ in 0..hold_ticks(cfg) {
-        b.tick(b.hand);
-    }
-    GraspResult {
-        captured: b.held.is_some() && b.cube.center.z > cfg.scene.cube_edge_m,
-        event: b.event,
-        closing_shift_m,
+    b.move_to(Vector3::new(ee.x, ee.y, hover));
+    let c = b.cube.center;
+    let displaced_m = c.xy().norm();
+    b.move_to(Vector3::new(c.x, c.y, hover));
+    let second = b.grasp_here(cfg.offsets.approach_m);
+    StaleResult {
+        displaced_m,
+        second,
     }
 }
 
@@ -221,6 +285,7 @@ pub fn descent_onto_cube(cfg: &Config, dx: f64, dy: f64, yaw_rad: f64) -> Descen
     let mut b = Bench::new(cfg, dx, dy, yaw_rad);
     let goal_z = cfg.scene.cube_edge_m - cfg.offsets.approach_m;
     b.move_to(Vector3::new(dx, dy, goal_z));
+    b.hold(DESCENT_HOLD_S);
     let moved = b.cube.center.xy().norm();
     let outcome = if b.floor_hit && b.hand.ee.z > goal_z + 1e-3 {
         DescentOutcome::LandsOnTop
@@ -243,6 +308,7 @@ pub fn sweep(cfg: &Config, tip_h: f64, start: [f64; 2], end: [f64; 2]) -> f64 {
     let mut b = Bench::new(cfg, start[0], start[1], 0.0);
     b.hand.ee = Vector3::new(start[0], start[1], z);
     b.move_to(Vector3::new(end[0], end[1], z));
+    b.hold(SWEEP_HOLD_S);
     b.cube.center.xy().norm()
 }
 
@@ -371,21 +437,32 @@ pub fn agreement(cases: &[CaseComparison]) -> Report {
     report
 }
 
-/// Run families a, b and c through ulag's contact model: every case of the harness's tables
-/// in `dir` (of the protocol ulag matches), with ulag's outcome beside PyBullet's.
+/// Run families a, b, c and d through ulag's contact model: every case of the harness's
+/// tables in `dir` (of the protocol ulag matches), with ulag's outcome beside PyBullet's.
+/// Family a's rows at another grasp depth than `offsets.approach_m` (the depth variants)
+/// are reported as `grasp_depth`.
 pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
+    let mut out = grasp_cases(cfg, dir)?;
+    out.extend(descent_cases(cfg, dir)?);
+    out.extend(sweep_cases(cfg, dir)?);
+    out.extend(stale_cases(cfg, dir)?);
+    Ok(out)
+}
+
+/// Family a, the rows of the protocol ulag matches (independent fingers on a ramp).
+fn grasp_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
     let mut out = Vec::new();
-    let approach = cfg.offsets.approach_m;
     for r in read_cases::<CaseRow>(&dir.join(GRASP_CSV))? {
         let same_protocol = r.fingers.as_deref().is_none_or(|f| f == GRASP_FINGERS)
-            && r.grip.as_deref().is_none_or(|g| g == GRASP_GRIP)
-            && r.approach_m.is_none_or(|a| (a - approach).abs() < 1e-9);
+            && r.grip.as_deref().is_none_or(|g| g == GRASP_GRIP);
         let Some(pb) = r.captured.filter(|_| same_protocol) else {
             continue;
         };
-        let u = grasp_at_offset(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
+        let approach = r.approach_m.unwrap_or(cfg.offsets.approach_m);
+        let u = grasp_at_offset(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians(), approach);
+        let nominal = (approach - cfg.offsets.approach_m).abs() < 1e-9;
         out.push(CaseComparison {
-            family: "grasp",
+            family: if nominal { "grasp" } else { "grasp_depth" },
             split: r.split,
             dx_m: r.dx_m,
             dy_m: r.dy_m,
@@ -396,6 +473,48 @@ pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag_push_m: None,
         });
     }
+    Ok(out)
+}
+
+/// One row of the stale-grasp table (family d), the columns compared.
+#[derive(Debug, Clone, Deserialize)]
+struct StaleRow {
+    split: String,
+    fingers: String,
+    dx_m: f64,
+    dy_m: f64,
+    yaw_deg: f64,
+    reopen_disp_m: f64,
+    second_captured: u8,
+}
+
+/// Family d (independent fingers): the second grasp's capture, and how far the premature
+/// closure moved the cube.
+fn stale_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
+    let mut out = Vec::new();
+    for r in read_cases::<StaleRow>(&dir.join(STALE_CSV))? {
+        if r.fingers != GRASP_FINGERS {
+            continue;
+        }
+        let u = stale_grasp(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
+        out.push(CaseComparison {
+            family: "stale_grasp",
+            split: r.split,
+            dx_m: r.dx_m,
+            dy_m: r.dy_m,
+            yaw_deg: r.yaw_deg,
+            pybullet: captured_name(r.second_captured == 1),
+            ulag: captured_name(u.second.captured),
+            pybullet_push_m: Some(r.reopen_disp_m),
+            ulag_push_m: Some(u.displaced_m),
+        });
+    }
+    Ok(out)
+}
+
+/// Family b, the open descents.
+fn descent_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
+    let mut out = Vec::new();
     for r in read_cases::<CaseRow>(&dir.join(DESCENT_CSV))? {
         let pb = r
             .outcome
@@ -420,7 +539,6 @@ pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag_push_m: Some(u.push_m),
         });
     }
-    out.extend(sweep_cases(cfg, dir)?);
     Ok(out)
 }
 
@@ -472,7 +590,7 @@ mod tests {
     #[test]
     fn a_centred_grasp_captures_without_moving_the_cube() {
         let cfg = Config::default();
-        let r = grasp_at_offset(&cfg, 0.0, 0.0, 0.0);
+        let r = grasp_at_offset(&cfg, 0.0, 0.0, 0.0, cfg.offsets.approach_m);
         assert!(r.captured, "{r:?}");
         assert_eq!(r.event, Some(GraspEvent::Captured));
         assert!(r.closing_shift_m[0].abs() < 1e-12 && r.closing_shift_m[1].abs() < 1e-12);
@@ -482,7 +600,7 @@ mod tests {
     fn a_grasp_beside_the_cube_does_not_capture() {
         let cfg = Config::default();
         // 30 mm along x: the finger axes lie outside the 20 mm half face.
-        let r = grasp_at_offset(&cfg, 0.03, 0.0, 0.0);
+        let r = grasp_at_offset(&cfg, 0.03, 0.0, 0.0, cfg.offsets.approach_m);
         assert!(!r.captured, "{r:?}");
         assert_ne!(r.event, Some(GraspEvent::Captured));
     }
@@ -538,7 +656,18 @@ mod tests {
              held_out,y,0.0,0.005,0.3,0.0,-0.1,0.0,0.0,0.08\n",
         )
         .unwrap();
+        std::fs::write(
+            dir.path().join(STALE_CSV),
+            "split,fingers,dx_m,dy_m,yaw_deg,reopen_disp_m,second_captured\n\
+             held_out,independent,0,0,0,0,1\n\
+             held_out,coupled,0,0,0,0,1\n",
+        )
+        .unwrap();
         let r = agreement(&compare_cases(&Config::default(), dir.path()).unwrap());
+        let st = &r[&("stale_grasp", "held_out".to_string())];
+        // The coupled-finger row is another protocol; a centred stale goal is a capture
+        // on the first closing, dropped on re-opening, and captured again.
+        assert_eq!((st.cases, st.agree), (1, 1));
         // Sweeps at 0.1 m/s are another protocol; along x the open fingers straddle the cube,
         // along y the leading finger pushes it.
         let sw = &r[&("sweep", "held_out".to_string())];

@@ -86,6 +86,7 @@ impl BatchState {
                     ignore_until_open: false,
                     close_event: None,
                     blocked_ticks: 0,
+                    push_v: [0.0; 2],
                 })
                 .collect(),
             task: vec![TaskState::new(); n],

@@ -1,6 +1,6 @@
 //! Stage 4, contact: landing, closing and pushes against the cube; a captured cube follows.
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
 
 use crate::pipeline::batch::BatchState;
@@ -34,7 +34,9 @@ fn cube_contact(model: &Model, env: &mut ContactEnv<'_>, tick: u32) -> bool {
         ee: Vector3::from(robot.ee),
         width: robot.width,
     };
-    let step = contact::step(cfg, &prev, &new, &mut cube.pose);
+    let mut push_v = Vector2::from(cube.push_v);
+    let step = contact::step(cfg, &prev, &new, &mut cube.pose, &mut push_v);
+    cube.push_v = push_v.into();
     let mut blocked = false;
     if let Some(floor) = step.ee_z_floor {
         blocked = true;

@@ -375,7 +375,16 @@ pub(crate) fn active_target(
         }
         Some(Step::WaitGripper { phase }) => {
             task.phase = *phase;
-            None
+            // While closing, the servo keeps regulating to the grasp waypoint it arrived at
+            // (within the direct-grasp tolerance), as the calibration harness's grasp does.
+            if *phase == Phase::Close {
+                task.steps[..task.at].iter().rev().find_map(|s| match s {
+                    Step::Move { goal, .. } => Some(*goal),
+                    _ => None,
+                })
+            } else {
+                None
+            }
         }
         _ => None,
     }
@@ -401,6 +410,7 @@ fn fire_trigger(model: &Model, env: &mut FsmEnv<'_>, tick: u32) {
     if !cube.held {
         cube.pose.center.x += spec.shift_m * env.shift_dir.cos();
         cube.pose.center.y += spec.shift_m * env.shift_dir.sin();
+        cube.push_v = [0.0; 2];
     }
 }
 

@@ -39,6 +39,9 @@ pub struct CubeState {
     pub close_event: Option<crate::sim::contact::GraspEvent>,
     /// Consecutive ticks the descent was blocked on the cube's top.
     pub blocked_ticks: u32,
+    /// The cube's velocity from a push in the last tick (world xy, m/s): it coasts on once
+    /// the hand lets go ([`crate::sim::contact::step`]).
+    pub push_v: [f64; 2],
 }
 
 /// Why a capture is taken.

@@ -8,7 +8,6 @@ use serde::Serialize;
 use super::Goals;
 use crate::config::Config;
 use crate::sim::contact;
-use crate::sim::scene::CubePose;
 
 /// Why two-stage waypointing fired (or did not).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -58,10 +57,7 @@ pub fn two_stage_decision(
     let half = cfg.scene.cube_edge_m / 2.0;
     let top = est[2] + half;
     let r = cfg.gripper.finger_radius_m + cfg.two_stage.side_proximity_m;
-    let cube = CubePose {
-        center: Vector3::from(*est),
-        yaw: 0.0,
-    };
+    let center = Vector2::new(est[0], est[1]);
     // The gripper opens to its maximum before descending.
     let w = width.max(cfg.gripper.max_width_m);
     for i in 0..=steps {
@@ -70,11 +66,20 @@ pub fn two_stage_decision(
         if tip >= top + cfg.two_stage.side_band_m {
             continue;
         }
-        for f in contact::finger_xy(cfg, &p, w) {
-            if contact::push_off_disc(&cube, half, f, r).is_some() {
+        let off = w / 2.0 + cfg.gripper.finger_radius_m;
+        for f in [p.y + off, p.y - off].map(|y| Vector2::new(p.x, y)) {
+            if disc_meets_square(center, half, f, r) {
                 return TwoStageReason::NearSide;
             }
         }
     }
     TwoStageReason::Direct
+}
+
+/// True if the disc of radius `r` at `p` meets the axis-aligned square of half edge `half`
+/// centred at `center` (world xy, m): the paper's finger disc against the estimated footprint.
+fn disc_meets_square(center: Vector2<f64>, half: f64, p: Vector2<f64>, r: f64) -> bool {
+    let d = p - center;
+    let q = Vector2::new(d.x.clamp(-half, half), d.y.clamp(-half, half));
+    (d - q).norm() < r
 }

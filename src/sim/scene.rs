@@ -226,10 +226,8 @@ const LINK_RADII: [f64; 8] = [0.07, 0.065, 0.06, 0.055, 0.055, 0.05, 0.045, 0.04
 /// Where the gripper's parts are, given the EE pose and opening (world frame, m).
 #[derive(Debug, Clone, Copy)]
 pub struct GripperGeometry {
-    /// Finger axis centres: [+y_ee side, −y_ee side] at mid-length.
+    /// Finger pad box centres: [+y_ee side, −y_ee side] at mid-length.
     pub finger_centers: [Vector3<f64>; 2],
-    /// Unit axis of the fingers (EE z, pointing down).
-    pub finger_axis: Vector3<f64>,
     /// Centre of the hand box.
     pub hand_center: Vector3<f64>,
     /// Rotation of the hand box (the EE rotation).
@@ -242,11 +240,10 @@ pub fn gripper_geometry(cfg: &Config, ee: &Pose, width: f64) -> GripperGeometry 
     let y = ee.rot.column(1).into_owned();
     let z = ee.rot.column(2).into_owned();
     let mid = g.finger_tip_below_ee_m - g.finger_length_m / 2.0;
-    let off = width / 2.0 + g.finger_radius_m;
+    let off = width / 2.0 + g.pad_thickness_m / 2.0;
     let hand_z = g.finger_tip_below_ee_m - g.finger_length_m - g.hand_half_extents_m[2];
     GripperGeometry {
         finger_centers: [ee.pos + y * off + z * mid, ee.pos - y * off + z * mid],
-        finger_axis: z,
         hand_center: ee.pos + z * hand_z,
         rot: ee.rot,
     }
@@ -290,15 +287,14 @@ fn push_robot(cfg: &Config, s: &mut Scene, fk: &Fk, gripper_width: f64) {
         cfg.gripper.hand_half_extents_m,
         Label::Hand,
     ));
-    let half_len = cfg.gripper.finger_length_m / 2.0;
+    let g = &cfg.gripper;
+    let pad = [
+        g.pad_half_width_m,
+        g.pad_thickness_m / 2.0,
+        g.finger_length_m / 2.0,
+    ];
     for c in gg.finger_centers {
-        s.push(Prim::segment(
-            kind::CYLINDER,
-            c - gg.finger_axis * half_len,
-            c + gg.finger_axis * half_len,
-            cfg.gripper.finger_radius_m,
-            Label::Finger,
-        ));
+        s.push(Prim::oriented_box(c, &gg.rot, pad, Label::Finger));
     }
     // Arm links: capsules through the distinct joint origins, base to flange.
     let base = Vector3::from(cfg.scene.robot_base_m);
