@@ -82,7 +82,12 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
     }
     let md = std::fs::read_to_string(dir.path().join("calibration.md")).unwrap();
     assert!(md.contains("| grasp | held_out |"));
-    for f in ["calibration_grasp_maps.png", "calibration_grasp_maps.svg"] {
+    for f in [
+        "calibration_grasp_maps.png",
+        "calibration_grasp_maps.svg",
+        "calibration_descent_maps.png",
+        "calibration_descent_maps.svg",
+    ] {
         let len = std::fs::metadata(dir.path().join(f))
             .map(|m| m.len())
             .unwrap_or(0);

@@ -678,7 +678,73 @@ fn grasp_maps<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Write the calibration figures (PNG and SVG) into `dir`: `calibration_grasp_maps`.
+/// Descent outcome colours: lands on top, slides off, clear.
+const DESCENT_CLASSES: [(&str, RGBColor); 3] = [
+    ("lands_on_top", RGBColor(70, 70, 160)),
+    ("slides_off", RGBColor(230, 145, 56)),
+    ("clear", RGBColor(225, 225, 225)),
+];
+
+fn descent_colour(outcome: &str) -> RGBColor {
+    DESCENT_CLASSES
+        .iter()
+        .find(|(n, _)| *n == outcome)
+        .map_or(RGBColor(0, 0, 0), |(_, c)| *c)
+}
+
+/// The open-descent maps: one panel per cube yaw, EE offset (dx, dy) from the cube centre
+/// (mm, world) on the axes; each case's left half is PyBullet's outcome, its right half ulag's.
+fn descent_maps<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    cases: &[CaseComparison],
+) -> DrawResult {
+    let body = titled(
+        root,
+        "Open descent: each cell PyBullet (left half) beside ulag (right half) — blue lands on top, orange slides off, grey clear",
+    )?;
+    let descents: Vec<&CaseComparison> = cases.iter().filter(|c| c.family == "descent").collect();
+    let mut yaws: Vec<f64> = descents.iter().map(|c| c.yaw_deg).collect();
+    yaws.sort_by(f64::total_cmp);
+    yaws.dedup();
+    let areas = body.split_evenly((1, yaws.len().max(1)));
+    for (area, yaw) in areas.iter().zip(&yaws) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("yaw {yaw}°"), (SANS, 16))
+            .margin(6)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(-43.0..43.0, -73.0..73.0)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("dx (mm)")
+            .y_desc("dy (mm)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((SANS, 12))
+            .draw()
+            .map_err(e)?;
+        let cells = descents.iter().filter(|c| c.yaw_deg == *yaw).flat_map(|c| {
+            let (x, y) = (c.dx_m * 1e3, c.dy_m * 1e3);
+            [
+                Rectangle::new(
+                    [(x - 2.3, y - 2.3), (x, y + 2.3)],
+                    descent_colour(&c.pybullet).filled(),
+                ),
+                Rectangle::new(
+                    [(x, y - 2.3), (x + 2.3, y + 2.3)],
+                    descent_colour(&c.ulag).filled(),
+                ),
+            ]
+        });
+        chart.draw_series(cells).map_err(e)?;
+    }
+    Ok(())
+}
+
+/// Write the calibration figures (PNG and SVG) into `dir`: `calibration_grasp_maps` and
+/// `calibration_descent_maps`.
 pub fn write_calibration(dir: &Path, cases: &[CaseComparison]) -> Result<()> {
     ensure_font();
     both(
@@ -687,6 +753,13 @@ pub fn write_calibration(dir: &Path, cases: &[CaseComparison]) -> Result<()> {
         (1400, 420),
         |r| grasp_maps(r, cases),
         |r| grasp_maps(r, cases),
+    )?;
+    both(
+        dir,
+        "calibration_descent_maps",
+        (1400, 640),
+        |r| descent_maps(r, cases),
+        |r| descent_maps(r, cases),
     )
 }
 
