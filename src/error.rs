@@ -30,9 +30,29 @@ pub enum Error {
     #[error("override `{0}` is not of the form KEY=VALUE (e.g. servo.max_step_m=0.003)")]
     BadOverride(String),
 
-    /// A retargeting mode name that is not known.
-    #[error("unknown mode `{0}`; expected one of: none, nearest, icp, uar, uar-pf")]
+    /// A mode name on the command line that is not a built-in mode.
+    #[error("unknown mode `{0}`; expected one of: none, nearest, icp, uar, uar-pf (a retargeter of your own runs through the library: Model::with_retargeter)")]
     UnknownMode(String),
+
+    /// A custom mode name that breaks a rule of [`crate::retarget::CustomName`].
+    #[error("`{name}` is not a valid custom mode name: {reason} (a custom mode name is 1 to 64 characters from A-Z a-z 0-9 . _ -, starts with a letter or a digit, and is no built-in mode's name: none, nearest, icp, uar, uar-pf)")]
+    BadModeName { name: String, reason: String },
+
+    /// A custom mode added twice to one set of retargeters.
+    #[error("custom mode `{0}` is added twice; give each retargeter its own name")]
+    DuplicateMode(String),
+
+    /// An episode or grid names a custom mode that the model holds no retargeter for.
+    #[error("mode `{0}` has no retargeter here: it is not a built-in mode (none, nearest, icp, uar, uar-pf) and the model holds no custom retargeter of that name; add it with Model::with_retargeter")]
+    NoRetargeter(String),
+
+    /// A retargeter proposed goals the pipeline cannot execute (a NaN or an infinity).
+    #[error("mode `{mode}`, episode {episode}: the retargeter proposed unusable goals: {message}")]
+    BadGoals {
+        mode: String,
+        episode: String,
+        message: String,
+    },
 
     /// An I/O error on a named file. The cause is part of the message (and not also a
     /// `source`, which `{:#}` would print a second time).

@@ -375,7 +375,7 @@ proptest! {
         };
         for mode in [Mode::UarPf, Mode::Icp] {
             let spec = EpisodeSpec {
-                mode,
+                mode: mode.clone(),
                 shift_m: 0.06,
                 lag_ms: 200.0,
                 seed_base: 0,

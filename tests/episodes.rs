@@ -153,7 +153,7 @@ fn batch_composition_and_thread_count_do_not_change_results() {
         (Mode::None, 0.0, 0.0),
     ]
     .iter()
-    .flat_map(|&(mode, s, l)| (0..3).map(move |seed| spec(mode, s, l, seed, None)))
+    .flat_map(|(mode, s, l)| (0..3).map(move |seed| spec(mode.clone(), *s, *l, seed, None)))
     .collect();
     let opts = RunOptions {
         trace: true,
@@ -171,7 +171,7 @@ fn batch_composition_and_thread_count_do_not_change_results() {
     assert_eq!(one, two, "1 vs 2 threads");
     let alone: Vec<String> = specs
         .iter()
-        .map(|s| strip(&run_episode(&m, *s, &opts).unwrap()))
+        .map(|s| strip(&run_episode(&m, s.clone(), &opts).unwrap()))
         .collect();
     assert_eq!(one, alone, "a batch equals its episodes run one by one");
 }

@@ -37,7 +37,7 @@ fn oracle_proxies_are_the_true_cube_pose_in_every_capture() {
     let cfg = Config::oracle();
     for mode in [Mode::Nearest, Mode::Icp, Mode::UarPf] {
         for (shift, seed) in [(2.0, 0), (8.0, 1), (10.0, 2)] {
-            let out = episode(&cfg, mode, shift, seed);
+            let out = episode(&cfg, mode.clone(), shift, seed);
             assert!(
                 out.frames.len() >= 2,
                 "{mode} seed {seed}: {} frames",

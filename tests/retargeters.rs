@@ -315,9 +315,13 @@ fn every_mode_runs_whole_episodes_with_a_logged_outcome() {
     for mode in Mode::ALL {
         let mut ok = 0;
         for seed in 0..20 {
-            let r = run_episode(&m, spec(mode, 4.0, 200.0, seed), &RunOptions::default())
-                .unwrap()
-                .record;
+            let r = run_episode(
+                &m,
+                spec(mode.clone(), 4.0, 200.0, seed),
+                &RunOptions::default(),
+            )
+            .unwrap()
+            .record;
             assert!(
                 r.ticks > 0 && r.ee_travel_m.is_finite() && r.final_error_m.is_finite(),
                 "{mode} seed {seed}: {r:?}"
@@ -355,7 +359,7 @@ fn each_mode_declares_what_it_needs() {
     ];
     assert_eq!(expected.len(), Mode::ALL.len());
     for (mode, want) in expected {
-        assert_eq!(mode.retargeter().needs(), want, "{mode}");
+        assert_eq!(mode.retargeter().unwrap().needs(), want, "{mode}");
     }
 }
 
@@ -363,10 +367,14 @@ fn each_mode_declares_what_it_needs() {
 fn the_pipeline_computes_what_each_mode_needs_and_nothing_else() {
     let m = Model::new(Config::clean()).unwrap();
     for mode in Mode::ALL {
-        let needs = mode.retargeter().needs();
+        let needs = mode.retargeter().unwrap().needs();
         for seed in 0..6 {
-            let out =
-                run_episode(&m, spec(mode, 4.0, 200.0, seed), &RunOptions::default()).unwrap();
+            let out = run_episode(
+                &m,
+                spec(mode.clone(), 4.0, 200.0, seed),
+                &RunOptions::default(),
+            )
+            .unwrap();
             let (r, report) = (&out.record, out.retarget.as_ref().expect("the update ran"));
             // Clean sensor: the plan comes from the first capture, then approach captures
             // (if needed) and the one fresh capture.
@@ -410,19 +418,23 @@ fn the_pipeline_computes_what_each_mode_needs_and_nothing_else() {
 fn every_retargeter_beats_none_at_large_shifts_with_a_clean_sensor() {
     let m = Model::new(Config::clean()).unwrap();
     for shift in [6.0, 8.0, 10.0] {
-        let count = |mode| {
+        let count = |mode: &Mode| {
             (0..16)
                 .filter(|&s| {
-                    run_episode(&m, spec(mode, shift, 200.0, s), &RunOptions::default())
-                        .unwrap()
-                        .record
-                        .success
+                    run_episode(
+                        &m,
+                        spec(mode.clone(), shift, 200.0, s),
+                        &RunOptions::default(),
+                    )
+                    .unwrap()
+                    .record
+                    .success
                 })
                 .count()
         };
-        let none = count(Mode::None);
+        let none = count(&Mode::None);
         for mode in [Mode::Nearest, Mode::Icp, Mode::Uar, Mode::UarPf] {
-            let k = count(mode);
+            let k = count(&mode);
             assert!(k > none, "{mode} {k}/16 vs none {none}/16 at {shift} cm");
         }
     }

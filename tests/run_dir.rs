@@ -160,13 +160,22 @@ fn report_refuses_corrupted_rows_and_leaves_the_summaries_untouched() {
             vec!["1 of 24 episodes".into(), "missing".into()],
         ),
         (
-            "unknown mode",
-            Box::new(|r: &mut Vec<Vec<String>>| r[1][0] = "magic".into()),
+            "malformed mode",
+            Box::new(|r: &mut Vec<Vec<String>>| r[1][0] = "ma;gic".into()),
             vec![
                 "could not read".into(),
                 "row 3".into(),
                 "column mode".into(),
-                "magic".into(),
+                "ma;gic".into(),
+            ],
+        ),
+        (
+            "a mode outside the run",
+            Box::new(|r: &mut Vec<Vec<String>>| r[1][0] = "magic".into()),
+            vec![
+                "row 3".into(),
+                "mode=magic".into(),
+                "mode `magic` is not one of this run's modes".into(),
             ],
         ),
         (
@@ -340,7 +349,7 @@ fn resume_drops_identical_repeated_rows_and_refuses_conflicting_ones() {
     assert_eq!(std::fs::read(d.join("episodes.csv")).unwrap(), before);
     // A corrupted row is a read error.
     let mut bad = rows[..10].to_vec();
-    bad[2][0] = "magic".into();
+    bad[2][0] = "magic!".into();
     write_table(&d, &h, &bad);
     let e = stderr(&ulag(&["grid", "--resume", d.to_str().unwrap(), "--quiet"]));
     assert!(

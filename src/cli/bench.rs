@@ -191,7 +191,7 @@ impl BenchCmd {
                         bench::bench_episodes(
                             &s.model,
                             b.as_ref(),
-                            mode,
+                            mode.clone(),
                             self.shift_cm,
                             self.lag_ms,
                             self.seeds,

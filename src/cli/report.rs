@@ -72,20 +72,5 @@ impl MergeCmd {
 
 /// Print the per-mode overall table.
 pub fn print_overall(s: &report::Summary) {
-    println!(
-        "{:<9} {:>6} {:>9} {:>8} {:>17} {:>16} {:>10}",
-        "mode", "n", "successes", "rate", "95% CI", "latency (ms)", "travel (m)"
-    );
-    for r in &s.overall {
-        println!(
-            "{:<9} {:>6} {:>9} {:>8.3} {:>17} {:>16} {:>10.3}",
-            r.mode,
-            r.n,
-            r.successes,
-            r.success_rate,
-            format!("[{:.3}, {:.3}]", r.ci_low, r.ci_high),
-            format!("{:.1} ± {:.1}", r.latency_mean_ms, r.latency_std_ms),
-            r.ee_travel_mean_m
-        );
-    }
+    print!("{}", report::overall_table(s));
 }

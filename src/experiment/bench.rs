@@ -59,7 +59,7 @@ pub fn bench_episodes(
 ) -> Result<BenchRow> {
     let specs: Vec<EpisodeSpec> = (0..seeds)
         .map(|seed| EpisodeSpec {
-            mode,
+            mode: mode.clone(),
             shift_m: shift_cm / 100.0,
             lag_ms,
             seed_base: 0,

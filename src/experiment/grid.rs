@@ -50,6 +50,25 @@ pub struct GridOptions {
     pub adapter: String,
 }
 
+impl GridOptions {
+    /// A new run into the directory `out` (created if needed; refused if it holds another
+    /// run's results) on `backend`, in batches of [`DEFAULT_BATCH_SIZE`], without a progress
+    /// bar; set `resume`, `force`, `shard` or `unique_out` on the result as needed.
+    pub fn new(out: impl Into<PathBuf>, backend: &dyn Backend) -> Self {
+        Self {
+            out: out.into(),
+            unique_out: false,
+            resume: false,
+            force: false,
+            shard: None,
+            progress: false,
+            batch_size: DEFAULT_BATCH_SIZE,
+            backend_name: backend.name(),
+            adapter: backend.name(),
+        }
+    }
+}
+
 /// What a grid invocation did.
 #[derive(Debug)]
 pub struct GridOutcome {
@@ -84,6 +103,7 @@ pub fn run_grid(
     opts: &GridOptions,
 ) -> Result<GridOutcome> {
     let plan = grid.plan(opts.shard)?;
+    grid.check_modes(model)?;
     grid.check_cells(model)?;
     let config_toml = model.cfg.to_toml();
     let (dir, lock) = open_out_dir(opts)?;
@@ -93,7 +113,7 @@ pub fn run_grid(
     let todo: Vec<EpisodeSpec> = plan
         .iter()
         .filter(|s| !done.contains(&spec_key(s)))
-        .copied()
+        .cloned()
         .collect();
     if let Some(prev) = prior
         .info

@@ -135,13 +135,25 @@ fn summarise(
     }
 }
 
-/// Summarise rows (any subset of a grid).
-pub fn summarize(rows: &[EpisodeRecord]) -> Summary {
-    let present: Vec<String> = Mode::ALL
+/// The modes of `rows`: the built-in modes present, in the paper's order, then the custom
+/// modes in the order they first appear (a run's rows are in its grid's mode order).
+fn modes_present(rows: &[EpisodeRecord]) -> Vec<String> {
+    let mut present: Vec<String> = Mode::ALL
         .iter()
         .map(|m| m.name().to_string())
         .filter(|m| rows.iter().any(|r| r.mode.name() == m))
         .collect();
+    for r in rows.iter().filter(|r| !r.mode.is_builtin()) {
+        if !present.iter().any(|m| m == r.mode.name()) {
+            present.push(r.mode.name().to_string());
+        }
+    }
+    present
+}
+
+/// Summarise rows (any subset of a grid).
+pub fn summarize(rows: &[EpisodeRecord]) -> Summary {
+    let present = modes_present(rows);
     let shifts = sorted_unique(rows.iter().map(|r| r.shift_cm).collect());
     let lags = sorted_unique(rows.iter().map(|r| r.lag_ms).collect());
     let (cells, overall) = mode_summaries(rows, &present, &shifts, &lags);
@@ -461,4 +473,29 @@ fn md_outcomes(md: &mut String, s: &Summary) {
         let counts: Vec<String> = r.outcomes.iter().map(|c| c.to_string()).collect();
         let _ = writeln!(md, "| {} | {} |", r.mode, counts.join(" | "));
     }
+}
+
+/// The per-mode overall table `ulag grid` prints at the end of a run: one line per mode with
+/// episodes, successes, success rate and its Wilson 95 % interval, retarget latency (mean ±
+/// std, ms) and mean EE travel (m). The mode column is as wide as the longest name.
+pub fn overall_table(s: &Summary) -> String {
+    let w = s.overall.iter().map(|r| r.mode.len()).fold(9, usize::max);
+    let mut t = format!(
+        "{:<w$} {:>6} {:>9} {:>8} {:>17} {:>16} {:>10}\n",
+        "mode", "n", "successes", "rate", "95% CI", "latency (ms)", "travel (m)"
+    );
+    for r in &s.overall {
+        let _ = writeln!(
+            t,
+            "{:<w$} {:>6} {:>9} {:>8.3} {:>17} {:>16} {:>10.3}",
+            r.mode,
+            r.n,
+            r.successes,
+            r.success_rate,
+            format!("[{:.3}, {:.3}]", r.ci_low, r.ci_high),
+            format!("{:.1} ± {:.1}", r.latency_mean_ms, r.latency_std_ms),
+            r.ee_travel_mean_m
+        );
+    }
+    t
 }

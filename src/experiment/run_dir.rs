@@ -121,12 +121,12 @@ impl GridSpec {
     /// first (or use [`GridSpec::plan`]): this allocates the whole grid.
     pub fn episodes(&self) -> Vec<EpisodeSpec> {
         let mut v = Vec::with_capacity(self.episode_count().min(MAX_EPISODES) as usize);
-        for &mode in &self.modes {
+        for mode in &self.modes {
             for &s in &self.shifts_cm {
                 for &l in &self.lags_ms {
                     for seed in 0..self.seeds {
                         v.push(EpisodeSpec {
-                            mode,
+                            mode: mode.clone(),
                             shift_m: s / 100.0,
                             lag_ms: l,
                             seed_base: self.seed_base,
@@ -182,6 +182,20 @@ impl GridSpec {
                 .map_err(|e| named(format!("--lags-ms {l}"), e))?;
         }
         Ok(())
+    }
+
+    /// Refuse a mode that `model` has no retargeter for ([`Error::NoRetargeter`]): a custom
+    /// mode must be added to the model ([`Model::with_retargeter`]) before its grid runs.
+    pub fn check_modes(&self, model: &Model) -> Result<()> {
+        for m in &self.modes {
+            model.retargeter(m)?;
+        }
+        Ok(())
+    }
+
+    /// The custom modes of this grid, in its order.
+    pub fn custom_modes(&self) -> Vec<&Mode> {
+        self.modes.iter().filter(|m| !m.is_builtin()).collect()
     }
 
     /// The checked episodes of `shard` (all of them without one), in canonical order.
@@ -517,13 +531,18 @@ pub type EpisodeKey = (Mode, String, String, u32);
 
 /// The identity of a row's episode.
 pub fn row_key(r: &EpisodeRecord) -> EpisodeKey {
-    (r.mode, r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed)
+    (
+        r.mode.clone(),
+        r.shift_cm.to_string(),
+        r.lag_ms.to_string(),
+        r.seed,
+    )
 }
 
 /// The identity of a planned episode (equal to [`row_key`] of its row).
 pub fn spec_key(s: &EpisodeSpec) -> EpisodeKey {
     (
-        s.mode,
+        s.mode.clone(),
         shift_cm_of(s.shift_m).to_string(),
         s.lag_ms.to_string(),
         s.seed,
@@ -594,6 +613,30 @@ fn same_episode_result(a: &EpisodeRecord, b: &EpisodeRecord) -> bool {
     *a == b
 }
 
+/// Why the row at `at` with key `k` is not an episode of `plan`: a mode the run does not
+/// have (naming the modes it has), or else a cell, seed or shard outside it.
+fn outside_plan(at: &str, k: &EpisodeKey, plan: &[EpisodeSpec]) -> String {
+    let mut modes: Vec<&str> = Vec::new();
+    for s in plan {
+        if !modes.contains(&s.mode.name()) {
+            modes.push(s.mode.name());
+        }
+    }
+    if modes.contains(&k.0.name()) {
+        format!(
+            "{at} ({}): not an episode of this run's grid and shard",
+            key_text(k)
+        )
+    } else {
+        format!(
+            "{at} ({}): mode `{}` is not one of this run's modes ({})",
+            key_text(k),
+            k.0,
+            modes.join(", ")
+        )
+    }
+}
+
 /// Sort rows into the canonical order of `plan`, refusing rows outside it and (by `dups`)
 /// repeated episodes, and (if `complete`) missing episodes. `context` starts every message.
 pub fn place(
@@ -617,11 +660,7 @@ pub fn place(
     for r in rows {
         let k = row_key(&r.record);
         let Some(&i) = order.get(&k) else {
-            return Err(err(format!(
-                "{} ({}): not an episode of this run's grid and shard",
-                r.at,
-                key_text(&k)
-            )));
+            return Err(err(outside_plan(&r.at, &k, plan)));
         };
         match &slots[i] {
             None => slots[i] = Some(r),

@@ -11,13 +11,16 @@ use crate::pipeline::model::*;
 use crate::pipeline::outcome::{Events, Outcome};
 use crate::pipeline::output::*;
 use crate::pipeline::state::*;
-use crate::retarget::RetargetDetail;
+use crate::retarget::{Needs, RetargetDetail};
 use crate::sim::robot as kinematics;
 
 /// The struct-of-arrays state of a batch: column `i` of every field is environment `i`.
 pub struct BatchState {
     pub tick: u32,
     pub spec: Vec<EpisodeSpec>,
+    /// What each environment's retargeter needs ([`crate::retarget::Retargeter::needs`], asked once, when
+    /// the batch is built).
+    pub needs: Vec<Needs>,
     pub shift_dir: Vec<f64>,
     pub robot: Vec<RobotState>,
     pub cube: Vec<CubeState>,
@@ -49,12 +52,16 @@ impl BatchState {
         let ee: [f64; 3] = kinematics::forward(&q, &model.base).ee.pos.into();
         let n = specs.len();
         let (cubes, dirs): (Vec<_>, Vec<_>) = specs.iter().map(|s| s.draws(cfg)).unzip();
+        let needs: Vec<Needs> = specs
+            .iter()
+            .map(|s| Ok(model.retargeter(&s.mode)?.needs()))
+            .collect::<Result<_>>()?;
         let n_particles = cfg.pf.particles as usize;
         let mut pf_envs = 0usize;
-        let pf_offset = specs
+        let pf_offset = needs
             .iter()
-            .map(|s| {
-                s.mode.retargeter().needs().pf_belief.then(|| {
+            .map(|nd| {
+                nd.pf_belief.then(|| {
                     pf_envs += 1;
                     ((pf_envs - 1) * n_particles) as u32
                 })
@@ -63,6 +70,7 @@ impl BatchState {
         Ok(Self {
             tick: 0,
             spec: specs.to_vec(),
+            needs,
             shift_dir: dirs,
             robot: vec![
                 RobotState {
@@ -161,7 +169,7 @@ pub(crate) fn take_output(
 ) -> EpisodeOutput {
     let cfg = &model.cfg;
     let dt_ms = 1000.0 / cfg.servo.rate_hz;
-    let spec = st.spec[i];
+    let spec = st.spec[i].clone();
     let per = std::mem::take(&mut st.perception[i]);
     let report = st.report[i].take();
     let (robot, cube, events) = (&st.robot[i], &st.cube[i], st.events[i]);
@@ -179,7 +187,7 @@ pub(crate) fn take_output(
     };
     let initial_cube = spec.draws(cfg).0.center;
     let record = EpisodeRecord {
-        mode: spec.mode,
+        mode: spec.mode.clone(),
         shift_cm: shift_cm_of(spec.shift_m),
         lag_ms: spec.lag_ms,
         seed: spec.seed,

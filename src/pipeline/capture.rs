@@ -107,9 +107,8 @@ fn due_captures(model: &Model, st: &mut BatchState) -> Vec<(usize, CapturePurpos
     let tick = st.tick;
     (0..st.len())
         .filter_map(|i| {
-            let needs = st.spec[i].mode.retargeter().needs();
             st.task[i]
-                .due_capture(model, &needs, tick, &mut st.outcome[i])
+                .due_capture(model, &st.needs[i], tick, &mut st.outcome[i])
                 .map(|p| (i, p))
         })
         .collect()

@@ -6,7 +6,7 @@ use serde::Serialize;
 use crate::config::{Config, RobotConfig};
 use crate::error::{Error, Result};
 use crate::perception::pf::PfParams;
-use crate::retarget::Mode;
+use crate::retarget::{Mode, Retargeter, Retargeters};
 use crate::sim::camera::Camera;
 use crate::sim::raycast::CameraPod;
 use crate::sim::rng::{CounterRng, Stream};
@@ -27,6 +27,9 @@ pub struct Model {
     pub pf: PfParams,
     /// IK parameters (from `[robot]`).
     pub ik: IkParams,
+    /// The custom modes this model can run and their retargeters (none from
+    /// [`Model::new`]; add them with [`Model::with_retargeter`]).
+    pub retargeters: Retargeters,
 }
 
 impl Model {
@@ -41,8 +44,34 @@ impl Model {
             ee_rot: kinematics::top_down(),
             pf: PfParams::from_config(&cfg.pf),
             ik: ik_params(&cfg.robot),
+            retargeters: Retargeters::default(),
             cfg,
         })
+    }
+
+    /// This model with one more custom mode, `name`, run by `retargeter`: episodes and
+    /// grids of [`Mode::custom`]`(name)` then run through the same guard, two-stage decision
+    /// and batched stages as the built-in modes. Refuses an invalid name
+    /// ([`crate::retarget::CustomName`]) and a name added before.
+    pub fn with_retargeter(
+        mut self,
+        name: &str,
+        retargeter: impl Retargeter + 'static,
+    ) -> Result<Self> {
+        self.retargeters
+            .add(name, std::sync::Arc::new(retargeter))?;
+        Ok(self)
+    }
+
+    /// The retargeter of `mode`: a built-in mode's, or the custom one added under its name
+    /// ([`Error::NoRetargeter`] if there is none).
+    pub fn retargeter(&self, mode: &Mode) -> Result<&dyn Retargeter> {
+        self.retargeters.get(mode)
+    }
+
+    /// The mode called `name`: a built-in mode or a custom mode of this model.
+    pub fn mode(&self, name: &str) -> Result<Mode> {
+        self.retargeters.mode(name)
     }
 
     /// Lag in control ticks, N = ⌊L/Δt⌋.
@@ -57,9 +86,11 @@ impl Model {
         s.reach_radius_m - s.init_half_size_m * std::f64::consts::SQRT_2
     }
 
-    /// Check an episode against this model: non-negative finite shift and lag, a shift that
-    /// keeps the cube in the reachable workspace, a lag shorter than the episode.
+    /// Check an episode against this model: a mode it has a retargeter for, non-negative
+    /// finite shift and lag, a shift that keeps the cube in the reachable workspace, a lag
+    /// shorter than the episode.
     pub fn validate_spec(&self, spec: &EpisodeSpec) -> Result<()> {
+        self.retargeter(&spec.mode)?;
         if !(spec.shift_m.is_finite() && spec.shift_m >= 0.0) {
             return Err(Error::range(
                 "shift",
@@ -114,7 +145,7 @@ pub fn ik_params(robot: &RobotConfig) -> IkParams {
 }
 
 /// One episode to run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EpisodeSpec {
     pub mode: Mode,
     /// Teleport distance r (m).

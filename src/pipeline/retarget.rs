@@ -4,14 +4,15 @@
 use std::time::Instant;
 
 use crate::backend::Backend;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
 use crate::pipeline::batch::BatchState;
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
+use crate::pipeline::state::PerceptionState;
 use crate::retarget::{
-    guard, two_stage_decision, GuardVerdict, Observation, PfReport, RetargetInput,
+    guard, two_stage_decision, Goals, GuardVerdict, Margins, Observation, PfReport, RetargetInput,
 };
 
 /// What the batched parts of the stage produced for the environments retargeting this tick
@@ -53,7 +54,7 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
         pf_ms,
     };
     for (k, &i) in due.iter().enumerate() {
-        apply_goals(model, st, i, k, &batched);
+        apply_goals(model, st, i, k, &batched)?;
     }
     Ok(())
 }
@@ -75,7 +76,7 @@ fn guard_verdicts(
         }
         apply[k] = verdict[k] == GuardVerdict::Accepted
             && !st.cube[i].held
-            && st.spec[i].mode.retargeter().needs().retargets
+            && st.needs[i].retargets
             && per.stale.is_some()
             && st.task[i].goals.is_some();
     }
@@ -94,7 +95,7 @@ fn batched_icp(
     let t = Instant::now();
     let cfg = &model.cfg;
     let icp_k: Vec<usize> = (0..due.len())
-        .filter(|&k| apply[k] && st.spec[due[k]].mode.retargeter().needs().icp_registration)
+        .filter(|&k| apply[k] && st.needs[due[k]].icp_registration)
         .collect();
     let params = IcpParams::from_config(&cfg.icp);
     let mut problems: Vec<IcpProblem> = icp_k
@@ -158,58 +159,54 @@ fn batched_pf(
 }
 
 /// Environment `i` (the `k`-th due): ask its retargeter for goals if the update goes ahead,
-/// decide two-stage or direct, replan, and keep the report.
-fn apply_goals(model: &Model, st: &mut BatchState, i: usize, k: usize, b: &Batched) {
+/// decide two-stage or direct, replan, and keep the report. Goals with a NaN or an infinity
+/// are an error naming the mode and the episode.
+fn apply_goals(model: &Model, st: &mut BatchState, i: usize, k: usize, b: &Batched) -> Result<()> {
     let cfg = &model.cfg;
     let t = Instant::now();
+    let retargeter = model.retargeter(&st.spec[i].mode)?;
     let (task, per, robot, spec) = (
         &mut st.task[i],
         &st.perception[i],
         &st.robot[i],
         &st.spec[i],
     );
-    let retargeter = spec.mode.retargeter();
-    let mut r = RetargetReport {
-        mode: spec.mode,
-        tick: st.tick,
-        guard: b.verdict[k],
-        skipped: None,
-        stale_proxy: per.stale.as_ref().map(|o| o.proxy),
-        fresh_proxy: per.fresh.as_ref().map(|o| o.proxy),
-        goals_before: task.goals,
-        goals_after: None,
-        estimate: None,
-        margins: None,
-        two_stage: None,
-        detail: None,
-        compute_ms: 0.0,
-    };
+    let mut r = report_before(spec, st.tick, b.verdict[k], per, task.goals);
     let mut shared = b.guard_ms;
     if st.cube[i].held {
         r.skipped = Some("the cube was grasped during the lag".into());
-    } else if !retargeter.needs().retargets {
+    } else if !st.needs[i].retargets {
         r.skipped = Some(format!("mode {} keeps the stale goals", spec.mode));
     } else if !b.apply[k] {
         st.events[i].guard_rejected = true;
         r.skipped = Some("the guard discarded the fresh capture; the stale goals stay".into());
     } else {
-        let (stale, fresh, current) = (
-            per.stale.as_ref().unwrap(),
-            per.fresh.as_ref().unwrap(),
-            task.goals.unwrap(),
-        );
+        let current = task.goals.expect("applied updates have goals");
         shared += if b.icp[k].is_some() { b.icp_ms } else { 0.0 }
             + if b.pf[k].is_some() { b.pf_ms } else { 0.0 };
         let input = RetargetInput {
-            stale,
-            fresh,
+            stale: per
+                .stale
+                .as_ref()
+                .expect("applied updates have a stale capture"),
+            fresh: per
+                .fresh
+                .as_ref()
+                .expect("the guard accepted a fresh capture"),
+            trusted: per
+                .trusted
+                .as_ref()
+                .expect("the guard had a trusted reference"),
             current: &current,
+            nominal: Margins::nominal(cfg),
             ee: robot.ee,
             icp: b.icp[k].as_ref(),
             belief: b.pf[k].as_ref(),
         };
         match retargeter.retarget(cfg, &input) {
             Some(out) => {
+                out.check()
+                    .map_err(|message| unusable_goals(spec, message))?;
                 let reason = two_stage_decision(
                     cfg,
                     &robot.ee,
@@ -230,4 +227,45 @@ fn apply_goals(model: &Model, st: &mut BatchState, i: usize, k: usize, b: &Batch
     }
     r.compute_ms = t.elapsed().as_secs_f64() * 1e3 + shared;
     st.report[i] = Some(r);
+    Ok(())
+}
+
+/// The report of an update before the retargeter runs: what it starts from.
+fn report_before(
+    spec: &EpisodeSpec,
+    tick: u32,
+    verdict: GuardVerdict,
+    per: &PerceptionState,
+    goals: Option<Goals>,
+) -> RetargetReport {
+    RetargetReport {
+        mode: spec.mode.clone(),
+        tick,
+        guard: verdict,
+        skipped: None,
+        stale_proxy: per.stale.as_ref().map(|o| o.proxy),
+        fresh_proxy: per.fresh.as_ref().map(|o| o.proxy),
+        goals_before: goals,
+        goals_after: None,
+        estimate: None,
+        margins: None,
+        two_stage: None,
+        detail: None,
+        compute_ms: 0.0,
+    }
+}
+
+/// The error for goals a retargeter proposed that cannot be executed, naming the episode.
+fn unusable_goals(spec: &EpisodeSpec, message: String) -> Error {
+    Error::BadGoals {
+        mode: spec.mode.to_string(),
+        episode: format!(
+            "shift_cm={} lag_ms={} seed={} (seed base {})",
+            shift_cm_of(spec.shift_m),
+            spec.lag_ms,
+            spec.seed,
+            spec.seed_base
+        ),
+        message,
+    }
 }

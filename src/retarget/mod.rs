@@ -8,12 +8,14 @@
 
 pub mod guard;
 mod icp;
+mod mode;
 mod nearest;
 pub mod two_stage;
 mod uar;
 
 pub use guard::{guard, GuardVerdict};
 pub use icp::IcpRetarget;
+pub use mode::{CustomName, Mode, Retargeters};
 pub use nearest::{Nearest, NoRetarget};
 pub use two_stage::{two_stage_decision, TwoStageReason};
 pub use uar::{uar_margins, Uar, UarPf};
@@ -22,69 +24,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::error::{Error, Result};
 use crate::perception::proxy::Proxy;
-
-/// A retargeting mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Mode {
-    /// No retargeting: the stale goals are executed unchanged.
-    None,
-    /// Goals recomputed from the latest valid pose proxy.
-    Nearest,
-    /// Point-to-point ICP of the stale cloud onto the fresh one; the stale pre-grasp is
-    /// transported, grasp and post come from the latest proxy.
-    Icp,
-    /// Nearest geometry with uncertainty-inflated margins.
-    Uar,
-    /// A particle-filter belief over the object centre, goals at its mean with UAR margins.
-    UarPf,
-}
-
-impl Mode {
-    /// Every mode, in the paper's order.
-    pub const ALL: [Mode; 5] = [Mode::None, Mode::Nearest, Mode::Icp, Mode::Uar, Mode::UarPf];
-
-    /// The mode's name as used on the command line and in CSV files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Mode::None => "none",
-            Mode::Nearest => "nearest",
-            Mode::Icp => "icp",
-            Mode::Uar => "uar",
-            Mode::UarPf => "uar-pf",
-        }
-    }
-
-    /// The retargeter of this mode. Retargeters are stateless maps; the state they need
-    /// (the PF belief, the ICP registration) is computed by batched stages beforehand.
-    pub fn retargeter(&self) -> &'static dyn Retargeter {
-        match self {
-            Mode::None => &NoRetarget,
-            Mode::Nearest => &Nearest,
-            Mode::Icp => &IcpRetarget,
-            Mode::Uar => &Uar,
-            Mode::UarPf => &UarPf,
-        }
-    }
-}
-
-impl std::str::FromStr for Mode {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Mode::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| Error::UnknownMode(s.to_string()))
-    }
-}
-
-impl std::fmt::Display for Mode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
 
 /// The three task goals (EE positions, world frame, m); orientation is always top-down.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -137,17 +77,28 @@ pub struct Observation {
     pub dropped: bool,
 }
 
-/// What a retargeter gets: the stale and fresh observations (the fresh one already passed
-/// the guard), the goals being executed, the EE position (world, m), and what the batched
-/// stages computed for this environment: the ICP registration of the stale cloud onto the
-/// fresh one (mode `icp`) and the particle filter's belief after the fresh update (`uar-pf`).
+/// What a retargeter gets, for one environment, at its one update right after the lag
+/// (world frame, m, throughout). Built-in and custom modes get the same input.
 #[derive(Debug, Clone, Copy)]
 pub struct RetargetInput<'a> {
+    /// C_stale: the last valid capture before the trigger (refreshed during the approach
+    /// for modes that ask for [`Needs::approach_captures`]); its cloud and pose proxy.
     pub stale: &'a Observation,
+    /// C_fresh: the capture right after the lag, already accepted by the vision guard.
     pub fresh: &'a Observation,
+    /// The guard's trusted reference: the estimate the goals in force were built from.
+    pub trusted: &'a Proxy,
+    /// The goals being executed (pre, grasp, post).
     pub current: &'a Goals,
+    /// Table I's nominal offsets δ_hover, δ_approach, δ_lift (`[offsets]` of the config).
+    pub nominal: Margins,
+    /// The EE position now.
     pub ee: [f64; 3],
+    /// The batched ICP registration of the stale cloud onto the fresh one, if the mode asks
+    /// for [`Needs::icp_registration`] (`None` otherwise).
     pub icp: Option<&'a crate::perception::icp::IcpResult>,
+    /// The particle filter's belief after the fresh update, if the mode asks for
+    /// [`Needs::pf_belief`] (`None` otherwise).
     pub belief: Option<&'a PfReport>,
 }
 
@@ -168,17 +119,42 @@ pub enum RetargetDetail {
     Pf(PfReport),
 }
 
-/// What a retargeter proposes.
+/// What a retargeter proposes. The pipeline then decides two-stage or direct from the goals
+/// and the estimate, exactly as for the built-in modes.
 #[derive(Debug, Clone, Serialize)]
 pub struct RetargetOutput {
-    /// The new goals.
+    /// The new goals (world, m).
     pub goals: Goals,
-    /// The object-centre estimate the goals were built from (world, m).
+    /// The object-centre estimate the goals were built from (world, m); the two-stage
+    /// decision tests the finger paths against a cube centred here.
     pub estimate: [f64; 3],
-    /// The offsets used.
+    /// The offsets used (m; reported, not applied again).
     pub margins: Margins,
-    /// What the mode computed on the way.
+    /// What the mode computed on the way (an ICP registration or a PF report fills the
+    /// `icp_*` or `pf_*` columns of `episodes.csv`).
     pub detail: RetargetDetail,
+}
+
+impl RetargetOutput {
+    /// Refuse goals, an estimate or margins holding a NaN or an infinity, naming the first.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let g = &self.goals;
+        let m = &self.margins;
+        let values: [(&str, &[f64]); 5] = [
+            ("goals.pre", &g.pre),
+            ("goals.grasp", &g.grasp),
+            ("goals.post", &g.post),
+            ("estimate", &self.estimate),
+            ("margins", &[m.hover, m.approach, m.lift]),
+        ];
+        match values
+            .iter()
+            .find(|(_, v)| v.iter().any(|x| !x.is_finite()))
+        {
+            Some((name, v)) => Err(format!("{name} = {v:?}; every value must be finite")),
+            None => Ok(()),
+        }
+    }
 }
 
 /// What a mode needs from the pipeline besides the stale and fresh observations. The
@@ -202,9 +178,22 @@ pub struct Needs {
 
 /// A realisation of the retargeting map, asked for goals exactly once per episode,
 /// immediately after the injected lag.
+///
+/// This is also the extension point for retargeters from outside the crate: implement it,
+/// add it to a model under a name of your own ([`crate::Model::with_retargeter`]), and run
+/// [`Mode::custom`] episodes or grids with that model next to the built-in modes. The vision
+/// guard runs before [`Retargeter::retarget`] is asked (a rejected capture never reaches
+/// it), the two-stage decision and the replanning after it, and the batched ICP and PF stages
+/// run for it when [`Retargeter::needs`] asks for them, all exactly as for the built-in
+/// modes; its results are written under its name. `examples/custom_retargeter.rs` is a
+/// complete example. A retargeter is shared by every environment of a batch: it must be a
+/// pure function of its input (any state it needs is what [`Needs`] asks the pipeline for),
+/// or the paired design and determinism are lost.
 pub trait Retargeter: Send + Sync {
-    /// What the pipeline must compute for this mode.
+    /// What the pipeline must compute for this mode; asked once per episode, when its batch
+    /// is built.
     fn needs(&self) -> Needs;
-    /// New goals, or `None` to keep executing the current ones.
+    /// New goals, or `None` to keep executing the current ones. Goals holding a NaN or an
+    /// infinity end the run with [`crate::Error::BadGoals`], naming the mode and episode.
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput>;
 }
