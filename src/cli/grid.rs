@@ -18,7 +18,8 @@ pub struct GridArgs {
     /// another run started in the same second).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// Modes, comma-separated (default: none,nearest,icp,uar,uar-pf).
+    /// Modes, comma-separated (default: none,nearest,icp,uar,uar-pf); the built-in modes
+    /// only (a retargeter of your own runs through the library).
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
     /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).
@@ -135,6 +136,14 @@ impl GridArgs {
 /// The run to resume in `dir`, from its run.json.
 fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
     let info = run_dir::read_info(dir).with_context(|| format!("--resume {}", dir.display()))?;
+    let custom: Vec<&str> = info.grid.custom_modes().iter().map(|m| m.name()).collect();
+    if !custom.is_empty() {
+        bail!(
+            "--resume {}: the run has custom modes ({}) whose retargeters live in the program that started it, and the ulag command line cannot rebuild them; resume it from that program through the library (experiment::grid::run_grid with GridOptions {{ resume: true, .. }} and a Model holding the same retargeters). ulag report, compare and merge read such runs as they are",
+            dir.display(),
+            custom.join(", ")
+        );
+    }
     let cfg = Config::from_toml_str(&info.config_toml, &dir.join(run_dir::RUN_JSON))?;
     info.grid
         .check()
