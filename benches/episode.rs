@@ -9,7 +9,7 @@ fn main() {
         let r = ulag::experiment::bench::bench_episodes(
             &model,
             &ulag::backend::CpuBackend,
-            mode,
+            mode.clone(),
             6.0,
             200.0,
             50,
