@@ -77,12 +77,16 @@ def _quat_yaw(q) -> float:
 class Scene:
     """One fresh panda-gym PickAndPlace scene in its own PyBullet DIRECT client."""
 
-    def __init__(self, cube_xy=(0.0, 0.0), cube_yaw_deg=0.0, fingers="independent", grip_mode=None):
+    def __init__(self, cube_xy=(0.0, 0.0), cube_yaw_deg=0.0, fingers="independent", grip_mode=None,
+                 n_substeps=20):
         self.grip_mode = GRIP_MODE if grip_mode is None else grip_mode
+        # One control step = n_substeps physics steps of 1/500 s (panda-gym: 20, i.e. 25 Hz;
+        # the Shift×Lag episodes use 5, ulag's 100 Hz servo).
+        self.dt = n_substeps * (1.0 / 500.0)
         if self.grip_mode not in ("ramp", "full"):
             raise ValueError(self.grip_mode)
         # render_mode rgb_array + renderer Tiny = p.DIRECT (panda_gym/pybullet.py)
-        self.sim = PyBullet(render_mode="rgb_array", renderer="Tiny")
+        self.sim = PyBullet(render_mode="rgb_array", n_substeps=n_substeps, renderer="Tiny")
         self.robot = Panda(self.sim, block_gripper=False, base_position=BASE_POS, control_type="ee")
         self.task = PickAndPlace(self.sim)
         self.pc = self.sim.physics_client
@@ -159,7 +163,7 @@ class Scene:
             a = grip
         else:
             end = MAX_WIDTH if grip > 0 else 0.0
-            stepw = GRIP_SPEED * DT_CTRL
+            stepw = GRIP_SPEED * self.dt
             self.width_cmd = min(end, self.width_cmd + stepw) if grip > 0 else max(end, self.width_cmd - stepw)
             if self.width_cmd == end:
                 a = grip
@@ -167,11 +171,11 @@ class Scene:
                 a = float(np.clip((self.width_cmd - self.width()) / FINGER_CTRL, -1.0, 1.0))
         self.robot.set_action(np.concatenate([disp, [a]]))
         self.sim.step()
-        self.t += DT_CTRL
+        self.t += self.dt
 
     def hold(self, duration, grip, goal=None):
         goal = self.ee() if goal is None else np.asarray(goal, dtype=float)
-        for _ in range(int(round(duration / DT_CTRL))):
+        for _ in range(int(round(duration / self.dt))):
             self.step(goal, grip)
         return goal
 
@@ -180,10 +184,10 @@ class Scene:
         keep commanding the goal until the EE is within `tol` or `settle_max` passes."""
         start, goal = np.asarray(start, float), np.asarray(goal, float)
         dist = float(np.linalg.norm(goal - start))
-        n = max(1, int(math.ceil(dist / (speed * DT_CTRL))))
+        n = max(1, int(math.ceil(dist / (speed * self.dt))))
         for k in range(1, n + 1):
             self.step(start + (goal - start) * (k / n), grip)
-        for _ in range(int(round(settle_max / DT_CTRL))):
+        for _ in range(int(round(settle_max / self.dt))):
             if np.linalg.norm(self.ee() - goal) <= tol:
                 break
             self.step(goal, grip)
@@ -417,6 +421,11 @@ def family_cases(fam: str, quick: bool = False):
                 out += [("sweep", ("x", lat, h, speed)) for lat in mm_range(-70, 70, 5)]
                 out += [("sweep", ("y", lat, h, speed)) for lat in mm_range(-40, 40, 5)]
         return out
+    if fam == "e":
+        import episodes  # noqa: E402 (family e lives in its own module)
+        if not EPISODES_FROM:
+            raise SystemExit("family e needs --episodes-from EPISODES.csv (from ulag grid --profile oracle)")
+        return episodes.cases_from(EPISODES_FROM)
     if fam == "d":
         offs = mm_range(-60, 60, 10)
         return [("stale", (dx, dy, 0.0, fingers)) for fingers in ("independent", "coupled")
@@ -425,7 +434,9 @@ def family_cases(fam: str, quick: bool = False):
 
 
 FUNCS = {"grasp": case_grasp, "descent": case_descent, "sweep": case_sweep, "stale": case_stale}
-FILES = {"a": "grasp.csv", "b": "descent.csv", "c": "sweep.csv", "d": "stale_grasp.csv"}
+FILES = {"a": "grasp.csv", "b": "descent.csv", "c": "sweep.csv", "d": "stale_grasp.csv",
+         "e": "shift_lag_oracle.csv"}
+EPISODES_FROM = None                  # family e: a ulag episodes.csv (--episodes-from)
 
 
 def _init_worker():
@@ -435,6 +446,9 @@ def _init_worker():
 
 def _run(job):
     name, args = job
+    if name == "episode":
+        import episodes  # noqa: E402
+        return episodes.case_episode(*args)
     return FUNCS[name](*args)
 
 
@@ -445,7 +459,11 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--families", default="a,b,c,d")
     ap.add_argument("--limit", type=int, default=0, help="run only the first N cases of each family (testing)")
+    ap.add_argument("--episodes-from", default=None,
+                    help="family e: the episodes.csv of `ulag grid --profile oracle` whose episodes to replay")
     args = ap.parse_args()
+    global EPISODES_FROM
+    EPISODES_FROM = args.episodes_from
     FINGER_TIP_BELOW_EE = measure_tip_below_ee()
     os.makedirs(args.out, exist_ok=True)
     prov_path = os.path.join(args.out, "provenance.json")

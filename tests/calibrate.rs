@@ -80,13 +80,25 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
             assert!(line.contains(&format!("/{n})")), "{line}");
         }
     }
+    // Family e: every oracle episode of the table, and its cell-by-cell table.
+    let episodes = rows_per_split(&tables.join("shift_lag_oracle.csv"), &[]);
+    assert!(episodes.0 == 0 && episodes.1 >= 600, "{episodes:?}");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("| shift_lag_oracle | held_out | "))
+        .unwrap_or_else(|| panic!("no shift_lag_oracle row in\n{text}"));
+    assert!(line.contains(&format!("/{})", episodes.1)), "{line}");
+    assert!(text.contains("| nearest | 10 | 400 | 20 |"), "{text}");
     let md = std::fs::read_to_string(dir.path().join("calibration.md")).unwrap();
+    assert!(md.contains("| none | 4 | 200 | 20 |"), "{md}");
     assert!(md.contains("| grasp | held_out |"));
     for f in [
         "calibration_grasp_maps.png",
         "calibration_grasp_maps.svg",
         "calibration_descent_maps.png",
         "calibration_descent_maps.svg",
+        "calibration_sweep_pushes.png",
+        "calibration_sweep_pushes.svg",
     ] {
         let len = std::fs::metadata(dir.path().join(f))
             .map(|m| m.len())
@@ -119,14 +131,58 @@ fn held_out_agreement_meets_the_targets_it_reaches() {
         assert!(m <= 3.0, "{family}: median push error {m} mm");
     }
     // Not reached (README "Fidelity"): held-out descents agree 93.6 % (target 95 %), sweeps
-    // err 6.1 mm median (target 3 mm). Held at today's level so that they cannot regress.
+    // err 5.7 mm median (target 3 mm). Held at today's level so that they cannot regress.
     assert!(
         held("descent").rate() >= 0.935,
         "{:?}",
         held("descent").rate()
     );
     let m = push_median_mm("sweep");
-    assert!(m <= 6.5, "sweep: median push error {m} mm");
+    assert!(m <= 6.0, "sweep: median push error {m} mm");
+}
+
+#[test]
+fn oracle_episodes_agree_with_pybullet_episode_by_episode() {
+    use ulag::experiment::calibrate::compare_oracle_episodes;
+    let tables = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calibration");
+    let eps = compare_oracle_episodes(&ulag::Config::default(), &tables).unwrap();
+    assert!(eps.len() >= 600);
+    let agree = eps
+        .iter()
+        .filter(|e| e.pybullet_success == e.ulag_success)
+        .count();
+    // 1,198 of 1,200 today (two PyBullet cubes bounced 2.3 cm from the place target).
+    assert!(
+        agree as f64 >= 0.98 * eps.len() as f64,
+        "{agree}/{}",
+        eps.len()
+    );
+    for mode in ["none", "nearest"] {
+        assert!(eps.iter().any(|e| e.mode == mode), "{mode}");
+    }
+}
+
+#[test]
+fn an_oracle_table_from_other_draws_is_refused_naming_the_row() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calibration");
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root.join("shift_lag_oracle.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().take(3).map(String::from).collect();
+    let h: Vec<&str> = lines[0].split(',').collect();
+    let col = h.iter().position(|c| *c == "cube_x0_m").unwrap();
+    let mut f: Vec<String> = lines[2].split(',').map(String::from).collect();
+    f[col] = "0.5".into();
+    lines[2] = f.join(",");
+    std::fs::write(
+        dir.path().join("shift_lag_oracle.csv"),
+        lines.join("\n") + "\n",
+    )
+    .unwrap();
+    let e =
+        ulag::experiment::calibrate::compare_oracle_episodes(&ulag::Config::default(), dir.path())
+            .unwrap_err()
+            .to_string();
+    assert!(e.contains("row 3") && e.contains("draw"), "{e}");
 }
 
 #[test]

@@ -5,7 +5,10 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use ulag::experiment::calibrate::{agreement, compare_cases, Report};
+use ulag::experiment::calibrate::{
+    add_oracle_agreement, agreement, compare_cases, compare_oracle_episodes, oracle_cells_markdown,
+    Report,
+};
 
 use super::args::ConfigArgs;
 
@@ -51,8 +54,21 @@ impl CalibrateCmd {
         cfg.validate()?;
         let cases = compare_cases(&cfg, &self.tables)
             .with_context(|| format!("--tables {}", self.tables.display()))?;
-        let md = markdown(&agreement(&cases));
+        let episodes = compare_oracle_episodes(&cfg, &self.tables)
+            .with_context(|| format!("--tables {}", self.tables.display()))?;
+        let mut report = agreement(&cases);
+        add_oracle_agreement(&mut report, &episodes);
+        let md = markdown(&report);
         print!("{md}");
+        let cells = if episodes.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "\nShift×Lag episodes under oracle perception (family e), cell by cell:\n\n{}",
+                oracle_cells_markdown(&episodes)
+            )
+        };
+        print!("{cells}");
         if let Some(path) = &self.cases {
             let mut w = csv::Writer::from_path(path)
                 .with_context(|| format!("--cases {}", path.display()))?;
@@ -64,7 +80,7 @@ impl CalibrateCmd {
         if let Some(dir) = &self.out {
             std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
             let text = format!(
-                "# ulag's contact model against PyBullet (panda-gym's scene)\n\nTables: `{}`. Families a (grasp at an offset), b (open descent) and c (sweeps at 0.3 m/s); `fit` cases are yaw 0° of a and b, `held_out` the rest.\n\n{md}",
+                "# ulag's contact model against PyBullet (panda-gym's scene)\n\nTables: `{}`. Families a (grasp at an offset; `grasp_depth`: its other grasp depths), b (open descent), c (sweeps at 0.3 m/s), d (closing on a stale grasp, then the re-aimed grasp) and e (the Shift×Lag episode of `none` and `nearest` under oracle perception); `fit` cases are yaw 0° of a and b, `held_out` the rest.\n\n{md}{cells}",
                 self.tables.display()
             );
             let p = dir.join("calibration.md");

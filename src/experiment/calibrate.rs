@@ -418,6 +418,9 @@ pub struct CaseComparison {
     /// Lateral push of the cube (world xy, m); empty for grasps.
     pub pybullet_push_m: Option<f64>,
     pub ulag_push_m: Option<f64>,
+    /// Sweeps: the axis swept along (`x`, `y`) and the finger-tip height above the table (m).
+    pub sweep_axis: Option<String>,
+    pub tip_h_m: Option<f64>,
 }
 
 fn captured_name(c: bool) -> String {
@@ -471,6 +474,8 @@ fn grasp_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag: captured_name(u.captured),
             pybullet_push_m: None,
             ulag_push_m: None,
+            sweep_axis: None,
+            tip_h_m: None,
         });
     }
     Ok(out)
@@ -507,6 +512,8 @@ fn stale_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag: captured_name(u.second.captured),
             pybullet_push_m: Some(r.reopen_disp_m),
             ulag_push_m: Some(u.displaced_m),
+            sweep_axis: None,
+            tip_h_m: None,
         });
     }
     Ok(out)
@@ -537,6 +544,8 @@ fn descent_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag: u.outcome.name().to_string(),
             pybullet_push_m: Some(r.push_m.unwrap_or(0.0)),
             ulag_push_m: Some(u.push_m),
+            sweep_axis: None,
+            tip_h_m: None,
         });
     }
     Ok(out)
@@ -578,9 +587,145 @@ fn sweep_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ulag: name(u),
             pybullet_push_m: Some(r.push_m),
             ulag_push_m: Some(u),
+            sweep_axis: Some(r.axis.clone()),
+            tip_h_m: Some(r.tip_h_m),
         });
     }
     Ok(out)
+}
+
+/// The harness's Shift×Lag episodes under oracle perception (family e), if present.
+pub const ORACLE_EPISODES_CSV: &str = "shift_lag_oracle.csv";
+
+/// One row of the harness's oracle episode table (family e), the columns compared.
+#[derive(Debug, Clone, Deserialize)]
+struct OracleRow {
+    mode: String,
+    shift_cm: f64,
+    lag_ms: f64,
+    seed: u32,
+    cube_x0_m: f64,
+    cube_y0_m: f64,
+    shift_dir_rad: f64,
+    success: u8,
+    outcome: String,
+}
+
+/// One Shift×Lag episode under oracle perception, in PyBullet and in ulag.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct EpisodeComparison {
+    pub mode: String,
+    pub shift_cm: f64,
+    pub lag_ms: f64,
+    pub seed: u32,
+    pub pybullet_success: bool,
+    pub ulag_success: bool,
+    /// The harness's outcome name (success, miss, not_placed, timeout) and ulag's.
+    pub pybullet_outcome: String,
+    pub ulag_outcome: String,
+}
+
+/// Family e: every episode of the harness's oracle table (`none` and `nearest`, seed base 0)
+/// run through ulag's pipeline (CPU backend) under `--profile oracle` with `cfg`'s control and
+/// contact settings; empty if the table is absent. The harness replays ulag's own draws (initial
+/// cube position, shift direction), checked here episode by episode.
+pub fn compare_oracle_episodes(cfg: &Config, dir: &Path) -> Result<Vec<EpisodeComparison>> {
+    let path = dir.join(ORACLE_EPISODES_CSV);
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let rows = read_cases::<OracleRow>(&path)?;
+    let mut ocfg = cfg.clone();
+    ocfg.sensor = crate::config::SensorConfig::clean();
+    ocfg.perception.oracle = true;
+    let model = crate::pipeline::Model::new(ocfg)?;
+    let specs = rows
+        .iter()
+        .map(|r| {
+            let mode = r.mode.parse().map_err(|_| {
+                Error::decode(&path, format!("mode {:?} is not a built-in mode", r.mode))
+            })?;
+            Ok(crate::pipeline::EpisodeSpec {
+                mode,
+                shift_m: r.shift_cm / 100.0,
+                lag_ms: r.lag_ms,
+                seed_base: 0,
+                seed: r.seed,
+                direction_rad: None,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let opts = crate::pipeline::RunOptions::default();
+    let (outs, _) = crate::pipeline::run_batch(&model, &crate::backend::CpuBackend, &specs, &opts)?;
+    rows.into_iter()
+        .zip(outs)
+        .enumerate()
+        .map(|(i, (r, o))| {
+            let e = &o.record;
+            let same = (e.cube_x0_m - r.cube_x0_m).abs() < 1e-5
+                && (e.cube_y0_m - r.cube_y0_m).abs() < 1e-5
+                && (e.shift_dir_rad - r.shift_dir_rad).abs() < 1e-5;
+            if !same {
+                return Err(Error::decode(
+                    &path,
+                    format!("row {}: its initial cube or shift direction is not ulag's draw for seed {} (seed base 0)", i + 2, r.seed),
+                ));
+            }
+            Ok(EpisodeComparison {
+                mode: r.mode,
+                shift_cm: r.shift_cm,
+                lag_ms: r.lag_ms,
+                seed: r.seed,
+                pybullet_success: r.success == 1,
+                ulag_success: e.success,
+                pybullet_outcome: r.outcome,
+                ulag_outcome: e.outcome.name().to_string(),
+            })
+        })
+        .collect()
+}
+
+/// Episode agreement of family e, added to `report` as (`shift_lag_oracle`, `held_out`).
+pub fn add_oracle_agreement(report: &mut Report, eps: &[EpisodeComparison]) {
+    for e in eps {
+        report
+            .entry(("shift_lag_oracle", "held_out".to_string()))
+            .or_default()
+            .add(e.pybullet_success == e.ulag_success, None);
+    }
+}
+
+/// Family e cell by cell, as Markdown: per mode, shift and lag the successes of PyBullet and
+/// of ulag and the episodes where they agree.
+pub fn oracle_cells_markdown(eps: &[EpisodeComparison]) -> String {
+    let mut cells: BTreeMap<(String, i64, i64), [usize; 4]> = BTreeMap::new();
+    for e in eps {
+        let c = cells
+            .entry((
+                e.mode.clone(),
+                (e.shift_cm * 10.0).round() as i64,
+                e.lag_ms.round() as i64,
+            ))
+            .or_default();
+        c[0] += 1;
+        c[1] += e.pybullet_success as usize;
+        c[2] += e.ulag_success as usize;
+        c[3] += (e.pybullet_success == e.ulag_success) as usize;
+    }
+    let mut md = String::from(
+        "| mode | shift (cm) | lag (ms) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|\n",
+    );
+    for ((mode, s10, lag), c) in &cells {
+        md.push_str(&format!(
+            "| {mode} | {} | {lag} | {} | {} | {} | {} |\n",
+            *s10 as f64 / 10.0,
+            c[0],
+            c[1],
+            c[2],
+            c[3]
+        ));
+    }
+    md
 }
 
 #[cfg(test)]

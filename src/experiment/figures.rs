@@ -743,8 +743,74 @@ fn descent_maps<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Write the calibration figures (PNG and SVG) into `dir`: `calibration_grasp_maps` and
-/// `calibration_descent_maps`.
+/// The sweep pushes: one panel per sweep axis and finger-tip height, the cube's push (mm)
+/// against the lateral offset of the sweep line from the cube centre (mm, world), PyBullet's
+/// beside ulag's.
+fn sweep_pushes<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    cases: &[CaseComparison],
+) -> DrawResult {
+    let body = titled(
+        root,
+        "Sideways sweeps at 0.3 m/s: push distance against the sweep line's offset — orange PyBullet, blue ulag",
+    )?;
+    let sweeps: Vec<&CaseComparison> = cases.iter().filter(|c| c.family == "sweep").collect();
+    let mut heights: Vec<f64> = sweeps.iter().filter_map(|c| c.tip_h_m).collect();
+    heights.sort_by(f64::total_cmp);
+    heights.dedup();
+    let areas = body.split_evenly((2, heights.len().max(1)));
+    // Along x the lateral offset is dy (the case's dx is 0), along y it is dx.
+    let panels = [("along x", true), ("along y", false)]
+        .into_iter()
+        .flat_map(|a| heights.iter().map(move |h| (a, *h)));
+    for (area, ((axis, along_x), h)) in areas.iter().zip(panels) {
+        let pts: Vec<(f64, f64, f64)> = sweeps
+            .iter()
+            .filter(|c| c.tip_h_m == Some(h) && (c.sweep_axis.as_deref() == Some("x")) == along_x)
+            .map(|c| {
+                let lateral = if along_x { c.dy_m } else { c.dx_m };
+                let mm = |v: Option<f64>| v.unwrap_or(0.0) * 1e3;
+                (lateral * 1e3, mm(c.pybullet_push_m), mm(c.ulag_push_m))
+            })
+            .collect();
+        let top = pts.iter().map(|p| p.1.max(p.2)).fold(10.0, f64::max) * 1.1;
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{axis}, tips {:.0} mm up", h * 1e3), (SANS, 15))
+            .margin(6)
+            .x_label_area_size(32)
+            .y_label_area_size(44)
+            .build_cartesian_2d(-75.0..75.0, 0.0..top)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("lateral offset (mm)")
+            .y_desc("push (mm)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((SANS, 11))
+            .draw()
+            .map_err(e)?;
+        let pb = RGBColor(230, 145, 56);
+        let ul = RGBColor(65, 105, 225);
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0, p.1)),
+                pb.stroke_width(2),
+            ))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0, p.2)),
+                ul.stroke_width(2),
+            ))
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+/// Write the calibration figures (PNG and SVG) into `dir`: `calibration_grasp_maps`,
+/// `calibration_descent_maps` and `calibration_sweep_pushes`.
 pub fn write_calibration(dir: &Path, cases: &[CaseComparison]) -> Result<()> {
     ensure_font();
     both(
@@ -760,6 +826,13 @@ pub fn write_calibration(dir: &Path, cases: &[CaseComparison]) -> Result<()> {
         (1400, 640),
         |r| descent_maps(r, cases),
         |r| descent_maps(r, cases),
+    )?;
+    both(
+        dir,
+        "calibration_sweep_pushes",
+        (1400, 720),
+        |r| sweep_pushes(r, cases),
+        |r| sweep_pushes(r, cases),
     )
 }
 

@@ -86,6 +86,9 @@ fn footprint_extent(cube: &CubePose, half: f64) -> f64 {
     half * (c.abs() + s.abs())
 }
 
+/// Overlaps up to this are contact without penetration (m).
+const CONTACT_EPS_M: f64 = 1e-9;
+
 /// Minimal translation that moves the cube's footprint (a square of half edge `half`, yawed)
 /// off the rectangle `r`, by separating axes (world x, y, then the cube's own axes; the first
 /// smallest wins): `None` if they do not overlap. Returned as the cube's displacement (world
@@ -100,7 +103,9 @@ pub fn push_off_rect(cube: &CubePose, half: f64, r: &Rect) -> Option<Vector2<f64
         let rect_e = r.half.x * n.x.abs() + r.half.y * n.y.abs();
         let dn = d.dot(&n);
         let ov = cube_e + rect_e - dn.abs();
-        if ov <= 0.0 {
+        // Touching is not overlapping: a face left exactly on a pad by the last push
+        // reads back as a rounding residue (≈ 1e-17 m), not as a new push.
+        if ov <= CONTACT_EPS_M {
             return None;
         }
         if best.is_none_or(|(b, _)| ov < b) {
