@@ -631,6 +631,47 @@ fn map_class(c: &CaseComparison) -> usize {
     }
 }
 
+/// One panel per cube yaw of `family`'s cases, EE offset (dx, dy) from the cube centre (mm,
+/// world) on the axes over `x` × `y` (mm); `cells` gives each case's coloured rectangles.
+fn yaw_panels<DB: DrawingBackend>(
+    body: &DrawingArea<DB, Shift>,
+    cases: &[CaseComparison],
+    family: &str,
+    (x, y): (std::ops::Range<f64>, std::ops::Range<f64>),
+    cells: &dyn Fn(&CaseComparison, f64, f64) -> Vec<Rectangle<(f64, f64)>>,
+) -> DrawResult {
+    let of: Vec<&CaseComparison> = cases.iter().filter(|c| c.family == family).collect();
+    let mut yaws: Vec<f64> = of.iter().map(|c| c.yaw_deg).collect();
+    yaws.sort_by(f64::total_cmp);
+    yaws.dedup();
+    let areas = body.split_evenly((1, yaws.len().max(1)));
+    for (area, yaw) in areas.iter().zip(&yaws) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("yaw {yaw}°"), (SANS, 16))
+            .margin(6)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(x.clone(), y.clone())
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("dx (mm)")
+            .y_desc("dy (mm)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((SANS, 12))
+            .draw()
+            .map_err(e)?;
+        let rects = of
+            .iter()
+            .filter(|c| c.yaw_deg == *yaw)
+            .flat_map(|c| cells(c, c.dx_m * 1e3, c.dy_m * 1e3));
+        chart.draw_series(rects).map_err(e)?;
+    }
+    Ok(())
+}
+
 /// The grasp capture maps: one panel per cube yaw, EE offset (dx, dy) from the cube centre
 /// (mm, world) on the axes, each case coloured by who captured it.
 fn grasp_maps<DB: DrawingBackend>(
@@ -645,37 +686,19 @@ fn grasp_maps<DB: DrawingBackend>(
             legend[0], legend[1], legend[2], legend[3]
         ),
     )?;
-    let grasps: Vec<&CaseComparison> = cases.iter().filter(|c| c.family == "grasp").collect();
-    let mut yaws: Vec<f64> = grasps.iter().map(|c| c.yaw_deg).collect();
-    yaws.sort_by(f64::total_cmp);
-    yaws.dedup();
-    let areas = body.split_evenly((1, yaws.len().max(1)));
-    for (area, yaw) in areas.iter().zip(&yaws) {
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("yaw {yaw}°"), (SANS, 16))
-            .margin(6)
-            .x_label_area_size(36)
-            .y_label_area_size(44)
-            .build_cartesian_2d(-33.0..33.0, -33.0..33.0)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("dx (mm)")
-            .y_desc("dy (mm)")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((SANS, 12))
-            .draw()
-            .map_err(e)?;
-        let cells = grasps.iter().filter(|c| c.yaw_deg == *yaw).map(|c| {
-            let (x, y) = (c.dx_m * 1e3, c.dy_m * 1e3);
+    yaw_panels(
+        &body,
+        cases,
+        "grasp",
+        (-33.0..33.0, -33.0..33.0),
+        &|c, x, y| {
             let colour = MAP_CLASSES[map_class(c)].1;
-            Rectangle::new([(x - 2.3, y - 2.3), (x + 2.3, y + 2.3)], colour.filled())
-        });
-        chart.draw_series(cells).map_err(e)?;
-    }
-    Ok(())
+            vec![Rectangle::new(
+                [(x - 2.3, y - 2.3), (x + 2.3, y + 2.3)],
+                colour.filled(),
+            )]
+        },
+    )
 }
 
 /// Descent outcome colours: lands on top, slides off, clear.
@@ -702,32 +725,13 @@ fn descent_maps<DB: DrawingBackend>(
         root,
         "Open descent: each cell PyBullet (left half) beside ulag (right half) — blue lands on top, orange slides off, grey clear",
     )?;
-    let descents: Vec<&CaseComparison> = cases.iter().filter(|c| c.family == "descent").collect();
-    let mut yaws: Vec<f64> = descents.iter().map(|c| c.yaw_deg).collect();
-    yaws.sort_by(f64::total_cmp);
-    yaws.dedup();
-    let areas = body.split_evenly((1, yaws.len().max(1)));
-    for (area, yaw) in areas.iter().zip(&yaws) {
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("yaw {yaw}°"), (SANS, 16))
-            .margin(6)
-            .x_label_area_size(36)
-            .y_label_area_size(44)
-            .build_cartesian_2d(-43.0..43.0, -73.0..73.0)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("dx (mm)")
-            .y_desc("dy (mm)")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((SANS, 12))
-            .draw()
-            .map_err(e)?;
-        let cells = descents.iter().filter(|c| c.yaw_deg == *yaw).flat_map(|c| {
-            let (x, y) = (c.dx_m * 1e3, c.dy_m * 1e3);
-            [
+    yaw_panels(
+        &body,
+        cases,
+        "descent",
+        (-43.0..43.0, -73.0..73.0),
+        &|c, x, y| {
+            vec![
                 Rectangle::new(
                     [(x - 2.3, y - 2.3), (x, y + 2.3)],
                     descent_colour(&c.pybullet).filled(),
@@ -737,10 +741,8 @@ fn descent_maps<DB: DrawingBackend>(
                     descent_colour(&c.ulag).filled(),
                 ),
             ]
-        });
-        chart.draw_series(cells).map_err(e)?;
-    }
-    Ok(())
+        },
+    )
 }
 
 /// The sweep pushes: one panel per sweep axis and finger-tip height, the cube's push (mm)
