@@ -631,6 +631,9 @@ fn map_class(c: &CaseComparison) -> usize {
     }
 }
 
+/// The coloured rectangles of one case at offset (x, y) (mm) on a map panel.
+type CellRects = dyn Fn(&CaseComparison, f64, f64) -> Vec<Rectangle<(f64, f64)>>;
+
 /// One panel per cube yaw of `family`'s cases, EE offset (dx, dy) from the cube centre (mm,
 /// world) on the axes over `x` × `y` (mm); `cells` gives each case's coloured rectangles.
 fn yaw_panels<DB: DrawingBackend>(
@@ -638,7 +641,7 @@ fn yaw_panels<DB: DrawingBackend>(
     cases: &[CaseComparison],
     family: &str,
     (x, y): (std::ops::Range<f64>, std::ops::Range<f64>),
-    cells: &dyn Fn(&CaseComparison, f64, f64) -> Vec<Rectangle<(f64, f64)>>,
+    cells: &CellRects,
 ) -> DrawResult {
     let of: Vec<&CaseComparison> = cases.iter().filter(|c| c.family == family).collect();
     let mut yaws: Vec<f64> = of.iter().map(|c| c.yaw_deg).collect();
