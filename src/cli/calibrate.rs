@@ -17,10 +17,12 @@ pub struct CalibrateCmd {
     /// The harness's tables (calibration/harness.py writes them).
     #[arg(long, value_name = "DIR", default_value = "assets/calibration")]
     tables: PathBuf,
-    /// Also write calibration.md and the figures (calibration_grasp_maps.png/.svg) into DIR.
+    /// Also write calibration.md and the figures (calibration_grasp_maps, _descent_maps,
+    /// _sweep_pushes; PNG and SVG) into DIR.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// Write every compared case (PyBullet's and ulag's outcome, push) to FILE.csv.
+    /// Write every compared case of families a–d (PyBullet's and ulag's outcome, push) to
+    /// FILE.csv.
     #[arg(long, value_name = "FILE")]
     cases: Option<PathBuf>,
     #[command(flatten)]

@@ -52,7 +52,8 @@ enum Command {
     /// iterations, converged.
     Icp(icp::IcpCmd),
     /// Compare ulag's contact model with the PyBullet calibration tables (grasps at an offset,
-    /// open descents, sweeps), case by case: outcome agreement and push errors per family and split.
+    /// open descents, sweeps, stale closures; the Shift×Lag episode under oracle perception),
+    /// case by case: outcome agreement and push errors per family and split.
     Calibrate(calibrate::CalibrateCmd),
     /// List the wgpu adapters this machine offers (honours WGPU_BACKEND).
     Adapters,
