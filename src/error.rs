@@ -54,6 +54,16 @@ pub enum Error {
         message: String,
     },
 
+    /// A batch retargeter failed (e.g. a Python exception, or an answer of the wrong shape):
+    /// names the mode and the episodes it was asked for, and carries its message (for a
+    /// Python retargeter, the traceback).
+    #[error("mode `{mode}`, episode {episodes}: the retargeter failed: {message}")]
+    RetargeterFailed {
+        mode: String,
+        episodes: String,
+        message: String,
+    },
+
     /// An I/O error on a named file. The cause is part of the message (and not also a
     /// `source`, which `{:#}` would print a second time).
     #[error("{path}: {cause}")]

@@ -6,7 +6,7 @@ use serde::Serialize;
 use crate::config::{Config, RobotConfig};
 use crate::error::{Error, Result};
 use crate::perception::pf::PfParams;
-use crate::retarget::{Mode, Retargeter, Retargeters};
+use crate::retarget::{BatchRetargeter, Mode, Retargeter, Retargeters};
 use crate::sim::camera::Camera;
 use crate::sim::raycast::CameraPod;
 use crate::sim::rng::{CounterRng, Stream};
@@ -63,9 +63,22 @@ impl Model {
         Ok(self)
     }
 
+    /// This model with one more custom mode, `name`, run by a [`BatchRetargeter`]: asked
+    /// once per tick for all environments of the mode updating in that tick, wrapped in the
+    /// same guard, two-stage decision and batched stages as a [`Retargeter`]. The same name
+    /// rules as [`Model::with_retargeter`].
+    pub fn with_batch_retargeter(
+        mut self,
+        name: &str,
+        retargeter: std::sync::Arc<dyn BatchRetargeter>,
+    ) -> Result<Self> {
+        self.retargeters.add(name, retargeter)?;
+        Ok(self)
+    }
+
     /// The retargeter of `mode`: a built-in mode's, or the custom one added under its name
     /// ([`Error::NoRetargeter`] if there is none).
-    pub fn retargeter(&self, mode: &Mode) -> Result<&dyn Retargeter> {
+    pub fn retargeter(&self, mode: &Mode) -> Result<&dyn BatchRetargeter> {
         self.retargeters.get(mode)
     }
 

@@ -4,6 +4,7 @@
 use std::time::Instant;
 
 use crate::backend::Backend;
+use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
@@ -12,7 +13,8 @@ use crate::pipeline::model::*;
 use crate::pipeline::output::*;
 use crate::pipeline::state::PerceptionState;
 use crate::retarget::{
-    guard, two_stage_decision, Goals, GuardVerdict, Margins, Observation, PfReport, RetargetInput,
+    guard, two_stage_decision, Goals, GuardVerdict, Margins, Mode, Observation, PfReport,
+    RetargetInput, RetargetOutput,
 };
 
 /// What the batched parts of the stage produced for the environments retargeting this tick
@@ -53,10 +55,94 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
         icp_ms,
         pf_ms,
     };
+    let mut proposals = propose(model, st, &due, &batched)?;
     for (k, &i) in due.iter().enumerate() {
-        apply_goals(model, st, i, k, &batched)?;
+        apply_goals(model, st, i, k, &batched, proposals[k].take())?;
     }
     Ok(())
+}
+
+/// A retargeter's answer for one due environment, and its share of the call's wall time (ms).
+struct Proposal {
+    output: Option<RetargetOutput>,
+    ms: f64,
+}
+
+/// Ask each mode's retargeter once for all its applied updates of this tick (modes in the
+/// order of their first due environment); the answers indexed like `due`.
+fn propose(
+    model: &Model,
+    st: &BatchState,
+    due: &[usize],
+    b: &Batched,
+) -> Result<Vec<Option<Proposal>>> {
+    let cfg = &model.cfg;
+    let mut proposals: Vec<Option<Proposal>> = (0..due.len()).map(|_| None).collect();
+    let mut modes: Vec<&Mode> = Vec::new();
+    for k in (0..due.len()).filter(|&k| b.apply[k]) {
+        if !modes.contains(&&st.spec[due[k]].mode) {
+            modes.push(&st.spec[due[k]].mode);
+        }
+    }
+    for mode in modes {
+        let ks: Vec<usize> = (0..due.len())
+            .filter(|&k| b.apply[k] && st.spec[due[k]].mode == *mode)
+            .collect();
+        let inputs: Vec<RetargetInput<'_>> =
+            ks.iter().map(|&k| input(cfg, st, due[k], k, b)).collect();
+        let t = Instant::now();
+        let specs = || ks.iter().map(|&k| &st.spec[due[k]]);
+        let outputs = model
+            .retargeter(mode)?
+            .retarget_batch(cfg, &inputs)
+            .map_err(|message| retargeter_failed(mode, specs(), message))?;
+        if outputs.len() != ks.len() {
+            let message = format!(
+                "it answered {} environments of the {} it was asked for",
+                outputs.len(),
+                ks.len()
+            );
+            return Err(retargeter_failed(mode, specs(), message));
+        }
+        let ms = t.elapsed().as_secs_f64() * 1e3 / ks.len() as f64;
+        for (&k, output) in ks.iter().zip(outputs) {
+            proposals[k] = Some(Proposal { output, ms });
+        }
+    }
+    Ok(proposals)
+}
+
+/// What the retargeter of due environment `i` (the `k`-th due, an applied update) gets.
+fn input<'a>(
+    cfg: &Config,
+    st: &'a BatchState,
+    i: usize,
+    k: usize,
+    b: &'a Batched,
+) -> RetargetInput<'a> {
+    let per = &st.perception[i];
+    RetargetInput {
+        stale: per
+            .stale
+            .as_ref()
+            .expect("applied updates have a stale capture"),
+        fresh: per
+            .fresh
+            .as_ref()
+            .expect("the guard accepted a fresh capture"),
+        trusted: per
+            .trusted
+            .as_ref()
+            .expect("the guard had a trusted reference"),
+        current: st.task[i]
+            .goals
+            .as_ref()
+            .expect("applied updates have goals"),
+        nominal: Margins::nominal(cfg),
+        ee: st.robot[i].ee,
+        icp: b.icp[k].as_ref(),
+        belief: b.pf[k].as_ref(),
+    }
 }
 
 /// The guard's verdict on each due environment's fresh capture, and whether its update goes
@@ -158,13 +244,19 @@ fn batched_pf(
     ))
 }
 
-/// Environment `i` (the `k`-th due): ask its retargeter for goals if the update goes ahead,
+/// Environment `i` (the `k`-th due): take its retargeter's proposal if the update went ahead,
 /// decide two-stage or direct, replan, and keep the report. Goals with a NaN or an infinity
 /// are an error naming the mode and the episode.
-fn apply_goals(model: &Model, st: &mut BatchState, i: usize, k: usize, b: &Batched) -> Result<()> {
+fn apply_goals(
+    model: &Model,
+    st: &mut BatchState,
+    i: usize,
+    k: usize,
+    b: &Batched,
+    proposal: Option<Proposal>,
+) -> Result<()> {
     let cfg = &model.cfg;
     let t = Instant::now();
-    let retargeter = model.retargeter(&st.spec[i].mode)?;
     let (task, per, robot, spec) = (
         &mut st.task[i],
         &st.perception[i],
@@ -182,28 +274,11 @@ fn apply_goals(model: &Model, st: &mut BatchState, i: usize, k: usize, b: &Batch
         r.skipped = Some("the guard discarded the fresh capture; the stale goals stay".into());
     } else {
         let current = task.goals.expect("applied updates have goals");
-        shared += if b.icp[k].is_some() { b.icp_ms } else { 0.0 }
+        let proposal = proposal.expect("every applied update has a proposal");
+        shared += proposal.ms
+            + if b.icp[k].is_some() { b.icp_ms } else { 0.0 }
             + if b.pf[k].is_some() { b.pf_ms } else { 0.0 };
-        let input = RetargetInput {
-            stale: per
-                .stale
-                .as_ref()
-                .expect("applied updates have a stale capture"),
-            fresh: per
-                .fresh
-                .as_ref()
-                .expect("the guard accepted a fresh capture"),
-            trusted: per
-                .trusted
-                .as_ref()
-                .expect("the guard had a trusted reference"),
-            current: &current,
-            nominal: Margins::nominal(cfg),
-            ee: robot.ee,
-            icp: b.icp[k].as_ref(),
-            belief: b.pf[k].as_ref(),
-        };
-        match retargeter.retarget(cfg, &input) {
+        match proposal.output {
             Some(out) => {
                 out.check()
                     .map_err(|message| unusable_goals(spec, message))?;
@@ -259,13 +334,37 @@ fn report_before(
 fn unusable_goals(spec: &EpisodeSpec, message: String) -> Error {
     Error::BadGoals {
         mode: spec.mode.to_string(),
-        episode: format!(
-            "shift_cm={} lag_ms={} seed={} (seed base {})",
-            shift_cm_of(spec.shift_m),
-            spec.lag_ms,
-            spec.seed,
-            spec.seed_base
-        ),
+        episode: episode_text(spec),
         message,
     }
+}
+
+/// The error for a batch retargeter that failed, naming the episodes it was asked for (the
+/// first four, and how many more).
+fn retargeter_failed<'a>(
+    mode: &Mode,
+    specs: impl ExactSizeIterator<Item = &'a EpisodeSpec>,
+    message: String,
+) -> Error {
+    let n = specs.len();
+    let mut episodes: Vec<String> = specs.take(4).map(episode_text).collect();
+    if n > 4 {
+        episodes.push(format!("and {} more in the same call", n - 4));
+    }
+    Error::RetargeterFailed {
+        mode: mode.to_string(),
+        episodes: episodes.join("; "),
+        message,
+    }
+}
+
+/// An episode as error messages name it.
+fn episode_text(spec: &EpisodeSpec) -> String {
+    format!(
+        "shift_cm={} lag_ms={} seed={} (seed base {})",
+        shift_cm_of(spec.shift_m),
+        spec.lag_ms,
+        spec.seed,
+        spec.seed_base
+    )
 }

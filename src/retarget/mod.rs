@@ -6,6 +6,7 @@
 //! the same two-stage waypointing, so modes differ only in the goals they propose and in
 //! what they declare they need ([`Needs`]).
 
+mod batch;
 pub mod guard;
 mod icp;
 mod mode;
@@ -13,6 +14,7 @@ mod nearest;
 pub mod two_stage;
 mod uar;
 
+pub use batch::BatchRetargeter;
 pub use guard::{guard, GuardVerdict};
 pub use icp::IcpRetarget;
 pub use mode::{CustomName, Mode, Retargeters};

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use super::{IcpRetarget, Nearest, NoRetarget, Retargeter, Uar, UarPf};
+use super::{BatchRetargeter, IcpRetarget, Nearest, NoRetarget, Retargeter, Uar, UarPf};
 use crate::error::{Error, Result};
 
 /// A retargeting mode: one of the five built-in modes, or a custom mode known by its
@@ -59,6 +59,18 @@ impl Mode {
     /// model's [`Retargeters`] hold). Retargeters are stateless maps; the state they need
     /// (the PF belief, the ICP registration) is computed by batched stages beforehand.
     pub fn retargeter(&self) -> Option<&'static dyn Retargeter> {
+        Some(match self {
+            Mode::None => &NoRetarget,
+            Mode::Nearest => &Nearest,
+            Mode::Icp => &IcpRetarget,
+            Mode::Uar => &Uar,
+            Mode::UarPf => &UarPf,
+            Mode::Custom(_) => return None,
+        })
+    }
+
+    /// [`Mode::retargeter`] as a batch retargeter (asking it once per environment).
+    fn batch_retargeter(&self) -> Option<&'static dyn BatchRetargeter> {
         Some(match self {
             Mode::None => &NoRetarget,
             Mode::Nearest => &Nearest,
@@ -172,13 +184,14 @@ impl CustomName {
 /// built-in modes need no entry). Cloning shares the retargeters.
 #[derive(Clone, Default)]
 pub struct Retargeters {
-    custom: Vec<(Mode, Arc<dyn Retargeter>)>,
+    custom: Vec<(Mode, Arc<dyn BatchRetargeter>)>,
 }
 
 impl Retargeters {
-    /// Add the custom mode `name`, run by `retargeter`; returns the mode. Refuses a name
-    /// that is not a valid [`CustomName`] or that was added before.
-    pub fn add(&mut self, name: &str, retargeter: Arc<dyn Retargeter>) -> Result<Mode> {
+    /// Add the custom mode `name`, run by `retargeter` (a per-environment [`Retargeter`] or a
+    /// [`BatchRetargeter`]); returns the mode. Refuses a name that is not a valid
+    /// [`CustomName`] or that was added before.
+    pub fn add(&mut self, name: &str, retargeter: Arc<dyn BatchRetargeter>) -> Result<Mode> {
         let mode = Mode::custom(name)?;
         if self.custom.iter().any(|(m, _)| *m == mode) {
             return Err(Error::DuplicateMode(name.to_string()));
@@ -189,8 +202,8 @@ impl Retargeters {
 
     /// The retargeter of `mode`: a built-in mode's own, or the one added under a custom
     /// mode's name.
-    pub fn get(&self, mode: &Mode) -> Result<&dyn Retargeter> {
-        if let Some(r) = mode.retargeter() {
+    pub fn get(&self, mode: &Mode) -> Result<&dyn BatchRetargeter> {
+        if let Some(r) = mode.batch_retargeter() {
             return Ok(r);
         }
         self.custom
