@@ -1,0 +1,264 @@
+//! `ulag._ulag`: the native half of the `ulag` Python package. It runs grids and episodes
+//! through the ulag library with the interpreter released, Python retargeters plugged in as
+//! batch retargeters; `ulag/__init__.py` holds the public API and reads the files back.
+
+mod retargeter;
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use pyo3::prelude::*;
+
+use ulag::backend::{Backend, CpuBackend, GpuBackend};
+use ulag::experiment::grid::{run_grid as library_run_grid, GridOptions, GridSpec};
+use ulag::experiment::{outputs, report, run_dir};
+use ulag::{Config, EpisodeSpec, Model, RunOptions};
+
+use retargeter::{PyRetargeter, RaisedSlot};
+
+pyo3::create_exception!(
+    _ulag,
+    UlagError,
+    pyo3::exceptions::PyRuntimeError,
+    "An error of the ulag library: a bad config key or grid option, a retargeter that failed \
+     (its Python exception is the __cause__), an I/O error."
+);
+
+/// A library error as a Python `UlagError`, chained to the Python exception a retargeter
+/// raised, if one did.
+fn to_py(py: Python<'_>, e: ulag::Error, raised: &RaisedSlot) -> PyErr {
+    let err = UlagError::new_err(e.to_string());
+    if let Some(cause) = raised.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        err.set_cause(py, Some(cause));
+    }
+    err
+}
+
+/// The config of `overrides` (`section.key=value`, as `--set`), from the defaults.
+fn config(overrides: &[String]) -> ulag::Result<Config> {
+    let mut cfg = Config::default();
+    for o in overrides {
+        cfg.set(o)?;
+    }
+    Ok(cfg)
+}
+
+/// A model of `overrides` holding the Python retargeters by name.
+fn model(
+    py: Python<'_>,
+    overrides: &[String],
+    retargeters: Vec<(String, Py<PyAny>)>,
+    raised: &RaisedSlot,
+) -> PyResult<Model> {
+    let mut model = config(overrides)
+        .and_then(Model::new)
+        .map_err(|e| to_py(py, e, raised))?;
+    for (name, obj) in retargeters {
+        let r = PyRetargeter::new(obj.bind(py), raised.clone())?;
+        model = model
+            .with_batch_retargeter(&name, Arc::new(r))
+            .map_err(|e| to_py(py, e, raised))?;
+    }
+    Ok(model)
+}
+
+/// The backend `choice` names, its name and adapter (as `ulag grid --backend` opens them).
+fn backend(choice: &str) -> PyResult<(Box<dyn Backend>, String, String)> {
+    let cpu = || -> (Box<dyn Backend>, String, String) {
+        (Box::new(CpuBackend), "cpu".into(), "cpu (rayon)".into())
+    };
+    let gpu = || GpuBackend::new().map_err(|e| UlagError::new_err(e.to_string()));
+    match choice {
+        "cpu" => Ok(cpu()),
+        "gpu" => match gpu()? {
+            Some(g) => {
+                let adapter = g.adapter().to_string();
+                Ok((Box::new(g), "gpu".into(), adapter))
+            }
+            None => Err(UlagError::new_err(
+                "backend=\"gpu\": no wgpu adapter found (WGPU_BACKEND and WGPU_ADAPTER_NAME are honoured); use backend=\"cpu\"",
+            )),
+        },
+        "auto" => match gpu()? {
+            Some(g) if g.adapter().device_type != "Cpu" => {
+                let adapter = g.adapter().to_string();
+                Ok((Box::new(g), "gpu".into(), adapter))
+            }
+            _ => Ok(cpu()),
+        },
+        other => Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "backend={other:?}: expected \"cpu\", \"gpu\" or \"auto\""
+        ))),
+    }
+}
+
+/// A rayon pool of `threads` (all cores when `None`), 1 ..= 1024 as `--threads`.
+fn pool(threads: Option<usize>) -> PyResult<rayon::ThreadPool> {
+    if let Some(n) = threads.filter(|n| !(1..=1024).contains(n)) {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "threads={n}: expected 1 ..= 1024 (None uses all cores)"
+        )));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| UlagError::new_err(e.to_string()))
+}
+
+/// The grid of these options; `modes` by name, built-in or one of the model's custom modes.
+fn grid_spec(
+    model: &Model,
+    modes: Vec<String>,
+    shifts_cm: Vec<f64>,
+    lags_ms: Vec<f64>,
+    seeds: u32,
+    seed_base: u32,
+) -> ulag::Result<GridSpec> {
+    let spec = GridSpec {
+        modes: modes
+            .iter()
+            .map(|m| model.mode(m))
+            .collect::<ulag::Result<_>>()?,
+        shifts_cm,
+        lags_ms,
+        seeds,
+        seed_base,
+    };
+    spec.check()?;
+    spec.check_cells(model)?;
+    Ok(spec)
+}
+
+/// Run a grid into `out` (a new run directory, refused if it holds another run's results)
+/// and write its report: every summary and figure as `ulag grid` writes them (`report`), or
+/// `summary.csv` alone. Returns the directory.
+#[pyfunction]
+#[pyo3(signature = (modes, shifts_cm, lags_ms, seeds, seed_base, overrides, retargeters, out, report, threads, backend_choice, batch_size))]
+#[allow(clippy::too_many_arguments)]
+fn run_grid(
+    py: Python<'_>,
+    modes: Vec<String>,
+    shifts_cm: Vec<f64>,
+    lags_ms: Vec<f64>,
+    seeds: u32,
+    seed_base: u32,
+    overrides: Vec<String>,
+    retargeters: Vec<(String, Py<PyAny>)>,
+    out: PathBuf,
+    report: bool,
+    threads: Option<usize>,
+    backend_choice: &str,
+    batch_size: usize,
+) -> PyResult<String> {
+    let raised: RaisedSlot = Arc::new(Mutex::new(None));
+    let model = model(py, &overrides, retargeters, &raised)?;
+    let spec = grid_spec(&model, modes, shifts_cm, lags_ms, seeds, seed_base)
+        .map_err(|e| to_py(py, e, &raised))?;
+    if batch_size == 0 {
+        return Err(pyo3::exceptions::PyValueError::new_err(
+            "batch_size must be at least 1",
+        ));
+    }
+    let pool = pool(threads)?;
+    let (be, name, adapter) = backend(backend_choice)?;
+    let opts = GridOptions {
+        batch_size,
+        backend_name: name,
+        adapter,
+        ..GridOptions::new(&out, be.as_ref())
+    };
+    let done = py.detach(|| {
+        pool.install(|| {
+            let res = library_run_grid(&model, be.as_ref(), &spec, &opts)?;
+            write_report(&res.dir, &res.rows, report)?;
+            Ok::<_, ulag::Error>(res.dir)
+        })
+    });
+    let dir = done.map_err(|e| to_py(py, e, &raised))?;
+    Ok(dir.display().to_string())
+}
+
+/// Every summary and figure of `rows` into `dir` (`full`), or `summary.csv` alone.
+fn write_report(dir: &Path, rows: &[ulag::EpisodeRecord], full: bool) -> ulag::Result<()> {
+    if full {
+        outputs::write_report(dir, rows)?;
+    } else {
+        report::write_summary_csv(&dir.join("summary.csv"), &report::summarize(rows))?;
+    }
+    Ok(())
+}
+
+/// Run one episode; write its `episodes.csv` row to `record_csv` and its per-tick trace to
+/// `trace_csv`, and return its retarget report as JSON (`null` if it made no update).
+#[pyfunction]
+#[pyo3(signature = (mode, shift_cm, lag_ms, seed, seed_base, overrides, retargeter, record_csv, trace_csv))]
+#[allow(clippy::too_many_arguments)]
+fn run_episode(
+    py: Python<'_>,
+    mode: String,
+    shift_cm: f64,
+    lag_ms: f64,
+    seed: u32,
+    seed_base: u32,
+    overrides: Vec<String>,
+    retargeter: Option<Py<PyAny>>,
+    record_csv: PathBuf,
+    trace_csv: PathBuf,
+) -> PyResult<String> {
+    let raised: RaisedSlot = Arc::new(Mutex::new(None));
+    let custom: Vec<(String, Py<PyAny>)> =
+        retargeter.map(|r| (mode.clone(), r)).into_iter().collect();
+    let model = model(py, &overrides, custom, &raised)?;
+    let spec = model
+        .mode(&mode)
+        .map(|mode| EpisodeSpec {
+            mode,
+            shift_m: shift_cm / 100.0,
+            lag_ms,
+            seed_base,
+            seed,
+            direction_rad: None,
+        })
+        .map_err(|e| to_py(py, e, &raised))?;
+    let opts = RunOptions {
+        trace: true,
+        dump_frames: false,
+    };
+    let done = py.detach(|| {
+        let out = ulag::run_episode(&model, spec, &opts)?;
+        run_dir::write_rows(&record_csv, std::slice::from_ref(&out.record))?;
+        ulag::io::trace::write_trace_csv(&trace_csv, &out.trace)?;
+        Ok::<_, ulag::Error>(serde_json::to_string(&out.retarget).expect("the report serialises"))
+    });
+    done.map_err(|e| to_py(py, e, &raised))
+}
+
+/// The names of the built-in modes, in the paper's order.
+#[pyfunction]
+fn builtin_modes() -> Vec<&'static str> {
+    ulag::Mode::ALL.iter().map(|m| m.name()).collect()
+}
+
+/// The paper's grid: (shifts in cm, lags in ms, seeds per cell).
+#[pyfunction]
+fn paper_grid() -> (Vec<f64>, Vec<f64>, u32) {
+    let g = GridSpec::paper();
+    (g.shifts_cm, g.lags_ms, g.seeds)
+}
+
+/// The default batch size of `ulag grid --batch-size`.
+#[pyfunction]
+fn default_batch_size() -> usize {
+    ulag::experiment::grid::DEFAULT_BATCH_SIZE
+}
+
+#[pymodule]
+fn _ulag(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("UlagError", m.py().get_type::<UlagError>())?;
+    m.add_function(wrap_pyfunction!(run_grid, m)?)?;
+    m.add_function(wrap_pyfunction!(run_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(paper_grid, m)?)?;
+    m.add_function(wrap_pyfunction!(default_batch_size, m)?)?;
+    Ok(())
+}
