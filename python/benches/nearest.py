@@ -1,6 +1,6 @@
 """The cost of a Python retargeter: the whole `nearest` mode of the paper grid (1,500
 episodes) with the built-in `nearest` and with the same map in numpy, alternating, best and
-median of REPS runs each (default 5). Usage: python3 python/bench_nearest.py [REPS [THREADS]]"""
+median of REPS runs each (default 5). Usage: python3 python/benches/nearest.py [REPS [THREADS]]"""
 
 import statistics
 import sys
