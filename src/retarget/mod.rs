@@ -2,7 +2,8 @@
 //! and its goal geometry (§II-C); the shared vision guard and the two-stage decision (§II-E)
 //! sit beside it in [`guard`](mod@guard) and [`two_stage`].
 //!
-//! Every mode implements [`Retargeter`]; the episode wraps each call in the same guard and
+//! Every mode implements [`Retargeter`] (or, asked once per tick for all its environments
+//! updating then, [`BatchRetargeter`]); the episode wraps each call in the same guard and
 //! the same two-stage waypointing, so modes differ only in the goals they propose and in
 //! what they declare they need ([`Needs`]).
 
@@ -190,7 +191,9 @@ pub struct Needs {
 /// modes; its results are written under its name. `examples/custom_retargeter.rs` is a
 /// complete example. A retargeter is shared by every environment of a batch: it must be a
 /// pure function of its input (any state it needs is what [`Needs`] asks the pipeline for),
-/// or the paired design and determinism are lost.
+/// or the paired design and determinism are lost. The pipeline asks it through the blanket
+/// [`BatchRetargeter`] implementation, once per environment; a retargeter that runs best
+/// vectorised (the Python package's) implements [`BatchRetargeter`] itself.
 pub trait Retargeter: Send + Sync {
     /// What the pipeline must compute for this mode; asked once per episode, when its batch
     /// is built.
