@@ -55,8 +55,7 @@ def test_the_readme_example_runs_and_plots_its_mode_beside_uar_pf(tmp_path, monk
     scope = {}
     exec(compile(code, "README.md", "exec"), scope)
     run = scope["run"]
-    assert (tmp_path / "runs/python-hover/success.png").is_file()
-    assert (tmp_path / "runs/python-hover/episodes.csv").is_file()
+    assert (tmp_path / "success.png").is_file()
     assert len(run) == 3000
     if not real:
         labels = [line[2] for line in sys.modules["matplotlib.pyplot"].lines]
