@@ -15,6 +15,8 @@ enum BenchWhat {
     Episodes,
     Grid,
     Kernels,
+    /// One ICP registration of two PLY clouds (`ulag bench icp SOURCE.ply TARGET.ply`).
+    Icp,
 }
 
 /// Which backends a benchmark measures.
@@ -28,9 +30,18 @@ enum BenchBackends {
 
 #[derive(clap::Args)]
 pub struct BenchCmd {
-    /// What to measure: episodes, grid or kernels.
+    /// What to measure: episodes, grid, kernels or icp.
     #[arg(value_enum, default_value_t = BenchWhat::Episodes)]
     what: BenchWhat,
+    /// For `icp`: the source and target clouds (PLY, world frame, m), e.g. the stale and
+    /// fresh clouds of `ulag episode --mode icp --dump-frames DIR`.
+    clouds: Vec<std::path::PathBuf>,
+    /// For `icp`: maximum correspondence distance (m).
+    #[arg(long, default_value_t = 0.03)]
+    max_dist: f64,
+    /// For `icp`: iteration cap (1..=30).
+    #[arg(long, default_value_t = 30)]
+    max_iter: u32,
     /// Backends to measure.
     #[arg(long, value_enum, default_value_t = BenchBackends::All)]
     backend: BenchBackends,
@@ -41,7 +52,7 @@ pub struct BenchCmd {
     #[arg(long, default_value_t = 50)]
     seeds: u32,
     /// Repetitions; the median (single) and best (batch) are reported (default: 5 for
-    /// episodes, 3 for kernels, 1 for grid).
+    /// episodes, 3 for kernels, 1 for grid, 50 for icp).
     #[arg(long)]
     reps: Option<usize>,
     /// Shift (cm) and lag (ms) of the benchmarked cell.
@@ -89,9 +100,16 @@ impl BenchCmd {
             BenchWhat::Episodes => 5,
             BenchWhat::Kernels => 3,
             BenchWhat::Grid => 1,
+            BenchWhat::Icp => 50,
         });
         if reps == 0 {
             bail!("--reps must be at least 1");
+        }
+        if (self.what == BenchWhat::Icp) != !self.clouds.is_empty() {
+            bail!("two clouds (SOURCE.ply TARGET.ply) go with `ulag bench icp`, and only with it");
+        }
+        if self.what == BenchWhat::Icp {
+            return self.icp(reps);
         }
         if self.what != BenchWhat::Episodes
             && (self.sizes.is_empty() || self.sizes.iter().any(|&s| s == 0 || s > 1_000_000))
@@ -115,7 +133,39 @@ impl BenchCmd {
             BenchWhat::Kernels => self.kernels(&s),
             BenchWhat::Grid => self.grid(&s),
             BenchWhat::Episodes => self.episodes(&s),
+            BenchWhat::Icp => unreachable!("handled above"),
         }
+    }
+
+    /// `ulag bench icp`: one JSON object (see [`bench::IcpBenchRow`]), on the CPU backend and
+    /// the calling thread's pool (`--threads`, default all cores).
+    fn icp(&self, reps: usize) -> Result<()> {
+        let [src, tgt] = self.clouds.as_slice() else {
+            bail!(
+                "ulag bench icp SOURCE.ply TARGET.ply: expected two clouds, got {}",
+                self.clouds.len()
+            );
+        };
+        if !(self.max_dist.is_finite() && self.max_dist > 0.0) {
+            bail!(
+                "--max-dist {}: expected a positive distance in metres",
+                self.max_dist
+            );
+        }
+        if !(1..=30).contains(&self.max_iter) {
+            bail!("--max-iter {}: expected 1 ..= 30", self.max_iter);
+        }
+        let source = ulag::io::ply::read_points(src)?;
+        let target = ulag::io::ply::read_points(tgt)?;
+        let params = ulag::perception::icp::IcpParams {
+            max_dist: self.max_dist,
+            max_iters: self.max_iter,
+            ..ulag::perception::icp::IcpParams::from_config(&ulag::Config::default().icp)
+        };
+        let pool = super::args::thread_pool(self.threads)?;
+        let row = pool.install(|| bench::bench_icp(&CpuBackend, &source, &target, params, reps))?;
+        println!("{}", serde_json::to_string(&row)?);
+        Ok(())
     }
 
     fn kernels(&self, s: &Setup) -> Result<()> {

@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use crate::backend::{Backend, CaptureJob, NnJob};
 use crate::error::Result;
+use crate::perception::icp::{register, IcpParams};
 use crate::perception::pf::{PfBatch, PfJob};
 use crate::pipeline::{run_batch, RunOptions, StageTimings};
 use crate::pipeline::{EpisodeSpec, Model};
@@ -328,5 +329,58 @@ pub fn bench_kernels(
         rays_per_s: (envs * (RAY_ROI_PX * RAY_ROI_PX) as usize) as f64 / t_ray,
         particles_per_s: (envs * n) as f64 / t_pf,
         correspondences_per_s: (envs * NN_POINTS) as f64 / t_nn,
+    })
+}
+
+/// One ICP-registration timing (see [`bench_icp`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct IcpBenchRow {
+    /// Median wall time of one registration (ms), search-structure build included.
+    pub median_ms: f64,
+    /// Fastest registration (ms).
+    pub min_ms: f64,
+    /// Registrations timed.
+    pub reps: usize,
+    /// Correspondences / source points at the final estimate.
+    pub fitness: f64,
+    /// RMS distance of the correspondences at the final estimate (m).
+    pub inlier_rmse: f64,
+    /// Rigid updates applied.
+    pub iterations: u32,
+    /// Source and target points.
+    pub points: [usize; 2],
+}
+
+/// Time `reps` (at least 1) registrations of `source` onto `target` (world frame, m) on
+/// `backend`, each from the identity and each building its search structure afresh (the
+/// caches are emptied before each, outside the timed span), as Open3D's `registration_icp`
+/// builds its k-d tree per call. File reading is not part of it.
+pub fn bench_icp(
+    backend: &dyn Backend,
+    source: &[[f32; 3]],
+    target: &[[f32; 3]],
+    params: IcpParams,
+    reps: usize,
+) -> Result<IcpBenchRow> {
+    let mut times = Vec::with_capacity(reps.max(1));
+    let mut last = None;
+    for _ in 0..reps.max(1) {
+        crate::perception::kdtree::clear_caches();
+        let (s, t) = (source.to_vec(), target.to_vec());
+        let start = Instant::now();
+        let r = register(backend, s, t, params)?;
+        times.push(start.elapsed().as_secs_f64() * 1e3);
+        last = Some(r);
+    }
+    let r = last.expect("at least one repetition");
+    times.sort_by(f64::total_cmp);
+    Ok(IcpBenchRow {
+        median_ms: times[times.len() / 2],
+        min_ms: times[0],
+        reps: times.len(),
+        fitness: r.fitness,
+        inlier_rmse: r.inlier_rmse,
+        iterations: r.iterations,
+        points: [source.len(), target.len()],
     })
 }

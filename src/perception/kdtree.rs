@@ -185,8 +185,16 @@ fn cached<T: OverPoints>(
     value
 }
 
+static TREES: Cache<KdTree> = Cache::new();
+static LAYOUTS: Cache<KdGpuLayout> = Cache::new();
+
+fn clear<T>(cache: &Cache<T>) {
+    if let Some(Ok(mut c)) = cache.get().map(|m| m.lock()) {
+        c.clear();
+    }
+}
+
 fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<KdTree> {
-    static TREES: Cache<KdTree> = Cache::new();
     cached(&TREES, reference, |p| KdTree::new(p, KD_LEAF))
 }
 
@@ -199,7 +207,6 @@ pub const KD_GPU_LEAF: usize = 64;
 /// is the pivot of inner node [lo, hi) — its box as (min.xyz, bits of axis | lo << 2),
 /// (max.xyz, bits of hi).
 pub fn kd_gpu_layout(reference: &[[f32; 3]]) -> std::sync::Arc<KdGpuLayout> {
-    static LAYOUTS: Cache<KdGpuLayout> = Cache::new();
     cached(&LAYOUTS, reference, |pts| {
         let t = KdTree::new(pts, KD_GPU_LEAF);
         let points = t
@@ -270,4 +277,11 @@ pub fn nearest_neighbours_kd(
             best
         })
         .collect()
+}
+
+/// Empty the caches of search structures (CPU trees and GPU layouts), e.g. so that a
+/// benchmark times their construction.
+pub fn clear_caches() {
+    clear(&TREES);
+    clear(&LAYOUTS);
 }
