@@ -205,13 +205,26 @@ mod suite {
             })
             .collect();
         clouds[14].1 = vec![[0.001, -0.002, 0.003]; 40];
-        let jobs: Vec<NnJob> = clouds
+        // Hints (which never change the answer): none, random indices, some out of range.
+        let hints: Vec<Vec<u32>> = clouds
             .iter()
             .enumerate()
-            .map(|(k, (q, r))| NnJob {
+            .map(|(k, (q, r))| match k % 3 {
+                0 => Vec::new(),
+                _ => (0..q.len())
+                    .map(|_| rng.random_range(0..r.len() as u32 + 2))
+                    .collect(),
+            })
+            .collect();
+        let jobs: Vec<NnJob> = clouds
+            .iter()
+            .zip(&hints)
+            .enumerate()
+            .map(|(k, ((q, r), h))| NnJob {
                 query: q,
                 reference: r,
                 max_d2: if k % 2 == 0 { 9e-4 } else { 1e-5 },
+                hint: h,
             })
             .collect();
         let a = ReferenceBackend.nearest_neighbours(&jobs).unwrap();

@@ -458,8 +458,24 @@ fn kd_tree_nearest_neighbours_equal_brute_force() {
         let r: Vec<[f32; 3]> = (0..m).map(|_| pt(&mut rng)).collect();
         for max_d in [0.0f32, 0.003, 0.03, 1.0] {
             let a = nearest_neighbours_ref(&q, &r, max_d * max_d);
-            let b = nearest_neighbours_kd(&q, &r, max_d * max_d);
+            let b = nearest_neighbours_kd(&q, &r, max_d * max_d, &[]);
             assert_eq!(a, b, "trial {trial}, radius {max_d}");
+            // Any hints (near, far, none, out of range) give the same answer.
+            let hint: Vec<u32> = (0..n)
+                .map(|_| match rng.random_range(0..4) {
+                    0 => u32::MAX,
+                    1 => m as u32 + 3,
+                    _ => rng.random_range(0..m as u32),
+                })
+                .collect();
+            let c = nearest_neighbours_kd(&q, &r, max_d * max_d, &hint);
+            assert_eq!(a, c, "trial {trial}, radius {max_d}, hinted");
+            let near: Vec<u32> = a.iter().map(|x| x.0).collect();
+            let d = nearest_neighbours_kd(&q, &r, max_d * max_d, &near);
+            assert_eq!(
+                a, d,
+                "trial {trial}, radius {max_d}, hinted with the answer"
+            );
         }
     }
 }

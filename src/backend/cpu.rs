@@ -102,7 +102,12 @@ impl Backend for CpuBackend {
         Ok(jobs
             .par_iter()
             .map(|j| {
-                crate::perception::kdtree::nearest_neighbours_kd(j.query, j.reference, j.max_d2)
+                crate::perception::kdtree::nearest_neighbours_kd(
+                    j.query,
+                    j.reference,
+                    j.max_d2,
+                    j.hint,
+                )
             })
             .collect())
     }

@@ -44,6 +44,10 @@ pub struct NnJob<'a> {
     pub query: &'a [[f32; 3]],
     pub reference: &'a [[f32; 3]],
     pub max_d2: f32,
+    /// Empty, or per query a reference index to start the search from (ICP passes the
+    /// previous iteration's matches; `u32::MAX` or any index out of range: none). A search
+    /// may use it to prune; the answer never depends on it.
+    pub hint: &'a [u32],
 }
 
 /// A backend for the batched stages.

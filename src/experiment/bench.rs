@@ -318,6 +318,7 @@ pub fn bench_kernels(
             query: &queries[e % queries.len()],
             reference: &refs[e % refs.len()],
             max_d2: 9e-4,
+            hint: &[],
         })
         .collect();
     let t_nn = best_of(reps, &mut || {

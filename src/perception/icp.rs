@@ -131,6 +131,8 @@ pub struct IcpProblem {
     pub params: IcpParams,
     transform: Matrix4<f64>,
     moved: Vec<[f32; 3]>,
+    /// The last correspondences' indices (the next search's hints; empty before the first).
+    matches: Vec<u32>,
     fitness: f64,
     rmse: f64,
     iters: u32,
@@ -169,6 +171,7 @@ impl IcpProblem {
             params,
             transform: Matrix4::identity(),
             moved,
+            matches: Vec::new(),
             fitness: 0.0,
             rmse: 0.0,
             iters: 0,
@@ -182,6 +185,8 @@ impl IcpProblem {
 
     /// Take the correspondences of the current estimate: score it, stop or update.
     fn advance(&mut self, nn: &[(u32, f32)]) {
+        self.matches.clear();
+        self.matches.extend(nn.iter().map(|m| m.0));
         let max2 = (self.params.max_dist * self.params.max_dist) as f32;
         let mut src = Vec::new();
         let mut dst = Vec::new();
@@ -288,6 +293,7 @@ pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Res
                 query: &problems[i].moved,
                 reference: &problems[i].target,
                 max_d2: (problems[i].params.max_dist * problems[i].params.max_dist) as f32,
+                hint: &problems[i].matches,
             })
             .collect();
         let nn = backend.nearest_neighbours(&jobs)?;

@@ -1,6 +1,7 @@
 //! Exact nearest-neighbour correspondences for ICP: the brute-force definition
-//! ([`nearest_neighbours_ref`]), a static k-d tree that reproduces it ([`nearest_neighbours_kd`],
-//! the CPU backend's search) and the tree's layout for the GPU correspondence kernel
+//! ([`nearest_neighbours_ref`]), a static k-d tree and a uniform grid that reproduce it
+//! ([`nearest_neighbours_kd`], the CPU backend's search: the grid where a hint, such as the
+//! previous ICP iteration's match, bounds the distance to a few cells, the tree otherwise) and the tree's layout for the GPU correspondence kernel
 //! ([`kd_gpu_layout`], read by `shaders/nn.wgsl`). Points are world frame (m),
 //! distances squared (m²). Trees are cached per reference cloud, since ICP searches the same
 //! target every iteration. Imports nothing from the backends, which call into it.
@@ -95,45 +96,217 @@ impl KdTree {
         self.build(mid + 1, hi);
     }
 
-    fn consider(&self, j: u32, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) {
-        let d2 = dist2(&self.pts[j as usize], q);
-        if d2 <= max_d2 && (d2 < best.1 || (d2 == best.1 && j < best.0)) {
-            *best = (j, d2);
+    /// The points in tree order, each with its index, for the search.
+    fn ordered(&self) -> Vec<([f32; 3], u32)> {
+        self.idx
+            .iter()
+            .map(|&j| (self.pts[j as usize], j))
+            .collect()
+    }
+}
+
+/// A [`KdTree`] packed for the CPU search (points in tree order beside their indices, so a
+/// leaf is one contiguous run), and a [`Grid`] over the same points for hinted queries.
+struct CpuTree {
+    tree: KdTree,
+    ord: Vec<([f32; 3], u32)>,
+    grid: Grid,
+}
+
+/// A uniform grid over the reference points (world frame, m): the points sorted by cell,
+/// x fastest, so that a row of cells along x is one contiguous run. A query whose hint bounds
+/// its nearest distance scans only the rows of cells that a ball of that radius can reach.
+struct Grid {
+    /// Corner of cell (0, 0, 0) (m).
+    origin: [f32; 3],
+    /// Cells per metre (1 / edge).
+    inv: f32,
+    dims: [usize; 3],
+    /// Per cell (and one past the last) the first point of it in `pts`.
+    start: Vec<u32>,
+    pts: Vec<([f32; 3], u32)>,
+}
+
+/// Most cells a [`Grid`] has; the edge grows until the bounding box fits.
+const GRID_MAX_CELLS: usize = 1 << 15;
+/// Most cells a hinted query scans on the grid; larger balls go to the tree.
+const GRID_MAX_SCAN: usize = 343;
+/// Cell edge in units of (largest extent / √n): about one to two points per cell on a surface.
+const GRID_EDGE: f32 = 2.0;
+
+impl Grid {
+    fn new(pts: &[[f32; 3]]) -> Self {
+        let mut mn = [f32::MAX; 3];
+        let mut mx = [f32::MIN; 3];
+        for p in pts {
+            for k in 0..3 {
+                mn[k] = mn[k].min(p[k]);
+                mx[k] = mx[k].max(p[k]);
+            }
+        }
+        let ext = (0..3).map(|k| mx[k] - mn[k]).fold(0.0f32, f32::max);
+        let mut edge = (GRID_EDGE * ext / (pts.len().max(1) as f32).sqrt()).max(1e-6);
+        let dims = loop {
+            let d = [0, 1, 2].map(|k| (((mx[k] - mn[k]) / edge) as usize).saturating_add(1));
+            if d.iter()
+                .try_fold(1usize, |a, &x| a.checked_mul(x))
+                .is_some_and(|c| c <= GRID_MAX_CELLS)
+            {
+                break d;
+            }
+            edge *= 1.5;
+        };
+        let mut g = Self {
+            origin: mn,
+            inv: 1.0 / edge,
+            dims,
+            start: vec![0; dims[0] * dims[1] * dims[2] + 1],
+            pts: Vec::new(),
+        };
+        let cells: Vec<usize> = pts.iter().map(|p| g.cell_of(p)).collect();
+        for &c in &cells {
+            g.start[c + 1] += 1;
+        }
+        for c in 0..g.start.len() - 1 {
+            g.start[c + 1] += g.start[c];
+        }
+        let mut fill = g.start.clone();
+        g.pts = vec![([0.0; 3], 0); pts.len()];
+        for (j, (p, &c)) in pts.iter().zip(&cells).enumerate() {
+            g.pts[fill[c] as usize] = (*p, j as u32);
+            fill[c] += 1;
+        }
+        g
+    }
+
+    /// Cell coordinate along axis `k` of coordinate `x` (m), clamped to the grid; monotone
+    /// in `x` (truncation is the floor here, as negative values clamp to 0).
+    #[inline(always)]
+    fn coord(&self, x: f32, k: usize) -> usize {
+        let v = (x - self.origin[k]) * self.inv;
+        if v > 0.0 {
+            (v as usize).min(self.dims[k] - 1)
+        } else {
+            0
         }
     }
 
-    fn search(&self, lo: usize, hi: usize, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) {
-        if hi - lo <= self.leaf {
-            for &j in &self.idx[lo..hi] {
-                self.consider(j, q, max_d2, best);
+    fn cell_of(&self, p: &[f32; 3]) -> usize {
+        let (x, y, z) = (
+            self.coord(p[0], 0),
+            self.coord(p[1], 1),
+            self.coord(p[2], 2),
+        );
+        (z * self.dims[1] + y) * self.dims[0] + x
+    }
+
+    /// Scan every point that can lie within squared distance `best.1` of `q` (the cells a
+    /// ball of that radius, widened past any rounding, reaches) into `best`; `false`, with
+    /// nothing scanned, if that is more than [`GRID_MAX_SCAN`] cells.
+    #[inline]
+    fn search(&self, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) -> bool {
+        // Any point whose f32 squared distance is at most best.1 differs from q by at most
+        // √best.1 (1 + 2⁻²³) per axis; 1e-5 relative and 10 µm absolute cover the rounding
+        // of the subtractions below for coordinates up to kilometres.
+        let r = best.1.sqrt() * (1.0 + 1e-5) + 1e-5;
+        let lo = [
+            self.coord(q[0] - r, 0),
+            self.coord(q[1] - r, 1),
+            self.coord(q[2] - r, 2),
+        ];
+        let hi = [
+            self.coord(q[0] + r, 0),
+            self.coord(q[1] + r, 1),
+            self.coord(q[2] + r, 2),
+        ];
+        if (hi[0] - lo[0] + 1) * (hi[1] - lo[1] + 1) * (hi[2] - lo[2] + 1) > GRID_MAX_SCAN {
+            return false;
+        }
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                let row = (z * self.dims[1] + y) * self.dims[0];
+                let (a, b) = (self.start[row + lo[0]], self.start[row + hi[0] + 1]);
+                for &(p, j) in &self.pts[a as usize..b as usize] {
+                    consider(&p, j, q, max_d2, best);
+                }
             }
-            return;
         }
-        let mid = (lo + hi) / 2;
-        // Prune the whole node when its box lies beyond the bound (`>`: ties stay visible).
-        let [mn, mx] = self.bbox[mid];
-        let mut box_d2 = 0.0f32;
-        for k in 0..3 {
-            let d = (mn[k] - q[k]).max(q[k] - mx[k]).max(0.0);
-            box_d2 += d * d;
+        true
+    }
+}
+
+/// Deepest stack the search needs: the implicit tree over at most 2³² points is at most
+/// 32 levels deep, and each level leaves at most one deferred node.
+const STACK: usize = 40;
+
+impl CpuTree {
+    fn new(pts: &[[f32; 3]]) -> Self {
+        let tree = KdTree::new(pts, KD_LEAF);
+        let ord = tree.ordered();
+        let grid = Grid::new(pts);
+        Self { tree, ord, grid }
+    }
+
+    /// The nearest point to `q` within `max_d2` under the (squared distance, index) order,
+    /// starting from the candidate `best` (a real point and its exact distance, or
+    /// [`NO_MATCH`]). Nodes are skipped only when a lower bound of every distance in them
+    /// (computed in the same f32 arithmetic, so rounding keeps it a bound) exceeds the best
+    /// distance so far: ties stay visible, and the answer does not depend on `best`.
+    fn search(&self, q: &[f32; 3], max_d2: f32, mut best: (u32, f32)) -> (u32, f32) {
+        let t = &self.tree;
+        let mut stack = [(0u32, 0u32, 0.0f32); STACK];
+        stack[0] = (0, self.ord.len() as u32, 0.0);
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let (lo, hi, lb) = stack[top];
+            let (lo, hi) = (lo as usize, hi as usize);
+            let bound = best.1.min(max_d2);
+            if lb > bound {
+                continue;
+            }
+            if hi - lo <= t.leaf {
+                for &(p, j) in &self.ord[lo..hi] {
+                    consider(&p, j, q, max_d2, &mut best);
+                }
+                continue;
+            }
+            let mid = (lo + hi) / 2;
+            let [mn, mx] = t.bbox[mid];
+            let mut box_d2 = 0.0f32;
+            for k in 0..3 {
+                let d = (mn[k] - q[k]).max(q[k] - mx[k]).max(0.0);
+                box_d2 += d * d;
+            }
+            if box_d2 > bound {
+                continue;
+            }
+            let (p, j) = self.ord[mid];
+            consider(&p, j, q, max_d2, &mut best);
+            let a = t.axis[mid] as usize;
+            let diff = q[a] - p[a];
+            let (near, far) = if diff < 0.0 {
+                ((lo, mid), (mid + 1, hi))
+            } else {
+                ((mid + 1, hi), (lo, mid))
+            };
+            // The far side first on the stack, so the near side is searched first; the far
+            // side's bound is its distance to the splitting plane.
+            stack[top] = (far.0 as u32, far.1 as u32, diff * diff);
+            stack[top + 1] = (near.0 as u32, near.1 as u32, box_d2);
+            top += 2;
         }
-        if box_d2 > best.1.min(max_d2) {
-            return;
-        }
-        let a = self.axis[mid] as usize;
-        let j = self.idx[mid];
-        self.consider(j, q, max_d2, best);
-        let diff = q[a] - self.pts[j as usize][a];
-        let (near, far) = if diff < 0.0 {
-            ((lo, mid), (mid + 1, hi))
-        } else {
-            ((mid + 1, hi), (lo, mid))
-        };
-        self.search(near.0, near.1, q, max_d2, best);
-        // `<=` so that points at exactly the best distance are still seen (the tie rule).
-        if diff * diff <= best.1.min(max_d2) {
-            self.search(far.0, far.1, q, max_d2, best);
-        }
+        best
+    }
+}
+
+/// Keep (j, ‖p − q‖²) in `best` if it lies within `max_d2` and comes first under the
+/// (squared distance, index) order.
+#[inline]
+fn consider(p: &[f32; 3], j: u32, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) {
+    let d2 = dist2(p, q);
+    if d2 <= max_d2 && (d2 < best.1 || (d2 == best.1 && j < best.0)) {
+        *best = (j, d2);
     }
 }
 
@@ -142,9 +315,9 @@ trait OverPoints: Send + Sync + 'static {
     fn points(&self) -> &[[f32; 3]];
 }
 
-impl OverPoints for KdTree {
+impl OverPoints for CpuTree {
     fn points(&self) -> &[[f32; 3]] {
-        &self.pts
+        &self.tree.pts
     }
 }
 
@@ -185,7 +358,7 @@ fn cached<T: OverPoints>(
     value
 }
 
-static TREES: Cache<KdTree> = Cache::new();
+static TREES: Cache<CpuTree> = Cache::new();
 static LAYOUTS: Cache<KdGpuLayout> = Cache::new();
 
 fn clear<T>(cache: &Cache<T>) {
@@ -194,8 +367,8 @@ fn clear<T>(cache: &Cache<T>) {
     }
 }
 
-fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<KdTree> {
-    cached(&TREES, reference, |p| KdTree::new(p, KD_LEAF))
+fn cached_tree(reference: &[[f32; 3]]) -> std::sync::Arc<CpuTree> {
+    cached(&TREES, reference, CpuTree::new)
 }
 
 /// Leaf size of the GPU kernel's k-d trees: larger than the CPU's, since SIMD lanes that
@@ -260,10 +433,14 @@ impl OverPoints for KdGpuLayout {
 
 /// The same result as [`nearest_neighbours_ref`], found with a k-d tree over the reference
 /// points (exact: same squared distances in the same f32 arithmetic, same tie rule).
+/// `hint` is empty or holds, per query, a reference index to start from (e.g. the previous
+/// ICP iteration's match; [`NO_MATCH`]'s index or any index out of range for none): a near
+/// hint only tightens the search, the answer is the same for every hint.
 pub fn nearest_neighbours_kd(
     query: &[[f32; 3]],
     reference: &[[f32; 3]],
     max_d2: f32,
+    hint: &[u32],
 ) -> Vec<(u32, f32)> {
     if reference.is_empty() {
         return vec![NO_MATCH; query.len()];
@@ -271,10 +448,16 @@ pub fn nearest_neighbours_kd(
     let tree = cached_tree(reference);
     query
         .iter()
-        .map(|q| {
+        .enumerate()
+        .map(|(i, q)| {
             let mut best = NO_MATCH;
-            tree.search(0, reference.len(), q, max_d2, &mut best);
-            best
+            if let Some(p) = hint.get(i).and_then(|&j| reference.get(j as usize)) {
+                consider(p, hint[i], q, max_d2, &mut best);
+                if best.0 != NO_MATCH.0 && tree.grid.search(q, max_d2, &mut best) {
+                    return best;
+                }
+            }
+            tree.search(q, max_d2, best)
         })
         .collect()
 }
