@@ -105,7 +105,7 @@ impl BenchCmd {
         if reps == 0 {
             bail!("--reps must be at least 1");
         }
-        if (self.what == BenchWhat::Icp) != !self.clouds.is_empty() {
+        if (self.what == BenchWhat::Icp) == self.clouds.is_empty() {
             bail!("two clouds (SOURCE.ply TARGET.ply) go with `ulag bench icp`, and only with it");
         }
         if self.what == BenchWhat::Icp {

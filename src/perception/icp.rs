@@ -278,13 +278,29 @@ impl IcpProblem {
     }
 }
 
-/// Run every problem to completion, sharing one nearest-neighbour call per iteration.
+/// Registrations run together: bounds the search structures alive at once (each
+/// registration depends on nothing else, so the results are the same).
+const ICP_CHUNK: usize = 1024;
+
+/// Run every problem to completion, [`ICP_CHUNK`] at a time, the problems of a chunk sharing
+/// one nearest-neighbour call per iteration.
 pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<()> {
+    for chunk in problems.chunks_mut(ICP_CHUNK) {
+        register_chunk(backend, chunk)?;
+    }
+    Ok(())
+}
+
+fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<()> {
     loop {
         let active: Vec<usize> = (0..problems.len())
             .filter(|&i| !problems[i].done())
             .collect();
         if active.is_empty() {
+            // The targets' search structures serve no other registration.
+            for p in problems.iter() {
+                crate::perception::kdtree::forget(&p.target);
+            }
             return Ok(());
         }
         let jobs: Vec<NnJob<'_>> = active

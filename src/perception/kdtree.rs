@@ -332,14 +332,7 @@ fn cached<T: OverPoints>(
     reference: &[[f32; 3]],
     build: impl FnOnce(&[[f32; 3]]) -> T,
 ) -> std::sync::Arc<T> {
-    // A fast multiplicative hash (FxHash's step): a collision only costs a rebuild, since
-    // hits are verified point for point.
-    let mut key = reference.len() as u64;
-    for p in reference {
-        for c in p {
-            key = (key.rotate_left(5) ^ c.to_bits() as u64).wrapping_mul(0x517c_c1b7_2722_0a95);
-        }
-    }
+    let key = key_of(reference);
     let cache = cache.get_or_init(Default::default);
     if let Ok(c) = cache.lock() {
         if let Some(t) = c.get(&key) {
@@ -356,6 +349,35 @@ fn cached<T: OverPoints>(
         c.insert(key, value.clone());
     }
     value
+}
+
+/// The cache key of a cloud: a fast multiplicative hash (FxHash's step); a collision only
+/// costs a rebuild, since hits are verified point for point.
+fn key_of(reference: &[[f32; 3]]) -> u64 {
+    let mut key = reference.len() as u64;
+    for p in reference {
+        for c in p {
+            key = (key.rotate_left(5) ^ c.to_bits() as u64).wrapping_mul(0x517c_c1b7_2722_0a95);
+        }
+    }
+    key
+}
+
+/// Drop the structure cached over exactly `reference`, if any.
+fn forget_in<T: OverPoints>(cache: &Cache<T>, reference: &[[f32; 3]]) {
+    if let Some(Ok(mut c)) = cache.get().map(|m| m.lock()) {
+        let key = key_of(reference);
+        if c.get(&key).is_some_and(|t| t.points() == reference) {
+            c.remove(&key);
+        }
+    }
+}
+
+/// Drop the search structures (CPU tree, GPU layout) cached over exactly `reference`: a
+/// caller done with a cloud (ICP at the end of its registrations) frees them at once.
+pub fn forget(reference: &[[f32; 3]]) {
+    forget_in(&TREES, reference);
+    forget_in(&LAYOUTS, reference);
 }
 
 static TREES: Cache<CpuTree> = Cache::new();

@@ -17,6 +17,10 @@ use crate::sim::robot::{self as kinematics};
 use crate::sim::scene::{build_scene, table_and_cube, CubePose, Scene};
 use crate::sim::sensor::{CaptureKey, SensedFrame};
 
+/// Environments captured per backend call: bounds the scenes, frames and sensed images held
+/// at once (each environment's capture depends on nothing else, so the result is the same).
+const CAPTURE_CHUNK: usize = 1024;
+
 /// Stage 1: captures.
 pub fn stage_capture(
     model: &Model,
@@ -24,11 +28,28 @@ pub fn stage_capture(
     st: &mut BatchState,
     opts: &RunOptions,
 ) -> Result<()> {
-    let due = due_captures(model, st);
-    if due.is_empty() {
-        return Ok(());
+    // The environments that made their retarget update last tick need their clouds no more.
+    for (per, report) in st.perception.iter_mut().zip(&st.report) {
+        if report.is_some() && per.released.is_none() {
+            per.release_clouds();
+        }
     }
-    let (scenes, jobs) = capture_jobs(model, st, &due);
+    let due = due_captures(model, st);
+    for chunk in due.chunks(CAPTURE_CHUNK) {
+        capture_chunk(model, backend, st, opts, chunk)?;
+    }
+    Ok(())
+}
+
+/// Capture, sense and store the captures `due` (environment, purpose) of this tick.
+fn capture_chunk(
+    model: &Model,
+    backend: &dyn Backend,
+    st: &mut BatchState,
+    opts: &RunOptions,
+    due: &[(usize, CapturePurpose)],
+) -> Result<()> {
+    let (scenes, jobs) = capture_jobs(model, st, due);
     let culled: Vec<_> = scenes
         .iter()
         .zip(&jobs)
@@ -44,7 +65,7 @@ pub fn stage_capture(
     let cfg = &model.cfg;
     let proxies: Vec<_> = sensed
         .par_iter()
-        .zip(&due)
+        .zip(due)
         .map(|(s, &(i, _))| {
             let p = pose_proxy(&s.cloud, cfg.scene.cube_edge_m, &cfg.perception);
             if cfg.perception.oracle {
@@ -56,9 +77,12 @@ pub fn stage_capture(
         .collect();
     let (mut pf_init, mut pf_update) = (Vec::new(), Vec::new());
     for (j, ((&(i, purpose), s), proxy)) in due.iter().zip(sensed).zip(proxies).enumerate() {
+        // Kept until the episode ends: without the slack of its growth.
+        let mut cloud = s.cloud;
+        cloud.shrink_to_fit();
         let obs = Observation {
             tick: st.tick,
-            cloud: s.cloud,
+            cloud,
             proxy,
             dropped: s.dropped,
         };

@@ -77,8 +77,6 @@ impl std::fmt::Display for CapturePurpose {
 /// Perception state of one environment.
 #[derive(Default)]
 pub struct PerceptionState {
-    /// The capture the plan came from.
-    pub plan: Option<Observation>,
     /// The last valid capture before the trigger: C_stale.
     pub stale: Option<Observation>,
     /// The capture after the lag: C_fresh.
@@ -87,11 +85,32 @@ pub struct PerceptionState {
     pub trusted: Option<Proxy>,
     /// Cube points of every capture, in order.
     pub points_per_capture: Vec<u32>,
+    /// Set when the clouds of `stale` and `fresh` were freed after the retarget (their
+    /// proxies stay): the fresh cloud's points then.
+    pub released: Option<u32>,
 }
 
 impl PerceptionState {
-    /// Keep a capture taken for `purpose`: a valid plan capture becomes the plan, the trusted
-    /// reference of the guard and C_stale; a valid approach capture refreshes C_stale; the
+    /// Points of the fresh capture's cloud (0 without one).
+    pub fn fresh_points(&self) -> u32 {
+        match self.released {
+            Some(n) => n,
+            None => self.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
+        }
+    }
+
+    /// Free the clouds of `stale` and `fresh`, which nothing reads after the one retarget
+    /// update of an episode (frame dumps keep copies of their own); proxies and counts stay.
+    pub fn release_clouds(&mut self) {
+        let n = self.fresh_points();
+        for o in [&mut self.stale, &mut self.fresh].into_iter().flatten() {
+            o.cloud = Vec::new();
+        }
+        self.released = Some(n);
+    }
+
+    /// Keep a capture taken for `purpose`: a valid plan capture's proxy becomes the trusted
+    /// reference of the guard, and the capture C_stale; a valid approach capture refreshes C_stale; the
     /// fresh capture is kept whatever its proxy (the guard judges it). Invalid plan and
     /// approach captures are dropped.
     pub fn store(&mut self, purpose: CapturePurpose, obs: Observation) {
@@ -99,7 +118,6 @@ impl PerceptionState {
             CapturePurpose::Plan => {
                 if obs.proxy.valid {
                     self.trusted = Some(obs.proxy);
-                    self.plan = Some(obs.clone());
                     self.stale = Some(obs);
                 }
             }
