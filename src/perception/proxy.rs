@@ -59,6 +59,23 @@ pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
     sorted[i] + (sorted[i + 1] - sorted[i]) * f
 }
 
+/// [`percentile_sorted`] of `values` as if sorted (by `f64::total_cmp`), found by selection
+/// instead of a sort: the same two order statistics, so the same result; `values` is
+/// reordered.
+fn percentile_select(values: &mut [f64], p: f64) -> f64 {
+    let n = values.len();
+    if n == 1 {
+        return values[0];
+    }
+    let x = p / 100.0 * (n - 1) as f64;
+    let i = (x.floor() as usize).min(n - 2);
+    let f = x - i as f64;
+    let (_, a, above) = values.select_nth_unstable_by(i, f64::total_cmp);
+    let a = *a;
+    let b = above.iter().copied().min_by(f64::total_cmp).unwrap_or(a);
+    a + (b - a) * f
+}
+
 /// Compute the proxy of `cloud` for a cube of edge `edge` (m).
 pub fn pose_proxy(cloud: &[[f32; 3]], edge: f64, cfg: &PerceptionConfig) -> Proxy {
     if cloud.len() < cfg.min_points as usize {
@@ -69,10 +86,9 @@ pub fn pose_proxy(cloud: &[[f32; 3]], edge: f64, cfg: &PerceptionConfig) -> Prox
     for (k, b) in bounds.iter_mut().enumerate() {
         col.clear();
         col.extend(cloud.iter().map(|p| p[k] as f64));
-        col.sort_by(f64::total_cmp);
         *b = [
-            percentile_sorted(&col, cfg.clip_low_pct),
-            percentile_sorted(&col, cfg.clip_high_pct),
+            percentile_select(&mut col, cfg.clip_low_pct),
+            percentile_select(&mut col, cfg.clip_high_pct),
         ];
     }
     let kept: Vec<[f64; 3]> = cloud
@@ -135,6 +151,36 @@ mod tests {
         assert_eq!(percentile_sorted(&v, 100.0), 4.0);
         assert!((percentile_sorted(&v, 50.0) - 2.5).abs() < 1e-12);
         assert!((percentile_sorted(&v, 1.0) - 1.03).abs() < 1e-12);
+    }
+
+    #[test]
+    fn percentile_by_selection_equals_percentile_of_the_sort() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for n in 1..200usize {
+            // Coarse values (many ties, ±0.0 among them).
+            let v: Vec<f64> = (0..n)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    ((x % 41) as f64 - 20.0) * 0.25 * if x % 7 == 0 { -0.0 } else { 1.0 }
+                })
+                .collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            for p in [0.0, 1.0, 2.5, 50.0, 97.5, 99.0, 100.0] {
+                let mut w = v.clone();
+                let a = percentile_select(&mut w, p);
+                let mut w2 = w.clone();
+                let b = percentile_select(&mut w2, 100.0 - p);
+                assert_eq!(
+                    a.to_bits(),
+                    percentile_sorted(&sorted, p).to_bits(),
+                    "n {n} p {p}"
+                );
+                assert_eq!(b.to_bits(), percentile_sorted(&sorted, 100.0 - p).to_bits());
+            }
+        }
     }
 
     #[test]
