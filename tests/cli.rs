@@ -350,6 +350,28 @@ fn icp_command_registers_ply_files_and_rejects_bad_ones() {
     assert!((tx - 0.01).abs() < 1e-3, "recovered x shift {tx}");
     assert!(v["fitness"].as_f64().unwrap() > 0.95);
 
+    // `ulag bench icp` times the same registration and reports the same result.
+    let (s, t) = (src.to_str().unwrap(), tgt.to_str().unwrap());
+    let o = ulag(&["bench", "icp", s, t, "--reps", "3", "--threads", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in ["fitness", "inlier_rmse", "iterations"] {
+        assert_eq!(b[k], v[k], "bench icp {k}");
+    }
+    assert_eq!(b["reps"], 3);
+    assert_eq!(b["points"], serde_json::json!([400, 400]));
+    assert!(b["min_ms"].as_f64().unwrap() <= b["median_ms"].as_f64().unwrap());
+    for bad in [
+        vec!["bench", "icp", s],
+        vec!["bench", "grid", s, t],
+        vec!["bench", "icp", s, t, "--max-iter", "0"],
+        vec!["bench", "icp", s, t, "--max-dist", "-1"],
+    ] {
+        let o = ulag(&bad);
+        assert!(!o.status.success(), "{bad:?} should fail");
+        assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    }
+
     let missing = dir.path().join("nope.ply");
     let o = ulag(&["icp", missing.to_str().unwrap(), tgt.to_str().unwrap()]);
     assert!(
