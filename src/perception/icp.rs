@@ -131,6 +131,8 @@ pub struct IcpProblem {
     pub params: IcpParams,
     transform: Matrix4<f64>,
     moved: Vec<[f32; 3]>,
+    /// The last correspondences' indices (the next search's hints; empty before the first).
+    matches: Vec<u32>,
     fitness: f64,
     rmse: f64,
     iters: u32,
@@ -169,6 +171,7 @@ impl IcpProblem {
             params,
             transform: Matrix4::identity(),
             moved,
+            matches: Vec::new(),
             fitness: 0.0,
             rmse: 0.0,
             iters: 0,
@@ -182,6 +185,8 @@ impl IcpProblem {
 
     /// Take the correspondences of the current estimate: score it, stop or update.
     fn advance(&mut self, nn: &[(u32, f32)]) {
+        self.matches.clear();
+        self.matches.extend(nn.iter().map(|m| m.0));
         let max2 = (self.params.max_dist * self.params.max_dist) as f32;
         let mut src = Vec::new();
         let mut dst = Vec::new();
@@ -273,13 +278,29 @@ impl IcpProblem {
     }
 }
 
-/// Run every problem to completion, sharing one nearest-neighbour call per iteration.
+/// Registrations run together: bounds the search structures alive at once (each
+/// registration depends on nothing else, so the results are the same).
+const ICP_CHUNK: usize = 1024;
+
+/// Run every problem to completion, [`ICP_CHUNK`] at a time, the problems of a chunk sharing
+/// one nearest-neighbour call per iteration.
 pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<()> {
+    for chunk in problems.chunks_mut(ICP_CHUNK) {
+        register_chunk(backend, chunk)?;
+    }
+    Ok(())
+}
+
+fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<()> {
     loop {
         let active: Vec<usize> = (0..problems.len())
             .filter(|&i| !problems[i].done())
             .collect();
         if active.is_empty() {
+            // The targets' search structures serve no other registration.
+            for p in problems.iter() {
+                crate::perception::kdtree::forget(&p.target);
+            }
             return Ok(());
         }
         let jobs: Vec<NnJob<'_>> = active
@@ -288,6 +309,7 @@ pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Res
                 query: &problems[i].moved,
                 reference: &problems[i].target,
                 max_d2: (problems[i].params.max_dist * problems[i].params.max_dist) as f32,
+                hint: &problems[i].matches,
             })
             .collect();
         let nn = backend.nearest_neighbours(&jobs)?;
