@@ -6,26 +6,8 @@ import statistics
 import sys
 import time
 
-import numpy as np
-
 import ulag
-
-
-class PyNearest:
-    """Paper eqs. (2)-(4): top = z + a/2; pre = top + hover, grasp = top - approach,
-    post = top + lift, at the fresh proxy's x, y."""
-
-    def retarget(self, batch):
-        hover, approach, lift = batch.offsets
-        p = batch.proxy
-        top = p[:, 2] + batch.cube_edge_m / 2.0
-        goals = np.empty((len(p), 3, 3))
-        goals[:, :, 0] = p[:, None, 0]
-        goals[:, :, 1] = p[:, None, 1]
-        goals[:, 0, 2] = top + hover
-        goals[:, 1, 2] = top - approach
-        goals[:, 2, 2] = top + lift
-        return goals
+from ulag.reference import Nearest as PyNearest
 
 
 def main():

@@ -11,26 +11,11 @@ import numpy as np
 import pytest
 
 import ulag
+from ulag.reference import Nearest as PyNearest
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMALL = dict(shifts_cm=[0, 4, 8], lags_ms=[0, 200], seeds=4)
 
-
-class PyNearest:
-    """Built-in `nearest` in numpy: paper eqs. (2)-(4) from the fresh proxy and Table I's
-    offsets (top = z + a/2; pre = top + hover, grasp = top - approach, post = top + lift)."""
-
-    def retarget(self, batch):
-        hover, approach, lift = batch.offsets
-        p = batch.proxy
-        top = p[:, 2] + batch.cube_edge_m / 2.0
-        goals = np.empty((len(p), 3, 3))
-        goals[:, :, 0] = p[:, None, 0]
-        goals[:, :, 1] = p[:, None, 1]
-        goals[:, 0, 2] = top + hover
-        goals[:, 1, 2] = top - approach
-        goals[:, 2, 2] = top + lift
-        return goals
 
 
 class Probe(PyNearest):
