@@ -390,6 +390,28 @@ mod suite {
                 .sense(&pod, &sensor, &jobs, &frames)
                 .unwrap();
             let c = b.sense(&pod, &sensor, &jobs, &frames).unwrap();
+            let clouds = b.sense_clouds(&pod, &sensor, &jobs, &frames).unwrap();
+            assert_eq!(clouds.len(), a.len());
+            for (k, (x, y)) in a.iter().zip(&clouds).enumerate() {
+                assert_eq!(
+                    (x.roi, x.dropped),
+                    (y.roi, y.dropped),
+                    "job {k}: clouds only"
+                );
+                assert!(
+                    y.depth.is_empty() && y.label.is_empty(),
+                    "job {k}: clouds only"
+                );
+                assert_eq!(x.cloud.len(), y.cloud.len(), "job {k}: clouds-only size");
+                for (p, q) in x.cloud.iter().zip(&y.cloud) {
+                    for i in 0..3 {
+                        assert!((p[i] - q[i]).abs() <= 1e-5, "job {k}: clouds-only point");
+                    }
+                }
+                if exact(b) {
+                    assert_eq!(x.cloud, y.cloud, "job {k}: clouds only, bit-identical");
+                }
+            }
             let mut points = 0;
             assert_eq!(a.len(), c.len());
             for (k, (x, y)) in a.iter().zip(&c).enumerate() {

@@ -12,7 +12,7 @@ use crate::sim::camera::Roi;
 use crate::sim::raycast::{render, trace_pixel, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;
-use crate::sim::sensor::{sense, SensedFrame};
+use crate::sim::sensor::{sense, sense_cloud, SensedFrame};
 
 /// The parallel CPU implementation of every batched stage.
 #[derive(Debug, Clone, Copy, Default)]
@@ -95,6 +95,20 @@ impl Backend for CpuBackend {
             .par_iter()
             .zip(frames.par_iter())
             .map(|(j, f)| sense(cam, cfg, j.key, f))
+            .collect())
+    }
+
+    fn sense_clouds(
+        &self,
+        cam: &CameraPod,
+        cfg: &SensorConfig,
+        jobs: &[CaptureJob],
+        frames: &[DepthFrame],
+    ) -> Result<Vec<SensedFrame>> {
+        Ok(jobs
+            .par_iter()
+            .zip(frames.par_iter())
+            .map(|(j, f)| sense_cloud(cam, cfg, j.key, f))
             .collect())
     }
 

@@ -73,6 +73,25 @@ pub trait Backend: Send + Sync {
         frames: &[DepthFrame],
     ) -> Result<Vec<SensedFrame>>;
 
+    /// [`Backend::sense`] for the clouds alone: each frame's `roi`, `dropped` and world-frame
+    /// `cloud` (m) exactly as `sense` gives them, `depth` and `label` left empty. The default
+    /// runs `sense` and drops the per-pixel frames; a backend may skip the pixels that cannot
+    /// become cube points ([`crate::sim::sensor::sense_cloud`]).
+    fn sense_clouds(
+        &self,
+        cam: &CameraPod,
+        cfg: &SensorConfig,
+        jobs: &[CaptureJob],
+        frames: &[DepthFrame],
+    ) -> Result<Vec<SensedFrame>> {
+        let mut sensed = self.sense(cam, cfg, jobs, frames)?;
+        for s in &mut sensed {
+            s.depth = Vec::new();
+            s.label = Vec::new();
+        }
+        Ok(sensed)
+    }
+
     /// ICP correspondence search: for each job, (index, squared distance) of the nearest
     /// reference point of every query point within the job's radius, ties to the lowest
     /// index, [`crate::perception::kdtree::NO_MATCH`] where none — exactly [`crate::perception::kdtree::nearest_neighbours_ref`].

@@ -56,7 +56,7 @@ fn capture_chunk(
         .map(|(s, j)| s.culled_to(&model.camera, &j.roi))
         .collect();
     let frames = backend.raycast(&model.cam, &culled, &jobs)?;
-    let sensed = backend.sense(&model.cam, &model.cfg.sensor, &jobs, &frames)?;
+    let sensed = backend.sense_clouds(&model.cam, &model.cfg.sensor, &jobs, &frames)?;
     let full = if opts.dump_frames {
         Some(full_frames(model, backend, &scenes, &jobs)?)
     } else {

@@ -50,6 +50,20 @@ struct PixelModel {
 }
 
 impl PixelModel {
+    fn new(cfg: &SensorConfig, key: CaptureKey) -> Self {
+        let rng = |s| CounterRng::new(key.seed, key.episode, key.tick, s);
+        PixelModel {
+            noise: rng(Stream::DepthNoise),
+            invalid: rng(Stream::InvalidPixel),
+            seg: rng(Stream::Segmentation),
+            base: cfg.depth_noise_base_m as f32,
+            quad: cfg.depth_noise_quad_per_m as f32,
+            p_inv: cfg.invalid_pixel_prob as f32,
+            p_drop: cfg.seg_drop_prob as f32,
+            p_spur: cfg.seg_spurious_prob as f32,
+        }
+    }
+
     /// Sensed z-depth (m; 0 = invalid) of a pixel with true depth `d` and draw index `counter`.
     fn depth(&self, cam: &CameraPod, d: f32, counter: u32) -> f32 {
         let mut d = d;
@@ -104,6 +118,58 @@ impl PixelModel {
     }
 }
 
+/// The world-frame point (m) at sensed z-depth `d` (m) along the ray of full-image pixel (r, c).
+#[inline]
+fn back_project(cam: &CameraPod, r: u32, c: u32, d: f32) -> [f32; 3] {
+    let o = cam.origin();
+    let dir = cam.ray_dir(r, c);
+    [o[0] + dir[0] * d, o[1] + dir[1] * d, o[2] + dir[2] * d]
+}
+
+/// Whether the whole frame of capture `key` is dropped.
+fn frame_dropped(cfg: &SensorConfig, key: CaptureKey) -> bool {
+    cfg.frame_dropout_prob > 0.0
+        && CounterRng::new(key.seed, key.episode, key.tick, Stream::FrameDropout).uniform(0)
+            < cfg.frame_dropout_prob as f32
+}
+
+/// [`sense`] without the per-pixel frames: the same `roi`, `dropped` and `cloud` (world
+/// frame, m, row-major pixel order; bit-identical to [`sense`]'s), with `depth` and `label`
+/// left empty. The depth model runs only on pixels whose sensed label is cube — the draws are
+/// keyed per pixel, so skipping the others changes no value.
+pub fn sense_cloud(
+    cam: &CameraPod,
+    cfg: &SensorConfig,
+    key: CaptureKey,
+    frame: &DepthFrame,
+) -> SensedFrame {
+    let roi = frame.roi;
+    let dropped = frame_dropped(cfg, key);
+    let mut cloud = Vec::new();
+    if !dropped {
+        let model = PixelModel::new(cfg, key);
+        let w = roi.width() as usize;
+        for i in 0..roi.len() {
+            let (r, c) = (roi.r0 + (i / w) as u32, roi.c0 + (i % w) as u32);
+            let counter = r * cam.width + c;
+            if model.label(frame, i, counter) != Label::Cube as u8 {
+                continue;
+            }
+            let d = model.depth(cam, frame.depth[i], counter);
+            if d > 0.0 {
+                cloud.push(back_project(cam, r, c, d));
+            }
+        }
+    }
+    SensedFrame {
+        roi,
+        dropped,
+        depth: Vec::new(),
+        label: Vec::new(),
+        cloud,
+    }
+}
+
 /// Apply the sensor model to `frame` and back-project the cube pixels.
 pub fn sense(
     cam: &CameraPod,
@@ -112,9 +178,7 @@ pub fn sense(
     frame: &DepthFrame,
 ) -> SensedFrame {
     let roi = frame.roi;
-    let rng = |s| CounterRng::new(key.seed, key.episode, key.tick, s);
-    let dropped = cfg.frame_dropout_prob > 0.0
-        && rng(Stream::FrameDropout).uniform(0) < cfg.frame_dropout_prob as f32;
+    let dropped = frame_dropped(cfg, key);
     if dropped {
         return SensedFrame {
             roi,
@@ -124,31 +188,18 @@ pub fn sense(
             cloud: Vec::new(),
         };
     }
-    let model = PixelModel {
-        noise: rng(Stream::DepthNoise),
-        invalid: rng(Stream::InvalidPixel),
-        seg: rng(Stream::Segmentation),
-        base: cfg.depth_noise_base_m as f32,
-        quad: cfg.depth_noise_quad_per_m as f32,
-        p_inv: cfg.invalid_pixel_prob as f32,
-        p_drop: cfg.seg_drop_prob as f32,
-        p_spur: cfg.seg_spurious_prob as f32,
-    };
+    let model = PixelModel::new(cfg, key);
     let w = roi.width() as usize;
-    let cube = Label::Cube as u8;
     let mut depth = Vec::with_capacity(roi.len());
     let mut label = Vec::with_capacity(roi.len());
     let mut cloud = Vec::new();
     for i in 0..roi.len() {
-        let r = roi.r0 + (i / w) as u32;
-        let c = roi.c0 + (i % w) as u32;
+        let (r, c) = (roi.r0 + (i / w) as u32, roi.c0 + (i % w) as u32);
         let counter = r * cam.width + c;
         let d = model.depth(cam, frame.depth[i], counter);
         let sensed = model.label(frame, i, counter);
-        if sensed == cube && d > 0.0 {
-            let o = cam.origin();
-            let dir = cam.ray_dir(r, c);
-            cloud.push([o[0] + dir[0] * d, o[1] + dir[1] * d, o[2] + dir[2] * d]);
+        if sensed == Label::Cube as u8 && d > 0.0 {
+            cloud.push(back_project(cam, r, c, d));
         }
         depth.push(d);
         label.push(sensed);
