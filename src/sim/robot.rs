@@ -80,22 +80,30 @@ fn rot_z(a: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
+/// `rot_x(DH_ALPHA[i])` per joint, computed once (the same values `rot_x` gives).
+static DH_ROT_X: std::sync::LazyLock<[Matrix3<f64>; 7]> =
+    std::sync::LazyLock::new(|| DH_ALPHA.map(rot_x));
+/// The hand's `rot_z(−π/4)` about the flange z axis, computed once.
+static HAND_ROT_Z: std::sync::LazyLock<Matrix3<f64>> =
+    std::sync::LazyLock::new(|| rot_z(-std::f64::consts::FRAC_PI_4));
+
 /// Forward kinematics for joint angles `q` (rad) with the base at `base` (world, m).
 pub fn forward(q: &JointVec, base: &Vector3<f64>) -> Fk {
     let mut t = Pose {
         rot: Matrix3::identity(),
         pos: *base,
     };
+    let alpha = &*DH_ROT_X;
     let mut joints = [Pose::identity(); 7];
     for i in 0..7 {
-        t = t.then(&rot_x(DH_ALPHA[i]), &Vector3::zeros());
+        t = t.then(&alpha[i], &Vector3::zeros());
         t = t.then(&Matrix3::identity(), &Vector3::new(DH_A[i], 0.0, 0.0));
         t = t.then(&rot_z(q[i]), &Vector3::new(0.0, 0.0, 0.0));
         t = t.then(&Matrix3::identity(), &Vector3::new(0.0, 0.0, DH_D[i]));
         joints[i] = t;
     }
     let flange = t.then(&Matrix3::identity(), &Vector3::new(0.0, 0.0, FLANGE_D));
-    let hand = flange.then(&rot_z(-std::f64::consts::FRAC_PI_4), &Vector3::zeros());
+    let hand = flange.then(&HAND_ROT_Z, &Vector3::zeros());
     let ee = hand.then(&Matrix3::identity(), &Vector3::new(0.0, 0.0, EE_OFFSET));
     Fk {
         joints,
