@@ -87,6 +87,9 @@ fn add_scaled(a: [f32; 3], b: [f32; 3], s: f32) -> [f32; 3] {
 }
 
 /// Ray parameter of the first hit of ray `o + t·d` (t > 0) with an oriented box, or −1.
+/// The slab bounds are never NaN (`dd` ≠ 0 and all inputs finite), so the plain comparisons
+/// below give what `f32::min`/`max` give, up to which of ±0 they pick — and a zero is
+/// never returned (t0 > 0 is).
 #[inline]
 pub fn hit_box(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
     let oc = sub(o, p.center);
@@ -103,8 +106,9 @@ pub fn hit_box(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
         } else {
             let a = (-h - oo) / dd;
             let b = (h - oo) / dd;
-            t0 = t0.max(a.min(b));
-            t1 = t1.min(a.max(b));
+            let (near, far) = if a < b { (a, b) } else { (b, a) };
+            t0 = if t0 > near { t0 } else { near };
+            t1 = if t1 < far { t1 } else { far };
         }
     }
     if t0 > t1 || t1 <= 0.0 {
