@@ -305,7 +305,8 @@ impl CpuTree {
 #[inline]
 fn consider(p: &[f32; 3], j: u32, q: &[f32; 3], max_d2: f32, best: &mut (u32, f32)) {
     let d2 = dist2(p, q);
-    if d2 <= max_d2 && (d2 < best.1 || (d2 == best.1 && j < best.0)) {
+    // `d2 <= best.1` first: the test that almost always fails once a near match is known.
+    if d2 <= best.1 && d2 <= max_d2 && (d2 < best.1 || j < best.0) {
         *best = (j, d2);
     }
 }
