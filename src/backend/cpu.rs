@@ -9,7 +9,7 @@ use crate::config::SensorConfig;
 use crate::error::Result;
 use crate::perception::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
 use crate::sim::camera::Roi;
-use crate::sim::raycast::{render, trace_pixel, CameraPod, DepthFrame};
+use crate::sim::raycast::{frame_terms, render, trace_pixel, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;
 use crate::sim::sensor::{sense, sense_cloud, SensedFrame};
@@ -28,6 +28,7 @@ fn render_parallel(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     let w = roi.width() as usize;
     let mut depth = vec![0.0f32; roi.len()];
     let mut label = vec![0u8; roi.len()];
+    let terms = frame_terms(cam, scene);
     depth
         .par_chunks_mut(w)
         .zip(label.par_chunks_mut(w))
@@ -35,7 +36,7 @@ fn render_parallel(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
         .for_each(|(i, (drow, lrow))| {
             let r = roi.r0 + i as u32;
             for (j, c) in (roi.c0..roi.c1).enumerate() {
-                let (d, l) = trace_pixel(cam, scene, r, c);
+                let (d, l) = trace_pixel(cam, scene, &terms, r, c);
                 drow[j] = d;
                 lrow[j] = l;
             }

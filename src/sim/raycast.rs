@@ -92,20 +92,38 @@ fn add_scaled(a: [f32; 3], b: [f32; 3], s: f32) -> [f32; 3] {
 /// never returned (t0 > 0 is).
 #[inline]
 pub fn hit_box(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
+    hit_box_from(&box_slabs(o, p), d, p)
+}
+
+/// The part of [`hit_box`] that depends on the ray origin `o` (world, m) alone, the same for
+/// every pixel of a frame: per box axis k, `[oo, −h − oo, h − oo]` with `oo` the origin's
+/// coordinate along the axis and `h` the half extent (m).
+#[inline]
+pub fn box_slabs(o: [f32; 3], p: &Prim) -> [[f32; 3]; 3] {
     let oc = sub(o, p.center);
+    let axes = [p.axis_x, p.axis_y, p.axis_z];
+    [0, 1, 2].map(|k| {
+        let oo = dot(oc, axes[k]);
+        let h = p.half[k];
+        [oo, -h - oo, h - oo]
+    })
+}
+
+/// [`hit_box`] of ray direction `d` given the origin's [`box_slabs`] `slabs`.
+#[inline]
+fn hit_box_from(slabs: &[[f32; 3]; 3], d: [f32; 3], p: &Prim) -> f32 {
     let axes = [p.axis_x, p.axis_y, p.axis_z];
     let mut t0 = f32::MIN;
     let mut t1 = f32::MAX;
-    for (axis, &h) in axes.iter().zip(&p.half) {
-        let oo = dot(oc, *axis);
+    for ((axis, &h), &[oo, lo, hi]) in axes.iter().zip(&p.half).zip(slabs) {
         let dd = dot(d, *axis);
         if dd == 0.0 {
             if oo < -h || oo > h {
                 return -1.0;
             }
         } else {
-            let a = (-h - oo) / dd;
-            let b = (h - oo) / dd;
+            let a = lo / dd;
+            let b = hi / dd;
             let (near, far) = if a < b { (a, b) } else { (b, a) };
             t0 = if t0 > near { t0 } else { near };
             t1 = if t1 < far { t1 } else { far };
@@ -229,15 +247,43 @@ pub fn hit(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
     }
 }
 
-/// Depth (m; 0 = no valid surface) and label of pixel (r, c).
+/// The per-frame, origin-only terms of each of `scene`'s primitives ([`box_slabs`] for boxes,
+/// unused for the others), for [`trace_pixel`].
+pub fn frame_terms(cam: &CameraPod, scene: &Scene) -> Vec<[[f32; 3]; 3]> {
+    let o = cam.origin();
+    scene
+        .prims()
+        .iter()
+        .map(|p| {
+            if p.kind == kind::BOX {
+                box_slabs(o, p)
+            } else {
+                [[0.0; 3]; 3]
+            }
+        })
+        .collect()
+}
+
+/// Depth (m; 0 = no valid surface) and label of pixel (r, c); `terms` is the scene's
+/// [`frame_terms`].
 #[inline]
-pub fn trace_pixel(cam: &CameraPod, scene: &Scene, r: u32, c: u32) -> (f32, u8) {
+pub fn trace_pixel(
+    cam: &CameraPod,
+    scene: &Scene,
+    terms: &[[[f32; 3]; 3]],
+    r: u32,
+    c: u32,
+) -> (f32, u8) {
     let o = cam.origin();
     let d = cam.ray_dir(r, c);
     let mut best = f32::MAX;
     let mut label = Label::Background as u8;
-    for p in scene.prims() {
-        let t = hit(o, d, p);
+    for (p, slabs) in scene.prims().iter().zip(terms) {
+        let t = if p.kind == kind::BOX {
+            hit_box_from(slabs, d, p)
+        } else {
+            hit(o, d, p)
+        };
         if t > 0.0 && t < best {
             best = t;
             label = p.label as u8;
@@ -266,9 +312,10 @@ pub fn render(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     let n = roi.len();
     let mut depth = Vec::with_capacity(n);
     let mut label = Vec::with_capacity(n);
+    let terms = frame_terms(cam, scene);
     for r in roi.r0..roi.r1 {
         for c in roi.c0..roi.c1 {
-            let (d, l) = trace_pixel(cam, scene, r, c);
+            let (d, l) = trace_pixel(cam, scene, &terms, r, c);
             depth.push(d);
             label.push(l);
         }
