@@ -36,18 +36,15 @@ impl ConfigArgs {
     /// The configuration these options give: the defaults, then `--config`, the profile and
     /// every `--set` in order.
     pub fn build(&self) -> Result<Config> {
-        let mut cfg = match &self.config {
+        let cfg = match &self.config {
             Some(p) => Config::load(p)?,
             None => Config::default(),
         };
-        match self.profile {
-            Profile::Default => {}
-            Profile::Clean => cfg.sensor = ulag::config::SensorConfig::clean(),
-            Profile::Oracle => {
-                cfg.sensor = Config::oracle().sensor;
-                cfg.perception.oracle = true;
-            }
-        }
+        let mut cfg = match self.profile {
+            Profile::Default => cfg,
+            Profile::Clean => cfg.with_clean_sensor(),
+            Profile::Oracle => cfg.with_oracle_perception(),
+        };
         for s in &self.set {
             cfg.set(s).with_context(|| format!("--set {s}"))?;
         }

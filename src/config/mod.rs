@@ -588,16 +588,25 @@ impl Default for PfConfig {
 impl Config {
     /// The default config with the `clean` sensor profile.
     pub fn clean() -> Self {
-        Self {
-            sensor: SensorConfig::clean(),
-            ..Self::default()
-        }
+        Self::default().with_clean_sensor()
     }
 
     /// The default config with the `oracle` perception profile: a clean sensor, and every
     /// capture's proxy the true cube pose, unoccluded (see [`PerceptionConfig::oracle`]).
     pub fn oracle() -> Self {
-        let mut c = Self::clean();
+        Self::default().with_oracle_perception()
+    }
+
+    /// This config with the `clean` sensor profile (every sensor effect off), the rest kept.
+    pub fn with_clean_sensor(mut self) -> Self {
+        self.sensor = SensorConfig::clean();
+        self
+    }
+
+    /// This config with the `oracle` perception profile (a clean sensor, every capture's
+    /// proxy the true cube pose), servo, contact and the rest kept.
+    pub fn with_oracle_perception(self) -> Self {
+        let mut c = self.with_clean_sensor();
         c.perception.oracle = true;
         c
     }

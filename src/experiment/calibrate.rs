@@ -635,10 +635,7 @@ pub fn compare_oracle_episodes(cfg: &Config, dir: &Path) -> Result<Vec<EpisodeCo
         return Ok(Vec::new());
     }
     let rows = read_cases::<OracleRow>(&path)?;
-    let mut ocfg = cfg.clone();
-    ocfg.sensor = crate::config::SensorConfig::clean();
-    ocfg.perception.oracle = true;
-    let model = crate::pipeline::Model::new(ocfg)?;
+    let model = crate::pipeline::Model::new(cfg.clone().with_oracle_perception())?;
     let specs = rows
         .iter()
         .map(|r| {
