@@ -91,8 +91,13 @@ pub enum Step {
     },
     /// Command the gripper opening (m); completes at once.
     Gripper { width: f64, phase: Phase },
-    /// Hold still until the gripper reaches its commanded opening or grasps.
-    WaitGripper { phase: Phase },
+    /// Wait until the gripper reaches its commanded opening or grasps: holding still, or, with
+    /// `servo_to`, regulating to that waypoint (world, m) — the grasp while closing, as the
+    /// calibration harness's grasp does.
+    WaitGripper {
+        phase: Phase,
+        servo_to: Option<[f64; 3]>,
+    },
     /// The task is complete: judge the outcome.
     Finish,
 }
@@ -247,6 +252,7 @@ pub fn plan_steps(model: &Model, g: &Goals) -> Vec<Step> {
         },
         Step::WaitGripper {
             phase: Phase::Approach,
+            servo_to: None,
         },
         Step::Move {
             goal: g.grasp,
@@ -271,6 +277,7 @@ pub fn grasp_and_place(model: &Model, g: &Goals, arrival: [f64; 2]) -> Vec<Step>
         },
         Step::WaitGripper {
             phase: Phase::Close,
+            servo_to: Some(g.grasp),
         },
         Step::Move {
             goal: g.post,
@@ -290,6 +297,7 @@ pub fn grasp_and_place(model: &Model, g: &Goals, arrival: [f64; 2]) -> Vec<Step>
         },
         Step::WaitGripper {
             phase: Phase::Release,
+            servo_to: None,
         },
         Step::Finish,
     ]
@@ -319,7 +327,10 @@ pub fn retarget_steps(model: &Model, ee: &[f64; 3], g: &Goals, two_stage: bool) 
             phase: Phase::Xy,
             trigger: false,
         });
-        s.push(Step::WaitGripper { phase: Phase::Xy });
+        s.push(Step::WaitGripper {
+            phase: Phase::Xy,
+            servo_to: None,
+        });
         s.push(Step::Move {
             goal: g.grasp,
             tol: direct,
@@ -329,6 +340,7 @@ pub fn retarget_steps(model: &Model, ee: &[f64; 3], g: &Goals, two_stage: bool) 
     } else {
         s.push(Step::WaitGripper {
             phase: Phase::Descend,
+            servo_to: None,
         });
         s.push(Step::Move {
             goal: g.grasp,
@@ -373,18 +385,9 @@ pub(crate) fn active_target(
             task.phase = *phase;
             Some(*goal)
         }
-        Some(Step::WaitGripper { phase }) => {
+        Some(Step::WaitGripper { phase, servo_to }) => {
             task.phase = *phase;
-            // While closing, the servo keeps regulating to the grasp waypoint it arrived at
-            // (within the direct-grasp tolerance), as the calibration harness's grasp does.
-            if *phase == Phase::Close {
-                task.steps[..task.at].iter().rev().find_map(|s| match s {
-                    Step::Move { goal, .. } => Some(*goal),
-                    _ => None,
-                })
-            } else {
-                None
-            }
+            *servo_to
         }
         _ => None,
     }
