@@ -374,14 +374,7 @@ proptest! {
             }
         };
         for mode in [Mode::UarPf, Mode::Icp] {
-            let spec = EpisodeSpec {
-                mode: mode.clone(),
-                shift_m: 0.06,
-                lag_ms: 200.0,
-                seed_base: 0,
-                seed: 0,
-                direction_rad: None,
-            };
+            let spec = EpisodeSpec::new(mode.clone(), 6.0, 200.0, 0, 0);
             if model.validate_spec(&spec).is_err() {
                 continue;
             }

@@ -35,14 +35,7 @@ fn text(o: &Output) -> String {
 }
 
 fn spec(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32) -> EpisodeSpec {
-    EpisodeSpec {
-        mode,
-        shift_m: shift_cm / 100.0,
-        lag_ms,
-        seed_base: 0,
-        seed,
-        direction_rad: None,
-    }
+    EpisodeSpec::new(mode, shift_cm, lag_ms, 0, seed)
 }
 
 /// The error running `spec` must end with.

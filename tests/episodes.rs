@@ -8,12 +8,8 @@ use ulag::{run_batch, run_episode, Config, EpisodeSpec, Mode, Outcome, RunOption
 
 fn spec(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32, dir_deg: Option<f64>) -> EpisodeSpec {
     EpisodeSpec {
-        mode,
-        shift_m: shift_cm / 100.0,
-        lag_ms,
-        seed_base: 0,
-        seed,
         direction_rad: dir_deg.map(f64::to_radians),
+        ..EpisodeSpec::new(mode, shift_cm, lag_ms, 0, seed)
     }
 }
 

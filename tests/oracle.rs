@@ -9,14 +9,7 @@ use ulag::{run_episode, Config, EpisodeSpec, Mode, RunOptions};
 
 fn episode(cfg: &Config, mode: Mode, shift_cm: f64, seed: u32) -> EpisodeOutput {
     let model = Model::new(cfg.clone()).unwrap();
-    let spec = EpisodeSpec {
-        mode,
-        shift_m: shift_cm / 100.0,
-        lag_ms: 200.0,
-        seed_base: 0,
-        seed,
-        direction_rad: None,
-    };
+    let spec = EpisodeSpec::new(mode, shift_cm, 200.0, 0, seed);
     let opts = RunOptions {
         trace: false,
         dump_frames: true,

@@ -299,14 +299,7 @@ fn uar_margins_grow_with_dispersion_within_clamps() {
 }
 
 fn spec(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32) -> EpisodeSpec {
-    EpisodeSpec {
-        mode,
-        shift_m: shift_cm / 100.0,
-        lag_ms,
-        seed_base: 0,
-        seed,
-        direction_rad: None,
-    }
+    EpisodeSpec::new(mode, shift_cm, lag_ms, 0, seed)
 }
 
 #[test]

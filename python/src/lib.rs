@@ -211,14 +211,7 @@ fn run_episode(
     let model = model(py, &overrides, custom, &raised)?;
     let spec = model
         .mode(&mode)
-        .map(|mode| EpisodeSpec {
-            mode,
-            shift_m: shift_cm / 100.0,
-            lag_ms,
-            seed_base,
-            seed,
-            direction_rad: None,
-        })
+        .map(|mode| EpisodeSpec::new(mode, shift_cm, lag_ms, seed_base, seed))
         .map_err(|e| to_py(py, e, &raised))?;
     let opts = RunOptions {
         trace: true,

@@ -56,12 +56,8 @@ impl EpisodeCmd {
             }
         }
         let spec = EpisodeSpec {
-            mode,
-            shift_m: self.shift_cm / 100.0,
-            lag_ms: self.lag_ms,
-            seed_base: self.seed_base,
-            seed: self.seed,
             direction_rad: self.direction_deg.map(f64::to_radians),
+            ..EpisodeSpec::new(mode, self.shift_cm, self.lag_ms, self.seed_base, self.seed)
         };
         model.validate_spec(&spec).context("invalid episode")?;
         if let Some(dir) = &self.dump_frames {

@@ -59,14 +59,7 @@ pub fn bench_episodes(
     reps: usize,
 ) -> Result<BenchRow> {
     let specs: Vec<EpisodeSpec> = (0..seeds)
-        .map(|seed| EpisodeSpec {
-            mode: mode.clone(),
-            shift_m: shift_cm / 100.0,
-            lag_ms,
-            seed_base: 0,
-            seed,
-            direction_rad: None,
-        })
+        .map(|seed| EpisodeSpec::new(mode.clone(), shift_cm, lag_ms, 0, seed))
         .collect();
     let opts = RunOptions::default();
     let mut single = Vec::new();

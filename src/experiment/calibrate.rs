@@ -642,14 +642,9 @@ pub fn compare_oracle_episodes(cfg: &Config, dir: &Path) -> Result<Vec<EpisodeCo
             let mode = r.mode.parse().map_err(|_| {
                 Error::decode(&path, format!("mode {:?} is not a built-in mode", r.mode))
             })?;
-            Ok(crate::pipeline::EpisodeSpec {
-                mode,
-                shift_m: r.shift_cm / 100.0,
-                lag_ms: r.lag_ms,
-                seed_base: 0,
-                seed: r.seed,
-                direction_rad: None,
-            })
+            Ok(crate::pipeline::EpisodeSpec::new(
+                mode, r.shift_cm, r.lag_ms, 0, r.seed,
+            ))
         })
         .collect::<Result<Vec<_>>>()?;
     let opts = crate::pipeline::RunOptions::default();

@@ -125,14 +125,7 @@ impl GridSpec {
             for &s in &self.shifts_cm {
                 for &l in &self.lags_ms {
                     for seed in 0..self.seeds {
-                        v.push(EpisodeSpec {
-                            mode: mode.clone(),
-                            shift_m: s / 100.0,
-                            lag_ms: l,
-                            seed_base: self.seed_base,
-                            seed,
-                            direction_rad: None,
-                        });
+                        v.push(EpisodeSpec::new(mode.clone(), s, l, self.seed_base, seed));
                     }
                 }
             }
@@ -159,13 +152,8 @@ impl GridSpec {
     /// an episode: [`Model::validate_spec`]), naming the option. Episodes of one cell differ
     /// only in mode and seed, which the check does not depend on.
     pub fn check_cells(&self, model: &Model) -> Result<()> {
-        let cell = |shift_cm: f64, lag_ms: f64| EpisodeSpec {
-            mode: Mode::None,
-            shift_m: shift_cm / 100.0,
-            lag_ms,
-            seed_base: self.seed_base,
-            seed: 0,
-            direction_rad: None,
+        let cell = |shift_cm: f64, lag_ms: f64| {
+            EpisodeSpec::new(Mode::None, shift_cm, lag_ms, self.seed_base, 0)
         };
         let named = |option: String, e: Error| Error::Run {
             context: option,

@@ -175,6 +175,19 @@ pub struct EpisodeSpec {
 }
 
 impl EpisodeSpec {
+    /// The episode of `mode` at a shift of `shift_cm` (cm, as the grid's options give it) and a
+    /// lag of `lag_ms` (ms), seed `seed` of run seed `seed_base`, its shift direction drawn.
+    pub fn new(mode: Mode, shift_cm: f64, lag_ms: f64, seed_base: u32, seed: u32) -> Self {
+        Self {
+            mode,
+            shift_m: shift_cm / 100.0,
+            lag_ms,
+            seed_base,
+            seed,
+            direction_rad: None,
+        }
+    }
+
     /// The initial cube pose and the shift direction of this episode (world frame).
     pub fn draws(&self, cfg: &Config) -> (CubePose, f64) {
         let s = &cfg.scene;
