@@ -34,7 +34,7 @@
 use nalgebra::{Vector2, Vector3};
 
 use crate::config::Config;
-use crate::sim::scene::CubePose;
+use crate::sim::scene::{pad_center_offset, CubePose};
 
 /// The gripper as contact sees it: EE position (world, m) and pad opening (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -170,7 +170,7 @@ impl Poly {
 pub fn finger_pads(cfg: &Config, ee: &Vector3<f64>, w: f64) -> [Rect; 2] {
     let g = &cfg.gripper;
     let half = Vector2::new(g.pad_half_width_m, g.pad_thickness_m / 2.0);
-    let off = w / 2.0 + g.pad_thickness_m / 2.0;
+    let off = pad_center_offset(g, w);
     [
         Rect {
             center: Vector2::new(ee.x, ee.y + off),

@@ -234,13 +234,19 @@ pub struct GripperGeometry {
     pub rot: Matrix3<f64>,
 }
 
+/// Distance (m) from the EE along the closing axis (hand y) to the centre of each finger pad
+/// box for a pad opening `width` (m): the inner faces at ±width/2, the pads outside them.
+pub fn pad_center_offset(g: &crate::config::GripperConfig, width: f64) -> f64 {
+    width / 2.0 + g.pad_thickness_m / 2.0
+}
+
 /// The gripper's geometry for EE pose `ee` and pad opening `width` (m).
 pub fn gripper_geometry(cfg: &Config, ee: &Pose, width: f64) -> GripperGeometry {
     let g = &cfg.gripper;
     let y = ee.rot.column(1).into_owned();
     let z = ee.rot.column(2).into_owned();
     let mid = g.finger_tip_below_ee_m - g.finger_length_m / 2.0;
-    let off = width / 2.0 + g.pad_thickness_m / 2.0;
+    let off = pad_center_offset(g, width);
     let hand_z = g.finger_tip_below_ee_m - g.finger_length_m - g.hand_half_extents_m[2];
     GripperGeometry {
         finger_centers: [ee.pos + y * off + z * mid, ee.pos - y * off + z * mid],
