@@ -26,21 +26,35 @@ import numpy as np
 
 import harness as h
 
-DT = 0.01                      # ulag servo: 100 Hz
-N_SUBSTEPS = 5                 # 5 x 1/500 s
-MAX_STEP = 0.003               # servo.max_step_m
-ARRIVAL = (0.015, 0.010)       # servo.arrival_xy_m, arrival_z_m
-DIRECT = (0.005, 0.006)        # servo.direct_xy_m, direct_z_m
-HOVER, APPROACH, LIFT, CLEARANCE = 0.030, 0.002, 0.080, 0.010
-PLACE = (0.0, 0.15)            # scene.place_xy_m
-PLACE_TOL = 0.02               # episode.place_tolerance_m
-MAX_TICKS = 1500               # episode.max_ticks
-JUMP, SIDE_BAND, SIDE_PROX, FINGER_R = 0.030, 0.002, 0.003, 0.0075   # two_stage, Table I
+# ulag's settings, read from the `run.json` (its `config_toml`) beside the episodes.csv being
+# replayed, so that the harness scripts the run's own protocol (see configure()).
+DT = N_SUBSTEPS = MAX_STEP = ARRIVAL = DIRECT = None
+HOVER = APPROACH = LIFT = CLEARANCE = PLACE = PLACE_TOL = MAX_TICKS = None
+JUMP = SIDE_BAND = SIDE_PROX = FINGER_R = TIP_BELOW_EE = None
 OPEN_W = h.MAX_WIDTH
 RELEASE_SETTLE = 0.3           # after the release, let the cube land (s)
 HELD_MIN_W = 0.005             # a closing that stops wider than this holds something
-TIP_BELOW_EE = h.measure_tip_below_ee()   # 7.25 mm (the finger collision mesh)
 STALL = 0.0002                 # width change per tick below which the fingers have stopped
+
+
+def configure(cfg: Dict):
+    """Take ulag's settings from its resolved config (the TOML of `run.json`, as a dict)."""
+    global DT, N_SUBSTEPS, MAX_STEP, ARRIVAL, DIRECT, HOVER, APPROACH, LIFT, CLEARANCE, PLACE
+    global PLACE_TOL, MAX_TICKS, JUMP, SIDE_BAND, SIDE_PROX, FINGER_R, TIP_BELOW_EE
+    sv, o, ts, g = cfg["servo"], cfg["offsets"], cfg["two_stage"], cfg["gripper"]
+    DT = 1.0 / sv["rate_hz"]
+    N_SUBSTEPS = round(DT * 500)  # physics at 1/500 s, as panda-gym
+    if abs(N_SUBSTEPS / 500 - DT) > 1e-12:
+        raise SystemExit(f"servo.rate_hz {sv['rate_hz']}: the control period must be a whole number of 1/500 s steps")
+    MAX_STEP = sv["max_step_m"]
+    ARRIVAL = (sv["arrival_xy_m"], sv["arrival_z_m"])
+    DIRECT = (sv["direct_xy_m"], sv["direct_z_m"])
+    HOVER, APPROACH, LIFT, CLEARANCE = o["hover_m"], o["approach_m"], o["lift_m"], o["clearance_m"]
+    PLACE = tuple(cfg["scene"]["place_xy_m"])
+    PLACE_TOL = cfg["episode"]["place_tolerance_m"]
+    MAX_TICKS = cfg["episode"]["max_ticks"]
+    JUMP, SIDE_BAND, SIDE_PROX = ts["jump_threshold_m"], ts["side_band_m"], ts["side_proximity_m"]
+    FINGER_R, TIP_BELOW_EE = g["finger_radius_m"], g["finger_tip_below_ee_m"]
 
 
 def goals_at(c) -> Dict[str, np.ndarray]:
@@ -209,7 +223,8 @@ def _clip(d, m):
     return d if n <= m else d * (m / n)
 
 
-def case_episode(mode, shift_cm, lag_ms, seed, x0, y0, direction):
+def case_episode(mode, shift_cm, lag_ms, seed, x0, y0, direction, cfg):
+    configure(cfg)
     row = {"family": "shift_lag_oracle", "split": "held_out", "mode": mode, "shift_cm": shift_cm,
            "lag_ms": lag_ms, "seed": seed, "cube_x0_m": x0, "cube_y0_m": y0, "shift_dir_rad": direction}
     row.update(Episode(mode, shift_cm / 100.0, lag_ms, x0, y0, direction).run())
@@ -217,11 +232,20 @@ def case_episode(mode, shift_cm, lag_ms, seed, x0, y0, direction):
 
 
 def cases_from(path, modes=("none", "nearest")):
-    """The (mode, shift, lag, seed, x0, y0, direction) of every episode of a ulag episodes.csv."""
+    """The (mode, shift, lag, seed, x0, y0, direction, config) of every episode of a ulag
+    episodes.csv, with the config of the run.json beside it."""
+    import json
+    import os
+    import tomllib
+    with open(os.path.join(os.path.dirname(os.path.abspath(path)), "run.json")) as f:
+        cfg = tomllib.loads(json.load(f)["config_toml"])
+    if not cfg["perception"]["oracle"]:
+        raise SystemExit(f"{path}: not an oracle run (run it with `ulag grid --profile oracle`)")
     out = []
     with open(path) as f:
         for r in csv.DictReader(f):
             if r["mode"] in modes:
                 out.append(("episode", (r["mode"], float(r["shift_cm"]), float(r["lag_ms"]), int(r["seed"]),
-                                        float(r["cube_x0_m"]), float(r["cube_y0_m"]), float(r["shift_dir_rad"]))))
+                                        float(r["cube_x0_m"]), float(r["cube_y0_m"]), float(r["shift_dir_rad"]),
+                                        cfg)))
     return out
