@@ -14,6 +14,7 @@ use common::random_scene;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use ulag::backend::{Backend, CaptureJob, CpuBackend, GpuBackend, NnJob, ReferenceBackend};
+use ulag::perception::kdtree::NnHints;
 use ulag::experiment::run_dir::{key_text, row_key};
 use ulag::sim::camera::Camera;
 use ulag::sim::raycast::CameraPod;
@@ -205,42 +206,45 @@ mod suite {
             })
             .collect();
         clouds[14].1 = vec![[0.001, -0.002, 0.003]; 40];
-        // Hints (which never change the answer): none, random indices, some out of range.
-        let hints: Vec<Vec<u32>> = clouds
-            .iter()
-            .enumerate()
-            .map(|(k, (q, r))| match k % 3 {
-                0 => Vec::new(),
-                _ => (0..q.len())
-                    .map(|_| rng.random_range(0..r.len() as u32 + 2))
-                    .collect(),
-            })
-            .collect();
-        let jobs: Vec<NnJob> = clouds
-            .iter()
-            .zip(&hints)
-            .enumerate()
-            .map(|(k, ((q, r), h))| NnJob {
-                query: q,
-                reference: r,
-                max_d2: if k % 2 == 0 { 9e-4 } else { 1e-5 },
-                hint: h,
-            })
-            .collect();
-        let a = ReferenceBackend.nearest_neighbours(&jobs).unwrap();
-        let c = b.nearest_neighbours(&jobs).unwrap();
-        assert_eq!(a.len(), c.len());
-        for (k, (x, y)) in a.iter().zip(&c).enumerate() {
-            assert_eq!(x.len(), y.len());
-            for (i, (p, q)) in x.iter().zip(y).enumerate() {
-                assert_eq!(p.0, q.0, "job {k} query {i}: index");
-                if p.0 != u32::MAX {
-                    assert!(
-                        (p.1 - q.1).abs() <= 1e-6,
-                        "job {k} query {i}: {} vs {}",
-                        p.1,
-                        q.1
-                    );
+        // Search state (which never changes an answer): none for every third job, else
+        // carried from one round to the next while the queries move (as in ICP).
+        let mut states: Vec<NnHints> = clouds.iter().map(|_| NnHints::default()).collect();
+        for round in 0..3 {
+            let mut jobs: Vec<NnJob> = clouds
+                .iter()
+                .zip(states.iter_mut())
+                .enumerate()
+                .map(|(k, ((q, r), h))| NnJob {
+                    query: q,
+                    reference: r,
+                    max_d2: if k % 2 == 0 { 9e-4 } else { 1e-5 },
+                    hints: (k % 3 != 0).then_some(h),
+                })
+                .collect();
+            let a = ReferenceBackend.nearest_neighbours(&mut jobs).unwrap();
+            let c = b.nearest_neighbours(&mut jobs).unwrap();
+            assert_eq!(a.len(), c.len());
+            for (k, (x, y)) in a.iter().zip(&c).enumerate() {
+                assert_eq!(x.len(), y.len());
+                for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                    assert_eq!(p.0, q.0, "round {round} job {k} query {i}: index");
+                    if p.0 != u32::MAX {
+                        assert!(
+                            (p.1 - q.1).abs() <= 1e-6,
+                            "round {round} job {k} query {i}: {} vs {}",
+                            p.1,
+                            q.1
+                        );
+                    }
+                }
+            }
+            drop(jobs);
+            let step = [2e-3f32, 4e-4][round.min(1)];
+            for (q, _) in clouds.iter_mut() {
+                for p in q.iter_mut() {
+                    for v in p.iter_mut() {
+                        *v += rng.random_range(-step..=step);
+                    }
                 }
             }
         }

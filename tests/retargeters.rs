@@ -435,40 +435,54 @@ fn every_retargeter_beats_none_at_large_shifts_with_a_clean_sensor() {
 
 #[test]
 fn kd_tree_nearest_neighbours_equal_brute_force() {
-    use ulag::perception::kdtree::{nearest_neighbours_kd, nearest_neighbours_ref};
+    use ulag::perception::kdtree::{nearest_neighbours_kd, nearest_neighbours_ref, NnHints};
     let mut rng = rand::rngs::StdRng::seed_from_u64(12);
-    for trial in 0..20 {
+    for trial in 0..40 {
         let n = rng.random_range(1..400);
         let m = rng.random_range(1..400);
         let scale = rng.random_range(0.005..0.2f32);
         // Quantised coordinates make exact ties likely, to exercise the tie rule.
+        let quantum = if trial % 2 == 0 { 200.0 } else { 1e5 };
         let pt = |rng: &mut rand::rngs::StdRng| -> [f32; 3] {
             std::array::from_fn(|_| {
-                (rng.random_range(-1.0..1.0f32) * scale * 200.0).round() / 200.0
+                (rng.random_range(-1.0..1.0f32) * scale * quantum).round() / quantum
             })
         };
-        let q: Vec<[f32; 3]> = (0..n).map(|_| pt(&mut rng)).collect();
-        let r: Vec<[f32; 3]> = (0..m).map(|_| pt(&mut rng)).collect();
-        for max_d in [0.0f32, 0.003, 0.03, 1.0] {
-            let a = nearest_neighbours_ref(&q, &r, max_d * max_d);
-            let b = nearest_neighbours_kd(&q, &r, max_d * max_d, &[]);
+        let mut q: Vec<[f32; 3]> = (0..n).map(|_| pt(&mut rng)).collect();
+        let mut r: Vec<[f32; 3]> = (0..m).map(|_| pt(&mut rng)).collect();
+        if trial == 3 {
+            // Duplicated reference points: every query ties.
+            r = r.iter().flat_map(|p| [*p, *p]).collect();
+        }
+        if trial == 5 {
+            // A query that is not a point matches nothing.
+            q[0] = [f32::NAN, 0.0, 0.0];
+        }
+        for max_d in [0.0f32, 0.003, 0.03, 1.0, f32::INFINITY] {
+            let max_d2 = max_d * max_d;
+            let a = nearest_neighbours_ref(&q, &r, max_d2);
+            let b = nearest_neighbours_kd(&q, &r, max_d2, None);
             assert_eq!(a, b, "trial {trial}, radius {max_d}");
-            // Any hints (near, far, none, out of range) give the same answer.
-            let hint: Vec<u32> = (0..n)
-                .map(|_| match rng.random_range(0..4) {
-                    0 => u32::MAX,
-                    1 => m as u32 + 3,
-                    _ => rng.random_range(0..m as u32),
-                })
-                .collect();
-            let c = nearest_neighbours_kd(&q, &r, max_d * max_d, &hint);
-            assert_eq!(a, c, "trial {trial}, radius {max_d}, hinted");
-            let near: Vec<u32> = a.iter().map(|x| x.0).collect();
-            let d = nearest_neighbours_kd(&q, &r, max_d * max_d, &near);
-            assert_eq!(
-                a, d,
-                "trial {trial}, radius {max_d}, hinted with the answer"
-            );
+            // The state carried between searches never changes an answer: move the queries
+            // by small and large steps (as ICP does) and search again with it.
+            let mut hints = NnHints::default();
+            for step in 0..6 {
+                let a = nearest_neighbours_ref(&q, &r, max_d2);
+                let c = nearest_neighbours_kd(&q, &r, max_d2, Some(&mut hints));
+                assert_eq!(a, c, "trial {trial}, radius {max_d}, step {step} with state");
+                let jump = [1e-4f32, 3e-3, 0.0, 0.05, 1e-6, 0.0][step];
+                let shift: [f32; 3] = std::array::from_fn(|_| rng.random_range(-jump..=jump));
+                for p in q.iter_mut() {
+                    for k in 0..3 {
+                        p[k] += shift[k] + rng.random_range(-jump..=jump) * 0.1;
+                    }
+                }
+            }
+            // State made on another reference cloud is not trusted.
+            let other: Vec<[f32; 3]> = (0..m).map(|_| pt(&mut rng)).collect();
+            let a = nearest_neighbours_ref(&q, &other, max_d2);
+            let c = nearest_neighbours_kd(&q, &other, max_d2, Some(&mut hints));
+            assert_eq!(a, c, "trial {trial}, radius {max_d}, state of another cloud");
         }
     }
 }

@@ -113,15 +113,15 @@ impl Backend for CpuBackend {
             .collect())
     }
 
-    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
+    fn nearest_neighbours(&self, jobs: &mut [NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
-            .par_iter()
+            .par_iter_mut()
             .map(|j| {
                 crate::perception::kdtree::nearest_neighbours_kd(
                     j.query,
                     j.reference,
                     j.max_d2,
-                    j.hint,
+                    j.hints.as_deref_mut(),
                 )
             })
             .collect())

@@ -19,6 +19,7 @@ pub use reference::ReferenceBackend;
 
 use crate::config::SensorConfig;
 use crate::error::Result;
+use crate::perception::kdtree::NnHints;
 use crate::perception::pf::{PfBatch, PfJob, PfParams, PfStepReport};
 use crate::sim::camera::Roi;
 use crate::sim::raycast::{CameraPod, DepthFrame};
@@ -39,15 +40,15 @@ pub struct CaptureJob {
 
 /// One nearest-neighbour search: for every query point its nearest reference point within
 /// squared distance `max_d2` (m²; world frame).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug)]
 pub struct NnJob<'a> {
     pub query: &'a [[f32; 3]],
     pub reference: &'a [[f32; 3]],
     pub max_d2: f32,
-    /// Empty, or per query a reference index to start the search from (ICP passes the
-    /// previous iteration's matches; `u32::MAX` or any index out of range: none). A search
-    /// may use it to prune; the answer never depends on it.
-    pub hint: &'a [u32],
+    /// The search state these queries carry between searches of this reference (ICP: one
+    /// per registration, kept across its iterations), or `None`. A backend may read and
+    /// renew it to skip work; the answer never depends on it.
+    pub hints: Option<&'a mut NnHints>,
 }
 
 /// A backend for the batched stages.
@@ -95,7 +96,7 @@ pub trait Backend: Send + Sync {
     /// ICP correspondence search: for each job, (index, squared distance) of the nearest
     /// reference point of every query point within the job's radius, ties to the lowest
     /// index, [`crate::perception::kdtree::NO_MATCH`] where none — exactly [`crate::perception::kdtree::nearest_neighbours_ref`].
-    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>>;
+    fn nearest_neighbours(&self, jobs: &mut [NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>>;
 
     /// Seed the first `axes` coordinates of each job's particles around its measurement
     /// (3 at initialisation, 2 when re-seeding after a teleport); uniform weights — exactly

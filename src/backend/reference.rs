@@ -53,7 +53,7 @@ impl Backend for ReferenceBackend {
             .collect())
     }
 
-    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
+    fn nearest_neighbours(&self, jobs: &mut [NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         Ok(jobs
             .iter()
             .map(|j| {

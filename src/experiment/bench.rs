@@ -306,16 +306,16 @@ pub fn bench_kernels(
     let queries: Vec<Vec<[f32; 3]>> = (0..clouds)
         .map(|k| cube_cloud(k + 1000, NN_POINTS, [0.0012, 0.0016]))
         .collect();
-    let nn_jobs: Vec<NnJob> = (0..envs)
+    let mut nn_jobs: Vec<NnJob> = (0..envs)
         .map(|e| NnJob {
             query: &queries[e % queries.len()],
             reference: &refs[e % refs.len()],
             max_d2: 9e-4,
-            hint: &[],
+            hints: None,
         })
         .collect();
     let t_nn = best_of(reps, &mut || {
-        backend.nearest_neighbours(&nn_jobs).map(|_| ())
+        backend.nearest_neighbours(&mut nn_jobs).map(|_| ())
     })?;
     Ok(KernelBenchRow {
         backend: backend.name(),

@@ -19,7 +19,7 @@ use serde::Serialize;
 
 use crate::backend::{Backend, NnJob};
 use crate::error::Result;
-use crate::perception::kdtree::NO_MATCH;
+use crate::perception::kdtree::{NnHints, NO_MATCH};
 
 /// ICP parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -103,11 +103,13 @@ pub fn rigid_solve(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4
         spread += a * a.transpose();
     }
     // Degenerate: the source's second principal extent is (nearly) zero.
-    let ev = spread.symmetric_eigen().eigenvalues;
-    let mut e = [ev[0], ev[1], ev[2]];
-    e.sort_by(f64::total_cmp);
-    if e[1] <= 1e-12 * e[2].max(1e-30) || e[2] <= 0.0 {
-        return None;
+    if !clearly_spread(&spread) {
+        let ev = spread.symmetric_eigen().eigenvalues;
+        let mut e = [ev[0], ev[1], ev[2]];
+        e.sort_by(f64::total_cmp);
+        if e[1] <= 1e-12 * e[2].max(1e-30) || e[2] <= 0.0 {
+            return None;
+        }
     }
     let svd = h.svd(true, true);
     let (u, vt) = (svd.u?, svd.v_t?);
@@ -123,6 +125,19 @@ pub fn rigid_solve(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4
     Some(m)
 }
 
+/// Whether the eigenvalues e0 ≤ e1 ≤ e2 of the positive semi-definite `spread` certainly
+/// have e1 > 1e-12 · e2 (so [`rigid_solve`]'s degeneracy test, which computes them, would
+/// pass): the sum of the 2 × 2 principal minors is at most 3 · e1 · e2 and e2 is at most the
+/// trace, so e1 / e2 ≥ minors / (3 · trace²); the factor 4 covers rounding many times over.
+fn clearly_spread(spread: &Matrix3<f64>) -> bool {
+    let m = spread;
+    let trace = m[(0, 0)] + m[(1, 1)] + m[(2, 2)];
+    let minors = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)]
+        + m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)]
+        + m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(2, 1)];
+    trace > 0.0 && minors > 4e-12 * 3.0 * trace * trace
+}
+
 /// One registration in progress.
 #[derive(Debug, Clone)]
 pub struct IcpProblem {
@@ -131,8 +146,8 @@ pub struct IcpProblem {
     pub params: IcpParams,
     transform: Matrix4<f64>,
     moved: Vec<[f32; 3]>,
-    /// The last correspondences' indices (the next search's hints; empty before the first).
-    matches: Vec<u32>,
+    /// What the correspondence search carries from one iteration to the next.
+    hints: NnHints,
     fitness: f64,
     rmse: f64,
     iters: u32,
@@ -171,7 +186,7 @@ impl IcpProblem {
             params,
             transform: Matrix4::identity(),
             moved,
-            matches: Vec::new(),
+            hints: NnHints::default(),
             fitness: 0.0,
             rmse: 0.0,
             iters: 0,
@@ -185,11 +200,9 @@ impl IcpProblem {
 
     /// Take the correspondences of the current estimate: score it, stop or update.
     fn advance(&mut self, nn: &[(u32, f32)]) {
-        self.matches.clear();
-        self.matches.extend(nn.iter().map(|m| m.0));
         let max2 = (self.params.max_dist * self.params.max_dist) as f32;
-        let mut src = Vec::new();
-        let mut dst = Vec::new();
+        let mut src = Vec::with_capacity(self.source.len());
+        let mut dst = Vec::with_capacity(self.source.len());
         let mut sum2 = 0.0f64;
         for (p, &(j, d2)) in self.source.iter().zip(nn) {
             if j != NO_MATCH.0 && d2 <= max2 {
@@ -298,21 +311,23 @@ fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<
             .collect();
         if active.is_empty() {
             // The targets' search structures serve no other registration.
-            for p in problems.iter() {
+            for p in problems.iter_mut() {
                 crate::perception::kdtree::forget(&p.target);
+                p.hints = NnHints::default();
             }
             return Ok(());
         }
-        let jobs: Vec<NnJob<'_>> = active
-            .iter()
-            .map(|&i| NnJob {
-                query: &problems[i].moved,
-                reference: &problems[i].target,
-                max_d2: (problems[i].params.max_dist * problems[i].params.max_dist) as f32,
-                hint: &problems[i].matches,
+        let mut jobs: Vec<NnJob<'_>> = problems
+            .iter_mut()
+            .filter(|p| !p.done())
+            .map(|p| NnJob {
+                query: &p.moved,
+                reference: &p.target,
+                max_d2: (p.params.max_dist * p.params.max_dist) as f32,
+                hints: Some(&mut p.hints),
             })
             .collect();
-        let nn = backend.nearest_neighbours(&jobs)?;
+        let nn = backend.nearest_neighbours(&mut jobs)?;
         drop(jobs);
         for (&i, nn) in active.iter().zip(nn) {
             problems[i].advance(&nn);

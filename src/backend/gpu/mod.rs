@@ -150,7 +150,7 @@ impl Backend for GpuBackend {
         Ok(out)
     }
 
-    fn nearest_neighbours(&self, jobs: &[NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
+    fn nearest_neighbours(&self, jobs: &mut [NnJob<'_>]) -> Result<Vec<Vec<(u32, f32)>>> {
         let mut out = Vec::with_capacity(jobs.len());
         // Points take 16 bytes per query and reference point, node records 32 per reference
         // point: both bindings stay under the limit.

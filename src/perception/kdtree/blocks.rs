@@ -1,0 +1,452 @@
+//! The CPU's exact nearest-neighbour search, block against block: the reference cloud is cut
+//! by k-d splits into leaves of [`LANES`] points, the queries are taken [`LANES`] at a time,
+//! and a leaf is scanned for a block of queries — every query against every point, one
+//! query per SIMD lane — unless a lower bound of all its distances to the block exceeds what
+//! every query of the block already has. Points are world frame (m), distances squared (m²).
+//!
+//! Exactness: a scanned pair's distance is [`super::dist2`]'s f32 arithmetic, the tie rule
+//! is the definition's (lowest index), and a leaf is skipped only when its box-to-box bound,
+//! computed in the same f32 operations in the same order, exceeds the block's bound:
+//! rounding is monotone, so the computed bound never exceeds a computed distance.
+
+// Lane loops index several arrays by the same lane: written as index loops so that they
+// vectorise.
+#![allow(clippy::needless_range_loop)]
+
+use super::{dist2, NO_MATCH};
+
+/// Points per leaf.
+pub(super) const LANES: usize = 8;
+/// Queries per block (the SIMD lanes of the scan: two vectors of eight).
+const QLANES: usize = 16;
+
+/// A leaf: its points by axis, with their indices; unused slots hold NaN, which never
+/// matches.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(32))]
+struct Leaf {
+    c: [[f32; LANES]; 3],
+    /// Indices ([`NONE`] in unused slots).
+    j: [i32; LANES],
+}
+
+/// No point: above every index (indices are below 2³¹ − 1; signed, for SIMD compares).
+const NONE: i32 = i32::MAX;
+
+/// Eight boxes by axis (least and greatest coordinate); unused slots are empty (least +∞,
+/// greatest −∞: never within reach).
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(32))]
+struct Box8 {
+    lo: [[f32; 8]; 3],
+    hi: [[f32; 8]; 3],
+}
+
+impl Box8 {
+    const EMPTY: Self = Self {
+        lo: [[f32::INFINITY; 8]; 3],
+        hi: [[f32::NEG_INFINITY; 8]; 3],
+    };
+
+    /// For each box, a lower bound of the squared distance between any point of it and any
+    /// point of the box (`qlo`, `qhi`), in the scan's arithmetic.
+    #[inline(always)]
+    fn lbs(&self, qlo: &[f32; 3], qhi: &[f32; 3]) -> [f32; 8] {
+        let mut s = [[0.0f32; 8]; 3];
+        for k in 0..3 {
+            for i in 0..8 {
+                let d = max(max(self.lo[k][i] - qhi[k], qlo[k] - self.hi[k][i]), 0.0);
+                s[k][i] = d * d;
+            }
+        }
+        std::array::from_fn(|i| s[0][i] + s[1][i] + s[2][i])
+    }
+}
+
+/// Boxes, eight to a [`Box8`]: box r is slot r % 8 of `0[r / 8]`.
+#[derive(Debug)]
+struct Boxes(Vec<Box8>);
+
+impl Boxes {
+    fn new(n: usize) -> Self {
+        Self(vec![Box8::EMPTY; n.div_ceil(8)])
+    }
+
+    fn grow(&mut self, r: usize, lo: [f32; 3], hi: [f32; 3]) {
+        let b = &mut self.0[r / 8];
+        for k in 0..3 {
+            b.lo[k][r % 8] = b.lo[k][r % 8].min(lo[k]);
+            b.hi[k][r % 8] = b.hi[k][r % 8].max(hi[k]);
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, r: usize) -> ([f32; 3], [f32; 3]) {
+        let (b, i) = (&self.0[r / 8], r % 8);
+        (
+            [b.lo[0][i], b.lo[1][i], b.lo[2][i]],
+            [b.hi[0][i], b.hi[1][i], b.hi[2][i]],
+        )
+    }
+}
+
+/// The least f32 above `x` (m², non-negative), or `x` if it is +∞ or NaN.
+fn above(x: f32) -> f32 {
+    if x.is_finite() {
+        f32::from_bits(x.to_bits() + 1)
+    } else {
+        x
+    }
+}
+
+/// The larger of two values (the second where they are unordered): a plain compare that
+/// vectorises.
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The reference cloud in leaves, with the boxes of its leaves and of groups of leaves.
+#[derive(Debug)]
+pub(super) struct Blocks {
+    /// The points as given (indexed by the hints).
+    pub(super) pts: Vec<[f32; 3]>,
+    leaves: Vec<Leaf>,
+    /// The leaves' boxes: chunk g of them is the group g of eight leaves.
+    leaf_boxes: Boxes,
+    /// The groups' boxes (each the union of its leaves').
+    group_boxes: Boxes,
+}
+
+impl Blocks {
+    pub(super) fn new(pts: &[[f32; 3]]) -> Self {
+        let mut idx: Vec<u32> = (0..pts.len() as u32).collect();
+        let mut runs = Vec::with_capacity(pts.len().div_ceil(LANES));
+        split(pts, &mut idx, LANES, 0, &mut runs);
+        let leaves: Vec<Leaf> = runs
+            .iter()
+            .map(|r| {
+                let mut leaf = Leaf {
+                    c: [[f32::NAN; LANES]; 3],
+                    j: [NONE; LANES],
+                };
+                for (s, &j) in idx[r.clone()].iter().enumerate() {
+                    for k in 0..3 {
+                        leaf.c[k][s] = pts[j as usize][k];
+                    }
+                    leaf.j[s] = j as i32;
+                }
+                leaf
+            })
+            .collect();
+        let mut leaf_boxes = Boxes::new(leaves.len());
+        let mut group_boxes = Boxes::new(leaves.len().div_ceil(8));
+        for (r, leaf) in leaves.iter().enumerate() {
+            for s in (0..LANES).filter(|&s| leaf.j[s] != NONE) {
+                let p = [leaf.c[0][s], leaf.c[1][s], leaf.c[2][s]];
+                leaf_boxes.grow(r, p, p);
+            }
+            let (lo, hi) = leaf_boxes.get(r);
+            group_boxes.grow(r / 8, lo, hi);
+        }
+        Self {
+            pts: pts.to_vec(),
+            leaves,
+            leaf_boxes,
+            group_boxes,
+        }
+    }
+
+    /// The nearest reference point of every query within `max_d2` (the definition's answer).
+    /// `hint` is empty or holds, per query, a reference index to start from (any index out
+    /// of range: none); it only tightens the first bound. `order` is empty or a permutation
+    /// of the queries that keeps each run of [`LANES`] close together (see [`query_order`]);
+    /// it only changes which queries share a block.
+    pub(super) fn search(
+        &self,
+        query: &[[f32; 3]],
+        max_d2: f32,
+        hint: &[u32],
+        order: &QueryOrder,
+    ) -> Vec<(u32, f32)> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.search_avx2(query, max_d2, hint, order) };
+        }
+        self.search_any(query, max_d2, hint, order)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn search_avx2(
+        &self,
+        query: &[[f32; 3]],
+        max_d2: f32,
+        hint: &[u32],
+        order: &QueryOrder,
+    ) -> Vec<(u32, f32)> {
+        self.search_any(query, max_d2, hint, order)
+    }
+
+    #[inline(always)]
+    fn search_any(
+        &self,
+        query: &[[f32; 3]],
+        max_d2: f32,
+        hint: &[u32],
+        order: &QueryOrder,
+    ) -> Vec<(u32, f32)> {
+        let mut out = vec![NO_MATCH; query.len()];
+        let mut cands = Vec::with_capacity(self.leaves.len());
+        let fallback: QueryOrder;
+        let order = if order.fits(query.len()) {
+            order
+        } else {
+            fallback = QueryOrder::new(query);
+            &fallback
+        };
+        for run in &order.runs {
+            let ids = &order.idx[run.clone()];
+            let mut block = QueryBlock::new(query, ids);
+            block.start(&self.pts, hint, ids, max_d2);
+            self.scan_block(&mut block, &mut cands);
+            for (l, &i) in ids.iter().enumerate() {
+                out[i as usize] = block.answer(l, &query[i as usize], &self.pts, max_d2);
+            }
+        }
+        out
+    }
+
+    /// Scan into `block` every leaf that may hold a nearer point for one of its queries:
+    /// the leaves of the groups within reach whose box-to-box bound is within the block's
+    /// bound, the nearest first (it usually leaves a tight bound), then the others that some
+    /// query's own bound reaches.
+    #[inline(always)]
+    fn scan_block(&self, block: &mut QueryBlock, cands: &mut Vec<(f32, u32)>) {
+        let mut bound = block.bound();
+        cands.clear();
+        let (groups, leaves) = (self.leaf_boxes.0.len(), self.leaves.len());
+        for (c, lbs) in self.group_boxes.0.iter().enumerate() {
+            let glb = lbs.lbs(&block.lo, &block.hi);
+            for (gi, &lb) in glb.iter().enumerate() {
+                let g = c * 8 + gi;
+                if lb <= bound && g < groups {
+                    let llb = self.leaf_boxes.0[g].lbs(&block.lo, &block.hi);
+                    for (li, &lb) in llb.iter().enumerate() {
+                        if lb <= bound && g * 8 + li < leaves {
+                            cands.push((lb, (g * 8 + li) as u32));
+                        }
+                    }
+                }
+            }
+        }
+        let mut first = 0;
+        for (i, c) in cands.iter().enumerate() {
+            if c.0 < cands[first].0 {
+                first = i;
+            }
+        }
+        if !cands.is_empty() {
+            cands.swap(0, first);
+        }
+        for (n, &(lb, r)) in cands.iter().enumerate() {
+            let r = r as usize;
+            if lb <= bound && block.reaches(&self.leaf_boxes.get(r)) {
+                block.scan(&self.leaves[r]);
+                if n == 0 {
+                    bound = block.bound();
+                }
+            }
+        }
+    }
+}
+
+/// The queries in compact blocks of at most [`QLANES`]: a permutation of their indices and
+/// the runs of it that are blocks (k-d cells).
+#[derive(Debug, Clone, Default)]
+pub(super) struct QueryOrder {
+    idx: Vec<u32>,
+    runs: Vec<std::ops::Range<usize>>,
+}
+
+impl QueryOrder {
+    pub(super) fn new(query: &[[f32; 3]]) -> Self {
+        let mut idx: Vec<u32> = (0..query.len() as u32).collect();
+        let mut runs = Vec::with_capacity(query.len().div_ceil(QLANES));
+        split(query, &mut idx, QLANES, 0, &mut runs);
+        Self { idx, runs }
+    }
+
+    /// Whether this order is one of `n` queries.
+    pub(super) fn fits(&self, n: usize) -> bool {
+        self.idx.len() == n
+    }
+}
+
+/// Cut `idx` (indices into `pts`, starting at position `at` of the whole) into runs of at
+/// most `unit`: split on the widest axis at a multiple of `unit`, ties by index.
+fn split(
+    pts: &[[f32; 3]],
+    idx: &mut [u32],
+    unit: usize,
+    at: usize,
+    runs: &mut Vec<std::ops::Range<usize>>,
+) {
+    if idx.len() <= unit {
+        if !idx.is_empty() {
+            runs.push(at..at + idx.len());
+        }
+        return;
+    }
+    let mut mn = [f32::MAX; 3];
+    let mut mx = [f32::MIN; 3];
+    for &j in idx.iter() {
+        let p = pts[j as usize];
+        for k in 0..3 {
+            mn[k] = mn[k].min(p[k]);
+            mx[k] = mx[k].max(p[k]);
+        }
+    }
+    let a = (0..3)
+        .max_by(|&x, &y| (mx[x] - mn[x]).total_cmp(&(mx[y] - mn[y])))
+        .unwrap_or(0);
+    let left = idx.len().div_ceil(2 * unit) * unit;
+    // (coordinate by `f32::total_cmp`, index) as one integer, for a fast selection.
+    let mut keys: Vec<u64> = idx
+        .iter()
+        .map(|&j| {
+            let bits = pts[j as usize][a].to_bits() as i32;
+            let ordered = (bits ^ ((((bits >> 31) as u32) >> 1) as i32)) as u32 ^ 0x8000_0000;
+            (ordered as u64) << 32 | j as u64
+        })
+        .collect();
+    keys.select_nth_unstable(left);
+    for (i, k) in idx.iter_mut().zip(&keys) {
+        *i = *k as u32;
+    }
+    let (l, r) = idx.split_at_mut(left);
+    split(pts, l, unit, at, runs);
+    split(pts, r, unit, at + left, runs);
+}
+
+/// Up to [`QLANES`] queries by axis (unused lanes repeat the first), their box and their
+/// best match so far.
+struct QueryBlock {
+    c: [[f32; QLANES]; 3],
+    lo: [f32; 3],
+    hi: [f32; 3],
+    /// Per lane, the squared distance a point must come below to be taken: the best so far
+    /// (or, before one, just above the search radius or the hint's distance).
+    bd: [f32; QLANES],
+    /// The point taken ([`NONE`]: none yet).
+    bj: [i32; QLANES],
+    /// Whether a point came at exactly `bd`: a possible tie, which the lowest-index rule
+    /// settles by the definition's scan.
+    tie: [i32; QLANES],
+}
+
+impl QueryBlock {
+    /// The queries `ids` (1 ..= QLANES of them).
+    fn new(query: &[[f32; 3]], ids: &[u32]) -> Self {
+        let mut c = [[0.0f32; QLANES]; 3];
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for l in 0..QLANES {
+            let q = query[*ids.get(l).unwrap_or(&ids[0]) as usize];
+            for k in 0..3 {
+                c[k][l] = q[k];
+                lo[k] = lo[k].min(q[k]);
+                hi[k] = hi[k].max(q[k]);
+            }
+        }
+        Self {
+            c,
+            lo,
+            hi,
+            bd: [f32::INFINITY; QLANES],
+            bj: [NONE; QLANES],
+            tie: [0; QLANES],
+        }
+    }
+
+    /// Start each lane just above the search radius, or just above its hint's distance
+    /// where the hint names a point within it (that point is then taken when its leaf is
+    /// scanned, unless a nearer one was).
+    fn start(&mut self, pts: &[[f32; 3]], hint: &[u32], ids: &[u32], max_d2: f32) {
+        for (l, &i) in ids.iter().enumerate() {
+            let mut d = max_d2;
+            let h = hint.get(i as usize).copied().unwrap_or(NO_MATCH.0);
+            if let Some(p) = pts.get(h as usize) {
+                let q = [self.c[0][l], self.c[1][l], self.c[2][l]];
+                d = d.min(dist2(p, &q));
+            }
+            self.bd[l] = above(d);
+        }
+    }
+
+    /// The answer of lane `l` for query `q`.
+    fn answer(&self, l: usize, q: &[f32; 3], pts: &[[f32; 3]], max_d2: f32) -> (u32, f32) {
+        if self.tie[l] != 0 {
+            super::nearest_neighbours_ref(std::slice::from_ref(q), pts, max_d2)[0]
+        } else if self.bj[l] == NONE {
+            NO_MATCH
+        } else {
+            (self.bj[l] as u32, self.bd[l])
+        }
+    }
+
+    /// Whether some query's own bound reaches the box (`lo`, `hi`).
+    #[inline(always)]
+    fn reaches(&self, (lo, hi): &([f32; 3], [f32; 3])) -> bool {
+        let mut s = [[0.0f32; QLANES]; 3];
+        for k in 0..3 {
+            for l in 0..QLANES {
+                let q = self.c[k][l];
+                let d = max(max(lo[k] - q, q - hi[k]), 0.0);
+                s[k][l] = d * d;
+            }
+        }
+        let mut any = false;
+        for l in 0..QLANES {
+            let lb = s[0][l] + s[1][l] + s[2][l];
+            any |= lb <= self.bd[l];
+        }
+        any
+    }
+
+    /// No lane can take, or tie with, a point farther than this (m²).
+    #[inline]
+    fn bound(&self) -> f32 {
+        self.bd.iter().fold(0.0f32, |a, &b| max(a, b))
+    }
+
+    /// Every query of the block against every point of `leaf`.
+    #[inline(always)]
+    fn scan(&mut self, leaf: &Leaf) {
+        let (qx, qy, qz) = (self.c[0], self.c[1], self.c[2]);
+        let mut bd = self.bd;
+        let mut bj = self.bj;
+        let mut tie = self.tie;
+        for s in 0..LANES {
+            let (px, py, pz, j) = (leaf.c[0][s], leaf.c[1][s], leaf.c[2][s], leaf.j[s]);
+            for l in 0..QLANES {
+                let (dx, dy, dz) = (px - qx[l], py - qy[l], pz - qz[l]);
+                let d = dx * dx + dy * dy + dz * dz;
+                let lt = d < bd[l];
+                tie[l] |= (d == bd[l]) as i32;
+                bd[l] = if lt { d } else { bd[l] };
+                bj[l] = if lt { j } else { bj[l] };
+            }
+        }
+        self.bd = bd;
+        self.bj = bj;
+        self.tie = tie;
+    }
+}
+
+
