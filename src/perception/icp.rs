@@ -88,20 +88,46 @@ fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
 /// with the reflection fix so that det R = +1. `None` if fewer than three pairs or the
 /// points are (nearly) collinear.
 pub fn rigid_solve(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4<f64>> {
-    let n = src.len();
-    if n < 3 || dst.len() != n {
+    if dst.len() != src.len() {
+        return None;
+    }
+    solve_pairs(src.len(), |i| (src[i].into(), dst[i].into()))
+}
+
+/// [`rigid_solve`] of the `n` pairs `pair(0) .. pair(n − 1)` (source, destination; m).
+fn solve_pairs(n: usize, pair: impl Fn(usize) -> ([f64; 3], [f64; 3])) -> Option<Matrix4<f64>> {
+    if n < 3 {
         return None;
     }
     let inv = 1.0 / n as f64;
-    let cs = src.iter().sum::<Vector3<f64>>() * inv;
-    let cd = dst.iter().sum::<Vector3<f64>>() * inv;
-    let mut h = Matrix3::zeros();
-    let mut spread = Matrix3::zeros();
-    for (p, q) in src.iter().zip(dst) {
-        let (a, b) = (p - cs, q - cd);
-        h += a * b.transpose();
-        spread += a * a.transpose();
+    let (mut cs, mut cd) = ([0.0f64; 3], [0.0f64; 3]);
+    for i in 0..n {
+        let (p, q) = pair(i);
+        for k in 0..3 {
+            cs[k] += p[k];
+            cd[k] += q[k];
+        }
     }
+    let (cs, cd) = (cs.map(|v| v * inv), cd.map(|v| v * inv));
+    // Σ a·bᵀ and Σ a·aᵀ of the centred pairs, entry by entry (the spread is symmetric).
+    let mut h = [[0.0f64; 3]; 3];
+    let mut spread = [[0.0f64; 3]; 3];
+    for i in 0..n {
+        let (p, q) = pair(i);
+        let a = [p[0] - cs[0], p[1] - cs[1], p[2] - cs[2]];
+        let b = [q[0] - cd[0], q[1] - cd[1], q[2] - cd[2]];
+        for r in 0..3 {
+            for c in 0..3 {
+                h[r][c] += a[r] * b[c];
+            }
+            for c in r..3 {
+                spread[r][c] += a[r] * a[c];
+            }
+        }
+    }
+    let h = Matrix3::from_fn(|r, c| h[r][c]);
+    let spread = Matrix3::from_fn(|r, c| spread[r.min(c)][r.max(c)]);
+    let (cs, cd) = (Vector3::from(cs), Vector3::from(cd));
     // Degenerate: the source's second principal extent is (nearly) zero.
     if !clearly_spread(&spread) {
         let ev = spread.symmetric_eigen().eigenvalues;
@@ -201,22 +227,20 @@ impl IcpProblem {
     /// Take the correspondences of the current estimate: score it, stop or update.
     fn advance(&mut self, nn: &[(u32, f32)]) {
         let max2 = (self.params.max_dist * self.params.max_dist) as f32;
-        let mut src = Vec::with_capacity(self.source.len());
-        let mut dst = Vec::with_capacity(self.source.len());
+        // The correspondences: (source index, target index).
+        let mut pairs = Vec::with_capacity(self.source.len());
         let mut sum2 = 0.0f64;
-        for (p, &(j, d2)) in self.source.iter().zip(nn) {
+        for (i, &(j, d2)) in nn.iter().enumerate() {
             if j != NO_MATCH.0 && d2 <= max2 {
-                src.push(Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64));
-                let q = self.target[j as usize];
-                dst.push(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64));
+                pairs.push((i as u32, j));
                 sum2 += d2 as f64;
             }
         }
-        let fitness = src.len() as f64 / self.source.len() as f64;
-        let rmse = if src.is_empty() {
+        let fitness = pairs.len() as f64 / self.source.len() as f64;
+        let rmse = if pairs.is_empty() {
             0.0
         } else {
-            (sum2 / src.len() as f64).sqrt()
+            (sum2 / pairs.len() as f64).sqrt()
         };
         if self.state == State::Running
             && (self.fitness - fitness).abs() < self.params.tolerance
@@ -241,7 +265,12 @@ impl IcpProblem {
         }
         // Solve for the full transform from the original source (equivalent to Open3D's
         // incremental update, and free of accumulated rounding).
-        match rigid_solve(&src, &dst) {
+        let f64s = |p: [f32; 3]| p.map(|v| v as f64);
+        let pair = |k: usize| {
+            let (i, j) = pairs[k];
+            (f64s(self.source[i as usize]), f64s(self.target[j as usize]))
+        };
+        match solve_pairs(pairs.len(), pair) {
             Some(m) => {
                 self.transform = m;
                 self.iters += 1;
@@ -254,10 +283,10 @@ impl IcpProblem {
                 }
             }
             None => {
-                let why = if src.len() < 3 {
+                let why = if pairs.len() < 3 {
                     format!(
                         "{} correspondences within {} m (need 3)",
-                        src.len(),
+                        pairs.len(),
                         self.params.max_dist
                     )
                 } else {

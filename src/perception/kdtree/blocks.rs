@@ -376,8 +376,10 @@ impl QueryBlock {
 
     /// Start each lane just above the search radius, or just above its hint's distance
     /// where the hint names a point within it (that point is then taken when its leaf is
-    /// scanned, unless a nearer one was).
+    /// scanned, unless a nearer one was). Unused lanes start below every distance and bound:
+    /// they take nothing and ask for no leaf.
     fn start(&mut self, pts: &[[f32; 3]], hint: &[u32], ids: &[u32], max_d2: f32) {
+        self.bd = [-1.0; QLANES];
         for (l, &i) in ids.iter().enumerate() {
             let mut d = max_d2;
             let h = hint.get(i as usize).copied().unwrap_or(NO_MATCH.0);

@@ -1,12 +1,13 @@
 //! Exact nearest-neighbour correspondences for ICP: the brute-force definition
-//! ([`nearest_neighbours_ref`]), a static k-d tree and a uniform grid that reproduce it
-//! ([`nearest_neighbours_kd`], the CPU backend's search: the grid where a hint, such as the
-//! previous ICP iteration's match, bounds the distance to a few cells, the tree otherwise) and the tree's layout for the GPU correspondence kernel
-//! ([`kd_gpu_layout`], read by `shaders/nn.wgsl`). Points are world frame (m),
-//! distances squared (m²). Trees are cached per reference cloud, since ICP searches the same
-//! target every iteration. Imports nothing from the backends, which call into it.
+//! ([`nearest_neighbours_ref`]); the CPU backend's search that reproduces it
+//! ([`nearest_neighbours_kd`]: block against block over k-d leaves, in `blocks.rs`), with
+//! the state a registration carries between its searches ([`NnHints`]); and a static k-d
+//! tree laid out for the GPU correspondence kernel ([`kd_gpu_layout`], read by
+//! `shaders/nn.wgsl`). Points are world frame (m), distances squared (m²). Search
+//! structures of searches without state are cached per reference cloud. Imports nothing from
+//! the backends, which call into it.
 
-pub mod blocks;
+mod blocks;
 
 use blocks::Blocks;
 
@@ -271,7 +272,7 @@ impl std::fmt::Debug for NnHints {
 
 /// The same result as [`nearest_neighbours_ref`], found block against block over the
 /// reference cut into k-d leaves (exact: same squared distances in the same f32 arithmetic,
-/// same tie rule; see [`blocks`]). `hints`, if given, is the state these queries carried
+/// same tie rule; see `blocks.rs`). `hints`, if given, is the state these queries carried
 /// from their last search of `reference` (see [`NnHints`]); it is read and renewed, and the
 /// answer is the same with any state or none.
 pub fn nearest_neighbours_kd(
