@@ -110,6 +110,15 @@ fn max(a: f32, b: f32) -> f32 {
     }
 }
 
+/// The arguments of one [`Blocks::search`].
+#[derive(Clone, Copy)]
+struct Job<'a> {
+    query: &'a [[f32; 3]],
+    max_d2: f32,
+    hint: &'a [u32],
+    order: &'a QueryOrder,
+}
+
 /// The reference cloud in leaves, with the boxes of its leaves and of groups of leaves.
 #[derive(Debug)]
 pub(super) struct Blocks {
@@ -163,9 +172,9 @@ impl Blocks {
 
     /// The nearest reference point of every query within `max_d2` (the definition's answer).
     /// `hint` is empty or holds, per query, a reference index to start from (any index out
-    /// of range: none); it only tightens the first bound. `order` is empty or a permutation
-    /// of the queries that keeps each run of [`LANES`] close together (see [`query_order`]);
-    /// it only changes which queries share a block.
+    /// of range: none); it only tightens the first bound. `order` is a [`QueryOrder`] of
+    /// these queries (or of others: then one is made); it only changes which queries share a
+    /// block.
     pub(super) fn search(
         &self,
         query: &[[f32; 3]],
@@ -173,34 +182,35 @@ impl Blocks {
         hint: &[u32],
         order: &QueryOrder,
     ) -> Vec<(u32, f32)> {
+        let job = Job {
+            query,
+            max_d2,
+            hint,
+            order,
+        };
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.search_avx2(query, max_d2, hint, order) };
+            return unsafe { self.search_avx2(&job) };
         }
-        self.search_any(query, max_d2, hint, order)
+        self.search_any(&job)
     }
 
+    /// [`Self::search_any`] compiled for AVX2 (eight f32 lanes per vector).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn search_avx2(
-        &self,
-        query: &[[f32; 3]],
-        max_d2: f32,
-        hint: &[u32],
-        order: &QueryOrder,
-    ) -> Vec<(u32, f32)> {
-        self.search_any(query, max_d2, hint, order)
+    unsafe fn search_avx2(&self, job: &Job<'_>) -> Vec<(u32, f32)> {
+        self.search_any(job)
     }
 
     #[inline(always)]
-    fn search_any(
-        &self,
-        query: &[[f32; 3]],
-        max_d2: f32,
-        hint: &[u32],
-        order: &QueryOrder,
-    ) -> Vec<(u32, f32)> {
+    fn search_any(&self, job: &Job<'_>) -> Vec<(u32, f32)> {
+        let Job {
+            query,
+            max_d2,
+            hint,
+            order,
+        } = *job;
         let mut out = vec![NO_MATCH; query.len()];
         let mut cands = Vec::with_capacity(self.leaves.len());
         let fallback: QueryOrder;
@@ -303,18 +313,7 @@ fn split(
         }
         return;
     }
-    let mut mn = [f32::MAX; 3];
-    let mut mx = [f32::MIN; 3];
-    for &j in idx.iter() {
-        let p = pts[j as usize];
-        for k in 0..3 {
-            mn[k] = mn[k].min(p[k]);
-            mx[k] = mx[k].max(p[k]);
-        }
-    }
-    let a = (0..3)
-        .max_by(|&x, &y| (mx[x] - mn[x]).total_cmp(&(mx[y] - mn[y])))
-        .unwrap_or(0);
+    let (_, a) = super::bounds(pts, idx);
     let left = idx.len().div_ceil(2 * unit) * unit;
     // (coordinate by `f32::total_cmp`, index) as one integer, for a fast selection.
     let mut keys: Vec<u64> = idx

@@ -43,6 +43,24 @@ fn dist2(p: &[f32; 3], q: &[f32; 3]) -> f32 {
     dx * dx + dy * dy + dz * dz
 }
 
+/// The bounding box (least, greatest coordinates) of the points `idx` of `pts`, and its
+/// widest axis: where a k-d split cuts.
+fn bounds(pts: &[[f32; 3]], idx: &[u32]) -> ([[f32; 3]; 2], usize) {
+    let mut mn = [f32::MAX; 3];
+    let mut mx = [f32::MIN; 3];
+    for &j in idx {
+        let p = pts[j as usize];
+        for k in 0..3 {
+            mn[k] = mn[k].min(p[k]);
+            mx[k] = mx[k].max(p[k]);
+        }
+    }
+    let a = (0..3)
+        .max_by(|&x, &y| (mx[x] - mn[x]).total_cmp(&(mx[y] - mn[y])))
+        .unwrap_or(0);
+    ([mn, mx], a)
+}
+
 /// A static k-d tree over reference points: an implicit balanced tree on a permutation of
 /// the indices; node [lo, hi) has its pivot at mid = (lo + hi)/2, split on the axis of the
 /// widest extent, children [lo, mid) and [mid + 1, hi); small nodes are leaves.
@@ -73,18 +91,7 @@ impl KdTree {
         if hi - lo <= self.leaf {
             return;
         }
-        let mut mn = [f32::MAX; 3];
-        let mut mx = [f32::MIN; 3];
-        for &j in &self.idx[lo..hi] {
-            let p = self.pts[j as usize];
-            for k in 0..3 {
-                mn[k] = mn[k].min(p[k]);
-                mx[k] = mx[k].max(p[k]);
-            }
-        }
-        let a = (0..3)
-            .max_by(|&x, &y| (mx[x] - mn[x]).total_cmp(&(mx[y] - mn[y])))
-            .unwrap_or(0);
+        let ([mn, mx], a) = bounds(&self.pts, &self.idx[lo..hi]);
         let mid = (lo + hi) / 2;
         let pts = &self.pts;
         self.idx[lo..hi].select_nth_unstable_by(mid - lo, |&x, &y| {
