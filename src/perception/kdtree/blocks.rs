@@ -1,8 +1,10 @@
 //! The CPU's exact nearest-neighbour search, block against block: the reference cloud is cut
-//! by k-d splits into leaves of [`LANES`] points, the queries are taken [`LANES`] at a time,
-//! and a leaf is scanned for a block of queries — every query against every point, one
-//! query per SIMD lane — unless a lower bound of all its distances to the block exceeds what
-//! every query of the block already has. Points are world frame (m), distances squared (m²).
+//! by k-d splits into leaves of [`LANES`] points (eight leaves to a group), the queries into
+//! k-d blocks of [`QLANES`], and a leaf is scanned for a block of queries — every query
+//! against every point, one query per SIMD lane — unless a lower bound of all its distances
+//! to the block exceeds what every query of the block already has. Points are world frame
+//! (m), distances squared (m²). Reference clouds have fewer than 2³¹ − 1 points (indices are
+//! signed lanes here; [`super::nearest_neighbours_kd`] sends larger ones to the definition).
 //!
 //! Exactness: a scanned pair's distance is [`super::dist2`]'s f32 arithmetic, the tie rule
 //! is the definition's (lowest index), and a leaf is skipped only when its box-to-box bound,

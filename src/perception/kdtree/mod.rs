@@ -291,6 +291,10 @@ pub fn nearest_neighbours_kd(
     if reference.is_empty() {
         return vec![NO_MATCH; query.len()];
     }
+    if reference.len() >= i32::MAX as usize {
+        // Beyond the block search's signed indices.
+        return nearest_neighbours_ref(query, reference, max_d2);
+    }
     let Some(h) = hints else {
         return cached_tree(reference).search(query, max_d2, &[], &blocks::QueryOrder::default());
     };
