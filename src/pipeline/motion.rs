@@ -64,7 +64,7 @@ pub(crate) fn track(
         &model.ee_rot,
     );
     robot.q = sol.q;
-    robot.ee = kinematics::forward(&sol.q, &model.base).ee.pos.into();
+    robot.ee = sol.ee.into();
     if sol.pos_err > model.cfg.robot.unreachable_tolerance_m {
         task.finish(outcome, Outcome::Unreachable);
     }

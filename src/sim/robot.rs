@@ -167,6 +167,8 @@ pub fn rotation_error(target: &Matrix3<f64>, current: &Matrix3<f64>) -> Vector3<
 pub struct IkSolution {
     /// Joint angles (rad), within `JOINT_LIMITS`.
     pub q: JointVec,
+    /// The EE position at `q` (world frame, m): `forward(&q, base).ee.pos`.
+    pub ee: Vector3<f64>,
     /// Remaining EE position error (m).
     pub pos_err: f64,
     /// Remaining orientation error (rad).
@@ -217,6 +219,7 @@ pub fn solve_ik(
         if (pe <= ik.tolerance_m && re <= ik.orientation_tolerance_rad) || iters >= ik.max_iters {
             return IkSolution {
                 q: qa,
+                ee: fk.ee.pos,
                 pos_err: pe,
                 rot_err: re,
                 iters,
@@ -228,6 +231,7 @@ pub fn solve_ik(
         let Some(chol) = jjt.cholesky() else {
             return IkSolution {
                 q: qa,
+                ee: fk.ee.pos,
                 pos_err: pe,
                 rot_err: re,
                 iters,
