@@ -469,7 +469,10 @@ fn kd_tree_nearest_neighbours_equal_brute_force() {
             for step in 0..6 {
                 let a = nearest_neighbours_ref(&q, &r, max_d2);
                 let c = nearest_neighbours_kd(&q, &r, max_d2, Some(&mut hints));
-                assert_eq!(a, c, "trial {trial}, radius {max_d}, step {step} with state");
+                assert_eq!(
+                    a, c,
+                    "trial {trial}, radius {max_d}, step {step} with state"
+                );
                 let jump = [1e-4f32, 3e-3, 0.0, 0.05, 1e-6, 0.0][step];
                 let shift: [f32; 3] = std::array::from_fn(|_| rng.random_range(-jump..=jump));
                 for p in q.iter_mut() {
@@ -482,7 +485,10 @@ fn kd_tree_nearest_neighbours_equal_brute_force() {
             let other: Vec<[f32; 3]> = (0..m).map(|_| pt(&mut rng)).collect();
             let a = nearest_neighbours_ref(&q, &other, max_d2);
             let c = nearest_neighbours_kd(&q, &other, max_d2, Some(&mut hints));
-            assert_eq!(a, c, "trial {trial}, radius {max_d}, state of another cloud");
+            assert_eq!(
+                a, c,
+                "trial {trial}, radius {max_d}, state of another cloud"
+            );
         }
     }
 }

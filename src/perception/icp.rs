@@ -158,9 +158,8 @@ fn solve_pairs(n: usize, pair: impl Fn(usize) -> ([f64; 3], [f64; 3])) -> Option
 fn clearly_spread(spread: &Matrix3<f64>) -> bool {
     let m = spread;
     let trace = m[(0, 0)] + m[(1, 1)] + m[(2, 2)];
-    let minors = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)]
-        + m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)]
-        + m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(2, 1)];
+    let minor = |a: usize, b: usize| m[(a, a)] * m[(b, b)] - m[(a, b)] * m[(b, a)];
+    let minors = minor(0, 1) + minor(0, 2) + minor(1, 2);
     trace > 0.0 && minors > 4e-12 * 3.0 * trace * trace
 }
 

@@ -451,5 +451,3 @@ impl QueryBlock {
         self.tie = tie;
     }
 }
-
-

@@ -168,7 +168,9 @@ fn key_of(reference: &[[f32; 3]]) -> u64 {
 fn forget_in<T: OverPoints>(cache: &Cache<T>, reference: &[[f32; 3]]) {
     if let Some(Ok(mut c)) = cache.get().map(|m| m.lock()) {
         let key = key_of(reference);
-        if c.get(&key).is_some_and(|t| same_points(t.points(), reference)) {
+        if c.get(&key)
+            .is_some_and(|t| same_points(t.points(), reference))
+        {
             c.remove(&key);
         }
     }
@@ -326,5 +328,14 @@ pub fn clear_caches() {
     clear(&LAYOUTS);
 }
 
-pub static STATS: [std::sync::atomic::AtomicU64; 6] = [const { std::sync::atomic::AtomicU64::new(0) }; 6];
-pub fn print_stats() { eprintln!("calls {:?}", STATS.iter().map(|a| a.load(std::sync::atomic::Ordering::Relaxed)).collect::<Vec<_>>()); }
+pub static STATS: [std::sync::atomic::AtomicU64; 6] =
+    [const { std::sync::atomic::AtomicU64::new(0) }; 6];
+pub fn print_stats() {
+    eprintln!(
+        "calls {:?}",
+        STATS
+            .iter()
+            .map(|a| a.load(std::sync::atomic::Ordering::Relaxed))
+            .collect::<Vec<_>>()
+    );
+}
