@@ -47,15 +47,20 @@ impl Proxy {
     }
 }
 
-/// Percentile `p` (0..=100) of sorted values, linear interpolation.
-pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
-    let n = sorted.len();
-    if n == 1 {
-        return sorted[0];
-    }
+/// Where percentile `p` (0..=100) of `n ≥ 2` sorted values lies: between order statistics
+/// `i` and `i + 1`, at fraction `f` from the first (linear interpolation).
+fn percentile_at(n: usize, p: f64) -> (usize, f64) {
     let x = p / 100.0 * (n - 1) as f64;
     let i = (x.floor() as usize).min(n - 2);
-    let f = x - i as f64;
+    (i, x - i as f64)
+}
+
+/// Percentile `p` (0..=100) of sorted values, linear interpolation.
+pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
+    if sorted.len() == 1 {
+        return sorted[0];
+    }
+    let (i, f) = percentile_at(sorted.len(), p);
     sorted[i] + (sorted[i + 1] - sorted[i]) * f
 }
 
@@ -63,13 +68,10 @@ pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
 /// instead of a sort: the same two order statistics, so the same result; `values` is
 /// reordered.
 fn percentile_select(values: &mut [f64], p: f64) -> f64 {
-    let n = values.len();
-    if n == 1 {
+    if values.len() == 1 {
         return values[0];
     }
-    let x = p / 100.0 * (n - 1) as f64;
-    let i = (x.floor() as usize).min(n - 2);
-    let f = x - i as f64;
+    let (i, f) = percentile_at(values.len(), p);
     let (_, a, above) = values.select_nth_unstable_by(i, f64::total_cmp);
     let a = *a;
     let b = above.iter().copied().min_by(f64::total_cmp).unwrap_or(a);

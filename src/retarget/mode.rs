@@ -28,6 +28,21 @@ pub enum Mode {
     Custom(CustomName),
 }
 
+/// A built-in mode's retargeter as a `&'static $t` (`None` for a custom mode): one table for
+/// both trait objects, since a `&dyn Retargeter` cannot become a `&dyn BatchRetargeter`.
+macro_rules! builtin_retargeter {
+    ($mode:expr, $t:ty) => {
+        Some::<&'static $t>(match $mode {
+            Mode::None => &NoRetarget,
+            Mode::Nearest => &Nearest,
+            Mode::Icp => &IcpRetarget,
+            Mode::Uar => &Uar,
+            Mode::UarPf => &UarPf,
+            Mode::Custom(_) => return None,
+        })
+    };
+}
+
 impl Mode {
     /// Every built-in mode, in the paper's order.
     pub const ALL: [Mode; 5] = [Mode::None, Mode::Nearest, Mode::Icp, Mode::Uar, Mode::UarPf];
@@ -59,26 +74,12 @@ impl Mode {
     /// model's [`Retargeters`] hold). Retargeters are stateless maps; the state they need
     /// (the PF belief, the ICP registration) is computed by batched stages beforehand.
     pub fn retargeter(&self) -> Option<&'static dyn Retargeter> {
-        Some(match self {
-            Mode::None => &NoRetarget,
-            Mode::Nearest => &Nearest,
-            Mode::Icp => &IcpRetarget,
-            Mode::Uar => &Uar,
-            Mode::UarPf => &UarPf,
-            Mode::Custom(_) => return None,
-        })
+        builtin_retargeter!(self, dyn Retargeter)
     }
 
     /// [`Mode::retargeter`] as a batch retargeter (asking it once per environment).
     fn batch_retargeter(&self) -> Option<&'static dyn BatchRetargeter> {
-        Some(match self {
-            Mode::None => &NoRetarget,
-            Mode::Nearest => &Nearest,
-            Mode::Icp => &IcpRetarget,
-            Mode::Uar => &Uar,
-            Mode::UarPf => &UarPf,
-            Mode::Custom(_) => return None,
-        })
+        builtin_retargeter!(self, dyn BatchRetargeter)
     }
 
     /// The built-in mode called exactly `name`.

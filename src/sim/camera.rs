@@ -57,6 +57,12 @@ impl Roi {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+    /// Full-image (row, column) of the region's pixel `i` (row-major within the region).
+    #[inline]
+    pub fn pixel(&self, i: usize) -> (u32, u32) {
+        let w = self.width() as usize;
+        (self.r0 + (i / w) as u32, self.c0 + (i % w) as u32)
+    }
     /// True if pixel (r, c) lies in the region.
     pub fn contains(&self, r: u32, c: u32) -> bool {
         (self.r0..self.r1).contains(&r) && (self.c0..self.c1).contains(&c)

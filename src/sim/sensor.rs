@@ -148,9 +148,8 @@ pub fn sense_cloud(
     let mut cloud = Vec::new();
     if !dropped {
         let model = PixelModel::new(cfg, key);
-        let w = roi.width() as usize;
         for i in 0..roi.len() {
-            let (r, c) = (roi.r0 + (i / w) as u32, roi.c0 + (i % w) as u32);
+            let (r, c) = roi.pixel(i);
             let counter = r * cam.width + c;
             if model.label(frame, i, counter) != Label::Cube as u8 {
                 continue;
@@ -189,12 +188,11 @@ pub fn sense(
         };
     }
     let model = PixelModel::new(cfg, key);
-    let w = roi.width() as usize;
     let mut depth = Vec::with_capacity(roi.len());
     let mut label = Vec::with_capacity(roi.len());
     let mut cloud = Vec::new();
     for i in 0..roi.len() {
-        let (r, c) = (roi.r0 + (i / w) as u32, roi.c0 + (i % w) as u32);
+        let (r, c) = roi.pixel(i);
         let counter = r * cam.width + c;
         let d = model.depth(cam, frame.depth[i], counter);
         let sensed = model.label(frame, i, counter);

@@ -369,7 +369,8 @@ impl QueryBlock {
             c,
             lo,
             hi,
-            bd: [f32::INFINITY; QLANES],
+            // Unused lanes stay below every distance and bound (see `start`).
+            bd: [-1.0; QLANES],
             bj: [NONE; QLANES],
             tie: [0; QLANES],
         }
@@ -380,7 +381,6 @@ impl QueryBlock {
     /// scanned, unless a nearer one was). Unused lanes start below every distance and bound:
     /// they take nothing and ask for no leaf.
     fn start(&mut self, pts: &[[f32; 3]], hint: &[u32], ids: &[u32], max_d2: f32) {
-        self.bd = [-1.0; QLANES];
         for (l, &i) in ids.iter().enumerate() {
             let mut d = max_d2;
             let h = hint.get(i as usize).copied().unwrap_or(NO_MATCH.0);

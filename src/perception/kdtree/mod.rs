@@ -63,10 +63,9 @@ fn bounds(pts: &[[f32; 3]], idx: &[u32]) -> ([[f32; 3]; 2], usize) {
 
 /// A static k-d tree over reference points: an implicit balanced tree on a permutation of
 /// the indices; node [lo, hi) has its pivot at mid = (lo + hi)/2, split on the axis of the
-/// widest extent, children [lo, mid) and [mid + 1, hi); small nodes are leaves.
+/// widest extent, children [lo, mid) and [mid + 1, hi); ranges of at most [`KD_GPU_LEAF`]
+/// points are leaves.
 struct KdTree {
-    /// Ranges of at most this many points are leaves.
-    leaf: usize,
     pts: Vec<[f32; 3]>,
     idx: Vec<u32>,
     axis: Vec<u8>,
@@ -75,9 +74,8 @@ struct KdTree {
 }
 
 impl KdTree {
-    fn new(pts: &[[f32; 3]], leaf: usize) -> Self {
+    fn new(pts: &[[f32; 3]]) -> Self {
         let mut t = Self {
-            leaf,
             pts: pts.to_vec(),
             idx: (0..pts.len() as u32).collect(),
             axis: vec![0; pts.len()],
@@ -88,7 +86,7 @@ impl KdTree {
     }
 
     fn build(&mut self, lo: usize, hi: usize) {
-        if hi - lo <= self.leaf {
+        if hi - lo <= KD_GPU_LEAF {
             return;
         }
         let ([mn, mx], a) = bounds(&self.pts, &self.idx[lo..hi]);
@@ -206,7 +204,7 @@ pub const KD_GPU_LEAF: usize = 64;
 /// (max.xyz, bits of hi).
 pub fn kd_gpu_layout(reference: &[[f32; 3]]) -> std::sync::Arc<KdGpuLayout> {
     cached(&LAYOUTS, reference, |pts| {
-        let t = KdTree::new(pts, KD_GPU_LEAF);
+        let t = KdTree::new(pts);
         let points = t
             .idx
             .iter()
