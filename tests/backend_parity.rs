@@ -228,6 +228,13 @@ mod suite {
                 assert_eq!(x.len(), y.len());
                 for (i, (p, q)) in x.iter().zip(y).enumerate() {
                     assert_eq!(p.0, q.0, "round {round} job {k} query {i}: index");
+                    if exact(b) {
+                        assert_eq!(
+                            p.1.to_bits(),
+                            q.1.to_bits(),
+                            "round {round} job {k} query {i}"
+                        );
+                    }
                     if p.0 != u32::MAX {
                         assert!(
                             (p.1 - q.1).abs() <= 1e-6,

@@ -360,7 +360,15 @@ fn icp_command_registers_ply_files_and_rejects_bad_ones() {
     }
     assert_eq!(b["reps"], 3);
     assert_eq!(b["points"], serde_json::json!([400, 400]));
-    assert!(b["min_ms"].as_f64().unwrap() <= b["median_ms"].as_f64().unwrap());
+    let (min_ms, median_ms) = (
+        b["min_ms"].as_f64().unwrap(),
+        b["median_ms"].as_f64().unwrap(),
+    );
+    assert!(
+        min_ms > 0.0 && median_ms.is_finite(),
+        "times {min_ms}, {median_ms}"
+    );
+    assert!(min_ms <= median_ms);
     for bad in [
         vec!["bench", "icp", s],
         vec!["bench", "grid", s, t],

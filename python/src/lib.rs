@@ -114,7 +114,8 @@ fn grid_spec(
     seeds: u32,
     seed_base: u32,
 ) -> ulag::Result<GridSpec> {
-    let spec = GridSpec {
+    // The grid run checks the cells and seeds itself, before it touches the directory.
+    Ok(GridSpec {
         modes: modes
             .iter()
             .map(|m| model.mode(m))
@@ -123,10 +124,7 @@ fn grid_spec(
         lags_ms,
         seeds,
         seed_base,
-    };
-    spec.check()?;
-    spec.check_cells(model)?;
-    Ok(spec)
+    })
 }
 
 /// Run a grid into `out` (a new run directory, refused if it holds another run's results)
@@ -183,7 +181,8 @@ fn write_report(dir: &Path, rows: &[ulag::EpisodeRecord], full: bool) -> ulag::R
     if full {
         outputs::write_report(dir, rows)?;
     } else {
-        report::write_summary_csv(&dir.join("summary.csv"), &report::summarize(rows))?;
+        let summary = dir.join(outputs::SUMMARY_FILES[0]);
+        report::write_summary_csv(&summary, &report::summarize(rows))?;
     }
     Ok(())
 }

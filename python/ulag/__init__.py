@@ -160,7 +160,7 @@ def run_grid(
     modes=None,
     shifts_cm=None,
     lags_ms=None,
-    seeds=50,
+    seeds=None,
     seed_base=0,
     config=None,
     retargeters=None,
@@ -190,7 +190,7 @@ def run_grid(
     episodes finished by then stay in ``out/episodes.csv``.
     """
     retargeters = dict(retargeters or {})
-    paper_shifts, paper_lags, _ = _ulag.paper_grid()
+    paper_shifts, paper_lags, paper_seeds = _ulag.paper_grid()
     if modes is None:
         modes = list(BUILTIN_MODES) + list(retargeters)
     elif isinstance(modes, str):
@@ -199,7 +199,7 @@ def run_grid(
         modes=[str(m) for m in modes],
         shifts_cm=_floats(paper_shifts if shifts_cm is None else shifts_cm, "shifts_cm"),
         lags_ms=_floats(paper_lags if lags_ms is None else lags_ms, "lags_ms"),
-        seeds=int(seeds),
+        seeds=int(paper_seeds if seeds is None else seeds),
         seed_base=int(seed_base),
         overrides=_overrides(config),
         retargeters=[(str(k), v) for k, v in retargeters.items()],

@@ -9,7 +9,7 @@ use crate::config::SensorConfig;
 use crate::error::Result;
 use crate::perception::pf::{self, PfBatch, PfJob, PfParams, PfStepReport};
 use crate::sim::camera::Roi;
-use crate::sim::raycast::{frame_terms, render, trace_pixel, CameraPod, DepthFrame};
+use crate::sim::raycast::{frame_terms, render_framed, trace_pixel, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;
 use crate::sim::sensor::{sense, sense_cloud, SensedFrame};
@@ -23,7 +23,7 @@ const PAR_PIXELS: usize = 16 * 1024;
 
 fn render_parallel(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     if roi.len() < PAR_PIXELS {
-        return render(cam, scene, roi);
+        return render_framed(cam, scene, roi);
     }
     let w = roi.width() as usize;
     let mut depth = vec![0.0f32; roi.len()];

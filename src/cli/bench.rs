@@ -36,12 +36,9 @@ pub struct BenchCmd {
     /// For `icp`: the source and target clouds (PLY, world frame, m), e.g. the stale and
     /// fresh clouds of `ulag episode --mode icp --dump-frames DIR`.
     clouds: Vec<std::path::PathBuf>,
-    /// For `icp`: maximum correspondence distance (m).
-    #[arg(long, default_value_t = 0.03)]
-    max_dist: f64,
-    /// For `icp`: iteration cap (1..=30).
-    #[arg(long, default_value_t = 30)]
-    max_iter: u32,
+    /// For `icp`: the registration's options.
+    #[command(flatten)]
+    icp: super::icp::IcpOptions,
     /// Backends to measure.
     #[arg(long, value_enum, default_value_t = BenchBackends::All)]
     backend: BenchBackends,
@@ -146,22 +143,9 @@ impl BenchCmd {
                 self.clouds.len()
             );
         };
-        if !(self.max_dist.is_finite() && self.max_dist > 0.0) {
-            bail!(
-                "--max-dist {}: expected a positive distance in metres",
-                self.max_dist
-            );
-        }
-        if !(1..=30).contains(&self.max_iter) {
-            bail!("--max-iter {}: expected 1 ..= 30", self.max_iter);
-        }
+        let params = self.icp.params()?;
         let source = ulag::io::ply::read_points(src)?;
         let target = ulag::io::ply::read_points(tgt)?;
-        let params = ulag::perception::icp::IcpParams {
-            max_dist: self.max_dist,
-            max_iters: self.max_iter,
-            ..ulag::perception::icp::IcpParams::from_config(&ulag::Config::default().icp)
-        };
         let pool = super::args::thread_pool(self.threads)?;
         let row = pool.install(|| bench::bench_icp(&CpuBackend, &source, &target, params, reps))?;
         println!("{}", serde_json::to_string(&row)?);

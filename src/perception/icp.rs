@@ -334,10 +334,22 @@ pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Res
 
 fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<()> {
     loop {
-        let active: Vec<usize> = (0..problems.len())
-            .filter(|&i| !problems[i].done())
-            .collect();
+        let (active, mut jobs): (Vec<usize>, Vec<NnJob<'_>>) = problems
+            .iter_mut()
+            .enumerate()
+            .filter(|(_, p)| !p.done())
+            .map(|(i, p)| {
+                let job = NnJob {
+                    query: &p.moved,
+                    reference: &p.target,
+                    max_d2: (p.params.max_dist * p.params.max_dist) as f32,
+                    hints: Some(&mut p.hints),
+                };
+                (i, job)
+            })
+            .unzip();
         if active.is_empty() {
+            drop(jobs);
             // The targets' search structures serve no other registration.
             for p in problems.iter_mut() {
                 crate::perception::kdtree::forget(&p.target);
@@ -345,16 +357,6 @@ fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<
             }
             return Ok(());
         }
-        let mut jobs: Vec<NnJob<'_>> = problems
-            .iter_mut()
-            .filter(|p| !p.done())
-            .map(|p| NnJob {
-                query: &p.moved,
-                reference: &p.target,
-                max_d2: (p.params.max_dist * p.params.max_dist) as f32,
-                hints: Some(&mut p.hints),
-            })
-            .collect();
         let nn = backend.nearest_neighbours(&mut jobs)?;
         drop(jobs);
         for (&i, nn) in active.iter().zip(nn) {

@@ -210,7 +210,7 @@ pub(crate) fn take_output(
         icp_iterations: icp_detail.map(|d| d.iterations),
         pf_ess: pf_detail.map(|d| d.step.ess_before as f64),
         pf_reseeded: pf_detail.map(|d| d.step.reseeded),
-        fresh_points: per.fresh_points(),
+        fresh_points: per.fresh_points,
         ticks: end_tick,
         side_contact: events.side_contact_tick.is_some(),
         premature_closure: events.premature_closure_tick.is_some(),

@@ -28,12 +28,6 @@ pub fn stage_capture(
     st: &mut BatchState,
     opts: &RunOptions,
 ) -> Result<()> {
-    // The environments that made their retarget update last tick need their clouds no more.
-    for (per, report) in st.perception.iter_mut().zip(&st.report) {
-        if report.is_some() && per.released.is_none() {
-            per.release_clouds();
-        }
-    }
     let due = due_captures(model, st);
     for chunk in due.chunks(CAPTURE_CHUNK) {
         capture_chunk(model, backend, st, opts, chunk)?;
@@ -77,7 +71,7 @@ fn capture_chunk(
         .collect();
     let (mut pf_init, mut pf_update) = (Vec::new(), Vec::new());
     for (j, ((&(i, purpose), s), proxy)) in due.iter().zip(sensed).zip(proxies).enumerate() {
-        // Kept until the episode ends: without the slack of its growth.
+        // Kept until the retarget update: without the slack of its growth.
         let mut cloud = s.cloud;
         cloud.shrink_to_fit();
         let obs = Observation {

@@ -54,13 +54,11 @@ impl Model {
     /// and batched stages as the built-in modes. Refuses an invalid name
     /// ([`crate::retarget::CustomName`]) and a name added before.
     pub fn with_retargeter(
-        mut self,
+        self,
         name: &str,
         retargeter: impl Retargeter + 'static,
     ) -> Result<Self> {
-        self.retargeters
-            .add(name, std::sync::Arc::new(retargeter))?;
-        Ok(self)
+        self.with_batch_retargeter(name, std::sync::Arc::new(retargeter))
     }
 
     /// This model with one more custom mode, `name`, run by a [`BatchRetargeter`]: asked

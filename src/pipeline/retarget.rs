@@ -58,6 +58,8 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
     let mut proposals = propose(model, st, &due, &batched)?;
     for (k, &i) in due.iter().enumerate() {
         apply_goals(model, st, i, k, &batched, proposals[k].take())?;
+        // The one update is made: nothing reads the clouds again.
+        st.perception[i].release_clouds();
     }
     Ok(())
 }

@@ -85,28 +85,17 @@ pub struct PerceptionState {
     pub trusted: Option<Proxy>,
     /// Cube points of every capture, in order.
     pub points_per_capture: Vec<u32>,
-    /// Set when the clouds of `stale` and `fresh` were freed after the retarget (their
-    /// proxies stay): the fresh cloud's points then.
-    pub released: Option<u32>,
+    /// Points of the fresh capture's cloud (0 without one), kept when the cloud is freed.
+    pub fresh_points: u32,
 }
 
 impl PerceptionState {
-    /// Points of the fresh capture's cloud (0 without one).
-    pub fn fresh_points(&self) -> u32 {
-        match self.released {
-            Some(n) => n,
-            None => self.fresh.as_ref().map_or(0, |o| o.cloud.len() as u32),
-        }
-    }
-
     /// Free the clouds of `stale` and `fresh`, which nothing reads after the one retarget
     /// update of an episode (frame dumps keep copies of their own); proxies and counts stay.
     pub fn release_clouds(&mut self) {
-        let n = self.fresh_points();
         for o in [&mut self.stale, &mut self.fresh].into_iter().flatten() {
             o.cloud = Vec::new();
         }
-        self.released = Some(n);
     }
 
     /// Keep a capture taken for `purpose`: a valid plan capture's proxy becomes the trusted
@@ -126,7 +115,10 @@ impl PerceptionState {
                     self.stale = Some(obs);
                 }
             }
-            CapturePurpose::Fresh => self.fresh = Some(obs),
+            CapturePurpose::Fresh => {
+                self.fresh_points = obs.cloud.len() as u32;
+                self.fresh = Some(obs);
+            }
         }
     }
 }

@@ -71,11 +71,14 @@ pub struct Rect {
     pub half: Vector2<f64>,
 }
 
-/// The cube's footprint corners (world xy, m), counter-clockwise: the bottom face of
-/// [`CubePose::corners`].
+/// The cube's footprint corners (world xy, m), counter-clockwise: the centre ± the two yawed
+/// half-edge vectors (the bottom face of [`CubePose::corners`], without its third axis).
 fn corners(cube: &CubePose, half: f64) -> [Vector2<f64>; 4] {
-    let c = cube.corners(2.0 * half);
-    [c[0], c[1], c[3], c[2]].map(|p| p.xy())
+    let (s, c) = cube.yaw.sin_cos();
+    let u = Vector2::new(c, s) * half;
+    let v = Vector2::new(-s, c) * half;
+    let o = cube.center.xy();
+    [o + u + v, o - u + v, o - u - v, o + u - v]
 }
 
 /// Horizontal half extent of the cube's footprint along world x (and y) (m).

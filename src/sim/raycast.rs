@@ -86,13 +86,37 @@ fn add_scaled(a: [f32; 3], b: [f32; 3], s: f32) -> [f32; 3] {
     [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s]
 }
 
-/// Ray parameter of the first hit of ray `o + t·d` (t > 0) with an oriented box, or −1.
-/// The slab bounds are never NaN (`dd` ≠ 0 and all inputs finite), so the plain comparisons
-/// below give what `f32::min`/`max` give, up to which of ±0 they pick — and a zero is
-/// never returned (t0 > 0 is).
+/// Ray parameter of the first hit of ray `o + t·d` (t > 0) with an oriented box, or −1: the
+/// slab test written out whole, the definition that [`box_slabs`] + [`hit_box_from`] (the CPU
+/// backend's per-frame split) and the WGSL kernel reproduce.
 #[inline]
 pub fn hit_box(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
-    hit_box_from(&box_slabs(o, p), d, p)
+    let oc = sub(o, p.center);
+    let axes = [p.axis_x, p.axis_y, p.axis_z];
+    let mut t0 = f32::MIN;
+    let mut t1 = f32::MAX;
+    for (axis, &h) in axes.iter().zip(&p.half) {
+        let oo = dot(oc, *axis);
+        let dd = dot(d, *axis);
+        if dd == 0.0 {
+            if oo < -h || oo > h {
+                return -1.0;
+            }
+        } else {
+            let a = (-h - oo) / dd;
+            let b = (h - oo) / dd;
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    if t0 > t1 || t1 <= 0.0 {
+        return -1.0;
+    }
+    if t0 > 0.0 {
+        t0
+    } else {
+        -1.0
+    }
 }
 
 /// The part of [`hit_box`] that depends on the ray origin `o` (world, m) alone, the same for
@@ -109,7 +133,10 @@ pub fn box_slabs(o: [f32; 3], p: &Prim) -> [[f32; 3]; 3] {
     })
 }
 
-/// [`hit_box`] of ray direction `d` given the origin's [`box_slabs`] `slabs`.
+/// [`hit_box`] of ray direction `d` given the origin's [`box_slabs`] `slabs`. The slab bounds
+/// are never NaN (`dd` ≠ 0 and all inputs finite), so the plain comparisons below give what
+/// `f32::min`/`max` give, up to which of ±0 they pick — and a zero is never returned (t0 > 0
+/// is).
 #[inline]
 fn hit_box_from(slabs: &[[f32; 3]; 3], d: [f32; 3], p: &Prim) -> f32 {
     let axes = [p.axis_x, p.axis_y, p.axis_z];
@@ -264,26 +291,21 @@ pub fn frame_terms(cam: &CameraPod, scene: &Scene) -> Vec<[[f32; 3]; 3]> {
         .collect()
 }
 
-/// Depth (m; 0 = no valid surface) and label of pixel (r, c); `terms` is the scene's
-/// [`frame_terms`].
+/// Depth (m; 0 = no valid surface) and label of pixel (r, c): the nearest of the hits
+/// `hit_of(i, prim, ray direction)` of the scene's primitives within [near, far].
 #[inline]
-pub fn trace_pixel(
+fn nearest_hit(
     cam: &CameraPod,
     scene: &Scene,
-    terms: &[[[f32; 3]; 3]],
     r: u32,
     c: u32,
+    hit_of: impl Fn(usize, &Prim, [f32; 3]) -> f32,
 ) -> (f32, u8) {
-    let o = cam.origin();
     let d = cam.ray_dir(r, c);
     let mut best = f32::MAX;
     let mut label = Label::Background as u8;
-    for (p, slabs) in scene.prims().iter().zip(terms) {
-        let t = if p.kind == kind::BOX {
-            hit_box_from(slabs, d, p)
-        } else {
-            hit(o, d, p)
-        };
+    for (i, p) in scene.prims().iter().enumerate() {
+        let t = hit_of(i, p, d);
         if t > 0.0 && t < best {
             best = t;
             label = p.label as u8;
@@ -294,6 +316,26 @@ pub fn trace_pixel(
     } else {
         (0.0, Label::Background as u8)
     }
+}
+
+/// [`nearest_hit`] with the boxes' per-frame terms: `terms` is the scene's [`frame_terms`]
+/// (the same arithmetic as [`hit`], the origin-only part done once per frame).
+#[inline]
+pub fn trace_pixel(
+    cam: &CameraPod,
+    scene: &Scene,
+    terms: &[[[f32; 3]; 3]],
+    r: u32,
+    c: u32,
+) -> (f32, u8) {
+    let o = cam.origin();
+    nearest_hit(cam, scene, r, c, |i, p, d| {
+        if p.kind == kind::BOX {
+            hit_box_from(&terms[i], d, p)
+        } else {
+            hit(o, d, p)
+        }
+    })
 }
 
 /// A rendered (noise-free) depth frame over a region of interest.
@@ -307,15 +349,29 @@ pub struct DepthFrame {
     pub label: Vec<u8>,
 }
 
-/// Render `roi` of `scene` on the CPU, one thread.
+/// Render `roi` of `scene`, one thread, by the plain definition: every primitive's [`hit`]
+/// for every pixel (the reference backend's raycast).
 pub fn render(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
+    let o = cam.origin();
+    render_with(roi, |r, c| {
+        nearest_hit(cam, scene, r, c, |_, p, d| hit(o, d, p))
+    })
+}
+
+/// [`render`] with the boxes' per-frame terms ([`trace_pixel`]): the CPU backend's.
+pub fn render_framed(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
+    let terms = frame_terms(cam, scene);
+    render_with(roi, |r, c| trace_pixel(cam, scene, &terms, r, c))
+}
+
+/// The frame of `roi` whose pixel (r, c) is `pixel(r, c)` (depth, label).
+fn render_with(roi: Roi, pixel: impl Fn(u32, u32) -> (f32, u8)) -> DepthFrame {
     let n = roi.len();
     let mut depth = Vec::with_capacity(n);
     let mut label = Vec::with_capacity(n);
-    let terms = frame_terms(cam, scene);
     for r in roi.r0..roi.r1 {
         for c in roi.c0..roi.c1 {
-            let (d, l) = trace_pixel(cam, scene, &terms, r, c);
+            let (d, l) = pixel(r, c);
             depth.push(d);
             label.push(l);
         }

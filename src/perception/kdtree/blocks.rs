@@ -174,9 +174,9 @@ impl Blocks {
 
     /// The nearest reference point of every query within `max_d2` (the definition's answer).
     /// `hint` is empty or holds, per query, a reference index to start from (any index out
-    /// of range: none); it only tightens the first bound. `order` is a [`QueryOrder`] of
-    /// these queries (or of others: then one is made); it only changes which queries share a
-    /// block.
+    /// of range: none); it only tightens the first bound. `order` is the [`QueryOrder`] of
+    /// these queries (made from them or from their earlier positions); it only changes which
+    /// queries share a block.
     pub(super) fn search(
         &self,
         query: &[[f32; 3]],
@@ -214,14 +214,8 @@ impl Blocks {
             order,
         } = *job;
         let mut out = vec![NO_MATCH; query.len()];
+        debug_assert!(order.fits(query.len()), "a query order of other queries");
         let mut cands = Vec::with_capacity(self.leaves.len());
-        let fallback: QueryOrder;
-        let order = if order.fits(query.len()) {
-            order
-        } else {
-            fallback = QueryOrder::new(query);
-            &fallback
-        };
         for run in &order.runs {
             let ids = &order.idx[run.clone()];
             let mut block = QueryBlock::new(query, ids);

@@ -174,10 +174,10 @@ fn forget_in<T: OverPoints>(cache: &Cache<T>, reference: &[[f32; 3]]) {
     }
 }
 
-/// Drop the search structures (CPU tree, GPU layout) cached over exactly `reference`: a
-/// caller done with a cloud (ICP at the end of its registrations) frees them at once.
+/// Drop the GPU layout cached over exactly `reference`: a caller done with a cloud (ICP at
+/// the end of its registrations) frees it at once. (The CPU search of a registration keeps
+/// its structure in its [`NnHints`], not in the cache.)
 pub fn forget(reference: &[[f32; 3]]) {
-    forget_in(&TREES, reference);
     forget_in(&LAYOUTS, reference);
 }
 
@@ -296,7 +296,8 @@ pub fn nearest_neighbours_kd(
         return nearest_neighbours_ref(query, reference, max_d2);
     }
     let Some(h) = hints else {
-        return cached_tree(reference).search(query, max_d2, &[], &blocks::QueryOrder::default());
+        let order = blocks::QueryOrder::new(query);
+        return cached_tree(reference).search(query, max_d2, &[], &order);
     };
     // The state's own structure, not the shared cache: one registration's target serves
     // no other search.
@@ -324,16 +325,4 @@ pub fn nearest_neighbours_kd(
 pub fn clear_caches() {
     clear(&TREES);
     clear(&LAYOUTS);
-}
-
-pub static STATS: [std::sync::atomic::AtomicU64; 6] =
-    [const { std::sync::atomic::AtomicU64::new(0) }; 6];
-pub fn print_stats() {
-    eprintln!(
-        "calls {:?}",
-        STATS
-            .iter()
-            .map(|a| a.load(std::sync::atomic::Ordering::Relaxed))
-            .collect::<Vec<_>>()
-    );
 }
