@@ -733,7 +733,12 @@ pub struct RunLock {
 }
 
 impl RunLock {
-    /// Take the lock of existing directory `dir`, or fail at once if another process holds it.
+    /// Take the lock of existing directory `dir`, or fail if another process holds it.
+    ///
+    /// A lock that is busy is tried again for up to [`LOCK_GRACE`] before the error: a
+    /// process that spawns a child between our drop of a lock and our next acquire lends the
+    /// child a copy of the lock's descriptor until the child's `exec`, which keeps an `flock`
+    /// held for that moment. A lock held by a running `ulag` stays held, so it still fails.
     pub fn acquire(dir: &Path) -> Result<Self> {
         let path = dir.join(LOCK_FILE);
         let file = std::fs::OpenOptions::new()
@@ -742,20 +747,31 @@ impl RunLock {
             .write(true)
             .open(&path)
             .map_err(|e| Error::io(&path, e))?;
-        match fs4::FileExt::try_lock(&file) {
-            Ok(()) => Ok(Self { _file: file }),
-            Err(fs4::TryLockError::WouldBlock) => Err(Error::Run {
-                context: dir.display().to_string(),
-                message: format!(
-                    "another ulag process holds {} (it is running or merging into it; its lock is {}); wait for it to finish",
-                    dir.display(),
-                    path.display()
-                ),
-            }),
-            Err(fs4::TryLockError::Error(e)) => Err(Error::io(&path, e)),
+        let start = std::time::Instant::now();
+        loop {
+            match fs4::FileExt::try_lock(&file) {
+                Ok(()) => return Ok(Self { _file: file }),
+                Err(fs4::TryLockError::WouldBlock) if start.elapsed() < LOCK_GRACE => {
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                Err(fs4::TryLockError::WouldBlock) => {
+                    return Err(Error::Run {
+                        context: dir.display().to_string(),
+                        message: format!(
+                            "another ulag process holds {} (it is running or merging into it; its lock is {}); wait for it to finish",
+                            dir.display(),
+                            path.display()
+                        ),
+                    })
+                }
+                Err(fs4::TryLockError::Error(e)) => return Err(Error::io(&path, e)),
+            }
         }
     }
 }
+
+/// How long [`RunLock::acquire`] retries a busy lock before it reports it held.
+pub const LOCK_GRACE: std::time::Duration = std::time::Duration::from_millis(300);
 
 /// Create a new directory at `stem`, or at `stem-2`, `stem-3`, … if that exists: the
 /// creation is atomic, so two runs started in the same second get different directories.
