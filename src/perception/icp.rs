@@ -96,59 +96,115 @@ pub fn rigid_solve(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4
 
 /// [`rigid_solve`] of the `n` pairs `pair(0) .. pair(n − 1)` (source, destination; m).
 fn solve_pairs(n: usize, pair: impl Fn(usize) -> ([f64; 3], [f64; 3])) -> Option<Matrix4<f64>> {
-    if n < 3 {
-        return None;
-    }
-    let inv = 1.0 / n as f64;
-    let (mut cs, mut cd) = ([0.0f64; 3], [0.0f64; 3]);
+    let mut pairs = Pairs::default();
     for i in 0..n {
         let (p, q) = pair(i);
-        for k in 0..3 {
-            cs[k] += p[k];
-            cd[k] += q[k];
-        }
+        pairs.push(p, q);
     }
-    let (cs, cd) = (cs.map(|v| v * inv), cd.map(|v| v * inv));
-    // Σ a·bᵀ and Σ a·aᵀ of the centred pairs, entry by entry (the spread is symmetric).
-    let mut h = [[0.0f64; 3]; 3];
-    let mut spread = [[0.0f64; 3]; 3];
-    for i in 0..n {
-        let (p, q) = pair(i);
-        let a = [p[0] - cs[0], p[1] - cs[1], p[2] - cs[2]];
-        let b = [q[0] - cd[0], q[1] - cd[1], q[2] - cd[2]];
-        for r in 0..3 {
-            for c in 0..3 {
-                h[r][c] += a[r] * b[c];
+    pairs.solve()
+}
+
+/// Point pairs (source, destination; m) with their running sums, for [`rigid_solve`].
+#[derive(Debug, Clone, Default)]
+struct Pairs {
+    /// Source and destination, padded to four lanes.
+    pq: Vec<([f64; 4], [f64; 4])>,
+    sum_p: [f64; 4],
+    sum_q: [f64; 4],
+}
+
+impl Pairs {
+    fn clear(&mut self) {
+        self.pq.clear();
+        self.sum_p = [0.0; 4];
+        self.sum_q = [0.0; 4];
+    }
+
+    #[inline]
+    fn push(&mut self, p: [f64; 3], q: [f64; 3]) {
+        let (p, q) = ([p[0], p[1], p[2], 0.0], [q[0], q[1], q[2], 0.0]);
+        for k in 0..4 {
+            self.sum_p[k] += p[k];
+            self.sum_q[k] += q[k];
+        }
+        self.pq.push((p, q));
+    }
+
+    /// Σ a·bᵀ and Σ a·aᵀ of the centred pairs (a = p − p̄, b = q − q̄), summed in pair order
+    /// entry by entry; rows padded to four lanes. Only the upper triangle of the second is
+    /// meant (it is symmetric).
+    #[inline(always)]
+    fn moments(&self, cs: &[f64; 4], cd: &[f64; 4]) -> ([[f64; 4]; 3], [[f64; 4]; 3]) {
+        let mut h = [[0.0f64; 4]; 3];
+        let mut spread = [[0.0f64; 4]; 3];
+        for (p, q) in &self.pq {
+            let mut a = [0.0f64; 4];
+            let mut b = [0.0f64; 4];
+            for k in 0..4 {
+                a[k] = p[k] - cs[k];
+                b[k] = q[k] - cd[k];
             }
-            for c in r..3 {
-                spread[r][c] += a[r] * a[c];
+            for r in 0..3 {
+                for c in 0..4 {
+                    h[r][c] += a[r] * b[c];
+                    spread[r][c] += a[r] * a[c];
+                }
             }
         }
+        (h, spread)
     }
-    let h = Matrix3::from_fn(|r, c| h[r][c]);
-    let spread = Matrix3::from_fn(|r, c| spread[r.min(c)][r.max(c)]);
-    let (cs, cd) = (Vector3::from(cs), Vector3::from(cd));
-    // Degenerate: the source's second principal extent is (nearly) zero.
-    if !clearly_spread(&spread) {
-        let ev = spread.symmetric_eigen().eigenvalues;
-        let mut e = [ev[0], ev[1], ev[2]];
-        e.sort_by(f64::total_cmp);
-        if e[1] <= 1e-12 * e[2].max(1e-30) || e[2] <= 0.0 {
+
+    /// [`Self::moments`] compiled for AVX2 (four f64 lanes; the same operations in the same
+    /// order, so the same bits).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn moments_avx2(&self, cs: &[f64; 4], cd: &[f64; 4]) -> ([[f64; 4]; 3], [[f64; 4]; 3]) {
+        self.moments(cs, cd)
+    }
+
+    /// The rigid transform of these pairs (see [`rigid_solve`]).
+    fn solve(&self) -> Option<Matrix4<f64>> {
+        let n = self.pq.len();
+        if n < 3 {
             return None;
         }
+        let inv = 1.0 / n as f64;
+        let (cs, cd) = (self.sum_p.map(|v| v * inv), self.sum_q.map(|v| v * inv));
+        #[cfg(target_arch = "x86_64")]
+        let (h, spread) = if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { self.moments_avx2(&cs, &cd) }
+        } else {
+            self.moments(&cs, &cd)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (h, spread) = self.moments(&cs, &cd);
+        let h = Matrix3::from_fn(|r, c| h[r][c]);
+        let spread = Matrix3::from_fn(|r, c| spread[r.min(c)][r.max(c)]);
+        let cs = Vector3::new(cs[0], cs[1], cs[2]);
+        let cd = Vector3::new(cd[0], cd[1], cd[2]);
+        // Degenerate: the source's second principal extent is (nearly) zero.
+        if !clearly_spread(&spread) {
+            let ev = spread.symmetric_eigen().eigenvalues;
+            let mut e = [ev[0], ev[1], ev[2]];
+            e.sort_by(f64::total_cmp);
+            if e[1] <= 1e-12 * e[2].max(1e-30) || e[2] <= 0.0 {
+                return None;
+            }
+        }
+        let svd = h.svd(true, true);
+        let (u, vt) = (svd.u?, svd.v_t?);
+        let mut d = Matrix3::identity();
+        if (vt.transpose() * u.transpose()).determinant() < 0.0 {
+            d[(2, 2)] = -1.0;
+        }
+        let r = vt.transpose() * d * u.transpose();
+        let t = cd - r * cs;
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+        Some(m)
     }
-    let svd = h.svd(true, true);
-    let (u, vt) = (svd.u?, svd.v_t?);
-    let mut d = Matrix3::identity();
-    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    let r = vt.transpose() * d * u.transpose();
-    let t = cd - r * cs;
-    let mut m = Matrix4::identity();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
-    Some(m)
 }
 
 /// Whether the eigenvalues e0 ≤ e1 ≤ e2 of the positive semi-definite `spread` certainly
@@ -173,6 +229,8 @@ pub struct IcpProblem {
     moved: Vec<[f32; 3]>,
     /// What the correspondence search carries from one iteration to the next.
     hints: NnHints,
+    /// The last correspondences (kept for their allocation).
+    pairs: Pairs,
     fitness: f64,
     rmse: f64,
     iters: u32,
@@ -212,6 +270,7 @@ impl IcpProblem {
             transform: Matrix4::identity(),
             moved,
             hints: NnHints::default(),
+            pairs: Pairs::default(),
             fitness: 0.0,
             rmse: 0.0,
             iters: 0,
@@ -226,77 +285,74 @@ impl IcpProblem {
     /// Take the correspondences of the current estimate: score it, stop or update.
     fn advance(&mut self, nn: &[(u32, f32)]) {
         let max2 = (self.params.max_dist * self.params.max_dist) as f32;
-        // The correspondences: (source index, target index).
-        let mut pairs = Vec::with_capacity(self.source.len());
+        // The correspondences, in source order.
+        let f64s = |p: [f32; 3]| p.map(|v| v as f64);
+        let mut pairs = std::mem::take(&mut self.pairs);
+        pairs.clear();
         let mut sum2 = 0.0f64;
         for (i, &(j, d2)) in nn.iter().enumerate() {
             if j != NO_MATCH.0 && d2 <= max2 {
-                pairs.push((i as u32, j));
+                pairs.push(f64s(self.source[i]), f64s(self.target[j as usize]));
                 sum2 += d2 as f64;
             }
         }
-        let fitness = pairs.len() as f64 / self.source.len() as f64;
-        let rmse = if pairs.is_empty() {
+        let found = pairs.pq.len();
+        let fitness = found as f64 / self.source.len() as f64;
+        let rmse = if found == 0 {
             0.0
         } else {
-            (sum2 / pairs.len() as f64).sqrt()
+            (sum2 / found as f64).sqrt()
         };
-        if self.state == State::Running
-            && (self.fitness - fitness).abs() < self.params.tolerance
-            && (self.rmse - rmse).abs() < self.params.tolerance
-        {
-            self.fitness = fitness;
-            self.rmse = rmse;
-            self.state = State::Done {
-                converged: true,
-                fallback: None,
-            };
-            return;
-        }
-        self.fitness = fitness;
-        self.rmse = rmse;
-        if self.iters >= self.params.max_iters {
+        let step = self.step(fitness, rmse, &pairs);
+        self.pairs = pairs;
+        if let Some(why) = step {
             self.state = State::Done {
                 converged: false,
+                fallback: Some(why),
+            };
+        }
+    }
+
+    /// Score the estimate, then stop or solve the next one from `pairs`; the reason for a
+    /// fallback, if the solve fails.
+    fn step(&mut self, fitness: f64, rmse: f64, pairs: &Pairs) -> Option<String> {
+        let converged = self.state == State::Running
+            && (self.fitness - fitness).abs() < self.params.tolerance
+            && (self.rmse - rmse).abs() < self.params.tolerance;
+        self.fitness = fitness;
+        self.rmse = rmse;
+        if converged || self.iters >= self.params.max_iters {
+            self.state = State::Done {
+                converged,
                 fallback: None,
             };
-            return;
+            return None;
         }
         // Solve for the full transform from the original source (equivalent to Open3D's
         // incremental update, and free of accumulated rounding).
-        let f64s = |p: [f32; 3]| p.map(|v| v as f64);
-        let pair = |k: usize| {
-            let (i, j) = pairs[k];
-            (f64s(self.source[i as usize]), f64s(self.target[j as usize]))
+        let Some(m) = pairs.solve() else {
+            return Some(if pairs.pq.len() < 3 {
+                format!(
+                    "{} correspondences within {} m (need 3)",
+                    pairs.pq.len(),
+                    self.params.max_dist
+                )
+            } else {
+                "degenerate (collinear) correspondences".to_string()
+            });
         };
-        match solve_pairs(pairs.len(), pair) {
-            Some(m) => {
-                self.transform = m;
-                self.iters += 1;
-                self.state = State::Running;
-                let r = m.fixed_view::<3, 3>(0, 0).into_owned();
-                let t: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
-                for (o, p) in self.moved.iter_mut().zip(&self.source) {
-                    let v = r * Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) + t;
-                    *o = [v.x as f32, v.y as f32, v.z as f32];
-                }
-            }
-            None => {
-                let why = if pairs.len() < 3 {
-                    format!(
-                        "{} correspondences within {} m (need 3)",
-                        pairs.len(),
-                        self.params.max_dist
-                    )
-                } else {
-                    "degenerate (collinear) correspondences".to_string()
-                };
-                self.state = State::Done {
-                    converged: false,
-                    fallback: Some(why),
-                };
-            }
+        self.transform = m;
+        self.iters += 1;
+        self.state = State::Running;
+        // The source moved: row by row, ((r0·x + r1·y) + r2·z) + t in f64, as nalgebra's
+        // matrix-vector product sums it.
+        let r: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+        let t = [m[(0, 3)], m[(1, 3)], m[(2, 3)]];
+        for (o, p) in self.moved.iter_mut().zip(&self.source) {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            *o = std::array::from_fn(|i| ((r[i][0] * x + r[i][1] * y + r[i][2] * z) + t[i]) as f32);
         }
+        None
     }
 
     /// The result so far.
@@ -354,6 +410,7 @@ fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<
             for p in problems.iter_mut() {
                 crate::perception::kdtree::forget(&p.target);
                 p.hints = NnHints::default();
+                p.pairs = Pairs::default();
             }
             return Ok(());
         }

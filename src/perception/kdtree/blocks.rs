@@ -20,7 +20,9 @@ use super::{dist2, NO_MATCH};
 /// Points per leaf.
 pub(super) const LANES: usize = 8;
 /// Queries per block (the SIMD lanes of the scan: two vectors of eight).
-const QLANES: usize = 16;
+const QLANES: usize = HALF * HALVES;
+/// Halves per query block.
+const HALVES: usize = 2;
 
 /// A leaf: its points by axis, with their indices; unused slots hold NaN, which never
 /// matches.
@@ -215,7 +217,7 @@ impl Blocks {
         } = *job;
         let mut out = vec![NO_MATCH; query.len()];
         debug_assert!(order.fits(query.len()), "a query order of other queries");
-        let mut cands = Vec::with_capacity(self.leaves.len());
+        let mut cands = vec![(0.0f32, 0u32); self.leaves.len()];
         for run in &order.runs {
             let ids = &order.idx[run.clone()];
             let mut block = QueryBlock::new(query, ids);
@@ -230,46 +232,66 @@ impl Blocks {
 
     /// Scan into `block` every leaf that may hold a nearer point for one of its queries:
     /// the leaves of the groups within reach whose box-to-box bound is within the block's
-    /// bound, the nearest first (it usually leaves a tight bound), then the others that some
-    /// query's own bound reaches.
+    /// bound, the nearest first (it usually leaves a tight bound), then the others, each for
+    /// the halves of the block whose queries' own bounds reach it. `cands` has room for
+    /// every leaf.
     #[inline(always)]
-    fn scan_block(&self, block: &mut QueryBlock, cands: &mut Vec<(f32, u32)>) {
+    fn scan_block(&self, block: &mut QueryBlock, cands: &mut [(f32, u32)]) {
         let mut bound = block.bound();
-        cands.clear();
         let (groups, leaves) = (self.leaf_boxes.0.len(), self.leaves.len());
-        for (c, lbs) in self.group_boxes.0.iter().enumerate() {
-            let glb = lbs.lbs(&block.lo, &block.hi);
-            for (gi, &lb) in glb.iter().enumerate() {
-                let g = c * 8 + gi;
-                if lb <= bound && g < groups {
-                    let llb = self.leaf_boxes.0[g].lbs(&block.lo, &block.hi);
-                    for (li, &lb) in llb.iter().enumerate() {
-                        if lb <= bound && g * 8 + li < leaves {
-                            cands.push((lb, (g * 8 + li) as u32));
-                        }
+        let (mut n, mut first) = (0usize, 0usize);
+        for (c, gb) in self.group_boxes.0.iter().enumerate() {
+            let mut gm = within(&gb.lbs(&block.lo, &block.hi), bound) & slots(c * 8, groups);
+            while gm != 0 {
+                let g = c * 8 + gm.trailing_zeros() as usize;
+                gm &= gm - 1;
+                let llb = self.leaf_boxes.0[g].lbs(&block.lo, &block.hi);
+                let mut lm = within(&llb, bound) & slots(g * 8, leaves);
+                while lm != 0 {
+                    let li = lm.trailing_zeros() as usize;
+                    lm &= lm - 1;
+                    cands[n] = (llb[li], (g * 8 + li) as u32);
+                    if llb[li] < cands[first].0 {
+                        first = n;
                     }
+                    n += 1;
                 }
             }
         }
-        let mut first = 0;
-        for (i, c) in cands.iter().enumerate() {
-            if c.0 < cands[first].0 {
-                first = i;
-            }
+        if n == 0 {
+            return;
         }
-        if !cands.is_empty() {
-            cands.swap(0, first);
-        }
-        for (n, &(lb, r)) in cands.iter().enumerate() {
+        cands.swap(0, first);
+        let r = cands[0].1 as usize;
+        let halves = block.reaches(&self.leaf_boxes.get(r));
+        block.scan(&self.leaves[r], halves);
+        bound = block.bound();
+        for &(lb, r) in &cands[1..n] {
             let r = r as usize;
-            if lb <= bound && block.reaches(&self.leaf_boxes.get(r)) {
-                block.scan(&self.leaves[r]);
-                if n == 0 {
-                    bound = block.bound();
-                }
+            if lb <= bound {
+                let halves = block.reaches(&self.leaf_boxes.get(r));
+                block.scan(&self.leaves[r], halves);
             }
         }
     }
+}
+
+/// The lanes of `lbs` at most `bound`, as bits.
+#[inline(always)]
+fn within(lbs: &[f32; 8], bound: f32) -> u32 {
+    let mut m = 0u32;
+    for (i, &lb) in lbs.iter().enumerate() {
+        m |= ((lb <= bound) as u32) << i;
+    }
+    m
+}
+
+/// The slots of a [`Box8`] whose first box is number `at` that hold one of `count` boxes,
+/// as bits.
+#[inline(always)]
+fn slots(at: usize, count: usize) -> u32 {
+    let k = count.saturating_sub(at).min(8);
+    ((1u32 << k) - 1) & 0xff
 }
 
 /// The queries in compact blocks of at most [`QLANES`]: a permutation of their indices and
@@ -329,32 +351,35 @@ fn split(
     split(pts, r, unit, at + left, runs);
 }
 
-/// Up to [`QLANES`] queries by axis (unused lanes repeat the first), their box and their
-/// best match so far.
+/// Lanes per half of a query block (one AVX2 vector).
+const HALF: usize = 8;
+
+/// Up to [`QLANES`] queries by half and axis (unused lanes repeat the first), their box and
+/// their best match so far.
 struct QueryBlock {
-    c: [[f32; QLANES]; 3],
+    c: [[[f32; HALF]; 3]; HALVES],
     lo: [f32; 3],
     hi: [f32; 3],
     /// Per lane, the squared distance a point must come below to be taken: the best so far
     /// (or, before one, just above the search radius or the hint's distance).
-    bd: [f32; QLANES],
+    bd: [[f32; HALF]; HALVES],
     /// The point taken ([`NONE`]: none yet).
-    bj: [i32; QLANES],
+    bj: [[i32; HALF]; HALVES],
     /// Whether a point came at exactly `bd`: a possible tie, which the lowest-index rule
     /// settles by the definition's scan.
-    tie: [i32; QLANES],
+    tie: [[i32; HALF]; HALVES],
 }
 
 impl QueryBlock {
     /// The queries `ids` (1 ..= QLANES of them).
     fn new(query: &[[f32; 3]], ids: &[u32]) -> Self {
-        let mut c = [[0.0f32; QLANES]; 3];
+        let mut c = [[[0.0f32; HALF]; 3]; HALVES];
         let mut lo = [f32::INFINITY; 3];
         let mut hi = [f32::NEG_INFINITY; 3];
         for l in 0..QLANES {
             let q = query[*ids.get(l).unwrap_or(&ids[0]) as usize];
             for k in 0..3 {
-                c[k][l] = q[k];
+                c[l / HALF][k][l % HALF] = q[k];
                 lo[k] = lo[k].min(q[k]);
                 hi[k] = hi[k].max(q[k]);
             }
@@ -364,9 +389,9 @@ impl QueryBlock {
             lo,
             hi,
             // Unused lanes stay below every distance and bound (see `start`).
-            bd: [-1.0; QLANES],
-            bj: [NONE; QLANES],
-            tie: [0; QLANES],
+            bd: [[-1.0; HALF]; HALVES],
+            bj: [[NONE; HALF]; HALVES],
+            tie: [[0; HALF]; HALVES],
         }
     }
 
@@ -376,62 +401,83 @@ impl QueryBlock {
     /// they take nothing and ask for no leaf.
     fn start(&mut self, pts: &[[f32; 3]], hint: &[u32], ids: &[u32], max_d2: f32) {
         for (l, &i) in ids.iter().enumerate() {
+            let (h, m) = (l / HALF, l % HALF);
             let mut d = max_d2;
-            let h = hint.get(i as usize).copied().unwrap_or(NO_MATCH.0);
-            if let Some(p) = pts.get(h as usize) {
-                let q = [self.c[0][l], self.c[1][l], self.c[2][l]];
+            let p = hint.get(i as usize).copied().unwrap_or(NO_MATCH.0);
+            if let Some(p) = pts.get(p as usize) {
+                let q = [self.c[h][0][m], self.c[h][1][m], self.c[h][2][m]];
                 d = d.min(dist2(p, &q));
             }
-            self.bd[l] = above(d);
+            self.bd[h][m] = above(d);
         }
     }
 
     /// The answer of lane `l` for query `q`.
     fn answer(&self, l: usize, q: &[f32; 3], pts: &[[f32; 3]], max_d2: f32) -> (u32, f32) {
-        if self.tie[l] != 0 {
+        let (h, m) = (l / HALF, l % HALF);
+        if self.tie[h][m] != 0 {
             super::nearest_neighbours_ref(std::slice::from_ref(q), pts, max_d2)[0]
-        } else if self.bj[l] == NONE {
+        } else if self.bj[h][m] == NONE {
             NO_MATCH
         } else {
-            (self.bj[l] as u32, self.bd[l])
+            (self.bj[h][m] as u32, self.bd[h][m])
         }
     }
 
-    /// Whether some query's own bound reaches the box (`lo`, `hi`).
+    /// The halves (bit 0, bit 1) with a query whose own bound reaches the box (`lo`, `hi`).
     #[inline(always)]
-    fn reaches(&self, (lo, hi): &([f32; 3], [f32; 3])) -> bool {
-        let mut s = [[0.0f32; QLANES]; 3];
-        for k in 0..3 {
-            for l in 0..QLANES {
-                let q = self.c[k][l];
-                let d = max(max(lo[k] - q, q - hi[k]), 0.0);
-                s[k][l] = d * d;
+    fn reaches(&self, (lo, hi): &([f32; 3], [f32; 3])) -> u32 {
+        let mut halves = 0;
+        for h in 0..HALVES {
+            let mut s = [[0.0f32; HALF]; 3];
+            for k in 0..3 {
+                for l in 0..HALF {
+                    let q = self.c[h][k][l];
+                    let d = max(max(lo[k] - q, q - hi[k]), 0.0);
+                    s[k][l] = d * d;
+                }
             }
+            let mut any = false;
+            for l in 0..HALF {
+                let lb = s[0][l] + s[1][l] + s[2][l];
+                any |= lb <= self.bd[h][l];
+            }
+            halves |= (any as u32) << h;
         }
-        let mut any = false;
-        for l in 0..QLANES {
-            let lb = s[0][l] + s[1][l] + s[2][l];
-            any |= lb <= self.bd[l];
-        }
-        any
+        halves
     }
 
     /// No lane can take, or tie with, a point farther than this (m²).
     #[inline]
     fn bound(&self) -> f32 {
-        self.bd.iter().fold(0.0f32, |a, &b| max(a, b))
+        let mut b = [0.0f32; HALF];
+        for h in 0..HALVES {
+            for l in 0..HALF {
+                b[l] = max(b[l], self.bd[h][l]);
+            }
+        }
+        b.iter().fold(0.0f32, |a, &x| max(a, x))
     }
 
-    /// Every query of the block against every point of `leaf`.
+    /// Every query of the halves `halves` (bits) against every point of `leaf`.
     #[inline(always)]
-    fn scan(&mut self, leaf: &Leaf) {
-        let (qx, qy, qz) = (self.c[0], self.c[1], self.c[2]);
-        let mut bd = self.bd;
-        let mut bj = self.bj;
-        let mut tie = self.tie;
+    fn scan(&mut self, leaf: &Leaf, halves: u32) {
+        for h in 0..HALVES {
+            if halves & (1 << h) != 0 {
+                self.scan_half(h, leaf);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn scan_half(&mut self, h: usize, leaf: &Leaf) {
+        let [qx, qy, qz] = self.c[h];
+        let mut bd = self.bd[h];
+        let mut bj = self.bj[h];
+        let mut tie = self.tie[h];
         for s in 0..LANES {
             let (px, py, pz, j) = (leaf.c[0][s], leaf.c[1][s], leaf.c[2][s], leaf.j[s]);
-            for l in 0..QLANES {
+            for l in 0..HALF {
                 let (dx, dy, dz) = (px - qx[l], py - qy[l], pz - qz[l]);
                 let d = dx * dx + dy * dy + dz * dz;
                 let lt = d < bd[l];
@@ -440,8 +486,8 @@ impl QueryBlock {
                 bj[l] = if lt { j } else { bj[l] };
             }
         }
-        self.bd = bd;
-        self.bj = bj;
-        self.tie = tie;
+        self.bd[h] = bd;
+        self.bj[h] = bj;
+        self.tie[h] = tie;
     }
 }
