@@ -218,14 +218,11 @@ impl Blocks {
         let mut out = vec![NO_MATCH; query.len()];
         debug_assert!(order.fits(query.len()), "a query order of other queries");
         let mut cands = vec![(0.0f32, 0u32); self.leaves.len()];
-        for run in &order.runs {
-            let ids = &order.idx[run.clone()];
-            let mut block = QueryBlock::new(query, ids);
+        for (ids, &used) in order.blocks.iter().zip(&order.used) {
+            let mut block = QueryBlock::new(query, ids, used as usize);
             block.start(&self.pts, hint, ids, max_d2);
             self.scan_block(&mut block, &mut cands);
-            for (l, &i) in ids.iter().enumerate() {
-                out[i as usize] = block.answer(l, &query[i as usize], &self.pts, max_d2);
-            }
+            block.answer(query, ids, &self.pts, max_d2, &mut out);
         }
         out
     }
@@ -294,12 +291,15 @@ fn slots(at: usize, count: usize) -> u32 {
     ((1u32 << k) - 1) & 0xff
 }
 
-/// The queries in compact blocks of at most [`QLANES`]: a permutation of their indices and
-/// the runs of it that are blocks (k-d cells).
+/// The queries in compact blocks of at most [`QLANES`] (k-d cells): each block's query
+/// indices, padded with its first.
 #[derive(Debug, Clone, Default)]
 pub(super) struct QueryOrder {
-    idx: Vec<u32>,
-    runs: Vec<std::ops::Range<usize>>,
+    blocks: Vec<[u32; QLANES]>,
+    /// Queries in each block.
+    used: Vec<u8>,
+    /// Queries in all.
+    n: usize,
 }
 
 impl QueryOrder {
@@ -307,12 +307,24 @@ impl QueryOrder {
         let mut idx: Vec<u32> = (0..query.len() as u32).collect();
         let mut runs = Vec::with_capacity(query.len().div_ceil(QLANES));
         split(query, &mut idx, QLANES, 0, &mut runs);
-        Self { idx, runs }
+        let blocks = runs
+            .iter()
+            .map(|r| {
+                let ids = &idx[r.clone()];
+                std::array::from_fn(|l| *ids.get(l).unwrap_or(&ids[0]))
+            })
+            .collect();
+        let used = runs.iter().map(|r| r.len() as u8).collect();
+        Self {
+            blocks,
+            used,
+            n: query.len(),
+        }
     }
 
     /// Whether this order is one of `n` queries.
     pub(super) fn fits(&self, n: usize) -> bool {
-        self.idx.len() == n
+        self.n == n
     }
 }
 
@@ -354,56 +366,78 @@ fn split(
 /// Lanes per half of a query block (one AVX2 vector).
 const HALF: usize = 8;
 
-/// Up to [`QLANES`] queries by half and axis (unused lanes repeat the first), their box and
-/// their best match so far.
+/// Up to [`QLANES`] queries by half and axis, their box and their best match so far.
+/// Lanes beyond the block's queries, and lanes of queries that are not finite (whose
+/// distances are never below +∞, so they match nothing), are unused.
 struct QueryBlock {
     c: [[[f32; HALF]; 3]; HALVES],
+    /// The box of the used lanes' queries.
     lo: [f32; 3],
     hi: [f32; 3],
+    /// Whether a lane is used, as a mask.
+    used: [[i32; HALF]; HALVES],
     /// Per lane, the squared distance a point must come below to be taken: the best so far
-    /// (or, before one, just above the search radius or the hint's distance).
+    /// (or, before one, just above the search radius or the hint's distance). Unused lanes
+    /// hold −1: below every distance and bound, so they take nothing and ask for no leaf.
     bd: [[f32; HALF]; HALVES],
     /// The point taken ([`NONE`]: none yet).
     bj: [[i32; HALF]; HALVES],
-    /// Whether a point came at exactly `bd`: a possible tie, which the lowest-index rule
-    /// settles by the definition's scan.
+    /// Whether a point came at exactly `bd` (a mask): a possible tie, which the
+    /// lowest-index rule settles by the definition's scan.
     tie: [[i32; HALF]; HALVES],
 }
 
 impl QueryBlock {
-    /// The queries `ids` (1 ..= QLANES of them).
-    fn new(query: &[[f32; 3]], ids: &[u32]) -> Self {
+    /// The queries `ids`, of which the first `n` are the block's.
+    #[inline(always)]
+    fn new(query: &[[f32; 3]], ids: &[u32; QLANES], n: usize) -> Self {
         let mut c = [[[0.0f32; HALF]; 3]; HALVES];
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
         for l in 0..QLANES {
-            let q = query[*ids.get(l).unwrap_or(&ids[0]) as usize];
+            let q = query[ids[l] as usize];
             for k in 0..3 {
                 c[l / HALF][k][l % HALF] = q[k];
-                lo[k] = lo[k].min(q[k]);
-                hi[k] = hi[k].max(q[k]);
             }
         }
+        let mut used = [[0i32; HALF]; HALVES];
+        let mut lo = [[f32::INFINITY; HALF]; 3];
+        let mut hi = [[f32::NEG_INFINITY; HALF]; 3];
+        for h in 0..HALVES {
+            for m in 0..HALF {
+                let finite = (0..3).all(|k| c[h][k][m].abs() < f32::INFINITY);
+                let ok = h * HALF + m < n && finite;
+                used[h][m] = -(ok as i32);
+                for k in 0..3 {
+                    let x = c[h][k][m];
+                    lo[k][m] = if ok && x < lo[k][m] { x } else { lo[k][m] };
+                    hi[k][m] = if ok && x > hi[k][m] { x } else { hi[k][m] };
+                }
+            }
+        }
+        let lo = lo.map(|v| v.iter().fold(f32::INFINITY, |a, &x| if x < a { x } else { a }));
+        let hi = hi.map(|v| v.iter().fold(f32::NEG_INFINITY, |a, &x| if x > a { x } else { a }));
         Self {
             c,
             lo,
             hi,
-            // Unused lanes stay below every distance and bound (see `start`).
+            used,
             bd: [[-1.0; HALF]; HALVES],
             bj: [[NONE; HALF]; HALVES],
             tie: [[0; HALF]; HALVES],
         }
     }
 
-    /// Start each lane just above the search radius, or just above its hint's distance
-    /// where the hint names a point within it (that point is then taken when its leaf is
-    /// scanned, unless a nearer one was). Unused lanes start below every distance and bound:
-    /// they take nothing and ask for no leaf.
-    fn start(&mut self, pts: &[[f32; 3]], hint: &[u32], ids: &[u32], max_d2: f32) {
-        for (l, &i) in ids.iter().enumerate() {
+    /// Start each used lane just above the search radius, or just above its hint's
+    /// distance where the hint names a point within it (that point is then taken when its
+    /// leaf is scanned, unless a nearer one was).
+    #[inline(always)]
+    fn start(&mut self, pts: &[[f32; 3]], hint: &[u32], ids: &[u32; QLANES], max_d2: f32) {
+        for l in 0..QLANES {
             let (h, m) = (l / HALF, l % HALF);
+            if self.used[h][m] == 0 {
+                continue;
+            }
             let mut d = max_d2;
-            let p = hint.get(i as usize).copied().unwrap_or(NO_MATCH.0);
+            let p = hint.get(ids[l] as usize).copied().unwrap_or(NO_MATCH.0);
             if let Some(p) = pts.get(p as usize) {
                 let q = [self.c[h][0][m], self.c[h][1][m], self.c[h][2][m]];
                 d = d.min(dist2(p, &q));
@@ -412,15 +446,30 @@ impl QueryBlock {
         }
     }
 
-    /// The answer of lane `l` for query `q`.
-    fn answer(&self, l: usize, q: &[f32; 3], pts: &[[f32; 3]], max_d2: f32) -> (u32, f32) {
-        let (h, m) = (l / HALF, l % HALF);
-        if self.tie[h][m] != 0 {
-            super::nearest_neighbours_ref(std::slice::from_ref(q), pts, max_d2)[0]
-        } else if self.bj[h][m] == NONE {
-            NO_MATCH
-        } else {
-            (self.bj[h][m] as u32, self.bd[h][m])
+    /// Write the answers of the block's queries (`ids`, as in [`Self::new`]) into `out`.
+    #[inline(always)]
+    fn answer(
+        &self,
+        query: &[[f32; 3]],
+        ids: &[u32; QLANES],
+        pts: &[[f32; 3]],
+        max_d2: f32,
+        out: &mut [(u32, f32)],
+    ) {
+        let any_tie = self.tie.iter().flatten().fold(0, |a, &t| a | t) != 0;
+        for l in 0..QLANES {
+            let (h, m) = (l / HALF, l % HALF);
+            if self.used[h][m] == 0 {
+                continue;
+            }
+            let i = ids[l] as usize;
+            out[i] = if any_tie && self.tie[h][m] != 0 {
+                super::nearest_neighbours_ref(std::slice::from_ref(&query[i]), pts, max_d2)[0]
+            } else if self.bj[h][m] == NONE {
+                NO_MATCH
+            } else {
+                (self.bj[h][m] as u32, self.bd[h][m])
+            };
         }
     }
 
@@ -481,7 +530,7 @@ impl QueryBlock {
                 let (dx, dy, dz) = (px - qx[l], py - qy[l], pz - qz[l]);
                 let d = dx * dx + dy * dy + dz * dz;
                 let lt = d < bd[l];
-                tie[l] |= (d == bd[l]) as i32;
+                tie[l] |= -((d == bd[l]) as i32);
                 bd[l] = if lt { d } else { bd[l] };
                 bj[l] = if lt { j } else { bj[l] };
             }
