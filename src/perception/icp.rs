@@ -219,6 +219,40 @@ fn clearly_spread(spread: &Matrix3<f64>) -> bool {
     trace > 0.0 && minors > 4e-12 * 3.0 * trace * trace
 }
 
+/// `moved` = the rigid transform `m` of `source` (world frame, m): row by row
+/// ((r0·x + r1·y) + r2·z) + t in f64, as nalgebra's matrix-vector product sums it, then
+/// rounded to f32.
+fn move_points(moved: &mut [[f32; 3]], source: &[[f32; 3]], m: &Matrix4<f64>) {
+    let col = |j: usize| [m[(0, j)], m[(1, j)], m[(2, j)], 0.0];
+    let cols = [col(0), col(1), col(2), col(3)];
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { move_points_avx2(moved, source, &cols) };
+    }
+    move_points_any(moved, source, &cols);
+}
+
+/// [`move_points_any`] compiled for AVX2 (the same operations in the same order).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn move_points_avx2(moved: &mut [[f32; 3]], source: &[[f32; 3]], cols: &[[f64; 4]; 4]) {
+    move_points_any(moved, source, cols);
+}
+
+/// [`move_points`] with the transform's columns (rotation, then translation; padded).
+#[inline(always)]
+fn move_points_any(moved: &mut [[f32; 3]], source: &[[f32; 3]], cols: &[[f64; 4]; 4]) {
+    for (o, p) in moved.iter_mut().zip(source) {
+        let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+        let mut v = [0.0f64; 4];
+        for i in 0..4 {
+            v[i] = ((cols[0][i] * x + cols[1][i] * y) + cols[2][i] * z) + cols[3][i];
+        }
+        *o = [v[0] as f32, v[1] as f32, v[2] as f32];
+    }
+}
+
 /// One registration in progress.
 #[derive(Debug, Clone)]
 pub struct IcpProblem {
@@ -344,14 +378,7 @@ impl IcpProblem {
         self.transform = m;
         self.iters += 1;
         self.state = State::Running;
-        // The source moved: row by row, ((r0·x + r1·y) + r2·z) + t in f64, as nalgebra's
-        // matrix-vector product sums it.
-        let r: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
-        let t = [m[(0, 3)], m[(1, 3)], m[(2, 3)]];
-        for (o, p) in self.moved.iter_mut().zip(&self.source) {
-            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-            *o = std::array::from_fn(|i| ((r[i][0] * x + r[i][1] * y + r[i][2] * z) + t[i]) as f32);
-        }
+        move_points(&mut self.moved, &self.source, &m);
         None
     }
 
