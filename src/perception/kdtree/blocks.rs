@@ -21,7 +21,7 @@ use super::{dist2, NO_MATCH};
 pub(super) const LANES: usize = 8;
 /// Queries per block (the SIMD lanes of the scan: two vectors of eight).
 const QLANES: usize = HALF * HALVES;
-/// Halves per query block.
+/// Halves per query block (two: [`Blocks::scan_block`] names a half by one bit).
 const HALVES: usize = 2;
 
 /// A leaf: its points by axis, with their indices; unused slots hold NaN, which never
@@ -217,58 +217,55 @@ impl Blocks {
         } = *job;
         let mut out = vec![NO_MATCH; query.len()];
         debug_assert!(order.fits(query.len()), "a query order of other queries");
-        let mut cands = vec![(0.0f32, 0u32); self.leaves.len()];
+        let mut cands = vec![0u32; self.leaves.len() + 8];
+        let mut work = vec![(0u32, 0u32); 2 * self.leaves.len() + 1];
         for (ids, &used) in order.blocks.iter().zip(&order.used) {
             let mut block = QueryBlock::new(query, ids, used as usize);
             block.start(&self.pts, hint, ids, max_d2);
-            self.scan_block(&mut block, &mut cands);
+            self.scan_block(&mut block, &mut cands, &mut work);
             block.answer(query, ids, &self.pts, max_d2, &mut out);
         }
         out
     }
 
     /// Scan into `block` every leaf that may hold a nearer point for one of its queries:
-    /// the leaves of the groups within reach whose box-to-box bound is within the block's
-    /// bound, the nearest first (it usually leaves a tight bound), then the others, each for
-    /// the halves of the block whose queries' own bounds reach it. `cands` has room for
-    /// every leaf.
+    /// of the leaves of the groups within the block's reach whose box-to-box bound is
+    /// within the block's bound, each for the halves of the block with a query whose own
+    /// bound reaches it. `cands` has room for every leaf and eight more, `work` for two
+    /// per leaf and one more.
     #[inline(always)]
-    fn scan_block(&self, block: &mut QueryBlock, cands: &mut [(f32, u32)]) {
-        let mut bound = block.bound();
+    fn scan_block(&self, block: &mut QueryBlock, cands: &mut [u32], work: &mut [(u32, u32)]) {
+        let bound = block.bound();
         let (groups, leaves) = (self.leaf_boxes.0.len(), self.leaves.len());
-        let (mut n, mut first) = (0usize, 0usize);
+        let mut n = 0usize;
         for (c, gb) in self.group_boxes.0.iter().enumerate() {
             let mut gm = within(&gb.lbs(&block.lo, &block.hi), bound) & slots(c * 8, groups);
             while gm != 0 {
                 let g = c * 8 + gm.trailing_zeros() as usize;
                 gm &= gm - 1;
-                let llb = self.leaf_boxes.0[g].lbs(&block.lo, &block.hi);
-                let mut lm = within(&llb, bound) & slots(g * 8, leaves);
-                while lm != 0 {
-                    let li = lm.trailing_zeros() as usize;
-                    lm &= lm - 1;
-                    cands[n] = (llb[li], (g * 8 + li) as u32);
-                    if llb[li] < cands[first].0 {
-                        first = n;
-                    }
-                    n += 1;
+                let lm = within(&self.leaf_boxes.0[g].lbs(&block.lo, &block.hi), bound)
+                    & slots(g * 8, leaves);
+                // Every slot written, the count advanced by the leaves within reach (no
+                // branch per leaf): `cands` has eight slots to spare.
+                for li in 0..8 {
+                    cands[n] = (g * 8 + li) as u32;
+                    n += ((lm >> li) & 1) as usize;
                 }
             }
         }
-        if n == 0 {
-            return;
+        // Which halves each candidate is for, decided first (without a branch per
+        // candidate), then the scans: (leaf, half), one slot to spare per candidate.
+        let mut m = 0usize;
+        for i in 0..n {
+            let r = cands[i];
+            let halves = block.reaches(&self.leaf_boxes.get(r as usize));
+            work[m] = (r, (halves & 1 == 0) as u32);
+            m += (halves != 0) as usize;
+            work[m] = (r, 1);
+            m += (halves == 3) as usize;
         }
-        cands.swap(0, first);
-        let r = cands[0].1 as usize;
-        let halves = block.reaches(&self.leaf_boxes.get(r));
-        block.scan(&self.leaves[r], halves);
-        bound = block.bound();
-        for &(lb, r) in &cands[1..n] {
-            let r = r as usize;
-            if lb <= bound {
-                let halves = block.reaches(&self.leaf_boxes.get(r));
-                block.scan(&self.leaves[r], halves);
-            }
+        for &(r, h) in &work[..m] {
+            block.scan_half(h as usize, &self.leaves[r as usize]);
         }
     }
 }
@@ -413,8 +410,14 @@ impl QueryBlock {
                 }
             }
         }
-        let lo = lo.map(|v| v.iter().fold(f32::INFINITY, |a, &x| if x < a { x } else { a }));
-        let hi = hi.map(|v| v.iter().fold(f32::NEG_INFINITY, |a, &x| if x > a { x } else { a }));
+        let lo = lo.map(|v| {
+            v.iter()
+                .fold(f32::INFINITY, |a, &x| if x < a { x } else { a })
+        });
+        let hi = hi.map(|v| {
+            v.iter()
+                .fold(f32::NEG_INFINITY, |a, &x| if x > a { x } else { a })
+        });
         Self {
             c,
             lo,
@@ -508,16 +511,7 @@ impl QueryBlock {
         b.iter().fold(0.0f32, |a, &x| max(a, x))
     }
 
-    /// Every query of the halves `halves` (bits) against every point of `leaf`.
-    #[inline(always)]
-    fn scan(&mut self, leaf: &Leaf, halves: u32) {
-        for h in 0..HALVES {
-            if halves & (1 << h) != 0 {
-                self.scan_half(h, leaf);
-            }
-        }
-    }
-
+    /// Every query of half `h` against every point of `leaf`.
     #[inline(always)]
     fn scan_half(&mut self, h: usize, leaf: &Leaf) {
         let [qx, qy, qz] = self.c[h];
