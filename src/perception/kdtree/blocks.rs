@@ -115,12 +115,12 @@ fn max(a: f32, b: f32) -> f32 {
 }
 
 /// The arguments of one [`Blocks::search`].
-#[derive(Clone, Copy)]
 struct Job<'a> {
     query: &'a [[f32; 3]],
     max_d2: f32,
     hint: &'a [u32],
     order: &'a QueryOrder,
+    kept: &'a mut [Kept],
 }
 
 /// The reference cloud in leaves, with the boxes of its leaves and of groups of leaves.
@@ -178,81 +178,117 @@ impl Blocks {
     /// `hint` is empty or holds, per query, a reference index to start from (any index out
     /// of range: none); it only tightens the first bound. `order` is the [`QueryOrder`] of
     /// these queries (made from them or from their earlier positions); it only changes which
-    /// queries share a block.
+    /// queries share a block. `kept` is empty or holds, per block of `order`, the candidate
+    /// leaves an earlier search kept for it ([`Kept`]); they are used where they still
+    /// cover the block, and renewed where not.
     pub(super) fn search(
         &self,
         query: &[[f32; 3]],
         max_d2: f32,
         hint: &[u32],
         order: &QueryOrder,
+        kept: &mut [Kept],
     ) -> Vec<(u32, f32)> {
-        let job = Job {
+        let mut job = Job {
             query,
             max_d2,
             hint,
             order,
+            kept,
         };
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.search_avx2(&job) };
+            return unsafe { self.search_avx2(&mut job) };
         }
-        self.search_any(&job)
+        self.search_any(&mut job)
     }
 
     /// [`Self::search_any`] compiled for AVX2 (eight f32 lanes per vector).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn search_avx2(&self, job: &Job<'_>) -> Vec<(u32, f32)> {
+    unsafe fn search_avx2(&self, job: &mut Job<'_>) -> Vec<(u32, f32)> {
         self.search_any(job)
     }
 
     #[inline(always)]
-    fn search_any(&self, job: &Job<'_>) -> Vec<(u32, f32)> {
-        let Job {
-            query,
-            max_d2,
-            hint,
-            order,
-        } = *job;
+    fn search_any(&self, job: &mut Job<'_>) -> Vec<(u32, f32)> {
+        let (query, max_d2, hint, order) = (job.query, job.max_d2, job.hint, job.order);
         let mut out = vec![NO_MATCH; query.len()];
         debug_assert!(order.fits(query.len()), "a query order of other queries");
         let mut cands = vec![0u32; self.leaves.len() + 8];
         let mut work = vec![(0u32, 0u32); 2 * self.leaves.len() + 1];
-        for (ids, &used) in order.blocks.iter().zip(&order.used) {
+        for (b, (ids, &used)) in order.blocks.iter().zip(&order.used).enumerate() {
             let mut block = QueryBlock::new(query, ids, used as usize);
             block.start(&self.pts, hint, ids, max_d2);
-            self.scan_block(&mut block, &mut cands, &mut work);
+            let bound = block.bound();
+            let cands: &[u32] = match job.kept.get_mut(b) {
+                Some(k) if k.covers(&block, bound) => &k.leaves,
+                Some(k) => {
+                    k.renew(self, &block, bound);
+                    &k.leaves
+                }
+                None => {
+                    let n = self.within_reach(&block.lo, &block.hi, bound, &mut cands).0;
+                    &cands[..n]
+                }
+            };
+            self.scan_block(&mut block, cands, &mut work);
             block.answer(query, ids, &self.pts, max_d2, &mut out);
         }
         out
     }
 
-    /// Scan into `block` every leaf that may hold a nearer point for one of its queries:
-    /// of the leaves of the groups within the block's reach whose box-to-box bound is
-    /// within the block's bound, each for the halves of the block with a query whose own
-    /// bound reaches it. `cands` has room for every leaf and eight more, `work` for two
-    /// per leaf and one more.
+    /// Into `out` (room for every leaf and eight more), the leaves of the groups within
+    /// reach of the box (`lo`, `hi`) whose box-to-box bound is within `bound` (m²): their
+    /// count, and the least bound of a leaf left out (+∞ if none; a leaf of a group left
+    /// out is bounded by its group's).
     #[inline(always)]
-    fn scan_block(&self, block: &mut QueryBlock, cands: &mut [u32], work: &mut [(u32, u32)]) {
-        let bound = block.bound();
+    fn within_reach(
+        &self,
+        lo: &[f32; 3],
+        hi: &[f32; 3],
+        bound: f32,
+        out: &mut [u32],
+    ) -> (usize, f32) {
         let (groups, leaves) = (self.leaf_boxes.0.len(), self.leaves.len());
         let mut n = 0usize;
+        let mut beyond = [f32::INFINITY; 8];
         for (c, gb) in self.group_boxes.0.iter().enumerate() {
-            let mut gm = within(&gb.lbs(&block.lo, &block.hi), bound) & slots(c * 8, groups);
+            let glb = gb.lbs(lo, hi);
+            let valid = slots(c * 8, groups);
+            let mut gm = within(&glb, bound) & valid;
+            least_left_out(&mut beyond, &glb, valid & !gm);
             while gm != 0 {
                 let g = c * 8 + gm.trailing_zeros() as usize;
                 gm &= gm - 1;
-                let lm = within(&self.leaf_boxes.0[g].lbs(&block.lo, &block.hi), bound)
-                    & slots(g * 8, leaves);
+                let llb = self.leaf_boxes.0[g].lbs(lo, hi);
+                let valid = slots(g * 8, leaves);
+                let lm = within(&llb, bound) & valid;
+                least_left_out(&mut beyond, &llb, valid & !lm);
                 // Every slot written, the count advanced by the leaves within reach (no
-                // branch per leaf): `cands` has eight slots to spare.
+                // branch per leaf).
                 for li in 0..8 {
-                    cands[n] = (g * 8 + li) as u32;
+                    out[n] = (g * 8 + li) as u32;
                     n += ((lm >> li) & 1) as usize;
                 }
             }
         }
+        (
+            n,
+            beyond
+                .iter()
+                .fold(f32::INFINITY, |a, &b| if b < a { b } else { a }),
+        )
+    }
+
+    /// Scan into `block` every leaf of `cands` for the halves of the block with a query
+    /// whose own bound reaches it: the candidates must include every leaf whose
+    /// box-to-box bound from the block is within the block's bound. `work` has room for
+    /// two per leaf and one more.
+    #[inline(always)]
+    fn scan_block(&self, block: &mut QueryBlock, cands: &[u32], work: &mut [(u32, u32)]) {
+        let n = cands.len();
         // Which halves each candidate is for, decided first (without a branch per
         // candidate), then the scans: (leaf, half), one slot to spare per candidate.
         let mut m = 0usize;
@@ -323,6 +359,11 @@ impl QueryOrder {
     pub(super) fn fits(&self, n: usize) -> bool {
         self.n == n
     }
+
+    /// Its blocks.
+    pub(super) fn len(&self) -> usize {
+        self.blocks.len()
+    }
 }
 
 /// Cut `idx` (indices into `pts`, starting at position `at` of the whole) into runs of at
@@ -358,6 +399,72 @@ fn split(
     let (l, r) = idx.split_at_mut(left);
     split(pts, l, unit, at, runs);
     split(pts, r, unit, at + left, runs);
+}
+
+/// Lower `least` lane by lane to the bounds `lbs` of the slots `left_out` (bits).
+#[inline(always)]
+fn least_left_out(least: &mut [f32; 8], lbs: &[f32; 8], left_out: u32) {
+    for i in 0..8 {
+        let out = (left_out >> i) & 1 != 0;
+        least[i] = if out && lbs[i] < least[i] {
+            lbs[i]
+        } else {
+            least[i]
+        };
+    }
+}
+
+/// The candidate leaves of one query block, kept from one search to the next: every leaf
+/// whose box-to-box bound from the box (`lo`, `hi`) — the block's box then, widened — is
+/// within the block's bound then, and the least such bound of a leaf left out. While the
+/// block's box stays inside that box and its bound below that least bound, every leaf
+/// left out stays out of its reach (the bound only grows as the box shrinks, in the f32
+/// arithmetic too), so the list still holds all it needs.
+#[derive(Debug, Clone)]
+pub(super) struct Kept {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    beyond: f32,
+    leaves: Vec<u32>,
+}
+
+/// How far a [`Kept`] box reaches beyond its block's, as a fraction of the block's
+/// greatest extent: wider boxes are kept for more searches but hold more leaves (0.05, 0.1
+/// and 0.25 measured on the ICP dumps; 0.1 was fastest).
+const WIDEN: f32 = 0.1;
+
+impl Default for Kept {
+    /// Covers nothing.
+    fn default() -> Self {
+        Self {
+            lo: [f32::INFINITY; 3],
+            hi: [f32::NEG_INFINITY; 3],
+            beyond: f32::NEG_INFINITY,
+            leaves: Vec::new(),
+        }
+    }
+}
+
+impl Kept {
+    /// Whether these leaves hold every leaf within `bound` of `block`'s box.
+    #[inline(always)]
+    fn covers(&self, block: &QueryBlock, bound: f32) -> bool {
+        bound < self.beyond
+            && (0..3).all(|k| block.lo[k] >= self.lo[k] && block.hi[k] <= self.hi[k])
+    }
+
+    /// Keep the leaves for `block` anew, from its box widened by [`WIDEN`] of its greatest
+    /// extent on every side.
+    fn renew(&mut self, blocks: &Blocks, block: &QueryBlock, bound: f32) {
+        let ext = (0..3).fold(0.0f32, |a, k| max(a, block.hi[k] - block.lo[k]));
+        let pad = if ext.is_finite() { WIDEN * ext } else { 0.0 };
+        self.lo = block.lo.map(|v| v - pad);
+        self.hi = block.hi.map(|v| v + pad);
+        self.leaves.resize(blocks.leaves.len() + 8, 0);
+        let (n, beyond) = blocks.within_reach(&self.lo, &self.hi, bound, &mut self.leaves);
+        self.leaves.truncate(n);
+        self.beyond = beyond;
+    }
 }
 
 /// Lanes per half of a query block (one AVX2 vector).

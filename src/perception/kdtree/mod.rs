@@ -266,6 +266,8 @@ pub struct NnHints {
     matches: Vec<u32>,
     /// The queries in blocks (a permutation made from their first positions).
     order: blocks::QueryOrder,
+    /// Per block of `order`, the candidate leaves of the last search.
+    kept: Vec<blocks::Kept>,
 }
 
 impl std::fmt::Debug for NnHints {
@@ -297,7 +299,7 @@ pub fn nearest_neighbours_kd(
     }
     let Some(h) = hints else {
         let order = blocks::QueryOrder::new(query);
-        return cached_tree(reference).search(query, max_d2, &[], &order);
+        return cached_tree(reference).search(query, max_d2, &[], &order, &mut []);
     };
     // The state's own structure, not the shared cache: one registration's target serves
     // no other search.
@@ -306,6 +308,7 @@ pub fn nearest_neighbours_kd(
         _ => {
             h.matches.clear();
             h.order = blocks::QueryOrder::default();
+            h.kept.clear();
             let t = std::sync::Arc::new(Blocks::new(reference));
             h.tree = Some(t.clone());
             t
@@ -313,8 +316,9 @@ pub fn nearest_neighbours_kd(
     };
     if !h.order.fits(query.len()) {
         h.order = blocks::QueryOrder::new(query);
+        h.kept = vec![blocks::Kept::default(); h.order.len()];
     }
-    let out = tree.search(query, max_d2, &h.matches, &h.order);
+    let out = tree.search(query, max_d2, &h.matches, &h.order, &mut h.kept);
     h.matches.clear();
     h.matches.extend(out.iter().map(|m| m.0));
     out
