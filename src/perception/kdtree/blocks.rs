@@ -455,6 +455,7 @@ impl Kept {
 
     /// Keep the leaves for `block` anew, from its box widened by [`WIDEN`] of its greatest
     /// extent on every side.
+    #[inline(always)]
     fn renew(&mut self, blocks: &Blocks, block: &QueryBlock, bound: f32) {
         let ext = (0..3).fold(0.0f32, |a, k| max(a, block.hi[k] - block.lo[k]));
         let pad = if ext.is_finite() { WIDEN * ext } else { 0.0 };
