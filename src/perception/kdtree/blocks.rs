@@ -15,7 +15,7 @@
 // vectorise.
 #![allow(clippy::needless_range_loop)]
 
-use super::{dist2, NO_MATCH};
+use super::NO_MATCH;
 
 /// Points per leaf.
 pub(super) const LANES: usize = 8;
@@ -91,15 +91,6 @@ impl Boxes {
             [b.lo[0][i], b.lo[1][i], b.lo[2][i]],
             [b.hi[0][i], b.hi[1][i], b.hi[2][i]],
         )
-    }
-}
-
-/// The least f32 above `x` (m², non-negative), or `x` if it is +∞ or NaN.
-fn above(x: f32) -> f32 {
-    if x.is_finite() {
-        f32::from_bits(x.to_bits() + 1)
-    } else {
-        x
     }
 }
 
@@ -539,21 +530,35 @@ impl QueryBlock {
 
     /// Start each used lane just above the search radius, or just above its hint's
     /// distance where the hint names a point within it (that point is then taken when its
-    /// leaf is scanned, unless a nearer one was).
+    /// leaf is scanned, unless a nearer one was). `max_d2` is at least zero (not NaN).
     #[inline(always)]
     fn start(&mut self, pts: &[[f32; 3]], hint: &[u32], ids: &[u32; QLANES], max_d2: f32) {
+        // The hinted points by half and axis; NaN where there is none, whose distance never
+        // lowers the radius.
+        let mut p = [[[f32::NAN; HALF]; 3]; HALVES];
         for l in 0..QLANES {
-            let (h, m) = (l / HALF, l % HALF);
-            if self.used[h][m] == 0 {
-                continue;
+            let j = hint.get(ids[l] as usize).copied().unwrap_or(NO_MATCH.0);
+            if let Some(q) = pts.get(j as usize) {
+                for k in 0..3 {
+                    p[l / HALF][k][l % HALF] = q[k];
+                }
             }
-            let mut d = max_d2;
-            let p = hint.get(ids[l] as usize).copied().unwrap_or(NO_MATCH.0);
-            if let Some(p) = pts.get(p as usize) {
-                let q = [self.c[h][0][m], self.c[h][1][m], self.c[h][2][m]];
-                d = d.min(dist2(p, &q));
+        }
+        for h in 0..HALVES {
+            for m in 0..HALF {
+                let c = &self.c[h];
+                // `super::dist2`'s arithmetic.
+                let (dx, dy, dz) = (
+                    p[h][0][m] - c[0][m],
+                    p[h][1][m] - c[1][m],
+                    p[h][2][m] - c[2][m],
+                );
+                let d2 = dx * dx + dy * dy + dz * dz;
+                let d = if d2 < max_d2 { d2 } else { max_d2 };
+                // Just above `d` (≥ 0; +∞ stays).
+                let up = f32::from_bits(d.to_bits() + (d < f32::INFINITY) as u32);
+                self.bd[h][m] = if self.used[h][m] != 0 { up } else { -1.0 };
             }
-            self.bd[h][m] = above(d);
         }
     }
 

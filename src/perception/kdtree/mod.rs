@@ -290,7 +290,8 @@ pub fn nearest_neighbours_kd(
     max_d2: f32,
     hints: Option<&mut NnHints>,
 ) -> Vec<(u32, f32)> {
-    if reference.is_empty() {
+    // No squared distance is within a negative or NaN radius.
+    if reference.is_empty() || !(max_d2 >= 0.0) {
         return vec![NO_MATCH; query.len()];
     }
     if reference.len() >= i32::MAX as usize {
