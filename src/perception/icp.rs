@@ -15,6 +15,7 @@
 //! and its definition and k-d trees live in [`super::kdtree`].
 
 use nalgebra::{Matrix3, Matrix4, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::backend::{Backend, NnJob};
@@ -443,9 +444,19 @@ fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<
         }
         let nn = backend.nearest_neighbours(&mut jobs)?;
         drop(jobs);
+        // Each registration advances on its own (in parallel: they share nothing).
+        let mut by_problem: Vec<Option<Vec<(u32, f32)>>> = vec![None; problems.len()];
         for (&i, nn) in active.iter().zip(nn) {
-            problems[i].advance(&nn);
+            by_problem[i] = Some(nn);
         }
+        problems
+            .par_iter_mut()
+            .zip(by_problem.par_iter_mut())
+            .for_each(|(p, nn)| {
+                if let Some(nn) = nn.take() {
+                    p.advance(&nn);
+                }
+            });
     }
 }
 
