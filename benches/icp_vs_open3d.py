@@ -107,7 +107,7 @@ def main():
     print(f"median ms per registration over {args.reps} reps; ratio = Open3D / ulag")
     print(f"{'dump':<22} {'points':>10} {'iters o3d/ulag':>14} {'|dfit|':>8} {'|drmse| m':>9}"
           f" {'o3d 1 thr':>9} {'o3d all':>8} {'ulag':>7} {'ratio 1 thr':>11} {'ratio all':>9}")
-    r1, ra = [], []
+    r1, ra, m1, ma = [], [], [], []
     for d in args.dirs:
         src, tgt = pair(d)
         o1 = open3d(args, src, tgt, 1)
@@ -115,6 +115,8 @@ def main():
         oa = open3d(args, src, tgt, None)
         r1.append(o1["median_ms"] / u["median_ms"])
         ra.append(oa["median_ms"] / u["median_ms"])
+        m1.append(o1["min_ms"] / u["min_ms"])
+        ma.append(oa["min_ms"] / u["min_ms"])
         pts = f"{u['points'][0]}x{u['points'][1]}"
         print(f"{os.path.basename(os.path.normpath(d)):<22} {pts:>10}"
               f" {str(o1['iterations']) + '/' + str(u['iterations']):>14}"
@@ -123,6 +125,9 @@ def main():
               f" {r1[-1]:>10.2f}x {ra[-1]:>8.2f}x")
     print(f"geometric mean ratio: {statistics.geometric_mean(r1):.2f}x (Open3D one thread), "
           f"{statistics.geometric_mean(ra):.2f}x (Open3D default threads, {os.cpu_count()} cores)")
+    # The fastest of the reps is the least disturbed by other load on a shared machine.
+    print(f"geometric mean ratio of the fastest reps: {statistics.geometric_mean(m1):.2f}x (one thread), "
+          f"{statistics.geometric_mean(ma):.2f}x (default threads)")
 
 
 if __name__ == "__main__":

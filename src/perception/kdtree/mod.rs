@@ -291,7 +291,7 @@ pub fn nearest_neighbours_kd(
     hints: Option<&mut NnHints>,
 ) -> Vec<(u32, f32)> {
     // No squared distance is within a negative or NaN radius.
-    if reference.is_empty() || !(max_d2 >= 0.0) {
+    if reference.is_empty() || max_d2.is_nan() || max_d2 < 0.0 {
         return vec![NO_MATCH; query.len()];
     }
     if reference.len() >= i32::MAX as usize {
