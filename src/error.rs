@@ -88,6 +88,10 @@ pub enum Error {
     #[error("{context}: {message}")]
     Run { context: String, message: String },
 
+    /// A thread count outside 1 ..= 1024.
+    #[error("{0} threads: expected 1 ..= 1024 (leave the count out to use one per core)")]
+    Threads(usize),
+
     /// A backend (CPU or GPU) failed to run a stage.
     #[error("backend `{backend}`: {message}")]
     Backend { backend: String, message: String },

@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use pyo3::prelude::*;
 
-use ulag::backend::{Backend, CpuBackend, GpuBackend};
+use ulag::backend::{open_backend, thread_pool, BackendChoice, OpenBackend};
 use ulag::experiment::grid::{run_grid as library_run_grid, GridOptions, GridSpec};
 use ulag::experiment::{outputs, report, run_dir};
 use ulag::{Config, EpisodeSpec, Model, RunOptions};
@@ -62,47 +62,23 @@ fn model(
     Ok(model)
 }
 
-/// The backend `choice` names, its name and adapter (as `ulag grid --backend` opens them).
-fn backend(choice: &str) -> PyResult<(Box<dyn Backend>, String, String)> {
-    let cpu = || -> (Box<dyn Backend>, String, String) {
-        (Box::new(CpuBackend), "cpu".into(), "cpu (rayon)".into())
-    };
-    let gpu = || GpuBackend::new().map_err(|e| UlagError::new_err(e.to_string()));
-    match choice {
-        "cpu" => Ok(cpu()),
-        "gpu" => match gpu()? {
-            Some(g) => {
-                let adapter = g.adapter().to_string();
-                Ok((Box::new(g), "gpu".into(), adapter))
-            }
-            None => Err(UlagError::new_err(
-                "backend=\"gpu\": no wgpu adapter found (WGPU_BACKEND and WGPU_ADAPTER_NAME are honoured); use backend=\"cpu\"",
-            )),
-        },
-        "auto" => match gpu()? {
-            Some(g) if g.adapter().device_type != "Cpu" => {
-                let adapter = g.adapter().to_string();
-                Ok((Box::new(g), "gpu".into(), adapter))
-            }
-            _ => Ok(cpu()),
-        },
-        other => Err(pyo3::exceptions::PyValueError::new_err(format!(
-            "backend={other:?}: expected \"cpu\", \"gpu\" or \"auto\""
-        ))),
-    }
+/// A library error about an argument (`threads`, `backend`) as a Python `ValueError`.
+fn value_error(e: ulag::Error) -> PyErr {
+    pyo3::exceptions::PyValueError::new_err(e.to_string())
 }
 
-/// A rayon pool of `threads` (all cores when `None`), 1 ..= 1024 as `--threads`.
+/// The backend `choice` names, opened as `ulag grid --backend` opens it.
+fn backend(choice: &str) -> PyResult<OpenBackend> {
+    let choice: BackendChoice = choice.parse().map_err(value_error)?;
+    open_backend(choice).map_err(|e| UlagError::new_err(e.to_string()))
+}
+
+/// A rayon pool of `threads` (all cores when `None`), as `--threads` makes it.
 fn pool(threads: Option<usize>) -> PyResult<rayon::ThreadPool> {
-    if let Some(n) = threads.filter(|n| !(1..=1024).contains(n)) {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!(
-            "threads={n}: expected 1 ..= 1024 (None uses all cores)"
-        )));
-    }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
-        .build()
-        .map_err(|e| UlagError::new_err(e.to_string()))
+    thread_pool(threads).map_err(|e| match e {
+        ulag::Error::Threads(_) => value_error(e),
+        e => UlagError::new_err(e.to_string()),
+    })
 }
 
 /// The grid of these options; `modes` by name, built-in or one of the model's custom modes.
@@ -158,7 +134,12 @@ fn run_grid(
         ));
     }
     let pool = pool(threads)?;
-    let (be, name, adapter) = backend(backend_choice)?;
+    let OpenBackend {
+        backend: be,
+        name,
+        adapter,
+        ..
+    } = backend(backend_choice)?;
     let opts = GridOptions {
         batch_size,
         backend_name: name,

@@ -279,8 +279,9 @@ def test_run_episode_gives_the_record_the_trace_and_the_report():
     assert ep["retarget"]["mode"] == "py" and ep["retarget"]["goals_after"] is not None
     builtin = ulag.run_episode("nearest", 6, 200, 2)
     assert builtin["record"]["ticks"] == rec["ticks"]
-    with pytest.raises(ValueError, match="built-in"):
-        ulag.run_episode("nearest", 6, 200, 2, retargeter=PyNearest())
+    for name in ["nearest", "NEAREST", "Uar-PF"]:
+        with pytest.raises(ValueError, match="built-in"):
+            ulag.run_episode(name, 6, 200, 2, retargeter=PyNearest())
 
 
 def test_to_pandas():

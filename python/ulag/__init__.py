@@ -238,9 +238,11 @@ def run_episode(mode, shift_cm, lag_ms, seed, seed_base=0, config=None, retarget
 
     ``mode`` is a built-in mode, or the name to run ``retargeter`` under.
     """
-    if retargeter is not None and mode in BUILTIN_MODES:
+    # As the library compares names: ASCII letters in either case.
+    if retargeter is not None and str(mode).isascii() and str(mode).lower() in BUILTIN_MODES:
         raise ValueError(
-            f"mode {mode!r} is a built-in mode; give the retargeter a name of its own"
+            f"mode {mode!r} is the name of the built-in mode {str(mode).lower()!r}; "
+            "give the retargeter a name of its own"
         )
     with tempfile.TemporaryDirectory(prefix="ulag-episode-") as tmp:
         record_csv = os.path.join(tmp, "episode.csv")

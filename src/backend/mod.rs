@@ -8,6 +8,7 @@
 
 mod cpu;
 mod gpu;
+mod open;
 mod reference;
 
 pub use cpu::CpuBackend;
@@ -15,6 +16,7 @@ pub use gpu::{
     compute_instance, AdapterDescription, GpuBackend, NnJobPod, PfParamsPod, RayJobPod,
     SenseJobPod, SenseParamsPod, SHADERS,
 };
+pub use open::{open_backend, thread_pool, BackendChoice, OpenBackend, MAX_THREADS};
 pub use reference::ReferenceBackend;
 
 use crate::config::SensorConfig;

@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::ValueEnum;
 
-use ulag::backend::{Backend, CpuBackend, GpuBackend};
+use ulag::backend::{OpenBackend, MAX_THREADS};
 use ulag::{Config, Model};
 
 /// Options that build the configuration.
@@ -57,7 +57,8 @@ impl ConfigArgs {
     }
 }
 
-/// Which backend runs the batched stages.
+/// Which backend runs the batched stages (the flag's values; see
+/// [`ulag::backend::BackendChoice`]).
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
 pub enum BackendChoice {
     /// A hardware GPU when wgpu finds one, else the CPU.
@@ -66,64 +67,34 @@ pub enum BackendChoice {
     Gpu,
 }
 
-/// An opened backend, its name and the adapter it runs on.
-pub struct OpenBackend {
-    pub backend: Box<dyn Backend>,
-    pub name: String,
-    pub adapter: String,
-}
-
-impl OpenBackend {
-    fn cpu() -> Self {
-        Self {
-            backend: Box::new(CpuBackend),
-            name: "cpu".into(),
-            adapter: "cpu (rayon)".into(),
-        }
-    }
-
-    fn gpu(g: GpuBackend) -> Self {
-        let adapter = g.adapter().to_string();
-        Self {
-            backend: Box::new(g),
-            name: "gpu".into(),
-            adapter,
+impl From<BackendChoice> for ulag::backend::BackendChoice {
+    fn from(c: BackendChoice) -> Self {
+        match c {
+            BackendChoice::Auto => Self::Auto,
+            BackendChoice::Cpu => Self::Cpu,
+            BackendChoice::Gpu => Self::Gpu,
         }
     }
 }
 
-/// Open the backend `choice` asks for. `auto` takes a hardware GPU adapter when wgpu finds
-/// one, else the CPU backend; software adapters (e.g. Mesa's lavapipe) are used only when
-/// `gpu` is asked for.
+/// Open the backend `--backend` asks for, saying on stderr why `auto` passed over a
+/// software adapter.
 pub fn open_backend(choice: BackendChoice) -> Result<OpenBackend> {
-    match choice {
-        BackendChoice::Cpu => Ok(OpenBackend::cpu()),
-        BackendChoice::Gpu => match GpuBackend::new()? {
-            Some(g) => Ok(OpenBackend::gpu(g)),
-            None => bail!("--backend gpu: no wgpu adapter found (WGPU_BACKEND and WGPU_ADAPTER_NAME are honoured); install a GPU driver or Mesa's lavapipe (mesa-vulkan-drivers), or use --backend cpu"),
-        },
-        BackendChoice::Auto => match GpuBackend::new()? {
-            Some(g) if g.adapter().device_type != "Cpu" => Ok(OpenBackend::gpu(g)),
-            Some(g) => {
-                eprintln!("auto: only the software adapter {} was found; using the CPU backend (--backend gpu uses it)", g.adapter());
-                Ok(OpenBackend::cpu())
-            }
-            None => Ok(OpenBackend::cpu()),
-        },
+    let opened = ulag::backend::open_backend(choice.into())?;
+    if let Some(note) = &opened.note {
+        eprintln!("{note}");
     }
+    Ok(opened)
 }
 
-/// The most rayon threads `--threads` accepts.
-pub const MAX_THREADS: usize = 1024;
-
-/// A rayon pool of `threads` (default: all cores); `--threads` must lie in 1 ..= 1024.
+/// The rayon pool `--threads` asks for (default: all cores).
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    if let Some(n) = threads.filter(|n| !(1..=MAX_THREADS).contains(n)) {
-        bail!("--threads {n}: expected 1 ..= {MAX_THREADS} (leave --threads out to use all cores)");
-    }
-    Ok(rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
-        .build()?)
+    ulag::backend::thread_pool(threads).map_err(|e| match e {
+        ulag::Error::Threads(n) => anyhow::anyhow!(
+            "--threads {n}: expected 1 ..= {MAX_THREADS} (leave --threads out to use all cores)"
+        ),
+        e => e.into(),
+    })
 }
 
 /// The model of the configuration options and a rayon pool of `threads`.

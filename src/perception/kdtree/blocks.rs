@@ -224,7 +224,8 @@ impl Blocks {
                     &cands[..n]
                 }
             };
-            self.scan_block(&mut block, cands, &mut work);
+            // Without hints every lane starts at the radius: the nearest leaf first.
+            self.scan_block(&mut block, cands, hint.is_empty(), &mut work);
             block.answer(query, ids, &self.pts, max_d2, &mut out);
         }
         out
@@ -275,16 +276,41 @@ impl Blocks {
 
     /// Scan into `block` every leaf of `cands` for the halves of the block with a query
     /// whose own bound reaches it: the candidates must include every leaf whose
-    /// box-to-box bound from the block is within the block's bound. `work` has room for
-    /// two per leaf and one more.
+    /// box-to-box bound from the block is within the block's bound. With `nearest_first`
+    /// (lanes without hints), the candidate nearest the block's box is scanned before the
+    /// others are tested. `work` has room for two per leaf and one more.
     #[inline(always)]
-    fn scan_block(&self, block: &mut QueryBlock, cands: &[u32], work: &mut [(u32, u32)]) {
-        let n = cands.len();
+    fn scan_block(
+        &self,
+        block: &mut QueryBlock,
+        cands: &[u32],
+        nearest_first: bool,
+        work: &mut [(u32, u32)],
+    ) {
+        // The nearest candidate usually leaves tight bounds for the others.
+        let mut first = usize::MAX;
+        if nearest_first && !cands.is_empty() {
+            let mut best = f32::INFINITY;
+            for (i, &r) in cands.iter().enumerate() {
+                let (lo, hi) = self.leaf_boxes.get(r as usize);
+                let lb = box_lb(&block.lo, &block.hi, &lo, &hi);
+                if lb < best || i == 0 {
+                    (best, first) = (lb, i);
+                }
+            }
+            let r = cands[first] as usize;
+            let halves = block.reaches(&self.leaf_boxes.get(r));
+            for h in (0..HALVES).filter(|h| halves & (1 << h) != 0) {
+                block.scan_half(h, &self.leaves[r]);
+            }
+        }
         // Which halves each candidate is for, decided first (without a branch per
         // candidate), then the scans: (leaf, half), one slot to spare per candidate.
         let mut m = 0usize;
-        for i in 0..n {
-            let r = cands[i];
+        for (i, &r) in cands.iter().enumerate() {
+            if i == first {
+                continue;
+            }
             let halves = block.reaches(&self.leaf_boxes.get(r as usize));
             work[m] = (r, (halves & 1 == 0) as u32);
             m += (halves != 0) as usize;
@@ -295,6 +321,17 @@ impl Blocks {
             block.scan_half(h as usize, &self.leaves[r as usize]);
         }
     }
+}
+
+/// A lower bound of the squared distance between any point of box (`alo`, `ahi`) and any
+/// point of box (`blo`, `bhi`), in the scan's arithmetic (as [`Box8::lbs`]).
+#[inline(always)]
+fn box_lb(alo: &[f32; 3], ahi: &[f32; 3], blo: &[f32; 3], bhi: &[f32; 3]) -> f32 {
+    let s: [f32; 3] = std::array::from_fn(|k| {
+        let d = max(max(blo[k] - ahi[k], alo[k] - bhi[k]), 0.0);
+        d * d
+    });
+    s[0] + s[1] + s[2]
 }
 
 /// The lanes of `lbs` at most `bound`, as bits.
