@@ -1,15 +1,18 @@
 //! The CPU's exact nearest-neighbour search, block against block: the reference cloud is cut
 //! by k-d splits into leaves of [`LANES`] points (eight leaves to a group), the queries into
-//! k-d blocks of [`QLANES`], and a leaf is scanned for a block of queries — every query
-//! against every point, one query per SIMD lane — unless a lower bound of all its distances
-//! to the block exceeds what every query of the block already has. Points are world frame
-//! (m), distances squared (m²). Reference clouds have fewer than 2³¹ − 1 points (indices are
-//! signed lanes here; [`super::nearest_neighbours_kd`] sends larger ones to the definition).
+//! k-d blocks of [`QLANES`] (two halves of eight lanes), and a leaf is scanned for a half of
+//! a block — every query of the half against every point, one query per SIMD lane — unless
+//! a lower bound of all its distances to each query exceeds what that query already has.
+//! The candidate leaves of a block (those within its bound of its box) can be kept from one
+//! search to the next ([`Kept`]). Points are world frame (m), distances squared (m²).
+//! Reference clouds have fewer than 2³¹ − 1 points (indices are signed lanes here;
+//! [`super::nearest_neighbours_kd`] sends larger ones to the definition).
 //!
 //! Exactness: a scanned pair's distance is [`super::dist2`]'s f32 arithmetic, the tie rule
-//! is the definition's (lowest index), and a leaf is skipped only when its box-to-box bound,
-//! computed in the same f32 operations in the same order, exceeds the block's bound:
-//! rounding is monotone, so the computed bound never exceeds a computed distance.
+//! is the definition's (lowest index), and a leaf is left out only when a box-to-box or
+//! point-to-box bound, computed in the same f32 operations in the same order, exceeds the
+//! bound it is tested against: rounding is monotone, so the computed bound never exceeds a
+//! computed distance.
 
 // Lane loops index several arrays by the same lane: written as index loops so that they
 // vectorise.
