@@ -62,8 +62,7 @@ impl Box8 {
         let mut s = [[0.0f32; 8]; 3];
         for k in 0..3 {
             for i in 0..8 {
-                let d = max(max(self.lo[k][i] - qhi[k], qlo[k] - self.hi[k][i]), 0.0);
-                s[k][i] = d * d;
+                s[k][i] = gap2(self.lo[k][i], self.hi[k][i], qlo[k], qhi[k]);
             }
         }
         std::array::from_fn(|i| s[0][i] + s[1][i] + s[2][i])
@@ -131,9 +130,7 @@ pub(super) struct Blocks {
 
 impl Blocks {
     pub(super) fn new(pts: &[[f32; 3]]) -> Self {
-        let mut idx: Vec<u32> = (0..pts.len() as u32).collect();
-        let mut runs = Vec::with_capacity(pts.len().div_ceil(LANES));
-        split(pts, &mut idx, LANES, 0, &mut runs);
+        let (idx, runs) = kd_runs(pts, LANES);
         let leaves: Vec<Leaf> = runs
             .iter()
             .map(|r| {
@@ -210,7 +207,8 @@ impl Blocks {
         let (query, max_d2, hint, order) = (job.query, job.max_d2, job.hint, job.order);
         let mut out = vec![NO_MATCH; query.len()];
         debug_assert!(order.fits(query.len()), "a query order of other queries");
-        let mut cands = vec![0u32; self.leaves.len() + 8];
+        // Candidates of searches without kept lists (room for every leaf and eight more).
+        let mut cands = Vec::new();
         let mut work = vec![(0u32, 0u32); 2 * self.leaves.len() + 1];
         for (b, (ids, &used)) in order.blocks.iter().zip(&order.used).enumerate() {
             let mut block = QueryBlock::new(query, ids, used as usize);
@@ -223,6 +221,7 @@ impl Blocks {
                     &k.leaves
                 }
                 None => {
+                    cands.resize(self.leaves.len() + 8, 0);
                     let n = self.within_reach(&block.lo, &block.hi, bound, &mut cands).0;
                     &cands[..n]
                 }
@@ -296,7 +295,7 @@ impl Blocks {
             let mut best = f32::INFINITY;
             for (i, &r) in cands.iter().enumerate() {
                 let (lo, hi) = self.leaf_boxes.get(r as usize);
-                let lb = box_lb(&block.lo, &block.hi, &lo, &hi);
+                let lb = box_lb(&lo, &hi, &block.lo, &block.hi);
                 if lb < best || i == 0 {
                     (best, first) = (lb, i);
                 }
@@ -326,14 +325,19 @@ impl Blocks {
     }
 }
 
-/// A lower bound of the squared distance between any point of box (`alo`, `ahi`) and any
-/// point of box (`blo`, `bhi`), in the scan's arithmetic (as [`Box8::lbs`]).
+/// The squared gap along one axis between the intervals [`lo`, `hi`] and [`qlo`, `qhi`]
+/// (zero where they overlap), in the scan's arithmetic: every bound of the search sums
+/// three of these, a point being an interval of one value.
 #[inline(always)]
-fn box_lb(alo: &[f32; 3], ahi: &[f32; 3], blo: &[f32; 3], bhi: &[f32; 3]) -> f32 {
-    let s: [f32; 3] = std::array::from_fn(|k| {
-        let d = max(max(blo[k] - ahi[k], alo[k] - bhi[k]), 0.0);
-        d * d
-    });
+fn gap2(lo: f32, hi: f32, qlo: f32, qhi: f32) -> f32 {
+    let d = max(max(lo - qhi, qlo - hi), 0.0);
+    d * d
+}
+
+/// [`Box8::lbs`] for one box (`lo`, `hi`) against the box (`qlo`, `qhi`).
+#[inline(always)]
+fn box_lb(lo: &[f32; 3], hi: &[f32; 3], qlo: &[f32; 3], qhi: &[f32; 3]) -> f32 {
+    let s: [f32; 3] = std::array::from_fn(|k| gap2(lo[k], hi[k], qlo[k], qhi[k]));
     s[0] + s[1] + s[2]
 }
 
@@ -368,9 +372,7 @@ pub(super) struct QueryOrder {
 
 impl QueryOrder {
     pub(super) fn new(query: &[[f32; 3]]) -> Self {
-        let mut idx: Vec<u32> = (0..query.len() as u32).collect();
-        let mut runs = Vec::with_capacity(query.len().div_ceil(QLANES));
-        split(query, &mut idx, QLANES, 0, &mut runs);
+        let (idx, runs) = kd_runs(query, QLANES);
         let blocks = runs
             .iter()
             .map(|r| {
@@ -395,6 +397,15 @@ impl QueryOrder {
     pub(super) fn len(&self) -> usize {
         self.blocks.len()
     }
+}
+
+/// The indices of `pts` in k-d order and its runs of at most `unit` (the cells of
+/// [`split`]).
+fn kd_runs(pts: &[[f32; 3]], unit: usize) -> (Vec<u32>, Vec<std::ops::Range<usize>>) {
+    let mut idx: Vec<u32> = (0..pts.len() as u32).collect();
+    let mut runs = Vec::with_capacity(pts.len().div_ceil(unit));
+    split(pts, &mut idx, unit, 0, &mut runs);
+    (idx, runs)
 }
 
 /// Cut `idx` (indices into `pts`, starting at position `at` of the whole) into runs of at
@@ -638,8 +649,7 @@ impl QueryBlock {
             for k in 0..3 {
                 for l in 0..HALF {
                     let q = self.c[h][k][l];
-                    let d = max(max(lo[k] - q, q - hi[k]), 0.0);
-                    s[k][l] = d * d;
+                    s[k][l] = gap2(lo[k], hi[k], q, q);
                 }
             }
             let mut any = false;

@@ -256,8 +256,8 @@ impl OverPoints for KdGpuLayout {
 
 /// Search state that one set of queries carries from one search of a reference cloud to
 /// the next (ICP: a registration's moving source against its fixed target, iteration after
-/// iteration): the search structure of the reference, and each query's last match, where
-/// the next search starts. Opaque: only the CPU search writes it, and it is trusted only
+/// iteration): the search structure of the reference, each query's last match (where the
+/// next search starts), the queries' blocks and each block's kept candidate leaves. Opaque: only the CPU search writes it, and it is trusted only
 /// for the exact points it was made on (compared point for point), so the answer never
 /// depends on it; `NnHints::default()` knows nothing.
 #[derive(Clone, Default)]
