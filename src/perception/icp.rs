@@ -92,15 +92,9 @@ pub fn rigid_solve(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4
     if dst.len() != src.len() {
         return None;
     }
-    solve_pairs(src.len(), |i| (src[i].into(), dst[i].into()))
-}
-
-/// [`rigid_solve`] of the `n` pairs `pair(0) .. pair(n − 1)` (source, destination; m).
-fn solve_pairs(n: usize, pair: impl Fn(usize) -> ([f64; 3], [f64; 3])) -> Option<Matrix4<f64>> {
     let mut pairs = Pairs::default();
-    for i in 0..n {
-        let (p, q) = pair(i);
-        pairs.push(p, q);
+    for (p, q) in src.iter().zip(dst) {
+        pairs.push((*p).into(), (*q).into());
     }
     pairs.solve()
 }
@@ -418,21 +412,17 @@ pub fn register_batch(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Res
 
 fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<()> {
     loop {
-        let (active, mut jobs): (Vec<usize>, Vec<NnJob<'_>>) = problems
+        let mut jobs: Vec<NnJob<'_>> = problems
             .iter_mut()
-            .enumerate()
-            .filter(|(_, p)| !p.done())
-            .map(|(i, p)| {
-                let job = NnJob {
-                    query: &p.moved,
-                    reference: &p.target,
-                    max_d2: (p.params.max_dist * p.params.max_dist) as f32,
-                    hints: Some(&mut p.hints),
-                };
-                (i, job)
+            .filter(|p| !p.done())
+            .map(|p| NnJob {
+                query: &p.moved,
+                reference: &p.target,
+                max_d2: (p.params.max_dist * p.params.max_dist) as f32,
+                hints: Some(&mut p.hints),
             })
-            .unzip();
-        if active.is_empty() {
+            .collect();
+        if jobs.is_empty() {
             drop(jobs);
             // The targets' search structures serve no other registration.
             for p in problems.iter_mut() {
@@ -444,19 +434,13 @@ fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<
         }
         let nn = backend.nearest_neighbours(&mut jobs)?;
         drop(jobs);
-        // Each registration advances on its own (in parallel: they share nothing).
-        let mut by_problem: Vec<Option<Vec<(u32, f32)>>> = vec![None; problems.len()];
-        for (&i, nn) in active.iter().zip(nn) {
-            by_problem[i] = Some(nn);
-        }
-        problems
+        // Each registration advances on its own (in parallel: they share nothing); the
+        // active ones are those the jobs were made for, in the same order.
+        let mut active: Vec<&mut IcpProblem> = problems.iter_mut().filter(|p| !p.done()).collect();
+        active
             .par_iter_mut()
-            .zip(by_problem.par_iter_mut())
-            .for_each(|(p, nn)| {
-                if let Some(nn) = nn.take() {
-                    p.advance(&nn);
-                }
-            });
+            .zip(nn.par_iter())
+            .for_each(|(p, nn)| p.advance(nn));
     }
 }
 
