@@ -88,8 +88,8 @@ pub enum Error {
     #[error("{context}: {message}")]
     Run { context: String, message: String },
 
-    /// A thread count outside 1 ..= 1024.
-    #[error("{0} threads: expected 1 ..= 1024 (leave the count out to use one per core)")]
+    /// A thread count outside 1 ..= [`crate::backend::MAX_THREADS`].
+    #[error("{0} threads: expected 1 ..= {max} (leave the count out to use one per core)", max = crate::backend::MAX_THREADS)]
     Threads(usize),
 
     /// A backend (CPU or GPU) failed to run a stage.

@@ -62,7 +62,8 @@ fn model(
     Ok(model)
 }
 
-/// A library error about an argument (`threads`, `backend`) as a Python `ValueError`.
+/// A library error about an argument (`threads`, `backend`, a mode name) as a Python
+/// `ValueError`.
 fn value_error(e: ulag::Error) -> PyErr {
     pyo3::exceptions::PyValueError::new_err(e.to_string())
 }
@@ -206,6 +207,14 @@ fn run_episode(
     done.map_err(|e| to_py(py, e, &raised))
 }
 
+/// Refuse (`ValueError`, the library's reason) a name a retargeter cannot run under.
+#[pyfunction]
+fn check_mode_name(name: &str) -> PyResult<()> {
+    ulag::retarget::CustomName::new(name)
+        .map(|_| ())
+        .map_err(value_error)
+}
+
 /// The names of the built-in modes, in the paper's order.
 #[pyfunction]
 fn builtin_modes() -> Vec<&'static str> {
@@ -231,6 +240,7 @@ fn _ulag(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_grid, m)?)?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(check_mode_name, m)?)?;
     m.add_function(wrap_pyfunction!(paper_grid, m)?)?;
     m.add_function(wrap_pyfunction!(default_batch_size, m)?)?;
     Ok(())

@@ -238,12 +238,9 @@ def run_episode(mode, shift_cm, lag_ms, seed, seed_base=0, config=None, retarget
 
     ``mode`` is a built-in mode, or the name to run ``retargeter`` under.
     """
-    # As the library compares names: ASCII letters in either case.
-    if retargeter is not None and str(mode).isascii() and str(mode).lower() in BUILTIN_MODES:
-        raise ValueError(
-            f"mode {mode!r} is the name of the built-in mode {str(mode).lower()!r}; "
-            "give the retargeter a name of its own"
-        )
+    if retargeter is not None:
+        # The library's rules for a custom mode's name (not a built-in one, in any case).
+        _ulag.check_mode_name(str(mode))
     with tempfile.TemporaryDirectory(prefix="ulag-episode-") as tmp:
         record_csv = os.path.join(tmp, "episode.csv")
         trace_csv = os.path.join(tmp, "trace.csv")

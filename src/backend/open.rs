@@ -4,11 +4,11 @@
 use super::{Backend, CpuBackend, GpuBackend};
 use crate::error::{Error, Result};
 
-/// Which backend runs the batched stages.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which backend runs the batched stages (also the values of `ulag --backend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum BackendChoice {
-    /// A hardware GPU when wgpu finds one, else the CPU; a software adapter (e.g. Mesa's
-    /// lavapipe) only when [`BackendChoice::Gpu`] is asked for.
+    /// A hardware GPU when wgpu finds one, else the CPU (a software adapter such as Mesa's
+    /// lavapipe only when `gpu` is asked for).
     Auto,
     Cpu,
     Gpu,

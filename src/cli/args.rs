@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::ValueEnum;
 
+pub use ulag::backend::BackendChoice;
 use ulag::backend::{OpenBackend, MAX_THREADS};
 use ulag::{Config, Model};
 
@@ -57,30 +58,10 @@ impl ConfigArgs {
     }
 }
 
-/// Which backend runs the batched stages (the flag's values; see
-/// [`ulag::backend::BackendChoice`]).
-#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
-pub enum BackendChoice {
-    /// A hardware GPU when wgpu finds one, else the CPU.
-    Auto,
-    Cpu,
-    Gpu,
-}
-
-impl From<BackendChoice> for ulag::backend::BackendChoice {
-    fn from(c: BackendChoice) -> Self {
-        match c {
-            BackendChoice::Auto => Self::Auto,
-            BackendChoice::Cpu => Self::Cpu,
-            BackendChoice::Gpu => Self::Gpu,
-        }
-    }
-}
-
 /// Open the backend `--backend` asks for, saying on stderr why `auto` passed over a
 /// software adapter.
 pub fn open_backend(choice: BackendChoice) -> Result<OpenBackend> {
-    let opened = ulag::backend::open_backend(choice.into())?;
+    let opened = ulag::backend::open_backend(choice)?;
     if let Some(note) = &opened.note {
         eprintln!("{note}");
     }
