@@ -697,3 +697,124 @@ impl QueryBlock {
         self.tie[h] = tie;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The portable build of the search (what a CPU without AVX2 runs; `search` takes the
+    /// AVX2 build where it can) against the definition, with hints and kept candidates
+    /// carried over moving queries.
+    #[test]
+    fn the_portable_search_gives_the_definitions_answer() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut unit = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        for trial in 0..20 {
+            // Coarse quanta in odd trials make ties common.
+            let quantum = if trial % 2 == 1 { 300.0 } else { 1e6 };
+            let mut pt = || -> [f32; 3] {
+                std::array::from_fn(|_| (unit() * 0.04 * quantum).round() / quantum)
+            };
+            let reference: Vec<[f32; 3]> = (0..50 + 37 * trial).map(|_| pt()).collect();
+            let mut query: Vec<[f32; 3]> = (0..20 + 29 * trial).map(|_| pt()).collect();
+            let blocks = Blocks::new(&reference);
+            let order = QueryOrder::new(&query);
+            let mut kept = vec![Kept::default(); order.len()];
+            let max_d2 = [1e-4f32, 9e-4, f32::INFINITY][trial % 3];
+            // Exact hints first, so that the first kept lists are made for tight bounds.
+            let mut hint: Vec<u32> =
+                super::super::nearest_neighbours_ref(&query, &reference, max_d2)
+                    .iter()
+                    .map(|m| m.0)
+                    .collect();
+            for step in 0..5 {
+                let want = super::super::nearest_neighbours_ref(&query, &reference, max_d2);
+                let mut job = Job {
+                    query: &query,
+                    max_d2,
+                    hint: &hint,
+                    order: &order,
+                    kept: &mut kept,
+                };
+                let got = blocks.search_any(&mut job);
+                assert_eq!(got, want, "trial {trial}, step {step}");
+                let mut none = Job {
+                    query: &query,
+                    max_d2,
+                    hint: &[],
+                    order: &order,
+                    kept: &mut [],
+                };
+                assert_eq!(
+                    blocks.search_any(&mut none),
+                    want,
+                    "trial {trial}, no state"
+                );
+                hint = got.iter().map(|m| m.0).collect();
+                if step == 0 {
+                    // Other queries' matches: loose starting bounds, beyond what the kept
+                    // lists were made for, while the blocks stay where they were.
+                    hint.rotate_left(1);
+                }
+                let jump = [0.0f32, 2e-3, 1e-5, 1e-4][step % 4];
+                for q in query.iter_mut() {
+                    for v in q.iter_mut() {
+                        *v += jump * unit();
+                    }
+                }
+            }
+        }
+    }
+
+    /// A block of 16 queries on a segment (x in [0, 1]: its kept box is widened by 0.1),
+    /// each with a reference point 1 below it (A, its match) and 1.15 above (B); the k-d cut
+    /// puts A and B in leaves of their own. A kept list made there holds A's leaves only.
+    /// Moving the queries 0.09 up (inside the kept box) makes B nearest, with starting
+    /// bounds beyond what the list was made for; moving them 0.2 up (outside the box) with
+    /// tight starting bounds does too. Either must renew the list.
+    #[test]
+    fn kept_lists_are_renewed_where_they_may_miss_a_leaf() {
+        let xs: Vec<f32> = (0..16).map(|i| i as f32 / 15.0).collect();
+        let reference: Vec<[f32; 3]> = xs
+            .iter()
+            .map(|&x| [x, -1.0, 0.0])
+            .chain(xs.iter().map(|&x| [x, 1.15, 0.0]))
+            .collect();
+        let blocks = Blocks::new(&reference);
+        let at = |y: f32| -> Vec<[f32; 3]> { xs.iter().map(|&x| [x, y, 0.0]).collect() };
+        let b_side: Vec<u32> = (16..32).collect();
+        for (dy, hint_after) in [(0.09f32, None), (0.2, Some(&b_side))] {
+            let query = at(0.0);
+            let order = QueryOrder::new(&query);
+            assert_eq!(order.len(), 1);
+            let mut kept = vec![Kept::default(); 1];
+            let a_side: Vec<u32> = (0..16).collect();
+            let search = |q: &[[f32; 3]], hint: &[u32], kept: &mut [Kept]| {
+                let mut job = Job {
+                    query: q,
+                    max_d2: f32::INFINITY,
+                    hint,
+                    order: &order,
+                    kept,
+                };
+                blocks.search_any(&mut job)
+            };
+            let first = search(&query, &a_side, &mut kept);
+            assert!(first.iter().map(|m| m.0).eq(0..16), "A is nearest at first");
+            let moved = at(dy);
+            let hint = hint_after.unwrap_or(&a_side);
+            let got = search(&moved, hint, &mut kept);
+            let want = super::super::nearest_neighbours_ref(&moved, &reference, f32::INFINITY);
+            assert!(
+                want.iter().map(|m| m.0).eq(16..32),
+                "B is nearest after {dy}"
+            );
+            assert_eq!(got, want, "moved {dy}");
+        }
+    }
+}
