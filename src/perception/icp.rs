@@ -20,7 +20,7 @@ use serde::Serialize;
 
 use crate::backend::{Backend, NnJob};
 use crate::error::Result;
-use crate::perception::kdtree::{NnHints, NO_MATCH};
+use crate::perception::kdtree::NnHints;
 
 /// ICP parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,12 +109,6 @@ struct Pairs {
 }
 
 impl Pairs {
-    fn clear(&mut self) {
-        self.pq.clear();
-        self.sum_p = [0.0; 4];
-        self.sum_q = [0.0; 4];
-    }
-
     #[inline]
     fn push(&mut self, p: [f64; 3], q: [f64; 3]) {
         let (p, q) = ([p[0], p[1], p[2], 0.0], [q[0], q[1], q[2], 0.0]);
@@ -123,6 +117,68 @@ impl Pairs {
             self.sum_q[k] += q[k];
         }
         self.pq.push((p, q));
+    }
+
+    /// These pairs become the correspondences `nn` of `source` (index, squared distance;
+    /// [`crate::perception::kdtree::NO_MATCH`] or beyond `max2` m²: none) into `target`, in source order; returns the
+    /// sum of their squared distances (m², summed in source order).
+    fn collect(
+        &mut self,
+        source: &[[f32; 3]],
+        target: &[[f32; 3]],
+        nn: &[(u32, f32)],
+        max2: f32,
+    ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.collect_avx2(source, target, nn, max2) };
+        }
+        self.collect_any(source, target, nn, max2)
+    }
+
+    /// [`Self::collect_any`] compiled for AVX2 (the same operations in the same order).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn collect_avx2(
+        &mut self,
+        source: &[[f32; 3]],
+        target: &[[f32; 3]],
+        nn: &[(u32, f32)],
+        max2: f32,
+    ) -> f64 {
+        self.collect_any(source, target, nn, max2)
+    }
+
+    /// [`Self::collect`], its running sums kept in locals (registers) rather than in `self`.
+    #[inline(always)]
+    fn collect_any(
+        &mut self,
+        source: &[[f32; 3]],
+        target: &[[f32; 3]],
+        nn: &[(u32, f32)],
+        max2: f32,
+    ) -> f64 {
+        self.pq.clear();
+        self.pq.reserve(nn.len());
+        let (mut sum_p, mut sum_q, mut sum2) = ([0.0f64; 4], [0.0f64; 4], 0.0f64);
+        for (s, &(j, d2)) in source.iter().zip(nn) {
+            let Some(t) = target.get(j as usize) else {
+                continue;
+            };
+            if d2 <= max2 {
+                let p = [s[0] as f64, s[1] as f64, s[2] as f64, 0.0];
+                let q = [t[0] as f64, t[1] as f64, t[2] as f64, 0.0];
+                for k in 0..4 {
+                    sum_p[k] += p[k];
+                    sum_q[k] += q[k];
+                }
+                sum2 += d2 as f64;
+                self.pq.push((p, q));
+            }
+        }
+        (self.sum_p, self.sum_q) = (sum_p, sum_q);
+        sum2
     }
 
     /// Σ a·bᵀ and Σ a·aᵀ of the centred pairs (a = p − p̄, b = q − q̄), summed in pair order
@@ -315,16 +371,8 @@ impl IcpProblem {
     fn advance(&mut self, nn: &[(u32, f32)]) {
         let max2 = (self.params.max_dist * self.params.max_dist) as f32;
         // The correspondences, in source order.
-        let f64s = |p: [f32; 3]| p.map(|v| v as f64);
         let mut pairs = std::mem::take(&mut self.pairs);
-        pairs.clear();
-        let mut sum2 = 0.0f64;
-        for (i, &(j, d2)) in nn.iter().enumerate() {
-            if j != NO_MATCH.0 && d2 <= max2 {
-                pairs.push(f64s(self.source[i]), f64s(self.target[j as usize]));
-                sum2 += d2 as f64;
-            }
-        }
+        let sum2 = pairs.collect(&self.source, &self.target, nn, max2);
         let found = pairs.pq.len();
         let fitness = found as f64 / self.source.len() as f64;
         let rmse = if found == 0 {
