@@ -623,20 +623,36 @@ impl QueryBlock {
         max_d2: f32,
         out: &mut [(u32, f32)],
     ) {
-        let any_tie = self.tie.iter().flatten().fold(0, |a, &t| a | t) != 0;
-        for l in 0..QLANES {
-            let (h, m) = (l / HALF, l % HALF);
-            if self.used[h][m] == 0 {
-                continue;
+        // Each lane's answer, computed for every lane; lanes without a match (unused ones
+        // too) answer NO_MATCH.
+        let mut ans = [[NO_MATCH; HALF]; HALVES];
+        let mut any_tie = 0;
+        for h in 0..HALVES {
+            for m in 0..HALF {
+                let none = self.bj[h][m] == NONE;
+                ans[h][m] = (
+                    if none { NO_MATCH.0 } else { self.bj[h][m] as u32 },
+                    if none { NO_MATCH.1 } else { self.bd[h][m] },
+                );
+                any_tie |= self.tie[h][m] & self.used[h][m];
             }
-            let i = ids[l] as usize;
-            out[i] = if any_tie && self.tie[h][m] != 0 {
-                super::nearest_neighbours_ref(std::slice::from_ref(&query[i]), pts, max_d2)[0]
-            } else if self.bj[h][m] == NONE {
-                NO_MATCH
-            } else {
-                (self.bj[h][m] as u32, self.bd[h][m])
-            };
+        }
+        // Written last lane first: the padding lanes repeat the first lane's query, whose
+        // own answer is so written last; a lane not used answers NO_MATCH, its query's
+        // answer.
+        for l in (0..QLANES).rev() {
+            out[ids[l] as usize] = ans[l / HALF][l % HALF];
+        }
+        if any_tie != 0 {
+            for l in 0..QLANES {
+                let (h, m) = (l / HALF, l % HALF);
+                if self.used[h][m] != 0 && self.tie[h][m] != 0 {
+                    let i = ids[l] as usize;
+                    out[i] =
+                        super::nearest_neighbours_ref(std::slice::from_ref(&query[i]), pts, max_d2)
+                            [0];
+                }
+            }
         }
     }
 
