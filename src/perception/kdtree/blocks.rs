@@ -192,18 +192,21 @@ impl Blocks {
             // SAFETY: the CPU has AVX2 (checked just above).
             return unsafe { self.search_avx2(&mut job) };
         }
-        self.search_any(&mut job)
+        self.search_any::<false>(&mut job)
     }
 
-    /// [`Self::search_any`] compiled for AVX2 (eight f32 lanes per vector).
+    /// [`Self::search_any`] compiled for AVX2 (eight f32 lanes per vector), its blocks
+    /// gathered with AVX2's gathers.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn search_avx2(&self, job: &mut Job<'_>) -> Vec<(u32, f32)> {
-        self.search_any(job)
+        self.search_any::<true>(job)
     }
 
+    /// The search; with `AVX2` (only where the CPU has it) the blocks are gathered by
+    /// [`QueryBlock::gather_avx2`].
     #[inline(always)]
-    fn search_any(&self, job: &mut Job<'_>) -> Vec<(u32, f32)> {
+    fn search_any<const AVX2: bool>(&self, job: &mut Job<'_>) -> Vec<(u32, f32)> {
         let (query, max_d2, hint, order) = (job.query, job.max_d2, job.hint, job.order);
         let mut out = vec![NO_MATCH; query.len()];
         debug_assert!(order.fits(query.len()), "a query order of other queries");
@@ -211,8 +214,8 @@ impl Blocks {
         let mut cands = Vec::new();
         let mut work = vec![(0u32, 0u32); 2 * self.leaves.len() + 1];
         for (b, (ids, &used)) in order.blocks.iter().zip(&order.used).enumerate() {
-            let mut block = QueryBlock::new(query, ids, used as usize);
-            block.start(&self.pts, hint, ids, max_d2);
+            let mut block =
+                QueryBlock::gather::<AVX2>(query, ids, used as usize, &self.pts, hint, max_d2);
             let bound = block.bound();
             let cands: &[u32] = match job.kept.get_mut(b) {
                 Some(k) if k.covers(&block, bound) => &k.leaves,
@@ -579,6 +582,158 @@ impl QueryBlock {
         }
     }
 
+    /// [`Self::new`], then [`Self::start`]; with `AVX2` (only where the CPU has it) by
+    /// [`Self::gather_avx2`], which gives the same block.
+    #[inline(always)]
+    fn gather<const AVX2: bool>(
+        query: &[[f32; 3]],
+        ids: &[u32; QLANES],
+        n: usize,
+        pts: &[[f32; 3]],
+        hint: &[u32],
+        max_d2: f32,
+    ) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: `AVX2` is set only where the CPU has AVX2 (by the search compiled for
+            // it, which runs only there, and by a test that checks).
+            if let Some(b) = unsafe { Self::gather_avx2(query, ids, n, pts, hint, max_d2) } {
+                return b;
+            }
+        }
+        let mut block = Self::new(query, ids, n);
+        block.start(pts, hint, ids, max_d2);
+        block
+    }
+
+    /// [`Self::gather`] with AVX2's gathers: the same loads, the same arithmetic (so the
+    /// same bits), without a scalar pass per lane. `None` (the caller then builds the
+    /// block lane by lane) where an index is out of range or beyond the gathers' signed
+    /// offsets.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn gather_avx2(
+        query: &[[f32; 3]],
+        ids: &[u32; QLANES],
+        n: usize,
+        pts: &[[f32; 3]],
+        hint: &[u32],
+        max_d2: f32,
+    ) -> Option<Self> {
+        use std::arch::x86_64::*;
+        // Offsets are signed 32-bit floats: three per point.
+        let limit = (i32::MAX / 3) as usize;
+        if query.len() > limit
+            || pts.len() > limit
+            || !(hint.is_empty() || hint.len() >= query.len())
+        {
+            return None;
+        }
+        let len = _mm256_set1_epi32(query.len() as i32);
+        let id: [__m256i; HALVES] =
+            std::array::from_fn(|h| _mm256_loadu_si256(ids[h * HALF..].as_ptr().cast()));
+        for v in &id {
+            // 0 ≤ id < len, as signed (an id of 2^31 or more is negative).
+            let inside = _mm256_andnot_si256(
+                _mm256_cmpgt_epi32(_mm256_setzero_si256(), *v),
+                _mm256_cmpgt_epi32(len, *v),
+            );
+            if _mm256_movemask_ps(_mm256_castsi256_ps(inside)) != 0xff {
+                return None;
+            }
+        }
+        let three = |v: __m256i| _mm256_add_epi32(_mm256_add_epi32(v, v), v);
+        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let abs = _mm256_castsi256_ps(_mm256_set1_epi32(i32::MAX));
+        let inf = _mm256_set1_ps(f32::INFINITY);
+        let nv = _mm256_set1_epi32(n.min(QLANES) as i32);
+        let mut block = Self {
+            c: [[[0.0; HALF]; 3]; HALVES],
+            lo: [f32::INFINITY; 3],
+            hi: [f32::NEG_INFINITY; 3],
+            used: [[0; HALF]; HALVES],
+            bd: [[-1.0; HALF]; HALVES],
+            bj: [[NONE; HALF]; HALVES],
+            tie: [[0; HALF]; HALVES],
+        };
+        let (mut lo, mut hi) = ([inf; 3], [_mm256_set1_ps(f32::NEG_INFINITY); 3]);
+        let qbase = query.as_ptr().cast::<f32>();
+        let pbase = pts.as_ptr().cast::<f32>();
+        let plen = _mm256_set1_epi32(pts.len() as i32);
+        let radius = _mm256_set1_ps(max_d2);
+        for h in 0..HALVES {
+            let off = three(id[h]);
+            // SAFETY: every id is below query.len() (checked above), so each offset
+            // (3 · id + k, k < 3, below 2^31) reads inside `query`.
+            let c: [__m256; 3] = [
+                _mm256_i32gather_ps::<4>(qbase, off),
+                _mm256_i32gather_ps::<4>(qbase.add(1), off),
+                _mm256_i32gather_ps::<4>(qbase.add(2), off),
+            ];
+            let mut ok = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
+                nv,
+                _mm256_add_epi32(lane, _mm256_set1_epi32((h * HALF) as i32)),
+            ));
+            for v in &c {
+                ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(*v, abs), inf));
+            }
+            for k in 0..3 {
+                lo[k] = _mm256_min_ps(_mm256_blendv_ps(inf, c[k], ok), lo[k]);
+                hi[k] = _mm256_max_ps(
+                    _mm256_blendv_ps(_mm256_set1_ps(f32::NEG_INFINITY), c[k], ok),
+                    hi[k],
+                );
+                _mm256_storeu_ps(block.c[h][k].as_mut_ptr(), c[k]);
+            }
+            _mm256_storeu_ps(block.used[h].as_mut_ptr().cast(), ok);
+            // The hinted points (NaN where none: its distance never lowers the radius).
+            let nan = _mm256_set1_ps(f32::NAN);
+            let p: [__m256; 3] = if hint.is_empty() {
+                [nan; 3]
+            } else {
+                // SAFETY: hint.len() ≥ query.len() > every id (checked above).
+                let j = _mm256_i32gather_epi32::<4>(hint.as_ptr().cast(), id[h]);
+                // 0 ≤ j < pts.len() (as signed: indices of 2^31 and more are negative).
+                let valid = _mm256_castsi256_ps(_mm256_andnot_si256(
+                    _mm256_cmpgt_epi32(_mm256_setzero_si256(), j),
+                    _mm256_cmpgt_epi32(plen, j),
+                ));
+                let off = three(j);
+                // SAFETY: only the lanes of `valid` are read: 3 · j + k < 3 · pts.len().
+                std::array::from_fn(|k| {
+                    _mm256_mask_i32gather_ps::<4>(nan, pbase.add(k), off, valid)
+                })
+            };
+            // `super::dist2`'s arithmetic, as `start`.
+            let d: [__m256; 3] = std::array::from_fn(|k| _mm256_sub_ps(p[k], c[k]));
+            let d2 = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(d[0], d[0]), _mm256_mul_ps(d[1], d[1])),
+                _mm256_mul_ps(d[2], d[2]),
+            );
+            let d = _mm256_blendv_ps(radius, d2, _mm256_cmp_ps::<_CMP_LT_OQ>(d2, radius));
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(d, inf);
+            let up = _mm256_castsi256_ps(_mm256_sub_epi32(
+                _mm256_castps_si256(d),
+                _mm256_castps_si256(finite),
+            ));
+            let bd = _mm256_blendv_ps(_mm256_set1_ps(-1.0), up, ok);
+            _mm256_storeu_ps(block.bd[h].as_mut_ptr(), bd);
+        }
+        let mut l = [0.0f32; HALF];
+        let mut u = [0.0f32; HALF];
+        for k in 0..3 {
+            _mm256_storeu_ps(l.as_mut_ptr(), lo[k]);
+            _mm256_storeu_ps(u.as_mut_ptr(), hi[k]);
+            block.lo[k] = l
+                .iter()
+                .fold(f32::INFINITY, |a, &x| if x < a { x } else { a });
+            block.hi[k] = u
+                .iter()
+                .fold(f32::NEG_INFINITY, |a, &x| if x > a { x } else { a });
+        }
+        Some(block)
+    }
+
     /// Start each used lane just above the search radius, or just above its hint's
     /// distance where the hint names a point within it (that point is then taken when its
     /// leaf is scanned, unless a nearer one was). `max_d2` is at least zero (not NaN).
@@ -631,7 +786,11 @@ impl QueryBlock {
             for m in 0..HALF {
                 let none = self.bj[h][m] == NONE;
                 ans[h][m] = (
-                    if none { NO_MATCH.0 } else { self.bj[h][m] as u32 },
+                    if none {
+                        NO_MATCH.0
+                    } else {
+                        self.bj[h][m] as u32
+                    },
                     if none { NO_MATCH.1 } else { self.bd[h][m] },
                 );
                 any_tie |= self.tie[h][m] & self.used[h][m];
@@ -757,7 +916,7 @@ mod tests {
                     order: &order,
                     kept: &mut kept,
                 };
-                let got = blocks.search_any(&mut job);
+                let got = blocks.search_any::<false>(&mut job);
                 assert_eq!(got, want, "trial {trial}, step {step}");
                 let mut none = Job {
                     query: &query,
@@ -767,7 +926,7 @@ mod tests {
                     kept: &mut [],
                 };
                 assert_eq!(
-                    blocks.search_any(&mut none),
+                    blocks.search_any::<false>(&mut none),
                     want,
                     "trial {trial}, no state"
                 );
@@ -785,6 +944,55 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The AVX2 gather of a block ([`QueryBlock::gather_avx2`]) makes the same block, bit
+    /// for bit, as the portable one: partial blocks, queries that are not finite, hints
+    /// absent, out of range or no match, radii from zero to +∞.
+    #[test]
+    fn the_avx2_gather_makes_the_portable_block() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let bits = |b: &QueryBlock| -> Vec<u32> {
+                let f = b.c.iter().flatten().flatten().chain(&b.lo).chain(&b.hi);
+                let f = f.chain(b.bd.iter().flatten()).map(|v| v.to_bits());
+                let i = b.used.iter().chain(&b.bj).chain(&b.tie).flatten();
+                f.chain(i.map(|&v| v as u32)).collect()
+            };
+            let pts: Vec<[f32; 3]> = (0..40)
+                .map(|i| {
+                    [
+                        i as f32 * 0.01,
+                        (i % 7) as f32 * -0.02,
+                        0.5 / (1 + i) as f32,
+                    ]
+                })
+                .collect();
+            let mut query = pts.clone();
+            query[3] = [f32::NAN, 0.0, 0.0];
+            query[5] = [0.0, f32::INFINITY, 0.0];
+            let hints: [Vec<u32>; 4] = [
+                vec![],
+                (0..40).map(|i| (i * 7) % 40).collect(),
+                (0..40)
+                    .map(|i| [u32::MAX, 39, 40, 1 << 31][i as usize % 4])
+                    .collect(),
+                vec![1, 2, 3],
+            ];
+            for n in [1usize, 7, 8, 9, 16] {
+                let ids: [u32; QLANES] =
+                    std::array::from_fn(|l| if l < n { (l * 2 + 1) as u32 } else { 1 });
+                for hint in &hints {
+                    for max_d2 in [0.0f32, 1e-4, 0.02, f32::INFINITY] {
+                        let a = QueryBlock::gather::<false>(&query, &ids, n, &pts, hint, max_d2);
+                        let b = QueryBlock::gather::<true>(&query, &ids, n, &pts, hint, max_d2);
+                        assert_eq!(bits(&a), bits(&b), "n {n}, hint {hint:?}, radius {max_d2}");
+                    }
+                }
+            }
+            return;
+        }
+        println!("skipped: this CPU has no AVX2");
     }
 
     /// A block of 16 queries on a segment (x in [0, 1]: its kept box is widened by 0.1),
@@ -818,7 +1026,7 @@ mod tests {
                     order: &order,
                     kept,
                 };
-                blocks.search_any(&mut job)
+                blocks.search_any::<false>(&mut job)
             };
             let first = search(&query, &a_side, &mut kept);
             assert!(first.iter().map(|m| m.0).eq(0..16), "A is nearest at first");
