@@ -107,6 +107,17 @@ fn max(a: f32, b: f32) -> f32 {
     }
 }
 
+/// The smaller of two values (the second where they are unordered): a plain compare that
+/// vectorises.
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
 /// The arguments of one [`Blocks::search`].
 struct Job<'a> {
     query: &'a [[f32; 3]],
@@ -330,7 +341,8 @@ impl Blocks {
 
 /// The squared gap along one axis between the intervals [`lo`, `hi`] and [`qlo`, `qhi`]
 /// (zero where they overlap), in the scan's arithmetic: every bound of the search sums
-/// three of these, a point being an interval of one value.
+/// three of these, a point being an interval of one value ([`QueryBlock::reaches`] computes
+/// the same value for a point by clamping it into [`lo`, `hi`]).
 #[inline(always)]
 fn gap2(lo: f32, hi: f32, qlo: f32, qhi: f32) -> f32 {
     let d = max(max(lo - qhi, qlo - hi), 0.0);
@@ -823,8 +835,11 @@ impl QueryBlock {
             let mut s = [[0.0f32; HALF]; 3];
             for k in 0..3 {
                 for l in 0..HALF {
+                    // `gap2(lo, hi, q, q)`: the same value, as the gap to q clamped into
+                    // [lo, hi] (one operation fewer).
                     let q = self.c[h][k][l];
-                    s[k][l] = gap2(lo[k], hi[k], q, q);
+                    let d = q - min(max(q, lo[k]), hi[k]);
+                    s[k][l] = d * d;
                 }
             }
             let mut any = false;
