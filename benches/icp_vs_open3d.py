@@ -17,6 +17,11 @@ time the registration alone, k-d tree build included, after the files are read; 
 same criteria: max correspondence distance 3 cm, at most 30 iterations, stop when |Δfitness|
 and |Δinlier_rmse| are both below 1e-6. Open3D does not report its iteration count; it is
 found as the smallest cap whose transform equals the uncapped one bit for bit.
+
+On a shared machine the load changes from second to second, so each dump is timed in
+--rounds rounds, the three runs (Open3D one thread, ulag, Open3D default threads) taking
+turns within a round; a ratio is taken within each round, and the median of the rounds' is
+reported, with the ratio of the fastest reps of all rounds.
 """
 
 import argparse
@@ -96,6 +101,9 @@ def main():
     ap.add_argument("dirs", nargs="+", help="frame dumps of icp episodes (or, with --worker, SOURCE TARGET)")
     ap.add_argument("--ulag", default="target/release/ulag")
     ap.add_argument("--reps", type=int, default=50)
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="rounds per dump, each timing Open3D (one thread), ulag and Open3D "
+                         "(default threads) in turn; a ratio is taken within each round")
     ap.add_argument("--max-dist", type=float, default=0.03)
     ap.add_argument("--max-iter", type=int, default=30)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -104,24 +112,35 @@ def main():
         src, tgt = args.dirs
         print(json.dumps(open3d_worker(src, tgt, args.max_dist, args.max_iter, args.reps)))
         return
-    print(f"median ms per registration over {args.reps} reps; ratio = Open3D / ulag")
+    if args.rounds < 1 or args.reps < 1:
+        sys.exit("--rounds and --reps must be at least 1")
+    print(f"median ms per registration over {args.reps} reps, median of {args.rounds} rounds;"
+          " ratio = Open3D / ulag within a round, median of the rounds")
     print(f"{'dump':<22} {'points':>10} {'iters o3d/ulag':>14} {'|dfit|':>8} {'|drmse| m':>9}"
           f" {'o3d 1 thr':>9} {'o3d all':>8} {'ulag':>7} {'ratio 1 thr':>11} {'ratio all':>9}")
     r1, ra, m1, ma = [], [], [], []
+    med = statistics.median
     for d in args.dirs:
         src, tgt = pair(d)
-        o1 = open3d(args, src, tgt, 1)
-        u = ulag(args, src, tgt)
-        oa = open3d(args, src, tgt, None)
-        r1.append(o1["median_ms"] / u["median_ms"])
-        ra.append(oa["median_ms"] / u["median_ms"])
-        m1.append(o1["min_ms"] / u["min_ms"])
-        ma.append(oa["min_ms"] / u["min_ms"])
+        # The sides take turns, so that a change in the machine's load reaches both.
+        rounds = []
+        for _ in range(args.rounds):
+            o1 = open3d(args, src, tgt, 1)
+            u = ulag(args, src, tgt)
+            oa = open3d(args, src, tgt, None)
+            rounds.append((o1, u, oa))
+        o1, u, oa = rounds[0]
+        r1.append(med([a["median_ms"] / b["median_ms"] for a, b, _ in rounds]))
+        ra.append(med([c["median_ms"] / b["median_ms"] for _, b, c in rounds]))
+        fastest = [min(r[i]["min_ms"] for r in rounds) for i in range(3)]
+        m1.append(fastest[0] / fastest[1])
+        ma.append(fastest[2] / fastest[1])
+        times = [med([r[i]["median_ms"] for r in rounds]) for i in range(3)]
         pts = f"{u['points'][0]}x{u['points'][1]}"
         print(f"{os.path.basename(os.path.normpath(d)):<22} {pts:>10}"
               f" {str(o1['iterations']) + '/' + str(u['iterations']):>14}"
               f" {abs(o1['fitness'] - u['fitness']):>8.1e} {abs(o1['inlier_rmse'] - u['inlier_rmse']):>9.1e}"
-              f" {o1['median_ms']:>9.3f} {oa['median_ms']:>8.3f} {u['median_ms']:>7.3f}"
+              f" {times[0]:>9.3f} {times[2]:>8.3f} {times[1]:>7.3f}"
               f" {r1[-1]:>10.2f}x {ra[-1]:>8.2f}x")
     print(f"geometric mean ratio: {statistics.geometric_mean(r1):.2f}x (Open3D one thread), "
           f"{statistics.geometric_mean(ra):.2f}x (Open3D default threads, {os.cpu_count()} cores)")

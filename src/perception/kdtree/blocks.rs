@@ -877,7 +877,9 @@ impl QueryBlock {
                 let (dx, dy, dz) = (px - qx[l], py - qy[l], pz - qz[l]);
                 let d = dx * dx + dy * dy + dz * dz;
                 let lt = d < bd[l];
-                tie[l] |= -((d == bd[l]) as i32);
+                // `d == bd[l]`, compared as bits (an integer compare, which runs beside the
+                // float ones): the same, as `bd` is never NaN and `d` never −0.
+                tie[l] |= -((d.to_bits() == bd[l].to_bits()) as i32);
                 bd[l] = if lt { d } else { bd[l] };
                 bj[l] = if lt { j } else { bj[l] };
             }
