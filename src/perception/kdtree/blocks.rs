@@ -223,7 +223,7 @@ impl Blocks {
         debug_assert!(order.fits(query.len()), "a query order of other queries");
         // Candidates of searches without kept lists (room for every leaf and eight more).
         let mut cands = Vec::new();
-        let mut work = vec![(0u32, 0u32); 2 * self.leaves.len() + 1];
+        let mut work = vec![0u32; 2 * self.leaves.len()];
         for (b, (ids, &used)) in order.blocks.iter().zip(&order.used).enumerate() {
             let mut block =
                 QueryBlock::gather::<AVX2>(query, ids, used as usize, &self.pts, hint, max_d2);
@@ -294,14 +294,14 @@ impl Blocks {
     /// whose own bound reaches it: the candidates must include every leaf whose
     /// box-to-box bound from the block is within the block's bound. With `nearest_first`
     /// (lanes without hints), the candidate nearest the block's box is scanned before the
-    /// others are tested. `work` has room for two per leaf and one more.
+    /// others are tested. `work` has room for two lists of every leaf.
     #[inline(always)]
     fn scan_block(
         &self,
         block: &mut QueryBlock,
         cands: &[u32],
         nearest_first: bool,
-        work: &mut [(u32, u32)],
+        work: &mut [u32],
     ) {
         // The nearest candidate usually leaves tight bounds for the others.
         let mut first = usize::MAX;
@@ -317,25 +317,25 @@ impl Blocks {
             let r = cands[first] as usize;
             let halves = block.reaches(&self.leaf_boxes.get(r));
             for h in (0..HALVES).filter(|h| halves & (1 << h) != 0) {
-                block.scan_half(h, &self.leaves[r]);
+                block.scan_list(h, &self.leaves, &[r as u32]);
             }
         }
         // Which halves each candidate is for, decided first (without a branch per
-        // candidate), then the scans: (leaf, half), one slot to spare per candidate.
-        let mut m = 0usize;
+        // candidate) into a list per half; then each half's scans.
+        let (w0, w1) = work.split_at_mut(work.len() / 2);
+        let (mut n0, mut n1) = (0usize, 0usize);
         for (i, &r) in cands.iter().enumerate() {
             if i == first {
                 continue;
             }
             let halves = block.reaches(&self.leaf_boxes.get(r as usize));
-            work[m] = (r, (halves & 1 == 0) as u32);
-            m += (halves != 0) as usize;
-            work[m] = (r, 1);
-            m += (halves == 3) as usize;
+            w0[n0] = r;
+            n0 += (halves & 1) as usize;
+            w1[n1] = r;
+            n1 += (halves >> 1) as usize;
         }
-        for &(r, h) in &work[..m] {
-            block.scan_half(h as usize, &self.leaves[r as usize]);
-        }
+        block.scan_list(0, &self.leaves, &w0[..n0]);
+        block.scan_list(1, &self.leaves, &w1[..n1]);
     }
 }
 
@@ -864,24 +864,27 @@ impl QueryBlock {
         b.iter().fold(0.0f32, |a, &x| max(a, x))
     }
 
-    /// Every query of half `h` against every point of `leaf`.
+    /// Every query of half `h` against every point of the leaves `list` of `leaves`.
     #[inline(always)]
-    fn scan_half(&mut self, h: usize, leaf: &Leaf) {
+    fn scan_list(&mut self, h: usize, leaves: &[Leaf], list: &[u32]) {
         let [qx, qy, qz] = self.c[h];
         let mut bd = self.bd[h];
         let mut bj = self.bj[h];
         let mut tie = self.tie[h];
-        for s in 0..LANES {
-            let (px, py, pz, j) = (leaf.c[0][s], leaf.c[1][s], leaf.c[2][s], leaf.j[s]);
-            for l in 0..HALF {
-                let (dx, dy, dz) = (px - qx[l], py - qy[l], pz - qz[l]);
-                let d = dx * dx + dy * dy + dz * dz;
-                let lt = d < bd[l];
-                // `d == bd[l]`, compared as bits (an integer compare, which runs beside the
-                // float ones): the same, as `bd` is never NaN and `d` never −0.
-                tie[l] |= -((d.to_bits() == bd[l].to_bits()) as i32);
-                bd[l] = if lt { d } else { bd[l] };
-                bj[l] = if lt { j } else { bj[l] };
+        for &r in list {
+            let leaf = &leaves[r as usize];
+            for s in 0..LANES {
+                let (px, py, pz, j) = (leaf.c[0][s], leaf.c[1][s], leaf.c[2][s], leaf.j[s]);
+                for l in 0..HALF {
+                    let (dx, dy, dz) = (px - qx[l], py - qy[l], pz - qz[l]);
+                    let d = dx * dx + dy * dy + dz * dz;
+                    let lt = d < bd[l];
+                    // `d == bd[l]`, compared as bits (an integer compare, which runs beside
+                    // the float ones): the same, as `bd` is never NaN and `d` never −0.
+                    tie[l] |= -((d.to_bits() == bd[l].to_bits()) as i32);
+                    bd[l] = if lt { d } else { bd[l] };
+                    bj[l] = if lt { j } else { bj[l] };
+                }
             }
         }
         self.bd[h] = bd;
