@@ -700,7 +700,8 @@ impl QueryBlock {
             _mm256_storeu_ps(block.used[h].as_mut_ptr().cast(), ok);
             // The hinted points (NaN where none: its distance never lowers the radius).
             let nan = _mm256_set1_ps(f32::NAN);
-            let p: [__m256; 3] = if hint.is_empty() {
+            let p: [__m256; 3] = if hint.is_empty() || pts.is_empty() {
+                // No hint, or no point one could name (and no allocation to offset into).
                 [nan; 3]
             } else {
                 // SAFETY: hint.len() ≥ query.len() > every id (checked above).
@@ -711,7 +712,8 @@ impl QueryBlock {
                     _mm256_cmpgt_epi32(plen, j),
                 ));
                 let off = three(j);
-                // SAFETY: only the lanes of `valid` are read: 3 · j + k < 3 · pts.len().
+                // SAFETY: pts is not empty; only the lanes of `valid` are read:
+                // 3 · j + k < 3 · pts.len().
                 std::array::from_fn(|k| {
                     _mm256_mask_i32gather_ps::<4>(nan, pbase.add(k), off, valid)
                 })
@@ -1002,11 +1004,15 @@ mod tests {
             for n in [1usize, 7, 8, 9, 16] {
                 let ids: [u32; QLANES] =
                     std::array::from_fn(|l| if l < n { (l * 2 + 1) as u32 } else { 1 });
-                for hint in &hints {
-                    for max_d2 in [0.0f32, 1e-4, 0.02, f32::INFINITY] {
-                        let a = QueryBlock::gather::<false>(&query, &ids, n, &pts, hint, max_d2);
-                        let b = QueryBlock::gather::<true>(&query, &ids, n, &pts, hint, max_d2);
-                        assert_eq!(bits(&a), bits(&b), "n {n}, hint {hint:?}, radius {max_d2}");
+                // The reference points, and none (hints then name nothing).
+                for pts in [&pts[..], &[]] {
+                    for hint in &hints {
+                        for r in [0.0f32, 1e-4, 0.02, f32::INFINITY] {
+                            let a = QueryBlock::gather::<false>(&query, &ids, n, pts, hint, r);
+                            let b = QueryBlock::gather::<true>(&query, &ids, n, pts, hint, r);
+                            let what = format!("n {n}, {} points, hint {hint:?}", pts.len());
+                            assert_eq!(bits(&a), bits(&b), "{what}, radius {r}");
+                        }
                     }
                 }
             }
