@@ -120,8 +120,9 @@ impl Pairs {
     }
 
     /// These pairs become the correspondences `nn` of `source` (index, squared distance;
-    /// [`crate::perception::kdtree::NO_MATCH`] or beyond `max2` m²: none) into `target`, in source order; returns the
-    /// sum of their squared distances (m², summed in source order).
+    /// [`crate::perception::kdtree::NO_MATCH`] or beyond `max2` m²: none) into `target`,
+    /// in source order; returns the sum of their squared distances (m², summed in source
+    /// order). Points are world frame (m).
     fn collect(
         &mut self,
         source: &[[f32; 3]],
