@@ -34,6 +34,12 @@ pub struct IcpParams {
 }
 
 impl IcpParams {
+    /// The squared correspondence distance (m²) in f32, as the search takes it and the
+    /// correspondences are kept by.
+    pub fn max_d2(&self) -> f32 {
+        (self.max_dist * self.max_dist) as f32
+    }
+
     /// The parameters of a validated config's `[icp]` section.
     pub fn from_config(c: &crate::config::IcpConfig) -> Self {
         Self {
@@ -99,6 +105,12 @@ pub fn rigid_solve(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4
     pairs.solve()
 }
 
+/// A point (m) padded to four f64 lanes.
+#[inline(always)]
+fn lanes(p: [f64; 3]) -> [f64; 4] {
+    [p[0], p[1], p[2], 0.0]
+}
+
 /// Point pairs (source, destination; m) with their running sums, for [`rigid_solve`].
 #[derive(Debug, Clone, Default)]
 struct Pairs {
@@ -111,7 +123,7 @@ struct Pairs {
 impl Pairs {
     #[inline]
     fn push(&mut self, p: [f64; 3], q: [f64; 3]) {
-        let (p, q) = ([p[0], p[1], p[2], 0.0], [q[0], q[1], q[2], 0.0]);
+        let (p, q) = (lanes(p), lanes(q));
         for k in 0..4 {
             self.sum_p[k] += p[k];
             self.sum_q[k] += q[k];
@@ -119,47 +131,30 @@ impl Pairs {
         self.pq.push((p, q));
     }
 
-    /// These pairs become the correspondences `nn` of `source` (index, squared distance;
-    /// [`crate::perception::kdtree::NO_MATCH`] or beyond `max2` m²: none) into `target`,
-    /// in source order; returns the sum of their squared distances (m², summed in source
-    /// order). Points are world frame (m).
-    fn collect(
-        &mut self,
-        source: &[[f32; 3]],
-        target: &[[f32; 3]],
-        nn: &[(u32, f32)],
-        max2: f32,
-    ) -> f64 {
+    /// These pairs become the correspondences `nn` of `p`'s moved source (index into its
+    /// target, squared distance; [`crate::perception::kdtree::NO_MATCH`] or beyond its
+    /// `max_dist`: none), in source order, as its original source and target points (world
+    /// frame, m); returns the sum of their squared distances (m², in source order).
+    fn collect(&mut self, p: &IcpProblem, nn: &[(u32, f32)]) -> f64 {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.collect_avx2(source, target, nn, max2) };
+            return unsafe { self.collect_avx2(p, nn) };
         }
-        self.collect_any(source, target, nn, max2)
+        self.collect_any(p, nn)
     }
 
     /// [`Self::collect_any`] compiled for AVX2 (the same operations in the same order).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn collect_avx2(
-        &mut self,
-        source: &[[f32; 3]],
-        target: &[[f32; 3]],
-        nn: &[(u32, f32)],
-        max2: f32,
-    ) -> f64 {
-        self.collect_any(source, target, nn, max2)
+    unsafe fn collect_avx2(&mut self, p: &IcpProblem, nn: &[(u32, f32)]) -> f64 {
+        self.collect_any(p, nn)
     }
 
     /// [`Self::collect`], its running sums kept in locals (registers) rather than in `self`.
     #[inline(always)]
-    fn collect_any(
-        &mut self,
-        source: &[[f32; 3]],
-        target: &[[f32; 3]],
-        nn: &[(u32, f32)],
-        max2: f32,
-    ) -> f64 {
+    fn collect_any(&mut self, p: &IcpProblem, nn: &[(u32, f32)]) -> f64 {
+        let (source, target, max2) = (&p.source[..], &p.target[..], p.params.max_d2());
         self.pq.clear();
         self.pq.reserve(nn.len());
         let (mut sum_p, mut sum_q, mut sum2) = ([0.0f64; 4], [0.0f64; 4], 0.0f64);
@@ -168,14 +163,13 @@ impl Pairs {
                 continue;
             };
             if d2 <= max2 {
-                let p = [s[0] as f64, s[1] as f64, s[2] as f64, 0.0];
-                let q = [t[0] as f64, t[1] as f64, t[2] as f64, 0.0];
+                let (s, t) = (lanes(s.map(f64::from)), lanes(t.map(f64::from)));
                 for k in 0..4 {
-                    sum_p[k] += p[k];
-                    sum_q[k] += q[k];
+                    sum_p[k] += s[k];
+                    sum_q[k] += t[k];
                 }
                 sum2 += d2 as f64;
-                self.pq.push((p, q));
+                self.pq.push((s, t));
             }
         }
         (self.sum_p, self.sum_q) = (sum_p, sum_q);
@@ -370,10 +364,9 @@ impl IcpProblem {
 
     /// Take the correspondences of the current estimate: score it, stop or update.
     fn advance(&mut self, nn: &[(u32, f32)]) {
-        let max2 = (self.params.max_dist * self.params.max_dist) as f32;
         // The correspondences, in source order.
         let mut pairs = std::mem::take(&mut self.pairs);
-        let sum2 = pairs.collect(&self.source, &self.target, nn, max2);
+        let sum2 = pairs.collect(self, nn);
         let found = pairs.pq.len();
         let fitness = found as f64 / self.source.len() as f64;
         let rmse = if found == 0 {
@@ -467,7 +460,7 @@ fn register_chunk(backend: &dyn Backend, problems: &mut [IcpProblem]) -> Result<
             .map(|p| NnJob {
                 query: &p.moved,
                 reference: &p.target,
-                max_d2: (p.params.max_dist * p.params.max_dist) as f32,
+                max_d2: p.params.max_d2(),
                 hints: Some(&mut p.hints),
             })
             .collect();
