@@ -225,8 +225,7 @@ impl Blocks {
         let mut cands = Vec::new();
         let mut work = vec![0u32; 2 * self.leaves.len()];
         for (b, (ids, &used)) in order.blocks.iter().zip(&order.used).enumerate() {
-            let mut block =
-                QueryBlock::gather::<AVX2>(query, ids, used as usize, &self.pts, hint, max_d2);
+            let mut block = QueryBlock::gather::<AVX2>(job, ids, used as usize, &self.pts);
             let bound = block.bound();
             let cands: &[u32] = match job.kept.get_mut(b) {
                 Some(k) if k.covers(&block, bound) => &k.leaves,
@@ -575,46 +574,70 @@ impl QueryBlock {
                 }
             }
         }
-        let lo = lo.map(|v| {
-            v.iter()
-                .fold(f32::INFINITY, |a, &x| if x < a { x } else { a })
-        });
-        let hi = hi.map(|v| {
-            v.iter()
-                .fold(f32::NEG_INFINITY, |a, &x| if x > a { x } else { a })
-        });
+        Self::of_lanes(c, used, lo, hi)
+    }
+
+    /// A block of the queries `c` (by half and axis), its lanes `used`, and, per axis and
+    /// lane, the least and greatest coordinate of the used queries of that lane in either
+    /// half (+∞ and −∞ where none); no lane started (see [`Self::start`]).
+    #[inline(always)]
+    fn of_lanes(
+        c: [[[f32; HALF]; 3]; HALVES],
+        used: [[i32; HALF]; HALVES],
+        lo: [[f32; HALF]; 3],
+        hi: [[f32; HALF]; 3],
+    ) -> Self {
+        let (lo, hi) = Self::fold_box(&lo, &hi);
         Self {
             c,
             lo,
             hi,
             used,
-            bd: [[-1.0; HALF]; HALVES],
-            bj: [[NONE; HALF]; HALVES],
-            tie: [[0; HALF]; HALVES],
+            ..Self::BLANK
         }
     }
 
-    /// [`Self::new`], then [`Self::start`]; with `AVX2` (only where the CPU has it) by
-    /// [`Self::gather_avx2`], which gives the same block.
+    /// No queries, no lane used or started.
+    const BLANK: Self = Self {
+        c: [[[0.0; HALF]; 3]; HALVES],
+        lo: [f32::INFINITY; 3],
+        hi: [f32::NEG_INFINITY; 3],
+        used: [[0; HALF]; HALVES],
+        bd: [[-1.0; HALF]; HALVES],
+        bj: [[NONE; HALF]; HALVES],
+        tie: [[0; HALF]; HALVES],
+    };
+
+    /// The box (least, greatest coordinate per axis) from its lanes' (see
+    /// [`Self::of_lanes`]).
+    #[inline(always)]
+    fn fold_box(lo: &[[f32; HALF]; 3], hi: &[[f32; HALF]; 3]) -> ([f32; 3], [f32; 3]) {
+        (
+            lo.map(|v| v.iter().fold(f32::INFINITY, |a, &x| min(x, a))),
+            hi.map(|v| v.iter().fold(f32::NEG_INFINITY, |a, &x| max(x, a))),
+        )
+    }
+
+    /// The block of the queries `ids` of `job` (the first `n` its own) against the
+    /// reference points `pts`: [`Self::new`], then [`Self::start`]; with `AVX2` (only where
+    /// the CPU has it) by [`Self::gather_avx2`], which gives the same block.
     #[inline(always)]
     fn gather<const AVX2: bool>(
-        query: &[[f32; 3]],
+        job: &Job<'_>,
         ids: &[u32; QLANES],
         n: usize,
         pts: &[[f32; 3]],
-        hint: &[u32],
-        max_d2: f32,
     ) -> Self {
         #[cfg(target_arch = "x86_64")]
         if AVX2 {
             // SAFETY: `AVX2` is set only where the CPU has AVX2 (by the search compiled for
-            // it, which runs only there, and by a test that checks).
-            if let Some(b) = unsafe { Self::gather_avx2(query, ids, n, pts, hint, max_d2) } {
+            // it, which runs only there).
+            if let Some(b) = unsafe { Self::gather_avx2(job, ids, n, pts) } {
                 return b;
             }
         }
-        let mut block = Self::new(query, ids, n);
-        block.start(pts, hint, ids, max_d2);
+        let mut block = Self::new(job.query, ids, n);
+        block.start(pts, job.hint, ids, job.max_d2);
         block
     }
 
@@ -625,14 +648,13 @@ impl QueryBlock {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn gather_avx2(
-        query: &[[f32; 3]],
+        job: &Job<'_>,
         ids: &[u32; QLANES],
         n: usize,
         pts: &[[f32; 3]],
-        hint: &[u32],
-        max_d2: f32,
     ) -> Option<Self> {
         use std::arch::x86_64::*;
+        let (query, hint, max_d2) = (job.query, job.hint, job.max_d2);
         // Offsets are signed 32-bit floats: three per point.
         let limit = (i32::MAX / 3) as usize;
         if query.len() > limit
@@ -659,15 +681,7 @@ impl QueryBlock {
         let abs = _mm256_castsi256_ps(_mm256_set1_epi32(i32::MAX));
         let inf = _mm256_set1_ps(f32::INFINITY);
         let nv = _mm256_set1_epi32(n.min(QLANES) as i32);
-        let mut block = Self {
-            c: [[[0.0; HALF]; 3]; HALVES],
-            lo: [f32::INFINITY; 3],
-            hi: [f32::NEG_INFINITY; 3],
-            used: [[0; HALF]; HALVES],
-            bd: [[-1.0; HALF]; HALVES],
-            bj: [[NONE; HALF]; HALVES],
-            tie: [[0; HALF]; HALVES],
-        };
+        let mut block = Self::BLANK;
         let (mut lo, mut hi) = ([inf; 3], [_mm256_set1_ps(f32::NEG_INFINITY); 3]);
         let qbase = query.as_ptr().cast::<f32>();
         let pbase = pts.as_ptr().cast::<f32>();
@@ -733,18 +747,12 @@ impl QueryBlock {
             let bd = _mm256_blendv_ps(_mm256_set1_ps(-1.0), up, ok);
             _mm256_storeu_ps(block.bd[h].as_mut_ptr(), bd);
         }
-        let mut l = [0.0f32; HALF];
-        let mut u = [0.0f32; HALF];
+        let (mut l, mut u) = ([[0.0; HALF]; 3], [[0.0; HALF]; 3]);
         for k in 0..3 {
-            _mm256_storeu_ps(l.as_mut_ptr(), lo[k]);
-            _mm256_storeu_ps(u.as_mut_ptr(), hi[k]);
-            block.lo[k] = l
-                .iter()
-                .fold(f32::INFINITY, |a, &x| if x < a { x } else { a });
-            block.hi[k] = u
-                .iter()
-                .fold(f32::NEG_INFINITY, |a, &x| if x > a { x } else { a });
+            _mm256_storeu_ps(l[k].as_mut_ptr(), lo[k]);
+            _mm256_storeu_ps(u[k].as_mut_ptr(), hi[k]);
         }
+        (block.lo, block.hi) = Self::fold_box(&l, &u);
         Some(block)
     }
 
@@ -968,9 +976,10 @@ mod tests {
         }
     }
 
-    /// The AVX2 gather of a block ([`QueryBlock::gather_avx2`]) makes the same block, bit
-    /// for bit, as the portable one: partial blocks, queries that are not finite, hints
-    /// absent, out of range or no match, radii from zero to +∞.
+    /// The AVX2 gather of a block ([`QueryBlock::gather_avx2`], called itself, so that a
+    /// fallback to the portable build cannot pass for it) makes the same block, bit for bit,
+    /// as the portable one: partial blocks, queries that are not finite, hints absent, out
+    /// of range or no match, an empty reference cloud, radii from zero to +∞.
     #[test]
     fn the_avx2_gather_makes_the_portable_block() {
         #[cfg(target_arch = "x86_64")]
@@ -1007,11 +1016,26 @@ mod tests {
                 // The reference points, and none (hints then name nothing).
                 for pts in [&pts[..], &[]] {
                     for hint in &hints {
-                        for r in [0.0f32, 1e-4, 0.02, f32::INFINITY] {
-                            let a = QueryBlock::gather::<false>(&query, &ids, n, pts, hint, r);
-                            let b = QueryBlock::gather::<true>(&query, &ids, n, pts, hint, r);
+                        for max_d2 in [0.0f32, 1e-4, 0.02, f32::INFINITY] {
+                            let order = QueryOrder::default();
+                            let job = Job {
+                                query: &query,
+                                max_d2,
+                                hint,
+                                order: &order,
+                                kept: &mut [],
+                            };
                             let what = format!("n {n}, {} points, hint {hint:?}", pts.len());
-                            assert_eq!(bits(&a), bits(&b), "{what}, radius {r}");
+                            let a = QueryBlock::gather::<false>(&job, &ids, n, pts);
+                            // SAFETY: the CPU has AVX2 (checked above).
+                            match unsafe { QueryBlock::gather_avx2(&job, &ids, n, pts) } {
+                                Some(b) => {
+                                    assert_eq!(bits(&a), bits(&b), "{what}, radius {max_d2}")
+                                }
+                                // Only a hint list shorter than the queries is left to the
+                                // lane-by-lane build.
+                                None => assert!(hint.len() == 3, "{what}: no AVX2 block"),
+                            }
                         }
                     }
                 }
