@@ -216,6 +216,82 @@ fn roi_contains_every_cube_pixel_and_matches_the_full_frame() {
     }
 }
 
+/// A 160×120 camera at `pos` (world, m) looking along `dir` (world frame).
+fn camera_at(pos: Vector3<f64>, dir: Vector3<f64>) -> Camera {
+    let mut cfg = Config::default().camera;
+    cfg.width_px = 160;
+    cfg.height_px = 120;
+    cfg.position_m = pos.into();
+    cfg.look_at_m = (pos + dir).into();
+    Camera::new(&cfg)
+}
+
+#[test]
+fn a_camera_facing_away_from_the_cube_raycasts_no_pixel() {
+    let cfg = Config::default();
+    let cube = CubePose {
+        center: Vector3::new(0.0, 0.0, 0.02),
+        yaw: 0.3,
+    };
+    let pos = Vector3::from(cfg.camera.position_m);
+    let cam = camera_at(pos, pos - cube.center);
+    let roi = cam.roi_of(&cube.corners(cfg.scene.cube_edge_m), 3);
+    assert!(roi.is_empty(), "{roi:?}: the cube is behind the camera");
+    // Beside the image (in front of the camera, outside the field of view): empty too.
+    let aside = camera_at(pos, Vector3::new(1.0, 0.0, 0.0));
+    let roi = aside.roi_of(&cube.corners(cfg.scene.cube_edge_m), 3);
+    assert!(roi.is_empty(), "{roi:?}: the cube is outside the field of view");
+}
+
+#[test]
+fn regions_hold_every_cube_pixel_for_cameras_at_and_inside_the_near_plane() {
+    let cfg = Config::default();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(23);
+    let unit = |rng: &mut rand::rngs::StdRng| {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        v.normalize()
+    };
+    let (mut straddling, mut seen) = (0, 0);
+    for trial in 0..60 {
+        let (scene, cube) = random_scene(&cfg, &mut rng, 0.3);
+        let corners = cube.corners(cfg.scene.cube_edge_m);
+        // 4–25 cm from the cube's centre, looking roughly at it: parts of the cube are
+        // nearer than the 10 cm near plane or behind the camera.
+        let pos = cube.center + unit(&mut rng) * rng.random_range(0.04..0.25);
+        let dir = (cube.center - pos).normalize() + unit(&mut rng) * 0.8;
+        let cam = camera_at(pos, dir);
+        let pod = CameraPod::new(&cam);
+        let depth_of = |p: &Vector3<f64>| {
+            (cam.world_from_camera.rot.transpose() * (p - cam.world_from_camera.pos)).z
+        };
+        straddling += corners.iter().any(|p| depth_of(p) < cam.near) as u32;
+        let full = render(&pod, &scene, cam.full());
+        let roi = cam.roi_of(&corners, 1);
+        for (i, l) in full.label.iter().enumerate() {
+            if *l == Label::Cube as u8 {
+                seen += 1;
+                let (r, c) = (i as u32 / cam.width, i as u32 % cam.width);
+                assert!(roi.contains(r, c), "trial {trial}: cube pixel ({r},{c}) outside {roi:?}");
+            }
+        }
+        // Culling to the region keeps every primitive a ray of it meets, nearer than the
+        // near plane included.
+        let part = render(&pod, &scene.culled_to(&cam, &roi), roi);
+        for i in 0..roi.len() {
+            let (r, c) = roi.pixel(i);
+            let fi = (r * cam.width + c) as usize;
+            assert_eq!(part.depth[i].to_bits(), full.depth[fi].to_bits(), "trial {trial}");
+            assert_eq!(part.label[i], full.label[fi], "trial {trial}");
+        }
+    }
+    assert!(straddling > 20, "only {straddling} of 60 cameras cut the cube with the near plane");
+    assert!(seen > 1000, "only {seen} cube pixels seen in all");
+}
+
 #[test]
 fn clean_proxy_of_an_unoccluded_cube_is_within_2mm() {
     let cfg = Config::clean();

@@ -128,35 +128,51 @@ impl Camera {
         ))
     }
 
-    /// The region of interest for a convex object with the given world-frame corners: the
-    /// bounding rectangle of their projections grown by `margin` pixels. Because the object
-    /// is convex and every corner lies in front of the camera, every pixel whose ray hits
-    /// it lies inside the projected corners' convex hull and hence inside this rectangle.
-    /// If any corner is behind the near plane the whole image is returned.
+    /// The region of interest for a convex object with the given world-frame corners (m):
+    /// every pixel that can show the object, i.e. whose ray meets it at a z-depth in the valid
+    /// range (≥ `near`), grown by `margin` pixels. It is the bounding rectangle of the
+    /// projection of the object's part in front of the near plane, clipped to the image; empty
+    /// when no part of the object is in front of it or the part projects outside the image.
     pub fn roi_of(&self, corners: &[Vector3<f64>], margin: u32) -> Roi {
-        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for p in corners {
-            let Some((u, v, _)) = self.project(p) else {
-                return self.full();
-            };
-            umin = umin.min(u);
-            umax = umax.max(u);
-            vmin = vmin.min(v);
-            vmax = vmax.max(v);
-        }
-        let m = margin as f64;
-        let clamp = |x: f64, hi: u32| x.clamp(0.0, hi as f64) as u32;
-        let roi = Roi {
-            r0: clamp((vmin - m).floor(), self.height),
-            c0: clamp((umin - m).floor(), self.width),
-            r1: clamp((vmax + m).ceil() + 1.0, self.height),
-            c1: clamp((umax + m).ceil() + 1.0, self.width),
+        self.clipped_roi(corners, margin, self.near.max(1e-9))
+    }
+
+    /// The pixels whose ray can meet a convex object with the given world-frame corners (m)
+    /// at any depth in front of the camera, nearer than `near` included (such a hit blanks
+    /// its pixel), grown by `margin` pixels: [`Camera::roi_of`] with the clipping plane at the
+    /// camera centre instead of the near plane.
+    pub fn footprint_of(&self, corners: &[Vector3<f64>], margin: u32) -> Roi {
+        self.clipped_roi(corners, margin, 0.0)
+    }
+
+    /// The bounding rectangle (grown by `margin` px, clipped to the image) of the projection
+    /// of the convex hull of `corners` (world, m) cut to camera-frame z ≥ `z_min` (m, ≥ 0).
+    ///
+    /// The cut hull is the hull of the corners in front of the plane and of the points where
+    /// the segments from those corners to the ones behind it cross the plane; its projection
+    /// is the hull of theirs, and every pixel whose ray meets the cut hull lies in it. On the
+    /// plane z = 0 a point projects to infinity along its (x, y): the rectangle then reaches
+    /// the image border on that side.
+    fn clipped_roi(&self, corners: &[Vector3<f64>], margin: u32, z_min: f64) -> Roi {
+        let to_camera = |p: &Vector3<f64>| {
+            self.world_from_camera.rot.transpose() * (p - self.world_from_camera.pos)
         };
-        if roi.r0 >= roi.r1 || roi.c0 >= roi.c1 {
-            Roi::default()
-        } else {
-            roi
+        let cam: Vec<Vector3<f64>> = corners.iter().map(to_camera).collect();
+        let mut b = ImageBounds::EMPTY;
+        for a in cam.iter().filter(|a| a.z > z_min) {
+            b.add(self.fx * a.x / a.z + self.cx, self.fy * a.y / a.z + self.cy);
+            for q in cam.iter().filter(|q| q.z <= z_min) {
+                let x = a + (q - a) * ((a.z - z_min) / (a.z - q.z));
+                if z_min > 0.0 {
+                    b.add(self.fx * x.x / z_min + self.cx, self.fy * x.y / z_min + self.cy);
+                } else if x.x == 0.0 && x.y == 0.0 {
+                    return self.full();
+                } else {
+                    b.add_direction(x.x, x.y);
+                }
+            }
         }
+        b.roi(margin, self.width, self.height)
     }
 
     /// The 4×4 row-major camera-to-world transform.
@@ -169,5 +185,71 @@ impl Camera {
             [r[(2, 0)], r[(2, 1)], r[(2, 2)], t.z],
             [0.0, 0.0, 0.0, 1.0],
         ]
+    }
+}
+
+/// A bounding rectangle in image coordinates (px), grown point by point; a side may be
+/// infinite (a point at infinity in the image plane).
+struct ImageBounds {
+    umin: f64,
+    umax: f64,
+    vmin: f64,
+    vmax: f64,
+}
+
+impl ImageBounds {
+    const EMPTY: ImageBounds = ImageBounds {
+        umin: f64::MAX,
+        umax: f64::MIN,
+        vmin: f64::MAX,
+        vmax: f64::MIN,
+    };
+
+    /// Grow to hold image point (u, v) (px).
+    fn add(&mut self, u: f64, v: f64) {
+        self.umin = self.umin.min(u);
+        self.umax = self.umax.max(u);
+        self.vmin = self.vmin.min(v);
+        self.vmax = self.vmax.max(v);
+    }
+
+    /// Grow to hold the point at infinity along camera-frame direction (x, y): each side
+    /// that direction leaves by goes to infinity.
+    fn add_direction(&mut self, x: f64, y: f64) {
+        let side = |t: f64| {
+            if t > 0.0 {
+                (f64::MAX, f64::INFINITY)
+            } else if t < 0.0 {
+                (f64::NEG_INFINITY, f64::MIN)
+            } else {
+                (f64::MAX, f64::MIN)
+            }
+        };
+        let ((ulo, uhi), (vlo, vhi)) = (side(x), side(y));
+        self.umin = self.umin.min(ulo);
+        self.umax = self.umax.max(uhi);
+        self.vmin = self.vmin.min(vlo);
+        self.vmax = self.vmax.max(vhi);
+    }
+
+    /// The pixels of a `width` × `height` image within `margin` px of the rectangle; empty
+    /// when it holds no point or misses the image.
+    fn roi(&self, margin: u32, width: u32, height: u32) -> Roi {
+        if self.umin > self.umax || self.vmin > self.vmax {
+            return Roi::default();
+        }
+        let m = margin as f64;
+        let clamp = |x: f64, hi: u32| x.clamp(0.0, hi as f64) as u32;
+        let roi = Roi {
+            r0: clamp((self.vmin - m).floor(), height),
+            c0: clamp((self.umin - m).floor(), width),
+            r1: clamp((self.vmax + m).ceil() + 1.0, height),
+            c1: clamp((self.umax + m).ceil() + 1.0, width),
+        };
+        if roi.r0 >= roi.r1 || roi.c0 >= roi.c1 {
+            Roi::default()
+        } else {
+            roi
+        }
     }
 }

@@ -140,9 +140,10 @@ impl Scene {
     }
 
     /// The scene without the primitives that cannot appear in `roi`: each primitive lies
-    /// inside its oriented bounding box, whose projection lies inside the bounding rectangle
-    /// of its eight projected corners when all are in front of the camera; a primitive whose
-    /// rectangle misses the region cannot be hit by any of its rays. Raycasting the result
+    /// inside its oriented bounding box, and a ray meets that box in front of the camera only
+    /// inside the box's [`footprint`](crate::sim::camera::Camera::footprint_of) (nearer than
+    /// the near plane included: such a hit blanks its pixel); a primitive whose footprint
+    /// misses the region cannot be hit by any of its rays. Raycasting the result
     /// over `roi` gives exactly the same depths and labels (same order, same arithmetic).
     pub fn culled_to(
         &self,
@@ -178,7 +179,7 @@ impl Scene {
                         + axes[2] * (s(4) * h[2] * 1.001)
                 })
                 .collect();
-            let rect = cam.roi_of(&corners, 1);
+            let rect = cam.footprint_of(&corners, 1);
             let overlaps =
                 rect.c0 < roi.c1 && roi.c0 < rect.c1 && rect.r0 < roi.r1 && roi.r0 < rect.r1;
             if overlaps {
