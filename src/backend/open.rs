@@ -126,7 +126,14 @@ pub fn adapters() -> Result<Vec<AdapterDescription>> {
 /// The most threads [`thread_pool`] accepts.
 pub const MAX_THREADS: usize = 1024;
 
-/// A rayon pool of `threads` (1 ..= [`MAX_THREADS`]; `None`: one per core).
+/// The cores this process may run on (its CPU affinity and cgroup quota; 1 if unknown).
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// A rayon pool of `threads` (1 ..= [`MAX_THREADS`]; `None`: one per core), capped at
+/// [`cores`]: results do not depend on the count, and threads beyond the cores only contend
+/// (1,024 threads on 2 cores ran 40 episodes about 200× slower than 2 threads).
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     if let Some(n) = threads.filter(|n| !(1..=MAX_THREADS).contains(n)) {
         return Err(Error::Threads {
@@ -135,7 +142,7 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
         });
     }
     rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
+        .num_threads(threads.map_or(cores(), |n| n.min(cores())))
         .build()
         .map_err(|e| Error::Backend {
             backend: BackendKind::Cpu,
@@ -146,6 +153,19 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pools_hold_at_most_one_thread_per_core() {
+        let cores = cores();
+        assert_eq!(thread_pool(None).unwrap().current_num_threads(), cores);
+        assert_eq!(thread_pool(Some(1)).unwrap().current_num_threads(), 1);
+        let most = thread_pool(Some(MAX_THREADS)).unwrap();
+        assert_eq!(most.current_num_threads(), cores);
+        assert!(matches!(
+            thread_pool(Some(MAX_THREADS + 1)),
+            Err(Error::Threads { .. })
+        ));
+    }
 
     #[test]
     fn choices_parse_and_bad_ones_are_named() {

@@ -58,7 +58,7 @@ pub struct BenchCmd {
     shift_cm: f64,
     #[arg(long, default_value_t = 200.0)]
     lag_ms: f64,
-    /// Rayon threads, at least 1 (default: all cores).
+    /// Rayon threads, 1 to 1024, capped at the cores this process may use (default: all of them; results do not depend on the count).
     #[arg(long)]
     threads: Option<usize>,
     #[command(flatten)]

@@ -59,7 +59,7 @@ pub struct GridCmd {
     /// run.json, summaries and the figure files ulag writes; nothing else).
     #[arg(long)]
     force: bool,
-    /// Rayon threads, at least 1 (default: all cores).
+    /// Rayon threads, 1 to 1024, capped at the cores this process may use (default: all of them; results do not depend on the count).
     #[arg(long)]
     threads: Option<usize>,
     /// Backend for the batched stages: auto (a GPU when one is built and present, else the
