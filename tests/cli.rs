@@ -6,7 +6,7 @@ use std::process::{Command, Output, Stdio};
 
 #[path = "common/cli.rs"]
 mod cli_run;
-use cli_run::{one_cell, stderr, ulag};
+use cli_run::{arg, fails_with, one_cell, stderr, ulag};
 
 /// Run an episode that must fail; check the message and that no output file appeared.
 fn rejects(extra: &[&str], needles: &[&str]) {
@@ -472,6 +472,38 @@ fn a_missing_adapter_is_still_reported() {
         "{err}"
     );
     assert!(!out.exists(), "wrote {}", out.display());
+}
+
+/// `ulag args` with `WGPU_BACKEND=value`.
+fn ulag_with_backends(value: &str, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ulag"))
+        .args(args)
+        .env("WGPU_BACKEND", value)
+        .output()
+        .expect("run ulag")
+}
+
+#[cfg(feature = "gpu")]
+#[test]
+fn a_wgpu_backend_that_names_no_backend_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    for backend in ["auto", "gpu"] {
+        let mut args = vec!["grid", "--out", arg(&out), "--backend", backend];
+        args.extend(one_cell("1"));
+        let o = ulag_with_backends("bogus", &args);
+        fails_with(&o, &["WGPU_BACKEND=\"bogus\"", "[\"bogus\"] is no wgpu backend", "vulkan"]);
+        assert!(!out.exists(), "--backend {backend} wrote {}", out.display());
+    }
+    fails_with(&ulag_with_backends("vulkan,bogus", &["adapters"]), &["[\"bogus\"]"]);
+    fails_with(&ulag_with_backends(" , ", &["adapters"]), &["names no backend"]);
+    // wgpu's own spellings, any case, spaced: listed as before (whatever the machine has).
+    let o = ulag_with_backends("Vulkan, gl", &["adapters"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The CPU backend does not read it.
+    let mut args = vec!["grid", "--out", arg(&out), "--backend", "cpu"];
+    args.extend(one_cell("1"));
+    assert!(ulag_with_backends("bogus", &args).status.success());
 }
 
 #[test]

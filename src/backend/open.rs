@@ -118,7 +118,7 @@ fn open_auto() -> Result<OpenBackend> {
 /// as the GPU backend probes (quietly). [`Error::NoGpuBackend`] without the `gpu` feature.
 pub fn adapters() -> Result<Vec<AdapterDescription>> {
     #[cfg(feature = "gpu")]
-    return Ok(super::gpu::adapters());
+    return super::gpu::adapters();
     #[cfg(not(feature = "gpu"))]
     return Err(Error::NoGpuBackend);
 }

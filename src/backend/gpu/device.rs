@@ -33,8 +33,10 @@ static PROBE: Mutex<()> = Mutex::new(());
 /// `NODEVICE_SELECT` and asks the layer for no device (`MESA_VK_DEVICE_SELECT`, `DRI_PRIME`).
 /// Nothing else is silenced: adapter and device errors are reported as before. The variable
 /// is process-wide while it is set: probes are serialised by a lock, so probe before starting
-/// threads that read the environment outside Rust's `std::env`.
-pub(super) fn compute_instance() -> wgpu::Instance {
+/// threads that read the environment outside Rust's `std::env`. A `WGPU_BACKEND` that names
+/// no backend, which wgpu would pass over with a log line, is an error ([`check_backends_env`]).
+pub(super) fn compute_instance() -> Result<wgpu::Instance> {
+    check_backends_env()?;
     let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     // A poisoned lock only means another probe panicked; the guard protects no data.
     let _probe = PROBE.lock().unwrap_or_else(|e| e.into_inner());
@@ -43,7 +45,7 @@ pub(super) fn compute_instance() -> wgpu::Instance {
             .iter()
             .all(|v| std::env::var_os(v).is_none());
     if !quiet {
-        return wgpu::Instance::new(desc);
+        return Ok(wgpu::Instance::new(desc));
     }
     /// Removes the variable again when dropped, on return or on a panic inside wgpu.
     struct Unset;
@@ -54,7 +56,48 @@ pub(super) fn compute_instance() -> wgpu::Instance {
     }
     std::env::set_var(NO_DEVICE_SELECT, "1");
     let _unset = Unset;
-    wgpu::Instance::new(desc)
+    Ok(wgpu::Instance::new(desc))
+}
+
+/// The env variable that restricts the wgpu backends tried (a comma-separated list).
+const BACKENDS: &str = "WGPU_BACKEND";
+
+/// The names `WGPU_BACKEND` may list, as wgpu parses them (case-insensitive, trimmed).
+const BACKEND_NAMES: [&str; 11] = [
+    "vulkan", "vk", "metal", "mtl", "dx12", "d3d12", "gl", "gles", "opengl", "webgpu", "noop",
+];
+
+/// Refuse a `WGPU_BACKEND` with an item that is no backend, or with none at all: wgpu would
+/// drop such items with a log line nobody sees and then find no adapter (or, for `auto`,
+/// quietly fall back to the CPU).
+fn check_backends_env() -> Result<()> {
+    let value = match std::env::var(BACKENDS) {
+        Ok(v) => v,
+        Err(std::env::VarError::NotPresent) => return Ok(()),
+        Err(e) => return Err(gpu_err(format!("{BACKENDS}: {e}"))),
+    };
+    let items: Vec<String> = value
+        .split(',')
+        .map(|b| b.trim().to_lowercase())
+        .filter(|b| !b.is_empty())
+        .collect();
+    let unknown: Vec<&String> = items
+        .iter()
+        .filter(|b| !BACKEND_NAMES.contains(&b.as_str()))
+        .collect();
+    if items.is_empty() || !unknown.is_empty() {
+        let what = if items.is_empty() {
+            "names no backend".to_string()
+        } else {
+            format!("{unknown:?} is no wgpu backend")
+        };
+        return Err(gpu_err(format!(
+            "{BACKENDS}={value:?}: {what}; expected a comma-separated list of {} \
+             (or leave {BACKENDS} unset to try every backend)",
+            BACKEND_NAMES.join(", ")
+        )));
+    }
+    Ok(())
 }
 
 /// The env variable that names the adapter to take (a case-insensitive part of its name).
@@ -100,10 +143,10 @@ pub(super) fn choose_adapter(instance: &wgpu::Instance) -> Result<Option<wgpu::A
 }
 
 /// The adapters wgpu offers (honouring `WGPU_BACKEND`), described, in wgpu's order.
-pub(in crate::backend) fn adapters() -> Vec<AdapterDescription> {
-    let instance = compute_instance();
+pub(in crate::backend) fn adapters() -> Result<Vec<AdapterDescription>> {
+    let instance = compute_instance()?;
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-    adapters.iter().map(|a| describe(&a.get_info())).collect()
+    Ok(adapters.iter().map(|a| describe(&a.get_info())).collect())
 }
 
 /// The typed description of a wgpu adapter.

@@ -87,9 +87,9 @@ fn bit_exact(adapter: &AdapterDescription) -> bool {
 impl GpuBackend {
     /// Open the first adapter wgpu offers (honouring `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`,
     /// `WGPU_POWER_PREF`); `Ok(None)` if there is none, an error if `WGPU_ADAPTER_NAME`
-    /// matches none.
+    /// matches none or `WGPU_BACKEND` names no backend.
     pub fn new() -> Result<Option<Self>> {
-        match device::choose_adapter(&device::compute_instance())? {
+        match device::choose_adapter(&device::compute_instance()?)? {
             Some(adapter) => Self::with_adapter(adapter).map(Some),
             None => Ok(None),
         }
