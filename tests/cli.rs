@@ -492,11 +492,24 @@ fn a_wgpu_backend_that_names_no_backend_is_refused() {
         let mut args = vec!["grid", "--out", arg(&out), "--backend", backend];
         args.extend(one_cell("1"));
         let o = ulag_with_backends("bogus", &args);
-        fails_with(&o, &["WGPU_BACKEND=\"bogus\"", "[\"bogus\"] is no wgpu backend", "vulkan"]);
+        fails_with(
+            &o,
+            &[
+                "WGPU_BACKEND=\"bogus\"",
+                "[\"bogus\"] is no wgpu backend",
+                "vulkan",
+            ],
+        );
         assert!(!out.exists(), "--backend {backend} wrote {}", out.display());
     }
-    fails_with(&ulag_with_backends("vulkan,bogus", &["adapters"]), &["[\"bogus\"]"]);
-    fails_with(&ulag_with_backends(" , ", &["adapters"]), &["names no backend"]);
+    fails_with(
+        &ulag_with_backends("vulkan,bogus", &["adapters"]),
+        &["[\"bogus\"]"],
+    );
+    fails_with(
+        &ulag_with_backends(" , ", &["adapters"]),
+        &["names no backend"],
+    );
     // wgpu's own spellings, any case, spaced: listed as before (whatever the machine has).
     let o = ulag_with_backends("Vulkan, gl", &["adapters"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -1,6 +1,7 @@
-//! `io::ply::read_points`: a declared vertex count larger than the file can hold is a clean
-//! error (before anything is allocated for it), CRLF line ends are read like LF ones, and a
-//! truncated binary body is refused; `ulag icp` reports the same errors.
+//! `io::ply::read_points`: each header fault is named for what it is; a declared vertex count
+//! larger than the file can hold is a clean error (before anything is allocated for it), CRLF
+//! line ends are read like LF ones, and a truncated binary body is refused; `ulag icp` reports
+//! the same errors.
 // Without the `cli` feature the tests that run the binary, and their helpers, are left out.
 #![cfg_attr(not(feature = "cli"), allow(unused))]
 
@@ -196,4 +197,39 @@ fn icp_command_refuses_a_huge_count_and_reads_crlf() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["fitness"].as_f64().unwrap() > 0.99, "{v}");
+}
+
+#[test]
+fn each_header_fault_is_named_for_what_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let xyz = "property float x\nproperty float y\nproperty float z\n";
+    let body = format!("element vertex 1\n{xyz}end_header\n0 0 0\n");
+    let cases: [(&str, Vec<u8>, &str); 12] = [
+        ("empty", Vec::new(), "the file is empty"),
+        ("png", b"\x89PNG\r\n\x1a\n\xff\xfe".to_vec(), "the first line is not `ply`"),
+        ("unversioned", format!("ply\nformat ascii\n{body}").into(), "line 2 `format ascii`: expected `format ascii 1.0`"),
+        ("version", format!("ply\nformat ascii 2.0\n{body}").into(), "PLY version `2.0`; expected 1.0"),
+        ("two_formats", format!("ply\nformat ascii 1.0\nformat ascii 1.0\n{body}").into(), "line 3 `format ascii 1.0`: a second format line"),
+        ("no_count", format!("ply\nformat ascii 1.0\nelement vertex\n{xyz}end_header\n").into(), "line 3 `element vertex`: expected `element NAME COUNT`"),
+        ("extra_word", format!("ply\nformat ascii 1.0\nelement vertex 1 2\n{xyz}end_header\n").into(), "expected `element NAME COUNT`"),
+        ("typo", format!("ply\nformat ascii 1.0\nelment vertex 1\n{xyz}end_header\n").into(), "line 3 `elment vertex 1`: unknown keyword `elment`"),
+        ("twice_x", format!("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n{xyz}end_header\n0 0 0 0\n").into(), "element `vertex` already has a property `x`"),
+        ("two_vertex", format!("ply\nformat ascii 1.0\n{}element vertex 1\nproperty float x\nend_header\n", body.replace("end_header\n0 0 0\n", "")).into(), "a second `element vertex`"),
+        ("no_end", "ply\nformat ascii 1.0\nelement vertex 1\n".into(), "the header ends without an `end_header` line"),
+        ("no_format", format!("ply\n{body}").into(), "the header has no `format` line"),
+    ];
+    for (name, bytes, want) in cases {
+        let e = error(&write(dir.path(), &format!("{name}.ply"), &bytes));
+        assert!(
+            e.contains(&format!("{name}.ply")) && e.contains(want),
+            "{name}: {e}"
+        );
+    }
+    // `ply` with trailing blanks and CRLF is still a PLY file.
+    let p = write(
+        dir.path(),
+        "blank.ply",
+        format!("ply \r\nformat ascii 1.0\n{body}").as_bytes(),
+    );
+    assert_eq!(read_points(&p).unwrap(), vec![[0.0; 3]]);
 }

@@ -240,7 +240,10 @@ fn a_camera_facing_away_from_the_cube_raycasts_no_pixel() {
     // Beside the image (in front of the camera, outside the field of view): empty too.
     let aside = camera_at(pos, Vector3::new(1.0, 0.0, 0.0));
     let roi = aside.roi_of(&cube.corners(cfg.scene.cube_edge_m), 3);
-    assert!(roi.is_empty(), "{roi:?}: the cube is outside the field of view");
+    assert!(
+        roi.is_empty(),
+        "{roi:?}: the cube is outside the field of view"
+    );
 }
 
 #[test]
@@ -275,7 +278,10 @@ fn regions_hold_every_cube_pixel_for_cameras_at_and_inside_the_near_plane() {
             if *l == Label::Cube as u8 {
                 seen += 1;
                 let (r, c) = (i as u32 / cam.width, i as u32 % cam.width);
-                assert!(roi.contains(r, c), "trial {trial}: cube pixel ({r},{c}) outside {roi:?}");
+                assert!(
+                    roi.contains(r, c),
+                    "trial {trial}: cube pixel ({r},{c}) outside {roi:?}"
+                );
             }
         }
         // Culling to the region keeps every primitive a ray of it meets, nearer than the
@@ -284,11 +290,18 @@ fn regions_hold_every_cube_pixel_for_cameras_at_and_inside_the_near_plane() {
         for i in 0..roi.len() {
             let (r, c) = roi.pixel(i);
             let fi = (r * cam.width + c) as usize;
-            assert_eq!(part.depth[i].to_bits(), full.depth[fi].to_bits(), "trial {trial}");
+            assert_eq!(
+                part.depth[i].to_bits(),
+                full.depth[fi].to_bits(),
+                "trial {trial}"
+            );
             assert_eq!(part.label[i], full.label[fi], "trial {trial}");
         }
     }
-    assert!(straddling > 20, "only {straddling} of 60 cameras cut the cube with the near plane");
+    assert!(
+        straddling > 20,
+        "only {straddling} of 60 cameras cut the cube with the near plane"
+    );
     assert!(seen > 1000, "only {seen} cube pixels seen in all");
 }
 

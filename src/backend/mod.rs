@@ -20,7 +20,9 @@ pub use cpu::CpuBackend;
 #[cfg(feature = "gpu")]
 pub use gpu::GpuBackend;
 pub use info::{Adapter, AdapterDescription, BackendInfo, BackendKind, DeviceType, GpuApi};
-pub use open::{adapters, cores, open_backend, thread_pool, BackendChoice, OpenBackend, MAX_THREADS};
+pub use open::{
+    adapters, cores, open_backend, thread_pool, BackendChoice, OpenBackend, MAX_THREADS,
+};
 pub use reference::ReferenceBackend;
 
 use crate::error::Result;

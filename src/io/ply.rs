@@ -1,4 +1,4 @@
-//! A small PLY reader for point clouds: ASCII or binary little-endian, with float (or double)
+//! A small PLY 1.0 reader for point clouds: ASCII or binary little-endian, with float (or double)
 //! `x`, `y`, `z` vertex properties; other vertex properties and elements are skipped. Lines may
 //! end in `\n` or `\r\n`. The declared vertex count is checked against the file's size before
 //! anything is allocated for it.
@@ -59,58 +59,98 @@ fn type_size(t: &str) -> Option<usize> {
 }
 
 /// Split a file into its header text (the lines before `end_header`, `\r` removed) and its body
-/// (the bytes after the `end_header` line's terminator, `\n` or `\r\n`).
+/// (the bytes after the `end_header` line's terminator, `\n` or `\r\n`). A file that does not
+/// begin with a `ply` line is not a PLY file, whatever follows.
 fn split_header<'a>(path: &Path, bytes: &'a [u8]) -> Result<(Vec<&'a str>, &'a [u8])> {
+    let first = bytes.iter().position(|&b| b == b'\n');
+    if first.is_none_or(|n| bytes[..n].trim_ascii() != b"ply") {
+        return Err(bad(
+            path,
+            match bytes.is_empty() {
+                true => "not a PLY file: the file is empty",
+                false => "not a PLY file: the first line is not `ply`",
+            },
+        ));
+    }
     let mut lines = Vec::new();
-    let mut start = 0;
+    let mut start = first.map_or(0, |n| n + 1);
     while let Some(len) = bytes[start..].iter().position(|&b| b == b'\n') {
         let raw = &bytes[start..start + len];
         let raw = raw.strip_suffix(b"\r").unwrap_or(raw);
-        let line = std::str::from_utf8(raw).map_err(|_| bad(path, "header is not text"))?;
+        let line = std::str::from_utf8(raw).map_err(|_| {
+            bad(
+                path,
+                format!("header line {} is not text (UTF-8)", lines.len() + 2),
+            )
+        })?;
         start += len + 1;
         if line.trim_end() == "end_header" {
             return Ok((lines, &bytes[start..]));
         }
         lines.push(line);
     }
-    Err(bad(path, "not a PLY file: no `end_header` line"))
+    Err(bad(path, "the header ends without an `end_header` line"))
 }
 
-/// Parse the header lines (after `split_header`): the format and the elements in order.
+/// Parse the header lines after `ply` (from `split_header`): the format and the elements in
+/// order. Each line is a `format`, `element`, `property`, `comment` or `obj_info` line of the
+/// PLY 1.0 grammar; anything else is refused naming its line (line 1 is `ply`).
 fn parse_header(path: &Path, lines: &[&str]) -> Result<(Format, Vec<Element>)> {
-    if lines.first().map(|l| l.trim()) != Some("ply") {
-        return Err(bad(path, "not a PLY file: the first line is not `ply`"));
-    }
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
-    for line in &lines[1..] {
+    for (i, line) in lines.iter().enumerate() {
+        let at = |msg: String| bad(path, format!("header line {} `{line}`: {msg}", i + 2));
         let w: Vec<&str> = line.split_whitespace().collect();
         match w.as_slice() {
-            ["format", f, _] => format = Some(parse_format(path, f)?),
-            ["element", name, count] => elements.push(Element {
-                name: name.to_string(),
-                count: count.parse().map_err(|_| {
-                    bad(
-                        path,
-                        format!(
-                            "element `{name}`: bad count `{count}` (expected 0 ..= {})",
-                            u64::MAX
-                        ),
-                    )
-                })?,
-                props: Vec::new(),
-            }),
+            [] | ["comment" | "obj_info", ..] => {}
+            ["format", ..] if format.is_some() => return Err(at("a second format line".into())),
+            ["format", f, "1.0"] => format = Some(parse_format(path, f)?),
+            ["format", _, v] => return Err(at(format!("PLY version `{v}`; expected 1.0"))),
+            ["format", ..] => {
+                return Err(at("expected `format ascii 1.0` or `format binary_little_endian 1.0`".into()))
+            }
+            ["element", name, count] => elements.push(parse_element(path, &elements, name, count)?),
+            ["element", ..] => return Err(at("expected `element NAME COUNT`".into())),
             ["property", rest @ ..] => {
                 let e = elements
                     .last_mut()
-                    .ok_or_else(|| bad(path, "property before any element"))?;
-                e.props.push(parse_property(path, e, rest)?);
+                    .ok_or_else(|| at("a property before any `element` line".into()))?;
+                let p = parse_property(path, e, rest)?;
+                if p.ty != "list" && e.props.iter().any(|q| q.name == p.name) {
+                    return Err(at(format!("element `{}` already has a property `{}`", e.name, p.name)));
+                }
+                e.props.push(p);
             }
-            _ => {}
+            [word, ..] => {
+                return Err(at(format!(
+                    "unknown keyword `{word}`; expected format, element, property, comment, obj_info or end_header"
+                )))
+            }
         }
     }
-    let format = format.ok_or_else(|| bad(path, "no `format` line"))?;
+    let format = format.ok_or_else(|| bad(path, "the header has no `format` line"))?;
     Ok((format, elements))
+}
+
+/// The element of an `element NAME COUNT` line, after the `elements` already declared.
+fn parse_element(path: &Path, elements: &[Element], name: &str, count: &str) -> Result<Element> {
+    if elements.iter().any(|e| e.name == name) {
+        return Err(bad(path, format!("a second `element {name}`")));
+    }
+    let count = count.parse().map_err(|_| {
+        bad(
+            path,
+            format!(
+                "element `{name}`: bad count `{count}` (expected 0 ..= {})",
+                u64::MAX
+            ),
+        )
+    })?;
+    Ok(Element {
+        name: name.to_string(),
+        count,
+        props: Vec::new(),
+    })
 }
 
 fn parse_format(path: &Path, f: &str) -> Result<Format> {

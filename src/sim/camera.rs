@@ -164,7 +164,10 @@ impl Camera {
             for q in cam.iter().filter(|q| q.z <= z_min) {
                 let x = a + (q - a) * ((a.z - z_min) / (a.z - q.z));
                 if z_min > 0.0 {
-                    b.add(self.fx * x.x / z_min + self.cx, self.fy * x.y / z_min + self.cy);
+                    b.add(
+                        self.fx * x.x / z_min + self.cx,
+                        self.fy * x.y / z_min + self.cy,
+                    );
                 } else if x.x == 0.0 && x.y == 0.0 {
                     return self.full();
                 } else {
