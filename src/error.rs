@@ -89,6 +89,19 @@ pub enum Error {
         message: String,
     },
 
+    /// A camera-stream latency spec is malformed or out of range.
+    #[error("latency `{spec}`: expected {expected}")]
+    LatencySpec { spec: String, expected: String },
+
+    /// An empirical latency file (a column of latencies in ms) cannot be used; `row` is
+    /// 1-based, 0 for the file as a whole.
+    #[error("latency file {path}{}: {message}", if *row > 0 { format!(", row {row}") } else { String::new() })]
+    LatencyFile {
+        path: PathBuf,
+        row: usize,
+        message: String,
+    },
+
     /// A PLY file is malformed or unsupported.
     #[error("{path}: {message}")]
     Ply { path: PathBuf, message: String },
