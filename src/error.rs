@@ -141,6 +141,13 @@ pub enum Error {
     #[error("{} holds another run's results{}; resume it (GridOptions::resume) or choose another directory (GridOptions::force would delete that run's episodes.csv, run.json, summaries and figures)", dir.display(), run.as_ref().map_or(String::new(), |r| format!(" ({r})")))]
     RunExists { dir: PathBuf, run: Option<String> },
 
+    /// A grid run stopped because its [`crate::experiment::grid::Progress`] asked it to
+    /// (e.g. on Ctrl-C), after `done` of the `total` episodes it was to run: their rows are in
+    /// `csv`, and resuming the run ([`crate::experiment::grid::GridOptions::resume`]) runs the
+    /// rest.
+    #[error("{}: the run stopped when asked to, after {done} of the {total} episodes it was to run; their rows are in that file, and resuming the run runs the rest", csv.display())]
+    Interrupted { csv: PathBuf, done: u64, total: u64 },
+
     /// The run to resume in `dir` has another config, grid or shard than the one asked for.
     #[error("{}: the run there has a different config, grid or shard; resume it with the same ones", dir.display())]
     ResumeMismatch { dir: PathBuf },

@@ -285,3 +285,71 @@ fn episodes_are_keyed_as_their_rows_are_written() {
     let checked = run_dir::read_checked(&run.dir).unwrap();
     assert_eq!(checked.placed.rows.len(), 8);
 }
+
+/// A [`Progress`] that asks the run to stop once `after` episodes have finished, and counts
+/// how often it was asked.
+struct StopAfter {
+    after: u64,
+    done: u64,
+    asked: u64,
+}
+
+impl Progress for StopAfter {
+    fn episodes(&mut self, done: u64, _total: u64) {
+        self.done = done;
+    }
+    fn stop_requested(&mut self) -> bool {
+        self.asked += 1;
+        self.done >= self.after
+    }
+}
+
+/// The rows of a run without the one measured (non-deterministic) column.
+fn deterministic_rows(dir: &Path) -> Vec<ulag::EpisodeRecord> {
+    let (rows, _) = run_dir::read_rows(&dir.join(run_dir::EPISODES_CSV)).unwrap();
+    rows.into_iter()
+        .map(|mut r| {
+            r.retarget_compute_ms = 0.0;
+            r
+        })
+        .collect()
+}
+
+#[test]
+fn a_run_asked_to_stop_stops_within_a_tick_keeps_its_rows_and_resumes_to_the_clean_rows() {
+    let t = tempfile::tempdir().unwrap();
+    let clean = run_grid(
+        &model(),
+        &CpuBackend,
+        &small(),
+        &GridOptions::new(t.path().join("clean"), &CpuBackend),
+    )
+    .unwrap();
+    let out = t.path().join("stopped");
+    let mut opts = GridOptions::new(&out, &CpuBackend);
+    opts.batch_size = 8;
+    let mut stop = StopAfter {
+        after: 1,
+        done: 0,
+        asked: 0,
+    };
+    let e = run_grid_with(&model(), &CpuBackend, &small(), &opts, &mut stop).unwrap_err();
+    let Error::Interrupted { csv, done, total } = &e else {
+        panic!("{e}");
+    };
+    // One batch of all 8 episodes: asked at the end of every tick, and stopped at the end of
+    // the first tick in which an episode finished (that of the shortest episode), before the
+    // batch ran to its end.
+    assert_eq!(*total, 8);
+    assert!((1..8).contains(done), "{e}");
+    let shortest = clean.rows.iter().map(|r| r.ticks).min().unwrap();
+    assert_eq!(stop.asked, u64::from(shortest));
+    assert_eq!(*csv, out.join(run_dir::EPISODES_CSV));
+    assert_eq!(deterministic_rows(&out).len() as u64, *done);
+    assert_eq!(run_dir::read_info(&out).unwrap().status, RunStatus::Running);
+    speaks_the_library(&e);
+    opts.resume = true;
+    let resumed = run_grid(&model(), &CpuBackend, &small(), &opts).unwrap();
+    assert_eq!(resumed.ran_now as u64, 8 - done);
+    assert_eq!(deterministic_rows(&out), deterministic_rows(&clean.dir));
+}

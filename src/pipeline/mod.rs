@@ -83,8 +83,8 @@ pub fn run_batch(
 }
 
 /// Run `specs` as one batch; at the end of every tick, hand the episodes that finished in
-/// it (with their index in `specs`) to `sink`, and free their state. An error from `sink`
-/// stops the run.
+/// it (with their index in `specs`; none, in most ticks) to `sink`, and free their state. An
+/// error from `sink` stops the run: `sink` is also where a caller stops a batch early.
 pub fn run_batch_streaming(
     model: &Model,
     backend: &dyn Backend,
@@ -119,11 +119,7 @@ pub fn run_batch_streaming(
                     (i, take_output(model, &mut st, i, end))
                 })
                 .collect();
-            if done.is_empty() {
-                Ok(())
-            } else {
-                sink(done)
-            }
+            sink(done)
         })?;
         st.tick += 1;
         t.ticks = st.tick;

@@ -5,10 +5,10 @@
 //! What the grid runs is [`spec`] ([`GridSpec`], checked, and its plan); the files of a run
 //! directory are [`crate::experiment::run_dir`]'s. Rows are appended and flushed at the end of
 //! every tick in which episodes finished, and batches are small enough ([`DEFAULT_BATCH_SIZE`])
-//! that episodes finish throughout the run, so a killed run leaves a valid CSV of most of
-//! what it did; a complete run rewrites it in canonical order, so a resumed run ends with
-//! exactly the rows of a clean one. One process at a time writes a run directory
-//! ([`RunLock`]).
+//! that episodes finish throughout the run, so a killed run, or one that its [`Progress`]
+//! stops, leaves a valid CSV of most of what it did; a complete run rewrites it in canonical
+//! order, so a resumed run ends with exactly the rows of a clean one. One process at a time
+//! writes a run directory ([`RunLock`]).
 
 pub mod merge;
 pub mod resume;
@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime};
 
 use crate::backend::Backend;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::experiment::run_dir::lock::RunLock;
 use crate::experiment::run_dir::place::{place, Placement};
 use crate::experiment::run_dir::rows::{write_rows, CsvRow, RowAppender};
@@ -84,6 +84,14 @@ pub trait Progress {
 
     /// Every episode of the invocation ran (not told when the run fails).
     fn finished(&mut self) {}
+
+    /// Whether the run is to stop now (e.g. its user pressed Ctrl-C): asked at the end of
+    /// every simulated tick, once the rows of the episodes that finished in it are on disk.
+    /// `true` ends the run with [`Error::Interrupted`]; the run stays resumable
+    /// ([`GridOptions::resume`]). Never, unless overridden.
+    fn stop_requested(&mut self) -> bool {
+        false
+    }
 }
 
 /// A [`Progress`] that tells no one.
@@ -231,8 +239,8 @@ fn new_info(
 }
 
 /// Run `todo` in batches of `batch_size`, appending every row to `csv_path` at the end of
-/// the tick its episode finished in and telling `progress`. Returns the new rows in
-/// finishing order.
+/// the tick its episode finished in and telling `progress`; stop after any tick in which
+/// `progress` asks to ([`Error::Interrupted`]). Returns the new rows in finishing order.
 fn run_episodes(
     model: &Model,
     backend: &dyn Backend,
@@ -252,10 +260,19 @@ fn run_episodes(
             chunk,
             &RunOptions::default(),
             &mut |finished| {
-                let start = new_rows.len();
-                new_rows.extend(finished.into_iter().map(|(_, out)| out.record));
-                w.append(&new_rows[start..])?;
-                progress.episodes(new_rows.len() as u64, total);
+                if !finished.is_empty() {
+                    let start = new_rows.len();
+                    new_rows.extend(finished.into_iter().map(|(_, out)| out.record));
+                    w.append(&new_rows[start..])?;
+                    progress.episodes(new_rows.len() as u64, total);
+                }
+                if progress.stop_requested() {
+                    return Err(Error::Interrupted {
+                        csv: csv_path.to_path_buf(),
+                        done: new_rows.len() as u64,
+                        total,
+                    });
+                }
                 Ok(())
             },
         )?;
