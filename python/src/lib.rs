@@ -1,68 +1,24 @@
 //! `ulag._ulag`: the native half of the `ulag` Python package. It runs grids and episodes
 //! through the ulag library with the interpreter released, Python retargeters plugged in as
-//! batch retargeters; `ulag/__init__.py` holds the public API and reads the files back.
+//! batch retargeters, and checks the arguments of `ulag.GridSpec` and `ulag.RunOptions` as
+//! the library will; `ulag/__init__.py` holds the public API and reads the files back.
 
+mod errors;
+mod grid;
 mod retargeter;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use pyo3::prelude::*;
 
 use ulag::backend::{open_backend, thread_pool, BackendChoice, OpenBackend};
-use ulag::experiment::grid::{run_grid as library_run_grid, GridOptions, GridSpec};
-use ulag::experiment::{outputs, report, run_dir};
+use ulag::experiment::grid::GridSpec;
+use ulag::experiment::run_dir;
 use ulag::{Config, EpisodeSpec, Model, RunOptions};
 
+use errors::{to_py, value_error, UlagError};
 use retargeter::{PyRetargeter, RaisedSlot};
-
-pyo3::create_exception!(
-    _ulag,
-    UlagError,
-    pyo3::exceptions::PyRuntimeError,
-    "An error of the ulag library: a bad config key or grid option, a retargeter that failed \
-     (its Python exception is the __cause__), an I/O error."
-);
-
-/// A library error as a Python `UlagError` in the words of the Python API
-/// ([`in_python_words`]), chained to the Python exception a retargeter raised, if one did.
-fn to_py(py: Python<'_>, e: ulag::Error, raised: &RaisedSlot) -> PyErr {
-    let err = UlagError::new_err(in_python_words(&e));
-    if let Some(cause) = raised.lock().unwrap_or_else(|p| p.into_inner()).take() {
-        err.set_cause(py, Some(cause));
-    }
-    err
-}
-
-/// The message of `e` as a Python caller of `run_grid` reads it: an error about a grid's list
-/// names its keyword (`shifts_cm=`), and one about a run directory `out=`; the rest say what
-/// the library says.
-fn in_python_words(e: &ulag::Error) -> String {
-    use ulag::Error as E;
-    match e {
-        E::EmptyGrid => "run_grid: the grid is empty: give at least one mode (modes=), shift (shifts_cm=) and lag (lags_ms=), and seeds=1 or more".into(),
-        E::RepeatedGridValue { field, value } => format!(
-            "run_grid({field}=…): {value} is given twice; give each {} once",
-            field.noun()
-        ),
-        E::GridValueNotWhole { field, value } => format!(
-            "run_grid({field}=…): {value} is not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
-            field.unit()
-        ),
-        E::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
-            "run_grid(seeds={seeds}): {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower seeds= or split the grid into several runs)"
-        ),
-        E::BadGridCell { field, value, cause } => {
-            format!("run_grid({field}=…) holds {value}: {cause}")
-        }
-        E::RunExists { dir, run } => format!(
-            "run_grid(out=…): {} holds another run's results{}; choose another out= (run_grid writes only into a directory without a run)",
-            dir.display(),
-            run.as_ref().map_or(String::new(), |r| format!(" ({r})"))
-        ),
-        e => e.to_string(),
-    }
-}
 
 /// The config of `overrides` (`section.key=value`, as `--set`), from the defaults.
 fn config(overrides: &[String]) -> ulag::Result<Config> {
@@ -82,117 +38,28 @@ fn model(
 ) -> PyResult<Model> {
     let mut model = config(overrides)
         .and_then(Model::new)
-        .map_err(|e| to_py(py, e, raised))?;
+        .map_err(|e| to_py(py, e, raised, "run_grid"))?;
     for (name, obj) in retargeters {
         let r = PyRetargeter::new(obj.bind(py), raised.clone())?;
         model = model
             .with_batch_retargeter(&name, Arc::new(r))
-            .map_err(|e| to_py(py, e, raised))?;
+            .map_err(|e| to_py(py, e, raised, "run_grid"))?;
     }
     Ok(model)
 }
 
-/// A library error about an argument (`threads`, `backend`, a mode name) as a Python
-/// `ValueError`.
-fn value_error(e: ulag::Error) -> PyErr {
-    pyo3::exceptions::PyValueError::new_err(e.to_string())
-}
-
 /// The backend `choice` names, opened as `ulag grid --backend` opens it.
 fn backend(choice: &str) -> PyResult<OpenBackend> {
-    let choice: BackendChoice = choice.parse().map_err(value_error)?;
-    open_backend(choice).map_err(|e| UlagError::new_err(e.to_string()))
+    let choice: BackendChoice = choice.parse().map_err(|e| value_error(e, "run_grid"))?;
+    open_backend(choice).map_err(|e| UlagError::new_err(errors::in_python_words(&e, "run_grid")))
 }
 
 /// A rayon pool of `threads` (all cores when `None`), as `--threads` makes it.
 fn pool(threads: Option<usize>) -> PyResult<rayon::ThreadPool> {
     thread_pool(threads).map_err(|e| match e {
-        ulag::Error::Threads { .. } => value_error(e),
-        e => UlagError::new_err(e.to_string()),
+        ulag::Error::Threads { .. } => value_error(e, "run_grid"),
+        e => UlagError::new_err(errors::in_python_words(&e, "run_grid")),
     })
-}
-
-/// The grid of these options; `modes` by name, built-in or one of the model's custom modes.
-fn grid_spec(
-    model: &Model,
-    modes: Vec<String>,
-    shifts_cm: Vec<f64>,
-    lags_ms: Vec<f64>,
-    seeds: u32,
-    seed_base: u32,
-) -> ulag::Result<GridSpec> {
-    // The grid run checks the cells and seeds itself, before it touches the directory.
-    Ok(GridSpec {
-        modes: modes
-            .iter()
-            .map(|m| model.mode(m))
-            .collect::<ulag::Result<_>>()?,
-        shifts_cm,
-        lags_ms,
-        seeds,
-        seed_base,
-    })
-}
-
-/// Run a grid into `out` (a new run directory, refused if it holds another run's results)
-/// and write its report: every summary and figure as `ulag grid` writes them (`report`), or
-/// `summary.csv` alone. Returns the directory.
-#[pyfunction]
-#[pyo3(signature = (modes, shifts_cm, lags_ms, seeds, seed_base, overrides, retargeters, out, report, threads, backend_choice, batch_size))]
-#[allow(clippy::too_many_arguments)]
-fn run_grid(
-    py: Python<'_>,
-    modes: Vec<String>,
-    shifts_cm: Vec<f64>,
-    lags_ms: Vec<f64>,
-    seeds: u32,
-    seed_base: u32,
-    overrides: Vec<String>,
-    retargeters: Vec<(String, Py<PyAny>)>,
-    out: PathBuf,
-    report: bool,
-    threads: Option<usize>,
-    backend_choice: &str,
-    batch_size: usize,
-) -> PyResult<String> {
-    let raised: RaisedSlot = Arc::new(Mutex::new(None));
-    let model = model(py, &overrides, retargeters, &raised)?;
-    let spec = grid_spec(&model, modes, shifts_cm, lags_ms, seeds, seed_base)
-        .map_err(|e| to_py(py, e, &raised))?;
-    if batch_size == 0 {
-        return Err(pyo3::exceptions::PyValueError::new_err(
-            "batch_size must be at least 1",
-        ));
-    }
-    let pool = pool(threads)?;
-    let OpenBackend { backend: be, .. } = backend(backend_choice)?;
-    let info = be.info();
-    let opts = GridOptions {
-        batch_size,
-        backend_name: info.kind.to_string(),
-        adapter: info.adapter.to_string(),
-        ..GridOptions::new(&out, be.as_ref())
-    };
-    let done = py.detach(|| {
-        pool.install(|| {
-            let res = library_run_grid(&model, be.as_ref(), &spec, &opts)?;
-            write_report(&res.dir, &res.rows, report)?;
-            Ok::<_, ulag::Error>(res.dir)
-        })
-    });
-    let dir = done.map_err(|e| to_py(py, e, &raised))?;
-    Ok(dir.display().to_string())
-}
-
-/// Every summary and figure of `rows` into `dir` (`full`), or `summary.csv` alone.
-fn write_report(dir: &Path, rows: &[ulag::EpisodeRecord], full: bool) -> ulag::Result<()> {
-    if full {
-        outputs::write_report(dir, rows)?;
-    } else {
-        let summary = dir.join(outputs::SUMMARY_FILES[0]);
-        report::write_summary_csv(&summary, &report::summarize(rows))?;
-    }
-    Ok(())
 }
 
 /// Run one episode; write its `episodes.csv` row to `record_csv` and its per-tick trace to
@@ -213,13 +80,14 @@ fn run_episode(
     trace_csv: PathBuf,
 ) -> PyResult<String> {
     let raised: RaisedSlot = Arc::new(Mutex::new(None));
+    let fail = |py, e| to_py(py, e, &raised, "run_episode");
     let custom: Vec<(String, Py<PyAny>)> =
         retargeter.map(|r| (mode.clone(), r)).into_iter().collect();
     let model = model(py, &overrides, custom, &raised)?;
     let spec = model
         .mode(&mode)
         .map(|mode| EpisodeSpec::new(mode, shift_cm, lag_ms, seed_base, seed))
-        .map_err(|e| to_py(py, e, &raised))?;
+        .map_err(|e| fail(py, e))?;
     let opts = RunOptions {
         trace: true,
         dump_frames: false,
@@ -230,7 +98,7 @@ fn run_episode(
         ulag::io::trace::write_trace_csv(&trace_csv, &out.trace)?;
         Ok::<_, ulag::Error>(serde_json::to_string(&out.retarget).expect("the report serialises"))
     });
-    done.map_err(|e| to_py(py, e, &raised))
+    done.map_err(|e| fail(py, e))
 }
 
 /// Refuse (`ValueError`, the library's reason) a name a retargeter cannot run under.
@@ -238,7 +106,30 @@ fn run_episode(
 fn check_mode_name(name: &str) -> PyResult<()> {
     ulag::retarget::CustomName::new(name)
         .map(|_| ())
-        .map_err(value_error)
+        .map_err(|e| value_error(e, "retargeters"))
+}
+
+/// Refuse config overrides (`section.key=value`) the library refuses (`UlagError`).
+#[pyfunction]
+fn check_config(overrides: Vec<String>) -> PyResult<()> {
+    config(&overrides)
+        .and_then(|cfg| cfg.validate())
+        .map_err(|e| UlagError::new_err(errors::in_python_words(&e, "RunOptions")))
+}
+
+/// Refuse (`ValueError`) a backend name that is none of `cpu`, `gpu`, `auto`.
+#[pyfunction]
+fn check_backend(name: &str) -> PyResult<()> {
+    name.parse::<BackendChoice>()
+        .map(|_| ())
+        .map_err(|e| value_error(e, "RunOptions"))
+}
+
+/// Refuse what a retargeter must have to run (`retarget`, a `needs` of "icp" and "pf"), as
+/// the run would.
+#[pyfunction]
+fn check_retargeter(obj: &Bound<'_, PyAny>) -> PyResult<()> {
+    PyRetargeter::new(obj, Arc::new(Mutex::new(None))).map(|_| ())
 }
 
 /// The names of the built-in modes, in the paper's order.
@@ -263,10 +154,14 @@ fn default_batch_size() -> usize {
 #[pymodule]
 fn _ulag(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("UlagError", m.py().get_type::<UlagError>())?;
-    m.add_function(wrap_pyfunction!(run_grid, m)?)?;
+    m.add_function(wrap_pyfunction!(grid::run_grid, m)?)?;
+    m.add_function(wrap_pyfunction!(grid::check_grid, m)?)?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_modes, m)?)?;
     m.add_function(wrap_pyfunction!(check_mode_name, m)?)?;
+    m.add_function(wrap_pyfunction!(check_config, m)?)?;
+    m.add_function(wrap_pyfunction!(check_backend, m)?)?;
+    m.add_function(wrap_pyfunction!(check_retargeter, m)?)?;
     m.add_function(wrap_pyfunction!(paper_grid, m)?)?;
     m.add_function(wrap_pyfunction!(default_batch_size, m)?)?;
     Ok(())

@@ -45,12 +45,17 @@ def deterministic(episodes, rows):
 
 
 def assert_same_columns(a, b):
+    """Equal columns: of the same type and values, NaN and masked entries where the other's
+    are."""
     assert a.keys() == b.keys()
     for k in a:
-        if a[k].dtype.kind == "f":
-            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        assert type(a[k]) is type(b[k]) and a[k].dtype == b[k].dtype, k
+        if isinstance(a[k], np.ma.MaskedArray):
+            assert (np.ma.getmaskarray(a[k]) == np.ma.getmaskarray(b[k])).all(), k
+            a_k, b_k = a[k].filled(0), b[k].filled(0)
         else:
-            assert (a[k] == b[k]).all(), k
+            a_k, b_k = a[k], b[k]
+        np.testing.assert_array_equal(a_k, b_k, err_msg=k)
 
 
 def test_python_nearest_reproduces_builtin_nearest_episode_for_episode_on_the_paper_grid():
@@ -262,10 +267,11 @@ def test_grid_errors_name_run_grids_keywords_and_no_command_line_flag(tmp_path, 
 
 
 def test_names_modes_and_needs_are_checked():
-    with pytest.raises(ulag.UlagError, match="built-in mode `nearest`"):
+    with pytest.raises(ValueError, match="built-in mode `nearest`"):
         ulag.run_grid(modes=["nearest"], retargeters={"Nearest": PyNearest()}, **SMALL)
-    with pytest.raises(ulag.UlagError, match="mode `stranger` has no retargeter"):
+    with pytest.raises(ulag.UlagError, match="mode `stranger` is neither a built-in mode") as info:
         ulag.run_grid(modes=["stranger"], **SMALL)
+    assert 'retargeters={"stranger": …}' in str(info.value) and "::" not in str(info.value)
 
     class BadNeeds(PyNearest):
         needs = ("gps",)
@@ -291,7 +297,10 @@ def test_run_episode_gives_the_record_the_trace_and_the_report():
     for k, v in rec.items():
         if k != "retarget_compute_ms":
             g = grid.episodes[k][row]
-            assert (g == v) or (isinstance(v, float) and np.isnan(v) and np.isnan(g)), k
+            if g is np.ma.masked:
+                assert v is None, k
+            else:
+                assert (g == v) or (isinstance(v, float) and np.isnan(v) and np.isnan(g)), k
     t = ep["trace"]
     assert len(t["t_s"]) == rec["ticks"]
     assert {"phase", "ee_x", "goal_z", "cube_yaw", "contact", "q7"} <= t.keys()

@@ -15,100 +15,58 @@ Run the paper's grid, or one episode, with the built-in modes (``none``, ``neare
 
     run = ulag.run_grid(modes=["py-nearest", "uar-pf"], retargeters={"py-nearest": Nearest()})
 
+or, with the grid and the options as objects (checked when they are made)::
+
+    spec = ulag.GridSpec(modes=["py-nearest", "uar-pf"], seeds=20)
+    run = ulag.run_grid(spec, ulag.RunOptions(out="runs/mine", retargeters={"py-nearest": Nearest()}))
+
 A retargeter is any object with ``retarget(self, batch)`` returning an (n, 3, 3) float array
 of pre, grasp, post goals (world frame, m) for the n environments of :class:`Batch`; an
 optional class attribute ``needs = ("icp",)`` or ``("pf",)`` adds the ICP registration or
 the particle filter's belief to the batch. It is called once per control tick per mode, with
 every environment of that mode updating in the tick, and runs inside the same vision guard
 and two-stage decision as the built-in modes.
+
+Ctrl-C stops a run at the end of the tick it is in and raises ``KeyboardInterrupt``; the rows
+of every episode finished by then are in ``episodes.csv``, and the same call with
+``RunOptions(out=…, resume=True)`` (in this process or another, with the same grid, config
+and retargeters) runs the rest, ending with the rows of a run never interrupted.
 """
 
-import csv
 import json
 import os
+import shutil
 import tempfile
 
-import numpy as np
-
-from . import _ulag
+from . import _columns, _ulag
+from ._args import U32_MAX, integer, real
 from ._batch import Batch
+from ._options import BUILTIN_MODES, GridSpec, RunOptions, overrides, retargeters_of
 
 UlagError = _ulag.UlagError
 
-__all__ = ["run_grid", "run_episode", "Run", "Batch", "UlagError", "BUILTIN_MODES"]
-
-#: The built-in modes, in the paper's order.
-BUILTIN_MODES = tuple(_ulag.builtin_modes())
-
-
-def _toml(value, key):
-    """``value`` in TOML syntax, as ``ulag --set KEY=VALUE`` takes it."""
-    if isinstance(value, (bool, np.bool_)):
-        return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        if v != v:
-            return "nan"
-        if v in (float("inf"), float("-inf")):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_toml(v, key) for v in value) + "]"
-    raise TypeError(
-        f"config[{key!r}] = {value!r}: expected a bool, a number, a string or a list of them"
-    )
-
-
-def _overrides(config):
-    """The ``section.key=value`` overrides of a ``config`` dict of dotted keys."""
-    if config is None:
-        return []
-    if not isinstance(config, dict):
-        raise TypeError('config must be a dict of dotted keys, e.g. {"servo.max_step_m": 0.003}')
-    return [f"{k}={_toml(v, k)}" for k, v in config.items()]
-
-
-# Integer columns of episodes.csv and summary.csv (the other numeric ones are floats).
-_INT_COLUMNS = {"seed", "n", "successes", "fresh_points", "ticks", "icp_iterations", "tick"}
-
-
-def _column(name, values):
-    """A CSV column as a numpy array: bool for true/false, int for the count columns, float
-    for the other numbers (an empty cell is NaN), else str."""
-    if values and all(v in ("true", "false") for v in values):
-        return np.array([v == "true" for v in values], dtype=bool)
-    if any(v in ("true", "false") for v in values) and all(
-        v in ("true", "false", "") for v in values
-    ):
-        # A flag only some modes have (pf_reseeded): 1.0 / 0.0, NaN where empty.
-        return np.array([{"true": 1.0, "false": 0.0}.get(v, np.nan) for v in values])
-    if (name in _INT_COLUMNS or name.startswith("n_")) and all(v != "" for v in values):
-        return np.array([int(v) for v in values], dtype=np.int64)
-    try:
-        return np.array([float(v) if v != "" else np.nan for v in values], dtype=np.float64)
-    except ValueError:
-        return np.array(values, dtype=str)
-
-
-def _read_columns(path):
-    """A CSV file as a dict from each column to a numpy array."""
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader)
-        rows = [r for r in reader if r]
-    return {name: _column(name, [r[j] for r in rows]) for j, name in enumerate(header)}
+__all__ = [
+    "run_grid",
+    "run_episode",
+    "GridSpec",
+    "RunOptions",
+    "Run",
+    "Batch",
+    "UlagError",
+    "BUILTIN_MODES",
+]
 
 
 class Run:
     """The result of :func:`run_grid`.
 
     - ``episodes``: each ``episodes.csv`` column as a numpy array (one entry per episode,
-      canonical order: mode, shift, lag, seed);
-    - ``summary``: each ``summary.csv`` column (one row per cell and per mode);
+      canonical order: mode, shift, lag, seed): names (``mode``, ``outcome``) as ``str``,
+      flags as ``bool``, counts as ``int64``, the other numbers as ``float64`` with NaN
+      where a cell is empty; the count and flag only some modes have (``icp_iterations``,
+      ``pf_reseeded``) as ``numpy.ma.MaskedArray`` of ``int64`` and ``bool``, masked for the
+      episodes of the other modes;
+    - ``summary``: each ``summary.csv`` column (one row per cell and per mode), typed alike;
     - ``dir``: the run directory (``None`` when no ``out`` was given);
     - ``info``: ``run.json`` (provenance) as a dict.
     """
@@ -123,104 +81,129 @@ class Run:
         return len(next(iter(self.episodes.values()), []))
 
     def to_pandas(self):
-        """The episodes as a pandas DataFrame (needs pandas)."""
-        try:
-            import pandas as pd
-        except ImportError as e:
-            raise ImportError("Run.to_pandas() needs pandas: pip install pandas") from e
-        return pd.DataFrame(self.episodes)
+        """The episodes as a pandas DataFrame (needs pandas); ``icp_iterations`` and
+        ``pf_reseeded`` as pandas' nullable ``Int64`` and ``boolean``, ``<NA>`` where empty."""
+        return _data_frame(self.episodes, "to_pandas")
 
     def summary_pandas(self):
         """The summary as a pandas DataFrame (needs pandas)."""
-        import pandas as pd
-
-        return pd.DataFrame(self.summary)
+        return _data_frame(self.summary, "summary_pandas")
 
     def success_rate(self, mode):
         """The overall success rate of ``mode`` (its ``scope = mode`` row of the summary)."""
         s = self.summary
-        rows = np.flatnonzero((s["scope"] == "mode") & (s["mode"] == mode))
-        if len(rows) != 1:
+        rows = (s["scope"] == "mode") & (s["mode"] == mode)
+        if rows.sum() != 1:
             raise KeyError(f"mode {mode!r} is not in this run")
-        return float(s["success_rate"][rows[0]])
+        return float(s["success_rate"][rows][0])
 
     def __repr__(self):
         modes = [str(m) for m in dict.fromkeys(self.episodes.get("mode", []))]
         return f"<ulag.Run of {len(self)} episodes, modes {modes}, dir {self.dir!r}>"
 
 
-def _floats(values, name):
+def _data_frame(columns, method):
     try:
-        return [float(v) for v in values]
-    except TypeError:
-        raise TypeError(f"{name} must be a list of numbers") from None
+        import pandas as pd
+    except ImportError as e:
+        raise ImportError(f"Run.{method}() needs pandas: pip install pandas") from e
+    return pd.DataFrame({k: _columns.to_pandas_column(pd, v) for k, v in columns.items()})
 
 
-def run_grid(
-    modes=None,
-    shifts_cm=None,
-    lags_ms=None,
-    seeds=None,
-    seed_base=0,
-    config=None,
-    retargeters=None,
-    out=None,
-    threads=None,
-    backend="cpu",
-    batch_size=None,
-):
-    """Run a Shift×Lag grid and return its :class:`Run`.
+_GRID_KEYWORDS = ("modes", "shifts_cm", "lags_ms", "seeds", "seed_base")
+_OPTION_KEYWORDS = ("out", "threads", "backend", "batch_size", "resume", "config", "retargeters")
+
+
+def run_grid(spec=None, options=None, **keywords):
+    """Run a Shift×Lag grid and return its :class:`Run`: ``run_grid(spec, options)`` with a
+    :class:`GridSpec` and :class:`RunOptions`, or ``run_grid(**keywords)`` with their
+    arguments as keywords (``modes=``, ``shifts_cm=``, ``lags_ms=``, ``seeds=``,
+    ``seed_base=``; ``out=``, ``threads=``, ``backend=``, ``batch_size=``, ``resume=``,
+    ``config=``, ``retargeters=``).
 
     The defaults give the paper's grid: shifts 0, 2, …, 10 cm × lags 0, 100, …, 400 ms × 50
     seeds × the five built-in modes, followed by the mode of every retargeter given.
 
-    - ``modes``: mode names, built-in or keys of ``retargeters``.
-    - ``shifts_cm``, ``lags_ms``: the cells; ``seeds`` per cell from ``seed_base`` (seed k
-      draws the same episode in every mode: a paired design).
-    - ``config``: a dict of dotted keys, as ``--set`` (``{"servo.max_step_m": 0.003}``).
-    - ``retargeters``: mode name -> Python retargeter (see :class:`Batch`).
-    - ``out``: a run directory, written exactly as ``ulag grid --out`` writes one
-      (``episodes.csv``, ``run.json``, the summaries and ``figures/``); without it the run
-      goes to a temporary directory that is removed afterwards.
-    - ``threads``: rayon threads (all cores when ``None``); ``backend``: "cpu", "gpu" or
-      "auto"; ``batch_size``: episodes per batch (results do not depend on it).
-
-    A retargeter that raises ends the run with :class:`UlagError` naming the mode and the
-    episodes, carrying the traceback (and chained to the exception); the rows of the
-    episodes finished by then stay in ``out/episodes.csv``.
+    A retargeter that raises an ``Exception`` ends the run with :class:`UlagError` naming
+    the mode and the episodes, carrying the traceback (and chained to the exception); one
+    that raises ``KeyboardInterrupt`` or ``SystemExit`` ends it with that exception. Ctrl-C
+    stops the run at the end of the tick it is in and raises ``KeyboardInterrupt`` (with a
+    note of how far it got). Either way the rows of the episodes finished by then stay in
+    ``episodes.csv``, and ``resume=True`` completes the run.
     """
-    retargeters = dict(retargeters or {})
-    paper_shifts, paper_lags, paper_seeds = _ulag.paper_grid()
-    if modes is None:
-        modes = list(BUILTIN_MODES) + list(retargeters)
-    elif isinstance(modes, str):
-        modes = [modes]
-    args = dict(
-        modes=[str(m) for m in modes],
-        shifts_cm=_floats(paper_shifts if shifts_cm is None else shifts_cm, "shifts_cm"),
-        lags_ms=_floats(paper_lags if lags_ms is None else lags_ms, "lags_ms"),
-        seeds=int(paper_seeds if seeds is None else seeds),
-        seed_base=int(seed_base),
-        overrides=_overrides(config),
-        retargeters=[(str(k), v) for k, v in retargeters.items()],
-        threads=threads,
-        backend_choice=backend,
-        batch_size=_ulag.default_batch_size() if batch_size is None else int(batch_size),
+    unknown = sorted(set(keywords) - set(_GRID_KEYWORDS) - set(_OPTION_KEYWORDS))
+    if unknown:
+        raise TypeError(f"run_grid() got an unexpected keyword argument {unknown[0]!r}")
+    grid = {k: keywords[k] for k in _GRID_KEYWORDS if k in keywords}
+    opts = {k: keywords[k] for k in _OPTION_KEYWORDS if k in keywords}
+    spec = _given(spec, grid, GridSpec, "spec", "modes=[…], shifts_cm=[…]")
+    options = _given(options, opts, RunOptions, "options", "out=…, retargeters={…}")
+    if spec is None:
+        spec = GridSpec._from_keywords("run_grid", **grid)
+    if options is None:
+        options = RunOptions(**opts)
+    return _run(spec, options)
+
+
+def _given(value, keywords, cls, name, example):
+    """``value`` if it is a ``cls`` or ``None``; refuse another type, or both it and keywords."""
+    if value is None:
+        return None
+    if not isinstance(value, cls):
+        raise TypeError(
+            f"run_grid({name}): expected a ulag.{cls.__name__}, not {type(value).__name__}; "
+            f"give the keyword form's arguments by name (run_grid({example}))"
+        )
+    if keywords:
+        raise TypeError(
+            f"run_grid: give {', '.join(k + '=' for k in keywords)} in the {cls.__name__} "
+            f"({name}), not beside it"
+        )
+    return value
+
+
+def _run(spec, options):
+    """Run ``spec`` with ``options`` and read the run back."""
+    grid = dict(
+        modes=list(spec._modes_for(options.retargeters)),
+        shifts_cm=list(spec.shifts_cm),
+        lags_ms=list(spec.lags_ms),
+        seeds=spec.seeds,
+        seed_base=spec.seed_base,
     )
-    if out is not None:
-        d = _ulag.run_grid(out=os.fspath(out), report=True, **args)
+    run = dict(
+        threads=options.threads,
+        backend=options.backend,
+        batch_size=options.batch_size,
+        resume=options.resume,
+        overrides=overrides(options.config),
+        retargeters=list(options.retargeters.items()),
+    )
+    if options.out is not None:
+        d = _ulag.run_grid(grid, dict(run, out=options.out, report=True))
         return _load(d, d)
-    with tempfile.TemporaryDirectory(prefix="ulag-run-") as tmp:
-        d = _ulag.run_grid(out=tmp, report=False, **args)
+    tmp = tempfile.mkdtemp(prefix="ulag-run-")
+    interrupted = False
+    try:
+        d = _ulag.run_grid(grid, dict(run, out=tmp, report=False))
         return _load(d, None)
+    except KeyboardInterrupt:
+        # Keep the rows: the exception's note names the directory, which resume=True completes.
+        interrupted = True
+        raise
+    finally:
+        if not interrupted:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _load(d, dir):
     with open(os.path.join(d, "run.json")) as f:
         info = json.load(f)
     return Run(
-        _read_columns(os.path.join(d, "episodes.csv")),
-        _read_columns(os.path.join(d, "summary.csv")),
+        _columns.read_columns(
+            os.path.join(d, "episodes.csv"), _columns.EPISODE_COLUMNS.get, _columns.OPTIONAL
+        ),
+        _columns.read_columns(os.path.join(d, "summary.csv"), _columns.summary_type),
         info,
         dir,
     )
@@ -229,7 +212,9 @@ def _load(d, dir):
 def run_episode(mode, shift_cm, lag_ms, seed, seed_base=0, config=None, retargeter=None):
     """Run one episode and return a dict:
 
-    - ``record``: its ``episodes.csv`` row, column -> value;
+    - ``record``: its ``episodes.csv`` row, column -> Python value (``None`` in
+      ``icp_iterations`` or ``pf_reseeded`` where the mode has none, NaN in an empty float
+      column);
     - ``trace``: its per-tick trace (the columns of ``ulag episode --trace``: ``t_s``,
       ``phase``, ``q1``…``q7``, ``ee_x``…, ``goal_x``…, ``gripper_width_m``, ``cube_x``…,
       ``cube_yaw``, ``contact``, ``tick``; world frame, m, rad, s), column -> numpy array;
@@ -238,23 +223,25 @@ def run_episode(mode, shift_cm, lag_ms, seed, seed_base=0, config=None, retarget
 
     ``mode`` is a built-in mode, or the name to run ``retargeter`` under.
     """
+    if not isinstance(mode, str):
+        raise TypeError(f"mode must be a mode name (a str), not {type(mode).__name__} {mode!r}")
     if retargeter is not None:
         # The library's rules for a custom mode's name (not a built-in one, in any case).
-        _ulag.check_mode_name(str(mode))
+        retargeters_of({mode: retargeter}, "retargeter")
+    args = (
+        mode,
+        real(shift_cm, "shift_cm"),
+        real(lag_ms, "lag_ms"),
+        integer(seed, "seed", 0, U32_MAX),
+        integer(seed_base, "seed_base", 0, U32_MAX),
+        overrides(config),
+        retargeter,
+    )
     with tempfile.TemporaryDirectory(prefix="ulag-episode-") as tmp:
         record_csv = os.path.join(tmp, "episode.csv")
         trace_csv = os.path.join(tmp, "trace.csv")
-        report = _ulag.run_episode(
-            str(mode),
-            float(shift_cm),
-            float(lag_ms),
-            int(seed),
-            int(seed_base),
-            _overrides(config),
-            retargeter,
-            record_csv,
-            trace_csv,
-        )
-        record = {k: v[0].item() for k, v in _read_columns(record_csv).items()}
-        trace = _read_columns(trace_csv)
+        report = _ulag.run_episode(*args, record_csv, trace_csv)
+        record = _columns.read_columns(record_csv, _columns.EPISODE_COLUMNS.get, _columns.OPTIONAL)
+        trace = _columns.read_columns(trace_csv, _columns.trace_type)
+    record = {k: _columns.scalar(v, 0) for k, v in record.items()}
     return {"record": record, "trace": trace, "retarget": json.loads(report)}

@@ -84,12 +84,19 @@ def _call(retargeter, n, fields, fresh, stale, cube_edge_m, offsets):
     batch = Batch(n, fields, fresh, stale, cube_edge_m, offsets)
     goals = retargeter.retarget(batch)
     try:
-        a = np.asarray(goals, dtype=np.float64)
+        a = np.asarray(goals)
     except (TypeError, ValueError) as e:
         raise TypeError(
             f"retarget() returned {type(goals).__name__}, which is not a float array "
             f"of shape ({n}, 3, 3): {e}"
         ) from None
+    if a.dtype.kind not in "fiu":
+        # Complex goals would lose their imaginary part and strings would be parsed: refuse.
+        raise TypeError(
+            f"retarget() returned {type(goals).__name__} of dtype {a.dtype}, which is not a "
+            f"float array of shape ({n}, 3, 3): goals are real numbers (m)"
+        )
+    a = a.astype(np.float64, copy=False)
     if a.shape != (n, 3, 3):
         raise ValueError(
             f"retarget() returned an array of shape {a.shape}; expected ({n}, 3, 3): "

@@ -1,0 +1,111 @@
+//! Library errors as Python exceptions, in the words of the Python API: its functions' and
+//! classes' arguments (`shifts_cm=`, `resume=True`), never a command-line flag or a Rust item.
+
+use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::prelude::*;
+
+use ulag::Error as E;
+
+use crate::retargeter::RaisedSlot;
+
+pyo3::create_exception!(
+    _ulag,
+    UlagError,
+    pyo3::exceptions::PyRuntimeError,
+    "An error of the ulag library: a grid, config or run directory it refuses, a retargeter \
+     that failed (its Python exception is the __cause__), an I/O error."
+);
+
+/// A library error as a Python `UlagError` in the words of `call` (the Python function or
+/// class whose arguments it is about: `run_grid`, `GridSpec`), chained to the exception a
+/// retargeter raised, if one did. A retargeter's `KeyboardInterrupt` or `SystemExit` (an
+/// exception that is no `Exception`) is returned as itself, as Python would raise it.
+pub fn to_py(py: Python<'_>, e: ulag::Error, raised: &RaisedSlot, call: &str) -> PyErr {
+    match raised.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        Some(exit) if !exit.is_instance_of::<PyException>(py) => exit,
+        cause => {
+            let err = UlagError::new_err(in_python_words(&e, call));
+            err.set_cause(py, cause);
+            err
+        }
+    }
+}
+
+/// A library error about an argument (`threads`, `backend`, a mode's name) as a Python
+/// `ValueError`, in the words of `call`.
+pub fn value_error(e: ulag::Error, call: &str) -> PyErr {
+    PyValueError::new_err(in_python_words(&e, call))
+}
+
+/// The message of `e` as a caller of `call` reads it; the errors that the library words for a
+/// Rust caller (a field of `GridSpec`, an option of `GridOptions`, `Model::with_retargeter`)
+/// name the Python arguments instead, and the rest say what the library says.
+pub fn in_python_words(e: &ulag::Error, call: &str) -> String {
+    grid_words(e, call)
+        .or_else(|| run_words(e))
+        .unwrap_or_else(|| e.to_string())
+}
+
+/// The errors about the grid's modes, shifts, lags and seeds.
+fn grid_words(e: &ulag::Error, call: &str) -> Option<String> {
+    Some(match e {
+        E::EmptyGrid => format!("{call}: the grid is empty: give at least one mode (modes=), shift (shifts_cm=) and lag (lags_ms=), and seeds=1 or more"),
+        E::RepeatedGridValue { field, value } => format!(
+            "{call}({field}=…): {value} is given twice; give each {} once",
+            field.noun()
+        ),
+        E::GridValueNotWhole { field, value } => format!(
+            "{call}({field}=…): {value} is not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+            field.unit()
+        ),
+        E::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
+            "{call}(seeds={seeds}): {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower seeds= or split the grid into several runs)"
+        ),
+        E::BadGridCell { field, value, cause } => {
+            format!("run_grid({field}=…) holds {value}: {cause}")
+        }
+        E::NoRetargeter(name) | E::UnknownMode(name) => format!(
+            "run_grid(modes=…): mode `{name}` is neither a built-in mode ({}) nor a key of retargeters=; give its retargeter as retargeters={{\"{name}\": …}}",
+            builtin_names()
+        ),
+        _ => return None,
+    })
+}
+
+/// The errors about the run directory, the threads and the backend.
+fn run_words(e: &ulag::Error) -> Option<String> {
+    Some(match e {
+        E::RunExists { dir, run } => format!(
+            "run_grid(out=…): {} holds another run's results{}; to complete that run give resume=True (with the grid, config and retargeters it was started with), else choose another out=",
+            dir.display(),
+            run.as_ref().map_or(String::new(), |r| format!(" ({r})"))
+        ),
+        E::ResumeMismatch { dir } => format!(
+            "run_grid(out=…, resume=True): {} holds a run of another grid, config or shard; resume it with the modes, shifts_cm, lags_ms, seeds, seed_base and config it was started with (its run.json holds them), or choose another out=",
+            dir.display()
+        ),
+        E::Interrupted { csv, done, total } => format!(
+            "the run stopped after {done} of the {total} episodes it was to run; their rows are in {}, and resume=True runs the rest",
+            csv.display()
+        ),
+        E::Threads { threads, max } => format!(
+            "threads={threads}: expected 1 to {max}, or threads=None for one thread per core"
+        ),
+        E::UnknownBackend(name) => {
+            format!("backend={name:?}: expected \"cpu\", \"gpu\" or \"auto\"")
+        }
+        E::NoGpuBackend => {
+            "backend=\"gpu\": this build of the ulag package has no GPU backend; use backend=\"cpu\"".into()
+        }
+        _ => return None,
+    })
+}
+
+/// The built-in modes' names, comma-separated.
+fn builtin_names() -> String {
+    ulag::Mode::ALL
+        .iter()
+        .map(|m| m.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
