@@ -18,7 +18,8 @@ Run the paper's grid, or one episode, with the built-in modes (``none``, ``neare
 or, with the grid and the options as objects (checked when they are made)::
 
     spec = ulag.GridSpec(modes=["py-nearest", "uar-pf"], seeds=20)
-    run = ulag.run_grid(spec, ulag.RunOptions(out="runs/mine", retargeters={"py-nearest": Nearest()}))
+    options = ulag.RunOptions(out="runs/mine", retargeters={"py-nearest": Nearest()})
+    run = ulag.run_grid(spec, options)
 
 A retargeter is any object with ``retarget(self, batch)`` returning an (n, 3, 3) float array
 of pre, grasp, post goals (world frame, m) for the n environments of :class:`Batch`; an

@@ -78,7 +78,9 @@ def path(value, name):
     try:
         p = os.fspath(value)
     except TypeError:
-        raise TypeError(f"{name} must be a path (a str or os.PathLike), not {_kind(value)}") from None
+        raise TypeError(
+            f"{name} must be a path (a str or os.PathLike), not {_kind(value)}"
+        ) from None
     if isinstance(p, bytes):
         p = os.fsdecode(p)
     return p

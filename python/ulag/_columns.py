@@ -86,10 +86,6 @@ def trace_type(name):
     return TRACE_COLUMNS.get(name, FLOAT)
 
 
-class _Bad(ValueError):
-    """A cell that does not parse as its column's type."""
-
-
 def _column(kind, optional):
     """An (append, finish) pair: ``append(cell)`` parses one cell into the column's buffer,
     ``finish()`` returns its numpy array."""
@@ -113,12 +109,12 @@ def _column(kind, optional):
     def append(c):
         if c:
             buf.append(parse(c))
-            mask.append(0)
-        elif optional:
-            buf.append(0)
-            mask.append(1)
+        elif not optional:
+            raise ValueError("an empty cell")
         else:
-            raise _Bad("an empty cell")
+            buf.append(0)
+        if optional:
+            mask.append(not c)
 
     def finish():
         a = _array(buf, np.int64 if kind == INT else np.bool_)
@@ -138,7 +134,7 @@ def _flag(cell):
         return 1
     if cell == "false":
         return 0
-    raise _Bad(f"{cell!r} is neither true nor false")
+    raise ValueError(f"{cell!r} is neither true nor false")
 
 
 def _guess(cell):
@@ -159,7 +155,8 @@ def read_columns(path, type_of, optional=frozenset()):
         reader = csv.reader(f)
         header = next(reader, [])
         first = next(reader, None)
-        kinds = [type_of(n) or _guess(first[j] if first else "") for j, n in enumerate(header)]
+        firsts = (first or []) + [""] * len(header)
+        kinds = [type_of(n) or _guess(firsts[j]) for j, n in enumerate(header)]
         columns = [_column(k, n in optional) for k, n in zip(kinds, header)]
         appends = [c[0] for c in columns]
         rows = reader if first is None else itertools.chain([first], reader)
@@ -167,7 +164,9 @@ def read_columns(path, type_of, optional=frozenset()):
             if not row:
                 continue
             if len(row) != len(header):
-                raise ValueError(f"{path}: row {line} has {len(row)} cells, the header {len(header)}")
+                raise ValueError(
+                    f"{path}: row {line} has {len(row)} cells, the header {len(header)}"
+                )
             for j, (append, cell) in enumerate(zip(appends, row)):
                 try:
                     append(cell)

@@ -48,7 +48,9 @@ class GridSpec:
         self._check("GridSpec", modes, shifts_cm, lags_ms, seeds, seed_base)
 
     @classmethod
-    def _from_keywords(cls, caller, modes=None, shifts_cm=None, lags_ms=None, seeds=None, seed_base=0):
+    def _from_keywords(
+        cls, caller, modes=None, shifts_cm=None, lags_ms=None, seeds=None, seed_base=0
+    ):
         """A spec whose errors name ``caller`` (``run_grid``'s keyword form)."""
         spec = cls.__new__(cls)
         spec._check(caller, modes, shifts_cm, lags_ms, seeds, seed_base)
@@ -119,7 +121,10 @@ def retargeters_of(retargeters, name="retargeters"):
     if retargeters is None:
         return {}
     if not isinstance(retargeters, dict):
-        raise TypeError(f"{name} must be a dict from mode name to retargeter, not {type(retargeters).__name__}")
+        raise TypeError(
+            f"{name} must be a dict from mode name to retargeter, "
+            f"not {type(retargeters).__name__}"
+        )
     for mode, r in retargeters.items():
         if not isinstance(mode, str):
             raise TypeError(f"{name}: a mode name is a str, not {type(mode).__name__} {mode!r}")
