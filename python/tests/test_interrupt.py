@@ -167,3 +167,14 @@ def test_keyboard_interrupt_or_system_exit_in_retarget_comes_out_as_itself(tmp_p
     with pytest.raises(exc, match="from retarget"):
         ulag.run_grid(SPEC, ulag.RunOptions(out=out, batch_size=16, retargeters={"py": Raises()}))
     assert 0 < data_rows(out) < TOTAL
+    if exc is KeyboardInterrupt and sys.version_info >= (3, 11):
+        # Without out=, the temporary run is kept and the note says where.
+        Raises.calls = 0
+        with pytest.raises(exc) as info:
+            ulag.run_grid(SPEC, ulag.RunOptions(batch_size=16, retargeters={"py": Raises()}))
+        (note,) = info.value.__notes__
+        kept = note.split("is kept in ")[1].split(";")[0]
+        try:
+            assert 0 < data_rows(kept) < TOTAL
+        finally:
+            shutil.rmtree(kept)

@@ -184,17 +184,30 @@ def _run(spec, options):
         d = _ulag.run_grid(grid, dict(run, out=options.out, report=True))
         return _load(d, d)
     tmp = tempfile.mkdtemp(prefix="ulag-run-")
-    interrupted = False
+    keep = False
     try:
         d = _ulag.run_grid(grid, dict(run, out=tmp, report=False))
         return _load(d, None)
-    except KeyboardInterrupt:
-        # Keep the rows: the exception's note names the directory, which resume=True completes.
-        interrupted = True
+    except KeyboardInterrupt as e:
+        # Keep the rows where a note (Python 3.11 and later) can say where they are.
+        keep = _note_kept(e, tmp)
         raise
     finally:
-        if not interrupted:
+        if not keep:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _note_kept(e, tmp):
+    """Note on ``e`` that the interrupted run's directory ``tmp`` is kept, unless the run's
+    own note says where its rows are; False where notes are not shown (before Python 3.11)."""
+    if not hasattr(e, "add_note"):
+        return False
+    if not any(n.startswith("ulag:") for n in getattr(e, "__notes__", ())):
+        e.add_note(
+            f"ulag: the interrupted run is kept in {tmp}; run_grid with "
+            f"RunOptions(out={tmp!r}, resume=True) completes it"
+        )
+    return True
 
 
 def _load(d, dir):

@@ -139,8 +139,9 @@ class RunOptions:
 
     - ``out``: the run directory, written exactly as ``ulag grid --out`` writes one
       (``episodes.csv``, ``run.json``, the summaries and ``figures/``); ``None`` (the
-      default): a temporary directory, removed once the run is read back, unless the run is
-      interrupted (Ctrl-C), when it is kept so that the run can be resumed.
+      default): a temporary directory, removed once the run is read back; when the run is
+      interrupted (Ctrl-C, a ``KeyboardInterrupt``) it is kept, and the exception's note
+      (Python 3.11 and later) names it so that the run can be resumed.
     - ``threads``: rayon threads (``None``: one per core); ``backend``: ``"cpu"`` (the
       default), ``"gpu"`` or ``"auto"``; ``batch_size``: episodes per batch (results do not
       depend on it; ``None``: the library's default).
