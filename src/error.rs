@@ -89,6 +89,10 @@ pub enum Error {
         message: String,
     },
 
+    /// A table that a comparison reads is not there; `written_by` says what writes it.
+    #[error("{path}: no such table; {written_by}")]
+    MissingTable { path: PathBuf, written_by: String },
+
     /// A PLY file is malformed or unsupported.
     #[error("{path}: {message}")]
     Ply { path: PathBuf, message: String },

@@ -9,6 +9,12 @@ use std::path::Path;
 use std::process::Command;
 
 #[cfg(feature = "cli")]
+#[path = "common/cli.rs"]
+mod cli_run;
+#[cfg(feature = "cli")]
+use cli_run::{arg, fails_with, ulag};
+
+#[cfg(feature = "cli")]
 /// Rows of `table` whose columns `filters` hold the given values, per split.
 fn rows_per_split(table: &Path, filters: &[(&str, &str)]) -> (usize, usize) {
     let mut rdr = csv::Reader::from_path(table).unwrap();
@@ -124,7 +130,7 @@ fn check_figures(dir: &Path, stderr: &[u8]) {
 #[test]
 fn held_out_agreement_meets_the_targets_it_reaches() {
     use ulag::experiment::calibrate::{agreement, compare_cases, Family, Split};
-    let tables = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calibration");
+    let tables = committed();
     let report = agreement(&compare_cases(&ulag::Config::default(), &tables).unwrap());
     let held = |family: Family| &report[&(family, Split::HeldOut)];
     let push_median_mm = |family| held(family).push_median_worst_m().unwrap().0 * 1e3;
@@ -156,7 +162,7 @@ fn held_out_agreement_meets_the_targets_it_reaches() {
 #[test]
 fn oracle_episodes_agree_with_pybullet_episode_by_episode() {
     use ulag::experiment::calibrate::compare_oracle_episodes;
-    let tables = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calibration");
+    let tables = committed();
     let eps = compare_oracle_episodes(&ulag::Config::default(), &tables).unwrap();
     assert!(eps.len() >= 600);
     let agree = eps
@@ -176,7 +182,7 @@ fn oracle_episodes_agree_with_pybullet_episode_by_episode() {
 
 #[test]
 fn an_oracle_table_from_other_draws_is_refused_naming_the_row() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calibration");
+    let root = committed();
     let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(root.join("shift_lag_oracle.csv")).unwrap();
     let mut lines: Vec<String> = text.lines().take(3).map(String::from).collect();
@@ -213,4 +219,131 @@ fn calibrate_without_tables_names_the_directory() {
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
+}
+
+/// The committed tables' directory.
+fn committed() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calibration")
+}
+
+/// A copy of the committed tables in a fresh directory, with `table` replaced by what `edit`
+/// makes of its text (`None`: the table removed).
+#[cfg(feature = "cli")]
+fn corrupted(table: &str, edit: impl Fn(&str) -> Option<String>) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    for e in std::fs::read_dir(committed()).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), dir.path().join(e.file_name())).unwrap();
+    }
+    let path = dir.path().join(table);
+    match edit(&std::fs::read_to_string(&path).unwrap()) {
+        Some(text) => std::fs::write(&path, text).unwrap(),
+        None => std::fs::remove_file(&path).unwrap(),
+    }
+    dir
+}
+
+/// `text` with the cell of `column` in row `row` (the header is row 1) set to `value`.
+#[cfg(feature = "cli")]
+fn with_cell(text: &str, row: usize, column: &str, value: &str) -> String {
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let col = lines[0].split(',').position(|c| c == column).unwrap();
+    let mut cells: Vec<String> = lines[row - 1].split(',').map(String::from).collect();
+    cells[col] = value.to_string();
+    lines[row - 1] = cells.join(",");
+    lines.join("\n") + "\n"
+}
+
+/// How to corrupt a committed table: its text to the corrupted text (`None`: remove it).
+#[cfg(feature = "cli")]
+type Edit = Box<dyn Fn(&str) -> Option<String>>;
+
+/// Corruptions of the committed tables: which table, how, and what the refusal must say.
+/// Before, each of them ran to the end and printed an agreement table in which a family had
+/// vanished, doubled or been computed from an impossible value.
+#[cfg(feature = "cli")]
+fn corruptions() -> Vec<(&'static str, Edit, Vec<&'static str>)> {
+    vec![
+        (
+            "sweep.csv",
+            Box::new(|_| Some(String::new())),
+            vec!["the file is empty"],
+        ),
+        (
+            "sweep.csv",
+            Box::new(|t| Some(t.lines().next().unwrap().to_string() + "\n")),
+            vec!["a header and no row"],
+        ),
+        (
+            "descent.csv",
+            Box::new(|t| Some(t.to_string() + t.split_once('\n').unwrap().1)),
+            vec!["row 1974: the case of row 2 again (dx_m -0.04, dy_m -0.07, yaw_deg 0)"],
+        ),
+        (
+            "grasp.csv",
+            Box::new(|t| Some(t.repeat(2))),
+            vec!["row 2766: the header again"],
+        ),
+        (
+            "shift_lag_oracle.csv",
+            Box::new(|_| None),
+            vec![
+                "shift_lag_oracle.csv: no such table",
+                "--families e --episodes-from",
+            ],
+        ),
+        (
+            "descent.csv",
+            Box::new(|t| Some(with_cell(t, 2, "dx_m", "NaN"))),
+            vec!["row 2: column dx_m: `NaN` is not a finite number"],
+        ),
+        (
+            "grasp.csv",
+            Box::new(|t| Some(with_cell(t, 5, "approach_m", "inf"))),
+            vec!["row 5: column approach_m: `inf` is not a finite number"],
+        ),
+        (
+            "sweep.csv",
+            Box::new(|t| Some(with_cell(t, 3, "push_m", "-0.01"))),
+            vec!["row 3: column push_m: `-0.01` is not a finite number ≥ 0"],
+        ),
+        (
+            "stale_grasp.csv",
+            Box::new(|t| Some(with_cell(t, 4, "second_captured", "0.5"))),
+            vec!["row 4: column second_captured: `0.5` is not a 0/1 flag"],
+        ),
+        (
+            "shift_lag_oracle.csv",
+            Box::new(|t| Some(with_cell(t, 2, "success", "0"))),
+            vec!["row 2: column success: 0 where outcome is `success`"],
+        ),
+        (
+            "shift_lag_oracle.csv",
+            Box::new(|t| Some(with_cell(t, 3, "mode", "uar"))),
+            vec!["row 3: column mode: `uar` is not a mode the harness scripts"],
+        ),
+        (
+            "shift_lag_oracle.csv",
+            // Row 2 again at the end: the same episode, the same draws.
+            Box::new(|t| Some(t.to_string() + t.lines().nth(1).unwrap() + "\n")),
+            vec!["row 1202: the case of row 2 again (mode none, shift_cm 0, lag_ms 0, seed 0)"],
+        ),
+        (
+            "sweep.csv",
+            Box::new(|t| Some(t.replace(",0.3,", ",0.25,"))),
+            vec!["none of its 276 rows is of the protocol ulag compares (at 0.3 m/s)"],
+        ),
+    ]
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn calibrate_refuses_corrupted_tables_naming_file_row_and_column() {
+    for (table, edit, needles) in corruptions() {
+        let dir = corrupted(table, edit);
+        let o = ulag(&["calibrate", "--tables", arg(dir.path())]);
+        let e = fails_with(&o, &needles);
+        assert!(e.contains(table) && !e.contains("panicked"), "{e}");
+        assert!(o.stdout.is_empty(), "{table}: printed a result");
+    }
 }

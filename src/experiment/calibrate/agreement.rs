@@ -99,7 +99,7 @@ mod tests {
             dir.path().join(DESCENT_CSV),
             "split,dx_m,dy_m,yaw_deg,outcome,push_m\n\
              fit,0,0,0,clear,0\n\
-             held_out,0,0.045,0,lands_on_top,0\n",
+             held_out,0,0.045,15,lands_on_top,0\n",
         )
         .unwrap();
         std::fs::write(

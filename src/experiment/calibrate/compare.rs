@@ -7,10 +7,8 @@ use std::path::Path;
 use serde::{Serialize, Serializer};
 
 use super::primitives::{self, DescentOutcome, PUSH_TOL_M};
-use super::tables::{
-    read_rows, DescentRow, Fingers, GraspRow, Grip, Split, StaleRow, SweepAxis, SweepRow,
-    DESCENT_CSV, GRASP_CSV, STALE_CSV, SWEEP_CSV,
-};
+use super::read::{read_table, Row};
+use super::tables::{DescentRow, Fingers, GraspRow, Grip, Split, StaleRow, SweepAxis, SweepRow};
 use crate::config::Config;
 use crate::error::{Error, Result};
 
@@ -182,22 +180,60 @@ impl CaseComparison {
 /// Run families a, b, c and d through ulag's contact model: every case of the harness's
 /// tables in `dir` (of the protocol ulag matches), with ulag's outcome beside PyBullet's.
 /// Family a's rows at another grasp depth than `offsets.approach_m` (the depth variants)
-/// are reported as [`Family::GraspDepth`].
+/// are reported as [`Family::GraspDepth`]. All four tables are read and checked before any
+/// case runs; a table that is missing, empty, holds a row that cannot be a case or a case
+/// twice, or holds no case of ulag's protocol is an error naming it (and the row).
 pub fn compare_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
-    let mut out = grasp_cases(cfg, dir)?;
-    out.extend(descent_cases(cfg, dir)?);
-    out.extend(sweep_cases(cfg, dir)?);
-    out.extend(stale_cases(cfg, dir)?);
+    const FINGERS_ON_A_RAMP: &str = "independent fingers on a ramp";
+    let grasps = read_table::<GraspRow>(dir)?;
+    let grasps = of_protocol(dir, grasps, GraspRow::same_protocol, FINGERS_ON_A_RAMP)?;
+    let descents = read_table::<DescentRow>(dir)?;
+    let sweeps = read_table::<SweepRow>(dir)?;
+    let sweeps = of_protocol(dir, sweeps, SweepRow::at_servo_speed, "at 0.3 m/s")?;
+    let stale = read_table::<StaleRow>(dir)?;
+    let stale = of_protocol(dir, stale, |r| r.fingers == FINGERS, "independent fingers")?;
+    let mut out = grasp_cases(cfg, grasps);
+    out.extend(descent_cases(cfg, descents));
+    out.extend(sweep_cases(cfg, sweeps));
+    out.extend(stale_cases(cfg, stale));
     Ok(out)
 }
 
-/// Family a, the rows of the protocol ulag matches (independent fingers on a ramp).
-fn grasp_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
-    let rows = read_rows::<GraspRow>(&dir.join(GRASP_CSV))?;
-    let same_protocol =
-        |r: &GraspRow| r.fingers.is_none_or(|f| f == FINGERS) && r.grip.is_none_or(|g| g == GRIP);
-    let cases = rows.into_iter().filter(same_protocol).filter_map(|r| {
-        let pb = r.captured?;
+/// The `rows` of the table `T::FILE` in `dir` that are of the protocol ulag matches
+/// (`same`, described as `protocol`); none is an error: the family would vanish from the
+/// comparison.
+fn of_protocol<T: Row>(
+    dir: &Path,
+    rows: Vec<T>,
+    same: impl Fn(&T) -> bool,
+    protocol: &str,
+) -> Result<Vec<T>> {
+    let n = rows.len();
+    let kept: Vec<T> = rows.into_iter().filter(same).collect();
+    if kept.is_empty() {
+        let message = format!("none of its {n} rows is of the protocol ulag compares ({protocol})");
+        return Err(Error::decode(dir.join(T::FILE), message));
+    }
+    Ok(kept)
+}
+
+impl GraspRow {
+    /// Of the protocol ulag matches: independent fingers on a ramp (or columns that do not say).
+    fn same_protocol(&self) -> bool {
+        self.fingers.is_none_or(|f| f == FINGERS) && self.grip.is_none_or(|g| g == GRIP)
+    }
+}
+
+impl SweepRow {
+    /// At ulag's servo speed.
+    fn at_servo_speed(&self) -> bool {
+        (self.speed_m_s - SWEEP_SPEED_M_S).abs() <= 1e-9
+    }
+}
+
+/// Family a, the rows of the protocol ulag matches.
+fn grasp_cases(cfg: &Config, rows: Vec<GraspRow>) -> Vec<CaseComparison> {
+    let cases = rows.into_iter().map(|r| {
         let approach = r.approach_m.unwrap_or(cfg.offsets.approach_m);
         let u = primitives::grasp_at_offset(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians(), approach);
         let nominal = (approach - cfg.offsets.approach_m).abs() < 1e-9;
@@ -207,25 +243,18 @@ fn grasp_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             Family::GraspDepth
         };
         let (pb, u) = (
-            CaseOutcome::Grasp(pb.into()),
+            CaseOutcome::Grasp(r.captured.into()),
             CaseOutcome::Grasp(u.captured.into()),
         );
-        Some(CaseComparison::new(
-            family,
-            r.split,
-            ([r.dx_m, r.dy_m], r.yaw_deg),
-            pb,
-            u,
-        ))
+        CaseComparison::new(family, r.split, ([r.dx_m, r.dy_m], r.yaw_deg), pb, u)
     });
-    Ok(cases.collect())
+    cases.collect()
 }
 
 /// Family d (independent fingers): the second grasp's capture, and how far the premature
 /// closure moved the cube.
-fn stale_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
-    let rows = read_rows::<StaleRow>(&dir.join(STALE_CSV))?;
-    let cases = rows.into_iter().filter(|r| r.fingers == FINGERS).map(|r| {
+fn stale_cases(cfg: &Config, rows: Vec<StaleRow>) -> Vec<CaseComparison> {
+    let cases = rows.into_iter().map(|r| {
         let u = primitives::stale_grasp(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
         let pb = CaseOutcome::Grasp(r.second_captured.into());
         let ul = CaseOutcome::Grasp(u.second.captured.into());
@@ -233,12 +262,11 @@ fn stale_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
         CaseComparison::new(Family::StaleGrasp, r.split, at, pb, ul)
             .with_push(r.reopen_disp_m, u.displaced_m)
     });
-    Ok(cases.collect())
+    cases.collect()
 }
 
 /// Family b, the open descents.
-fn descent_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
-    let rows = read_rows::<DescentRow>(&dir.join(DESCENT_CSV))?;
+fn descent_cases(cfg: &Config, rows: Vec<DescentRow>) -> Vec<CaseComparison> {
     let cases = rows.into_iter().map(|r| {
         let u = primitives::descent_onto_cube(cfg, r.dx_m, r.dy_m, r.yaw_deg.to_radians());
         let (pb, ul) = (
@@ -249,14 +277,12 @@ fn descent_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
         CaseComparison::new(Family::Descent, r.split, at, pb, ul)
             .with_push(r.push_m.unwrap_or(0.0), u.push_m)
     });
-    Ok(cases.collect())
+    cases.collect()
 }
 
 /// Family c, the sweeps at ulag's servo speed: pushed (> [`PUSH_TOL_M`]) or not, and how far.
-fn sweep_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
-    let rows = read_rows::<SweepRow>(&dir.join(SWEEP_CSV))?;
-    let at_servo_speed = |r: &SweepRow| (r.speed_m_s - SWEEP_SPEED_M_S).abs() <= 1e-9;
-    let cases = rows.into_iter().filter(at_servo_speed).map(|r| {
+fn sweep_cases(cfg: &Config, rows: Vec<SweepRow>) -> Vec<CaseComparison> {
+    let cases = rows.into_iter().map(|r| {
         let (start, end) = ([r.start_x_m, r.start_y_m], [r.end_x_m, r.end_y_m]);
         let u = primitives::sweep(cfg, r.tip_h_m, start, end);
         // The case's offset from the cube centre is the sweep line's lateral offset.
@@ -275,7 +301,7 @@ fn sweep_cases(cfg: &Config, dir: &Path) -> Result<Vec<CaseComparison>> {
             ..case.with_push(r.push_m, u)
         }
     });
-    Ok(cases.collect())
+    cases.collect()
 }
 
 /// Write the compared `cases` to the CSV file at `path`, one row each, outcomes by name.
@@ -290,6 +316,7 @@ pub fn write_cases(path: &Path, cases: &[CaseComparison]) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::experiment::calibrate::tables::{DESCENT_CSV, GRASP_CSV};
 
     #[test]
     fn families_are_declared_in_the_order_of_their_names() {
@@ -346,7 +373,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(
             dir.path().join(GRASP_CSV),
-            "split,dx_m,dy_m,yaw_deg,captured\n",
+            "split,dx_m,dy_m,yaw_deg,captured\nfit,0,0,0,1\n",
         )
         .unwrap();
         std::fs::write(
@@ -358,6 +385,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("descent.csv") && e.contains("row 2"), "{e}");
-        assert!(e.contains("flew_away"), "{e}");
+        assert!(
+            e.contains("column outcome") && e.contains("flew_away"),
+            "{e}"
+        );
     }
 }

@@ -2,11 +2,14 @@
 //! (`calibration/harness.py`, panda-gym's scene; committed in `assets/calibration/`), case by
 //! case.
 //!
-//! One file per concept, imported one way (tables → primitives; compare → tables, primitives;
-//! oracle → tables; agreement → compare, oracle; markdown → agreement, oracle; figures →
-//! compare, primitives, tables):
+//! One file per concept, imported one way (read → nothing of these; tables → read, primitives;
+//! compare → read, tables, primitives; oracle → read, tables; agreement → compare,
+//! oracle; markdown → agreement, oracle; figures → compare, primitives, tables):
 //!
-//! - `tables` — the harness's tables: one row type per table, its closed sets parsed into enums;
+//! - `read` — reading one table, with the checks every table shares (there, a header, rows,
+//!   cells that hold what their columns must, each case once), refusals naming file and row;
+//! - `tables` — the harness's tables: one row type per table, its closed sets parsed into
+//!   enums, what each column must hold;
 //! - `primitives` — the harness's scripted primitives run through ulag's contact model;
 //! - `compare` — families a–d case by case, ulag's outcome beside PyBullet's;
 //! - `oracle` — family e, the Shift×Lag episodes under oracle perception, through the pipeline;
@@ -24,6 +27,7 @@ mod figures;
 mod markdown;
 mod oracle;
 mod primitives;
+mod read;
 mod tables;
 
 pub use agreement::{add_oracle_agreement, agreement, Agreement, Report};

@@ -6,7 +6,8 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::tables::{read_rows, OracleRow, PyBulletOutcome, ORACLE_EPISODES_CSV};
+use super::read::read_table;
+use super::tables::{OracleRow, PyBulletOutcome, ORACLE_EPISODES_CSV};
 use crate::backend::CpuBackend;
 use crate::config::Config;
 use crate::error::{Error, Result};
@@ -35,20 +36,25 @@ pub struct EpisodeComparison {
 
 /// Family e: every episode of the harness's oracle table in `dir` (`none` and `nearest`, seed
 /// base 0) run through ulag's pipeline (CPU backend) with oracle perception
-/// ([`Config::with_oracle_perception`]) and `cfg`'s control and contact settings; empty if the
-/// table is absent. The harness replays ulag's own draws (initial cube position, shift
-/// direction); a row whose draws are not ulag's is an error naming it.
+/// ([`Config::with_oracle_perception`]) and `cfg`'s control and contact settings. The table
+/// is read and checked first (a missing or empty one, a row that cannot be an episode or an
+/// episode twice is an error naming it), and each row's episode is checked against the model
+/// (a shift or lag it refuses is an error naming the row). The harness replays ulag's own draws
+/// (initial cube position, shift direction); a row whose draws are not ulag's is an error
+/// naming it.
 pub fn compare_oracle_episodes(cfg: &Config, dir: &Path) -> Result<Vec<EpisodeComparison>> {
     let path = dir.join(ORACLE_EPISODES_CSV);
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let rows = read_rows::<OracleRow>(&path)?;
+    let rows = read_table::<OracleRow>(dir)?;
     let model = Model::new(cfg.clone().with_oracle_perception())?;
     let specs: Vec<EpisodeSpec> = rows
         .iter()
         .map(|r| EpisodeSpec::new(r.mode.clone(), r.shift_cm, r.lag_ms, 0, r.seed))
         .collect();
+    for (i, s) in specs.iter().enumerate() {
+        model
+            .validate_spec(s)
+            .map_err(|e| Error::table_row(&path, i + 2, e))?;
+    }
     let (outs, _) = run_batch(&model, &CpuBackend, &specs, &RunOptions::default())?;
     rows.into_iter()
         .zip(outs)

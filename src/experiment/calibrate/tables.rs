@@ -1,15 +1,15 @@
 //! The harness's tables as ulag reads them: one row type per table, holding the columns the
-//! comparison uses. The closed sets among them (split, finger coupling, gripper command, sweep
-//! axis, outcomes, 0/1 flags, mode names) are parsed once, here, into enums and booleans; a
-//! row that does not parse is an error naming the file and the row.
+//! comparison uses, and what each of those columns must hold. The closed sets among them
+//! (split, finger coupling, gripper command, sweep axis, outcomes, 0/1 flags, mode names) are
+//! parsed once, here, into enums and booleans; a row whose cells do not hold what their
+//! columns must, or whose cells contradict each other (a `fit` case at a yaw other than 0°, a
+//! sweep whose line is not its lateral offset, a success flag against its outcome), is an
+//! error naming the file, the row and the column.
 
-use std::path::Path;
-
-use serde::de::{DeserializeOwned, Error as _};
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Serialize};
 
 use super::primitives::DescentOutcome;
-use crate::error::{Error, Result};
+use super::read::{bad, CellResult, Cells, Expect, Row};
 use crate::retarget::Mode;
 
 /// The harness's table of grasps at an offset (family a).
@@ -20,7 +20,7 @@ pub const DESCENT_CSV: &str = "descent.csv";
 pub const SWEEP_CSV: &str = "sweep.csv";
 /// The harness's table of premature closures and second tries (family d).
 pub const STALE_CSV: &str = "stale_grasp.csv";
-/// The harness's Shift×Lag episodes under oracle perception (family e), if present.
+/// The harness's Shift×Lag episodes under oracle perception (family e).
 pub const ORACLE_EPISODES_CSV: &str = "shift_lag_oracle.csv";
 
 /// The harness's split of its cases: `fit` (yaw 0° of families a and b, what the contact model
@@ -88,38 +88,109 @@ pub enum PyBulletOutcome {
     Timeout,
 }
 
+/// What writes the tables of families a–d, by family letter.
+macro_rules! written_by_harness {
+    ($family:literal) => {
+        concat!(
+            "`calibration/harness.py --out DIR --families ",
+            $family,
+            "` writes it (README, \"Fidelity\")"
+        )
+    };
+}
+
+/// The split of a case: fit where `fit_at_yaw_0` holds the cube's yaw of a family whose
+/// yaw-0° cases are the fit ones (a and b) and that yaw is 0°, held out otherwise; a table
+/// that says otherwise is refused.
+fn split(cells: &Cells, fit_at_yaw_0: Option<f64>) -> CellResult<Split> {
+    let split: Split = cells.name("split")?;
+    let expected = match fit_at_yaw_0 {
+        Some(0.0) => Split::Fit,
+        _ => Split::HeldOut,
+    };
+    if split != expected {
+        return Err(bad(
+            "split",
+            format!(
+                "`{}` where the harness's split is `{}` (fit: the yaw-0° cases of families a and b; held_out: every other case)",
+                split.name(),
+                expected.name()
+            ),
+        ));
+    }
+    Ok(split)
+}
+
 /// One row of the grasp table (family a), the columns compared. The protocol columns
 /// (`fingers`, `grip`, `approach_m`) are optional: a table without them is of ulag's protocol.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone)]
 pub(super) struct GraspRow {
     pub split: Split,
     pub dx_m: f64,
     pub dy_m: f64,
     pub yaw_deg: f64,
-    #[serde(default)]
     pub fingers: Option<Fingers>,
-    #[serde(default)]
     pub grip: Option<Grip>,
-    #[serde(default)]
     pub approach_m: Option<f64>,
-    #[serde(default, deserialize_with = "optional_flag")]
-    pub captured: Option<bool>,
+    pub captured: bool,
 }
 
-/// One row of the descent table (family b), the columns compared.
-#[derive(Debug, Clone, Deserialize)]
+impl Row for GraspRow {
+    const FILE: &'static str = GRASP_CSV;
+    const FAMILY: &'static str = "grasp";
+    const WRITTEN_BY: &'static str = written_by_harness!("a");
+    const CASE: &'static [&'static str] =
+        &["fingers", "grip", "approach_m", "dx_m", "dy_m", "yaw_deg"];
+
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        let yaw_deg = c.number("yaw_deg", Expect::Finite)?;
+        Ok(GraspRow {
+            split: split(c, Some(yaw_deg))?,
+            dx_m: c.number("dx_m", Expect::Finite)?,
+            dy_m: c.number("dy_m", Expect::Finite)?,
+            yaw_deg,
+            fingers: c.optional_name("fingers")?,
+            grip: c.optional_name("grip")?,
+            approach_m: c.optional_number("approach_m", Expect::Finite)?,
+            captured: c.flag("captured")?,
+        })
+    }
+}
+
+/// One row of the descent table (family b), the columns compared; a row without a push has
+/// pushed the cube 0 m.
+#[derive(Debug, Clone)]
 pub(super) struct DescentRow {
     pub split: Split,
     pub dx_m: f64,
     pub dy_m: f64,
     pub yaw_deg: f64,
     pub outcome: DescentOutcome,
-    #[serde(default)]
     pub push_m: Option<f64>,
 }
 
-/// One row of the sweep table (family c), the columns compared.
-#[derive(Debug, Clone, Deserialize)]
+impl Row for DescentRow {
+    const FILE: &'static str = DESCENT_CSV;
+    const FAMILY: &'static str = "descent";
+    const WRITTEN_BY: &'static str = written_by_harness!("b");
+    const CASE: &'static [&'static str] = &["dx_m", "dy_m", "yaw_deg"];
+
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        let yaw_deg = c.number("yaw_deg", Expect::Finite)?;
+        Ok(DescentRow {
+            split: split(c, Some(yaw_deg))?,
+            dx_m: c.number("dx_m", Expect::Finite)?,
+            dy_m: c.number("dy_m", Expect::Finite)?,
+            yaw_deg,
+            outcome: c.name("outcome")?,
+            push_m: c.optional_number("push_m", Expect::AtLeastZero)?,
+        })
+    }
+}
+
+/// One row of the sweep table (family c), the columns compared: a sweep along +`axis`, from
+/// `start` to `end` (world x, y; m) on the line at `lateral_m` from the cube centre.
+#[derive(Debug, Clone)]
 pub(super) struct SweepRow {
     pub split: Split,
     pub axis: SweepAxis,
@@ -133,8 +204,71 @@ pub(super) struct SweepRow {
     pub push_m: f64,
 }
 
+impl Row for SweepRow {
+    const FILE: &'static str = SWEEP_CSV;
+    const FAMILY: &'static str = "sweep";
+    const WRITTEN_BY: &'static str = written_by_harness!("c");
+    const CASE: &'static [&'static str] = &["axis", "lateral_m", "tip_h_m", "speed_m_s"];
+
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        let row = SweepRow {
+            split: split(c, None)?,
+            axis: c.name("axis")?,
+            lateral_m: c.number("lateral_m", Expect::Finite)?,
+            tip_h_m: c.number("tip_h_m", Expect::AtLeastZero)?,
+            speed_m_s: c.number("speed_m_s", Expect::AboveZero)?,
+            start_x_m: c.number("start_x_m", Expect::Finite)?,
+            start_y_m: c.number("start_y_m", Expect::Finite)?,
+            end_x_m: c.number("end_x_m", Expect::Finite)?,
+            end_y_m: c.number("end_y_m", Expect::Finite)?,
+            push_m: c.number("push_m", Expect::AtLeastZero)?,
+        };
+        row.check_line()?;
+        Ok(row)
+    }
+}
+
+impl SweepRow {
+    /// The sweep runs along +`axis` on the line `lateral_m` off the cube centre: the case's
+    /// offset is the line that was swept.
+    fn check_line(&self) -> CellResult<()> {
+        let (along, across, columns) = match self.axis {
+            SweepAxis::X => (
+                [self.start_x_m, self.end_x_m],
+                [self.start_y_m, self.end_y_m],
+                ("start_x_m", "end_x_m", "start_y_m", "end_y_m"),
+            ),
+            SweepAxis::Y => (
+                [self.start_y_m, self.end_y_m],
+                [self.start_x_m, self.end_x_m],
+                ("start_y_m", "end_y_m", "start_x_m", "end_x_m"),
+            ),
+        };
+        let off = |v: f64| (v - self.lateral_m).abs() > 1e-9;
+        if off(across[0]) || off(across[1]) {
+            let message = format!(
+                "{} and {} are {} and {} where the sweep's line is at lateral_m = {}",
+                columns.2, columns.3, across[0], across[1], self.lateral_m
+            );
+            return Err(bad("lateral_m", message));
+        }
+        if along[1] <= along[0] {
+            let message = format!(
+                "{} = {} is not beyond {} = {}: a sweep runs along +{}",
+                columns.1,
+                along[1],
+                columns.0,
+                along[0],
+                if self.axis == SweepAxis::X { "x" } else { "y" }
+            );
+            return Err(bad(columns.1, message));
+        }
+        Ok(())
+    }
+}
+
 /// One row of the stale-grasp table (family d), the columns compared.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone)]
 pub(super) struct StaleRow {
     pub split: Split,
     pub fingers: Fingers,
@@ -142,14 +276,32 @@ pub(super) struct StaleRow {
     pub dy_m: f64,
     pub yaw_deg: f64,
     pub reopen_disp_m: f64,
-    #[serde(deserialize_with = "flag")]
     pub second_captured: bool,
 }
 
-/// One row of the oracle episode table (family e), the columns compared.
-#[derive(Debug, Clone, Deserialize)]
+impl Row for StaleRow {
+    const FILE: &'static str = STALE_CSV;
+    const FAMILY: &'static str = "stale_grasp";
+    const WRITTEN_BY: &'static str = written_by_harness!("d");
+    const CASE: &'static [&'static str] = &["fingers", "grip", "dx_m", "dy_m", "yaw_deg"];
+
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        Ok(StaleRow {
+            split: split(c, None)?,
+            fingers: c.name("fingers")?,
+            dx_m: c.number("dx_m", Expect::Finite)?,
+            dy_m: c.number("dy_m", Expect::Finite)?,
+            yaw_deg: c.number("yaw_deg", Expect::Finite)?,
+            reopen_disp_m: c.number("reopen_disp_m", Expect::AtLeastZero)?,
+            second_captured: c.flag("second_captured")?,
+        })
+    }
+}
+
+/// One row of the oracle episode table (family e), the columns compared: an episode of
+/// `none` or `nearest` (the modes the harness scripts), its draws and how it ended.
+#[derive(Debug, Clone)]
 pub(super) struct OracleRow {
-    #[serde(deserialize_with = "builtin_mode")]
     pub mode: Mode,
     pub shift_cm: f64,
     pub lag_ms: f64,
@@ -157,67 +309,87 @@ pub(super) struct OracleRow {
     pub cube_x0_m: f64,
     pub cube_y0_m: f64,
     pub shift_dir_rad: f64,
-    #[serde(deserialize_with = "flag")]
     pub success: bool,
     pub outcome: PyBulletOutcome,
 }
 
-/// A 0/1 column as a boolean; any other value is refused.
-fn flag<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<bool, D::Error> {
-    one_or_zero(u8::deserialize(d)?)
-}
+impl Row for OracleRow {
+    const FILE: &'static str = ORACLE_EPISODES_CSV;
+    const FAMILY: &'static str = "shift_lag_oracle";
+    const WRITTEN_BY: &'static str = "`ulag grid --profile oracle --modes none,nearest --seeds 20 --out RUN`, then `calibration/harness.py --out DIR --families e --episodes-from RUN/episodes.csv` write it (README, \"Fidelity\")";
+    const CASE: &'static [&'static str] = &["mode", "shift_cm", "lag_ms", "seed"];
 
-/// An optional 0/1 column (empty: absent) as a boolean.
-fn optional_flag<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<Option<bool>, D::Error> {
-    Option::<u8>::deserialize(d)?.map(one_or_zero).transpose()
-}
-
-fn one_or_zero<E: serde::de::Error>(v: u8) -> std::result::Result<bool, E> {
-    match v {
-        0 => Ok(false),
-        1 => Ok(true),
-        v => Err(E::custom(format!("{v} is not a 0/1 flag"))),
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        split(c, None)?;
+        let row = OracleRow {
+            mode: scripted_mode(c.text("mode")?)?,
+            shift_cm: c.number("shift_cm", Expect::AtLeastZero)?,
+            lag_ms: c.number("lag_ms", Expect::AtLeastZero)?,
+            seed: c.whole("seed")?,
+            cube_x0_m: c.number("cube_x0_m", Expect::Finite)?,
+            cube_y0_m: c.number("cube_y0_m", Expect::Finite)?,
+            shift_dir_rad: c.number("shift_dir_rad", Expect::Finite)?,
+            success: c.flag("success")?,
+            outcome: c.name("outcome")?,
+        };
+        if row.success != (row.outcome == PyBulletOutcome::Success) {
+            let message = format!(
+                "{} where outcome is `{}`: success is 1 exactly when the outcome is `success`",
+                row.success as u8,
+                c.text("outcome")?
+            );
+            return Err(bad("success", message));
+        }
+        Ok(row)
     }
 }
 
-/// A built-in mode's name as its [`Mode`]; a custom mode's name is refused (the harness scripts
-/// the built-in modes only).
-fn builtin_mode<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<Mode, D::Error> {
-    let name = String::deserialize(d)?;
-    name.parse()
-        .map_err(|_| D::Error::custom(format!("mode {name:?} is not a built-in mode")))
-}
-
-/// Every row of the table at `path`, decoded as `T`: an unreadable file is an error naming it,
-/// a bad row an error naming the file and the row (the header is row 1).
-pub(super) fn read_rows<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
-    let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::decode(path, e.to_string()))?;
-    rdr.deserialize()
-        .enumerate()
-        .map(|(i, r)| r.map_err(|e| Error::table_row(path, i + 2, e)))
-        .collect()
+/// A mode the harness scripts (`none`, `nearest`) by its name.
+fn scripted_mode(name: &str) -> CellResult<Mode> {
+    match name.parse() {
+        Ok(m @ (Mode::None | Mode::Nearest)) => Ok(m),
+        _ => Err(bad(
+            "mode",
+            format!("`{name}` is not a mode the harness scripts: expected none or nearest"),
+        )),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::{Error, Result};
+    use crate::experiment::calibrate::read::read_table;
 
-    /// `rows` written as the table `name` in a fresh directory, read back as `T`.
-    fn read<T: DeserializeOwned>(name: &str, rows: &str) -> Result<Vec<T>> {
+    /// `rows` written as the table of `T` in a fresh directory, read back.
+    fn read<T: Row>(rows: &str) -> Result<Vec<T>> {
         let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join(name);
-        std::fs::write(&path, rows).unwrap();
-        read_rows(&path)
+        std::fs::write(dir.path().join(T::FILE), rows).unwrap();
+        read_table(dir.path())
+    }
+
+    /// The message of the refusal of `rows` as the table of `T`, which must be of row `row`.
+    fn refusal<T: Row + std::fmt::Debug>(rows: &str, row: usize) -> String {
+        let e = read::<T>(rows).unwrap_err();
+        assert!(
+            matches!(&e, Error::TableRow { row: r, .. } if *r == row),
+            "{e:?}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.contains(T::FILE) && text.contains(&format!("row {row}")),
+            "{text}"
+        );
+        text
     }
 
     #[test]
     fn closed_sets_are_parsed_once_into_their_enums() {
         let rows: Vec<GraspRow> = read(
-            GRASP_CSV,
             "split,fingers,grip,approach_m,dx_m,dy_m,yaw_deg,captured\n\
              fit,independent,ramp,0.002,0,0,0,1\n\
              held_out,coupled,full,,0.01,0,15,0\n\
-             held_out,,,,0,0,30,\n",
+             held_out,,,,0,0,30,1\n",
         )
         .unwrap();
         let cols: Vec<_> = rows
@@ -231,19 +403,18 @@ mod tests {
                     Split::Fit,
                     Some(Fingers::Independent),
                     Some(Grip::Ramp),
-                    Some(true)
+                    true
                 ),
                 (
                     Split::HeldOut,
                     Some(Fingers::Coupled),
                     Some(Grip::Full),
-                    Some(false)
+                    false
                 ),
-                (Split::HeldOut, None, None, None),
+                (Split::HeldOut, None, None, true),
             ]
         );
         let rows: Vec<SweepRow> = read(
-            SWEEP_CSV,
             "split,axis,lateral_m,tip_h_m,speed_m_s,start_x_m,start_y_m,end_x_m,end_y_m,push_m\n\
              held_out,y,0.0,0.005,0.3,0.0,-0.1,0.0,0.0,0.08\n",
         )
@@ -252,36 +423,149 @@ mod tests {
     }
 
     #[test]
-    fn a_bad_value_is_an_error_naming_the_file_and_the_row() {
-        let e = read::<StaleRow>(
-            STALE_CSV,
+    fn a_bad_value_is_an_error_naming_the_file_the_row_and_the_column() {
+        let e = refusal::<StaleRow>(
             "split,fingers,dx_m,dy_m,yaw_deg,reopen_disp_m,second_captured\n\
              held_out,independent,0,0,0,0,1\n\
-             held_out,independent,0,0,0,0,2\n",
-        )
-        .unwrap_err();
-        assert!(matches!(&e, Error::TableRow { row: 3, .. }), "{e:?}");
-        let text = e.to_string();
-        assert!(text.contains(STALE_CSV) && text.contains("row 3"), "{text}");
-        assert!(text.contains("not a 0/1 flag"), "{text}");
-        let e = read::<GraspRow>(
-            GRASP_CSV,
-            "split,fingers,dx_m,dy_m,yaw_deg,captured\nfit,tripled,0,0,0,1\n",
-        )
-        .unwrap_err()
-        .to_string();
-        assert!(e.contains("row 2") && e.contains("tripled"), "{e}");
-        let e = read::<OracleRow>(
-            ORACLE_EPISODES_CSV,
-            "mode,shift_cm,lag_ms,seed,cube_x0_m,cube_y0_m,shift_dir_rad,success,outcome\n\
-             mine,4,200,0,0,0,0,1,success\n",
-        )
-        .unwrap_err()
-        .to_string();
+             held_out,independent,0.01,0,0,0,2\n",
+            3,
+        );
         assert!(
-            e.contains("row 2") && e.contains("\"mine\" is not a built-in mode"),
+            e.contains("column second_captured: `2` is not a 0/1 flag"),
             "{e}"
         );
+        let e = refusal::<GraspRow>(
+            "split,fingers,dx_m,dy_m,yaw_deg,captured\nfit,tripled,0,0,0,1\n",
+            2,
+        );
+        assert!(e.contains("column fingers") && e.contains("tripled"), "{e}");
+        let e = refusal::<OracleRow>(
+            &format!("{ORACLE}mine,4,200,0,0,0,0,1,success,held_out\n"),
+            2,
+        );
+        assert!(
+            e.contains("`mine` is not a mode the harness scripts: expected none or nearest"),
+            "{e}"
+        );
+    }
+
+    const DESCENT: &str = "split,dx_m,dy_m,yaw_deg,outcome,push_m\n";
+    const ORACLE: &str =
+        "mode,shift_cm,lag_ms,seed,cube_x0_m,cube_y0_m,shift_dir_rad,success,outcome,split\n";
+
+    #[test]
+    fn numbers_that_cannot_be_are_refused_naming_the_column() {
+        for (row, column, expected) in [
+            (
+                "fit,NaN,0,0,clear,0",
+                "dx_m",
+                "`NaN` is not a finite number",
+            ),
+            (
+                "fit,0,inf,0,clear,0",
+                "dy_m",
+                "`inf` is not a finite number",
+            ),
+            (
+                "fit,0,0,,clear,0",
+                "yaw_deg",
+                "the cell is empty: expected a finite number",
+            ),
+            (
+                "fit,0,0,0,clear,-0.001",
+                "push_m",
+                "`-0.001` is not a finite number ≥ 0",
+            ),
+            (
+                "fit,0,0,0,clear,1e999",
+                "push_m",
+                "`1e999` is not a finite number ≥ 0",
+            ),
+            (
+                "fit,0.0x,0,0,clear,0",
+                "dx_m",
+                "`0.0x` is not a finite number",
+            ),
+        ] {
+            let e = refusal::<DescentRow>(&format!("{DESCENT}{row}\n"), 2);
+            assert!(e.contains(&format!("column {column}: {expected}")), "{e}");
+        }
+        let sweep =
+            "split,axis,lateral_m,tip_h_m,speed_m_s,start_x_m,start_y_m,end_x_m,end_y_m,push_m\n";
+        for (row, column) in [
+            ("held_out,x,0.0,-0.005,0.3,-0.1,0.0,0.0,0.0,0.0", "tip_h_m"),
+            ("held_out,x,0.0,0.005,0,-0.1,0.0,0.0,0.0,0.0", "speed_m_s"),
+            ("held_out,x,0.0,0.005,0.3,-0.1,0.0,0.0,0.0,-1", "push_m"),
+        ] {
+            let e = refusal::<SweepRow>(&format!("{sweep}{row}\n"), 2);
+            assert!(e.contains(&format!("column {column}: ")), "{e}");
+        }
+        for (row, column) in [
+            ("none,-2,0,0,0,0,0,1,success,held_out", "shift_cm"),
+            ("none,2,-100,0,0,0,0,1,success,held_out", "lag_ms"),
+            ("none,2,100,-1,0,0,0,1,success,held_out", "seed"),
+            ("none,2,100,4294967296,0,0,0,1,success,held_out", "seed"),
+            ("none,2,100,0,0,0,0,1,success,fit", "split"),
+        ] {
+            let e = refusal::<OracleRow>(&format!("{ORACLE}{row}\n"), 2);
+            assert!(e.contains(&format!("column {column}: ")), "{e}");
+        }
+    }
+
+    #[test]
+    fn cells_that_contradict_each_other_are_refused() {
+        let e = refusal::<DescentRow>(&format!("{DESCENT}held_out,0,0,0,clear,0\n"), 2);
+        assert!(
+            e.contains("column split: `held_out` where the harness's split is `fit`"),
+            "{e}"
+        );
+        let e = refusal::<DescentRow>(&format!("{DESCENT}fit,0,0,15,clear,0\n"), 2);
+        assert!(e.contains("column split: `fit`"), "{e}");
+        let sweep =
+            "split,axis,lateral_m,tip_h_m,speed_m_s,start_x_m,start_y_m,end_x_m,end_y_m,push_m\n";
+        let e = refusal::<SweepRow>(
+            &format!("{sweep}fit,x,0.0,0.005,0.3,-0.1,0.0,0.0,0.0,0.0\n"),
+            2,
+        );
+        assert!(e.contains("column split"), "{e}");
+        let e = refusal::<SweepRow>(
+            &format!("{sweep}held_out,x,0.01,0.005,0.3,-0.1,0.0,0.0,0.0,0.0\n"),
+            2,
+        );
+        assert!(
+            e.contains("column lateral_m: start_y_m and end_y_m are 0 and 0"),
+            "{e}"
+        );
+        let e = refusal::<SweepRow>(
+            &format!("{sweep}held_out,y,0.0,0.005,0.3,0.0,0.0,0.0,-0.1,0.0\n"),
+            2,
+        );
+        assert!(
+            e.contains("column end_y_m: end_y_m = -0.1 is not beyond"),
+            "{e}"
+        );
+        let e = refusal::<OracleRow>(&format!("{ORACLE}none,4,200,0,0,0,0,1,miss,held_out\n"), 2);
+        assert!(
+            e.contains("column success: 1 where outcome is `miss`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_missing_table_says_what_writes_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = read_table::<OracleRow>(dir.path()).unwrap_err();
+        assert!(matches!(&e, Error::MissingTable { .. }), "{e:?}");
+        let e = e.to_string();
+        assert!(e.contains("shift_lag_oracle.csv: no such table"), "{e}");
+        assert!(
+            e.contains("ulag grid --profile oracle") && e.contains("--families e"),
+            "{e}"
+        );
+        let e = read_table::<DescentRow>(dir.path())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--families b` writes it"), "{e}");
     }
 
     #[test]
