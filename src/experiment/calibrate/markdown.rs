@@ -6,8 +6,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::agreement::Report;
+use super::atomic::write_bytes_atomically;
 use super::oracle::EpisodeComparison;
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// The file name of the calibration document.
 pub const DOCUMENT: &str = "calibration.md";
@@ -99,7 +100,8 @@ pub fn document_markdown(tables: &Path, report: &Report, eps: &[EpisodeCompariso
     )
 }
 
-/// Write [`document_markdown`] as [`DOCUMENT`] into the directory `dir`; returns its path.
+/// Write [`document_markdown`] as [`DOCUMENT`] into the directory `dir`, whole or not at
+/// all (a temporary file beside it, then renamed); returns its path.
 pub fn write_document(
     dir: &Path,
     tables: &Path,
@@ -107,7 +109,6 @@ pub fn write_document(
     eps: &[EpisodeComparison],
 ) -> Result<PathBuf> {
     let path = dir.join(DOCUMENT);
-    std::fs::write(&path, document_markdown(tables, report, eps))
-        .map_err(|e| Error::io(&path, e))?;
+    write_bytes_atomically(&path, document_markdown(tables, report, eps).as_bytes())?;
     Ok(path)
 }
