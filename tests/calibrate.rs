@@ -12,7 +12,7 @@ use std::process::Command;
 #[path = "common/cli.rs"]
 mod cli_run;
 #[cfg(feature = "cli")]
-use cli_run::{arg, fails_with, ulag};
+use cli_run::{arg, fails_with, ulag, ulag_in};
 
 #[cfg(feature = "cli")]
 /// Rows of `table` whose columns `filters` hold the given values, per split.
@@ -346,4 +346,27 @@ fn calibrate_refuses_corrupted_tables_naming_file_row_and_column() {
         assert!(e.contains(table) && !e.contains("panicked"), "{e}");
         assert!(o.stdout.is_empty(), "{table}: printed a result");
     }
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn calibrate_finds_the_committed_tables_from_any_directory() {
+    let elsewhere = tempfile::tempdir().unwrap();
+    let away = ulag_in(Some(elsewhere.path()), &["calibrate"]);
+    assert!(
+        away.status.success(),
+        "{}",
+        String::from_utf8_lossy(&away.stderr)
+    );
+    let root = ulag_in(Some(Path::new(env!("CARGO_MANIFEST_DIR"))), &["calibrate"]);
+    assert_eq!(away.stdout, root.stdout);
+    let help = ulag(&["calibrate", "--help"]);
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(
+        help.contains(&format!(
+            "[default: the tables committed with ulag's source, {}",
+            committed().display()
+        )),
+        "{help}"
+    );
 }
