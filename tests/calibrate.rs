@@ -370,3 +370,48 @@ fn calibrate_finds_the_committed_tables_from_any_directory() {
         "{help}"
     );
 }
+
+/// A bad --out or --cases is refused before any case runs: nothing is printed, nothing is
+/// written.
+#[cfg(feature = "cli")]
+#[test]
+fn calibrate_refuses_a_bad_out_or_cases_before_it_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "mine").unwrap();
+    let grasp = committed().join("grasp.csv");
+    let cases: [(&str, std::path::PathBuf, &str); 5] = [
+        (
+            "--out",
+            file.clone(),
+            "it is not a directory: --out names a directory",
+        ),
+        ("--out", file.join("under"), "a-file is not a directory"),
+        (
+            "--cases",
+            dir.path().to_path_buf(),
+            "is a directory: --cases names the CSV file",
+        ),
+        (
+            "--cases",
+            dir.path().join("no/such/c.csv"),
+            "no/such is not a directory",
+        ),
+        ("--cases", grasp, "a table this comparison reads"),
+    ];
+    for (flag, path, needle) in cases {
+        let o = ulag(&["calibrate", flag, arg(&path)]);
+        fails_with(&o, &[flag, needle]);
+        assert!(
+            o.stdout.is_empty(),
+            "{flag} {}: ran before refusing",
+            path.display()
+        );
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, ["a-file"]);
+}

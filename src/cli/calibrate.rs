@@ -6,7 +6,8 @@ use anyhow::{bail, Context, Result};
 
 use ulag::experiment::calibrate::{
     add_oracle_agreement, agreement, compare_cases, compare_oracle_episodes, summary_markdown,
-    write_cases, write_document, CaseComparison, EpisodeComparison, Report,
+    write_cases, write_document, CaseComparison, EpisodeComparison, Report, DESCENT_CSV, GRASP_CSV,
+    ORACLE_EPISODES_CSV, STALE_CSV, SWEEP_CSV,
 };
 
 use super::args::ConfigArgs;
@@ -28,11 +29,11 @@ pub struct CalibrateCmd {
     #[arg(long, value_name = "DIR", help = TABLES_HELP)]
     tables: Option<PathBuf>,
     /// Also write calibration.md and the figures (calibration_grasp_maps, _descent_maps,
-    /// _sweep_pushes; PNG and SVG) into DIR.
+    /// _sweep_pushes; PNG and SVG) into DIR (created if absent).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Write every compared case of families a–d (PyBullet's and ulag's outcome, push) to
-    /// FILE.csv.
+    /// FILE.csv (its folder must exist).
     #[arg(long, value_name = "FILE")]
     cases: Option<PathBuf>,
     #[command(flatten)]
@@ -66,6 +67,12 @@ impl CalibrateCmd {
         let cfg = self.cfg.build()?;
         cfg.validate()?;
         let tables = self.tables()?;
+        if let Some(path) = &self.cases {
+            check_cases_file(path, &tables.dir)?;
+        }
+        if let Some(dir) = &self.out {
+            check_out_dir(dir)?;
+        }
         let cases = compare_cases(&cfg, &tables.dir).with_context(|| tables.flag())?;
         let episodes = compare_oracle_episodes(&cfg, &tables.dir).with_context(|| tables.flag())?;
         let mut report = agreement(&cases);
@@ -115,6 +122,89 @@ fn write_out(
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     write_document(dir, tables, report, episodes)?;
     draw_figures(dir, cases)
+}
+
+/// Refuse, before any case runs, an --out that cannot be the directory the files go in: a
+/// file, a path under a file, or a directory that cannot be written into. Nothing is created
+/// until the files are written.
+fn check_out_dir(dir: &Path) -> Result<()> {
+    let existing = dir
+        .ancestors()
+        .map(|a| {
+            if a.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                a
+            }
+        })
+        .find(|a| a.symlink_metadata().is_ok())
+        .unwrap_or(Path::new("."));
+    if !existing.is_dir() {
+        let what = if existing == dir {
+            "it is not a directory".to_string()
+        } else {
+            format!("{} is not a directory", existing.display())
+        };
+        bail!(
+            "--out {}: {what}: --out names a directory (created if absent) for calibration.md and the figures",
+            dir.display()
+        );
+    }
+    probe_writable(existing).with_context(|| format!("--out {}", dir.display()))
+}
+
+/// Refuse, before any case runs, a --cases that cannot be written: a directory, a file in a
+/// folder that does not exist or cannot be written into, or one of the tables being read.
+fn check_cases_file(path: &Path, tables: &Path) -> Result<()> {
+    let flag = || format!("--cases {}", path.display());
+    if path.is_dir() {
+        bail!(
+            "{}: is a directory: --cases names the CSV file to write",
+            flag()
+        );
+    }
+    let folder = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !folder.is_dir() {
+        bail!(
+            "{}: {} is not a directory (--cases writes a file into an existing folder)",
+            flag(),
+            folder.display()
+        );
+    }
+    let same = |a: &Path, b: &Path| {
+        a.canonicalize()
+            .ok()
+            .is_some_and(|a| b.canonicalize().ok() == Some(a))
+    };
+    let read = [
+        GRASP_CSV,
+        DESCENT_CSV,
+        SWEEP_CSV,
+        STALE_CSV,
+        ORACLE_EPISODES_CSV,
+    ];
+    if let Some(t) = read.iter().map(|t| tables.join(t)).find(|t| same(path, t)) {
+        bail!(
+            "{}: is {}, a table this comparison reads: name another file",
+            flag(),
+            t.display()
+        );
+    }
+    probe_writable(folder).with_context(flag)
+}
+
+/// Whether a file can be created in `dir`: one is, and removed at once.
+fn probe_writable(dir: &Path) -> Result<()> {
+    let probe = dir.join(format!(".ulag-calibrate-{}.probe", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .with_context(|| format!("cannot write into {}", dir.display()))?;
+    std::fs::remove_file(&probe).with_context(|| format!("removing {}", probe.display()))
 }
 
 #[cfg(feature = "figures")]
