@@ -121,6 +121,18 @@ fn split(cells: &Cells, fit_at_yaw_0: Option<f64>) -> CellResult<Split> {
     Ok(split)
 }
 
+/// A case of family a or b: its split (fit at yaw 0°), the EE offset `dx_m`, `dy_m` from the
+/// cube centre (world x, y; m) and the cube's yaw `yaw_deg` (degrees).
+fn fit_at_yaw_0(c: &Cells) -> CellResult<(Split, f64, f64, f64)> {
+    let yaw_deg = c.number("yaw_deg", Expect::Finite)?;
+    Ok((
+        split(c, Some(yaw_deg))?,
+        c.number("dx_m", Expect::Finite)?,
+        c.number("dy_m", Expect::Finite)?,
+        yaw_deg,
+    ))
+}
+
 /// One row of the grasp table (family a), the columns compared. The protocol columns
 /// (`fingers`, `grip`, `approach_m`) are optional: a table without them is of ulag's protocol.
 #[derive(Debug, Clone)]
@@ -143,11 +155,11 @@ impl Row for GraspRow {
         &["fingers", "grip", "approach_m", "dx_m", "dy_m", "yaw_deg"];
 
     fn from_cells(c: &Cells) -> CellResult<Self> {
-        let yaw_deg = c.number("yaw_deg", Expect::Finite)?;
+        let (split, dx_m, dy_m, yaw_deg) = fit_at_yaw_0(c)?;
         Ok(GraspRow {
-            split: split(c, Some(yaw_deg))?,
-            dx_m: c.number("dx_m", Expect::Finite)?,
-            dy_m: c.number("dy_m", Expect::Finite)?,
+            split,
+            dx_m,
+            dy_m,
             yaw_deg,
             fingers: c.optional_name("fingers")?,
             grip: c.optional_name("grip")?,
@@ -176,11 +188,11 @@ impl Row for DescentRow {
     const CASE: &'static [&'static str] = &["dx_m", "dy_m", "yaw_deg"];
 
     fn from_cells(c: &Cells) -> CellResult<Self> {
-        let yaw_deg = c.number("yaw_deg", Expect::Finite)?;
+        let (split, dx_m, dy_m, yaw_deg) = fit_at_yaw_0(c)?;
         Ok(DescentRow {
-            split: split(c, Some(yaw_deg))?,
-            dx_m: c.number("dx_m", Expect::Finite)?,
-            dy_m: c.number("dy_m", Expect::Finite)?,
+            split,
+            dx_m,
+            dy_m,
             yaw_deg,
             outcome: c.name("outcome")?,
             push_m: c.optional_number("push_m", Expect::AtLeastZero)?,
