@@ -2,28 +2,34 @@
 //! (`calibration/harness.py`, panda-gym's scene; committed in `assets/calibration/`), case by
 //! case.
 //!
-//! One file per concept, imported one way (tables → primitives; compare → tables, primitives;
-//! oracle → tables; agreement → compare, oracle; markdown → agreement, oracle; figures →
-//! compare, primitives, tables):
+//! One file per concept, imported one way (read → nothing of these; tables → read, primitives;
+//! compare → read, tables, primitives, atomic; oracle → read, tables; agreement → compare,
+//! oracle; markdown → agreement, oracle, atomic; figures → compare, primitives, tables):
 //!
-//! - `tables` — the harness's tables: one row type per table, its closed sets parsed into enums;
+//! - `read` — reading one table, with the checks every table shares (there, a header, rows,
+//!   cells that hold what their columns must, each case once), refusals naming file and row;
+//! - `tables` — the harness's tables: one row type per table, its closed sets parsed into
+//!   enums, what each column must hold;
 //! - `primitives` — the harness's scripted primitives run through ulag's contact model;
 //! - `compare` — families a–d case by case, ulag's outcome beside PyBullet's;
 //! - `oracle` — family e, the Shift×Lag episodes under oracle perception, through the pipeline;
 //! - `agreement` — the agreement per family and split;
 //! - `markdown` — the agreement as Markdown, and the document `calibration.md`;
+//! - `atomic` — the calibration's own files written whole or not at all;
 //! - `figures` (with the `figures` feature) — the capture, descent and sweep figures.
 //!
 //! Each case is labelled `fit` or `held_out` by the harness (yaw 0° of families a and b are
 //! the fit cases).
 
 mod agreement;
+mod atomic;
 mod compare;
 #[cfg(feature = "figures")]
 mod figures;
 mod markdown;
 mod oracle;
 mod primitives;
+mod read;
 mod tables;
 
 pub use agreement::{add_oracle_agreement, agreement, Agreement, Report};
