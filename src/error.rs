@@ -119,14 +119,6 @@ pub enum Error {
         max: u64,
     },
 
-    /// Shard `index` of `count` would hold no episode of a grid of `episodes` episodes.
-    #[error("shard {index}/{count}: the grid has {episodes} episodes, so shard {index} of {count} would hold none; use at most {episodes} shards")]
-    EmptyShard {
-        index: u32,
-        count: u32,
-        episodes: u64,
-    },
-
     /// A shift (cm) or lag (ms) of a grid that the model refuses
     /// ([`crate::Model::validate_spec`]); `cause` says why.
     #[error("{field} holds {value}: {cause}")]

@@ -176,6 +176,57 @@ fn shards_merge_to_the_unsharded_run_and_a_missing_shard_fails() {
     fails_with(&merge(&mix, "mix"), &["different config"]);
 }
 
+/// `ulag grid --out out --backend cpu --quiet` on one cell of 2 seeds (2 episodes), with
+/// `extra` arguments; it must succeed.
+#[cfg(feature = "cli")]
+fn ok_two_episodes(out: &Path, extra: &[&str]) -> String {
+    let grid = ["grid", "--out", arg(out), "--backend", "cpu", "--quiet"];
+    stderr(&ok(&[&grid[..], &one_cell("2")[..], extra].concat()))
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn more_shards_than_episodes_leave_empty_complete_runs_that_merge() {
+    let t = tempfile::tempdir().unwrap();
+    let whole = t.path().join("whole");
+    ok_two_episodes(&whole, &[]);
+    let shards: Vec<_> = (0..5).map(|k| t.path().join(format!("s{k}"))).collect();
+    for (k, d) in shards.iter().enumerate() {
+        let e = ok_two_episodes(d, &["--shard", &format!("{k}/5")]);
+        assert_eq!(rows_in(&d.join("episodes.csv")), usize::from(k < 2), "{k}");
+        if k >= 2 {
+            assert!(e.contains("holds none of the grid's 2 episodes"), "{e}");
+            let csv = std::fs::read_to_string(d.join("episodes.csv")).unwrap();
+            assert!(csv.starts_with("mode,shift_cm,") && csv.lines().count() == 1);
+            let run = std::fs::read_to_string(d.join("run.json")).unwrap();
+            let run: serde_json::Value = serde_json::from_str(&run).unwrap();
+            assert_eq!(
+                (&run["status"], &run["episodes_planned"]),
+                (&"complete".into(), &0.into())
+            );
+            let md = std::fs::read_to_string(d.join("summary.md")).unwrap();
+            assert!(md.contains("0 episodes"), "{md}");
+        }
+    }
+    // An empty shard reports and resumes as the complete run it is.
+    ok(&["report", arg(&shards[4])]);
+    let e = stderr(&ok(&[
+        "grid",
+        "--resume",
+        arg(&shards[4]),
+        "--quiet",
+        "--backend",
+        "cpu",
+    ]));
+    assert!(e.contains("holds none"), "{e}");
+    let merged = t.path().join("merged");
+    let dirs: Vec<&str> = shards.iter().map(|d| arg(d)).collect();
+    ok(&[&["merge"], &dirs[..], &["--out", arg(&merged)]].concat());
+    assert_eq!(deterministic(&merged), deterministic(&whole));
+    let o = ok(&["compare", arg(&whole), arg(&merged)]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("the runs agree"));
+}
+
 #[cfg(feature = "cli")]
 #[test]
 fn report_rewrites_the_same_summary_and_the_run_holds_every_output() {
@@ -270,10 +321,6 @@ fn bad_grid_options_are_clear_errors() {
         (vec!["--seeds", "4294967295"], "at most 10000000"),
         (one_cell("4294967295").to_vec(), "--seeds"),
         (vec!["--batch-size", "0"], "--batch-size"),
-        (
-            [&one_cell("1")[..], &["--shard", "1/2"]].concat(),
-            "--shard 1/2: the grid has 1 episodes",
-        ),
         (vec!["--shifts-cm", "-2"], "--shifts-cm -2"),
         (vec!["--lags-ms", "9000"], "--lags-ms 9000"),
         (

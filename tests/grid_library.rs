@@ -99,23 +99,12 @@ fn grid_refusals_are_variants_naming_gridspec_fields() {
     assert_eq!((*field, *value), (GridField::ShiftsCm, 30.0));
     assert!(matches!(**cause, Error::OutOfRange { .. }), "{cause}");
     assert!(e.to_string().starts_with("shifts_cm holds 30: "), "{e}");
-    let e = small()
-        .plan(Some(Shard {
-            index: 9,
-            count: 10,
-        }))
-        .unwrap_err();
-    assert!(
-        matches!(
-            e,
-            Error::EmptyShard {
-                index: 9,
-                count: 10,
-                episodes: 8
-            }
-        ),
-        "{e}"
-    );
+    // A shard past the last episode is no refusal: it plans none.
+    let past_the_end = Shard {
+        index: 9,
+        count: 10,
+    };
+    assert!(small().plan(Some(past_the_end)).unwrap().is_empty());
     speaks_the_library(&e);
 }
 

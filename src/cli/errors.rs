@@ -69,9 +69,6 @@ fn grid_words(e: &Error) -> Option<String> {
         Error::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
             "--seeds: {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower --seeds or split the grid into several runs)"
         ),
-        Error::EmptyShard { index, count, episodes } => format!(
-            "--shard {index}/{count}: the grid has {episodes} episodes, so shard {index} of {count} would hold none; use at most {episodes} shards"
-        ),
         Error::BadGridCell { field, value, cause } => {
             format!("{} {value}: {cause}", flag(*field))
         }

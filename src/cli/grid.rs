@@ -183,7 +183,6 @@ impl GridCmd {
             None => self.grid.plan()?,
         };
         let doing = self.resume.as_deref().map_or(Doing::Grid, Doing::Resume);
-        plan.spec.check_shard(plan.shard).cli(doing)?;
         let model = Model::new(plan.cfg)?;
         plan.spec.check_cells(&model).cli(doing)?;
         let pool = thread_pool(self.threads)?;
@@ -235,7 +234,13 @@ fn report_run(res: &GridOutcome) -> Result<()> {
     }
     let report = outputs::write_report(&res.dir, &res.rows)?;
     let i = &res.info;
-    if res.was_complete {
+    if let Some(shard) = i.shard.filter(|_| i.episodes_planned == 0) {
+        eprintln!(
+            "shard {shard} holds none of the grid's {} episodes (more shards than episodes): an empty, complete run that ulag merge takes with the others -> {}",
+            i.grid.episode_count(),
+            res.dir.display()
+        );
+    } else if res.was_complete {
         eprintln!(
             "{} episodes, all complete already (run.json kept as it was) -> {}",
             i.episodes_planned,

@@ -136,19 +136,6 @@ impl GridSpec {
         v
     }
 
-    /// Refuse a shard that would hold no episode of this grid ([`Error::EmptyShard`]).
-    pub fn check_shard(&self, shard: Option<Shard>) -> Result<()> {
-        let episodes = self.episode_count();
-        match shard {
-            Some(sh) if episodes <= sh.index as u64 => Err(Error::EmptyShard {
-                index: sh.index,
-                count: sh.count,
-                episodes,
-            }),
-            _ => Ok(()),
-        }
-    }
-
     /// Check every shift and lag against `model` (a reachable shift, a lag shorter than half
     /// an episode: [`Model::validate_spec`]); a refusal is [`Error::BadGridCell`], naming the
     /// list and the value. Episodes of one cell differ only in mode and seed, which the check
@@ -186,10 +173,11 @@ impl GridSpec {
         self.modes.iter().filter(|m| !m.is_builtin()).collect()
     }
 
-    /// The checked episodes of `shard` (all of them without one), in canonical order.
+    /// The checked episodes of `shard` (all of them without one), in canonical order. A
+    /// shard past the grid's last episode (more shards than episodes) holds none: its run is
+    /// empty and complete, and merges with the others.
     pub fn plan(&self, shard: Option<Shard>) -> Result<Vec<EpisodeSpec>> {
         self.check()?;
-        self.check_shard(shard)?;
         let all = self.episodes();
         Ok(match shard {
             None => all,

@@ -153,19 +153,20 @@ pub struct CheckedRun {
 
 /// The rows of run directory `dir`, checked against its `run.json`: every row well formed
 /// and finite with `success` matching `outcome` ([`read_checked_csv`]), each episode of the grid
-/// (and shard) at most once, and all of them if the run is complete; a file without rows is
-/// [`Error::NoEpisodes`].
+/// (and shard) at most once, and all of them if the run is complete. A file without rows is
+/// [`Error::NoEpisodes`], unless it is the header of a run that plans none (a shard past the
+/// grid's last episode).
 pub fn read_checked(dir: &Path) -> Result<CheckedRun> {
     let info = read_info(dir)?;
     let path = dir.join(EPISODES_CSV);
     let read = read_checked_csv(&path)?;
-    if read.empty || read.rows.is_empty() {
+    let plan = info.grid.plan(info.shard)?;
+    if read.empty || (read.rows.is_empty() && !plan.is_empty()) {
         return Err(Error::NoEpisodes {
             path,
             empty: read.empty,
         });
     }
-    let plan = info.grid.plan(info.shard)?;
     let missing = match info.status {
         RunStatus::Complete => Missing::Refuse,
         RunStatus::Running => Missing::Allow,
