@@ -343,6 +343,31 @@ fn bad_grid_options_are_clear_errors() {
 
 #[cfg(feature = "cli")]
 #[test]
+fn numeric_lists_take_spaces_around_their_items_as_modes_do() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("spaced");
+    let lists = [
+        "--modes",
+        "none, nearest",
+        "--shifts-cm",
+        " 0 ,2",
+        "--lags-ms",
+        "0, 100",
+    ];
+    let grid = ["grid", "--out", arg(&d), "--backend", "cpu", "--quiet"];
+    ok(&[&grid[..], &lists[..], &["--seeds", "1"]].concat());
+    let run = std::fs::read_to_string(d.join("run.json")).unwrap();
+    let run: serde_json::Value = serde_json::from_str(&run).unwrap();
+    let g = &run["grid"];
+    assert_eq!(g["modes"], serde_json::json!(["none", "nearest"]));
+    assert_eq!(g["shifts_cm"], serde_json::json!([0.0, 2.0]));
+    assert_eq!(g["lags_ms"], serde_json::json!([0.0, 100.0]));
+    let bad = ulag(&[&grid[..], &["--lags-ms", "0, a"]].concat());
+    fails_with(&bad, &["--lags-ms", "`a` is not a number"]);
+}
+
+#[cfg(feature = "cli")]
+#[test]
 fn compare_reports_agreement_and_fails_past_the_tolerance() {
     let t = tempfile::tempdir().unwrap();
     let (a, b) = (t.path().join("a"), t.path().join("b"));

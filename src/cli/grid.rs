@@ -28,10 +28,10 @@ pub struct GridArgs {
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
     /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number)]
     shifts_cm: Option<Vec<f64>>,
     /// Lags in ms, comma-separated (default: 0,100,200,300,400).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number)]
     lags_ms: Option<Vec<f64>>,
     /// Seeds per cell (default: 50).
     #[arg(long)]
@@ -136,6 +136,14 @@ impl GridArgs {
             unique_out: self.out.is_none(),
         })
     }
+}
+
+/// One number of a comma-separated list (`--shifts-cm`, `--lags-ms`), spaces around it
+/// allowed (`"0, 100"`), as `--modes` allows them around its names.
+fn list_number(text: &str) -> Result<f64, String> {
+    let text = text.trim();
+    text.parse()
+        .map_err(|e| format!("`{text}` is not a number ({e})"))
 }
 
 /// `--shard K/N`.
