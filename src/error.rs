@@ -119,6 +119,10 @@ pub enum Error {
         max: u64,
     },
 
+    /// A shard given as text that is not of the form `K/N` (two whole numbers).
+    #[error("shard `{0}` is not of the form K/N: shard K of N shards, 0 ≤ K < N, e.g. 0/4")]
+    ShardForm(String),
+
     /// A shift (cm) or lag (ms) of a grid that the model refuses
     /// ([`crate::Model::validate_spec`]); `cause` says why.
     #[error("{field} holds {value}: {cause}")]

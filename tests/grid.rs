@@ -301,7 +301,15 @@ fn bad_grid_options_are_clear_errors() {
     let d = t.path().join("x");
     for (args, needle) in [
         (vec!["--modes", "none,magic"], "unknown mode `magic`"),
-        (vec!["--shard", "3/3"], "K/N"),
+        (
+            vec!["--shard", "3/3"],
+            "--shard 3/3 is out of range: expected K < N",
+        ),
+        (vec!["--shard", "1"], "--shard 1: expected the form K/N"),
+        (
+            vec!["--shard", "1 of 2"],
+            "--shard 1 of 2: expected the form K/N",
+        ),
         (vec!["--shifts-cm", "0,30"], "reachable workspace"),
         (vec!["--lags-ms", "-10"], "non-negative"),
         (vec!["--seeds", "0"], "empty"),
@@ -331,7 +339,10 @@ fn bad_grid_options_are_clear_errors() {
             vec!["--shifts-cm", "2.00001"],
             "--shifts-cm 2.00001: not a whole number of micrometres",
         ),
-        (vec!["--shard", "1/0"], "`--shard` = 1/0 is out of range"),
+        (
+            vec!["--shard", "1/0"],
+            "--shard 1/0 is out of range: expected N ≥ 1",
+        ),
     ] {
         let o = ulag(&[&["grid", "--out", arg(&d), "--quiet"], &args[..]].concat());
         let e = stderr(&o);

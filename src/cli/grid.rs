@@ -149,9 +149,12 @@ fn list_number(text: &str) -> Result<f64, String> {
 /// `--shard K/N`.
 fn parse_shard(text: &str) -> Result<Shard> {
     text.parse().map_err(|e| match e {
-        ulag::Error::OutOfRange {
-            value, expected, ..
-        } => anyhow::anyhow!("`--shard` = {value} is out of range: expected {expected}"),
+        ulag::Error::OutOfRange { expected, .. } => {
+            anyhow::anyhow!("--shard {text} is out of range: expected {expected}")
+        }
+        ulag::Error::ShardForm(_) => anyhow::anyhow!(
+            "--shard {text}: expected the form K/N, shard K of N shards with 0 ≤ K < N, e.g. 0/4"
+        ),
         e => e.into(),
     })
 }

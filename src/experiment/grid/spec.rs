@@ -178,6 +178,7 @@ impl GridSpec {
     /// empty and complete, and merges with the others.
     pub fn plan(&self, shard: Option<Shard>) -> Result<Vec<EpisodeSpec>> {
         self.check()?;
+        shard.map(Shard::check).transpose()?;
         let all = self.episodes();
         Ok(match shard {
             None => all,
@@ -198,20 +199,34 @@ pub struct Shard {
     pub count: u32,
 }
 
-/// `K/N`, e.g. `0/4`; anything else is [`Error::OutOfRange`] with key `shard`.
+impl Shard {
+    /// Refuse a shard of no shards or past the last ([`Error::OutOfRange`] with key
+    /// `shard`): shard K of N needs 0 ≤ K < N.
+    pub fn check(self) -> Result<()> {
+        if self.count == 0 || self.index >= self.count {
+            let expected = match self.count {
+                0 => "N ≥ 1 shards (K/N with 0 ≤ K < N, e.g. 0/4)".to_string(),
+                n => format!("K < N: shards 0/{n} … {}/{n}", n - 1),
+            };
+            return Err(Error::range("shard", self, expected));
+        }
+        Ok(())
+    }
+}
+
+/// `K/N`, e.g. `0/4`: text of another form is [`Error::ShardForm`], K ≥ N or N = 0
+/// [`Error::OutOfRange`] with key `shard` ([`Shard::check`]).
 impl std::str::FromStr for Shard {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        let bad = || Error::range("shard", s, "K/N with 0 ≤ K < N, e.g. 0/4");
-        let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count): (u32, u32) = (
-            k.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
-        if count == 0 || index >= count {
-            return Err(bad());
-        }
-        Ok(Self { index, count })
+        let form = || Error::ShardForm(s.to_string());
+        let (k, n) = s.split_once('/').ok_or_else(form)?;
+        let shard = Self {
+            index: k.trim().parse().map_err(|_| form())?,
+            count: n.trim().parse().map_err(|_| form())?,
+        };
+        shard.check()?;
+        Ok(shard)
     }
 }
 
@@ -244,6 +259,35 @@ mod tests {
             "{e}"
         );
         assert!(e.to_string().contains("lower seeds"), "{e}");
+    }
+
+    #[test]
+    fn a_shard_is_k_of_n_written_k_slash_n() {
+        let sh: Shard = " 1 / 4".parse().unwrap();
+        assert_eq!(sh, Shard { index: 1, count: 4 });
+        for text in ["1", "a/4", "1/2/3", "", "1 of 2", "-1/2"] {
+            let e = text.parse::<Shard>().unwrap_err();
+            assert!(
+                matches!(&e, Error::ShardForm(t) if t == text),
+                "{text}: {e}"
+            );
+        }
+        for (text, expected) in [("4/4", "shards 0/4 … 3/4"), ("1/0", "N ≥ 1")] {
+            let e = text.parse::<Shard>().unwrap_err().to_string();
+            assert!(
+                e.starts_with(&format!("`shard` = {text} is out of range")),
+                "{e}"
+            );
+            assert!(e.contains(expected), "{e}");
+        }
+        // A shard built in code (or read from a run.json) is checked before its plan divides
+        // by its count.
+        let none = Shard { index: 0, count: 0 };
+        let e = GridSpec::paper().plan(Some(none)).unwrap_err();
+        assert!(
+            matches!(&e, Error::OutOfRange { key, .. } if key == "shard"),
+            "{e}"
+        );
     }
 
     #[test]
