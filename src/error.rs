@@ -271,6 +271,11 @@ pub enum Error {
     #[error("backend `gpu`: this build of ulag has no GPU backend; build it with the cargo feature `gpu` (`--features gpu`)")]
     NoGpuBackend,
 
+    /// A file (a configuration file, a run's `run.json`) holds a value that fails its check:
+    /// `cause` names the key or list and says why.
+    #[error("{}: {cause}", path.display())]
+    InFile { path: PathBuf, cause: Box<Error> },
+
     /// A value in a configuration file has the wrong type; names the file and the key.
     #[error("{}: {key}: {message}", path.display())]
     ConfigFileType {

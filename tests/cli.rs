@@ -49,6 +49,15 @@ fn bad_input_is_a_clear_error_and_writes_nothing() {
         &["--config", unknown.to_str().unwrap()],
         &["servo.max_stp_m", "servo.max_step_m"],
     );
+    let range = dir.path().join("range.toml");
+    std::fs::write(&range, "[servo]\nmax_step_m = 9\n").unwrap();
+    rejects(
+        &["--config", range.to_str().unwrap()],
+        &[&format!(
+            "{}: `servo.max_step_m` = 9 is out of range",
+            range.display()
+        )],
+    );
     rejects(
         &["--set", "camera.fov=60"],
         &["camera.fov", "camera.fov_y_deg"],

@@ -13,7 +13,8 @@ use std::time::{Duration, Instant};
 mod cli_run;
 #[cfg(feature = "cli")]
 use cli_run::{
-    arg, fails_with, grid_args, ok, ok_small_grid, resume, small_grid, stderr, ulag, ulag_in,
+    arg, fails_with, grid_args, ok, ok_small_grid, one_cell, resume, small_grid, stderr, ulag,
+    ulag_in,
 };
 
 /// The small grid (24 episodes) on one thread into `dir`.
@@ -245,13 +246,82 @@ fn a_locked_run_directory_is_refused_at_once() {
     ok(&["grid", "--resume", arg(&d), "--quiet"]);
 }
 
-/// Mark a complete run as interrupted, as a kill would have left it.
-fn mark_running(d: &Path) {
+/// Change `d/run.json` with `edit`, as a user's hand would.
+fn edit_run_json(d: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
     let p = d.join("run.json");
     let mut v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
-    v["status"] = "running".into();
+    edit(&mut v);
     std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+/// Mark a complete run as interrupted, as a kill would have left it.
+fn mark_running(d: &Path) {
+    edit_run_json(d, |v| v["status"] = "running".into());
+}
+
+/// `ulag grid --out d --backend cpu --quiet` of one cell, two seeds (2 episodes).
+#[cfg(feature = "cli")]
+fn two_episodes_into(d: &Path) {
+    let grid = ["grid", "--out", arg(d), "--backend", "cpu", "--quiet"];
+    ok(&[&grid[..], &one_cell("2")[..]].concat());
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn a_bad_value_in_a_run_json_is_named_with_its_file() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("run");
+    two_episodes_into(&d);
+    let json = d.join("run.json");
+    let original = std::fs::read(&json).unwrap();
+    let file = format!("{}: ", json.display());
+    let cases: [(fn(&mut serde_json::Value), &str); 4] = [
+        (
+            |v| {
+                v["config_toml"] = v["config_toml"]
+                    .as_str()
+                    .unwrap()
+                    .replace("max_step_m = 0.003", "max_step_m = 9.0")
+                    .into()
+            },
+            "`servo.max_step_m` = 9 is out of range",
+        ),
+        (
+            |v| v["grid"]["shifts_cm"] = serde_json::json!([30.0]),
+            "shifts_cm holds 30",
+        ),
+        (
+            |v| v["grid"]["lags_ms"] = serde_json::json!([0.0001]),
+            "lags_ms: 0.0001 is not a whole number",
+        ),
+        (
+            |v| v["shard"] = serde_json::json!({"index": 0, "count": 0}),
+            "`shard` = 0/0 is out of range",
+        ),
+    ];
+    for (i, (edit, needle)) in cases.into_iter().enumerate() {
+        std::fs::write(&json, &original).unwrap();
+        edit_run_json(&d, |v| {
+            edit(v);
+            v["status"] = "running".into();
+        });
+        let e = fails_with(&resume(&d), &[&file, needle]);
+        assert!(
+            !e.contains("--shifts-cm") && !e.contains("--lags-ms"),
+            "{e}"
+        );
+        if i >= 2 {
+            // report and merge read the grid and the shard, not the config.
+            fails_with(
+                &ulag(&["report", arg(&d)]),
+                &[&format!("report: {file}"), needle],
+            );
+            let m = t.path().join(format!("m{i}"));
+            let merge = ulag(&["merge", arg(&d), "--out", arg(&m)]);
+            fails_with(&merge, &[&format!("merge: {file}"), needle]);
+        }
+    }
 }
 
 #[cfg(feature = "cli")]

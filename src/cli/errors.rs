@@ -6,6 +6,7 @@ use std::fmt;
 use std::path::Path;
 
 use ulag::error::GridField;
+use ulag::experiment::run_dir::RUN_JSON;
 use ulag::Error;
 
 /// What the command was doing when the library refused.
@@ -44,14 +45,15 @@ fn flag(field: GridField) -> &'static str {
 
 /// `e`, met while `doing`, in the command line's words.
 pub fn in_cli_words(e: Error, doing: Doing) -> anyhow::Error {
-    match grid_words(&e).or_else(|| run_words(&e, doing)) {
+    match grid_words(&e, doing).or_else(|| run_words(&e, doing)) {
         Some(text) => anyhow::Error::msg(text),
         None => e.into(),
     }
 }
 
-/// An error about the grid's definition, naming the flag of the list or value it is about.
-fn grid_words(e: &Error) -> Option<String> {
+/// An error about the grid's definition, naming the flag of the list or value it is about
+/// (or, on `--resume`, the run.json that gave it).
+fn grid_words(e: &Error, doing: Doing) -> Option<String> {
     Some(match e {
         Error::EmptyGrid => {
             "grid: the grid is empty: give at least one mode, shift, lag and seed".into()
@@ -69,9 +71,10 @@ fn grid_words(e: &Error) -> Option<String> {
         Error::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
             "--seeds: {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower --seeds or split the grid into several runs)"
         ),
-        Error::BadGridCell { field, value, cause } => {
-            format!("{} {value}: {cause}", flag(*field))
-        }
+        Error::BadGridCell { field, value, cause } => match doing {
+            Doing::Resume(dir) => format!("{doing}: {}: {e}", dir.join(RUN_JSON).display()),
+            _ => format!("{} {value}: {cause}", flag(*field)),
+        },
         _ => return None,
     })
 }
@@ -113,7 +116,8 @@ fn run_words(e: &Error, doing: Doing) -> Option<String> {
         | Error::ShardMismatch { .. }
         | Error::MergeTargetExists { .. }
         | Error::EpisodeCountsDiffer { .. }
-        | Error::EpisodeMissing { .. } => format!("{doing}: {e}"),
+        | Error::EpisodeMissing { .. }
+        | Error::InFile { .. } => format!("{doing}: {e}"),
         _ => return None,
     })
 }

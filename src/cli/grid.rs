@@ -170,10 +170,8 @@ fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
             custom.join(", ")
         );
     }
-    let cfg = Config::from_toml_str(&info.config_toml, &dir.join(run_dir::RUN_JSON))?;
-    info.grid
-        .check()
-        .with_context(|| format!("--resume {}: the grid of its run.json", dir.display()))?;
+    let cfg = Config::from_toml_str(&info.config_toml, &dir.join(run_dir::RUN_JSON))
+        .with_context(|| format!("--resume {}", dir.display()))?;
     Ok(Plan {
         cfg,
         spec: info.grid,

@@ -7,7 +7,8 @@ use super::Config;
 use crate::error::{Error, Result};
 
 impl Config {
-    /// Parse a TOML document (missing keys keep their defaults) and validate it.
+    /// Parse a TOML document (missing keys keep their defaults) and validate it; every error
+    /// names `origin`, the file the document came from.
     pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
         let table: toml::Table =
             text.parse()
@@ -27,7 +28,10 @@ impl Config {
                 message,
             }
         })?;
-        cfg.validate()?;
+        cfg.validate().map_err(|cause| Error::InFile {
+            path: origin.to_path_buf(),
+            cause: Box::new(cause),
+        })?;
         Ok(cfg)
     }
 
@@ -288,7 +292,8 @@ mod tests {
         let c = Config::from_toml_str("[scene]\ncube_edge_m = 0\n", Path::new("x.toml"));
         let e = c.unwrap_err().to_string();
         assert!(
-            e.contains("scene.cube_edge_m") && e.contains("0.01 ..= 0.08"),
+            e.starts_with("x.toml: `scene.cube_edge_m` = 0 is out of range")
+                && e.contains("0.01 ..= 0.08"),
             "{e}"
         );
     }

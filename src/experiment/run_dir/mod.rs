@@ -128,12 +128,22 @@ pub fn utc_timestamp(t: SystemTime) -> String {
     t.strftime("%Y-%m-%dT%H:%M:%SZ").to_string()
 }
 
-/// Read `dir/run.json`.
+/// Read `dir/run.json`, its grid and shard checked ([`GridSpec::check`], [`Shard::check`]:
+/// a refusal is [`Error::InFile`], naming the file).
 pub fn read_info(dir: &Path) -> Result<RunInfo> {
     let path = dir.join(RUN_JSON);
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    serde_json::from_str(&text)
-        .map_err(|e| Error::decode(&path, format!("not a valid run.json: {e}")))
+    let info: RunInfo = serde_json::from_str(&text)
+        .map_err(|e| Error::decode(&path, format!("not a valid run.json: {e}")))?;
+    let checked = info.grid.check().and_then(|()| match info.shard {
+        Some(sh) => sh.check(),
+        None => Ok(()),
+    });
+    checked.map_err(|cause| Error::InFile {
+        path,
+        cause: Box::new(cause),
+    })?;
+    Ok(info)
 }
 
 /// Write `dir/run.json` atomically (a temporary file, then rename).
