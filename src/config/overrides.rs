@@ -73,31 +73,7 @@ impl Config {
             }
             node = table.get_mut(*part).expect("checked above");
         }
-        // A value TOML cannot parse is taken as a bare string (for string keys); for any other
-        // key the parser's complaint is kept for the message.
-        let (parsed, parse_err) = match format!("v = {raw}").parse::<toml::Table>() {
-            Ok(mut t) => (t.remove("v").expect("one key"), None),
-            Err(e) => (
-                toml::Value::String(raw.to_string()),
-                Some(e.message().to_string()),
-            ),
-        };
-        let new = coerce_like(node, parsed).ok_or_else(|| {
-            let ty = node.type_str();
-            let article = if ty.starts_with(['a', 'e', 'i', 'o', 'u']) {
-                "an"
-            } else {
-                "a"
-            };
-            Error::ConfigType {
-                key: key.to_string(),
-                message: match parse_err {
-                    Some(e) => format!("`{raw}` is not {article} {ty} ({e})"),
-                    None => format!("`{raw}` is not {article} {ty}"),
-                },
-            }
-        })?;
-        *node = new;
+        *node = replacement(node, key, raw)?;
         let cfg: Config = root
             .try_into()
             .map_err(|e: toml::de::Error| Error::ConfigType {
@@ -178,22 +154,79 @@ fn first_type_error(
         .map(|e| (prefix.to_string(), e.message().to_string()))
 }
 
+/// The value `raw` (TOML syntax) gives config key `key`, whose value is now `old`: of
+/// `old`'s type ([`coerce_like`]), else [`Error::ConfigType`] saying why not. A value TOML
+/// cannot parse is taken as a bare string (for string keys); for any other key the parser's
+/// complaint is kept for the message. A section (a table of keys) is set one key at a time.
+fn replacement(old: &toml::Value, key: &str, raw: &str) -> Result<toml::Value> {
+    let refuse = |message| Error::ConfigType {
+        key: key.to_string(),
+        message,
+    };
+    if let Some(table) = old.as_table() {
+        let keys = known_keys(table, key);
+        return Err(refuse(format!(
+            "a section, not one key; set its keys one at a time ({key}.KEY=VALUE): {keys}"
+        )));
+    }
+    let (parsed, parse_err) = match format!("v = {raw}").parse::<toml::Table>() {
+        Ok(mut t) => (t.remove("v").expect("one key"), None),
+        Err(e) => (
+            toml::Value::String(raw.to_string()),
+            Some(e.message().to_string()),
+        ),
+    };
+    coerce_like(old, parsed).map_err(|why| {
+        refuse(match parse_err {
+            Some(e) => format!("`{raw}` {why} ({e})"),
+            None => format!("`{raw}` {why}"),
+        })
+    })
+}
+
 /// Convert `new` to the type of `old` where TOML would accept it (integer for a float);
-/// `None` if the types do not match.
-fn coerce_like(old: &toml::Value, new: toml::Value) -> Option<toml::Value> {
+/// else why not, as the rest of a sentence about `new`: "is not a float", "has 2 items;
+/// expected an array of 3 floats", "has item 3 `\"a\"`, which is not a float".
+fn coerce_like(old: &toml::Value, new: toml::Value) -> std::result::Result<toml::Value, String> {
     use toml::Value as V;
     match (old, new) {
-        (V::Float(_), V::Integer(i)) => Some(V::Float(i as f64)),
-        (V::Float(_), n @ V::Float(_)) => Some(n),
-        (V::Integer(_), n @ V::Integer(_)) => Some(n),
-        (V::Boolean(_), n @ V::Boolean(_)) => Some(n),
-        (V::String(_), n @ V::String(_)) => Some(n),
-        (V::Array(o), V::Array(n)) if o.len() == n.len() => {
-            let items: Option<Vec<_>> = o.iter().zip(n).map(|(a, b)| coerce_like(a, b)).collect();
-            items.map(V::Array)
+        (V::Float(_), V::Integer(i)) => Ok(V::Float(i as f64)),
+        (V::Float(_), n @ V::Float(_)) => Ok(n),
+        (V::Integer(_), n @ V::Integer(_)) => Ok(n),
+        (V::Boolean(_), n @ V::Boolean(_)) => Ok(n),
+        (V::String(_), n @ V::String(_)) => Ok(n),
+        (V::Array(o), V::Array(n)) if o.len() != n.len() => Err(format!(
+            "has {} items; expected {}",
+            n.len(),
+            a_value_like(old)
+        )),
+        (V::Array(o), V::Array(n)) => {
+            let items = o.iter().zip(n).enumerate().map(|(i, (a, b))| {
+                let shown = b.to_string();
+                coerce_like(a, b)
+                    .map_err(|why| format!("has item {} `{shown}`, which {why}", i + 1))
+            });
+            items.collect::<std::result::Result<_, _>>().map(V::Array)
         }
-        _ => None,
+        _ => Err(format!("is not {}", a_value_like(old))),
     }
+}
+
+/// A value of `v`'s type, with its article: "a float", "an integer", "an array of 3 floats".
+fn a_value_like(v: &toml::Value) -> String {
+    if let Some(items) = v.as_array() {
+        let types: Vec<&str> = items.iter().map(toml::Value::type_str).collect();
+        if let Some(ty) = types.first().filter(|t| types.iter().all(|x| x == *t)) {
+            return format!("an array of {} {ty}s", items.len());
+        }
+    }
+    let ty = v.type_str();
+    let article = if ty.starts_with(['a', 'e', 'i', 'o', 'u']) {
+        "an"
+    } else {
+        "a"
+    };
+    format!("{article} {ty}")
 }
 
 #[cfg(test)]
@@ -270,6 +303,34 @@ mod tests {
             Config::default(),
             "failed overrides leave the config unchanged"
         );
+    }
+
+    #[test]
+    fn a_wrong_array_or_a_section_set_whole_says_what_is_wrong() {
+        let mut c = Config::default();
+        // An array of the wrong length or with an item of the wrong type says which; a
+        // section is set key by key.
+        let e = c.set("camera.position_m=[1,2]").unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "config key `camera.position_m`: `[1,2]` has 2 items; expected an array of 3 floats"
+        );
+        let e = c
+            .set("camera.position_m=[1,2,\"a\"]")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.ends_with("has item 3 `\"a\"`, which is not a float"),
+            "{e}"
+        );
+        for section in ["servo={max_step_m=0.004}", "servo=3"] {
+            let e = c.set(section).unwrap_err().to_string();
+            assert!(
+                e.starts_with("config key `servo`: a section, not one key")
+                    && e.contains("servo.max_step_m, servo.rate_hz"),
+                "{e}"
+            );
+        }
     }
 
     #[test]
