@@ -274,3 +274,31 @@ fn episodes_are_keyed_as_their_rows_are_written() {
     let checked = run_dir::read_checked(&run.dir).unwrap();
     assert_eq!(checked.placed.rows.len(), 8);
 }
+
+#[test]
+fn a_grid_reads_back_from_its_run_json_as_it_was_given() {
+    // Shifts whose shortest decimal a fast float parser reads one ulp off: 0.0020000004999999998
+    // cm is 20 µm (its row says 0.002) but one ulp up it is no whole number of µm, and
+    // 2.0000000000000226 cm one ulp off is another grid.
+    let g = GridSpec {
+        modes: vec![Mode::None],
+        shifts_cm: vec![0.0020000004999999998, 2.0000000000000226],
+        lags_ms: vec![0.0],
+        seeds: 1,
+        seed_base: 0,
+    };
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    let opts = GridOptions::new(&dir, &CpuBackend);
+    run_grid(&model(), &CpuBackend, &g, &opts).unwrap();
+    let info = run_dir::read_info(&dir).unwrap();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&info.grid.shifts_cm), bits(&g.shifts_cm));
+    assert_eq!(run_dir::read_checked(&dir).unwrap().placed.rows.len(), 2);
+    let resumed = GridOptions {
+        resume: true,
+        ..opts
+    };
+    let again = run_grid(&model(), &CpuBackend, &g, &resumed).unwrap();
+    assert!(again.was_complete);
+}
