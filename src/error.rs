@@ -103,9 +103,20 @@ pub enum Error {
     #[error("{field}: {value} is given twice; give each {} once", field.noun())]
     RepeatedGridValue { field: GridField, value: String },
 
+    /// Two values of one list of a grid (`first`, then `value`) that differ but fall in the
+    /// same whole unit its cells are told apart in (`key` micrometres of shift or
+    /// microseconds of lag), so that their rows would be one cell's.
+    #[error("{field}: {first} and {value} are one {}: cells are told apart in whole {} ({key} here); give each {} once", field.noun(), field.unit(), field.noun())]
+    SameGridCell {
+        field: GridField,
+        first: String,
+        value: String,
+        key: i64,
+    },
+
     /// A shift (cm) or lag (ms) of a grid that is not a whole number of the unit its cells are
     /// told apart in: micrometres of shift, microseconds of lag.
-    #[error("{field}: {value} is not a whole number of {}; cells are told apart in whole µm of shift and µs of lag", field.unit())]
+    #[error("{field}: {} is not a whole number of {}; cells are told apart in whole µm of shift and µs of lag", number(*value), field.unit())]
     GridValueNotWhole { field: GridField, value: f64 },
 
     /// A grid of more than [`crate::experiment::grid::MAX_EPISODES`] episodes.
@@ -125,7 +136,7 @@ pub enum Error {
 
     /// A shift (cm) or lag (ms) of a grid that the model refuses
     /// ([`crate::Model::validate_spec`]); `cause` says why.
-    #[error("{field} holds {value}: {cause}")]
+    #[error("{field} holds {}: {cause}", number(*value))]
     BadGridCell {
         field: GridField,
         value: f64,
@@ -330,6 +341,17 @@ impl Error {
             value: value.to_string(),
             expected: expected.into(),
         }
+    }
+}
+
+/// A number as messages write it: its decimal (`2`, `0.0001`, `1.0000000001`), or its
+/// exponent form where that decimal is long (`1e-310`, not 310 digits).
+pub fn number(v: f64) -> String {
+    let decimal = v.to_string();
+    if decimal.len() > 24 {
+        format!("{v:e}")
+    } else {
+        decimal
     }
 }
 

@@ -5,7 +5,7 @@
 use std::fmt;
 use std::path::Path;
 
-use ulag::error::GridField;
+use ulag::error::{number, GridField};
 use ulag::experiment::run_dir::RUN_JSON;
 use ulag::Error;
 
@@ -63,9 +63,17 @@ fn grid_words(e: &Error, doing: Doing) -> Option<String> {
             flag(*field),
             field.noun()
         ),
-        Error::GridValueNotWhole { field, value } => format!(
-            "{} {value}: not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+        Error::SameGridCell { field, first, value, key } => format!(
+            "{}: {first} and {value} are one {}: cells are told apart in whole {} ({key} here); give each {} once",
             flag(*field),
+            field.noun(),
+            field.unit(),
+            field.noun()
+        ),
+        Error::GridValueNotWhole { field, value } => format!(
+            "{} {}: not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+            flag(*field),
+            number(*value),
             field.unit()
         ),
         Error::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
@@ -73,7 +81,7 @@ fn grid_words(e: &Error, doing: Doing) -> Option<String> {
         ),
         Error::BadGridCell { field, value, cause } => match doing {
             Doing::Resume(dir) => format!("{doing}: {}: {e}", dir.join(RUN_JSON).display()),
-            _ => format!("{} {value}: {cause}", flag(*field)),
+            _ => format!("{} {}: {cause}", flag(*field), number(*value)),
         },
         _ => return None,
     })

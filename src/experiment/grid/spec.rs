@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, GridField, Result};
+use crate::error::{number, Error, GridField, Result};
 use crate::experiment::key::{lag_us, planned_shift_um};
 use crate::pipeline::{EpisodeSpec, Model};
 use crate::retarget::Mode;
@@ -33,12 +33,31 @@ fn shift_key(shift_cm: &f64) -> Option<i64> {
     planned_shift_um(&EpisodeSpec::new(Mode::None, *shift_cm, 0.0, 0, 0))
 }
 
-/// The first value of `v` whose key (by `key`) appears before it.
-fn first_repeat<T, K: PartialEq>(v: &[T], key: impl Fn(&T) -> K) -> Option<&T> {
-    let keys: Vec<K> = v.iter().map(key).collect();
-    (0..v.len())
-        .find(|&i| keys[..i].contains(&keys[i]))
-        .map(|i| &v[i])
+/// The first value of `v` whose key (by `key`) appears before it, with the value that has
+/// that key first and the key.
+fn first_repeat<T, K: PartialEq>(v: &[T], key: impl Fn(&T) -> K) -> Option<(&T, &T, K)> {
+    let mut keys: Vec<K> = v.iter().map(key).collect();
+    let i = (0..v.len()).find(|&i| keys[..i].contains(&keys[i]))?;
+    let first = keys[..i].iter().position(|k| *k == keys[i])?;
+    Some((&v[first], &v[i], keys.swap_remove(i)))
+}
+
+/// A repeat of `first` in the list `field`, whose key (µm or µs) is `key`: the same value
+/// given twice ([`Error::RepeatedGridValue`]), or two values that one cell's rows would hold
+/// ([`Error::SameGridCell`]).
+fn repeated(field: GridField, first: f64, value: f64, key: i64) -> Error {
+    if first.to_bits() == value.to_bits() {
+        return Error::RepeatedGridValue {
+            field,
+            value: number(value),
+        };
+    }
+    Error::SameGridCell {
+        field,
+        first: number(first),
+        value: number(value),
+        key,
+    }
 }
 
 impl GridSpec {
@@ -73,7 +92,9 @@ impl GridSpec {
 
     /// Refuse an empty grid ([`Error::EmptyGrid`]), a shift or lag that is not a whole number
     /// of micrometres or microseconds ([`Error::GridValueNotWhole`]: cells are told apart in
-    /// those units), a value given twice in one list ([`Error::RepeatedGridValue`]) and a grid
+    /// those units), a value given twice in one list ([`Error::RepeatedGridValue`]), two values
+    /// of one list in the same whole µm or µs, whose rows would be one cell's
+    /// ([`Error::SameGridCell`], e.g. shifts 1 and 1.0000000001 cm, both written 1) and a grid
     /// of more than [`MAX_EPISODES`] episodes ([`Error::TooManyEpisodes`]).
     pub fn check(&self) -> Result<()> {
         if self.modes.is_empty()
@@ -92,13 +113,15 @@ impl GridSpec {
                 return Err(Error::GridValueNotWhole { field, value });
             }
         }
-        let repeat = |field, value: String| Error::RepeatedGridValue { field, value };
-        if let Some(m) = first_repeat(&self.modes, Mode::clone) {
-            return Err(repeat(GridField::Modes, m.name().to_string()));
+        if let Some((_, m, _)) = first_repeat(&self.modes, Mode::clone) {
+            return Err(Error::RepeatedGridValue {
+                field: GridField::Modes,
+                value: m.name().to_string(),
+            });
         }
         for (field, values, key) in lists {
-            if let Some(v) = first_repeat(values, key) {
-                return Err(repeat(field, v.to_string()));
+            if let Some((&first, &v, Some(k))) = first_repeat(values, key) {
+                return Err(repeated(field, first, v, k));
             }
         }
         self.check_size()
@@ -313,12 +336,42 @@ mod tests {
         assert!(
             matches!(
                 e,
-                Error::RepeatedGridValue {
+                Error::SameGridCell {
                     field: GridField::ShiftsCm,
+                    key: 3000,
                     ..
                 }
             ),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn values_that_differ_but_are_written_alike_are_refused_naming_both() {
+        let with = |shifts_cm: Vec<f64>, lags_ms: Vec<f64>| {
+            let g = GridSpec {
+                shifts_cm,
+                lags_ms,
+                ..GridSpec::paper()
+            };
+            g.check().unwrap_err().to_string()
+        };
+        assert_eq!(
+            with(vec![1.0, 1.0000000001], vec![0.0]),
+            "shifts_cm: 1 and 1.0000000001 are one shift: cells are told apart in whole micrometres (10000 here); give each shift once"
+        );
+        // A subnormal shift is the row of no shift; its message keeps to a few digits.
+        let e = with(vec![0.0, 1e-310], vec![0.0]);
+        assert!(
+            e.starts_with("shifts_cm: 0 and 1e-310 are one shift"),
+            "{e}"
+        );
+        let e = with(vec![0.0], vec![0.0, -0.0]);
+        assert!(e.starts_with("lags_ms: 0 and -0 are one lag"), "{e}");
+        let e = with(vec![0.0], vec![1e-310]);
+        assert_eq!(
+            e,
+            "lags_ms: 1e-310 is not a whole number of microseconds; cells are told apart in whole µm of shift and µs of lag"
         );
     }
 
