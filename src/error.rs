@@ -152,6 +152,15 @@ pub enum Error {
     #[error("{}: the run there has a different config, grid or shard; resume it with the same ones", dir.display())]
     ResumeMismatch { dir: PathBuf },
 
+    /// The run to resume in `dir` was written by another ulag (`run`, its version and git
+    /// revision) than this one (`this`): resuming it would put rows of both in one run.
+    #[error("{}: the run there was written by ulag {run}, and this is ulag {this}; its rows and new ones would come from different code, so it is not resumed: finish it with the ulag that started it, or run it again from the start (GridOptions::force)", dir.display())]
+    ResumeVersionMismatch {
+        dir: PathBuf,
+        run: String,
+        this: String,
+    },
+
     /// Another process holds the lock of run directory `dir` (its lock file `lock`).
     #[error("{}: another ulag process holds {} (it is running or merging into it; its lock is {}); wait for it to finish", dir.display(), dir.display(), lock.display())]
     RunLocked { dir: PathBuf, lock: PathBuf },
@@ -236,6 +245,16 @@ pub enum Error {
     /// Shard directory `dir` holds a run of another config or grid than `first`.
     #[error("{} has a different config or grid than {}", dir.display(), first.display())]
     ShardMismatch { dir: PathBuf, first: PathBuf },
+
+    /// Shard directory `dir` was written by another ulag (`version`) than the first shard
+    /// `first` (`first_version`).
+    #[error("{} was written by ulag {version} and {} by ulag {first_version}; the shards of one run must come from one ulag: run every shard with the same one", dir.display(), first.display())]
+    ShardVersionMismatch {
+        dir: PathBuf,
+        version: String,
+        first: PathBuf,
+        first_version: String,
+    },
 
     /// Shard directory `dir` holds a run that is not complete (`status` as in its run.json).
     #[error("{} is not complete (status {status}); finish it first (run_grid with GridOptions::resume)", dir.display())]

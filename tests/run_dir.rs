@@ -514,4 +514,55 @@ fn a_merge_records_every_shards_backend_and_threads() {
     assert_eq!(v["threads"], 2);
     assert_eq!(v["status"], "complete");
     assert!(v["shard"].is_null());
+    for s in shards {
+        assert_eq!(s["crate_version"], env!("CARGO_PKG_VERSION"));
+        assert_eq!(s["git_revision"], v["git_revision"]);
+    }
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn runs_of_another_ulag_are_not_resumed_or_merged() {
+    let t = tempfile::tempdir().unwrap();
+    let this = env!("CARGO_PKG_VERSION");
+    let d = t.path().join("old");
+    two_episodes_into(&d);
+    edit_run_json(&d, |v| v["crate_version"] = "0.0.9".into());
+    // Complete with every row: nothing is run, the run and its provenance stay as they were.
+    let o = ok(&["grid", "--resume", arg(&d), "--quiet", "--backend", "cpu"]);
+    assert!(
+        stderr(&o).contains("all complete already"),
+        "{}",
+        stderr(&o)
+    );
+    // Interrupted: its rows and new ones would come from two ulags.
+    mark_running(&d);
+    let (json, csv) = (d.join("run.json"), d.join("episodes.csv"));
+    let before = (std::fs::read(&json).unwrap(), std::fs::read(&csv).unwrap());
+    let e = fails_with(
+        &resume(&d),
+        &["written by ulag 0.0.9 (git ", "this is ulag "],
+    );
+    assert!(e.contains(&format!("this is ulag {this} (git ")), "{e}");
+    let after = (std::fs::read(&json).unwrap(), std::fs::read(&csv).unwrap());
+    assert!(before == after, "a refused resume changed the run");
+    // A git revision of its own is another ulag too.
+    edit_run_json(&d, |v| {
+        v["crate_version"] = this.into();
+        v["git_revision"] = "0123456789ab".into();
+    });
+    fails_with(&resume(&d), &["written by ulag", "(git 0123456789ab)"]);
+    // Shards of two ulags do not merge, and nothing is written.
+    let shards: Vec<PathBuf> = (0..2).map(|k| t.path().join(format!("s{k}"))).collect();
+    for (k, s) in shards.iter().enumerate() {
+        let grid = ["grid", "--out", arg(s), "--backend", "cpu", "--quiet"];
+        let shard = format!("{k}/2");
+        ok(&[&grid[..], &one_cell("2")[..], &["--shard", &shard]].concat());
+    }
+    edit_run_json(&shards[1], |v| v["crate_version"] = "0.0.9".into());
+    let m = t.path().join("merged");
+    let merge = ulag(&["merge", arg(&shards[0]), arg(&shards[1]), "--out", arg(&m)]);
+    let e = fails_with(&merge, &["merge: ", "by ulag 0.0.9 (git ", "one ulag"]);
+    assert!(e.contains(&format!("by ulag {this} (git ")), "{e}");
+    assert!(!m.exists());
 }

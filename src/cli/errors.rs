@@ -101,6 +101,11 @@ fn run_words(e: &Error, doing: Doing) -> Option<String> {
             "--resume {}: the run there has a different config, grid or shard; resume it with the same options",
             dir.display()
         ),
+        Error::ResumeVersionMismatch { dir, run, this } => format!(
+            "--resume {}: the run there was written by ulag {run}, and this is ulag {this}; its rows and new ones would come from different code, so it is not resumed: finish it with the ulag that started it, or run it again from the start (ulag grid --out {} --force with its options)",
+            dir.display(),
+            dir.display()
+        ),
         Error::ShardIncomplete { dir, status } => format!(
             "merge: {} is not complete (status {status}); finish it with --resume",
             dir.display()
@@ -122,6 +127,7 @@ fn run_words(e: &Error, doing: Doing) -> Option<String> {
         | Error::UnkeyedEpisode { .. }
         | Error::NoShards
         | Error::ShardMismatch { .. }
+        | Error::ShardVersionMismatch { .. }
         | Error::MergeTargetExists { .. }
         | Error::EpisodeCountsDiffer { .. }
         | Error::EpisodeMissing { .. }

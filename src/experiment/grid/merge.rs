@@ -11,8 +11,9 @@ use crate::experiment::run_dir::{
     read_info, write_info, RunInfo, RunStatus, EPISODES_CSV, RUN_JSON,
 };
 
-/// Merge shard directories into `out`: all shards of one grid and config, each complete,
-/// every episode exactly once. `out` is locked while it is written, and refused if it holds
+/// Merge shard directories into `out`: all shards of one grid and config, written by one
+/// ulag (whose version the merged `run.json` keeps, and each shard's in `merged_from`), each
+/// complete, every episode exactly once. `out` is locked while it is written, and refused if it holds
 /// a run's results ([`Error::MergeTargetExists`]).
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
     let infos = shard_infos(dirs)?;
@@ -43,9 +44,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<GridOutcome> {
     })
 }
 
-/// The `run.json` of every shard directory, refusing none ([`Error::NoShards`]), a shard of
-/// another config or grid than the first ([`Error::ShardMismatch`]) and a shard that is not
-/// complete ([`Error::ShardIncomplete`]).
+/// The `run.json` of every shard directory, refusing none ([`Error::NoShards`]), a shard
+/// written by another ulag than the first ([`Error::ShardVersionMismatch`]), of another
+/// config or grid ([`Error::ShardMismatch`]), and a shard that is not complete
+/// ([`Error::ShardIncomplete`]).
 fn shard_infos(dirs: &[PathBuf]) -> Result<Vec<RunInfo>> {
     let Some(first_dir) = dirs.first() else {
         return Err(Error::NoShards);
@@ -53,6 +55,14 @@ fn shard_infos(dirs: &[PathBuf]) -> Result<Vec<RunInfo>> {
     let infos: Vec<RunInfo> = dirs.iter().map(|d| read_info(d)).collect::<Result<_>>()?;
     let first = &infos[0];
     for (d, i) in dirs.iter().zip(&infos) {
+        if i.version() != first.version() {
+            return Err(Error::ShardVersionMismatch {
+                dir: d.clone(),
+                version: i.version().to_string(),
+                first: first_dir.clone(),
+                first_version: first.version().to_string(),
+            });
+        }
         if i.config_toml != first.config_toml || i.grid != first.grid {
             return Err(Error::ShardMismatch {
                 dir: d.clone(),

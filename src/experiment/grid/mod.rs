@@ -22,7 +22,9 @@ use crate::error::Result;
 use crate::experiment::run_dir::lock::RunLock;
 use crate::experiment::run_dir::place::{place, Placement};
 use crate::experiment::run_dir::rows::{write_rows, CsvRow, RowAppender};
-use crate::experiment::run_dir::{utc_timestamp, write_info, RunInfo, RunStatus, EPISODES_CSV};
+use crate::experiment::run_dir::{
+    utc_timestamp, write_info, RunInfo, RunStatus, Version, EPISODES_CSV,
+};
 use crate::pipeline::{run_batch_streaming, EpisodeRecord, EpisodeSpec, Model, RunOptions};
 
 pub use crate::error::GridField;
@@ -209,9 +211,10 @@ fn new_info(
     planned: usize,
     resumed: usize,
 ) -> RunInfo {
+    let version = Version::this();
     RunInfo {
-        crate_version: env!("CARGO_PKG_VERSION").into(),
-        git_revision: option_env!("ULAG_GIT_REVISION").unwrap_or("unknown").into(),
+        crate_version: version.crate_version,
+        git_revision: version.git_revision,
         config_toml,
         grid: grid.clone(),
         shard: opts.shard,

@@ -12,7 +12,8 @@ use crate::experiment::run_dir::lock::RunLock;
 use crate::experiment::run_dir::place::{place, Duplicates, Missing, Placed, Placement};
 use crate::experiment::run_dir::rows::{read_checked_csv, write_rows};
 use crate::experiment::run_dir::{
-    create_unique_dir, read_info, remove_run_files, RunInfo, EPISODES_CSV, RUN_JSON,
+    create_unique_dir, read_info, remove_run_files, RunInfo, RunStatus, Version, EPISODES_CSV,
+    RUN_JSON,
 };
 use crate::pipeline::EpisodeSpec;
 
@@ -81,9 +82,10 @@ pub(crate) fn prior_results(
 }
 
 /// The rows of the interrupted (or complete) run in `dir`, which must have this config,
-/// grid and shard ([`Error::ResumeMismatch`]). Rows repeated with identical results (two
-/// processes that ran the same episodes) are dropped; a cut last line is dropped; either
-/// rewrites the file.
+/// grid and shard ([`Error::ResumeMismatch`]) and have been written by this ulag
+/// ([`Error::ResumeVersionMismatch`]), unless it is complete with every row, so that
+/// nothing is run or recorded. Rows repeated with identical results (two processes that ran
+/// the same episodes) are dropped; a cut last line is dropped; either rewrites the file.
 fn resumed_rows(
     dir: &Path,
     grid: &GridSpec,
@@ -92,27 +94,39 @@ fn resumed_rows(
     plan: &[EpisodeSpec],
 ) -> Result<Prior> {
     let prev = read_info(dir)?;
-    if prev.config_toml != config_toml || prev.grid != *grid || prev.shard != shard {
-        return Err(Error::ResumeMismatch {
-            dir: dir.to_path_buf(),
-        });
+    let same_run = prev.config_toml == config_toml && prev.grid == *grid && prev.shard == shard;
+    let same_version = prev.version() == Version::this();
+    let other_version = || Error::ResumeVersionMismatch {
+        dir: dir.to_path_buf(),
+        run: prev.version().to_string(),
+        this: Version::this().to_string(),
+    };
+    match (same_run, same_version) {
+        (false, true) => {
+            return Err(Error::ResumeMismatch {
+                dir: dir.to_path_buf(),
+            })
+        }
+        (false, false) => return Err(other_version()),
+        (true, _) => {}
     }
     let csv_path = dir.join(EPISODES_CSV);
-    if !csv_path.exists() {
-        return Ok(Prior {
-            info: Some(prev),
-            ..Prior::none(plan)
-        });
-    }
-    let read = read_checked_csv(&csv_path)?;
-    // A complete run whose file lost rows (deleted or cut by hand) gets them back: the missing
-    // episodes are run again, as for an interrupted run.
-    let how = Placement {
-        duplicates: Duplicates::DropIdentical,
-        missing: Missing::Allow,
+    let (placed, cut) = if csv_path.exists() {
+        let read = read_checked_csv(&csv_path)?;
+        // A complete run whose file lost rows (deleted or cut by hand) gets them back: the
+        // missing episodes are run again, as for an interrupted run.
+        let how = Placement {
+            duplicates: Duplicates::DropIdentical,
+            missing: Missing::Allow,
+        };
+        (place(read.rows, plan, how)?, read.cut)
+    } else {
+        (Prior::none(plan).placed, false)
     };
-    let placed = place(read.rows, plan, how)?;
-    if read.cut || placed.dropped > 0 {
+    if !same_version && (prev.status != RunStatus::Complete || !placed.missing.is_empty()) {
+        return Err(other_version());
+    }
+    if cut || placed.dropped > 0 {
         // Appends must start on a fresh line, and a repeated row must not stay on disk.
         write_rows(&csv_path, &placed.rows)?;
     }

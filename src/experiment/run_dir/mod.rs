@@ -45,11 +45,41 @@ impl std::fmt::Display for RunStatus {
     }
 }
 
+/// The ulag that writes a run: its crate version and the git revision it was built from
+/// (`unknown` when built outside a git checkout; `-dirty` when the checkout had changes).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Version {
+    pub crate_version: String,
+    pub git_revision: String,
+}
+
+impl Version {
+    /// This ulag's version.
+    pub fn this() -> Self {
+        Self {
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            git_revision: option_env!("ULAG_GIT_REVISION").unwrap_or("unknown").into(),
+        }
+    }
+}
+
+/// `0.1.0 (git 679db5c412c9)`.
+impl std::fmt::Display for Version {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} (git {})", self.crate_version, self.git_revision)
+    }
+}
+
 /// Where and how one shard of a merged run ran.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShardRun {
     pub dir: PathBuf,
     pub shard: Option<Shard>,
+    /// The ulag that wrote the shard (absent from merges written before ulag recorded it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crate_version: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub git_revision: Option<String>,
     pub backend: String,
     pub adapter: String,
     pub threads: usize,
@@ -62,6 +92,8 @@ pub struct ShardRun {
 /// Provenance of a run (`run.json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunInfo {
+    /// The ulag that wrote the run ([`Version`]): one ulag writes every row of a run (a resume
+    /// by another is refused, and so is a merge of shards from two).
     pub crate_version: String,
     pub git_revision: String,
     /// The full resolved configuration, as TOML.
@@ -90,11 +122,21 @@ pub struct RunInfo {
 }
 
 impl RunInfo {
+    /// The ulag that wrote the run.
+    pub fn version(&self) -> Version {
+        Version {
+            crate_version: self.crate_version.clone(),
+            git_revision: self.git_revision.clone(),
+        }
+    }
+
     /// This run as one shard of a merge.
     pub fn as_shard(&self, dir: &Path) -> ShardRun {
         ShardRun {
             dir: dir.to_path_buf(),
             shard: self.shard,
+            crate_version: Some(self.crate_version.clone()),
+            git_revision: Some(self.git_revision.clone()),
             backend: self.backend.clone(),
             adapter: self.adapter.clone(),
             threads: self.threads,
