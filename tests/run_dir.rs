@@ -267,6 +267,9 @@ fn two_episodes_into(d: &Path) {
     ok(&[&grid[..], &one_cell("2")[..]].concat());
 }
 
+/// A change to a run.json.
+type Edit = fn(&mut serde_json::Value);
+
 #[cfg(feature = "cli")]
 #[test]
 fn a_bad_value_in_a_run_json_is_named_with_its_file() {
@@ -276,7 +279,7 @@ fn a_bad_value_in_a_run_json_is_named_with_its_file() {
     let json = d.join("run.json");
     let original = std::fs::read(&json).unwrap();
     let file = format!("{}: ", json.display());
-    let cases: [(fn(&mut serde_json::Value), &str); 4] = [
+    let cases: [(Edit, &str); 4] = [
         (
             |v| {
                 v["config_toml"] = v["config_toml"]
