@@ -120,9 +120,20 @@ pub enum Error {
     #[error("{field}: {value} is given twice; give each {} once", field.noun())]
     RepeatedGridValue { field: GridField, value: String },
 
+    /// Two values of one list of a grid (`first`, then `value`) that differ but fall in the
+    /// same whole unit its cells are told apart in (`key` micrometres of shift or
+    /// microseconds of lag), so that their rows would be one cell's.
+    #[error("{field}: {first} and {value} are one {}: cells are told apart in whole {} ({key} here); give each {} once", field.noun(), field.unit(), field.noun())]
+    SameGridCell {
+        field: GridField,
+        first: String,
+        value: String,
+        key: i64,
+    },
+
     /// A shift (cm) or lag (ms) of a grid that is not a whole number of the unit its cells are
     /// told apart in: micrometres of shift, microseconds of lag.
-    #[error("{field}: {value} is not a whole number of {}; cells are told apart in whole µm of shift and µs of lag", field.unit())]
+    #[error("{field}: {} is not a whole number of {}; cells are told apart in whole µm of shift and µs of lag", number(*value), field.unit())]
     GridValueNotWhole { field: GridField, value: f64 },
 
     /// A grid of more than [`crate::experiment::grid::MAX_EPISODES`] episodes.
@@ -136,17 +147,13 @@ pub enum Error {
         max: u64,
     },
 
-    /// Shard `index` of `count` would hold no episode of a grid of `episodes` episodes.
-    #[error("shard {index}/{count}: the grid has {episodes} episodes, so shard {index} of {count} would hold none; use at most {episodes} shards")]
-    EmptyShard {
-        index: u32,
-        count: u32,
-        episodes: u64,
-    },
+    /// A shard given as text that is not of the form `K/N` (two whole numbers).
+    #[error("shard `{0}` is not of the form K/N: shard K of N shards, 0 ≤ K < N, e.g. 0/4")]
+    ShardForm(String),
 
     /// A shift (cm) or lag (ms) of a grid that the model refuses
     /// ([`crate::Model::validate_spec`]); `cause` says why.
-    #[error("{field} holds {value}: {cause}")]
+    #[error("{field} holds {}: {cause}", number(*value))]
     BadGridCell {
         field: GridField,
         value: f64,
@@ -168,6 +175,15 @@ pub enum Error {
     /// The run to resume in `dir` has another config, grid or shard than the one asked for.
     #[error("{}: the run there has a different config, grid or shard; resume it with the same ones", dir.display())]
     ResumeMismatch { dir: PathBuf },
+
+    /// The run to resume in `dir` was written by another ulag (`run`, its version and git
+    /// revision) than this one (`this`): resuming it would put rows of both in one run.
+    #[error("{}: the run there was written by ulag {run}, and this is ulag {this}; its rows and new ones would come from different code, so it is not resumed: finish it with the ulag that started it, or run it again from the start (GridOptions::force)", dir.display())]
+    ResumeVersionMismatch {
+        dir: PathBuf,
+        run: String,
+        this: String,
+    },
 
     /// Another process holds the lock of run directory `dir` (its lock file `lock`).
     #[error("{}: another ulag process holds {} (it is running or merging into it; its lock is {}); wait for it to finish", dir.display(), dir.display(), lock.display())]
@@ -254,6 +270,16 @@ pub enum Error {
     #[error("{} has a different config or grid than {}", dir.display(), first.display())]
     ShardMismatch { dir: PathBuf, first: PathBuf },
 
+    /// Shard directory `dir` was written by another ulag (`version`) than the first shard
+    /// `first` (`first_version`).
+    #[error("{} was written by ulag {version} and {} by ulag {first_version}; the shards of one run must come from one ulag: run every shard with the same one", dir.display(), first.display())]
+    ShardVersionMismatch {
+        dir: PathBuf,
+        version: String,
+        first: PathBuf,
+        first_version: String,
+    },
+
     /// Shard directory `dir` holds a run that is not complete (`status` as in its run.json).
     #[error("{} is not complete (status {status}); finish it first (run_grid with GridOptions::resume)", dir.display())]
     ShardIncomplete { dir: PathBuf, status: String },
@@ -298,6 +324,11 @@ pub enum Error {
     /// with the cargo feature `gpu`, on by default).
     #[error("backend `gpu`: this build of ulag has no GPU backend; build it with the cargo feature `gpu` (`--features gpu`)")]
     NoGpuBackend,
+
+    /// A file (a configuration file, a run's `run.json`) holds a value that fails its check:
+    /// `cause` names the key or list and says why.
+    #[error("{}: {cause}", path.display())]
+    InFile { path: PathBuf, cause: Box<Error> },
 
     /// A value in a configuration file has the wrong type; names the file and the key.
     #[error("{}: {key}: {message}", path.display())]
@@ -353,6 +384,17 @@ impl Error {
             value: value.to_string(),
             expected: expected.into(),
         }
+    }
+}
+
+/// A number as messages write it: its decimal (`2`, `0.0001`, `1.0000000001`), or its
+/// exponent form where that decimal is long (`1e-310`, not 310 digits).
+pub fn number(v: f64) -> String {
+    let decimal = v.to_string();
+    if decimal.len() > 24 {
+        format!("{v:e}")
+    } else {
+        decimal
     }
 }
 

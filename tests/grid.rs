@@ -176,6 +176,57 @@ fn shards_merge_to_the_unsharded_run_and_a_missing_shard_fails() {
     fails_with(&merge(&mix, "mix"), &["different config"]);
 }
 
+/// `ulag grid --out out --backend cpu --quiet` on one cell of 2 seeds (2 episodes), with
+/// `extra` arguments; it must succeed.
+#[cfg(feature = "cli")]
+fn ok_two_episodes(out: &Path, extra: &[&str]) -> String {
+    let grid = ["grid", "--out", arg(out), "--backend", "cpu", "--quiet"];
+    stderr(&ok(&[&grid[..], &one_cell("2")[..], extra].concat()))
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn more_shards_than_episodes_leave_empty_complete_runs_that_merge() {
+    let t = tempfile::tempdir().unwrap();
+    let whole = t.path().join("whole");
+    ok_two_episodes(&whole, &[]);
+    let shards: Vec<_> = (0..5).map(|k| t.path().join(format!("s{k}"))).collect();
+    for (k, d) in shards.iter().enumerate() {
+        let e = ok_two_episodes(d, &["--shard", &format!("{k}/5")]);
+        assert_eq!(rows_in(&d.join("episodes.csv")), usize::from(k < 2), "{k}");
+        if k >= 2 {
+            assert!(e.contains("holds none of the grid's 2 episodes"), "{e}");
+            let csv = std::fs::read_to_string(d.join("episodes.csv")).unwrap();
+            assert!(csv.starts_with("mode,shift_cm,") && csv.lines().count() == 1);
+            let run = std::fs::read_to_string(d.join("run.json")).unwrap();
+            let run: serde_json::Value = serde_json::from_str(&run).unwrap();
+            assert_eq!(
+                (&run["status"], &run["episodes_planned"]),
+                (&"complete".into(), &0.into())
+            );
+            let md = std::fs::read_to_string(d.join("summary.md")).unwrap();
+            assert!(md.contains("0 episodes"), "{md}");
+        }
+    }
+    // An empty shard reports and resumes as the complete run it is.
+    ok(&["report", arg(&shards[4])]);
+    let e = stderr(&ok(&[
+        "grid",
+        "--resume",
+        arg(&shards[4]),
+        "--quiet",
+        "--backend",
+        "cpu",
+    ]));
+    assert!(e.contains("holds none"), "{e}");
+    let merged = t.path().join("merged");
+    let dirs: Vec<&str> = shards.iter().map(|d| arg(d)).collect();
+    ok(&[&["merge"], &dirs[..], &["--out", arg(&merged)]].concat());
+    assert_eq!(deterministic(&merged), deterministic(&whole));
+    let o = ok(&["compare", arg(&whole), arg(&merged)]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("the runs agree"));
+}
+
 #[cfg(feature = "cli")]
 #[test]
 fn report_rewrites_the_same_summary_and_the_run_holds_every_output() {
@@ -250,7 +301,15 @@ fn bad_grid_options_are_clear_errors() {
     let d = t.path().join("x");
     for (args, needle) in [
         (vec!["--modes", "none,magic"], "unknown mode `magic`"),
-        (vec!["--shard", "3/3"], "K/N"),
+        (
+            vec!["--shard", "3/3"],
+            "--shard 3/3 is out of range: expected K < N",
+        ),
+        (vec!["--shard", "1"], "--shard 1: expected the form K/N"),
+        (
+            vec!["--shard", "1 of 2"],
+            "--shard 1 of 2: expected the form K/N",
+        ),
         (vec!["--shifts-cm", "0,30"], "reachable workspace"),
         (vec!["--lags-ms", "-10"], "non-negative"),
         (vec!["--seeds", "0"], "empty"),
@@ -270,10 +329,6 @@ fn bad_grid_options_are_clear_errors() {
         (vec!["--seeds", "4294967295"], "at most 10000000"),
         (one_cell("4294967295").to_vec(), "--seeds"),
         (vec!["--batch-size", "0"], "--batch-size"),
-        (
-            [&one_cell("1")[..], &["--shard", "1/2"]].concat(),
-            "--shard 1/2: the grid has 1 episodes",
-        ),
         (vec!["--shifts-cm", "-2"], "--shifts-cm -2"),
         (vec!["--lags-ms", "9000"], "--lags-ms 9000"),
         (
@@ -284,7 +339,10 @@ fn bad_grid_options_are_clear_errors() {
             vec!["--shifts-cm", "2.00001"],
             "--shifts-cm 2.00001: not a whole number of micrometres",
         ),
-        (vec!["--shard", "1/0"], "`--shard` = 1/0 is out of range"),
+        (
+            vec!["--shard", "1/0"],
+            "--shard 1/0 is out of range: expected N ≥ 1",
+        ),
     ] {
         let o = ulag(&[&["grid", "--out", arg(&d), "--quiet"], &args[..]].concat());
         let e = stderr(&o);
@@ -292,6 +350,31 @@ fn bad_grid_options_are_clear_errors() {
         assert!(!e.contains("panicked"), "{args:?}: {e}");
         assert!(!d.exists(), "{args:?} created the run directory");
     }
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn numeric_lists_take_spaces_around_their_items_as_modes_do() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("spaced");
+    let lists = [
+        "--modes",
+        "none, nearest",
+        "--shifts-cm",
+        " 0 ,2",
+        "--lags-ms",
+        "0, 100",
+    ];
+    let grid = ["grid", "--out", arg(&d), "--backend", "cpu", "--quiet"];
+    ok(&[&grid[..], &lists[..], &["--seeds", "1"]].concat());
+    let run = std::fs::read_to_string(d.join("run.json")).unwrap();
+    let run: serde_json::Value = serde_json::from_str(&run).unwrap();
+    let g = &run["grid"];
+    assert_eq!(g["modes"], serde_json::json!(["none", "nearest"]));
+    assert_eq!(g["shifts_cm"], serde_json::json!([0.0, 2.0]));
+    assert_eq!(g["lags_ms"], serde_json::json!([0.0, 100.0]));
+    let bad = ulag(&[&grid[..], &["--lags-ms", "0, a"]].concat());
+    fails_with(&bad, &["--lags-ms", "`a` is not a number"]);
 }
 
 #[cfg(feature = "cli")]

@@ -99,23 +99,12 @@ fn grid_refusals_are_variants_naming_gridspec_fields() {
     assert_eq!((*field, *value), (GridField::ShiftsCm, 30.0));
     assert!(matches!(**cause, Error::OutOfRange { .. }), "{cause}");
     assert!(e.to_string().starts_with("shifts_cm holds 30: "), "{e}");
-    let e = small()
-        .plan(Some(Shard {
-            index: 9,
-            count: 10,
-        }))
-        .unwrap_err();
-    assert!(
-        matches!(
-            e,
-            Error::EmptyShard {
-                index: 9,
-                count: 10,
-                episodes: 8
-            }
-        ),
-        "{e}"
-    );
+    // A shard past the last episode is no refusal: it plans none.
+    let past_the_end = Shard {
+        index: 9,
+        count: 10,
+    };
+    assert!(small().plan(Some(past_the_end)).unwrap().is_empty());
     speaks_the_library(&e);
 }
 
@@ -352,4 +341,31 @@ fn a_run_asked_to_stop_stops_within_a_tick_keeps_its_rows_and_resumes_to_the_cle
     let resumed = run_grid(&model(), &CpuBackend, &small(), &opts).unwrap();
     assert_eq!(resumed.ran_now as u64, 8 - done);
     assert_eq!(deterministic_rows(&out), deterministic_rows(&clean.dir));
+
+#[test]
+fn a_grid_reads_back_from_its_run_json_as_it_was_given() {
+    // Shifts whose shortest decimal a fast float parser reads one ulp off: 0.0020000004999999998
+    // cm is 20 µm (its row says 0.002) but one ulp up it is no whole number of µm, and
+    // 2.0000000000000226 cm one ulp off is another grid.
+    let g = GridSpec {
+        modes: vec![Mode::None],
+        shifts_cm: vec![0.0020000004999999998, 2.0000000000000226],
+        lags_ms: vec![0.0],
+        seeds: 1,
+        seed_base: 0,
+    };
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    let opts = GridOptions::new(&dir, &CpuBackend);
+    run_grid(&model(), &CpuBackend, &g, &opts).unwrap();
+    let info = run_dir::read_info(&dir).unwrap();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&info.grid.shifts_cm), bits(&g.shifts_cm));
+    assert_eq!(run_dir::read_checked(&dir).unwrap().placed.rows.len(), 2);
+    let resumed = GridOptions {
+        resume: true,
+        ..opts
+    };
+    let again = run_grid(&model(), &CpuBackend, &g, &resumed).unwrap();
+    assert!(again.was_complete);
 }

@@ -5,7 +5,8 @@
 use std::fmt;
 use std::path::Path;
 
-use ulag::error::GridField;
+use ulag::error::{number, GridField};
+use ulag::experiment::run_dir::RUN_JSON;
 use ulag::Error;
 
 /// What the command was doing when the library refused.
@@ -44,14 +45,15 @@ fn flag(field: GridField) -> &'static str {
 
 /// `e`, met while `doing`, in the command line's words.
 pub fn in_cli_words(e: Error, doing: Doing) -> anyhow::Error {
-    match grid_words(&e).or_else(|| run_words(&e, doing)) {
+    match grid_words(&e, doing).or_else(|| run_words(&e, doing)) {
         Some(text) => anyhow::Error::msg(text),
         None => e.into(),
     }
 }
 
-/// An error about the grid's definition, naming the flag of the list or value it is about.
-fn grid_words(e: &Error) -> Option<String> {
+/// An error about the grid's definition, naming the flag of the list or value it is about
+/// (or, on `--resume`, the run.json that gave it).
+fn grid_words(e: &Error, doing: Doing) -> Option<String> {
     Some(match e {
         Error::EmptyGrid => {
             "grid: the grid is empty: give at least one mode, shift, lag and seed".into()
@@ -61,20 +63,26 @@ fn grid_words(e: &Error) -> Option<String> {
             flag(*field),
             field.noun()
         ),
-        Error::GridValueNotWhole { field, value } => format!(
-            "{} {value}: not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+        Error::SameGridCell { field, first, value, key } => format!(
+            "{}: {first} and {value} are one {}: cells are told apart in whole {} ({key} here); give each {} once",
             flag(*field),
+            field.noun(),
+            field.unit(),
+            field.noun()
+        ),
+        Error::GridValueNotWhole { field, value } => format!(
+            "{} {}: not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+            flag(*field),
+            number(*value),
             field.unit()
         ),
         Error::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
             "--seeds: {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower --seeds or split the grid into several runs)"
         ),
-        Error::EmptyShard { index, count, episodes } => format!(
-            "--shard {index}/{count}: the grid has {episodes} episodes, so shard {index} of {count} would hold none; use at most {episodes} shards"
-        ),
-        Error::BadGridCell { field, value, cause } => {
-            format!("{} {value}: {cause}", flag(*field))
-        }
+        Error::BadGridCell { field, value, cause } => match doing {
+            Doing::Resume(dir) => format!("{doing}: {}: {e}", dir.join(RUN_JSON).display()),
+            _ => format!("{} {}: {cause}", flag(*field), number(*value)),
+        },
         _ => return None,
     })
 }
@@ -91,6 +99,11 @@ fn run_words(e: &Error, doing: Doing) -> Option<String> {
         ),
         Error::ResumeMismatch { dir } => format!(
             "--resume {}: the run there has a different config, grid or shard; resume it with the same options",
+            dir.display()
+        ),
+        Error::ResumeVersionMismatch { dir, run, this } => format!(
+            "--resume {}: the run there was written by ulag {run}, and this is ulag {this}; its rows and new ones would come from different code, so it is not resumed: finish it with the ulag that started it, or run it again from the start (ulag grid --out {} --force with its options)",
+            dir.display(),
             dir.display()
         ),
         Error::ShardIncomplete { dir, status } => format!(
@@ -114,9 +127,11 @@ fn run_words(e: &Error, doing: Doing) -> Option<String> {
         | Error::UnkeyedEpisode { .. }
         | Error::NoShards
         | Error::ShardMismatch { .. }
+        | Error::ShardVersionMismatch { .. }
         | Error::MergeTargetExists { .. }
         | Error::EpisodeCountsDiffer { .. }
-        | Error::EpisodeMissing { .. } => format!("{doing}: {e}"),
+        | Error::EpisodeMissing { .. }
+        | Error::InFile { .. } => format!("{doing}: {e}"),
         _ => return None,
     })
 }

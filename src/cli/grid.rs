@@ -28,10 +28,10 @@ pub struct GridArgs {
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
     /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number)]
     shifts_cm: Option<Vec<f64>>,
     /// Lags in ms, comma-separated (default: 0,100,200,300,400).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number)]
     lags_ms: Option<Vec<f64>>,
     /// Seeds per cell (default: 50).
     #[arg(long)]
@@ -138,12 +138,23 @@ impl GridArgs {
     }
 }
 
+/// One number of a comma-separated list (`--shifts-cm`, `--lags-ms`), spaces around it
+/// allowed (`"0, 100"`), as `--modes` allows them around its names.
+fn list_number(text: &str) -> Result<f64, String> {
+    let text = text.trim();
+    text.parse()
+        .map_err(|e| format!("`{text}` is not a number ({e})"))
+}
+
 /// `--shard K/N`.
 fn parse_shard(text: &str) -> Result<Shard> {
     text.parse().map_err(|e| match e {
-        ulag::Error::OutOfRange {
-            value, expected, ..
-        } => anyhow::anyhow!("`--shard` = {value} is out of range: expected {expected}"),
+        ulag::Error::OutOfRange { expected, .. } => {
+            anyhow::anyhow!("--shard {text} is out of range: expected {expected}")
+        }
+        ulag::Error::ShardForm(_) => anyhow::anyhow!(
+            "--shard {text}: expected the form K/N, shard K of N shards with 0 ≤ K < N, e.g. 0/4"
+        ),
         e => e.into(),
     })
 }
@@ -159,10 +170,8 @@ fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
             custom.join(", ")
         );
     }
-    let cfg = Config::from_toml_str(&info.config_toml, &dir.join(run_dir::RUN_JSON))?;
-    info.grid
-        .check()
-        .with_context(|| format!("--resume {}: the grid of its run.json", dir.display()))?;
+    let cfg = Config::from_toml_str(&info.config_toml, &dir.join(run_dir::RUN_JSON))
+        .with_context(|| format!("--resume {}", dir.display()))?;
     Ok(Plan {
         cfg,
         spec: info.grid,
@@ -183,7 +192,6 @@ impl GridCmd {
             None => self.grid.plan()?,
         };
         let doing = self.resume.as_deref().map_or(Doing::Grid, Doing::Resume);
-        plan.spec.check_shard(plan.shard).cli(doing)?;
         let model = Model::new(plan.cfg)?;
         plan.spec.check_cells(&model).cli(doing)?;
         let pool = thread_pool(self.threads)?;
@@ -235,7 +243,13 @@ fn report_run(res: &GridOutcome) -> Result<()> {
     }
     let report = outputs::write_report(&res.dir, &res.rows)?;
     let i = &res.info;
-    if res.was_complete {
+    if let Some(shard) = i.shard.filter(|_| i.episodes_planned == 0) {
+        eprintln!(
+            "shard {shard} holds none of the grid's {} episodes (more shards than episodes): an empty, complete run that ulag merge takes with the others -> {}",
+            i.grid.episode_count(),
+            res.dir.display()
+        );
+    } else if res.was_complete {
         eprintln!(
             "{} episodes, all complete already (run.json kept as it was) -> {}",
             i.episodes_planned,
