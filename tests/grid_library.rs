@@ -341,6 +341,7 @@ fn a_run_asked_to_stop_stops_within_a_tick_keeps_its_rows_and_resumes_to_the_cle
     let resumed = run_grid(&model(), &CpuBackend, &small(), &opts).unwrap();
     assert_eq!(resumed.ran_now as u64, 8 - done);
     assert_eq!(deterministic_rows(&out), deterministic_rows(&clean.dir));
+}
 
 #[test]
 fn a_grid_reads_back_from_its_run_json_as_it_was_given() {
