@@ -55,8 +55,15 @@ fn grid_words(e: &ulag::Error, call: &str) -> Option<String> {
             field.noun()
         ),
         E::GridValueNotWhole { field, value } => format!(
-            "{call}({field}=…): {value} is not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+            "{call}({field}=…): {} is not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+            ulag::error::number(*value),
             field.unit()
+        ),
+        E::SameGridCell { field, first, value, key } => format!(
+            "{call}({field}=…): {first} and {value} are one {}: cells are told apart in whole {} ({key} here); give each {} once",
+            field.noun(),
+            field.unit(),
+            field.noun()
         ),
         E::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
             "{call}(seeds={seeds}): {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower seeds= or split the grid into several runs)"
@@ -82,6 +89,10 @@ fn run_words(e: &ulag::Error) -> Option<String> {
         ),
         E::ResumeMismatch { dir } => format!(
             "run_grid(out=…, resume=True): {} holds a run of another grid, config or shard; resume it with the modes, shifts_cm, lags_ms, seeds, seed_base and config it was started with (its run.json holds them), or choose another out=",
+            dir.display()
+        ),
+        E::ResumeVersionMismatch { dir, run, this } => format!(
+            "run_grid(out=…, resume=True): the run in {} was written by ulag {run}, and this is ulag {this}; its rows and new ones would come from different code, so it is not resumed: finish it with the ulag that started it, or run it again into another out=",
             dir.display()
         ),
         E::Interrupted { csv, done, total } => format!(

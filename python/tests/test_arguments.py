@@ -171,6 +171,9 @@ def test_errors_name_the_python_arguments(tmp_path):
         (lambda: ulag.GridSpec(seeds=0), ulag.UlagError, "GridSpec: the grid is empty"),
         (lambda: ulag.GridSpec(shifts_cm=[0, 2, 2]), ulag.UlagError, "GridSpec(shifts_cm=…): 2 is given twice"),
         (lambda: ulag.GridSpec(seeds=2**32 - 1), ulag.UlagError, "GridSpec(seeds=4294967295)"),
+        (lambda: ulag.GridSpec(shifts_cm=[1, 1.0000000001]), ulag.UlagError,
+         "GridSpec(shifts_cm=…): 1 and 1.0000000001 are one shift"),
+        (lambda: ulag.GridSpec(lags_ms=[0, 1e-310]), ulag.UlagError, "GridSpec(lags_ms=…): 1e-310 is not a whole"),
         (lambda: ulag.run_grid(modes=["nearest"], shifts_cm=[30], lags_ms=[0], seeds=1),
          ulag.UlagError, "run_grid(shifts_cm=…) holds 30"),
     ]:
@@ -179,3 +182,18 @@ def test_errors_name_the_python_arguments(tmp_path):
         assert needle in str(info.value), str(info.value)
         speaks_python(str(info.value))
     assert json.loads((out / "run.json").read_text())["status"] == "complete"
+
+
+def test_a_run_of_another_ulag_version_is_not_resumed(tmp_path):
+    out = tmp_path / "run"
+    spec = ulag.GridSpec(modes=["nearest"], **SMALL)
+    ulag.run_grid(spec, ulag.RunOptions(out=out))
+    info = json.loads((out / "run.json").read_text())
+    info["crate_version"], info["status"] = "0.0.9", "running"
+    (out / "run.json").write_text(json.dumps(info))
+    csv = out / "episodes.csv"
+    csv.write_text("".join(csv.read_text().splitlines(keepends=True)[:3]))
+    with pytest.raises(ulag.UlagError) as e:
+        ulag.run_grid(spec, ulag.RunOptions(out=out, resume=True))
+    assert "written by ulag 0.0.9" in str(e.value) and "another out=" in str(e.value), str(e.value)
+    speaks_python(str(e.value))
