@@ -100,8 +100,8 @@ fn seg_label<T: std::fmt::Display>(v: &SegmentValue<i32>, names: &[T]) -> String
 }
 
 /// A plotters error as the text of a [`DrawResult`].
-pub(crate) fn e<T: std::fmt::Debug>(x: T) -> String {
-    format!("{x:?}")
+pub(crate) fn e<T: std::fmt::Display>(x: T) -> String {
+    x.to_string()
 }
 
 /// How an axis writes its tick labels.
@@ -553,7 +553,8 @@ fn outcome_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, s: &Summary
 }
 
 /// Draw one figure of `size` (pixels) twice, with `draw` as `dir/name.png` and with
-/// `draw_svg` as `dir/name.svg`.
+/// `draw_svg` as `dir/name.svg`. Each is drawn in memory and written atomically
+/// ([`crate::io::write_atomic`]): a full disk leaves no partial figure and no temporary file.
 pub(crate) fn both(
     dir: &Path,
     name: &str,
@@ -562,18 +563,32 @@ pub(crate) fn both(
     draw_svg: impl Fn(&DrawingArea<SVGBackend, Shift>) -> DrawResult,
 ) -> Result<()> {
     let png = dir.join(format!("{name}.png"));
+    let mut pixels = vec![0u8; 3 * size.0 as usize * size.1 as usize];
     {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
         draw(&root).map_err(|m| Error::encode(&png, m))?;
         root.present().map_err(|x| Error::encode(&png, e(x)))?;
     }
+    crate::io::write_atomic(&png, &encode_png(&png, &pixels, size)?)?;
     let svg = dir.join(format!("{name}.svg"));
+    let mut text = String::new();
     {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         draw_svg(&root).map_err(|m| Error::encode(&svg, m))?;
         root.present().map_err(|x| Error::encode(&svg, e(x)))?;
     }
-    Ok(())
+    crate::io::write_atomic(&svg, text.as_bytes())
+}
+
+/// RGB `pixels` of `size` as the PNG file plotters writes of them (the same encoder and
+/// settings, so the bytes are those of a figure plotters saves itself).
+fn encode_png(path: &Path, pixels: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>> {
+    use image::ImageEncoder as _;
+    let mut bytes = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut bytes)
+        .write_image(pixels, w, h, image::ColorType::Rgb8)
+        .map_err(|x| Error::encode(path, x))?;
+    Ok(bytes)
 }
 
 /// [`both`] with one drawing expression for the PNG and the SVG backend: `figure!(dir, name,

@@ -2,7 +2,7 @@
 //! and, where the library is built with the `figures` feature, every figure of its rows; and
 //! removing exactly those files.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::experiment::report::{
@@ -43,17 +43,27 @@ pub struct Report {
     pub figures: Figures,
 }
 
-/// Remove a previous report's files from `dir`: the summaries and the figure files ulag
-/// writes, and `figures/` itself only if that leaves it empty. A user's other files stay.
-pub fn remove_outputs(dir: &Path) -> Result<()> {
+/// The paths of every file [`write_report`] writes into `dir`: the summaries, then the
+/// figures.
+pub fn output_paths(dir: &Path) -> Vec<PathBuf> {
     let figs = dir.join(FIGURES_DIR);
-    let files = SUMMARY_FILES
+    SUMMARY_FILES
         .iter()
         .map(|f| dir.join(f))
-        .chain(FIGURE_FILES.iter().map(|f| figs.join(f)));
-    for p in files {
-        if p.is_file() {
-            std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+        .chain(FIGURE_FILES.iter().map(|f| figs.join(f)))
+        .collect()
+}
+
+/// Remove a previous report's files from `dir`: the summaries and the figure files ulag
+/// writes, the temporary files of any write a kill interrupted ([`crate::io::AtomicFile`]),
+/// and `figures/` itself only if that leaves it empty. A user's other files stay.
+pub fn remove_outputs(dir: &Path) -> Result<()> {
+    let figs = dir.join(FIGURES_DIR);
+    for out in output_paths(dir) {
+        for p in [crate::io::temporary_path(&out), out] {
+            if p.is_file() {
+                std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+            }
         }
     }
     let empty = std::fs::read_dir(&figs).is_ok_and(|mut d| d.next().is_none());
@@ -64,13 +74,15 @@ pub fn remove_outputs(dir: &Path) -> Result<()> {
 }
 
 /// Write every summary of `rows` into `dir`, and every figure where the library draws them
-/// (see [`Figures`]).
+/// (see [`Figures`]). Each file is written atomically ([`crate::io::AtomicFile`]): on an
+/// error (a full disk) the file being written keeps its old content, no temporary file is
+/// left, and the error names that file and says why.
 pub fn write_report(dir: &Path, rows: &[EpisodeRecord]) -> Result<Report> {
     let summary = summarize(rows);
     write_summary_csv(&dir.join("summary.csv"), &summary)?;
     write_paired_csv(&dir.join("paired.csv"), &summary)?;
     let md = dir.join("summary.md");
-    std::fs::write(&md, summary_markdown(&summary)).map_err(|e| Error::io(&md, e))?;
+    crate::io::write_atomic(&md, summary_markdown(&summary).as_bytes())?;
     let figures = draw_figures(dir, rows, &summary)?;
     Ok(Report { summary, figures })
 }
@@ -88,4 +100,87 @@ fn draw_figures(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<Figur
 #[cfg(not(feature = "figures"))]
 fn draw_figures(_dir: &Path, _rows: &[EpisodeRecord], _s: &Summary) -> Result<Figures> {
     Ok(Figures::NotBuilt)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::outcome::Outcome;
+    use crate::retarget::Mode;
+
+    /// An episode's row with the given mode, cell, seed and outcome (other columns plausible).
+    fn row(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32, ok: bool) -> EpisodeRecord {
+        EpisodeRecord {
+            mode,
+            shift_cm,
+            lag_ms,
+            seed,
+            success: ok,
+            outcome: if ok { Outcome::Success } else { Outcome::Miss },
+            retarget_latency_ms: Some(lag_ms),
+            retarget_compute_ms: 0.5,
+            ee_travel_m: 0.3,
+            final_error_m: 0.01,
+            two_stage: false,
+            guard_rejected: false,
+            icp_fitness: None,
+            icp_rmse_m: None,
+            icp_iterations: None,
+            pf_ess: None,
+            pf_reseeded: None,
+            fresh_points: 700,
+            ticks: 170,
+            side_contact: false,
+            premature_closure: false,
+            landed_on_top: false,
+            push_total_m: 0.0,
+            cube_x0_m: 0.01,
+            cube_y0_m: -0.02,
+            shift_dir_rad: 1.0,
+        }
+    }
+
+    fn rows() -> Vec<EpisodeRecord> {
+        let mut rows = Vec::new();
+        for mode in [Mode::None, Mode::UarPf] {
+            for seed in 0..3 {
+                rows.push(row(mode.clone(), 2.0, 100.0, seed, seed != 1));
+            }
+        }
+        rows
+    }
+
+    /// A full disk while any one output is written (its temporary file is /dev/full, which
+    /// fails every write with ENOSPC): the error names that output and says why in the
+    /// system's words, its old content stays, and no temporary file is left.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_full_disk_leaves_every_output_whole_and_no_temporary_file() {
+        let t = tempfile::tempdir().unwrap();
+        let dir = t.path();
+        std::fs::create_dir(dir.join(FIGURES_DIR)).unwrap();
+        let drawn = write_report(dir, &rows()).unwrap().figures == Figures::Drawn;
+        for out in output_paths(dir)
+            .into_iter()
+            .filter(|p| drawn || p.parent() == Some(dir))
+        {
+            std::fs::write(&out, "old").unwrap();
+            let tmp = crate::io::temporary_path(&out);
+            std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+            let e = write_report(dir, &rows()).unwrap_err().to_string();
+            let want = format!("{}: No space left on device (os error 28)", out.display());
+            assert_eq!(e, want);
+            assert_eq!(
+                std::fs::read_to_string(&out).unwrap(),
+                "old",
+                "{}",
+                out.display()
+            );
+            assert!(
+                std::fs::symlink_metadata(&tmp).is_err(),
+                "{} left",
+                tmp.display()
+            );
+        }
+    }
 }

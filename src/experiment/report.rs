@@ -10,8 +10,9 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
+use crate::io::{commit_csv, csv_error, AtomicFile};
 use crate::pipeline::outcome::Outcome;
 use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
@@ -313,9 +314,9 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
-/// Write `summary.csv`.
+/// Write `summary.csv` (atomically, see [`AtomicFile`]).
 pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| Error::encode(path, e))?;
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     let mut header: Vec<String> = [
         "scope",
         "mode",
@@ -335,8 +336,7 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     .map(|h| h.to_string())
     .collect();
     header.extend(Outcome::ALL.iter().map(|o| format!("n_{}", o.name())));
-    w.write_record(&header)
-        .map_err(|e| Error::encode(path, e))?;
+    w.write_record(&header).map_err(|e| csv_error(path, e))?;
     for r in s.cells.iter().chain(&s.overall) {
         let mut rec = vec![
             r.scope.to_string(),
@@ -354,18 +354,18 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
             r.ee_travel_mean_m.to_string(),
         ];
         rec.extend(r.outcomes.iter().map(|(_, c)| c.to_string()));
-        w.write_record(&rec).map_err(|e| Error::encode(path, e))?;
+        w.write_record(&rec).map_err(|e| csv_error(path, e))?;
     }
-    w.flush().map_err(|e| Error::io(path, e))
+    commit_csv(path, w)
 }
 
-/// Write `paired.csv`.
+/// Write `paired.csv` (atomically, see [`AtomicFile`]).
 pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| Error::encode(path, e))?;
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     for r in &s.paired {
-        w.serialize(r).map_err(|e| Error::encode(path, e))?;
+        w.serialize(r).map_err(|e| csv_error(path, e))?;
     }
-    w.flush().map_err(|e| Error::io(path, e))
+    commit_csv(path, w)
 }
 
 /// A Markdown table with one row per shift and one column per lag; `cell` gives the text of

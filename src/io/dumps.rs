@@ -1,12 +1,13 @@
 //! Frame dumps of an episode's captures: depth as `.npy` (m) and 16-bit PNG (mm), labels as
-//! indexed PNG, the segmented cloud as PLY (world frame, m), metadata as JSON.
+//! indexed PNG, the segmented cloud as PLY (world frame, m), metadata as JSON. Each file is
+//! written atomically ([`AtomicFile`]): whole, or (on an error) not at all.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use super::create;
+use super::AtomicFile;
 use crate::error::{Error, Result};
 use crate::pipeline::{EpisodeOutput, FrameRecord, Model};
 
@@ -18,7 +19,7 @@ pub fn write_npy_f32(path: &Path, h: usize, w: usize, data: &[f32]) -> Result<()
         header.push(' ');
     }
     header.push('\n');
-    let mut f = create(path)?;
+    let mut f = AtomicFile::create(path)?;
     let io = |e| Error::io(path, e);
     f.write_all(b"\x93NUMPY\x01\x00").map_err(io)?;
     f.write_all(&(header.len() as u16).to_le_bytes())
@@ -27,18 +28,40 @@ pub fn write_npy_f32(path: &Path, h: usize, w: usize, data: &[f32]) -> Result<()
     for v in data {
         f.write_all(&v.to_le_bytes()).map_err(io)?;
     }
-    f.flush().map_err(io)
+    f.commit()
 }
 
 /// Write a 16-bit greyscale PNG.
 pub fn write_png16(path: &Path, w: u32, h: u32, data: &[u16]) -> Result<()> {
-    let mut enc = png::Encoder::new(create(path)?, w, h);
-    enc.set_color(png::ColorType::Grayscale);
-    enc.set_depth(png::BitDepth::Sixteen);
-    let mut wr = enc.write_header().map_err(|e| Error::encode(path, e))?;
     let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_be_bytes()).collect();
-    wr.write_image_data(&bytes)
-        .map_err(|e| Error::encode(path, e))
+    write_png(path, (w, h), &bytes, |enc| {
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Sixteen);
+    })
+}
+
+/// Write a PNG of `w` × `h` pixels holding `data`, its format set by `setup`, atomically.
+fn write_png(
+    path: &Path,
+    (w, h): (u32, u32),
+    data: &[u8],
+    setup: impl FnOnce(&mut png::Encoder<'_, &mut AtomicFile>),
+) -> Result<()> {
+    let mut file = AtomicFile::create(path)?;
+    let mut enc = png::Encoder::new(&mut file, w, h);
+    setup(&mut enc);
+    let mut wr = enc.write_header().map_err(|e| png_error(path, e))?;
+    wr.write_image_data(data).map_err(|e| png_error(path, e))?;
+    wr.finish().map_err(|e| png_error(path, e))?;
+    file.commit()
+}
+
+/// A PNG encoder's error on `path`: an I/O error (a full disk) as [`Error::Io`].
+fn png_error(path: &Path, e: png::EncodingError) -> Error {
+    match e {
+        png::EncodingError::IoError(cause) => Error::io(path, cause),
+        e => Error::encode(path, e),
+    }
 }
 
 /// Colours of the segmentation palette, indexed by [`Label`].
@@ -53,31 +76,29 @@ const PALETTE: [[u8; 3]; 6] = [
 
 /// Write labels as an 8-bit indexed PNG: pixel value = label id, palette for viewing.
 pub fn write_png_labels(path: &Path, w: u32, h: u32, labels: &[u8]) -> Result<()> {
-    let mut enc = png::Encoder::new(create(path)?, w, h);
-    enc.set_color(png::ColorType::Indexed);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_palette(PALETTE.iter().flatten().copied().collect::<Vec<u8>>());
-    let mut wr = enc.write_header().map_err(|e| Error::encode(path, e))?;
-    wr.write_image_data(labels)
-        .map_err(|e| Error::encode(path, e))
+    write_png(path, (w, h), labels, |enc| {
+        enc.set_color(png::ColorType::Indexed);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_palette(PALETTE.iter().flatten().copied().collect::<Vec<u8>>());
+    })
 }
 
 /// Write points as an ASCII PLY with float x, y, z.
 pub fn write_ply(path: &Path, points: &[[f32; 3]]) -> Result<()> {
-    let mut f = create(path)?;
+    let mut f = AtomicFile::create(path)?;
     let io = |e| Error::io(path, e);
     write!(f, "ply\nformat ascii 1.0\ncomment ulag segmented cube cloud, world frame, metres\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n", points.len()).map_err(io)?;
     for p in points {
         writeln!(f, "{} {} {}", p[0], p[1], p[2]).map_err(io)?;
     }
-    f.flush().map_err(io)
+    f.commit()
 }
 
 /// Write a JSON value, pretty-printed.
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
-    let mut f = create(path)?;
-    serde_json::to_writer_pretty(&mut f, value).map_err(|e| Error::encode(path, e))?;
-    writeln!(f).map_err(|e| Error::io(path, e))
+    let mut text = serde_json::to_string_pretty(value).map_err(|e| Error::encode(path, e))?;
+    text.push('\n');
+    super::write_atomic(path, text.as_bytes())
 }
 
 fn frame_files(model: &Model, dir: &Path, fr: &FrameRecord) -> Result<()> {

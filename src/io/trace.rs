@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use super::create;
-use crate::error::{Error, Result};
+use super::AtomicFile;
+use crate::error::Result;
 use crate::pipeline::TraceRow;
 
 /// The trace's CSV header (world frame, metres, radians).
@@ -32,11 +32,12 @@ pub const TRACE_HEADER: [&str; 22] = [
     "tick",
 ];
 
-/// Write one row per control tick: time, phase, joints, EE, active goal, opening, cube, contact.
+/// Write one row per control tick: time, phase, joints, EE, active goal, opening, cube, contact
+/// (atomically: on an error no part of the file is left).
 pub fn write_trace_csv(path: &Path, rows: &[TraceRow]) -> Result<()> {
-    let mut w = csv::Writer::from_writer(create(path)?);
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     w.write_record(TRACE_HEADER)
-        .map_err(|e| Error::encode(path, e))?;
+        .map_err(|e| super::csv_error(path, e))?;
     for r in rows {
         let mut rec: Vec<String> = Vec::with_capacity(TRACE_HEADER.len());
         rec.push(format!("{}", r.t_s));
@@ -49,7 +50,8 @@ pub fn write_trace_csv(path: &Path, rows: &[TraceRow]) -> Result<()> {
         rec.push(r.cube_yaw.to_string());
         rec.push(r.contact.to_string());
         rec.push(r.tick.to_string());
-        w.write_record(&rec).map_err(|e| Error::encode(path, e))?;
+        w.write_record(&rec)
+            .map_err(|e| super::csv_error(path, e))?;
     }
-    w.flush().map_err(|e| Error::io(path, e))
+    super::commit_csv(path, w)
 }

@@ -136,13 +136,11 @@ pub fn read_info(dir: &Path) -> Result<RunInfo> {
         .map_err(|e| Error::decode(&path, format!("not a valid run.json: {e}")))
 }
 
-/// Write `dir/run.json` atomically (a temporary file, then rename).
+/// Write `dir/run.json` atomically ([`crate::io::write_atomic`]).
 pub fn write_info(dir: &Path, info: &RunInfo) -> Result<()> {
     let path = dir.join(RUN_JSON);
-    let tmp = path.with_extension("json.tmp");
-    let text = serde_json::to_string_pretty(info).map_err(|e| Error::encode(&tmp, e))?;
-    std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, e))
+    let text = serde_json::to_string_pretty(info).map_err(|e| Error::encode(&path, e))?;
+    crate::io::write_atomic(&path, (text + "\n").as_bytes())
 }
 
 /// Create a new directory at `stem`, or at `stem-2`, `stem-3`, … if that exists: the
