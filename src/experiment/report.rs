@@ -359,9 +359,28 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     commit_csv(path, w)
 }
 
-/// Write `paired.csv` (atomically, see [`AtomicFile`]).
+/// The columns of `paired.csv`, in [`PairedRow`]'s field order.
+pub const PAIRED_COLUMNS: [&str; 10] = [
+    "scope",
+    "other",
+    "shift_cm",
+    "lag_ms",
+    "pairs",
+    "pf_only",
+    "other_only",
+    "both",
+    "neither",
+    "p_value",
+];
+
+/// Write `paired.csv` (atomically, see [`AtomicFile`]): its header, then one row per
+/// [`PairedRow`] (none where the rows hold no `uar-pf` episode to pair with).
 pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
-    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(AtomicFile::create(path)?);
+    w.write_record(PAIRED_COLUMNS)
+        .map_err(|e| csv_error(path, e))?;
     for r in &s.paired {
         w.serialize(r).map_err(|e| csv_error(path, e))?;
     }
@@ -540,4 +559,49 @@ pub fn overall_table(s: &Summary) -> String {
         );
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A summary with one paired row per scope, and one with none.
+    fn with_pairs(pairs: usize) -> Summary {
+        let p = PairedRow {
+            scope: Scope::Overall,
+            other: Mode::None,
+            shift_cm: None,
+            lag_ms: None,
+            pairs: 3,
+            pf_only: 1,
+            other_only: 0,
+            both: 2,
+            neither: 0,
+            p_value: 1.0,
+        };
+        Summary {
+            cells: vec![],
+            overall: vec![],
+            paired: vec![p; pairs],
+            modes: vec![],
+            shifts: vec![],
+            lags: vec![],
+        }
+    }
+
+    #[test]
+    fn paired_csv_has_its_header_with_or_without_pairs() {
+        let t = tempfile::tempdir().unwrap();
+        let p = t.path().join("paired.csv");
+        let header = PAIRED_COLUMNS.join(",") + "\n";
+        write_paired_csv(&p, &with_pairs(0)).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), header);
+        write_paired_csv(&p, &with_pairs(1)).unwrap();
+        // The header is the one serde writes of the fields.
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(&with_pairs(1).paired[0]).unwrap();
+        let serde_text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), serde_text);
+        assert!(serde_text.starts_with(&header));
+    }
 }
