@@ -105,40 +105,8 @@ fn draw_figures(_dir: &Path, _rows: &[EpisodeRecord], _s: &Summary) -> Result<Fi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::outcome::Outcome;
+    use crate::experiment::report::tests::row;
     use crate::retarget::Mode;
-
-    /// An episode's row with the given mode, cell, seed and outcome (other columns plausible).
-    fn row(mode: Mode, shift_cm: f64, lag_ms: f64, seed: u32, ok: bool) -> EpisodeRecord {
-        EpisodeRecord {
-            mode,
-            shift_cm,
-            lag_ms,
-            seed,
-            success: ok,
-            outcome: if ok { Outcome::Success } else { Outcome::Miss },
-            retarget_latency_ms: Some(lag_ms),
-            retarget_compute_ms: 0.5,
-            ee_travel_m: 0.3,
-            final_error_m: 0.01,
-            two_stage: false,
-            guard_rejected: false,
-            icp_fitness: None,
-            icp_rmse_m: None,
-            icp_iterations: None,
-            pf_ess: None,
-            pf_reseeded: None,
-            fresh_points: 700,
-            ticks: 170,
-            side_contact: false,
-            premature_closure: false,
-            landed_on_top: false,
-            push_total_m: 0.0,
-            cube_x0_m: 0.01,
-            cube_y0_m: -0.02,
-            shift_dir_rad: 1.0,
-        }
-    }
 
     fn rows() -> Vec<EpisodeRecord> {
         let mut rows = Vec::new();

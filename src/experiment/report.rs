@@ -314,7 +314,42 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
-/// Write `summary.csv` (atomically, see [`AtomicFile`]).
+/// A statistic as a CSV cell: empty where it has no value (NaN: a mean of no values), as
+/// `episodes.csv` leaves an optional column empty.
+fn csv_cell(x: f64) -> String {
+    if x.is_nan() {
+        String::new()
+    } else {
+        x.to_string()
+    }
+}
+
+/// What `summary.md` and the printed table show where there is no value: a cell without
+/// episodes, or a statistic of no values (the latency of episodes that all ended before the
+/// retarget).
+pub const NO_VALUE: &str = "—";
+
+/// `x` to `decimals` decimals, or [`NO_VALUE`] where it has no value (NaN).
+fn fixed(x: f64, decimals: usize) -> String {
+    if x.is_nan() {
+        NO_VALUE.to_string()
+    } else {
+        format!("{x:.decimals$}")
+    }
+}
+
+/// A mean and its standard deviation to `decimals` decimals, `mean ± std`, or [`NO_VALUE`]
+/// where there is no mean.
+fn mean_pm_std(mean: f64, std: f64, decimals: usize) -> String {
+    if mean.is_nan() {
+        NO_VALUE.to_string()
+    } else {
+        format!("{mean:.decimals$} ± {std:.decimals$}")
+    }
+}
+
+/// Write `summary.csv` (atomically, see [`AtomicFile`]). A mean or spread of no values (the
+/// latency of a cell whose episodes all ended before the retarget) is an empty cell.
 pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     let mut header: Vec<String> = [
@@ -345,13 +380,13 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
             opt(r.lag_ms),
             r.n.to_string(),
             r.successes.to_string(),
-            r.success_rate.to_string(),
-            r.ci_low.to_string(),
-            r.ci_high.to_string(),
-            r.latency_mean_ms.to_string(),
-            r.latency_std_ms.to_string(),
-            r.compute_mean_ms.to_string(),
-            r.ee_travel_mean_m.to_string(),
+            csv_cell(r.success_rate),
+            csv_cell(r.ci_low),
+            csv_cell(r.ci_high),
+            csv_cell(r.latency_mean_ms),
+            csv_cell(r.latency_std_ms),
+            csv_cell(r.compute_mean_ms),
+            csv_cell(r.ee_travel_mean_m),
         ];
         rec.extend(r.outcomes.iter().map(|(_, c)| c.to_string()));
         w.write_record(&rec).map_err(|e| csv_error(path, e))?;
@@ -388,7 +423,7 @@ pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
 }
 
 /// A Markdown table with one row per shift and one column per lag; `cell` gives the text of
-/// each cell (– where it gives none).
+/// each cell ([`NO_VALUE`] where it gives none).
 fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Option<String>) {
     let mut head = "| shift \\ lag |".to_string();
     let mut rule = "|---|".to_string();
@@ -400,7 +435,11 @@ fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Opti
     for sh in &s.shifts {
         let mut line = format!("| {sh} cm |");
         for l in &s.lags {
-            let _ = write!(line, " {} |", cell(*sh, *l).unwrap_or_else(|| "–".into()));
+            let _ = write!(
+                line,
+                " {} |",
+                cell(*sh, *l).unwrap_or_else(|| NO_VALUE.into())
+            );
         }
         let _ = writeln!(md, "{line}");
     }
@@ -453,16 +492,15 @@ fn md_overall(md: &mut String, s: &Summary) {
     for r in &s.overall {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {:.3} | [{:.3}, {:.3}] | {:.1} ± {:.1} | {:.3} | {:.3} | {} |",
+            "| {} | {} | {} | {:.3} | [{:.3}, {:.3}] | {} | {} | {:.3} | {} |",
             r.mode.name(),
             r.n,
             r.successes,
             r.success_rate,
             r.ci_low,
             r.ci_high,
-            r.latency_mean_ms,
-            r.latency_std_ms,
-            r.compute_mean_ms,
+            mean_pm_std(r.latency_mean_ms, r.latency_std_ms, 1),
+            fixed(r.compute_mean_ms, 3),
             r.ee_travel_mean_m,
             main_failures(r)
         );
@@ -554,7 +592,7 @@ pub fn overall_table(s: &Summary) -> String {
             r.successes,
             r.success_rate,
             format!("[{:.3}, {:.3}]", r.ci_low, r.ci_high),
-            format!("{:.1} ± {:.1}", r.latency_mean_ms, r.latency_std_ms),
+            mean_pm_std(r.latency_mean_ms, r.latency_std_ms, 1),
             r.ee_travel_mean_m
         );
     }
@@ -562,8 +600,46 @@ pub fn overall_table(s: &Summary) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// An episode's row with the given mode, cell, seed and outcome (other columns plausible).
+    pub(crate) fn row(
+        mode: Mode,
+        shift_cm: f64,
+        lag_ms: f64,
+        seed: u32,
+        ok: bool,
+    ) -> EpisodeRecord {
+        EpisodeRecord {
+            mode,
+            shift_cm,
+            lag_ms,
+            seed,
+            success: ok,
+            outcome: if ok { Outcome::Success } else { Outcome::Miss },
+            retarget_latency_ms: Some(lag_ms),
+            retarget_compute_ms: 0.5,
+            ee_travel_m: 0.3,
+            final_error_m: 0.01,
+            two_stage: false,
+            guard_rejected: false,
+            icp_fitness: None,
+            icp_rmse_m: None,
+            icp_iterations: None,
+            pf_ess: None,
+            pf_reseeded: None,
+            fresh_points: 700,
+            ticks: 170,
+            side_contact: false,
+            premature_closure: false,
+            landed_on_top: false,
+            push_total_m: 0.0,
+            cube_x0_m: 0.01,
+            cube_y0_m: -0.02,
+            shift_dir_rad: 1.0,
+        }
+    }
 
     /// A summary with one paired row per scope, and one with none.
     fn with_pairs(pairs: usize) -> Summary {
@@ -603,5 +679,35 @@ mod tests {
         let serde_text = String::from_utf8(w.into_inner().unwrap()).unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), serde_text);
         assert!(serde_text.starts_with(&header));
+    }
+
+    #[test]
+    fn a_latency_of_no_values_reads_as_no_value_not_nan() {
+        let mut rows: Vec<EpisodeRecord> = (0..3)
+            .map(|seed| row(Mode::None, 2.0, 100.0, seed, false))
+            .collect();
+        rows.push(row(Mode::Uar, 2.0, 100.0, 0, true));
+        for r in rows.iter_mut().filter(|r| r.mode == Mode::None) {
+            r.retarget_latency_ms = None;
+        }
+        let s = summarize(&rows);
+        let md = summary_markdown(&s);
+        assert!(!md.contains("NaN"), "{md}");
+        assert!(
+            md.contains("| none | 3 | 0 | 0.000 | [0.000, 0.561] | — | — | 0.300 |"),
+            "{md}"
+        );
+        let table = overall_table(&s);
+        assert!(!table.contains("NaN"), "{table}");
+        assert!(table.lines().nth(1).unwrap().contains(" — "), "{table}");
+        let t = tempfile::tempdir().unwrap();
+        let p = t.path().join("summary.csv");
+        write_summary_csv(&p, &s).unwrap();
+        let csv = std::fs::read_to_string(&p).unwrap();
+        assert!(!csv.contains("NaN"), "{csv}");
+        let mode_row = csv.lines().find(|l| l.starts_with("mode,none,")).unwrap();
+        let cols: Vec<&str> = mode_row.split(',').collect();
+        // latency_mean_ms, latency_std_ms and compute_mean_ms are empty; travel is not.
+        assert_eq!(&cols[9..13], ["", "", "", "0.3"], "{mode_row}");
     }
 }
