@@ -6,7 +6,7 @@ use clap::ValueEnum;
 
 use ulag::backend::{Backend, CpuBackend};
 use ulag::experiment::bench;
-use ulag::pipeline::StageShares;
+use ulag::pipeline::{Stage, StageShares};
 use ulag::{Mode, Model};
 
 use super::args::{model_and_pool, open_backend, BackendChoice, ConfigArgs};
@@ -182,31 +182,16 @@ impl BenchCmd {
 
     fn grid(&self, s: &Setup) -> Result<()> {
         println!(
-            "the paper's cells (5 modes x 6 shifts x 5 lags) with ceil(size/150) seeds, one batch, {} threads, best of {}",
+            "the paper's cells (5 modes x 6 shifts x 5 lags) with ceil(size/150) seeds, one batch, {} threads, best of {}; {STAGE_NOTE}",
             s.pool.current_num_threads(), s.reps
         );
-        println!(
-            "{:>6} {:>9} {:>10} {:>12}  {:<26} backend",
-            "seeds",
-            "episodes",
-            "wall (s)",
-            "episodes/s",
-            format!("stage share ({})", StageShares::header())
-        );
+        println!("{}", grid_header());
         for b in &s.backends {
             for &size in &self.sizes {
                 let r = s
                     .pool
                     .install(|| bench::bench_grid(&s.model, b.as_ref(), size, s.reps))?;
-                println!(
-                    "{:>6} {:>9} {:>10.2} {:>12.0}  {:<26} {}",
-                    r.seeds,
-                    r.episodes,
-                    r.wall_s,
-                    r.episodes_per_s,
-                    r.stage_share,
-                    b.info()
-                );
+                println!("{}", grid_line(&r, &b.info().to_string()));
             }
         }
         Ok(())
@@ -215,20 +200,13 @@ impl BenchCmd {
     fn episodes(&self, s: &Setup) -> Result<()> {
         for b in &s.backends {
             println!(
-                "threads {}, backend {}, {} episodes x {} reps",
+                "threads {}, backend {}, {} episodes x {} reps; {STAGE_NOTE}",
                 s.pool.current_num_threads(),
                 b.info(),
                 self.seeds,
                 s.reps
             );
-            println!(
-                "{:<9} {:>18} {:>14} {:>12}  stage share ({})",
-                "mode",
-                "1 episode (ms)",
-                "batch ep/s",
-                "cube pts",
-                StageShares::header()
-            );
+            println!("{}", episodes_header());
             for mode in Mode::ALL {
                 let row = s
                     .pool
@@ -245,16 +223,156 @@ impl BenchCmd {
                     .with_context(|| {
                         format!("--shift-cm {} --lag-ms {}", self.shift_cm, self.lag_ms)
                     })?;
-                println!(
-                    "{:<9} {:>18.3} {:>14.0} {:>12.0}  {}",
-                    mode,
-                    row.single_episode_ms_median,
-                    row.batch_episodes_per_s,
-                    row.mean_cube_points,
-                    row.stage_share
-                );
+                println!("{}", episodes_line(&row));
             }
         }
         Ok(())
+    }
+}
+
+/// What the stage columns of `ulag bench` and `ulag bench grid` hold.
+const STAGE_NOTE: &str = "stage columns: share of the batch's stage time";
+
+/// A stage column's width: its label's, and room for `100%`.
+fn stage_width(stage: Stage) -> usize {
+    stage.label().len().max(4)
+}
+
+/// The stage columns' header: each stage's label, right-aligned in its column.
+fn stage_header() -> String {
+    Stage::ALL
+        .map(|st| format!("{:>w$}", st.label(), w = stage_width(st)))
+        .join(" ")
+}
+
+/// The stage columns of one line: each stage's share in whole percent, under its label.
+fn stage_cells(shares: &StageShares) -> String {
+    Stage::ALL
+        .map(|st| {
+            let pct = format!("{:.0}%", shares.get(st) * 100.0);
+            format!("{pct:>w$}", w = stage_width(st))
+        })
+        .join(" ")
+}
+
+/// The header of `ulag bench`'s table.
+fn episodes_header() -> String {
+    format!(
+        "{:<9} {:>14} {:>10} {:>8}  {}",
+        "mode",
+        "1 episode (ms)",
+        "batch ep/s",
+        "cube pts",
+        stage_header()
+    )
+}
+
+/// One mode's line of `ulag bench`'s table, aligned with [`episodes_header`].
+fn episodes_line(row: &bench::BenchRow) -> String {
+    format!(
+        "{:<9} {:>14.3} {:>10.0} {:>8.0}  {}",
+        row.mode.name(),
+        row.single_episode_ms_median,
+        row.batch_episodes_per_s,
+        row.mean_cube_points,
+        stage_cells(&row.stage_share)
+    )
+}
+
+/// The header of `ulag bench grid`'s table.
+fn grid_header() -> String {
+    format!(
+        "{:>6} {:>9} {:>10} {:>12}  {}  backend",
+        "seeds",
+        "episodes",
+        "wall (s)",
+        "episodes/s",
+        stage_header()
+    )
+}
+
+/// One batch size's line of `ulag bench grid`'s table on `backend`, aligned with
+/// [`grid_header`].
+fn grid_line(r: &bench::GridBenchRow, backend: &str) -> String {
+    format!(
+        "{:>6} {:>9} {:>10.2} {:>12.0}  {}  {backend}",
+        r.seeds,
+        r.episodes,
+        r.wall_s,
+        r.episodes_per_s,
+        stage_cells(&r.stage_share)
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The character positions where the columns of `line` end (a non-space followed by a
+    /// space or the end).
+    fn column_ends(line: &str) -> Vec<usize> {
+        let c: Vec<char> = line.chars().collect();
+        (0..c.len())
+            .filter(|&i| c[i] != ' ' && c.get(i + 1).is_none_or(|n| *n == ' '))
+            .collect()
+    }
+
+    fn shares(v: [f64; 6]) -> StageShares {
+        StageShares(std::array::from_fn(|i| (Stage::ALL[i], v[i])))
+    }
+
+    #[test]
+    fn episode_table_columns_line_up_with_their_headers() {
+        let header = episodes_header();
+        for (mode, v, ms) in [
+            (ulag::Mode::UarPf, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], 12345.678),
+            (
+                ulag::Mode::None,
+                [0.66, 0.01, 0.28, 0.02, 0.02, 0.01],
+                0.761,
+            ),
+        ] {
+            let row = bench::BenchRow {
+                what: String::new(),
+                mode,
+                episodes: 50,
+                single_episode_ms_median: ms,
+                batch_episodes_per_s: 1631.0,
+                stage_share: shares(v),
+                mean_cube_points: 756.0,
+            };
+            let line = episodes_line(&row);
+            assert_lined_up(&header, &line, 1);
+        }
+    }
+
+    /// Every column of `line` but the first `left` (left-aligned) ends where a word of
+    /// `header` ends, and the two are as long.
+    fn assert_lined_up(header: &str, line: &str, left: usize) {
+        let ends = column_ends(header);
+        for end in &column_ends(line)[left..] {
+            assert!(
+                ends.contains(end),
+                "column ending at {end}:\n{header}\n{line}"
+            );
+        }
+        assert_eq!(
+            line.chars().count(),
+            header.chars().count(),
+            "\n{header}\n{line}"
+        );
+    }
+
+    #[test]
+    fn grid_table_columns_line_up_with_their_headers() {
+        let header = grid_header();
+        let r = bench::GridBenchRow {
+            seeds: 7,
+            episodes: 1050,
+            wall_s: 2.5,
+            episodes_per_s: 420.0,
+            stage_share: shares([0.52, 0.14, 0.33, 0.0, 0.0, 0.01]),
+        };
+        assert_lined_up(&header, &grid_line(&r, "backend"), 0);
     }
 }
