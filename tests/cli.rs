@@ -296,6 +296,36 @@ fn dumped_depth_and_intrinsics_reproduce_the_cloud() {
     assert!(k > 300);
 }
 
+/// A degenerate pair of clouds (points on one line, whose rotation about that line ICP cannot
+/// fix): `ulag icp` and `ulag bench icp` both report the fallback, the same one.
+#[test]
+fn bench_icp_reports_the_fallback_of_a_degenerate_registration() {
+    let dir = tempfile::tempdir().unwrap();
+    let line =
+        |dy: f32| -> Vec<[f32; 3]> { (0..50).map(|i| [0.001 * i as f32, dy, 0.0]).collect() };
+    let (src, tgt) = (dir.path().join("a.ply"), dir.path().join("b.ply"));
+    ulag::io::dumps::write_ply(&src, &line(0.0)).unwrap();
+    ulag::io::dumps::write_ply(&tgt, &line(0.001)).unwrap();
+    let (s, t) = (src.to_str().unwrap(), tgt.to_str().unwrap());
+    let icp = ulag(&["icp", s, t]);
+    let bench = ulag(&["bench", "icp", s, t, "--reps", "2", "--threads", "1"]);
+    assert!(
+        icp.status.success() && bench.status.success(),
+        "{}{}",
+        stderr(&icp),
+        stderr(&bench)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&icp.stdout).unwrap();
+    let b: serde_json::Value = serde_json::from_slice(&bench.stdout).unwrap();
+    assert_eq!(
+        v["fallback"], "degenerate (collinear) correspondences",
+        "{v}"
+    );
+    for k in ["fallback", "converged", "fitness", "iterations"] {
+        assert_eq!(b[k], v[k], "bench icp {k}: {b}");
+    }
+}
+
 #[test]
 fn icp_command_registers_ply_files_and_rejects_bad_ones() {
     let dir = tempfile::tempdir().unwrap();
@@ -348,7 +378,13 @@ fn icp_command_registers_ply_files_and_rejects_bad_ones() {
     let o = ulag(&["bench", "icp", s, t, "--reps", "3", "--threads", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    for k in ["fitness", "inlier_rmse", "iterations"] {
+    for k in [
+        "fitness",
+        "inlier_rmse",
+        "iterations",
+        "converged",
+        "fallback",
+    ] {
         assert_eq!(b[k], v[k], "bench icp {k}");
     }
     assert_eq!(b["reps"], 3);

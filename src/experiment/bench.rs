@@ -325,6 +325,11 @@ pub struct IcpBenchRow {
     pub inlier_rmse: f64,
     /// Rigid updates applied.
     pub iterations: u32,
+    /// Stopped on the |Δfitness|, |Δrmse| criterion before the iteration cap.
+    pub converged: bool,
+    /// Why the registration fell back to the identity or its last estimate (too few points,
+    /// degenerate correspondences), if it did: then the timing is that of the fallback.
+    pub fallback: Option<String>,
     /// Source and target points.
     pub points: [usize; 2],
 }
@@ -359,6 +364,8 @@ pub fn bench_icp(
         fitness: r.fitness,
         inlier_rmse: r.inlier_rmse,
         iterations: r.iterations,
+        converged: r.converged,
+        fallback: r.fallback,
         points: [source.len(), target.len()],
     })
 }
