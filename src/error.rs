@@ -163,6 +163,19 @@ pub enum Error {
         value: f64,
     },
 
+    /// A row of an `episodes.csv` with a finite number no episode can have: a time, length
+    /// or count below 0, an ICP fitness outside 0 ..= 1, or a magnitude past
+    /// [`crate::experiment::report::MAX_MAGNITUDE`] (which the summaries' sums would turn
+    /// into an infinity). `at` is `FILE row N`, `expected` the column's range.
+    #[error("{at} ({episode}): {column} = {value:?}; expected {expected}")]
+    ImpossibleValue {
+        at: String,
+        episode: String,
+        column: String,
+        value: f64,
+        expected: String,
+    },
+
     /// A row whose `success` disagrees with its `outcome`.
     #[error("{at} ({episode}): success = {success} but outcome = {outcome}; success is true exactly when the outcome is success")]
     SuccessMismatch {

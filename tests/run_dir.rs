@@ -185,6 +185,24 @@ fn report_refuses_corrupted_rows_and_leaves_the_summaries_untouched() {
             vec!["row 2".into(), "ee_travel_m = -inf".into()],
         ),
         (
+            "negative travel",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[6][travel] = "-0.25".into()),
+            vec![
+                "row 8".into(),
+                "ee_travel_m = -0.25".into(),
+                "at least 0".into(),
+            ],
+        ),
+        (
+            "a finite value the summary would overflow",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[2][travel] = "1e300".into()),
+            vec![
+                "row 4".into(),
+                "ee_travel_m = 1e300".into(),
+                "magnitude of at most 1e12".into(),
+            ],
+        ),
+        (
             "header only",
             Box::new(|r: &mut Vec<Vec<String>>| r.clear()),
             vec!["holds no episodes".into()],

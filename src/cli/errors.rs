@@ -103,6 +103,7 @@ fn run_words(e: &Error, doing: Doing) -> Option<String> {
             stem.display()
         ),
         Error::NonFiniteValue { .. }
+        | Error::ImpossibleValue { .. }
         | Error::SuccessMismatch { .. }
         | Error::EpisodeOutsideRun { .. }
         | Error::ModeOutsideRun { .. }

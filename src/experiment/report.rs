@@ -10,7 +10,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
 use crate::io::{commit_csv, csv_error, AtomicFile};
 use crate::pipeline::outcome::Outcome;
@@ -35,6 +35,58 @@ impl std::fmt::Display for Scope {
             Scope::Overall => "overall",
         })
     }
+}
+
+/// The largest magnitude a number of an `episodes.csv` row may have: far past any time (ms),
+/// length (m) or count an episode gives (1e12 ms is 31 years), and small enough that the sums
+/// and squares a summary takes over the rows of the largest grid
+/// ([`crate::experiment::grid::MAX_EPISODES`]) stay finite and its tables readable.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// The columns that hold a time, a length, a distance or a count, none of which is below 0.
+const NON_NEGATIVE: [&str; 7] = [
+    "retarget_latency_ms",
+    "retarget_compute_ms",
+    "ee_travel_m",
+    "final_error_m",
+    "icp_rmse_m",
+    "pf_ess",
+    "push_total_m",
+];
+
+/// The range a finite number of column `column` must lie in, as text, if `x` lies outside it.
+fn outside_range(column: &str, x: f64) -> Option<String> {
+    if x.abs() > MAX_MAGNITUDE {
+        Some(format!("a magnitude of at most {MAX_MAGNITUDE:e}"))
+    } else if NON_NEGATIVE.contains(&column) && x < 0.0 {
+        Some("a time, length or count of at least 0".into())
+    } else if column == "icp_fitness" && !(0.0..=1.0).contains(&x) {
+        Some("a share of points, 0 ..= 1".into())
+    } else {
+        None
+    }
+}
+
+/// Refuse a row (`at`: `FILE row N`) with a finite number that no episode can have and that
+/// would bend or overflow the summaries ([`Error::ImpossibleValue`]): a time, length or count
+/// below 0, an ICP fitness outside 0 ..= 1, a magnitude past [`MAX_MAGNITUDE`]. NaN and
+/// infinities are the caller's to refuse.
+pub fn check_summable(at: &str, rec: &EpisodeRecord) -> Result<()> {
+    for (column, x) in rec.floats() {
+        let Some(x) = x.filter(|x| x.is_finite()) else {
+            continue;
+        };
+        if let Some(expected) = outside_range(column, x) {
+            return Err(Error::ImpossibleValue {
+                at: at.to_string(),
+                episode: crate::experiment::key::describe(rec),
+                column: column.to_string(),
+                value: x,
+                expected,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// One summary row: a cell (mode × shift × lag) or a mode overall (shift, lag empty).
@@ -709,5 +761,36 @@ pub(crate) mod tests {
         let cols: Vec<&str> = mode_row.split(',').collect();
         // latency_mean_ms, latency_std_ms and compute_mean_ms are empty; travel is not.
         assert_eq!(&cols[9..13], ["", "", "", "0.3"], "{mode_row}");
+    }
+
+    /// A change to one column of a row.
+    type Edit = fn(&mut EpisodeRecord);
+
+    #[test]
+    fn rows_with_values_no_episode_has_are_refused_naming_the_column() {
+        let ok = row(Mode::Icp, 2.0, 100.0, 0, true);
+        assert!(check_summable("f row 2", &ok).is_ok());
+        let edits: [(&str, Edit); 4] = [
+            ("ee_travel_m = -0.1", |r| r.ee_travel_m = -0.1),
+            ("icp_fitness = 1.5", |r| r.icp_fitness = Some(1.5)),
+            ("retarget_latency_ms = 2000000000000.0", |r| {
+                r.retarget_latency_ms = Some(2e12)
+            }),
+            ("cube_x0_m = -10000000000000.0", |r| r.cube_x0_m = -1e13),
+        ];
+        for (want, edit) in edits {
+            let mut r = ok.clone();
+            edit(&mut r);
+            let e = check_summable("f row 2", &r).unwrap_err().to_string();
+            assert!(
+                e.starts_with("f row 2 (mode=icp ") && e.contains(want),
+                "{e}"
+            );
+        }
+        // At the bound, and a negative position, are values an episode can have.
+        let mut r = ok.clone();
+        r.retarget_compute_ms = MAX_MAGNITUDE;
+        r.cube_y0_m = -0.04;
+        assert!(check_summable("f row 2", &r).is_ok());
     }
 }

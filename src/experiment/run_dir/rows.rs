@@ -196,6 +196,7 @@ pub fn check_row(r: &CsvRow) -> Result<()> {
             value,
         });
     }
+    crate::experiment::report::check_summable(&r.at, rec)?;
     if rec.success != (rec.outcome == Outcome::Success) {
         return Err(Error::SuccessMismatch {
             at: r.at.clone(),
