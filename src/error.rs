@@ -141,6 +141,11 @@ pub enum Error {
     #[error("{} holds another run's results{}; resume it (GridOptions::resume) or choose another directory (GridOptions::force would delete that run's episodes.csv, run.json, summaries and figures)", dir.display(), run.as_ref().map_or(String::new(), |r| format!(" ({r})")))]
     RunExists { dir: PathBuf, run: Option<String> },
 
+    /// A file at the path of a report's output (`summary.md`, a figure, …) that ulag did not
+    /// write: a report would overwrite it.
+    #[error("{}: not a file ulag wrote ({}), and writing the report would overwrite it; move it away, or ask for it to be overwritten (GridOptions::force)", path.display(), if *is_file { "its content is not ulag's" } else { "it is not a file" })]
+    ForeignOutput { path: PathBuf, is_file: bool },
+
     /// The run to resume in `dir` has another config, grid or shard than the one asked for.
     #[error("{}: the run there has a different config, grid or shard; resume it with the same ones", dir.display())]
     ResumeMismatch { dir: PathBuf },

@@ -414,6 +414,52 @@ fn force_removes_only_the_files_a_run_writes() {
     assert_eq!(figs, known);
 }
 
+/// A file of the user's own at an output's path (a summary.md of notes, a figure edited in
+/// an image editor) is refused by `report` and a new `grid` there, which write nothing, and
+/// overwritten with `--force`; a report's own outputs are rewritten as before.
+#[cfg(feature = "cli")]
+#[test]
+fn report_and_grid_keep_a_users_own_output_files_without_force() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("run");
+    grid_into(&d);
+    ok(&["report", arg(&d)]);
+    let notes = b"# my notes on this run\n";
+    std::fs::write(d.join("summary.md"), notes).unwrap();
+    let before = std::fs::read(d.join("summary.csv")).unwrap();
+    let o = ulag(&["report", arg(&d)]);
+    fails_with(&o, &["summary.md", "not a file ulag wrote", "--force"]);
+    assert_eq!(std::fs::read(d.join("summary.md")).unwrap(), notes);
+    assert_eq!(std::fs::read(d.join("summary.csv")).unwrap(), before);
+    ok(&["report", arg(&d), "--force"]);
+    assert!(std::fs::read_to_string(d.join("summary.md"))
+        .unwrap()
+        .starts_with("# Shift×Lag summary\n"));
+    // A PNG with a chunk plotters never writes (an editor's pHYs) is not ulag's either.
+    let fig = d.join("figures").join("fig3_latency.png");
+    if fig.exists() {
+        let mut png = std::fs::read(&fig).unwrap();
+        let phys = [
+            0, 0, 0, 9, b'p', b'H', b'Y', b's', 0, 0, 11, 19, 0, 0, 11, 19, 1, 0, 0, 0, 0,
+        ];
+        png.splice(33..33, phys);
+        std::fs::write(&fig, &png).unwrap();
+        fails_with(
+            &ulag(&["report", arg(&d)]),
+            &["fig3_latency.png", "not a file ulag wrote"],
+        );
+        assert_eq!(std::fs::read(&fig).unwrap(), png);
+    }
+    // A new grid into a directory holding only the user's summary.md refuses before running.
+    let g = t.path().join("fresh");
+    std::fs::create_dir(&g).unwrap();
+    std::fs::write(g.join("summary.md"), notes).unwrap();
+    let o = small_grid(&g, &["--threads", "1"]);
+    fails_with(&o, &["grid:", "summary.md", "--force"]);
+    assert!(!g.join("episodes.csv").exists() && !g.join("run.json").exists());
+    assert_eq!(std::fs::read(g.join("summary.md")).unwrap(), notes);
+}
+
 #[cfg(feature = "cli")]
 #[test]
 fn default_out_is_unique_for_runs_started_together() {

@@ -102,6 +102,15 @@ fn run_words(e: &Error, doing: Doing) -> Option<String> {
             stem.display(),
             stem.display()
         ),
+        Error::ForeignOutput { path, is_file } => format!(
+            "{doing}: {}: not a file ulag wrote ({}), and writing the report would overwrite it; {}",
+            path.display(),
+            if *is_file { "its content is not ulag's" } else { "it is not a file" },
+            match doing {
+                Doing::Grid | Doing::Report => "move it away, or pass --force to overwrite it",
+                _ => "move it away",
+            }
+        ),
         Error::NonFiniteValue { .. }
         | Error::ImpossibleValue { .. }
         | Error::SuccessMismatch { .. }

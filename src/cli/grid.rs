@@ -184,6 +184,9 @@ impl GridCmd {
         };
         let doing = self.resume.as_deref().map_or(Doing::Grid, Doing::Resume);
         plan.spec.check_shard(plan.shard).cli(doing)?;
+        if !self.force {
+            outputs::check_outputs_are_ulags(&plan.out).cli(doing)?;
+        }
         let model = Model::new(plan.cfg)?;
         plan.spec.check_cells(&model).cli(doing)?;
         let pool = thread_pool(self.threads)?;

@@ -13,11 +13,16 @@ use super::errors::{CliWords, Doing};
 #[derive(clap::Args)]
 pub struct ReportCmd {
     dir: PathBuf,
+    /// Overwrite files at the outputs' paths that ulag did not write (a summary.md of your
+    /// own); without it the report refuses them and writes nothing.
+    #[arg(long)]
+    force: bool,
 }
 
 impl ReportCmd {
     /// Check `DIR/episodes.csv` against `DIR/run.json` (refusing, with the summaries left as
-    /// they were, on any bad row), then rewrite the summaries and figures.
+    /// they were, on any bad row) and that every output there is ulag's (unless `--force`),
+    /// then rewrite the summaries and figures.
     pub fn run(self) -> Result<()> {
         let dir = self.dir;
         // Hold the run's lock: a grid still writing DIR (or a --force replacing it) refuses
@@ -27,6 +32,9 @@ impl ReportCmd {
         } else {
             None
         };
+        if !self.force {
+            outputs::check_outputs_are_ulags(&dir).cli(Doing::Report)?;
+        }
         let run = run_dir::read_checked(&dir).cli(Doing::Report)?;
         if run.cut {
             eprintln!(
@@ -61,6 +69,7 @@ pub struct MergeCmd {
 
 impl MergeCmd {
     pub fn run(self) -> Result<()> {
+        outputs::check_outputs_are_ulags(&self.out).cli(Doing::Merge)?;
         let res = grid::merge(&self.dirs, &self.out).cli(Doing::Merge)?;
         let report = outputs::write_report(&self.out, &res.rows)?;
         eprintln!(

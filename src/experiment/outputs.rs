@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::experiment::report::{
-    summarize, summary_markdown, write_paired_csv, write_summary_csv, Summary,
+    self, summarize, summary_markdown, write_paired_csv, write_summary_csv, Summary,
 };
 use crate::pipeline::EpisodeRecord;
 
@@ -52,6 +52,69 @@ pub fn output_paths(dir: &Path) -> Vec<PathBuf> {
         .map(|f| dir.join(f))
         .chain(FIGURE_FILES.iter().map(|f| figs.join(f)))
         .collect()
+}
+
+/// Refuse to write the report into `dir` over a file ulag did not write
+/// ([`Error::ForeignOutput`]): a path of [`output_paths`] that holds something other than a
+/// file, or a file whose content is not one a report writes (a user's own `summary.md`).
+/// Missing outputs, and outputs an earlier report wrote, are fine.
+pub fn check_outputs_are_ulags(dir: &Path) -> Result<()> {
+    for p in output_paths(dir) {
+        let Ok(meta) = std::fs::symlink_metadata(&p) else {
+            continue;
+        };
+        let ours = meta.is_file() && {
+            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+            written_by_ulag(&p, &bytes)
+        };
+        if !ours {
+            return Err(Error::ForeignOutput {
+                path: p,
+                is_file: meta.is_file(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Whether `bytes` are what a report writes at `path`: a summary's first line (or an empty
+/// `paired.csv`, as earlier versions wrote one without pairs), or a figure as plotters draws
+/// it (an SVG of its header, a PNG of 8-bit RGB with no chunk but image data).
+fn written_by_ulag(path: &Path, bytes: &[u8]) -> bool {
+    let starts =
+        |line: &str| bytes.starts_with(line.as_bytes()) && bytes.get(line.len()) == Some(&b'\n');
+    match path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default()
+    {
+        "summary.csv" => starts(&report::summary_columns().join(",")),
+        "paired.csv" => bytes.is_empty() || starts(&report::PAIRED_COLUMNS.join(",")),
+        "summary.md" => starts(report::SUMMARY_MD_TITLE),
+        n if n.ends_with(".svg") => bytes.starts_with(b"<svg width=\""),
+        _ => is_plotters_png(bytes),
+    }
+}
+
+/// Whether `bytes` are a PNG as plotters writes one: 8-bit RGB, and no chunk but IHDR, IDAT
+/// and IEND (image editors and screenshots add others: pHYs, sRGB, tEXt, …).
+fn is_plotters_png(bytes: &[u8]) -> bool {
+    const SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+    let Some(mut rest) = bytes.strip_prefix(SIGNATURE) else {
+        return false;
+    };
+    // IHDR: width, height, bit depth 8, colour type 2 (RGB).
+    if rest.get(4..8) != Some(b"IHDR") || rest.get(16..18) != Some(&[8, 2]) {
+        return false;
+    }
+    while rest.len() >= 12 {
+        let len = u32::from_be_bytes([rest[0], rest[1], rest[2], rest[3]]) as usize;
+        if !matches!(&rest[4..8], b"IHDR" | b"IDAT" | b"IEND") {
+            return false;
+        }
+        rest = rest.get(12 + len..).unwrap_or_default();
+    }
+    rest.is_empty()
 }
 
 /// Remove a previous report's files from `dir`: the summaries and the figure files ulag

@@ -366,6 +366,34 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
+/// The columns of `summary.csv`: what a row covers, its counts and statistics, then one
+/// `n_<outcome>` count per outcome.
+pub fn summary_columns() -> Vec<String> {
+    let mut header: Vec<String> = [
+        "scope",
+        "mode",
+        "shift_cm",
+        "lag_ms",
+        "n",
+        "successes",
+        "success_rate",
+        "ci_low",
+        "ci_high",
+        "latency_mean_ms",
+        "latency_std_ms",
+        "compute_mean_ms",
+        "ee_travel_mean_m",
+    ]
+    .iter()
+    .map(|h| h.to_string())
+    .collect();
+    header.extend(Outcome::ALL.iter().map(|o| format!("n_{}", o.name())));
+    header
+}
+
+/// The first line of `summary.md`.
+pub const SUMMARY_MD_TITLE: &str = "# Shift×Lag summary";
+
 /// A statistic as a CSV cell: empty where it has no value (NaN: a mean of no values), as
 /// `episodes.csv` leaves an optional column empty.
 fn csv_cell(x: f64) -> String {
@@ -404,25 +432,7 @@ fn mean_pm_std(mean: f64, std: f64, decimals: usize) -> String {
 /// latency of a cell whose episodes all ended before the retarget) is an empty cell.
 pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
-    let mut header: Vec<String> = [
-        "scope",
-        "mode",
-        "shift_cm",
-        "lag_ms",
-        "n",
-        "successes",
-        "success_rate",
-        "ci_low",
-        "ci_high",
-        "latency_mean_ms",
-        "latency_std_ms",
-        "compute_mean_ms",
-        "ee_travel_mean_m",
-    ]
-    .iter()
-    .map(|h| h.to_string())
-    .collect();
-    header.extend(Outcome::ALL.iter().map(|o| format!("n_{}", o.name())));
+    let header = summary_columns();
     w.write_record(&header).map_err(|e| csv_error(path, e))?;
     for r in s.cells.iter().chain(&s.overall) {
         let mut rec = vec![
@@ -501,7 +511,7 @@ fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Opti
 pub fn summary_markdown(s: &Summary) -> String {
     let mut md = String::new();
     let total: u64 = s.overall.iter().map(|r| r.n).sum();
-    let _ = writeln!(md, "# Shift×Lag summary\n\n{total} episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n");
+    let _ = writeln!(md, "{SUMMARY_MD_TITLE}\n\n{total} episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n");
     md_overall(&mut md, s);
     md_paired_overall(&mut md, s);
     for m in &s.modes {
