@@ -510,6 +510,72 @@ fn a_missing_adapter_is_still_reported() {
     assert!(!out.exists(), "wrote {}", out.display());
 }
 
+/// `--quiet` (any command): nothing on stderr when the command succeeds — no `auto:` adapter
+/// note, no backend line, no note of what was written — and the error when it fails.
+#[test]
+fn quiet_prints_nothing_on_stderr_when_the_command_succeeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let shard = |k: &str| dir.path().join(format!("shard{k}"));
+    let r = run.to_str().unwrap();
+    let (s0, s1) = (shard("0"), shard("1"));
+    let merged = dir.path().join("merged");
+    let cell = one_cell("2");
+    let runs: Vec<Vec<&str>> = vec![
+        [&["grid", "--out", r][..], &cell, &["--quiet"]].concat(),
+        vec!["grid", "--resume", r, "--quiet"],
+        [&["grid", "--out", r, "--force"][..], &cell, &["--quiet"]].concat(),
+        vec!["report", r, "--quiet"],
+        [
+            &[
+                "grid",
+                "--out",
+                s0.to_str().unwrap(),
+                "--shard",
+                "0/2",
+                "--quiet",
+            ][..],
+            &cell,
+        ]
+        .concat(),
+        [
+            &[
+                "grid",
+                "--out",
+                s1.to_str().unwrap(),
+                "--shard",
+                "1/2",
+                "--quiet",
+            ][..],
+            &cell,
+        ]
+        .concat(),
+        vec![
+            "merge",
+            s0.to_str().unwrap(),
+            s1.to_str().unwrap(),
+            "--out",
+            merged.to_str().unwrap(),
+            "--quiet",
+        ],
+        vec!["--quiet", "episode", "--backend", "cpu"],
+        vec!["compare", r, merged.to_str().unwrap(), "--quiet"],
+    ];
+    for args in &runs {
+        let o = ulag(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o), "", "{args:?} printed on stderr with --quiet");
+    }
+    // Without --quiet the same report says what it wrote; a failing command still says why.
+    assert!(stderr(&ulag(&["report", r])).contains("episodes ->"));
+    let o = ulag(&[&["grid", "--out", r][..], &cell, &["--quiet"]].concat());
+    assert!(
+        !o.status.success() && stderr(&o).contains("--resume"),
+        "{}",
+        stderr(&o)
+    );
+}
+
 #[test]
 fn a_closed_stdout_ends_a_command_quietly() {
     // `ulag config | head -0`: the reader is gone before the first line is written.

@@ -291,7 +291,7 @@ fn resume_drops_identical_repeated_rows_and_refuses_conflicting_ones() {
     copy_dir(&clean, &d);
     mark_running(&d);
     write_table(&d, &h, &twice);
-    let o = ok(&["grid", "--resume", arg(&d), "--quiet"]);
+    let o = ok(&["grid", "--resume", arg(&d)]);
     assert!(
         stderr(&o).contains("dropped 2 repeated rows"),
         "{}",
@@ -334,7 +334,7 @@ fn resuming_a_complete_run_keeps_its_provenance() {
     };
     let before = json();
     std::thread::sleep(Duration::from_millis(1100));
-    let o = ok(&["grid", "--resume", arg(&d), "--quiet"]);
+    let o = ok(&["grid", "--resume", arg(&d)]);
     assert!(
         stderr(&o).contains("all complete already"),
         "{}",
@@ -370,7 +370,7 @@ fn resuming_a_complete_run_that_lost_rows_runs_them_again() {
         .collect();
     assert!(kept.len() < rows.len());
     write_table(&d, &h, &kept);
-    let o = ok(&["grid", "--resume", arg(&d), "--quiet"]);
+    let o = ok(&["grid", "--resume", arg(&d)]);
     assert!(stderr(&o).contains("run now"), "{}", stderr(&o));
     assert_eq!(deterministic(&d), deterministic(&clean));
 }

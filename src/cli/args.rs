@@ -82,7 +82,7 @@ pub fn backend_choice() -> impl clap::builder::TypedValueParser<Value = BackendC
 pub fn open_backend(choice: BackendChoice) -> Result<OpenBackend> {
     let opened = ulag::backend::open_backend(choice)?;
     if let Some(note) = &opened.note {
-        eprintln!("{note}");
+        note!("{note}");
     }
     Ok(opened)
 }

@@ -78,10 +78,10 @@ fn bench_backends(which: BenchBackends) -> Result<Backends> {
             #[cfg(feature = "gpu")]
             match ulag::backend::GpuBackend::new()? {
                 Some(g) => v.push(Box::new(g)),
-                None => eprintln!("no wgpu adapter: measuring the CPU backend only"),
+                None => note!("no wgpu adapter: measuring the CPU backend only"),
             }
             #[cfg(not(feature = "gpu"))]
-            eprintln!("a build without the GPU backend: measuring the CPU backend only");
+            note!("a build without the GPU backend: measuring the CPU backend only");
             v
         }
     })

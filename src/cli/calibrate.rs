@@ -69,7 +69,7 @@ fn draw_figures(dir: &Path, cases: &[CaseComparison]) -> Result<()> {
 
 #[cfg(not(feature = "figures"))]
 fn draw_figures(dir: &Path, _cases: &[CaseComparison]) -> Result<()> {
-    eprintln!(
+    note!(
         "{}: calibration figures not drawn (this ulag was built without the `figures` feature)",
         dir.display()
     );

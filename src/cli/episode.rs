@@ -84,7 +84,7 @@ impl EpisodeCmd {
         };
         let be = open_backend(self.backend)?;
         let info = be.backend.info();
-        eprintln!("backend: {} on {}", info.kind, info.adapter);
+        note!("backend: {} on {}", info.kind, info.adapter);
         let start = Instant::now();
         let out = ulag::run_batch(&model, be.backend.as_ref(), &[spec], &opts)?
             .0

@@ -70,9 +70,6 @@ pub struct GridCmd {
     /// depend on it).
     #[arg(long, default_value_t = DEFAULT_BATCH_SIZE)]
     batch_size: usize,
-    /// Do not show a progress bar.
-    #[arg(long)]
-    quiet: bool,
 }
 
 /// What a grid invocation runs: the configuration, the grid, the shard and the directory.
@@ -191,14 +188,14 @@ impl GridCmd {
         plan.spec.check_cells(&model).cli(doing)?;
         let pool = thread_pool(self.threads)?;
         let be = open_backend(self.backend)?;
-        eprintln!(
+        note!(
             "backend: {} on {}; {} threads",
             be.backend.info().kind,
             be.backend.info().adapter,
             pool.current_num_threads()
         );
         let opts = self.options(&plan.out, plan.unique_out, plan.shard, &be);
-        let mut bar = Bar::new(!self.quiet);
+        let mut bar = Bar::new(!super::quiet());
         let spec = &plan.spec;
         let res = pool
             .install(|| grid::run_grid_with(&model, be.backend.as_ref(), spec, &opts, &mut bar))
@@ -230,7 +227,7 @@ impl GridCmd {
 /// Write the report of a finished run and say what it did.
 fn report_run(res: &GridOutcome) -> Result<()> {
     if res.duplicates_dropped > 0 {
-        eprintln!(
+        note!(
             "note: dropped {} repeated rows of {} (identical in every deterministic column, e.g. written twice by an interrupted rewrite or by two processes before the lock)",
             res.duplicates_dropped,
             res.dir.join(run_dir::EPISODES_CSV).display()
@@ -239,13 +236,13 @@ fn report_run(res: &GridOutcome) -> Result<()> {
     let report = outputs::write_report(&res.dir, &res.rows)?;
     let i = &res.info;
     if res.was_complete {
-        eprintln!(
+        note!(
             "{} episodes, all complete already (run.json kept as it was) -> {}",
             i.episodes_planned,
             res.dir.display()
         );
     } else {
-        eprintln!(
+        note!(
             "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",
             i.episodes_planned,
             res.ran_now,

@@ -1,4 +1,30 @@
-//! The `ulag` command line: one file per command; this module parses and dispatches.
+//! The `ulag` command line: one file per command; this module parses and dispatches, and
+//! holds the `--quiet` switch every command's notes go through ([`note!`]).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Set by `--quiet`: the notes of a command that succeeds are not printed.
+static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// Print nothing on stderr but errors from here on (`--quiet`).
+pub fn set_quiet(quiet: bool) {
+    QUIET.store(quiet, Ordering::Relaxed);
+}
+
+/// Whether `--quiet` was given.
+pub fn quiet() -> bool {
+    QUIET.load(Ordering::Relaxed)
+}
+
+/// `eprintln!` a note (the backend chosen, what was written, a warning about the input),
+/// unless `--quiet` was given. Errors are returned, never noted: they are printed all the same.
+macro_rules! note {
+    ($($arg:tt)*) => {
+        if !$crate::cli::quiet() {
+            eprintln!($($arg)*);
+        }
+    };
+}
 
 mod adapters;
 mod args;
@@ -24,6 +50,10 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Print nothing on stderr unless the command fails: no progress bar, no note of the
+    /// backend chosen or of what was written, no warning.
+    #[arg(long, global = true)]
+    quiet: bool,
 }
 
 #[derive(Subcommand)]
@@ -62,7 +92,9 @@ enum Command {
 
 /// Parse the command line and run the command it names.
 pub fn run() -> Result<()> {
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    set_quiet(cli.quiet);
+    match cli.command {
         Command::Config(c) => c.run(),
         Command::Episode(c) => c.run(),
         Command::Grid(c) => c.run(),

@@ -37,14 +37,14 @@ impl ReportCmd {
         }
         let run = run_dir::read_checked(&dir).cli(Doing::Report)?;
         if run.cut {
-            eprintln!(
+            note!(
                 "warning: {} ends with a partial row (an interrupted run); it is left out",
                 dir.join(run_dir::EPISODES_CSV).display()
             );
         }
         let rows = &run.placed.rows;
         if run.info.status != run_dir::RunStatus::Complete {
-            eprintln!(
+            note!(
                 "warning: the run in {} is {} ({} of {} episodes); the report covers those",
                 dir.display(),
                 run.info.status,
@@ -53,7 +53,7 @@ impl ReportCmd {
             );
         }
         let report = outputs::write_report(&dir, rows)?;
-        eprintln!("{} episodes -> {}", rows.len(), dir.display());
+        note!("{} episodes -> {}", rows.len(), dir.display());
         print_report(&report);
         Ok(())
     }
@@ -72,7 +72,7 @@ impl MergeCmd {
         outputs::check_outputs_are_ulags(&self.out).cli(Doing::Merge)?;
         let res = grid::merge(&self.dirs, &self.out).cli(Doing::Merge)?;
         let report = outputs::write_report(&self.out, &res.rows)?;
-        eprintln!(
+        note!(
             "merged {} episodes from {} shards -> {}",
             res.rows.len(),
             self.dirs.len(),
@@ -86,7 +86,7 @@ impl MergeCmd {
 /// Say (on stderr) if the figures were not drawn, and print the per-mode overall table.
 pub fn print_report(r: &outputs::Report) {
     if r.figures == Figures::NotBuilt {
-        eprintln!("note: no figures drawn: this ulag was built without its `figures` feature");
+        note!("note: no figures drawn: this ulag was built without its `figures` feature");
     }
     print!("{}", report::overall_table(&r.summary));
 }
