@@ -172,6 +172,11 @@ pub enum Error {
     #[error("{}: the run stopped when asked to, after {done} of the {total} episodes it was to run; their rows are in that file, and resuming the run runs the rest", csv.display())]
     Interrupted { csv: PathBuf, done: u64, total: u64 },
 
+    /// A file at the path of a report's output (`summary.md`, a figure, …) that ulag did not
+    /// write: a report would overwrite it.
+    #[error("{}: not a file ulag wrote ({}), and writing the report would overwrite it; move it away, or ask for it to be overwritten (GridOptions::force)", path.display(), if *is_file { "its content is not ulag's" } else { "it is not a file" })]
+    ForeignOutput { path: PathBuf, is_file: bool },
+
     /// The run to resume in `dir` has another config, grid or shard than the one asked for.
     #[error("{}: the run there has a different config, grid or shard; resume it with the same ones", dir.display())]
     ResumeMismatch { dir: PathBuf },
@@ -201,6 +206,19 @@ pub enum Error {
         episode: String,
         column: String,
         value: f64,
+    },
+
+    /// A row of an `episodes.csv` with a finite number no episode can have: a time, length
+    /// or count below 0, an ICP fitness outside 0 ..= 1, or a magnitude past
+    /// [`crate::experiment::report::MAX_MAGNITUDE`] (which the summaries' sums would turn
+    /// into an infinity). `at` is `FILE row N`, `expected` the column's range.
+    #[error("{at} ({episode}): {column} = {value:?}; expected {expected}")]
+    ImpossibleValue {
+        at: String,
+        episode: String,
+        column: String,
+        value: f64,
+        expected: String,
     },
 
     /// A row whose `success` disagrees with its `outcome`.

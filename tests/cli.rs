@@ -305,6 +305,36 @@ fn dumped_depth_and_intrinsics_reproduce_the_cloud() {
     assert!(k > 300);
 }
 
+/// A degenerate pair of clouds (points on one line, whose rotation about that line ICP cannot
+/// fix): `ulag icp` and `ulag bench icp` both report the fallback, the same one.
+#[test]
+fn bench_icp_reports_the_fallback_of_a_degenerate_registration() {
+    let dir = tempfile::tempdir().unwrap();
+    let line =
+        |dy: f32| -> Vec<[f32; 3]> { (0..50).map(|i| [0.001 * i as f32, dy, 0.0]).collect() };
+    let (src, tgt) = (dir.path().join("a.ply"), dir.path().join("b.ply"));
+    ulag::io::dumps::write_ply(&src, &line(0.0)).unwrap();
+    ulag::io::dumps::write_ply(&tgt, &line(0.001)).unwrap();
+    let (s, t) = (src.to_str().unwrap(), tgt.to_str().unwrap());
+    let icp = ulag(&["icp", s, t]);
+    let bench = ulag(&["bench", "icp", s, t, "--reps", "2", "--threads", "1"]);
+    assert!(
+        icp.status.success() && bench.status.success(),
+        "{}{}",
+        stderr(&icp),
+        stderr(&bench)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&icp.stdout).unwrap();
+    let b: serde_json::Value = serde_json::from_slice(&bench.stdout).unwrap();
+    assert_eq!(
+        v["fallback"], "degenerate (collinear) correspondences",
+        "{v}"
+    );
+    for k in ["fallback", "converged", "fitness", "iterations"] {
+        assert_eq!(b[k], v[k], "bench icp {k}: {b}");
+    }
+}
+
 #[test]
 fn icp_command_registers_ply_files_and_rejects_bad_ones() {
     let dir = tempfile::tempdir().unwrap();
@@ -357,7 +387,13 @@ fn icp_command_registers_ply_files_and_rejects_bad_ones() {
     let o = ulag(&["bench", "icp", s, t, "--reps", "3", "--threads", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    for k in ["fitness", "inlier_rmse", "iterations"] {
+    for k in [
+        "fitness",
+        "inlier_rmse",
+        "iterations",
+        "converged",
+        "fallback",
+    ] {
         assert_eq!(b[k], v[k], "bench icp {k}");
     }
     assert_eq!(b["reps"], 3);
@@ -526,6 +562,72 @@ fn a_wgpu_backend_that_names_no_backend_is_refused() {
     let mut args = vec!["grid", "--out", arg(&out), "--backend", "cpu"];
     args.extend(one_cell("1"));
     assert!(ulag_with_backends("bogus", &args).status.success());
+}
+
+/// `--quiet` (any command): nothing on stderr when the command succeeds — no `auto:` adapter
+/// note, no backend line, no note of what was written — and the error when it fails.
+#[test]
+fn quiet_prints_nothing_on_stderr_when_the_command_succeeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let shard = |k: &str| dir.path().join(format!("shard{k}"));
+    let r = run.to_str().unwrap();
+    let (s0, s1) = (shard("0"), shard("1"));
+    let merged = dir.path().join("merged");
+    let cell = one_cell("2");
+    let runs: Vec<Vec<&str>> = vec![
+        [&["grid", "--out", r][..], &cell, &["--quiet"]].concat(),
+        vec!["grid", "--resume", r, "--quiet"],
+        [&["grid", "--out", r, "--force"][..], &cell, &["--quiet"]].concat(),
+        vec!["report", r, "--quiet"],
+        [
+            &[
+                "grid",
+                "--out",
+                s0.to_str().unwrap(),
+                "--shard",
+                "0/2",
+                "--quiet",
+            ][..],
+            &cell,
+        ]
+        .concat(),
+        [
+            &[
+                "grid",
+                "--out",
+                s1.to_str().unwrap(),
+                "--shard",
+                "1/2",
+                "--quiet",
+            ][..],
+            &cell,
+        ]
+        .concat(),
+        vec![
+            "merge",
+            s0.to_str().unwrap(),
+            s1.to_str().unwrap(),
+            "--out",
+            merged.to_str().unwrap(),
+            "--quiet",
+        ],
+        vec!["--quiet", "episode", "--backend", "cpu"],
+        vec!["compare", r, merged.to_str().unwrap(), "--quiet"],
+    ];
+    for args in &runs {
+        let o = ulag(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o), "", "{args:?} printed on stderr with --quiet");
+    }
+    // Without --quiet the same report says what it wrote; a failing command still says why.
+    assert!(stderr(&ulag(&["report", r])).contains("episodes ->"));
+    let o = ulag(&[&["grid", "--out", r][..], &cell, &["--quiet"]].concat());
+    assert!(
+        !o.status.success() && stderr(&o).contains("--resume"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

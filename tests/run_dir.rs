@@ -186,6 +186,24 @@ fn report_refuses_corrupted_rows_and_leaves_the_summaries_untouched() {
             vec!["row 2".into(), "ee_travel_m = -inf".into()],
         ),
         (
+            "negative travel",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[6][travel] = "-0.25".into()),
+            vec![
+                "row 8".into(),
+                "ee_travel_m = -0.25".into(),
+                "at least 0".into(),
+            ],
+        ),
+        (
+            "a finite value the summary would overflow",
+            Box::new(move |r: &mut Vec<Vec<String>>| r[2][travel] = "1e300".into()),
+            vec![
+                "row 4".into(),
+                "ee_travel_m = 1e300".into(),
+                "magnitude of at most 1e12".into(),
+            ],
+        ),
+        (
             "header only",
             Box::new(|r: &mut Vec<Vec<String>>| r.clear()),
             vec!["holds no episodes".into()],
@@ -346,7 +364,7 @@ fn resume_drops_identical_repeated_rows_and_refuses_conflicting_ones() {
     copy_dir(&clean, &d);
     mark_running(&d);
     write_table(&d, &h, &twice);
-    let o = ok(&["grid", "--resume", arg(&d), "--quiet"]);
+    let o = ok(&["grid", "--resume", arg(&d)]);
     assert!(
         stderr(&o).contains("dropped 2 repeated rows"),
         "{}",
@@ -389,7 +407,7 @@ fn resuming_a_complete_run_keeps_its_provenance() {
     };
     let before = json();
     std::thread::sleep(Duration::from_millis(1100));
-    let o = ok(&["grid", "--resume", arg(&d), "--quiet"]);
+    let o = ok(&["grid", "--resume", arg(&d)]);
     assert!(
         stderr(&o).contains("all complete already"),
         "{}",
@@ -425,7 +443,7 @@ fn resuming_a_complete_run_that_lost_rows_runs_them_again() {
         .collect();
     assert!(kept.len() < rows.len());
     write_table(&d, &h, &kept);
-    let o = ok(&["grid", "--resume", arg(&d), "--quiet"]);
+    let o = ok(&["grid", "--resume", arg(&d)]);
     assert!(stderr(&o).contains("run now"), "{}", stderr(&o));
     assert_eq!(deterministic(&d), deterministic(&clean));
 }
@@ -467,6 +485,52 @@ fn force_removes_only_the_files_a_run_writes() {
         .to_vec();
     known.sort();
     assert_eq!(figs, known);
+}
+
+/// A file of the user's own at an output's path (a summary.md of notes, a figure edited in
+/// an image editor) is refused by `report` and a new `grid` there, which write nothing, and
+/// overwritten with `--force`; a report's own outputs are rewritten as before.
+#[cfg(feature = "cli")]
+#[test]
+fn report_and_grid_keep_a_users_own_output_files_without_force() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("run");
+    grid_into(&d);
+    ok(&["report", arg(&d)]);
+    let notes = b"# my notes on this run\n";
+    std::fs::write(d.join("summary.md"), notes).unwrap();
+    let before = std::fs::read(d.join("summary.csv")).unwrap();
+    let o = ulag(&["report", arg(&d)]);
+    fails_with(&o, &["summary.md", "not a file ulag wrote", "--force"]);
+    assert_eq!(std::fs::read(d.join("summary.md")).unwrap(), notes);
+    assert_eq!(std::fs::read(d.join("summary.csv")).unwrap(), before);
+    ok(&["report", arg(&d), "--force"]);
+    assert!(std::fs::read_to_string(d.join("summary.md"))
+        .unwrap()
+        .starts_with("# Shift×Lag summary\n"));
+    // A PNG with a chunk plotters never writes (an editor's pHYs) is not ulag's either.
+    let fig = d.join("figures").join("fig3_latency.png");
+    if fig.exists() {
+        let mut png = std::fs::read(&fig).unwrap();
+        let phys = [
+            0, 0, 0, 9, b'p', b'H', b'Y', b's', 0, 0, 11, 19, 0, 0, 11, 19, 1, 0, 0, 0, 0,
+        ];
+        png.splice(33..33, phys);
+        std::fs::write(&fig, &png).unwrap();
+        fails_with(
+            &ulag(&["report", arg(&d)]),
+            &["fig3_latency.png", "not a file ulag wrote"],
+        );
+        assert_eq!(std::fs::read(&fig).unwrap(), png);
+    }
+    // A new grid into a directory holding only the user's summary.md refuses before running.
+    let g = t.path().join("fresh");
+    std::fs::create_dir(&g).unwrap();
+    std::fs::write(g.join("summary.md"), notes).unwrap();
+    let o = small_grid(&g, &["--threads", "1"]);
+    fails_with(&o, &["grid:", "summary.md", "--force"]);
+    assert!(!g.join("episodes.csv").exists() && !g.join("run.json").exists());
+    assert_eq!(std::fs::read(g.join("summary.md")).unwrap(), notes);
 }
 
 #[cfg(feature = "cli")]

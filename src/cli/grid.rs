@@ -70,9 +70,6 @@ pub struct GridCmd {
     /// depend on it).
     #[arg(long, default_value_t = DEFAULT_BATCH_SIZE)]
     batch_size: usize,
-    /// Do not show a progress bar.
-    #[arg(long)]
-    quiet: bool,
 }
 
 /// What a grid invocation runs: the configuration, the grid, the shard and the directory.
@@ -192,18 +189,21 @@ impl GridCmd {
             None => self.grid.plan()?,
         };
         let doing = self.resume.as_deref().map_or(Doing::Grid, Doing::Resume);
+        if !self.force {
+            outputs::check_outputs_are_ulags(&plan.out).cli(doing)?;
+        }
         let model = Model::new(plan.cfg)?;
         plan.spec.check_cells(&model).cli(doing)?;
         let pool = thread_pool(self.threads)?;
         let be = open_backend(self.backend)?;
-        eprintln!(
+        note!(
             "backend: {} on {}; {} threads",
             be.backend.info().kind,
             be.backend.info().adapter,
             pool.current_num_threads()
         );
         let opts = self.options(&plan.out, plan.unique_out, plan.shard, &be);
-        let mut bar = Bar::new(!self.quiet);
+        let mut bar = Bar::new(!super::quiet());
         let spec = &plan.spec;
         let res = pool
             .install(|| grid::run_grid_with(&model, be.backend.as_ref(), spec, &opts, &mut bar))
@@ -235,7 +235,7 @@ impl GridCmd {
 /// Write the report of a finished run and say what it did.
 fn report_run(res: &GridOutcome) -> Result<()> {
     if res.duplicates_dropped > 0 {
-        eprintln!(
+        note!(
             "note: dropped {} repeated rows of {} (identical in every deterministic column, e.g. written twice by an interrupted rewrite or by two processes before the lock)",
             res.duplicates_dropped,
             res.dir.join(run_dir::EPISODES_CSV).display()
@@ -244,19 +244,19 @@ fn report_run(res: &GridOutcome) -> Result<()> {
     let report = outputs::write_report(&res.dir, &res.rows)?;
     let i = &res.info;
     if let Some(shard) = i.shard.filter(|_| i.episodes_planned == 0) {
-        eprintln!(
+        note!(
             "shard {shard} holds none of the grid's {} episodes (more shards than episodes): an empty, complete run that ulag merge takes with the others -> {}",
             i.grid.episode_count(),
             res.dir.display()
         );
     } else if res.was_complete {
-        eprintln!(
+        note!(
             "{} episodes, all complete already (run.json kept as it was) -> {}",
             i.episodes_planned,
             res.dir.display()
         );
     } else {
-        eprintln!(
+        note!(
             "{} episodes ({} run now, {} resumed) in {:.2} s, {:.0} episodes/s -> {}",
             i.episodes_planned,
             res.ran_now,

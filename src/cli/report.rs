@@ -13,11 +13,16 @@ use super::errors::{CliWords, Doing};
 #[derive(clap::Args)]
 pub struct ReportCmd {
     dir: PathBuf,
+    /// Overwrite files at the outputs' paths that ulag did not write (a summary.md of your
+    /// own); without it the report refuses them and writes nothing.
+    #[arg(long)]
+    force: bool,
 }
 
 impl ReportCmd {
     /// Check `DIR/episodes.csv` against `DIR/run.json` (refusing, with the summaries left as
-    /// they were, on any bad row), then rewrite the summaries and figures.
+    /// they were, on any bad row) and that every output there is ulag's (unless `--force`),
+    /// then rewrite the summaries and figures.
     pub fn run(self) -> Result<()> {
         let dir = self.dir;
         // Hold the run's lock: a grid still writing DIR (or a --force replacing it) refuses
@@ -27,16 +32,19 @@ impl ReportCmd {
         } else {
             None
         };
+        if !self.force {
+            outputs::check_outputs_are_ulags(&dir).cli(Doing::Report)?;
+        }
         let run = run_dir::read_checked(&dir).cli(Doing::Report)?;
         if run.cut {
-            eprintln!(
+            note!(
                 "warning: {} ends with a partial row (an interrupted run); it is left out",
                 dir.join(run_dir::EPISODES_CSV).display()
             );
         }
         let rows = &run.placed.rows;
         if run.info.status != run_dir::RunStatus::Complete {
-            eprintln!(
+            note!(
                 "warning: the run in {} is {} ({} of {} episodes); the report covers those",
                 dir.display(),
                 run.info.status,
@@ -45,7 +53,7 @@ impl ReportCmd {
             );
         }
         let report = outputs::write_report(&dir, rows)?;
-        eprintln!("{} episodes -> {}", rows.len(), dir.display());
+        note!("{} episodes -> {}", rows.len(), dir.display());
         print_report(&report);
         Ok(())
     }
@@ -61,9 +69,10 @@ pub struct MergeCmd {
 
 impl MergeCmd {
     pub fn run(self) -> Result<()> {
+        outputs::check_outputs_are_ulags(&self.out).cli(Doing::Merge)?;
         let res = grid::merge(&self.dirs, &self.out).cli(Doing::Merge)?;
         let report = outputs::write_report(&self.out, &res.rows)?;
-        eprintln!(
+        note!(
             "merged {} episodes from {} shards -> {}",
             res.rows.len(),
             self.dirs.len(),
@@ -77,7 +86,7 @@ impl MergeCmd {
 /// Say (on stderr) if the figures were not drawn, and print the per-mode overall table.
 pub fn print_report(r: &outputs::Report) {
     if r.figures == Figures::NotBuilt {
-        eprintln!("note: no figures drawn: this ulag was built without its `figures` feature");
+        note!("note: no figures drawn: this ulag was built without its `figures` feature");
     }
     print!("{}", report::overall_table(&r.summary));
 }

@@ -2,11 +2,11 @@
 //! and, where the library is built with the `figures` feature, every figure of its rows; and
 //! removing exactly those files.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::experiment::report::{
-    summarize, summary_markdown, write_paired_csv, write_summary_csv, Summary,
+    self, summarize, summary_markdown, write_paired_csv, write_summary_csv, Summary,
 };
 use crate::pipeline::EpisodeRecord;
 
@@ -43,17 +43,90 @@ pub struct Report {
     pub figures: Figures,
 }
 
-/// Remove a previous report's files from `dir`: the summaries and the figure files ulag
-/// writes, and `figures/` itself only if that leaves it empty. A user's other files stay.
-pub fn remove_outputs(dir: &Path) -> Result<()> {
+/// The paths of every file [`write_report`] writes into `dir`: the summaries, then the
+/// figures.
+pub fn output_paths(dir: &Path) -> Vec<PathBuf> {
     let figs = dir.join(FIGURES_DIR);
-    let files = SUMMARY_FILES
+    SUMMARY_FILES
         .iter()
         .map(|f| dir.join(f))
-        .chain(FIGURE_FILES.iter().map(|f| figs.join(f)));
-    for p in files {
-        if p.is_file() {
-            std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+        .chain(FIGURE_FILES.iter().map(|f| figs.join(f)))
+        .collect()
+}
+
+/// Refuse to write the report into `dir` over a file ulag did not write
+/// ([`Error::ForeignOutput`]): a path of [`output_paths`] that holds something other than a
+/// file, or a file whose content is not one a report writes (a user's own `summary.md`).
+/// Missing outputs, and outputs an earlier report wrote, are fine.
+pub fn check_outputs_are_ulags(dir: &Path) -> Result<()> {
+    for p in output_paths(dir) {
+        let Ok(meta) = std::fs::symlink_metadata(&p) else {
+            continue;
+        };
+        let ours = meta.is_file() && {
+            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+            written_by_ulag(&p, &bytes)
+        };
+        if !ours {
+            return Err(Error::ForeignOutput {
+                path: p,
+                is_file: meta.is_file(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Whether `bytes` are what a report writes at `path`: a summary's first line (or an empty
+/// `paired.csv`, as earlier versions wrote one without pairs), or a figure as plotters draws
+/// it (an SVG of its header, a PNG of 8-bit RGB with no chunk but image data).
+fn written_by_ulag(path: &Path, bytes: &[u8]) -> bool {
+    let starts =
+        |line: &str| bytes.starts_with(line.as_bytes()) && bytes.get(line.len()) == Some(&b'\n');
+    match path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default()
+    {
+        "summary.csv" => starts(&report::summary_columns().join(",")),
+        "paired.csv" => bytes.is_empty() || starts(&report::PAIRED_COLUMNS.join(",")),
+        "summary.md" => starts(report::SUMMARY_MD_TITLE),
+        n if n.ends_with(".svg") => bytes.starts_with(b"<svg width=\""),
+        _ => is_plotters_png(bytes),
+    }
+}
+
+/// Whether `bytes` are a PNG as plotters writes one: 8-bit RGB, and no chunk but IHDR, IDAT
+/// and IEND (image editors and screenshots add others: pHYs, sRGB, tEXt, …).
+fn is_plotters_png(bytes: &[u8]) -> bool {
+    const SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+    let Some(mut rest) = bytes.strip_prefix(SIGNATURE) else {
+        return false;
+    };
+    // IHDR: width, height, bit depth 8, colour type 2 (RGB).
+    if rest.get(4..8) != Some(b"IHDR") || rest.get(16..18) != Some(&[8, 2]) {
+        return false;
+    }
+    while rest.len() >= 12 {
+        let len = u32::from_be_bytes([rest[0], rest[1], rest[2], rest[3]]) as usize;
+        if !matches!(&rest[4..8], b"IHDR" | b"IDAT" | b"IEND") {
+            return false;
+        }
+        rest = rest.get(12 + len..).unwrap_or_default();
+    }
+    rest.is_empty()
+}
+
+/// Remove a previous report's files from `dir`: the summaries and the figure files ulag
+/// writes, the temporary files of any write a kill interrupted ([`crate::io::AtomicFile`]),
+/// and `figures/` itself only if that leaves it empty. A user's other files stay.
+pub fn remove_outputs(dir: &Path) -> Result<()> {
+    let figs = dir.join(FIGURES_DIR);
+    for out in output_paths(dir) {
+        for p in [crate::io::temporary_path(&out), out] {
+            if p.is_file() {
+                std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+            }
         }
     }
     let empty = std::fs::read_dir(&figs).is_ok_and(|mut d| d.next().is_none());
@@ -64,13 +137,15 @@ pub fn remove_outputs(dir: &Path) -> Result<()> {
 }
 
 /// Write every summary of `rows` into `dir`, and every figure where the library draws them
-/// (see [`Figures`]).
+/// (see [`Figures`]). Each file is written atomically ([`crate::io::AtomicFile`]): on an
+/// error (a full disk) the file being written keeps its old content, no temporary file is
+/// left, and the error names that file and says why.
 pub fn write_report(dir: &Path, rows: &[EpisodeRecord]) -> Result<Report> {
     let summary = summarize(rows);
     write_summary_csv(&dir.join("summary.csv"), &summary)?;
     write_paired_csv(&dir.join("paired.csv"), &summary)?;
     let md = dir.join("summary.md");
-    std::fs::write(&md, summary_markdown(&summary)).map_err(|e| Error::io(&md, e))?;
+    crate::io::write_atomic(&md, summary_markdown(&summary).as_bytes())?;
     let figures = draw_figures(dir, rows, &summary)?;
     Ok(Report { summary, figures })
 }
@@ -88,4 +163,55 @@ fn draw_figures(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<Figur
 #[cfg(not(feature = "figures"))]
 fn draw_figures(_dir: &Path, _rows: &[EpisodeRecord], _s: &Summary) -> Result<Figures> {
     Ok(Figures::NotBuilt)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::report::tests::row;
+    use crate::retarget::Mode;
+
+    fn rows() -> Vec<EpisodeRecord> {
+        let mut rows = Vec::new();
+        for mode in [Mode::None, Mode::UarPf] {
+            for seed in 0..3 {
+                rows.push(row(mode.clone(), 2.0, 100.0, seed, seed != 1));
+            }
+        }
+        rows
+    }
+
+    /// A full disk while any one output is written (its temporary file is /dev/full, which
+    /// fails every write with ENOSPC): the error names that output and says why in the
+    /// system's words, its old content stays, and no temporary file is left.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_full_disk_leaves_every_output_whole_and_no_temporary_file() {
+        let t = tempfile::tempdir().unwrap();
+        let dir = t.path();
+        std::fs::create_dir(dir.join(FIGURES_DIR)).unwrap();
+        let drawn = write_report(dir, &rows()).unwrap().figures == Figures::Drawn;
+        for out in output_paths(dir)
+            .into_iter()
+            .filter(|p| drawn || p.parent() == Some(dir))
+        {
+            std::fs::write(&out, "old").unwrap();
+            let tmp = crate::io::temporary_path(&out);
+            std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+            let e = write_report(dir, &rows()).unwrap_err().to_string();
+            let want = format!("{}: No space left on device (os error 28)", out.display());
+            assert_eq!(e, want);
+            assert_eq!(
+                std::fs::read_to_string(&out).unwrap(),
+                "old",
+                "{}",
+                out.display()
+            );
+            assert!(
+                std::fs::symlink_metadata(&tmp).is_err(),
+                "{} left",
+                tmp.display()
+            );
+        }
+    }
 }

@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
+use crate::io::{commit_csv, csv_error, AtomicFile};
 use crate::pipeline::outcome::Outcome;
 use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
@@ -34,6 +35,58 @@ impl std::fmt::Display for Scope {
             Scope::Overall => "overall",
         })
     }
+}
+
+/// The largest magnitude a number of an `episodes.csv` row may have: far past any time (ms),
+/// length (m) or count an episode gives (1e12 ms is 31 years), and small enough that the sums
+/// and squares a summary takes over the rows of the largest grid
+/// ([`crate::experiment::grid::MAX_EPISODES`]) stay finite and its tables readable.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// The columns that hold a time, a length, a distance or a count, none of which is below 0.
+const NON_NEGATIVE: [&str; 7] = [
+    "retarget_latency_ms",
+    "retarget_compute_ms",
+    "ee_travel_m",
+    "final_error_m",
+    "icp_rmse_m",
+    "pf_ess",
+    "push_total_m",
+];
+
+/// The range a finite number of column `column` must lie in, as text, if `x` lies outside it.
+fn outside_range(column: &str, x: f64) -> Option<String> {
+    if x.abs() > MAX_MAGNITUDE {
+        Some(format!("a magnitude of at most {MAX_MAGNITUDE:e}"))
+    } else if NON_NEGATIVE.contains(&column) && x < 0.0 {
+        Some("a time, length or count of at least 0".into())
+    } else if column == "icp_fitness" && !(0.0..=1.0).contains(&x) {
+        Some("a share of points, 0 ..= 1".into())
+    } else {
+        None
+    }
+}
+
+/// Refuse a row (`at`: `FILE row N`) with a finite number that no episode can have and that
+/// would bend or overflow the summaries ([`Error::ImpossibleValue`]): a time, length or count
+/// below 0, an ICP fitness outside 0 ..= 1, a magnitude past [`MAX_MAGNITUDE`]. NaN and
+/// infinities are the caller's to refuse.
+pub fn check_summable(at: &str, rec: &EpisodeRecord) -> Result<()> {
+    for (column, x) in rec.floats() {
+        let Some(x) = x.filter(|x| x.is_finite()) else {
+            continue;
+        };
+        if let Some(expected) = outside_range(column, x) {
+            return Err(Error::ImpossibleValue {
+                at: at.to_string(),
+                episode: crate::experiment::key::describe(rec),
+                column: column.to_string(),
+                value: x,
+                expected,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// One summary row: a cell (mode × shift × lag) or a mode overall (shift, lag empty).
@@ -313,9 +366,9 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
-/// Write `summary.csv`.
-pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| Error::encode(path, e))?;
+/// The columns of `summary.csv`: what a row covers, its counts and statistics, then one
+/// `n_<outcome>` count per outcome.
+pub fn summary_columns() -> Vec<String> {
     let mut header: Vec<String> = [
         "scope",
         "mode",
@@ -335,8 +388,52 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     .map(|h| h.to_string())
     .collect();
     header.extend(Outcome::ALL.iter().map(|o| format!("n_{}", o.name())));
-    w.write_record(&header)
-        .map_err(|e| Error::encode(path, e))?;
+    header
+}
+
+/// The first line of `summary.md`.
+pub const SUMMARY_MD_TITLE: &str = "# Shift×Lag summary";
+
+/// A statistic as a CSV cell: empty where it has no value (NaN: a mean of no values), as
+/// `episodes.csv` leaves an optional column empty.
+fn csv_cell(x: f64) -> String {
+    if x.is_nan() {
+        String::new()
+    } else {
+        x.to_string()
+    }
+}
+
+/// What `summary.md` and the printed table show where there is no value: a cell without
+/// episodes, or a statistic of no values (the latency of episodes that all ended before the
+/// retarget).
+pub const NO_VALUE: &str = "—";
+
+/// `x` to `decimals` decimals, or [`NO_VALUE`] where it has no value (NaN).
+fn fixed(x: f64, decimals: usize) -> String {
+    if x.is_nan() {
+        NO_VALUE.to_string()
+    } else {
+        format!("{x:.decimals$}")
+    }
+}
+
+/// A mean and its standard deviation to `decimals` decimals, `mean ± std`, or [`NO_VALUE`]
+/// where there is no mean.
+fn mean_pm_std(mean: f64, std: f64, decimals: usize) -> String {
+    if mean.is_nan() {
+        NO_VALUE.to_string()
+    } else {
+        format!("{mean:.decimals$} ± {std:.decimals$}")
+    }
+}
+
+/// Write `summary.csv` (atomically, see [`AtomicFile`]). A mean or spread of no values (the
+/// latency of a cell whose episodes all ended before the retarget) is an empty cell.
+pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
+    let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
+    let header = summary_columns();
+    w.write_record(&header).map_err(|e| csv_error(path, e))?;
     for r in s.cells.iter().chain(&s.overall) {
         let mut rec = vec![
             r.scope.to_string(),
@@ -345,31 +442,50 @@ pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
             opt(r.lag_ms),
             r.n.to_string(),
             r.successes.to_string(),
-            r.success_rate.to_string(),
-            r.ci_low.to_string(),
-            r.ci_high.to_string(),
-            r.latency_mean_ms.to_string(),
-            r.latency_std_ms.to_string(),
-            r.compute_mean_ms.to_string(),
-            r.ee_travel_mean_m.to_string(),
+            csv_cell(r.success_rate),
+            csv_cell(r.ci_low),
+            csv_cell(r.ci_high),
+            csv_cell(r.latency_mean_ms),
+            csv_cell(r.latency_std_ms),
+            csv_cell(r.compute_mean_ms),
+            csv_cell(r.ee_travel_mean_m),
         ];
         rec.extend(r.outcomes.iter().map(|(_, c)| c.to_string()));
-        w.write_record(&rec).map_err(|e| Error::encode(path, e))?;
+        w.write_record(&rec).map_err(|e| csv_error(path, e))?;
     }
-    w.flush().map_err(|e| Error::io(path, e))
+    commit_csv(path, w)
 }
 
-/// Write `paired.csv`.
+/// The columns of `paired.csv`, in [`PairedRow`]'s field order.
+pub const PAIRED_COLUMNS: [&str; 10] = [
+    "scope",
+    "other",
+    "shift_cm",
+    "lag_ms",
+    "pairs",
+    "pf_only",
+    "other_only",
+    "both",
+    "neither",
+    "p_value",
+];
+
+/// Write `paired.csv` (atomically, see [`AtomicFile`]): its header, then one row per
+/// [`PairedRow`] (none where the rows hold no `uar-pf` episode to pair with).
 pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).map_err(|e| Error::encode(path, e))?;
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(AtomicFile::create(path)?);
+    w.write_record(PAIRED_COLUMNS)
+        .map_err(|e| csv_error(path, e))?;
     for r in &s.paired {
-        w.serialize(r).map_err(|e| Error::encode(path, e))?;
+        w.serialize(r).map_err(|e| csv_error(path, e))?;
     }
-    w.flush().map_err(|e| Error::io(path, e))
+    commit_csv(path, w)
 }
 
 /// A Markdown table with one row per shift and one column per lag; `cell` gives the text of
-/// each cell (– where it gives none).
+/// each cell ([`NO_VALUE`] where it gives none).
 fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Option<String>) {
     let mut head = "| shift \\ lag |".to_string();
     let mut rule = "|---|".to_string();
@@ -381,7 +497,11 @@ fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Opti
     for sh in &s.shifts {
         let mut line = format!("| {sh} cm |");
         for l in &s.lags {
-            let _ = write!(line, " {} |", cell(*sh, *l).unwrap_or_else(|| "–".into()));
+            let _ = write!(
+                line,
+                " {} |",
+                cell(*sh, *l).unwrap_or_else(|| NO_VALUE.into())
+            );
         }
         let _ = writeln!(md, "{line}");
     }
@@ -391,7 +511,7 @@ fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Opti
 pub fn summary_markdown(s: &Summary) -> String {
     let mut md = String::new();
     let total: u64 = s.overall.iter().map(|r| r.n).sum();
-    let _ = writeln!(md, "# Shift×Lag summary\n\n{total} episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n");
+    let _ = writeln!(md, "{SUMMARY_MD_TITLE}\n\n{total} episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n");
     md_overall(&mut md, s);
     md_paired_overall(&mut md, s);
     for m in &s.modes {
@@ -434,16 +554,15 @@ fn md_overall(md: &mut String, s: &Summary) {
     for r in &s.overall {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {:.3} | [{:.3}, {:.3}] | {:.1} ± {:.1} | {:.3} | {:.3} | {} |",
+            "| {} | {} | {} | {:.3} | [{:.3}, {:.3}] | {} | {} | {:.3} | {} |",
             r.mode.name(),
             r.n,
             r.successes,
             r.success_rate,
             r.ci_low,
             r.ci_high,
-            r.latency_mean_ms,
-            r.latency_std_ms,
-            r.compute_mean_ms,
+            mean_pm_std(r.latency_mean_ms, r.latency_std_ms, 1),
+            fixed(r.compute_mean_ms, 3),
             r.ee_travel_mean_m,
             main_failures(r)
         );
@@ -535,9 +654,153 @@ pub fn overall_table(s: &Summary) -> String {
             r.successes,
             r.success_rate,
             format!("[{:.3}, {:.3}]", r.ci_low, r.ci_high),
-            format!("{:.1} ± {:.1}", r.latency_mean_ms, r.latency_std_ms),
+            mean_pm_std(r.latency_mean_ms, r.latency_std_ms, 1),
             r.ee_travel_mean_m
         );
     }
     t
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// An episode's row with the given mode, cell, seed and outcome (other columns plausible).
+    pub(crate) fn row(
+        mode: Mode,
+        shift_cm: f64,
+        lag_ms: f64,
+        seed: u32,
+        ok: bool,
+    ) -> EpisodeRecord {
+        EpisodeRecord {
+            mode,
+            shift_cm,
+            lag_ms,
+            seed,
+            success: ok,
+            outcome: if ok { Outcome::Success } else { Outcome::Miss },
+            retarget_latency_ms: Some(lag_ms),
+            retarget_compute_ms: 0.5,
+            ee_travel_m: 0.3,
+            final_error_m: 0.01,
+            two_stage: false,
+            guard_rejected: false,
+            icp_fitness: None,
+            icp_rmse_m: None,
+            icp_iterations: None,
+            pf_ess: None,
+            pf_reseeded: None,
+            fresh_points: 700,
+            ticks: 170,
+            side_contact: false,
+            premature_closure: false,
+            landed_on_top: false,
+            push_total_m: 0.0,
+            cube_x0_m: 0.01,
+            cube_y0_m: -0.02,
+            shift_dir_rad: 1.0,
+        }
+    }
+
+    /// A summary with one paired row per scope, and one with none.
+    fn with_pairs(pairs: usize) -> Summary {
+        let p = PairedRow {
+            scope: Scope::Overall,
+            other: Mode::None,
+            shift_cm: None,
+            lag_ms: None,
+            pairs: 3,
+            pf_only: 1,
+            other_only: 0,
+            both: 2,
+            neither: 0,
+            p_value: 1.0,
+        };
+        Summary {
+            cells: vec![],
+            overall: vec![],
+            paired: vec![p; pairs],
+            modes: vec![],
+            shifts: vec![],
+            lags: vec![],
+        }
+    }
+
+    #[test]
+    fn paired_csv_has_its_header_with_or_without_pairs() {
+        let t = tempfile::tempdir().unwrap();
+        let p = t.path().join("paired.csv");
+        let header = PAIRED_COLUMNS.join(",") + "\n";
+        write_paired_csv(&p, &with_pairs(0)).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), header);
+        write_paired_csv(&p, &with_pairs(1)).unwrap();
+        // The header is the one serde writes of the fields.
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(&with_pairs(1).paired[0]).unwrap();
+        let serde_text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), serde_text);
+        assert!(serde_text.starts_with(&header));
+    }
+
+    #[test]
+    fn a_latency_of_no_values_reads_as_no_value_not_nan() {
+        let mut rows: Vec<EpisodeRecord> = (0..3)
+            .map(|seed| row(Mode::None, 2.0, 100.0, seed, false))
+            .collect();
+        rows.push(row(Mode::Uar, 2.0, 100.0, 0, true));
+        for r in rows.iter_mut().filter(|r| r.mode == Mode::None) {
+            r.retarget_latency_ms = None;
+        }
+        let s = summarize(&rows);
+        let md = summary_markdown(&s);
+        assert!(!md.contains("NaN"), "{md}");
+        assert!(
+            md.contains("| none | 3 | 0 | 0.000 | [0.000, 0.561] | — | — | 0.300 |"),
+            "{md}"
+        );
+        let table = overall_table(&s);
+        assert!(!table.contains("NaN"), "{table}");
+        assert!(table.lines().nth(1).unwrap().contains(" — "), "{table}");
+        let t = tempfile::tempdir().unwrap();
+        let p = t.path().join("summary.csv");
+        write_summary_csv(&p, &s).unwrap();
+        let csv = std::fs::read_to_string(&p).unwrap();
+        assert!(!csv.contains("NaN"), "{csv}");
+        let mode_row = csv.lines().find(|l| l.starts_with("mode,none,")).unwrap();
+        let cols: Vec<&str> = mode_row.split(',').collect();
+        // latency_mean_ms, latency_std_ms and compute_mean_ms are empty; travel is not.
+        assert_eq!(&cols[9..13], ["", "", "", "0.3"], "{mode_row}");
+    }
+
+    /// A change to one column of a row.
+    type Edit = fn(&mut EpisodeRecord);
+
+    #[test]
+    fn rows_with_values_no_episode_has_are_refused_naming_the_column() {
+        let ok = row(Mode::Icp, 2.0, 100.0, 0, true);
+        assert!(check_summable("f row 2", &ok).is_ok());
+        let edits: [(&str, Edit); 4] = [
+            ("ee_travel_m = -0.1", |r| r.ee_travel_m = -0.1),
+            ("icp_fitness = 1.5", |r| r.icp_fitness = Some(1.5)),
+            ("retarget_latency_ms = 2000000000000.0", |r| {
+                r.retarget_latency_ms = Some(2e12)
+            }),
+            ("cube_x0_m = -10000000000000.0", |r| r.cube_x0_m = -1e13),
+        ];
+        for (want, edit) in edits {
+            let mut r = ok.clone();
+            edit(&mut r);
+            let e = check_summable("f row 2", &r).unwrap_err().to_string();
+            assert!(
+                e.starts_with("f row 2 (mode=icp ") && e.contains(want),
+                "{e}"
+            );
+        }
+        // At the bound, and a negative position, are values an episode can have.
+        let mut r = ok.clone();
+        r.retarget_compute_ms = MAX_MAGNITUDE;
+        r.cube_y0_m = -0.04;
+        assert!(check_summable("f row 2", &r).is_ok());
+    }
 }
