@@ -176,11 +176,11 @@ fn shards_merge_to_the_unsharded_run_and_a_missing_shard_fails() {
     fails_with(&merge(&mix, "mix"), &["different config"]);
 }
 
-/// `ulag grid --out out --backend cpu --quiet` on one cell of 2 seeds (2 episodes), with
-/// `extra` arguments; it must succeed.
+/// `ulag grid --out out --backend cpu` on one cell of 2 seeds (2 episodes), with `extra`
+/// arguments; it must succeed. Returns its stderr (not `--quiet`: the notes are read).
 #[cfg(feature = "cli")]
 fn ok_two_episodes(out: &Path, extra: &[&str]) -> String {
-    let grid = ["grid", "--out", arg(out), "--backend", "cpu", "--quiet"];
+    let grid = ["grid", "--out", arg(out), "--backend", "cpu"];
     stderr(&ok(&[&grid[..], &one_cell("2")[..], extra].concat()))
 }
 
@@ -214,7 +214,6 @@ fn more_shards_than_episodes_leave_empty_complete_runs_that_merge() {
         "grid",
         "--resume",
         arg(&shards[4]),
-        "--quiet",
         "--backend",
         "cpu",
     ]));

@@ -596,7 +596,7 @@ fn runs_of_another_ulag_are_not_resumed_or_merged() {
     two_episodes_into(&d);
     edit_run_json(&d, |v| v["crate_version"] = "0.0.9".into());
     // Complete with every row: nothing is run, the run and its provenance stay as they were.
-    let o = ok(&["grid", "--resume", arg(&d), "--quiet", "--backend", "cpu"]);
+    let o = ok(&["grid", "--resume", arg(&d), "--backend", "cpu"]);
     assert!(
         stderr(&o).contains("all complete already"),
         "{}",

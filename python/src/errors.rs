@@ -95,6 +95,11 @@ fn run_words(e: &ulag::Error) -> Option<String> {
             "run_grid(out=…, resume=True): the run in {} was written by ulag {run}, and this is ulag {this}; its rows and new ones would come from different code, so it is not resumed: finish it with the ulag that started it, or run it again into another out=",
             dir.display()
         ),
+        E::ForeignOutput { path, is_file } => format!(
+            "run_grid(out=…): {}: not a file ulag wrote ({}), and the run's report would overwrite it; move it away or choose another out=",
+            path.display(),
+            if *is_file { "its content is not ulag's" } else { "it is not a file" }
+        ),
         E::Interrupted { csv, done, total } => format!(
             "the run stopped after {done} of the {total} episodes it was to run; their rows are in {}, and resume=True runs the rest",
             csv.display()

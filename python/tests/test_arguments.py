@@ -197,3 +197,15 @@ def test_a_run_of_another_ulag_version_is_not_resumed(tmp_path):
         ulag.run_grid(spec, ulag.RunOptions(out=out, resume=True))
     assert "written by ulag 0.0.9" in str(e.value) and "another out=" in str(e.value), str(e.value)
     speaks_python(str(e.value))
+
+
+def test_a_users_own_summary_is_not_overwritten(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "summary.md").write_text("my notes\n")
+    with pytest.raises(ulag.UlagError) as e:
+        ulag.run_grid(ulag.GridSpec(modes=["nearest"], **SMALL), ulag.RunOptions(out=out))
+    assert "summary.md: not a file ulag wrote" in str(e.value) and "another out=" in str(e.value)
+    speaks_python(str(e.value))
+    assert (out / "summary.md").read_text() == "my notes\n"
+    assert not (out / "episodes.csv").exists()

@@ -162,7 +162,7 @@ fn resumed_plan(dir: &std::path::Path) -> Result<Plan> {
     let custom: Vec<&str> = info.grid.custom_modes().iter().map(|m| m.name()).collect();
     if !custom.is_empty() {
         bail!(
-            "--resume {}: the run has custom modes ({}) whose retargeters live in the program that started it, and the ulag command line cannot rebuild them; resume it from that program through the library (experiment::grid::run_grid with GridOptions {{ resume: true, .. }} and a Model holding the same retargeters). ulag report, compare and merge read such runs as they are",
+            "--resume {}: the run has custom modes ({}) whose retargeters live in the program that started it, and the ulag command line cannot rebuild them; resume it from that program through the library (experiment::grid::run_grid with GridOptions {{ resume: true, .. }} and a Model holding the same retargeters; from Python, run_grid with RunOptions(out=…, resume=True, retargeters=…)). ulag report, compare and merge read such runs as they are",
             dir.display(),
             custom.join(", ")
         );

@@ -53,7 +53,8 @@ pub(crate) fn open_out_dir(opts: &GridOptions) -> Result<(PathBuf, RunLock)> {
 
 /// The rows `dir` already holds: those of the run to resume, none for a new run (after
 /// removing another run's files with `force`), or the refusal to overwrite another run
-/// ([`Error::RunExists`]).
+/// ([`Error::RunExists`]) or, without `force`, a file at a report output's path that ulag
+/// did not write ([`Error::ForeignOutput`]).
 pub(crate) fn prior_results(
     dir: &Path,
     opts: &GridOptions,
@@ -61,6 +62,9 @@ pub(crate) fn prior_results(
     config_toml: &str,
     plan: &[EpisodeSpec],
 ) -> Result<Prior> {
+    if !opts.force {
+        outputs::check_outputs_are_ulags(dir)?;
+    }
     let has_results = dir.join(EPISODES_CSV).exists() || dir.join(RUN_JSON).exists();
     if !has_results {
         return Ok(Prior::none(plan));

@@ -122,20 +122,15 @@ pub fn read_rows(path: &Path) -> Result<(Vec<EpisodeRecord>, bool)> {
 
 /// Write records as a complete `episodes.csv` (atomically: a temporary file, then rename).
 pub fn write_rows(path: &Path, rows: &[EpisodeRecord]) -> Result<()> {
-    let tmp = path.with_extension("csv.tmp");
-    {
-        let mut w = csv::WriterBuilder::new()
-            .has_headers(false)
-            .from_path(&tmp)
-            .map_err(|e| Error::encode(&tmp, e))?;
-        w.write_record(EpisodeRecord::COLUMNS)
-            .map_err(|e| Error::encode(&tmp, e))?;
-        for r in rows {
-            w.serialize(r).map_err(|e| Error::encode(&tmp, e))?;
-        }
-        w.flush().map_err(|e| Error::io(&tmp, e))?;
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(crate::io::AtomicFile::create(path)?);
+    w.write_record(EpisodeRecord::COLUMNS)
+        .map_err(|e| crate::io::csv_error(path, e))?;
+    for r in rows {
+        w.serialize(r).map_err(|e| crate::io::csv_error(path, e))?;
     }
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    crate::io::commit_csv(path, w)
 }
 
 /// An `episodes.csv` open for appending rows as episodes finish (a header first if the file
@@ -174,7 +169,7 @@ impl RowAppender {
         for r in rows {
             self.w
                 .serialize(r)
-                .map_err(|e| Error::encode(&self.path, e))?;
+                .map_err(|e| crate::io::csv_error(&self.path, e))?;
         }
         self.w.flush().map_err(|e| Error::io(&self.path, e))
     }
@@ -212,10 +207,8 @@ pub fn check_row(r: &CsvRow) -> Result<()> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_header_is_the_serde_field_order() {
-        let mut w = csv::Writer::from_writer(Vec::new());
-        let r = EpisodeRecord {
+    fn record() -> EpisodeRecord {
+        EpisodeRecord {
             mode: Mode::UarPf,
             shift_cm: 2.0,
             lag_ms: 100.0,
@@ -242,8 +235,13 @@ mod tests {
             cube_x0_m: 0.01,
             cube_y0_m: -0.02,
             shift_dir_rad: 1.0,
-        };
-        w.serialize(&r).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_header_is_the_serde_field_order() {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(record()).unwrap();
         let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
         let mut lines = text.lines();
         assert_eq!(lines.next().unwrap(), EpisodeRecord::COLUMNS.join(","));
@@ -251,5 +249,22 @@ mod tests {
             lines.next().unwrap(),
             "uar-pf,2.0,100.0,3,false,edge_pinch,,0.5,0.3,0.1,true,false,,,,40.0,false,10,100,false,true,false,0.0,0.01,-0.02,1.0"
         );
+    }
+
+    /// /dev/full fails every write with ENOSPC, as a full disk does: the rewrite of a run's
+    /// rows fails naming the file, the old rows stay, and no temporary file is left.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_full_disk_leaves_the_old_rows_and_no_temporary_file() {
+        let t = tempfile::tempdir().unwrap();
+        let p = t.path().join("episodes.csv");
+        write_rows(&p, &[record()]).unwrap();
+        let before = std::fs::read(&p).unwrap();
+        let tmp = crate::io::temporary_path(&p);
+        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        let e = write_rows(&p, &vec![record(); 2000]).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("{}: ", p.display())) && e.contains("No space left"), "{e}");
+        assert_eq!(std::fs::read(&p).unwrap(), before);
+        assert!(std::fs::symlink_metadata(&tmp).is_err(), "{} left behind", tmp.display());
     }
 }
