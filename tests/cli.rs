@@ -76,6 +76,32 @@ fn bad_input_is_a_clear_error_and_writes_nothing() {
 }
 
 #[test]
+fn bench_sizes_take_spaces_around_their_items() {
+    let o = ulag(&[
+        "bench",
+        "kernels",
+        "--backend",
+        "cpu",
+        "--sizes",
+        " 8, 16",
+        "--reps",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(
+        table
+            .lines()
+            .filter(|l| l.trim_end().ends_with("cpu"))
+            .count(),
+        2,
+        "{table}"
+    );
+    let o = ulag(&["bench", "kernels", "--sizes", "8, x"]);
+    fails_with(&o, &["--sizes", "`x` is not a number"]);
+}
+
+#[test]
 fn bench_refuses_zero_threads() {
     let o = ulag(&["bench", "--threads", "0"]);
     let e = stderr(&o);

@@ -105,3 +105,14 @@ pub fn model_and_pool(
     let model = Model::new(cfg.build()?)?;
     Ok((model, thread_pool(threads)?))
 }
+
+/// One number of a comma-separated list (`--shifts-cm`, `--lags-ms`, `bench --sizes`), spaces
+/// around it allowed (`"0, 100"`), as `--modes` allows them around its names.
+pub fn list_number<T: std::str::FromStr>(text: &str) -> std::result::Result<T, String>
+where
+    T::Err: std::fmt::Display,
+{
+    let text = text.trim();
+    text.parse()
+        .map_err(|e| format!("`{text}` is not a number ({e})"))
+}

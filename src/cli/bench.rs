@@ -44,7 +44,7 @@ pub struct BenchCmd {
     #[arg(long, value_enum, default_value_t = BenchBackends::All)]
     backend: BenchBackends,
     /// Batch sizes (environments) for `grid` and `kernels`.
-    #[arg(long, value_delimiter = ',', default_values_t = [1_000usize, 10_000, 100_000])]
+    #[arg(long, value_delimiter = ',', value_parser = super::args::list_number::<usize>, default_values_t = [1_000usize, 10_000, 100_000])]
     sizes: Vec<usize>,
     /// Episodes (seeds) per mode.
     #[arg(long, default_value_t = 50)]

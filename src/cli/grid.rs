@@ -12,7 +12,9 @@ use ulag::experiment::grid::{
 use ulag::experiment::{outputs, run_dir};
 use ulag::{Config, Model};
 
-use super::args::{backend_choice, open_backend, thread_pool, BackendChoice, ConfigArgs};
+use super::args::{
+    backend_choice, list_number, open_backend, thread_pool, BackendChoice, ConfigArgs,
+};
 use super::errors::{CliWords, Doing};
 use super::report::print_report;
 
@@ -28,10 +30,10 @@ pub struct GridArgs {
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
     /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
     shifts_cm: Option<Vec<f64>>,
     /// Lags in ms, comma-separated (default: 0,100,200,300,400).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
     lags_ms: Option<Vec<f64>>,
     /// Seeds per cell (default: 50).
     #[arg(long)]
@@ -133,14 +135,6 @@ impl GridArgs {
             unique_out: self.out.is_none(),
         })
     }
-}
-
-/// One number of a comma-separated list (`--shifts-cm`, `--lags-ms`), spaces around it
-/// allowed (`"0, 100"`), as `--modes` allows them around its names.
-fn list_number(text: &str) -> Result<f64, String> {
-    let text = text.trim();
-    text.parse()
-        .map_err(|e| format!("`{text}` is not a number ({e})"))
 }
 
 /// `--shard K/N`.

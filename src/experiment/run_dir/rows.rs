@@ -262,9 +262,18 @@ mod tests {
         let before = std::fs::read(&p).unwrap();
         let tmp = crate::io::temporary_path(&p);
         std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
-        let e = write_rows(&p, &vec![record(); 2000]).unwrap_err().to_string();
-        assert!(e.starts_with(&format!("{}: ", p.display())) && e.contains("No space left"), "{e}");
+        let e = write_rows(&p, &vec![record(); 2000])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(&format!("{}: ", p.display())) && e.contains("No space left"),
+            "{e}"
+        );
         assert_eq!(std::fs::read(&p).unwrap(), before);
-        assert!(std::fs::symlink_metadata(&tmp).is_err(), "{} left behind", tmp.display());
+        assert!(
+            std::fs::symlink_metadata(&tmp).is_err(),
+            "{} left behind",
+            tmp.display()
+        );
     }
 }
