@@ -412,6 +412,85 @@ fn compare_reports_agreement_and_fails_past_the_tolerance() {
     fails_with(&compare(&["--rel-tol", "0.01"]), &["1 values disagree"]);
 }
 
+/// `csv` rewritten with column `drop` removed and a column `add` of `value` appended, rows in
+/// reverse order (as a run of another ulag version might write them).
+#[cfg(feature = "cli")]
+fn with_other_columns(csv: &Path, drop: &str, add: &str, value: &str) {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let gone = header.iter().position(|h| *h == drop).unwrap();
+    let keep = |cells: Vec<&str>, extra: &str| {
+        let mut v: Vec<&str> = cells
+            .into_iter()
+            .enumerate()
+            .filter(|(i, _)| *i != gone)
+            .map(|(_, c)| c)
+            .collect();
+        v.push(extra);
+        v.join(",") + "\n"
+    };
+    let mut out = keep(header.clone(), add);
+    let rows: Vec<&str> = lines.collect();
+    for r in rows.iter().rev() {
+        out += &keep(r.split(',').collect(), value);
+    }
+    std::fs::write(csv, out).unwrap();
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn compare_takes_the_columns_both_runs_have_and_names_the_others() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    ok_small_grid(&a, &[]);
+    ok_small_grid(&b, &[]);
+    with_other_columns(
+        &b.join("episodes.csv"),
+        "shift_dir_rad",
+        "latency",
+        "fixed:66",
+    );
+    let o = ok(&["compare", arg(&a), arg(&b)]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("the runs agree on every column both have"),
+        "{out}"
+    );
+    assert!(
+        out.contains(&format!(
+            "only in {} (not compared): shift_dir_rad",
+            a.display()
+        )),
+        "{out}"
+    );
+    assert!(
+        out.contains(&format!("only in {} (not compared): latency", b.display())),
+        "{out}"
+    );
+    assert!(
+        !out.lines()
+            .any(|l| l.starts_with("latency") || l.starts_with("shift_dir_rad")),
+        "{out}"
+    );
+    // A shared column that differs still fails.
+    let csv = b.join("episodes.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let (head, rest) = text.split_once('\n').unwrap();
+    let outcome = head.split(',').position(|h| h == "outcome").unwrap();
+    let mut rows: Vec<Vec<String>> = rest
+        .lines()
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    rows[0][outcome] = "timeout".into();
+    let body: String = rows.iter().map(|r| r.join(",") + "\n").collect();
+    std::fs::write(&csv, format!("{head}\n{body}")).unwrap();
+    fails_with(
+        &ulag(&["compare", arg(&a), arg(&b)]),
+        &["1 values disagree"],
+    );
+}
+
 #[cfg(all(feature = "cli", feature = "gpu"))]
 #[test]
 fn the_gpu_backend_runs_a_grid_or_says_why_not() {

@@ -21,20 +21,28 @@ impl CompareCmd {
         if !(rel_tol.is_finite() && rel_tol >= 0.0) {
             bail!("--rel-tol {rel_tol}: expected a non-negative number");
         }
-        let cols =
+        let cmp =
             ulag::experiment::compare::compare(&self.a, &self.b, rel_tol).cli(Doing::Compare)?;
         println!(
             "{:<22} {:>9} {:>11} {:>13}",
             "column", "compared", "mismatches", "max rel diff"
         );
-        let mut bad = 0;
-        for c in &cols {
+        for c in &cmp.columns {
             println!(
                 "{:<22} {:>9} {:>11} {:>13.3e}",
                 c.column, c.compared, c.mismatches, c.max_rel_diff
             );
-            bad += c.mismatches;
         }
+        for (dir, only) in [(&self.a, &cmp.only_in_a), (&self.b, &cmp.only_in_b)] {
+            if !only.is_empty() {
+                println!(
+                    "only in {} (not compared): {}",
+                    dir.display(),
+                    only.join(", ")
+                );
+            }
+        }
+        let bad = cmp.mismatches();
         println!(
             "({} is measured and not compared)",
             ulag::experiment::compare::MEASURED
@@ -42,7 +50,11 @@ impl CompareCmd {
         if bad > 0 {
             bail!("{bad} values disagree past --rel-tol {rel_tol}");
         }
-        println!("the runs agree");
+        if cmp.only_in_a.is_empty() && cmp.only_in_b.is_empty() {
+            println!("the runs agree");
+        } else {
+            println!("the runs agree on every column both have");
+        }
         Ok(())
     }
 }

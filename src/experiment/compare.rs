@@ -1,5 +1,5 @@
 //! Per-column agreement of two runs' `episodes.csv` (e.g. the GPU and CPU backends on the
-//! same grid).
+//! same grid, or two ulag versions), over the columns both runs have.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -7,8 +7,8 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::experiment::key::{describe, EpisodeKey};
-use crate::experiment::run_dir::rows::{read_csv, CsvRow};
+use crate::experiment::key::{describe_cells, lag_us, shift_um};
+use crate::experiment::run_dir::rows::{read_cells, read_csv};
 use crate::experiment::run_dir::EPISODES_CSV;
 use crate::pipeline::EpisodeRecord;
 
@@ -49,80 +49,132 @@ impl ColumnAgreement {
 /// The measured column, excluded from comparisons.
 pub const MEASURED: &str = "retarget_compute_ms";
 
-fn fields(r: &EpisodeRecord) -> Vec<(String, String)> {
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(true)
-        .from_writer(Vec::new());
-    w.serialize(r).expect("row serialises");
-    let text = String::from_utf8(w.into_inner().expect("in memory")).expect("utf-8");
-    let mut lines = text.lines();
-    let h: Vec<String> = lines
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    let v: Vec<String> = lines
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    h.into_iter().zip(v).collect()
+/// The columns that identify an episode: rows of the two runs are matched on them.
+pub const KEY_COLUMNS: [&str; 4] = ["mode", "shift_cm", "lag_ms", "seed"];
+
+/// The agreement of two runs: each column both have (in the first run's order, the measured
+/// one left out), and the columns only one of them has (runs of different ulag versions).
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    pub columns: Vec<ColumnAgreement>,
+    pub only_in_a: Vec<String>,
+    pub only_in_b: Vec<String>,
 }
 
-/// The key of row `r` ([`Error::UnkeyedEpisode`] if its shift or lag is not a whole number of
-/// µm or µs).
-fn key(r: &CsvRow) -> Result<EpisodeKey> {
-    EpisodeKey::of_row(&r.record).ok_or_else(|| Error::UnkeyedEpisode {
-        at: r.at.clone(),
-        episode: describe(&r.record),
-    })
+impl Comparison {
+    /// Values of the shared columns that disagree.
+    pub fn mismatches(&self) -> usize {
+        self.columns.iter().map(|c| c.mismatches).sum()
+    }
 }
 
-/// Compare the episodes of two runs column by column. Episodes are matched by their
-/// [`EpisodeKey`] (mode, shift, lag, seed); both runs must hold the same episodes
+/// One run's `episodes.csv` as text: its header and each row by its episode's key (mode, shift
+/// in µm, lag in µs, seed), read from the [`KEY_COLUMNS`] whatever the other columns are (a
+/// run of this ulag's columns is also read and checked cell by cell).
+struct Cells {
+    header: Vec<String>,
+    rows: HashMap<(String, i64, i64, u32), csv::StringRecord>,
+}
+
+fn read_run(dir: &Path) -> Result<Cells> {
+    let path = dir.join(EPISODES_CSV);
+    let cells = read_cells(&path)?;
+    if cells.header.iter().eq(EpisodeRecord::COLUMNS) {
+        // A run of this ulag: every cell is checked as it is read for a report.
+        read_csv(&path)?;
+    }
+    let header: Vec<String> = cells.header.iter().map(str::to_string).collect();
+    let at = |c: &str| {
+        header.iter().position(|h| h == c).ok_or_else(|| {
+            Error::decode(
+                &path,
+                format!(
+                    "row 1: no `{c}` column; expected the columns {}",
+                    KEY_COLUMNS.join(", ")
+                ),
+            )
+        })
+    };
+    let ix = [at("mode")?, at("shift_cm")?, at("lag_ms")?, at("seed")?];
+    let mut rows = HashMap::new();
+    for r in cells.rows {
+        let line = r.position().map_or(0, |p| p.line());
+        let bad = || {
+            Error::decode(&path, format!("row {line}: no episode key (mode, a whole µm of shift, a whole µs of lag, a seed)"))
+        };
+        let num = |i: usize| r[i].parse::<f64>().ok();
+        let key = (
+            r[ix[0]].to_string(),
+            num(ix[1]).and_then(shift_um).ok_or_else(bad)?,
+            num(ix[2]).and_then(lag_us).ok_or_else(bad)?,
+            r[ix[3]].parse::<u32>().map_err(|_| bad())?,
+        );
+        if rows.insert(key, r).is_some() {
+            return Err(Error::decode(
+                &path,
+                format!("row {line}: an episode given twice"),
+            ));
+        }
+    }
+    Ok(Cells { header, rows })
+}
+
+/// Compare the episodes of two runs column by column, over the columns both runs have (a run
+/// of another ulag version may have others: [`Comparison`] names them). Episodes are matched
+/// by their key ([`KEY_COLUMNS`]); both runs must hold the same episodes
 /// ([`Error::EpisodeCountsDiffer`], [`Error::EpisodeMissing`]). Float columns agree within
 /// `rel_tol` relative difference, every other column exactly; `retarget_compute_ms` is
 /// skipped.
-pub fn compare(a: &Path, b: &Path, rel_tol: f64) -> Result<Vec<ColumnAgreement>> {
-    let ra = read_csv(&a.join(EPISODES_CSV))?.rows;
-    let rb = read_csv(&b.join(EPISODES_CSV))?.rows;
-    let mut mb: HashMap<EpisodeKey, &EpisodeRecord> = rb
-        .iter()
-        .map(|r| Ok((key(r)?, &r.record)))
-        .collect::<Result<_>>()?;
-    if ra.len() != rb.len() {
+pub fn compare(a: &Path, b: &Path, rel_tol: f64) -> Result<Comparison> {
+    let (ra, mut rb) = (read_run(a)?, read_run(b)?);
+    if ra.rows.len() != rb.rows.len() {
         return Err(Error::EpisodeCountsDiffer {
             a: a.to_path_buf(),
-            a_episodes: ra.len(),
+            a_episodes: ra.rows.len(),
             b: b.to_path_buf(),
-            b_episodes: rb.len(),
+            b_episodes: rb.rows.len(),
         });
     }
-    let mut cols: Vec<ColumnAgreement> = Vec::new();
-    for x in &ra {
-        let y = mb.remove(&key(x)?).ok_or_else(|| Error::EpisodeMissing {
-            episode: describe(&x.record),
+    let only = |x: &Cells, y: &Cells| -> Vec<String> {
+        x.header
+            .iter()
+            .filter(|h| !y.header.contains(h))
+            .cloned()
+            .collect()
+    };
+    let (only_in_a, only_in_b) = (only(&ra, &rb), only(&rb, &ra));
+    let shared: Vec<(usize, usize)> = ra
+        .header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| *h != MEASURED)
+        .filter_map(|(i, h)| rb.header.iter().position(|g| g == h).map(|j| (i, j)))
+        .collect();
+    let mut columns: Vec<ColumnAgreement> = shared
+        .iter()
+        .map(|&(i, _)| ColumnAgreement {
+            column: ra.header[i].clone(),
+            compared: 0,
+            mismatches: 0,
+            max_rel_diff: 0.0,
+        })
+        .collect();
+    let mut keys: Vec<_> = ra.rows.keys().collect();
+    keys.sort();
+    for k in keys {
+        let y = rb.rows.remove(k).ok_or_else(|| Error::EpisodeMissing {
+            episode: describe_cells(&k.0, k.1, k.2, k.3),
             a: a.to_path_buf(),
             b: b.to_path_buf(),
         })?;
-        for (k, ((name, va), (_, vb))) in fields(&x.record).into_iter().zip(fields(y)).enumerate() {
-            if name == MEASURED {
-                continue;
-            }
-            if cols.len() <= k {
-                cols.resize_with(k + 1, || ColumnAgreement {
-                    column: String::new(),
-                    compared: 0,
-                    mismatches: 0,
-                    max_rel_diff: 0.0,
-                });
-            }
-            cols[k].column = name;
-            cols[k].add(&va, &vb, rel_tol);
+        let x = &ra.rows[k];
+        for (c, &(i, j)) in columns.iter_mut().zip(&shared) {
+            c.add(&x[i], &y[j], rel_tol);
         }
     }
-    cols.retain(|c| !c.column.is_empty());
-    Ok(cols)
+    Ok(Comparison {
+        columns,
+        only_in_a,
+        only_in_b,
+    })
 }

@@ -70,7 +70,23 @@ pub fn describe_spec(s: &EpisodeSpec) -> String {
     identity(&s.mode, shift_cm_of(s.shift_m), s.lag_ms, s.seed)
 }
 
-fn identity(mode: &Mode, shift_cm: f64, lag_ms: f64, seed: u32) -> String {
+/// An episode keyed by text cells (a run of any ulag version: its mode as written, shift in µm,
+/// lag in µs, seed) as its key prints it.
+pub fn describe_cells(mode: &str, shift_um: i64, lag_us: i64, seed: u32) -> String {
+    identity(
+        mode,
+        shift_um as f64 / UM_PER_CM,
+        lag_us as f64 / US_PER_MS,
+        seed,
+    )
+}
+
+fn identity(
+    mode: &(impl std::fmt::Display + ?Sized),
+    shift_cm: f64,
+    lag_ms: f64,
+    seed: u32,
+) -> String {
     format!("mode={mode} shift_cm={shift_cm} lag_ms={lag_ms} seed={seed}")
 }
 

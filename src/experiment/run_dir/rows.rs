@@ -33,19 +33,9 @@ pub struct ReadRows {
 /// [`EpisodeRecord::COLUMNS`], an unknown mode or outcome or any other malformed row is an
 /// error naming the row.
 pub fn read_csv(path: &Path) -> Result<ReadRows> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let cut = !bytes.is_empty() && !bytes.ends_with(b"\n");
-    let end = if cut {
-        bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
-    } else {
-        bytes.len()
-    };
-    let mut rdr = csv::Reader::from_reader(&bytes[..end]);
-    let headers = rdr
-        .headers()
-        .map_err(|e| Error::decode(path, format!("row 1: {e}")))?
-        .clone();
-    if end > 0 && !headers.iter().eq(EpisodeRecord::COLUMNS) {
+    let cells = read_cells(path)?;
+    let headers = cells.header;
+    if cells.whole_lines && !headers.iter().eq(EpisodeRecord::COLUMNS) {
         return Err(Error::decode(
             path,
             format!(
@@ -55,8 +45,7 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
         ));
     }
     let mut rows = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| Error::decode(path, e.to_string()))?;
+    for rec in cells.rows {
         let line = rec.position().map_or(0, |p| p.line());
         let record: EpisodeRecord = rec
             .deserialize(Some(&headers))
@@ -68,8 +57,51 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
     }
     Ok(ReadRows {
         rows,
+        cut: cells.cut,
+        empty: cells.empty,
+    })
+}
+
+/// An `episodes.csv` as text: its header and its rows, of whatever columns (a run of another
+/// ulag version included), a last line cut short by an interrupted write dropped.
+#[derive(Debug)]
+pub struct CsvCells {
+    pub header: csv::StringRecord,
+    /// Each with its position (line) in the file.
+    pub rows: Vec<csv::StringRecord>,
+    /// The last line was cut short and dropped.
+    pub cut: bool,
+    /// The file is empty (0 bytes).
+    pub empty: bool,
+    /// The file holds at least one whole line (a header).
+    pub whole_lines: bool,
+}
+
+/// Read an `episodes.csv` as text cells ([`CsvCells`]); a row of another width than the
+/// header is an error naming it.
+pub fn read_cells(path: &Path) -> Result<CsvCells> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let cut = !bytes.is_empty() && !bytes.ends_with(b"\n");
+    let end = if cut {
+        bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
+    } else {
+        bytes.len()
+    };
+    let mut rdr = csv::Reader::from_reader(&bytes[..end]);
+    let header = rdr
+        .headers()
+        .map_err(|e| Error::decode(path, format!("row 1: {e}")))?
+        .clone();
+    let rows = rdr
+        .records()
+        .map(|r| r.map_err(|e| Error::decode(path, e.to_string())))
+        .collect::<Result<_>>()?;
+    Ok(CsvCells {
+        header,
+        rows,
         cut,
         empty: bytes.is_empty(),
+        whole_lines: end > 0,
     })
 }
 
