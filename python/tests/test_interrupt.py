@@ -23,6 +23,16 @@ SPEC = ulag.GridSpec(modes=["nearest", "py"], shifts_cm=[0, 4, 8], lags_ms=[0, 2
 TOTAL = 2 * 3 * 2 * 8
 
 
+@pytest.fixture(autouse=True)
+def python_handles_sigint():
+    """Python's own SIGINT handler, whatever this process inherited: a process started in the
+    background by a non-interactive shell (as CI may start the tests) has SIGINT ignored, and
+    Python then installs no handler, so that neither Ctrl-C nor `interrupt_main` reaches it."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
 class InterruptsOnCall(Nearest):
     """`nearest`, which on its `at`-th call sends the main thread a SIGINT (as Ctrl-C does)
     and notes when."""
@@ -110,8 +120,11 @@ def test_a_signal_handler_that_does_not_raise_lets_the_run_go_on(tmp_path):
 
 CHILD = textwrap.dedent(
     """
-    import sys, time
+    import signal, sys, time
     import ulag
+
+    # Python's own SIGINT handler even where this process inherited SIGINT ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from ulag.reference import Nearest
 
     class Slow(Nearest):
