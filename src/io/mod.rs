@@ -140,6 +140,19 @@ mod tests {
         assert!(!temporary_path(&p).exists());
     }
 
+    /// A rename that fails (a directory in the way) is an error naming the file and leaves no
+    /// temporary file; the directory in the way stays.
+    #[test]
+    fn a_failed_rename_leaves_no_temporary_file() {
+        let t = tempfile::tempdir().unwrap();
+        let blocked = t.path().join("calibration.md");
+        std::fs::create_dir_all(blocked.join("inside")).unwrap();
+        let e = write_atomic(&blocked, b"x").unwrap_err();
+        assert!(e.to_string().contains("calibration.md"), "{e}");
+        assert!(!temporary_path(&blocked).exists());
+        assert!(blocked.join("inside").is_dir());
+    }
+
     /// /dev/full fails every write with ENOSPC, as a full disk does: the error names the file
     /// and says why, and nothing is left behind.
     #[cfg(target_os = "linux")]

@@ -6,7 +6,6 @@ use std::path::Path;
 
 use serde::{Serialize, Serializer};
 
-use super::atomic::write_atomically;
 use super::primitives::{self, DescentOutcome, PUSH_TOL_M};
 use super::read::{read_table, Row};
 use super::tables::{DescentRow, Fingers, GraspRow, Grip, Split, StaleRow, SweepAxis, SweepRow};
@@ -308,13 +307,11 @@ fn sweep_cases(cfg: &Config, rows: Vec<SweepRow>) -> Vec<CaseComparison> {
 /// Write the compared `cases` to the CSV file at `path`, one row each, outcomes by name.
 /// The file is written whole or not at all (a temporary file beside it, then renamed).
 pub fn write_cases(path: &Path, cases: &[CaseComparison]) -> Result<()> {
-    write_atomically(path, |file| {
-        let mut w = csv::Writer::from_writer(file);
-        for c in cases {
-            w.serialize(c).map_err(|e| Error::encode(path, e))?;
-        }
-        w.flush().map_err(|e| Error::io(path, e))
-    })
+    let mut w = csv::Writer::from_writer(crate::io::AtomicFile::create(path)?);
+    for c in cases {
+        w.serialize(c).map_err(|e| crate::io::csv_error(path, e))?;
+    }
+    crate::io::commit_csv(path, w)
 }
 
 #[cfg(test)]

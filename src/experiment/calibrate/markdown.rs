@@ -6,7 +6,6 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::agreement::Report;
-use super::atomic::write_bytes_atomically;
 use super::oracle::EpisodeComparison;
 use crate::error::Result;
 
@@ -109,6 +108,6 @@ pub fn write_document(
     eps: &[EpisodeComparison],
 ) -> Result<PathBuf> {
     let path = dir.join(DOCUMENT);
-    write_bytes_atomically(&path, document_markdown(tables, report, eps).as_bytes())?;
+    crate::io::write_atomic(&path, document_markdown(tables, report, eps).as_bytes())?;
     Ok(path)
 }

@@ -3,8 +3,8 @@
 //! case.
 //!
 //! One file per concept, imported one way (read → nothing of these; tables → read, primitives;
-//! compare → read, tables, primitives, atomic; oracle → read, tables; agreement → compare,
-//! oracle; markdown → agreement, oracle, atomic; figures → compare, primitives, tables):
+//! compare → read, tables, primitives; oracle → read, tables; agreement → compare,
+//! oracle; markdown → agreement, oracle; figures → compare, primitives, tables):
 //!
 //! - `read` — reading one table, with the checks every table shares (there, a header, rows,
 //!   cells that hold what their columns must, each case once), refusals naming file and row;
@@ -15,14 +15,14 @@
 //! - `oracle` — family e, the Shift×Lag episodes under oracle perception, through the pipeline;
 //! - `agreement` — the agreement per family and split;
 //! - `markdown` — the agreement as Markdown, and the document `calibration.md`;
-//! - `atomic` — the calibration's own files written whole or not at all;
 //! - `figures` (with the `figures` feature) — the capture, descent and sweep figures.
+//!
+//! The calibration's own files are written whole or not at all (`io::write_atomic`).
 //!
 //! Each case is labelled `fit` or `held_out` by the harness (yaw 0° of families a and b are
 //! the fit cases).
 
 mod agreement;
-mod atomic;
 mod compare;
 #[cfg(feature = "figures")]
 mod figures;
