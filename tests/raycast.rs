@@ -268,10 +268,7 @@ fn regions_hold_every_cube_pixel_for_cameras_at_and_inside_the_near_plane() {
         let dir = (cube.center - pos).normalize() + unit(&mut rng) * 0.8;
         let cam = camera_at(pos, dir);
         let pod = CameraPod::new(&cam);
-        let depth_of = |p: &Vector3<f64>| {
-            (cam.world_from_camera.rot.transpose() * (p - cam.world_from_camera.pos)).z
-        };
-        straddling += corners.iter().any(|p| depth_of(p) < cam.near) as u32;
+        straddling += corners.iter().any(|p| cam.to_camera(p).z < cam.near) as u32;
         let full = render(&pod, &scene, cam.full());
         let roi = cam.roi_of(&corners, 1);
         for (i, l) in full.label.iter().enumerate() {

@@ -115,17 +115,14 @@ impl Camera {
         self.world_from_camera.rot * d
     }
 
-    /// Project a world point to (u, v, z-depth); `None` behind the near plane.
-    pub fn project(&self, p: &Vector3<f64>) -> Option<(f64, f64, f64)> {
-        let pc = self.world_from_camera.rot.transpose() * (p - self.world_from_camera.pos);
-        if pc.z <= self.near.max(1e-9) {
-            return None;
-        }
-        Some((
-            self.fx * pc.x / pc.z + self.cx,
-            self.fy * pc.y / pc.z + self.cy,
-            pc.z,
-        ))
+    /// A world point (m) in the camera frame (m).
+    pub fn to_camera(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.world_from_camera.rot.transpose() * (p - self.world_from_camera.pos)
+    }
+
+    /// The image point (u, v) (px) of camera-frame point `pc` (m, z > 0).
+    fn pixel_of(&self, pc: &Vector3<f64>) -> (f64, f64) {
+        (self.fx * pc.x / pc.z + self.cx, self.fy * pc.y / pc.z + self.cy)
     }
 
     /// The region of interest for a convex object with the given world-frame corners (m):
@@ -154,20 +151,15 @@ impl Camera {
     /// plane z = 0 a point projects to infinity along its (x, y): the rectangle then reaches
     /// the image border on that side.
     fn clipped_roi(&self, corners: &[Vector3<f64>], margin: u32, z_min: f64) -> Roi {
-        let to_camera = |p: &Vector3<f64>| {
-            self.world_from_camera.rot.transpose() * (p - self.world_from_camera.pos)
-        };
-        let cam: Vec<Vector3<f64>> = corners.iter().map(to_camera).collect();
+        let cam: Vec<Vector3<f64>> = corners.iter().map(|p| self.to_camera(p)).collect();
         let mut b = ImageBounds::EMPTY;
         for a in cam.iter().filter(|a| a.z > z_min) {
-            b.add(self.fx * a.x / a.z + self.cx, self.fy * a.y / a.z + self.cy);
+            b.add(self.pixel_of(a));
             for q in cam.iter().filter(|q| q.z <= z_min) {
                 let x = a + (q - a) * ((a.z - z_min) / (a.z - q.z));
                 if z_min > 0.0 {
-                    b.add(
-                        self.fx * x.x / z_min + self.cx,
-                        self.fy * x.y / z_min + self.cy,
-                    );
+                    // On the plane z = z_min exactly.
+                    b.add(self.pixel_of(&Vector3::new(x.x, x.y, z_min)));
                 } else if x.x == 0.0 && x.y == 0.0 {
                     return self.full();
                 } else {
@@ -209,7 +201,7 @@ impl ImageBounds {
     };
 
     /// Grow to hold image point (u, v) (px).
-    fn add(&mut self, u: f64, v: f64) {
+    fn add(&mut self, (u, v): (f64, f64)) {
         self.umin = self.umin.min(u);
         self.umax = self.umax.max(u);
         self.vmin = self.vmin.min(v);

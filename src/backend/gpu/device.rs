@@ -62,13 +62,8 @@ pub(super) fn compute_instance() -> Result<wgpu::Instance> {
 /// The env variable that restricts the wgpu backends tried (a comma-separated list).
 const BACKENDS: &str = "WGPU_BACKEND";
 
-/// The names `WGPU_BACKEND` may list, as wgpu parses them (case-insensitive, trimmed).
-const BACKEND_NAMES: [&str; 11] = [
-    "vulkan", "vk", "metal", "mtl", "dx12", "d3d12", "gl", "gles", "opengl", "webgpu", "noop",
-];
-
-/// Refuse a `WGPU_BACKEND` with an item that is no backend, or with none at all: wgpu would
-/// drop such items with a log line nobody sees and then find no adapter (or, for `auto`,
+/// Refuse a `WGPU_BACKEND` with an item that is no backend (as wgpu's own parser,
+/// `Backends::from_comma_list`, reads each item), or with none at all: wgpu would drop such items with a log line nobody sees and then find no adapter (or, for `auto`,
 /// quietly fall back to the CPU).
 fn check_backends_env() -> Result<()> {
     let value = match std::env::var(BACKENDS) {
@@ -83,7 +78,7 @@ fn check_backends_env() -> Result<()> {
         .collect();
     let unknown: Vec<&String> = items
         .iter()
-        .filter(|b| !BACKEND_NAMES.contains(&b.as_str()))
+        .filter(|b| wgpu::Backends::from_comma_list(b).is_empty())
         .collect();
     if items.is_empty() || !unknown.is_empty() {
         let what = if items.is_empty() {
@@ -92,9 +87,8 @@ fn check_backends_env() -> Result<()> {
             format!("{unknown:?} is no wgpu backend")
         };
         return Err(gpu_err(format!(
-            "{BACKENDS}={value:?}: {what}; expected a comma-separated list of {} \
-             (or leave {BACKENDS} unset to try every backend)",
-            BACKEND_NAMES.join(", ")
+            "{BACKENDS}={value:?}: {what}; expected a comma-separated list of wgpu backends \
+             (vulkan, metal, dx12, gl, …; or leave {BACKENDS} unset to try every backend)"
         )));
     }
     Ok(())
