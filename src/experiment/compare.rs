@@ -1,14 +1,14 @@
 //! Per-column agreement of two runs' `episodes.csv` (e.g. the GPU and CPU backends on the
 //! same grid, or two ulag versions), over the columns both runs have.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::experiment::key::{describe_cells, lag_us, shift_um};
-use crate::experiment::run_dir::rows::{read_cells, read_csv};
+use crate::experiment::key::EpisodeKey;
+use crate::experiment::run_dir::rows::{read_cells, records_of};
 use crate::experiment::run_dir::EPISODES_CSV;
 use crate::pipeline::EpisodeRecord;
 
@@ -68,20 +68,19 @@ impl Comparison {
     }
 }
 
-/// One run's `episodes.csv` as text: its header and each row by its episode's key (mode, shift
-/// in µm, lag in µs, seed), read from the [`KEY_COLUMNS`] whatever the other columns are (a
-/// run of this ulag's columns is also read and checked cell by cell).
+/// One run's `episodes.csv` as text: its header and its rows in file order, each with its
+/// episode's key read from the [`KEY_COLUMNS`] whatever the other columns are (a run of this
+/// ulag's columns is also checked cell by cell, as a report reads it).
 struct Cells {
     header: Vec<String>,
-    rows: HashMap<(String, i64, i64, u32), csv::StringRecord>,
+    rows: Vec<(EpisodeKey, csv::StringRecord)>,
 }
 
 fn read_run(dir: &Path) -> Result<Cells> {
     let path = dir.join(EPISODES_CSV);
     let cells = read_cells(&path)?;
     if cells.header.iter().eq(EpisodeRecord::COLUMNS) {
-        // A run of this ulag: every cell is checked as it is read for a report.
-        read_csv(&path)?;
+        records_of(&path, &cells)?;
     }
     let header: Vec<String> = cells.header.iter().map(str::to_string).collect();
     let at = |c: &str| {
@@ -96,25 +95,21 @@ fn read_run(dir: &Path) -> Result<Cells> {
         })
     };
     let ix = [at("mode")?, at("shift_cm")?, at("lag_ms")?, at("seed")?];
-    let mut rows = HashMap::new();
+    let mut seen = HashSet::new();
+    let mut rows = Vec::with_capacity(cells.rows.len());
     for r in cells.rows {
         let line = r.position().map_or(0, |p| p.line());
-        let bad = || {
-            Error::decode(&path, format!("row {line}: no episode key (mode, a whole µm of shift, a whole µs of lag, a seed)"))
-        };
-        let num = |i: usize| r[i].parse::<f64>().ok();
-        let key = (
-            r[ix[0]].to_string(),
-            num(ix[1]).and_then(shift_um).ok_or_else(bad)?,
-            num(ix[2]).and_then(lag_us).ok_or_else(bad)?,
-            r[ix[3]].parse::<u32>().map_err(|_| bad())?,
-        );
-        if rows.insert(key, r).is_some() {
+        let key = EpisodeKey::of_cells(&r[ix[0]], &r[ix[1]], &r[ix[2]], &r[ix[3]]);
+        let key = key.ok_or_else(|| {
+            Error::decode(&path, format!("row {line}: no episode key (a mode, a whole µm of shift, a whole µs of lag, a seed)"))
+        })?;
+        if !seen.insert(key.clone()) {
             return Err(Error::decode(
                 &path,
                 format!("row {line}: an episode given twice"),
             ));
         }
+        rows.push((key, r));
     }
     Ok(Cells { header, rows })
 }
@@ -126,7 +121,7 @@ fn read_run(dir: &Path) -> Result<Cells> {
 /// `rel_tol` relative difference, every other column exactly; `retarget_compute_ms` is
 /// skipped.
 pub fn compare(a: &Path, b: &Path, rel_tol: f64) -> Result<Comparison> {
-    let (ra, mut rb) = (read_run(a)?, read_run(b)?);
+    let (ra, rb) = (read_run(a)?, read_run(b)?);
     if ra.rows.len() != rb.rows.len() {
         return Err(Error::EpisodeCountsDiffer {
             a: a.to_path_buf(),
@@ -159,15 +154,14 @@ pub fn compare(a: &Path, b: &Path, rel_tol: f64) -> Result<Comparison> {
             max_rel_diff: 0.0,
         })
         .collect();
-    let mut keys: Vec<_> = ra.rows.keys().collect();
-    keys.sort();
-    for k in keys {
-        let y = rb.rows.remove(k).ok_or_else(|| Error::EpisodeMissing {
-            episode: describe_cells(&k.0, k.1, k.2, k.3),
+    let mut in_b: HashMap<&EpisodeKey, &csv::StringRecord> =
+        rb.rows.iter().map(|(k, r)| (k, r)).collect();
+    for (k, x) in &ra.rows {
+        let y = in_b.remove(k).ok_or_else(|| Error::EpisodeMissing {
+            episode: k.to_string(),
             a: a.to_path_buf(),
             b: b.to_path_buf(),
         })?;
-        let x = &ra.rows[k];
         for (c, &(i, j)) in columns.iter_mut().zip(&shared) {
             c.add(&x[i], &y[j], rel_tol);
         }

@@ -39,6 +39,18 @@ impl EpisodeKey {
         })
     }
 
+    /// The key of a row given as text cells (a run of any ulag version): its mode (a built-in
+    /// name or a custom one), shift (cm), lag (ms) and seed as written; `None` if one of them
+    /// is not that.
+    pub fn of_cells(mode: &str, shift_cm: &str, lag_ms: &str, seed: &str) -> Option<Self> {
+        Some(Self {
+            mode: mode.parse().ok().or_else(|| Mode::custom(mode).ok())?,
+            shift_um: shift_um(shift_cm.parse().ok()?)?,
+            lag_us: lag_us(lag_ms.parse().ok()?)?,
+            seed: seed.parse().ok()?,
+        })
+    }
+
     /// The key of a planned episode: that of the row it writes ([`EpisodeKey::of_row`]).
     pub fn of_spec(s: &EpisodeSpec) -> Option<Self> {
         Some(Self {
@@ -68,17 +80,6 @@ pub fn describe(r: &EpisodeRecord) -> String {
 /// A planned episode as text, as its key prints it: [`describe`] of the row it writes.
 pub fn describe_spec(s: &EpisodeSpec) -> String {
     identity(&s.mode, shift_cm_of(s.shift_m), s.lag_ms, s.seed)
-}
-
-/// An episode keyed by text cells (a run of any ulag version: its mode as written, shift in µm,
-/// lag in µs, seed) as its key prints it.
-pub fn describe_cells(mode: &str, shift_um: i64, lag_us: i64, seed: u32) -> String {
-    identity(
-        mode,
-        shift_um as f64 / UM_PER_CM,
-        lag_us as f64 / US_PER_MS,
-        seed,
-    )
 }
 
 fn identity(

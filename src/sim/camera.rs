@@ -122,7 +122,10 @@ impl Camera {
 
     /// The image point (u, v) (px) of camera-frame point `pc` (m, z > 0).
     fn pixel_of(&self, pc: &Vector3<f64>) -> (f64, f64) {
-        (self.fx * pc.x / pc.z + self.cx, self.fy * pc.y / pc.z + self.cy)
+        (
+            self.fx * pc.x / pc.z + self.cx,
+            self.fy * pc.y / pc.z + self.cy,
+        )
     }
 
     /// The region of interest for a convex object with the given world-frame corners (m):

@@ -34,7 +34,17 @@ pub struct ReadRows {
 /// error naming the row.
 pub fn read_csv(path: &Path) -> Result<ReadRows> {
     let cells = read_cells(path)?;
-    let headers = cells.header;
+    Ok(ReadRows {
+        rows: records_of(path, &cells)?,
+        cut: cells.cut,
+        empty: cells.empty,
+    })
+}
+
+/// The rows of the cells of `path` read by [`read_cells`], as [`read_csv`] reads them (the
+/// same header and row checks).
+pub fn records_of(path: &Path, cells: &CsvCells) -> Result<Vec<CsvRow>> {
+    let headers = &cells.header;
     if cells.whole_lines && !headers.iter().eq(EpisodeRecord::COLUMNS) {
         return Err(Error::decode(
             path,
@@ -45,21 +55,17 @@ pub fn read_csv(path: &Path) -> Result<ReadRows> {
         ));
     }
     let mut rows = Vec::new();
-    for rec in cells.rows {
+    for rec in &cells.rows {
         let line = rec.position().map_or(0, |p| p.line());
         let record: EpisodeRecord = rec
-            .deserialize(Some(&headers))
-            .map_err(|e| Error::decode(path, format!("row {line}: {}", deser_message(&e, &rec))))?;
+            .deserialize(Some(headers))
+            .map_err(|e| Error::decode(path, format!("row {line}: {}", deser_message(&e, rec))))?;
         rows.push(CsvRow {
             at: format!("{} row {line}", path.display()),
             record,
         });
     }
-    Ok(ReadRows {
-        rows,
-        cut: cells.cut,
-        empty: cells.empty,
-    })
+    Ok(rows)
 }
 
 /// An `episodes.csv` as text: its header and its rows, of whatever columns (a run of another
