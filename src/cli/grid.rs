@@ -183,9 +183,6 @@ impl GridCmd {
             None => self.grid.plan()?,
         };
         let doing = self.resume.as_deref().map_or(Doing::Grid, Doing::Resume);
-        if !self.force {
-            outputs::check_outputs_are_ulags(&plan.out).cli(doing)?;
-        }
         let model = Model::new(plan.cfg)?;
         plan.spec.check_cells(&model).cli(doing)?;
         let pool = thread_pool(self.threads)?;
