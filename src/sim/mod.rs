@@ -1,7 +1,6 @@
 //! The simulated world: the Franka Panda's kinematics, the scene (table, cube, gripper, arm
 //! links), the quasi-static contact model, the pinhole depth camera, its raycaster and sensor
-//! model, the camera stream's frame times, and the counter-keyed random numbers and
-//! reproducible maths they share with WGSL.
+//! model, and the counter-keyed random numbers and reproducible maths they share with WGSL.
 
 pub mod camera;
 pub mod contact;
@@ -11,4 +10,3 @@ pub mod rng;
 pub mod robot;
 pub mod scene;
 pub mod sensor;
-pub mod stream;
