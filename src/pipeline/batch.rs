@@ -119,9 +119,15 @@ impl BatchState {
 }
 
 impl BatchState {
-    /// Every environment's [`EnvRow`], in parallel (row `i` is environment `i`).
-    pub fn rows(&mut self) -> impl IndexedParallelIterator<Item = EnvRow<'_>> {
-        rows_of(
+    /// Every environment's [`EnvRow`], in parallel (row `i` is environment `i`), and the
+    /// traces beside them: the disjoint borrows both views are made of.
+    fn rows_and_trace_vecs(
+        &mut self,
+    ) -> (
+        impl IndexedParallelIterator<Item = EnvRow<'_>>,
+        &mut [Vec<TraceRow>],
+    ) {
+        let rows = rows_of(
             &self.spec,
             &self.shift_dir,
             &mut self.task,
@@ -130,25 +136,21 @@ impl BatchState {
             &mut self.events,
             &mut self.outcome,
             &mut self.contact_flag,
-        )
+        );
+        (rows, &mut self.trace)
+    }
+
+    /// Every environment's [`EnvRow`], in parallel (row `i` is environment `i`).
+    pub fn rows(&mut self) -> impl IndexedParallelIterator<Item = EnvRow<'_>> {
+        self.rows_and_trace_vecs().0
     }
 
     /// [`BatchState::rows`] with each environment's trace beside its row (for the log stage).
     pub fn rows_and_traces(
         &mut self,
     ) -> impl IndexedParallelIterator<Item = (EnvRow<'_>, &mut Vec<TraceRow>)> {
-        let traces = self.trace.par_iter_mut();
-        rows_of(
-            &self.spec,
-            &self.shift_dir,
-            &mut self.task,
-            &mut self.robot,
-            &mut self.cube,
-            &mut self.events,
-            &mut self.outcome,
-            &mut self.contact_flag,
-        )
-        .zip(traces)
+        let (rows, traces) = self.rows_and_trace_vecs();
+        rows.zip(traces.par_iter_mut())
     }
 
     /// The PF update request of environment `i` for a proxy measurement taken this tick, if
