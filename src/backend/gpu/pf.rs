@@ -305,6 +305,10 @@ mod tests {
             &m,
             "PfJob",
             PfJob {
+                offset,
+                seed,
+                episode,
+                tick,
                 z,
                 dt,
                 sigma,
@@ -315,8 +319,14 @@ mod tests {
             &m,
             "PfParams",
             PfParamsPod {
+                base,
+                q,
                 gate_sigma,
+                collapse_frac,
+                resample_frac,
                 n,
+                stream,
+                axes,
                 zero
             }
         );

@@ -226,17 +226,36 @@ mod tests {
                 half
             }
         );
-        layout_agrees!(&m, "Scene", Scene { count });
+        layout_agrees!(&m, "Scene", Scene { prims, count });
         layout_agrees!(
             &m,
             "Camera",
             CameraPod {
+                axis_x,
+                axis_y,
+                axis_z,
                 pos,
                 fx,
+                fy,
+                cx,
+                cy,
                 width,
+                height,
+                near,
                 far
             }
         );
-        layout_agrees!(&m, "Job", RayJobPod { offset });
+        layout_agrees!(
+            &m,
+            "Job",
+            RayJobPod {
+                r0,
+                c0,
+                w,
+                h,
+                scene,
+                offset
+            }
+        );
     }
 }

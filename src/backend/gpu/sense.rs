@@ -268,7 +268,32 @@ mod tests {
     #[test]
     fn host_and_wgsl_struct_layouts_agree() {
         let m = module("sense.wgsl", SOURCE);
-        layout_agrees!(&m, "SenseJob", SenseJobPod { tick });
-        layout_agrees!(&m, "SenseParams", SenseParamsPod { zero });
+        layout_agrees!(
+            &m,
+            "SenseJob",
+            SenseJobPod {
+                r0,
+                c0,
+                w,
+                h,
+                offset,
+                seed,
+                episode,
+                tick
+            }
+        );
+        layout_agrees!(
+            &m,
+            "SenseParams",
+            SenseParamsPod {
+                base,
+                quad,
+                p_invalid,
+                p_drop,
+                p_spurious,
+                p_dropout,
+                zero
+            }
+        );
     }
 }

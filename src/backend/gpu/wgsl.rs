@@ -30,14 +30,12 @@ pub(super) fn const_u32(m: &naga::Module, name: &str) -> u32 {
     }
 }
 
-/// (size, [(member, offset)]) of the WGSL struct `name` of `m`, from naga's layouter (bytes).
+/// (size, [(member, offset)]) of the WGSL struct `name` of `m`, as naga's front end laid it
+/// out (bytes).
 fn struct_layout(m: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
-    let mut layouter = naga::proc::Layouter::default();
-    layouter.update(m.to_ctx()).unwrap();
-    for (h, t) in m.types.iter() {
+    for (_, t) in m.types.iter() {
         if t.name.as_deref() == Some(name) {
             if let naga::TypeInner::Struct { members, span } = &t.inner {
-                let _ = &layouter[h];
                 return (
                     *span,
                     members
@@ -51,11 +49,26 @@ fn struct_layout(m: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
     panic!("struct {name} not found");
 }
 
-/// Assert that the WGSL struct `name` of `m` is `size` bytes long and that each named member
-/// sits at the given offset (bytes): the host mirror's `size_of` and `offset_of!`.
+/// Assert that the WGSL struct `name` of `m` is `size` bytes long and that its members are
+/// exactly the named ones (padding, named `_…` or `pad…`, aside), each at the given offset (bytes): the
+/// host mirror's `size_of` and `offset_of!`. A member left out of `members` fails, so a
+/// reordering of any two fields is caught.
 pub(super) fn assert_layout(m: &naga::Module, name: &str, size: usize, members: &[(&str, usize)]) {
     let (span, offsets) = struct_layout(m, name);
     assert_eq!(span as usize, size, "{name}: size");
+    let wgsl: Vec<&str> = offsets
+        .iter()
+        .map(|o| o.0.as_str())
+        .filter(|n| !n.starts_with('_') && !n.starts_with("pad"))
+        .collect();
+    let mut given: Vec<&str> = members.iter().map(|m| m.0).collect();
+    let mut all = wgsl.clone();
+    given.sort_unstable();
+    all.sort_unstable();
+    assert_eq!(
+        given, all,
+        "{name}: the members checked must be every member of {wgsl:?}"
+    );
     for (member, offset) in members {
         let found = offsets
             .iter()

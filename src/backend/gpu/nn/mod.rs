@@ -251,6 +251,11 @@ mod tests {
             &m,
             "NnJob",
             NnJobPod {
+                query_offset,
+                query_len,
+                ref_offset,
+                ref_len,
+                out_offset,
                 max_d2,
                 zero,
                 node_offset
