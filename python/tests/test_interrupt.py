@@ -35,7 +35,8 @@ def python_handles_sigint():
 
 class InterruptsOnCall(Nearest):
     """`nearest`, which on its `at`-th call sends the main thread a SIGINT (as Ctrl-C does)
-    and notes when."""
+    and notes when; its later calls each take 20 ms, so that the run cannot end before the
+    signal is seen (the main thread looks every 50 ms) however fast the machine is."""
 
     def __init__(self, at):
         self.at, self.calls, self.sent = at, 0, None
@@ -45,6 +46,8 @@ class InterruptsOnCall(Nearest):
         if self.calls == self.at:
             self.sent = time.monotonic()
             _thread.interrupt_main()
+        elif self.sent is not None:
+            time.sleep(0.02)
         return super().retarget(batch)
 
 
