@@ -89,6 +89,19 @@ pub enum Error {
         message: String,
     },
 
+    /// A camera-stream latency spec is malformed or out of range.
+    #[error("latency `{spec}`: expected {expected}")]
+    LatencySpec { spec: String, expected: String },
+
+    /// An empirical latency file (a column of latencies in ms) cannot be used; `row` is
+    /// 1-based, 0 for the file as a whole.
+    #[error("latency file {path}{}: {message}", if *row > 0 { format!(", row {row}") } else { String::new() })]
+    LatencyFile {
+        path: PathBuf,
+        row: usize,
+        message: String,
+    },
+
     /// A table that a comparison reads is not there; `written_by` says what writes it.
     #[error("{path}: no such table; {written_by}")]
     MissingTable { path: PathBuf, written_by: String },

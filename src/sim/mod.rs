@@ -1,6 +1,7 @@
 //! The simulated world: the Franka Panda's kinematics, the scene (table, cube, gripper, arm
 //! links), the quasi-static contact model, the pinhole depth camera, its raycaster and sensor
-//! model, and the counter-keyed random numbers and reproducible maths they share with WGSL.
+//! model, the camera stream's frame times, and the counter-keyed random numbers and
+//! reproducible maths they share with WGSL.
 
 pub mod camera;
 pub mod contact;
@@ -10,3 +11,4 @@ pub mod rng;
 pub mod robot;
 pub mod scene;
 pub mod sensor;
+pub mod stream;

@@ -31,6 +31,14 @@ pub enum Stream {
     PfReseed = 9,
     /// Particle-filter initialisation at the plan capture.
     PfInit = 10,
+    /// The camera stream's phase: the first frame's capture time (keyed by frame 0).
+    FramePhase = 11,
+    /// A stream frame's latency (keyed by the frame index).
+    FrameLatency = 12,
+    /// Whether a stream frame keeps the previous frame's latency.
+    FrameHold = 13,
+    /// Whether a stream frame never arrives.
+    FrameDrop = 14,
 }
 
 /// One step of the pcg4d hash: four 32-bit lanes in, four out.
