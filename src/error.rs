@@ -93,6 +93,15 @@ pub enum Error {
     #[error("latency `{spec}`: expected {expected}")]
     LatencySpec { spec: String, expected: String },
 
+    /// An update policy other than `once` or `every-frame`.
+    #[error("update policy `{0}` is unknown: expected once or every-frame")]
+    UpdatePolicy(String),
+
+    /// A stream key set for an on-demand camera (`stream.period_ms = 0`), which has no frame
+    /// stream for it to act on.
+    #[error("`{key}` = {value} needs a camera stream: set stream.period_ms (ms) above 0, or leave {key} at its default")]
+    StreamOnly { key: &'static str, value: String },
+
     /// An empirical latency file (a column of latencies in ms) cannot be used; `row` is
     /// 1-based, 0 for the file as a whole.
     #[error("latency file {path}{}: {message}", if *row > 0 { format!(", row {row}") } else { String::new() })]

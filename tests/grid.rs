@@ -448,8 +448,8 @@ fn compare_takes_the_columns_both_runs_have_and_names_the_others() {
     with_other_columns(
         &b.join("episodes.csv"),
         "shift_dir_rad",
-        "latency",
-        "fixed:66",
+        "exposure_ms",
+        "8",
     );
     let o = ok(&["compare", arg(&a), arg(&b)]);
     let out = String::from_utf8_lossy(&o.stdout);
@@ -465,12 +465,12 @@ fn compare_takes_the_columns_both_runs_have_and_names_the_others() {
         "{out}"
     );
     assert!(
-        out.contains(&format!("only in {} (not compared): latency", b.display())),
+        out.contains(&format!("only in {} (not compared): exposure_ms", b.display())),
         "{out}"
     );
     assert!(
         !out.lines()
-            .any(|l| l.starts_with("latency") || l.starts_with("shift_dir_rad")),
+            .any(|l| l.starts_with("exposure_ms") || l.starts_with("shift_dir_rad")),
         "{out}"
     );
     // A shared column that differs still fails.

@@ -16,6 +16,7 @@
 use std::f64::consts::FRAC_PI_4;
 
 use crate::sim::robot::JOINT_LIMITS;
+use crate::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
 use declare::{each, plus_minus, section, sections};
 
 mod declare;
@@ -40,6 +41,7 @@ sections! {
         icp: IcpConfig,
         uar: UarConfig,
         pf: PfConfig,
+        stream: StreamConfig,
     }
 }
 
@@ -331,6 +333,40 @@ section! {
         place_tolerance_m: f64 = 0.02, [1e-4 ..= 1.0] "metres";
         /// Ticks the initial plan may wait for a valid first capture (dropouts, occlusion).
         initial_capture_ticks: u32 = 20, [1 ..= 10_000] "ticks";
+    }
+}
+
+section! {
+    /// The camera's frames: on demand (the paper's protocol, `period_ms = 0`) or a stream whose
+    /// frames arrive after drawn latencies. Grid axes (`--period-ms`, `--latencies`, …)
+    /// override these keys. Checked together by [`crate::sim::stream::StreamParams::check`].
+    pub struct StreamConfig {
+        /// Frame period P (ms): 0 = on demand (a capture of age zero after the hold L); else
+        /// at least one control tick (10 ms at 100 Hz), at most 1000 ms. A 30 Hz camera: 33.3.
+        period_ms: f64 = 0.0, [0.0 ..= 1000.0] "ms";
+        /// How each frame's latency is drawn (ms): `fixed:MS`, `uniform:MIN:MAX`,
+        /// `normal:MEAN:SD` (clamped at 0), `lognormal:MEDIAN:SIGMA` (SIGMA the standard
+        /// deviation of the log) or `empirical:FILE.csv` (a column of latencies in ms).
+        latency: LatencySpec = LatencySpec::Fixed { ms: 0.0 };
+        /// Probability that a frame never arrives, in [0, 1).
+        drop_prob: f64 = 0.0;
+        /// Probability that a frame keeps the previous frame's latency, in [0, 1).
+        hold_prob: f64 = 0.0;
+        /// When the retargeter runs: `once` (the paper) or `every-frame`.
+        updates: UpdatePolicy = UpdatePolicy::Once;
+    }
+}
+
+impl StreamConfig {
+    /// The camera these keys describe.
+    pub fn params(&self) -> StreamParams {
+        StreamParams {
+            period_ms: self.period_ms,
+            latency: self.latency.clone(),
+            drop_prob: self.drop_prob,
+            hold_prob: self.hold_prob,
+            updates: self.updates,
+        }
     }
 }
 

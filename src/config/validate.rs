@@ -29,7 +29,7 @@ impl Config {
         for pass in [Pass::Fixed, Pass::Given, Pass::Rules] {
             self.check_keys(pass)?;
         }
-        Ok(())
+        self.stream.params().check(1000.0 * self.dt())
     }
 }
 

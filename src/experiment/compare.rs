@@ -49,8 +49,8 @@ impl ColumnAgreement {
 /// The measured column, excluded from comparisons.
 pub const MEASURED: &str = "retarget_compute_ms";
 
-/// The columns that identify an episode: rows of the two runs are matched on them.
-pub const KEY_COLUMNS: [&str; 4] = ["mode", "shift_cm", "lag_ms", "seed"];
+pub use crate::experiment::key::KEY_COLUMNS;
+use crate::experiment::key::REQUIRED_KEY_COLUMNS;
 
 /// The agreement of two runs: each column both have (in the first run's order, the measured
 /// one left out), and the columns only one of them has (runs of different ulag versions).
@@ -83,25 +83,24 @@ fn read_run(dir: &Path) -> Result<Cells> {
         records_of(&path, &cells)?;
     }
     let header: Vec<String> = cells.header.iter().map(str::to_string).collect();
-    let at = |c: &str| {
-        header.iter().position(|h| h == c).ok_or_else(|| {
-            Error::decode(
-                &path,
-                format!(
-                    "row 1: no `{c}` column; expected the columns {}",
-                    KEY_COLUMNS.join(", ")
-                ),
-            )
-        })
-    };
-    let ix = [at("mode")?, at("shift_cm")?, at("lag_ms")?, at("seed")?];
+    let ix = KEY_COLUMNS.map(|c| header.iter().position(|h| h == c));
+    if let Some(c) = (0..REQUIRED_KEY_COLUMNS).find(|&c| ix[c].is_none()) {
+        return Err(Error::decode(
+            &path,
+            format!(
+                "row 1: no `{}` column; expected the columns {}",
+                KEY_COLUMNS[c],
+                KEY_COLUMNS[..REQUIRED_KEY_COLUMNS].join(", ")
+            ),
+        ));
+    }
     let mut seen = HashSet::new();
     let mut rows = Vec::with_capacity(cells.rows.len());
     for r in cells.rows {
         let line = r.position().map_or(0, |p| p.line());
-        let key = EpisodeKey::of_cells(&r[ix[0]], &r[ix[1]], &r[ix[2]], &r[ix[3]]);
+        let key = EpisodeKey::of_cells(&ix.map(|i| i.and_then(|i| r.get(i))));
         let key = key.ok_or_else(|| {
-            Error::decode(&path, format!("row {line}: no episode key (a mode, a whole µm of shift, a whole µs of lag, a seed)"))
+            Error::decode(&path, format!("row {line}: no episode key (a mode, a whole µm of shift, a whole µs of lag, a seed, and the camera's period in whole µs, policy and probabilities where given)"))
         })?;
         if !seen.insert(key.clone()) {
             return Err(Error::decode(

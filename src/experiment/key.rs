@@ -1,10 +1,12 @@
 //! The identity of an episode within a run: its mode, its shift and lag as whole numbers of
-//! micrometres and microseconds, and its seed. Planned episodes and the rows read back from
+//! micrometres and microseconds, its camera (frame period in whole microseconds, latency
+//! spec, update policy, drop and hold probabilities) and its seed. Planned episodes and the rows read back from
 //! `episodes.csv` are matched by it (resume, merge, report, compare).
 
 use crate::pipeline::output::shift_cm_of;
 use crate::pipeline::{EpisodeRecord, EpisodeSpec};
 use crate::retarget::Mode;
+use crate::sim::stream::{StreamParams, UpdatePolicy};
 
 /// Micrometres per centimetre: shifts are keyed in µm.
 const UM_PER_CM: f64 = 1e4;
@@ -21,9 +23,104 @@ pub struct EpisodeKey {
     pub shift_um: i64,
     /// Lag L (µs).
     pub lag_us: i64,
+    /// The camera's axes.
+    pub camera: CameraKey,
     /// Seed index k.
     pub seed: u32,
 }
+
+/// The camera axes of an episode's key: all zero and empty on demand.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Default)]
+pub struct CameraKey {
+    /// Frame period P (µs; 0 = on demand).
+    pub period_us: i64,
+    /// The latency spec's canonical spelling (empty on demand).
+    pub latency: String,
+    pub updates: UpdatePolicy,
+    /// The drop and hold probabilities, as the bits of their `f64`.
+    pub drop_bits: u64,
+    pub hold_bits: u64,
+}
+
+impl CameraKey {
+    /// The key of a row's camera columns, `None` if its period is not a whole number of µs.
+    fn of_row(r: &EpisodeRecord) -> Option<Self> {
+        Some(Self {
+            period_us: lag_us(r.period_ms)?,
+            latency: r.latency.clone().unwrap_or_default(),
+            updates: r.updates,
+            drop_bits: (r.drop_prob + 0.0).to_bits(),
+            hold_bits: (r.hold_prob + 0.0).to_bits(),
+        })
+    }
+
+    /// The key of a planned episode's camera: that of the row it writes.
+    fn of_spec(s: &StreamParams) -> Option<Self> {
+        Some(Self {
+            period_us: lag_us(s.period_ms)?,
+            latency: s.latency_cell().unwrap_or_default(),
+            updates: s.updates,
+            drop_bits: (s.drop_prob + 0.0).to_bits(),
+            hold_bits: (s.hold_prob + 0.0).to_bits(),
+        })
+    }
+
+    /// The key of text cells, each `None` where the run has no such column (a run written
+    /// before the camera axes: on demand).
+    fn of_cells(cells: [Option<&str>; 5]) -> Option<Self> {
+        let [period, latency, updates, drop, hold] = cells;
+        let number = |c: Option<&str>| -> Option<f64> {
+            match c.map(str::trim) {
+                None | Some("") => Some(0.0),
+                Some(t) => t.parse().ok(),
+            }
+        };
+        Some(Self {
+            period_us: lag_us(number(period)?)?,
+            latency: latency.unwrap_or("").to_string(),
+            updates: match updates.map(str::trim) {
+                None | Some("") => UpdatePolicy::Once,
+                Some(t) => t.parse().ok()?,
+            },
+            drop_bits: (number(drop)? + 0.0).to_bits(),
+            hold_bits: (number(hold)? + 0.0).to_bits(),
+        })
+    }
+
+    /// ` period_ms=33.3 latency=fixed:66 updates=once drop_prob=0 hold_prob=0`, or nothing on
+    /// demand.
+    fn suffix(&self) -> String {
+        if self.period_us == 0 && *self == Self::default() {
+            return String::new();
+        }
+        format!(
+            " period_ms={} latency={} updates={} drop_prob={} hold_prob={}",
+            self.period_us as f64 / US_PER_MS,
+            self.latency,
+            self.updates,
+            f64::from_bits(self.drop_bits),
+            f64::from_bits(self.hold_bits)
+        )
+    }
+}
+
+/// The columns of `episodes.csv` that hold an episode's key, in the order
+/// [`EpisodeKey::of_cells`] reads them; a run without the camera columns (written before
+/// them) is on demand.
+pub const KEY_COLUMNS: [&str; 9] = [
+    "mode",
+    "shift_cm",
+    "lag_ms",
+    "seed",
+    "period_ms",
+    "latency",
+    "updates",
+    "drop_prob",
+    "hold_prob",
+];
+
+/// How many of [`KEY_COLUMNS`] every run has (the others came with the camera axes).
+pub const REQUIRED_KEY_COLUMNS: usize = 4;
 
 impl EpisodeKey {
     /// The key of a row read from an `episodes.csv`; `None` if its shift or lag is not a whole
@@ -35,18 +132,23 @@ impl EpisodeKey {
             mode: r.mode.clone(),
             shift_um: shift_um(r.shift_cm)?,
             lag_us: lag_us(r.lag_ms)?,
+            camera: CameraKey::of_row(r)?,
             seed: r.seed,
         })
     }
 
-    /// The key of a row given as text cells (a run of any ulag version): its mode (a built-in
-    /// name or a custom one), shift (cm), lag (ms) and seed as written; `None` if one of them
-    /// is not that.
-    pub fn of_cells(mode: &str, shift_cm: &str, lag_ms: &str, seed: &str) -> Option<Self> {
+    /// The key of a row given as text cells (a run of any ulag version), in the order of
+    /// [`KEY_COLUMNS`]: its mode (a built-in name or a custom one), shift (cm), lag (ms) and
+    /// seed as written, then its camera cells (`None` where the run has no such column: on
+    /// demand); `None` if one of them is not that.
+    pub fn of_cells(cells: &[Option<&str>; 9]) -> Option<Self> {
+        let [mode, shift_cm, lag_ms, seed, period, latency, updates, drop, hold] = *cells;
+        let (mode, shift_cm, lag_ms, seed) = (mode?, shift_cm?, lag_ms?, seed?);
         Some(Self {
             mode: mode.parse().ok().or_else(|| Mode::custom(mode).ok())?,
             shift_um: shift_um(shift_cm.parse().ok()?)?,
             lag_us: lag_us(lag_ms.parse().ok()?)?,
+            camera: CameraKey::of_cells([period, latency, updates, drop, hold])?,
             seed: seed.parse().ok()?,
         })
     }
@@ -57,6 +159,7 @@ impl EpisodeKey {
             mode: s.mode.clone(),
             shift_um: planned_shift_um(s)?,
             lag_us: lag_us(s.lag_ms)?,
+            camera: CameraKey::of_spec(&s.stream)?,
             seed: s.seed,
         })
     }
@@ -67,19 +170,28 @@ impl std::fmt::Display for EpisodeKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let shift_cm = self.shift_um as f64 / UM_PER_CM;
         let lag_ms = self.lag_us as f64 / US_PER_MS;
-        f.write_str(&identity(&self.mode, shift_cm, lag_ms, self.seed))
+        let id = identity(&self.mode, shift_cm, lag_ms, self.seed);
+        write!(f, "{id}{}", self.camera.suffix())
     }
 }
 
 /// A row's episode as text, as its key prints it (for any row, keyed or not):
-/// `mode=icp shift_cm=2 lag_ms=100 seed=3`.
+/// `mode=icp shift_cm=2 lag_ms=100 seed=3`, and the camera axes of a stream.
 pub fn describe(r: &EpisodeRecord) -> String {
-    identity(&r.mode, r.shift_cm, r.lag_ms, r.seed)
+    let id = identity(&r.mode, r.shift_cm, r.lag_ms, r.seed);
+    match CameraKey::of_row(r) {
+        Some(c) => format!("{id}{}", c.suffix()),
+        None => format!("{id} period_ms={}", r.period_ms),
+    }
 }
 
 /// A planned episode as text, as its key prints it: [`describe`] of the row it writes.
 pub fn describe_spec(s: &EpisodeSpec) -> String {
-    identity(&s.mode, shift_cm_of(s.shift_m), s.lag_ms, s.seed)
+    let id = identity(&s.mode, shift_cm_of(s.shift_m), s.lag_ms, s.seed);
+    match CameraKey::of_spec(&s.stream) {
+        Some(c) => format!("{id}{}", c.suffix()),
+        None => format!("{id} period_ms={}", s.stream.period_ms),
+    }
 }
 
 fn identity(

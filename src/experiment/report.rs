@@ -677,6 +677,11 @@ pub(crate) mod tests {
             mode,
             shift_cm,
             lag_ms,
+            latency: None,
+            period_ms: 0.0,
+            updates: Default::default(),
+            drop_prob: 0.0,
+            hold_prob: 0.0,
             seed,
             success: ok,
             outcome: if ok { Outcome::Success } else { Outcome::Miss },
@@ -700,6 +705,12 @@ pub(crate) mod tests {
             cube_x0_m: 0.01,
             cube_y0_m: -0.02,
             shift_dir_rad: 1.0,
+            frames_delivered: None,
+            frames_dropped: None,
+            frame_latency_ms_mean: None,
+            frame_latency_ms_max: None,
+            frame_age_ms_mean: None,
+            updates_applied: 0,
         }
     }
 

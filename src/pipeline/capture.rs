@@ -72,6 +72,8 @@ fn capture_chunk(
         cloud.shrink_to_fit();
         let obs = Observation {
             tick: st.tick,
+            capture_s: st.tick as f64 * cfg.dt(),
+            arrival_s: st.tick as f64 * cfg.dt(),
             cloud,
             proxy,
             dropped: s.dropped,

@@ -12,6 +12,7 @@ use crate::sim::raycast::CameraPod;
 use crate::sim::rng::{CounterRng, Stream};
 use crate::sim::robot::{self as kinematics, IkParams};
 use crate::sim::scene::CubePose;
+use crate::sim::stream::StreamParams;
 
 /// Read-only data shared by every environment.
 #[derive(Debug, Clone)]
@@ -129,6 +130,14 @@ impl Model {
                 "a non-negative lag in ms",
             ));
         }
+        spec.stream.check(1000.0 * self.cfg.dt())?;
+        if spec.stream.is_stream() && spec.lag_ms != 0.0 {
+            return Err(Error::range(
+                "lag",
+                format!("{} ms", spec.lag_ms),
+                "0 with a camera stream (stream.period_ms > 0): the stream's frame latencies replace the paper's hold",
+            ));
+        }
         if self.lag_ticks(spec.lag_ms) >= self.cfg.episode.max_ticks / 2 {
             return Err(Error::range(
                 "lag",
@@ -170,6 +179,8 @@ pub struct EpisodeSpec {
     pub seed: u32,
     /// Shift direction (rad, world frame, from +x towards +y); `None` draws it.
     pub direction_rad: Option<f64>,
+    /// The camera: on demand (the paper's, [`StreamParams::default`]) or a stream.
+    pub stream: StreamParams,
 }
 
 impl EpisodeSpec {
@@ -183,7 +194,14 @@ impl EpisodeSpec {
             seed_base,
             seed,
             direction_rad: None,
+            stream: StreamParams::default(),
         }
+    }
+
+    /// This episode with camera `stream`.
+    pub fn with_stream(mut self, stream: StreamParams) -> Self {
+        self.stream = stream;
+        self
     }
 
     /// The initial cube pose and the shift direction of this episode (world frame).

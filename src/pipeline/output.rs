@@ -13,6 +13,7 @@ use crate::retarget::{Goals, GuardVerdict, Margins, Mode, RetargetDetail, TwoSta
 use crate::sim::camera::Roi;
 use crate::sim::robot::JointVec;
 use crate::sim::scene::CubePose;
+use crate::sim::stream::UpdatePolicy;
 
 /// What the one retarget update decided (for `retarget.json` and the CSV).
 #[derive(Debug, Clone, Serialize)]
@@ -125,6 +126,8 @@ impl Column for bool {}
 impl Column for u32 {}
 impl Column for Option<bool> {}
 impl Column for Option<u32> {}
+impl Column for Option<String> {}
+impl Column for UpdatePolicy {}
 
 episode_record! {
     /// The per-episode result: one row of `episodes.csv`, its fields in the CSV's column order
@@ -135,13 +138,29 @@ episode_record! {
         pub mode: Mode,
         /// Shift r (cm), rounded to 1e-9 cm so that it reads back as written.
         pub shift_cm: f64,
-        /// Lag L (ms).
+        /// Lag L (ms): the paper's hold (0 for a stream).
         pub lag_ms: f64,
+        /// The stream's latency spec in its canonical spelling (empty on demand).
+        #[serde(default)]
+        pub latency: Option<String>,
+        /// Frame period P (ms; 0 = on demand, the paper's protocol).
+        #[serde(default)]
+        pub period_ms: f64,
+        /// When the retargeter ran: `once` or `every-frame`.
+        #[serde(default)]
+        pub updates: UpdatePolicy,
+        /// Probability that a frame never arrives.
+        #[serde(default)]
+        pub drop_prob: f64,
+        /// Probability that a frame keeps the previous frame's latency.
+        #[serde(default)]
+        pub hold_prob: f64,
         pub seed: u32,
         pub success: bool,
         pub outcome: Outcome,
-        /// Simulated time from the trigger to the new goals taking effect, N·Δt (ms); `None`
-        /// if the episode ended before the retarget update.
+        /// Simulated time from the trigger to the new goals taking effect (ms): on demand N·Δt,
+        /// `None` if the episode ended before the retarget update; for a stream, the time
+        /// from the trigger to the first update the goals took, `None` if none did.
         pub retarget_latency_ms: Option<f64>,
         /// Measured wall time of the retarget update (ms; the only non-deterministic field).
         pub retarget_compute_ms: f64,
@@ -173,6 +192,23 @@ episode_record! {
         pub cube_x0_m: f64,
         pub cube_y0_m: f64,
         pub shift_dir_rad: f64,
+        /// Over the stream's frames captured from the trigger to the episode's end (empty on
+        /// demand): frames that arrived and frames dropped, their drawn latencies (ms, before
+        /// queueing; mean and max over the arrived frames) and their mean age when delivered
+        /// (ms, after queueing: the tick they reach the pipeline minus their capture time).
+        #[serde(default)]
+        pub frames_delivered: Option<u32>,
+        #[serde(default)]
+        pub frames_dropped: Option<u32>,
+        #[serde(default)]
+        pub frame_latency_ms_mean: Option<f64>,
+        #[serde(default)]
+        pub frame_latency_ms_max: Option<f64>,
+        #[serde(default)]
+        pub frame_age_ms_mean: Option<f64>,
+        /// Updates the guard accepted and the goals took.
+        #[serde(default)]
+        pub updates_applied: u32,
     }
 }
 

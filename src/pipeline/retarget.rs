@@ -124,6 +124,9 @@ fn input<'a>(
 ) -> RetargetInput<'a> {
     let per = &st.perception[i];
     RetargetInput {
+        episode: &st.spec[i],
+        update_index: 0,
+        now_s: st.tick as f64 * cfg.dt(),
         stale: per
             .stale
             .as_ref()

@@ -72,6 +72,12 @@ pub fn goals_at(cfg: &Config, o: &Vector3<f64>, m: &Margins) -> Goals {
 pub struct Observation {
     /// Control tick of the capture.
     pub tick: u32,
+    /// Capture time t_j and arrival time a_j (s since the episode's start): on demand both
+    /// are the start of the capture's tick; for a stream, the frame's capture instant and the
+    /// instant it arrived after its latency and queueing (it is used from the first tick
+    /// starting at or after it).
+    pub capture_s: f64,
+    pub arrival_s: f64,
     /// Segmented cloud (world frame, m); empty if the frame was dropped.
     pub cloud: Vec<[f32; 3]>,
     /// Its pose proxy and quality.
@@ -80,14 +86,23 @@ pub struct Observation {
     pub dropped: bool,
 }
 
-/// What a retargeter gets, for one environment, at its one update right after the lag
-/// (world frame, m, throughout). Built-in and custom modes get the same input.
+/// What a retargeter gets, for one environment, at an update (world frame, m, throughout):
+/// on demand, the one update right after the lag; for a stream, the update from the first
+/// frame captured after the trigger (`once`) or from each frame that arrives (`every-frame`).
+/// Built-in and custom modes get the same input.
 #[derive(Debug, Clone, Copy)]
 pub struct RetargetInput<'a> {
+    /// The episode: its mode, shift, lag, camera and seed (with `seed_base`, its identity).
+    pub episode: &'a crate::pipeline::EpisodeSpec,
+    /// Which update of the episode this is: 0 for the first the guard let through, then 1, 2, …
+    pub update_index: u32,
+    /// The time now (s since the episode's start): the start of the update's tick.
+    pub now_s: f64,
     /// C_stale: the last valid capture before the trigger (refreshed during the approach
     /// for modes that ask for [`Needs::approach_captures`]); its cloud and pose proxy.
     pub stale: &'a Observation,
-    /// C_fresh: the capture right after the lag, already accepted by the vision guard.
+    /// C_fresh: the capture right after the lag (for a stream, the newest frame that arrived),
+    /// already accepted by the vision guard.
     pub fresh: &'a Observation,
     /// The guard's trusted reference: the estimate the goals in force were built from.
     pub trusted: &'a Proxy,

@@ -218,6 +218,157 @@ fn read_samples(path: &Path) -> Result<Vec<f64>> {
     Ok(samples)
 }
 
+
+/// A latency spec is written as its canonical spelling ([`std::fmt::Display`]).
+impl serde::Serialize for LatencySpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// A latency spec is read by [`LatencySpec::parse`] (an empirical file is read again).
+impl<'de> serde::Deserialize<'de> for LatencySpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        Self::parse(&text).map_err(serde::de::Error::custom)
+    }
+}
+
+/// When the retargeter runs on a stream's frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UpdatePolicy {
+    /// One update, from the first frame captured after the trigger that arrives (the
+    /// paper's protocol, and the only policy of an on-demand camera).
+    #[default]
+    Once,
+    /// Every frame that arrives, captured after the trigger, runs the guard and the
+    /// retargeter, until the pads close on goals that came from an update.
+    EveryFrame,
+}
+
+impl UpdatePolicy {
+    /// Both policies, in their order.
+    pub const ALL: [UpdatePolicy; 2] = [UpdatePolicy::Once, UpdatePolicy::EveryFrame];
+
+    /// The name written to `episodes.csv` and given on the command line: `once` or
+    /// `every-frame`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Once => "once",
+            Self::EveryFrame => "every-frame",
+        }
+    }
+}
+
+impl std::fmt::Display for UpdatePolicy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `once` or `every-frame`; other text is [`Error::UpdatePolicy`].
+impl std::str::FromStr for UpdatePolicy {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| Error::UpdatePolicy(s.to_string()))
+    }
+}
+
+/// The camera of one episode: on demand (the paper's protocol, `period_ms = 0`) or a stream
+/// of frames with drawn latencies (`period_ms > 0`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StreamParams {
+    /// Frame period P (ms); 0 = on demand: a capture of age zero after the hold L.
+    pub period_ms: f64,
+    /// How each frame's latency is drawn (ms); unused on demand.
+    pub latency: LatencySpec,
+    /// Probability that a frame never arrives, in [0, 1).
+    pub drop_prob: f64,
+    /// Probability that a frame keeps the previous frame's latency, in [0, 1).
+    pub hold_prob: f64,
+    /// When the retargeter runs.
+    pub updates: UpdatePolicy,
+}
+
+impl Default for StreamParams {
+    /// The paper's on-demand camera.
+    fn default() -> Self {
+        Self {
+            period_ms: 0.0,
+            latency: LatencySpec::Fixed { ms: 0.0 },
+            drop_prob: 0.0,
+            hold_prob: 0.0,
+            updates: UpdatePolicy::Once,
+        }
+    }
+}
+
+impl StreamParams {
+    /// True for a stream (`period_ms > 0`), false for the paper's on-demand camera.
+    pub fn is_stream(&self) -> bool {
+        self.period_ms > 0.0
+    }
+
+    /// The `latency` cell of `episodes.csv`: the spec's canonical spelling for a stream,
+    /// `None` (an empty cell) on demand.
+    pub fn latency_cell(&self) -> Option<String> {
+        self.is_stream().then(|| self.latency.to_string())
+    }
+
+    /// The stream of episode `seed` of run `seed_base` (`None` on demand).
+    pub fn frame_stream(&self, seed_base: u32, seed: u32) -> Option<FrameStream> {
+        self.is_stream().then(|| FrameStream {
+            period_s: self.period_ms / 1000.0,
+            latency: self.latency.clone(),
+            drop_prob: self.drop_prob,
+            hold_prob: self.hold_prob,
+            seed_base,
+            seed,
+        })
+    }
+
+    /// Check the values for a control tick of `dt_ms` (ms): a period of 0 (on demand) or of
+    /// at least one tick and at most [`MAX_PERIOD_MS`], probabilities in [0, 1), and on
+    /// demand only the defaults of the stream's other keys (an on-demand camera has no
+    /// latency distribution, drops, holds or per-frame updates). Errors name the key as
+    /// `stream.KEY`, with the value and what was expected.
+    pub fn check(&self, dt_ms: f64) -> Result<()> {
+        let p = self.period_ms;
+        if !(p == 0.0 || (p.is_finite() && p >= dt_ms - 1e-9 && p <= MAX_PERIOD_MS)) {
+            return Err(Error::range(
+                "stream.period_ms",
+                p,
+                format!("0 (on demand) or a frame period of {dt_ms} ..= {MAX_PERIOD_MS} ms (at least one control tick)"),
+            ));
+        }
+        for (key, v) in [("stream.drop_prob", self.drop_prob), ("stream.hold_prob", self.hold_prob)] {
+            if !(0.0..1.0).contains(&v) {
+                return Err(Error::range(key, v, "a probability in [0, 1)"));
+            }
+        }
+        if !self.is_stream() {
+            let paper = Self::default();
+            let stream_only = [
+                ("stream.latency", self.latency != paper.latency, self.latency.to_string()),
+                ("stream.drop_prob", self.drop_prob != 0.0, self.drop_prob.to_string()),
+                ("stream.hold_prob", self.hold_prob != 0.0, self.hold_prob.to_string()),
+                ("stream.updates", self.updates != paper.updates, self.updates.to_string()),
+            ];
+            if let Some((key, _, value)) = stream_only.into_iter().find(|(_, set, _)| *set) {
+                return Err(Error::StreamOnly { key, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The longest frame period a stream may have (ms): one frame a second.
+pub const MAX_PERIOD_MS: f64 = 1000.0;
+
 /// The stream of one episode's camera.
 #[derive(Debug, Clone)]
 pub struct FrameStream {
@@ -257,9 +408,9 @@ impl FrameStream {
     }
 
     /// The frames in capture order, without end.
-    pub fn frames(&self) -> Frames<'_> {
+    pub fn frames(&self) -> Frames {
         Frames {
-            stream: self,
+            stream: self.clone(),
             phase_s: self.phase_s(),
             next: 0,
             latency_s: 0.0,
@@ -271,8 +422,8 @@ impl FrameStream {
 /// The frames of a [`FrameStream`], in capture order: each frame's latency and arrival
 /// depend on the frames before it (holds, in-order delivery).
 #[derive(Debug, Clone)]
-pub struct Frames<'a> {
-    stream: &'a FrameStream,
+pub struct Frames {
+    stream: FrameStream,
     phase_s: f64,
     next: u32,
     /// The previous frame's latency (s).
@@ -281,11 +432,11 @@ pub struct Frames<'a> {
     last_arrival_s: f64,
 }
 
-impl Iterator for Frames<'_> {
+impl Iterator for Frames {
     type Item = StreamFrame;
 
     fn next(&mut self) -> Option<StreamFrame> {
-        let (s, j) = (self.stream, self.next);
+        let (s, j) = (&self.stream, self.next);
         let held = j > 0 && (s.rng(j, Stream::FrameHold).uniform(0) as f64) < s.hold_prob;
         if !held {
             self.latency_s = s.latency.draw(&s.rng(j, Stream::FrameLatency)) / 1000.0;

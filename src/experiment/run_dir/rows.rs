@@ -250,6 +250,11 @@ mod tests {
             mode: Mode::UarPf,
             shift_cm: 2.0,
             lag_ms: 100.0,
+            latency: None,
+            period_ms: 0.0,
+            updates: Default::default(),
+            drop_prob: 0.0,
+            hold_prob: 0.0,
             seed: 3,
             success: false,
             outcome: Outcome::EdgePinch,
@@ -273,6 +278,12 @@ mod tests {
             cube_x0_m: 0.01,
             cube_y0_m: -0.02,
             shift_dir_rad: 1.0,
+            frames_delivered: None,
+            frames_dropped: None,
+            frame_latency_ms_mean: None,
+            frame_latency_ms_max: None,
+            frame_age_ms_mean: None,
+            updates_applied: 0,
         }
     }
 
@@ -285,7 +296,7 @@ mod tests {
         assert_eq!(lines.next().unwrap(), EpisodeRecord::COLUMNS.join(","));
         assert_eq!(
             lines.next().unwrap(),
-            "uar-pf,2.0,100.0,3,false,edge_pinch,,0.5,0.3,0.1,true,false,,,,40.0,false,10,100,false,true,false,0.0,0.01,-0.02,1.0"
+            "uar-pf,2.0,100.0,,0.0,once,0.0,0.0,3,false,edge_pinch,,0.5,0.3,0.1,true,false,,,,40.0,false,10,100,false,true,false,0.0,0.01,-0.02,1.0,,,,,,0"
         );
     }
 
