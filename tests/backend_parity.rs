@@ -20,6 +20,7 @@ use ulag::sim::camera::Camera;
 use ulag::sim::raycast::CameraPod;
 use ulag::sim::scene::{CubePose, Scene};
 use ulag::sim::sensor::CaptureKey;
+use ulag::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
 use ulag::Config;
 
 /// The GPU backend, or None (printing why) where no adapter exists and none is required.
@@ -108,6 +109,12 @@ macro_rules! backend_suite {
             fn a_150_episode_grid_should_match_reference_backend() {
                 if let Some(b) = backend() {
                     suite::grid_150(b)
+                }
+            }
+            #[test]
+            fn a_stream_grid_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::stream_grid(b)
                 }
             }
         }
@@ -310,9 +317,46 @@ mod suite {
         };
         let specs = grid.episodes();
         assert_eq!(specs.len(), 150);
+        same_rows(&model, b, &specs);
+    }
+
+    /// Every mode on a 30 Hz stream with log-normal latencies and drops, under both update
+    /// policies: 5 modes × 2 shifts × 2 policies × 4 seeds.
+    pub fn stream_grid(b: &dyn Backend) {
+        let model = ulag::pipeline::Model::new(Config::default()).unwrap();
+        let mut specs = Vec::new();
+        for updates in UpdatePolicy::ALL {
+            let stream = StreamParams {
+                period_ms: 33.3,
+                latency: LatencySpec::parse("lognormal:100:0.5").unwrap(),
+                drop_prob: 0.05,
+                hold_prob: 0.2,
+                updates,
+            };
+            for mode in ulag::Mode::ALL {
+                for shift in [4.0, 10.0] {
+                    for seed in 0..4 {
+                        let s = ulag::EpisodeSpec::new(mode.clone(), shift, 0.0, 0, seed);
+                        specs.push(s.with_stream(stream.clone()));
+                    }
+                }
+            }
+        }
+        let out = same_rows(&model, b, &specs);
+        assert!(out.iter().any(|r| r.updates_applied > 1), "every-frame updates ran");
+    }
+
+    /// `specs` run on the reference and on `b`: the same outcomes, EE travel and final
+    /// errors within 1e-6, and on a bit-exact backend every deterministic column the same;
+    /// the reference's rows.
+    fn same_rows(
+        model: &ulag::pipeline::Model,
+        b: &dyn Backend,
+        specs: &[ulag::EpisodeSpec],
+    ) -> Vec<ulag::EpisodeRecord> {
         let rows = |be: &dyn Backend| -> Vec<ulag::EpisodeRecord> {
             let (out, _) =
-                ulag::run_batch(&model, be, &specs, &ulag::RunOptions::default()).unwrap();
+                ulag::run_batch(model, be, specs, &ulag::RunOptions::default()).unwrap();
             out.iter()
                 .map(|o| {
                     let mut r = o.record.clone();
@@ -348,6 +392,7 @@ mod suite {
                 b.info()
             );
         }
+        a
     }
 
     pub fn sensor_model(b: &dyn Backend) {

@@ -238,6 +238,22 @@ fn leaves() -> &'static [Leaf] {
 fn value_text(default: &toml::Value, kind: usize, u: f64) -> String {
     match (default, kind) {
         (toml::Value::Boolean(_), _) => (kind % 2 == 0).to_string(),
+        // Text keys (a latency spec, an update policy): good and bad spellings of either.
+        (toml::Value::String(_), _) => {
+            let texts = [
+                "fixed:66",
+                "lognormal:100:0.5",
+                "uniform:250:100",
+                "normal:nan:1",
+                "gamma:1",
+                "",
+                "every-frame",
+                "once",
+                "sometimes",
+                "empirical:/no/such.csv",
+            ];
+            format!("{:?}", texts[(kind + (u * 10.0) as usize) % texts.len()])
+        }
         (_, 0) => "nan".into(),
         (_, 1) => "inf".into(),
         (_, 2) => "-inf".into(),

@@ -7,7 +7,7 @@ use crate::error::Result;
 use crate::pipeline::TraceRow;
 
 /// The trace's CSV header (world frame, metres, radians).
-pub const TRACE_HEADER: [&str; 22] = [
+pub const TRACE_HEADER: [&str; 24] = [
     "t_s",
     "phase",
     "q1",
@@ -30,10 +30,14 @@ pub const TRACE_HEADER: [&str; 22] = [
     "cube_yaw",
     "contact",
     "tick",
+    "frame_index",
+    "frame_age_ms",
 ];
 
-/// Write one row per control tick: time, phase, joints, EE, active goal, opening, cube, contact
-/// (atomically: on an error no part of the file is left).
+/// Write one row per control tick: time, phase, joints, EE, active goal, opening, cube, contact,
+/// tick and, for a camera stream, the newest frame delivered in the tick (its index and age,
+/// ms; empty in ticks without one and on demand) (atomically: on an error no part of the file
+/// is left).
 pub fn write_trace_csv(path: &Path, rows: &[TraceRow]) -> Result<()> {
     let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
     w.write_record(TRACE_HEADER)
@@ -50,6 +54,8 @@ pub fn write_trace_csv(path: &Path, rows: &[TraceRow]) -> Result<()> {
         rec.push(r.cube_yaw.to_string());
         rec.push(r.contact.to_string());
         rec.push(r.tick.to_string());
+        rec.push(r.frame.map_or(String::new(), |(j, _)| j.to_string()));
+        rec.push(r.frame.map_or(String::new(), |(_, age)| age.to_string()));
         w.write_record(&rec)
             .map_err(|e| super::csv_error(path, e))?;
     }

@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use crate::error::Result;
 use crate::perception::pf::{PfBatch, PfJob};
 use crate::perception::proxy::Proxy;
+use crate::pipeline::frames::StreamState;
 use crate::pipeline::fsm::{EnvRow, TaskState};
 use crate::pipeline::model::*;
 use crate::pipeline::outcome::{Events, Outcome};
@@ -40,6 +41,8 @@ pub struct BatchState {
     pub contact_flag: Vec<ContactFlag>,
     pub trace: Vec<Vec<TraceRow>>,
     pub frames: Vec<Vec<FrameRecord>>,
+    /// Each environment's camera stream (`None` on demand).
+    pub stream: Vec<Option<StreamState>>,
 }
 
 impl BatchState {
@@ -109,6 +112,13 @@ impl BatchState {
             contact_flag: vec![ContactFlag::None; n],
             trace: vec![Vec::new(); n],
             frames: (0..n).map(|_| Vec::new()).collect(),
+            stream: specs
+                .iter()
+                .map(|s| {
+                    let fs = s.stream.frame_stream(s.seed_base, s.seed)?;
+                    Some(StreamState::new(&fs, cfg.dt()))
+                })
+                .collect(),
         })
     }
 
@@ -153,19 +163,25 @@ impl BatchState {
         rows.zip(traces.par_iter_mut())
     }
 
-    /// The PF update request of environment `i` for a proxy measurement taken this tick, if
-    /// its mode keeps a PF belief; marks its filter updated now (the next request predicts
-    /// over the time since).
-    pub fn pf_measurement(&mut self, model: &Model, i: usize, proxy: &Proxy) -> Option<PfJob> {
+    /// The PF update request of environment `i` for a proxy measurement captured in `tick`
+    /// (this tick on demand; a stream frame's capture tick), if its mode keeps a PF belief;
+    /// marks its filter updated then (the next request predicts over the time since).
+    pub fn pf_measurement(
+        &mut self,
+        model: &Model,
+        i: usize,
+        proxy: &Proxy,
+        tick: u32,
+    ) -> Option<PfJob> {
         let offset = self.pf_offset[i]?;
         let spec = &self.spec[i];
-        let dt = (self.tick - self.pf_last_tick[i]) as f32 * model.cfg.dt() as f32;
-        self.pf_last_tick[i] = self.tick;
+        let dt = (tick - self.pf_last_tick[i]) as f32 * model.cfg.dt() as f32;
+        self.pf_last_tick[i] = tick;
         Some(PfJob {
             offset,
             seed: spec.seed_base,
             episode: spec.seed,
-            tick: self.tick,
+            tick,
             z: proxy.center.map(|v| v as f32),
             dt,
             sigma: model
@@ -241,6 +257,7 @@ pub(crate) fn take_output(
         _ => None,
     };
     let initial_cube = spec.draws(cfg).0.center;
+    let stats = st.stream[i].as_ref().map(|s| s.stats);
     let record = EpisodeRecord {
         mode: spec.mode.clone(),
         shift_cm: shift_cm_of(spec.shift_m),
@@ -253,9 +270,15 @@ pub(crate) fn take_output(
         seed: spec.seed,
         success: outcome == Outcome::Success,
         outcome,
-        retarget_latency_ms: report
-            .as_ref()
-            .map(|_| model.lag_ticks(spec.lag_ms) as f64 * dt_ms),
+        retarget_latency_ms: match (&st.stream[i], st.task[i].trigger_tick) {
+            (None, _) => report
+                .as_ref()
+                .map(|_| model.lag_ticks(spec.lag_ms) as f64 * dt_ms),
+            (Some(_), Some(t)) => st.task[i]
+                .first_update_tick
+                .map(|u| (u - t - 1) as f64 * dt_ms),
+            (Some(_), None) => None,
+        },
         retarget_compute_ms: report.as_ref().map_or(0.0, |r| r.compute_ms),
         ee_travel_m: robot.travel,
         final_error_m: (cube.pose.center - target).norm(),
@@ -278,13 +301,14 @@ pub(crate) fn take_output(
         cube_x0_m: initial_cube.x,
         cube_y0_m: initial_cube.y,
         shift_dir_rad: st.shift_dir[i],
-        frames_delivered: None,
-        frames_dropped: None,
-        frame_latency_ms_mean: None,
-        frame_latency_ms_max: None,
-        frame_age_ms_mean: None,
-        updates_applied: 0,
+        frames_delivered: stats.map(|s| s.delivered),
+        frames_dropped: stats.map(|s| s.dropped),
+        frame_latency_ms_mean: stats.and_then(|s| s.latency_ms_mean()),
+        frame_latency_ms_max: stats.and_then(|s| s.latency_ms_max()),
+        frame_age_ms_mean: stats.and_then(|s| s.age_ms_mean()),
+        updates_applied: st.task[i].updates_applied,
     };
+    st.stream[i] = None;
     EpisodeOutput {
         spec,
         record,

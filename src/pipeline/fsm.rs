@@ -115,9 +115,25 @@ pub struct TaskState {
     pub plan_tick: Option<u32>,
     /// The first arrival at the pre-grasp, which fired the Shift×Lag stressor.
     pub trigger_tick: Option<u32>,
-    /// The tick whose start holds the fresh capture and the one retarget update.
+    /// The goals in force when the trigger fired (world, m): the stale goals.
+    pub stale_goals: Option<Goals>,
+    /// On demand: the tick whose start holds the fresh capture and the one retarget update.
     pub retarget_tick: Option<u32>,
+    /// The lag is over: on demand and under `once`, the update has been made (whatever it
+    /// decided); under `every-frame`, an update's goals took (or no update can come).
     pub retargeted: bool,
+    /// A fresh capture or frame waits for the retarget stage of this tick.
+    pub update_due: bool,
+    /// Calls to the retargeter so far, and the updates whose goals took.
+    pub retarget_calls: u32,
+    pub updates_applied: u32,
+    /// The tick of the first update whose goals took.
+    pub first_update_tick: Option<u32>,
+    /// The up waypoint (world, m) of the UP→XY→DOWN sequence an update is executing.
+    pub two_stage_up: Option<[f64; 3]>,
+    /// No update can come any more: on demand and under `once`, the one update was made;
+    /// under `every-frame`, the cube was held at an update or the mode never retargets.
+    pub updates_over: bool,
     pub done: bool,
 }
 
@@ -131,16 +147,33 @@ impl TaskState {
             phase: Phase::Plan,
             plan_tick: None,
             trigger_tick: None,
+            stale_goals: None,
             retarget_tick: None,
             retargeted: false,
+            update_due: false,
+            retarget_calls: 0,
+            updates_applied: 0,
+            first_update_tick: None,
+            two_stage_up: None,
+            updates_over: false,
             done: false,
         }
     }
 
-    /// True during the injected lag: after the trigger, before the retarget update.
+    /// True during the lag: after the trigger, while the stale goals run and an update may
+    /// still replace them (see [`TaskState::retargeted`]).
     pub fn in_lag(&self, tick: u32) -> bool {
-        matches!((self.trigger_tick, self.retarget_tick), (Some(t), Some(r)) if tick > t && tick < r)
-            && !self.retargeted
+        self.trigger_tick.is_some_and(|t| tick > t) && !self.retargeted
+    }
+
+    /// True once the pads close on goals that came from an update: `every-frame` updates
+    /// stop there.
+    pub fn closed_on_update(&self) -> bool {
+        self.updates_applied > 0
+            && matches!(
+                self.phase,
+                Phase::Close | Phase::Lift | Phase::Place | Phase::Release | Phase::Done
+            )
     }
 
     /// The phase a trace row of `tick` shows.
@@ -200,14 +233,9 @@ impl TaskState {
         self.plan_tick = Some(tick);
     }
 
-    /// True if the one retarget update is due at `tick`.
-    pub fn retarget_due(&self, tick: u32) -> bool {
-        !self.done && self.retarget_tick == Some(tick)
-    }
-
-    /// The retarget update has been made (whatever it decided): the lag is over.
-    pub fn mark_retargeted(&mut self) {
-        self.retargeted = true;
+    /// True if a retarget update is due in this tick (a fresh capture or frame is stored).
+    pub fn retarget_due(&self) -> bool {
+        !self.done && self.update_due
     }
 
     /// New goals from the retarget update, reached from the EE at `ee` (world, m) by
@@ -216,6 +244,30 @@ impl TaskState {
         self.steps = retarget_steps(model, ee, &goals, two_stage);
         self.at = 0;
         self.goals = Some(goals);
+        self.two_stage_up = two_stage.then(|| match self.steps[1] {
+            Step::Move { goal, .. } => goal,
+            _ => unreachable!("a two-stage queue goes up first"),
+        });
+    }
+
+    /// True while the queue executes an update's UP→XY→DOWN sequence (before the closing).
+    pub fn in_two_stage(&self) -> bool {
+        self.two_stage_up.is_some() && matches!(self.phase, Phase::Up | Phase::Xy | Phase::Down)
+    }
+
+    /// A later update's goals during an UP→XY→DOWN sequence: the sequence's remaining
+    /// waypoints move to `goals`, the up waypoint and the step reached stay.
+    pub fn move_two_stage(&mut self, model: &Model, goals: Goals) {
+        let up = self.two_stage_up.expect("an update's two-stage sequence");
+        self.steps = two_stage_steps(model, up, &goals);
+        self.goals = Some(goals);
+    }
+
+    /// A later update's goals on a direct descent with the pads open: straight on to the new
+    /// grasp, without the opening and the wait of a first update.
+    pub fn move_descent(&mut self, model: &Model, ee: &[f64; 3], goals: Goals) {
+        self.replan(model, ee, goals, false);
+        self.at = 2;
     }
 
     /// The goal of the current step if it is a move (world, m).
@@ -311,17 +363,33 @@ pub fn retarget_steps(model: &Model, ee: &[f64; 3], g: &Goals, two_stage: bool) 
     let cfg = &model.cfg;
     let arrival = [cfg.servo.arrival_xy_m, cfg.servo.arrival_z_m];
     let direct = [cfg.servo.direct_xy_m, cfg.servo.direct_z_m];
-    let mut s = vec![Step::open(model, Phase::Up)];
     if two_stage {
         let z_safe = ee[2].max(g.pre[2] + cfg.offsets.clearance_m);
-        s.push(Step::to([ee[0], ee[1], z_safe], arrival, Phase::Up));
-        s.push(Step::to([g.pre[0], g.pre[1], z_safe], arrival, Phase::Xy));
-        s.push(Step::wait(Phase::Xy));
-        s.push(Step::to(g.grasp, direct, Phase::Down));
-    } else {
-        s.push(Step::wait(Phase::Descend));
-        s.push(Step::to(g.grasp, direct, Phase::Descend));
+        return two_stage_steps(model, [ee[0], ee[1], z_safe], g);
     }
+    let mut s = vec![
+        Step::open(model, Phase::Up),
+        Step::wait(Phase::Descend),
+        Step::to(g.grasp, direct, Phase::Descend),
+    ];
+    s.extend(grasp_and_place(model, g, arrival));
+    s
+}
+
+/// The UP→XY→DOWN queue through the up waypoint `up` (world, m; its height is the safe
+/// height): open, up, across to the pre-grasp's XY, wait for the opening, down to the grasp,
+/// then grasp and place.
+fn two_stage_steps(model: &Model, up: [f64; 3], g: &Goals) -> Vec<Step> {
+    let cfg = &model.cfg;
+    let arrival = [cfg.servo.arrival_xy_m, cfg.servo.arrival_z_m];
+    let direct = [cfg.servo.direct_xy_m, cfg.servo.direct_z_m];
+    let mut s = vec![
+        Step::open(model, Phase::Up),
+        Step::to(up, arrival, Phase::Up),
+        Step::to([g.pre[0], g.pre[1], up[2]], arrival, Phase::Xy),
+        Step::wait(Phase::Xy),
+        Step::to(g.grasp, direct, Phase::Down),
+    ];
     s.extend(grasp_and_place(model, g, arrival));
     s
 }
@@ -386,7 +454,10 @@ pub struct EnvRow<'a> {
 fn fire_trigger(model: &Model, env: &mut EnvRow<'_>, tick: u32) {
     let (task, cube, spec) = (&mut *env.task, &mut *env.cube, env.spec);
     task.trigger_tick = Some(tick);
-    task.retarget_tick = Some(tick + model.lag_ticks(spec.lag_ms) + 1);
+    task.stale_goals = task.goals;
+    if !spec.stream.is_stream() {
+        task.retarget_tick = Some(tick + model.lag_ticks(spec.lag_ms) + 1);
+    }
     if !cube.held {
         cube.pose.center.x += spec.shift_m * env.shift_dir.cos();
         cube.pose.center.y += spec.shift_m * env.shift_dir.sin();

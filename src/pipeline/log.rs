@@ -11,7 +11,12 @@ use crate::pipeline::output::*;
 pub fn stage_log(model: &Model, st: &mut BatchState) {
     let dt = model.cfg.dt();
     let tick = st.tick;
-    st.rows_and_traces().for_each(|(env, trace)| {
+    let delivered: Vec<Option<(u32, f64)>> = st
+        .stream
+        .iter()
+        .map(|s| s.as_ref().and_then(|s| s.delivered_now))
+        .collect();
+    st.rows_and_traces().zip(delivered).for_each(|((env, trace), frame)| {
         let (task, robot, cube, flag) = (&*env.task, &*env.robot, &*env.cube, *env.flag);
         let outcome = &*env.outcome;
         let done = TracePhase::Task(Phase::Done);
@@ -29,6 +34,7 @@ pub fn stage_log(model: &Model, st: &mut BatchState) {
             cube: cube.pose.center.into(),
             cube_yaw: cube.pose.yaw,
             contact: flag,
+            frame,
         });
     });
 }

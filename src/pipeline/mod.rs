@@ -24,6 +24,7 @@
 mod batch;
 mod capture;
 mod contact;
+mod frames;
 mod fsm;
 mod log;
 pub mod model;

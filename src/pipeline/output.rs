@@ -237,6 +237,9 @@ pub struct TraceRow {
     pub cube: [f64; 3],
     pub cube_yaw: f64,
     pub contact: ContactFlag,
+    /// For a camera stream, the newest frame delivered in this tick: its index and its age
+    /// when delivered (ms).
+    pub frame: Option<(u32, f64)>,
 }
 
 /// A full-resolution capture kept for `--dump-frames`.

@@ -1,4 +1,5 @@
-//! Stage 2, retarget: the one update after the lag, wrapped in the guard and the two-stage
+//! Stage 2, retarget: an update from a fresh capture (on demand, the one after the lag; for
+//! a stream, the frame the update policy takes), wrapped in the guard and the two-stage
 //! decision; ICP and PF run batched over every environment retargeting this tick.
 
 use std::time::Instant;
@@ -12,10 +13,12 @@ use crate::pipeline::batch::BatchState;
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
 use crate::pipeline::state::PerceptionState;
+use crate::pipeline::fsm::Phase;
 use crate::retarget::{
     guard, two_stage_decision, Goals, GuardVerdict, Margins, Mode, Observation, PfReport, Reaim,
-    RetargetInput, RetargetOutput,
+    RetargetInput, RetargetOutput, TwoStageReason,
 };
+use crate::sim::stream::UpdatePolicy;
 
 /// What the batched parts of the stage produced for the environments retargeting this tick
 /// (indexed like `due`), and their wall time per environment (ms).
@@ -30,16 +33,19 @@ struct Batched {
     pf_ms: f64,
 }
 
-/// Stage 2: the one retarget update, wrapped in the guard and the two-stage decision. The
-/// heavy parts run batched over every environment retargeting this tick: ICP registrations
-/// share one nearest-neighbour call per iteration, PF updates share the PF stages.
+/// Stage 2: the retarget updates due this tick, wrapped in the guard and the two-stage
+/// decision. The heavy parts run batched over every environment retargeting this tick: ICP
+/// registrations share one nearest-neighbour call per iteration, PF updates share the PF
+/// stages.
 pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState) -> Result<()> {
-    let tick = st.tick;
     let due: Vec<usize> = (0..st.len())
-        .filter(|&i| st.task[i].retarget_due(tick))
+        .filter(|&i| st.task[i].retarget_due())
         .collect();
     if due.is_empty() {
         return Ok(());
+    }
+    for &i in &due {
+        st.task[i].update_due = false;
     }
     let t = Instant::now();
     let (verdict, apply) = guard_verdicts(model, st, &due);
@@ -58,8 +64,14 @@ pub fn stage_retarget(model: &Model, backend: &dyn Backend, st: &mut BatchState)
     let mut proposals = propose(model, st, &due, &batched)?;
     for (k, &i) in due.iter().enumerate() {
         apply_goals(model, st, i, k, &batched, proposals[k].take())?;
-        // The one update is made: nothing reads the clouds again.
-        st.perception[i].release_clouds();
+        let per = &mut st.perception[i];
+        if st.task[i].updates_over {
+            // No update can come: nothing reads the clouds again.
+            per.release_clouds();
+        } else if let Some(fresh) = &mut per.fresh {
+            // The next frame's update registers the stale cloud onto that frame.
+            fresh.cloud = Vec::new();
+        }
     }
     Ok(())
 }
@@ -125,7 +137,7 @@ fn input<'a>(
     let per = &st.perception[i];
     RetargetInput {
         episode: &st.spec[i],
-        update_index: 0,
+        update_index: st.task[i].retarget_calls,
         now_s: st.tick as f64 * cfg.dt(),
         stale: per
             .stale
@@ -143,6 +155,10 @@ fn input<'a>(
             .goals
             .as_ref()
             .expect("applied updates have goals"),
+        stale_goals: st.task[i]
+            .stale_goals
+            .as_ref()
+            .expect("updates come after the trigger"),
         nominal: Margins::nominal(cfg),
         ee: st.robot[i].ee,
         icp: b.icp[k].as_ref(),
@@ -151,7 +167,7 @@ fn input<'a>(
 }
 
 /// The guard's verdict on each due environment's fresh capture, and whether its update goes
-/// ahead; marks every due task retargeted (the lag is over whatever the verdict).
+/// ahead.
 fn guard_verdicts(
     model: &Model,
     st: &mut BatchState,
@@ -160,7 +176,6 @@ fn guard_verdicts(
     let mut verdict = vec![GuardVerdict::NoValidProxy; due.len()];
     let mut apply = vec![false; due.len()];
     for (k, &i) in due.iter().enumerate() {
-        st.task[i].mark_retargeted();
         let per = &st.perception[i];
         if let (Some(fresh), Some(trusted)) = (&per.fresh, &per.trusted) {
             verdict[k] = guard(&model.cfg, &fresh.proxy, trusted);
@@ -226,12 +241,12 @@ fn batched_pf(
         .iter()
         .map(|&k| {
             let i = due[k];
-            let proxy = st.perception[i]
+            let fresh = st.perception[i]
                 .fresh
                 .as_ref()
-                .expect("guard accepted a fresh capture")
-                .proxy;
-            st.pf_measurement(model, i, &proxy).expect("filtered")
+                .expect("guard accepted a fresh capture");
+            let (proxy, tick) = (fresh.proxy, fresh.tick);
+            st.pf_measurement(model, i, &proxy, tick).expect("filtered")
         })
         .collect();
     let steps = backend.pf_update(&model.pf, &mut PfTask::of(&mut st.pf, &jobs))?;
@@ -250,8 +265,10 @@ fn batched_pf(
 }
 
 /// Environment `i` (the `k`-th due): take its retargeter's proposal if the update went ahead,
-/// decide two-stage or direct, replan, and keep the report. Goals with a NaN or an infinity
-/// are an error naming the mode and the episode.
+/// replan ([`replan`]), keep the report (the first update's, replaced by the first whose
+/// goals took; the compute time summed over the episode's updates) and end the lag as the
+/// update policy says. Goals with a NaN or an infinity are an error naming the mode and the
+/// episode.
 fn apply_goals(
     model: &Model,
     st: &mut BatchState,
@@ -260,54 +277,117 @@ fn apply_goals(
     b: &Batched,
     proposal: Option<Proposal>,
 ) -> Result<()> {
-    let cfg = &model.cfg;
     let t = Instant::now();
-    let (task, per, robot, spec) = (
-        &mut st.task[i],
-        &st.perception[i],
-        &st.robot[i],
-        &st.spec[i],
-    );
+    let (task, per, spec) = (&st.task[i], &st.perception[i], &st.spec[i]);
     let mut r = report_before(spec, st.tick, b.verdict[k], per, task.goals);
+    let first_goals = task.updates_applied == 0;
     let mut shared = b.guard_ms;
     if st.cube[i].held {
         r.skipped = Some(SkipReason::GraspedDuringLag);
     } else if !st.needs[i].retargets {
         r.skipped = Some(SkipReason::KeepsStaleGoals(spec.mode.clone()));
     } else if !b.apply[k] {
-        st.events[i].guard_rejected = true;
+        if first_goals {
+            st.events[i].guard_rejected = true;
+        }
         r.skipped = Some(SkipReason::GuardDiscarded);
     } else {
-        let current = task.goals.expect("applied updates have goals");
         let proposal = proposal.expect("every applied update has a proposal");
         shared += proposal.ms
             + if b.icp[k].is_some() { b.icp_ms } else { 0.0 }
             + if b.pf[k].is_some() { b.pf_ms } else { 0.0 };
+        st.task[i].retarget_calls += 1;
         match proposal.output {
             Some(out) => {
                 out.check()
                     .map_err(|message| unusable_goals(spec, message))?;
-                let reaim = Reaim {
-                    ee: &robot.ee,
-                    width: robot.width,
-                    old: &current,
-                    new: &out.goals,
-                    estimate: &out.estimate,
-                };
-                let reason = two_stage_decision(cfg, &reaim);
-                task.replan(model, &robot.ee, out.goals, reason.fires());
-                r.goals_after = Some(out.goals);
-                r.estimate = Some(out.estimate);
-                r.margins = Some(out.margins);
-                r.two_stage = Some(reason);
-                r.detail = Some(out.detail);
+                replan(model, st, i, &out, &mut r);
             }
             None => r.skipped = Some(SkipReason::NoProposal),
         }
     }
     r.compute_ms = t.elapsed().as_secs_f64() * 1e3 + shared;
-    st.report[i] = Some(r);
+    end_update(st, i, r, first_goals);
     Ok(())
+}
+
+/// Environment `i`'s new goals `out`: on its first update whose goals take, two-stage or
+/// direct from where the hand is (the paper's update); under `every-frame`, a later update
+/// during an UP→XY→DOWN sequence moves the sequence's remaining waypoints, and on a direct
+/// descent turns two-stage when the correction meets the two-stage rule (else the descent
+/// goes on to the new grasp). Fills `r`'s goals and decision.
+fn replan(model: &Model, st: &mut BatchState, i: usize, out: &RetargetOutput, r: &mut RetargetReport) {
+    let cfg = &model.cfg;
+    let (task, robot) = (&mut st.task[i], &st.robot[i]);
+    let current = task.goals.expect("applied updates have goals");
+    let reaim = Reaim {
+        ee: &robot.ee,
+        width: robot.width,
+        old: &current,
+        new: &out.goals,
+        estimate: &out.estimate,
+    };
+    let reason = if task.updates_applied > 0 && task.in_two_stage() {
+        task.move_two_stage(model, out.goals);
+        TwoStageReason::LargeJump
+    } else {
+        let reason = two_stage_decision(cfg, &reaim);
+        let open = robot.width_target >= cfg.gripper.max_width_m && robot.width >= robot.width_target;
+        if task.updates_applied > 0 && !reason.fires() && open && task.phase == Phase::Descend {
+            task.move_descent(model, &robot.ee, out.goals);
+        } else {
+            task.replan(model, &robot.ee, out.goals, reason.fires());
+        }
+        reason
+    };
+    task.updates_applied += 1;
+    task.first_update_tick.get_or_insert(st.tick);
+    if st.spec[i].stream.updates == UpdatePolicy::EveryFrame {
+        // The goals in force now come from this frame: the guard trusts it.
+        let per = &mut st.perception[i];
+        per.trusted = per.fresh.as_ref().map(|o| o.proxy);
+    }
+    r.goals_after = Some(out.goals);
+    r.estimate = Some(out.estimate);
+    r.margins = Some(out.margins);
+    r.two_stage = Some(reason);
+    r.detail = Some(out.detail.clone());
+}
+
+/// Keep update report `r` of environment `i` (`first_goals`: no update's goals had taken
+/// before it) and end the lag: on demand and under `once` the one update is made; under
+/// `every-frame` the lag ends when goals take, and updates end when the cube is held or the
+/// mode never retargets.
+fn end_update(st: &mut BatchState, i: usize, r: RetargetReport, first_goals: bool) {
+    let took = r.goals_after.is_some();
+    let task = &mut st.task[i];
+    let once = st.spec[i].stream.updates == UpdatePolicy::Once;
+    let final_skip = matches!(
+        r.skipped,
+        Some(SkipReason::GraspedDuringLag | SkipReason::KeepsStaleGoals(_))
+    );
+    if once || final_skip {
+        task.retargeted = true;
+        task.updates_over = true;
+    } else if took {
+        task.retargeted = true;
+    }
+    let slot = &mut st.report[i];
+    match slot {
+        Some(old) if !(took && first_goals) => {
+            old.compute_ms += r.compute_ms;
+            if r.two_stage.is_some_and(|x| x.fires()) && !old.two_stage.is_some_and(|x| x.fires()) {
+                old.two_stage = r.two_stage;
+            }
+        }
+        _ => {
+            let before = slot.as_ref().map_or(0.0, |o| o.compute_ms);
+            *slot = Some(RetargetReport {
+                compute_ms: r.compute_ms + before,
+                ..r
+            });
+        }
+    }
 }
 
 /// The report of an update before the retargeter runs: what it starts from.

@@ -24,7 +24,7 @@ impl Retargeter for IcpRetarget {
         let margins = Margins::nominal(cfg);
         let fresh = input.fresh.proxy.center_v();
         let mut goals = goals_at(cfg, &fresh, &margins);
-        goals.pre = reg.apply(&input.current.pre);
+        goals.pre = reg.apply(&input.stale_goals.pre);
         Some(RetargetOutput {
             goals,
             estimate: input.fresh.proxy.center,

@@ -108,6 +108,11 @@ pub struct RetargetInput<'a> {
     pub trusted: &'a Proxy,
     /// The goals being executed (pre, grasp, post).
     pub current: &'a Goals,
+    /// The goals in force at the trigger, made from the stale capture (pre, grasp, post): on
+    /// demand and under `once` the same as `current`; under `every-frame` a retargeter that
+    /// corrects the stale goals (as `icp` transports the stale pre-grasp) starts from these,
+    /// not from an earlier update's.
+    pub stale_goals: &'a Goals,
     /// Table I's nominal offsets δ_hover, δ_approach, δ_lift (`[offsets]` of the config).
     pub nominal: Margins,
     /// The EE position now.
