@@ -7,7 +7,7 @@ use crate::error::Result;
 use crate::perception::pf::PfJob;
 use crate::perception::proxy::{pose_proxy, Proxy};
 use crate::pipeline::batch::BatchState;
-use crate::pipeline::frames::InFlight;
+use crate::pipeline::frames::View;
 use crate::pipeline::outcome::Outcome;
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
@@ -20,19 +20,33 @@ use crate::sim::rng::Stream;
 use crate::sim::robot::{self as kinematics};
 use crate::sim::scene::{build_scene, table_and_cube, CubePose, Scene};
 use crate::sim::sensor::{CaptureKey, SensedFrame};
-use crate::sim::stream::UpdatePolicy;
+use crate::sim::stream::{StreamFrame, UpdatePolicy};
 
 /// Environments captured per backend call: bounds the scenes, frames and sensed images held
 /// at once (each environment's capture depends on nothing else, so the result is the same).
 const CAPTURE_CHUNK: usize = 1024;
 
-/// One capture to render this tick: the environment, why, and for a stream the frame's
-/// position in its queue.
+/// One capture to render this tick: the environment, why, what it shows, and for a stream
+/// its frame.
 #[derive(Debug, Clone, Copy)]
 struct Due {
     i: usize,
-    purpose: CapturePurpose,
-    slot: Option<usize>,
+    use_as: UseAs,
+    view: View,
+    frame: Option<StreamFrame>,
+}
+
+/// How a rendered capture is used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum UseAs {
+    /// As taken for this purpose.
+    Purpose(CapturePurpose),
+    /// A stream frame that arrived before the plan: the plan's if none is made when it is
+    /// used, else an approach capture (for the modes that take them).
+    PlanOrApproach,
+    /// A fresh frame that arrived together with a newer one: the filter weighs it, the
+    /// update takes the newer.
+    WeighOnly,
 }
 
 /// The PF requests of a tick: initialisations, and updates in the order they are weighed
@@ -48,7 +62,7 @@ impl PfRequests {
     /// update of each environment, so an environment's updates keep their order.
     fn run(self, model: &Model, backend: &dyn Backend, st: &mut BatchState) -> Result<()> {
         backend.pf_seed(&mut PfTask::of(&mut st.pf, &self.init), Stream::PfInit, 3)?;
-        let mut rounds: Vec<Vec<PfJob>> = Vec::new();
+        let mut rounds: Vec<Vec<PfJob>> = vec![Vec::new()];
         let mut seen: std::collections::HashMap<usize, usize> = Default::default();
         for (i, job) in self.update {
             let r = seen.entry(i).or_insert(0);
@@ -58,9 +72,6 @@ impl PfRequests {
             rounds[*r].push(job);
             *r += 1;
         }
-        if rounds.is_empty() {
-            rounds.push(Vec::new());
-        }
         for jobs in rounds {
             backend.pf_update(&model.pf, &mut PfTask::of(&mut st.pf, &jobs))?;
         }
@@ -68,9 +79,10 @@ impl PfRequests {
     }
 }
 
-/// Stage 1: captures. On demand, the captures the FSM asks for are taken and used at once;
-/// a stream captures its frames of this tick (rendering those something will consume) and
-/// delivers those whose arrival has come.
+/// Stage 1: captures. On demand, the captures the FSM asks for are taken now; a stream keeps
+/// the view of each frame it captures this tick, and renders the frames that arrive now and
+/// that something consumes ([`stream_due`]). Captures are rendered in chunks and used in
+/// order.
 pub fn stage_capture(
     model: &Model,
     backend: &dyn Backend,
@@ -81,11 +93,10 @@ pub fn stage_capture(
     for chunk in due.chunks(CAPTURE_CHUNK) {
         capture_chunk(model, backend, st, opts, chunk)?;
     }
-    deliver_frames(model, backend, st)
+    Ok(())
 }
 
-/// Capture, sense and keep the captures `due` of this tick: on demand they are used at once,
-/// a stream's frames join their queue.
+/// Render, sense and use the captures `due` of this tick, in order.
 fn capture_chunk(
     model: &Model,
     backend: &dyn Backend,
@@ -107,7 +118,7 @@ fn capture_chunk(
         .map(|(s, d)| {
             let p = pose_proxy(&s.cloud, cfg.scene.cube_edge_m, &cfg.perception);
             if cfg.perception.oracle {
-                oracle_proxy(&st.cube[d.i].pose, cfg.scene.cube_edge_m, &p)
+                oracle_proxy(&d.view.cube, cfg.scene.cube_edge_m, &p)
             } else {
                 p
             }
@@ -118,30 +129,43 @@ fn capture_chunk(
         // Kept until the retarget update: without the slack of its growth.
         let mut cloud = s.cloud;
         cloud.shrink_to_fit();
-        let now_s = st.tick as f64 * cfg.dt();
-        let mut obs = Observation {
-            tick: st.tick,
-            capture_s: now_s,
-            arrival_s: now_s,
+        let at_s = d.view.tick as f64 * cfg.dt();
+        let obs = Observation {
+            tick: d.view.tick,
+            capture_s: d.frame.map_or(at_s, |f| f.capture_s),
+            arrival_s: d.frame.and_then(|f| f.arrival_s).unwrap_or(at_s),
             cloud,
             proxy,
             dropped: s.dropped,
         };
+        let Some(purpose) = resolve(st, d) else {
+            continue;
+        };
         if let Some(full) = &full {
-            record_frame(st, d.i, d.purpose, &full[j], captures[j].roi, &obs);
+            record_frame(st, d, purpose, &full[j], captures[j].roi, &obs);
         }
-        match (d.slot, st.stream[d.i].as_mut()) {
-            (Some(slot), Some(stream)) => {
-                let frame = stream.frame_at(slot);
-                obs.capture_s = frame.capture_s;
-                obs.arrival_s = frame.arrival_s.expect("a kept frame arrives");
-                stream.attach(slot, obs);
-            }
-            _ => take_capture(model, st, d.i, d.purpose, obs, &mut pf),
+        if d.use_as == UseAs::WeighOnly {
+            weigh_only(model, st, d.i, &obs, &mut pf);
+        } else {
+            take_capture(model, st, d.i, purpose, obs, &mut pf);
         }
     }
     // The particle filter sees every valid capture: initialise at the plan, update after.
     pf.run(model, backend, st)
+}
+
+/// The purpose rendered capture `d` serves now, `None` if nothing uses it (a frame that
+/// arrived before the plan, after a frame that made the plan, for a mode without approach
+/// captures).
+fn resolve(st: &BatchState, d: &Due) -> Option<CapturePurpose> {
+    match d.use_as {
+        UseAs::Purpose(p) => Some(p),
+        UseAs::WeighOnly => Some(CapturePurpose::Fresh),
+        UseAs::PlanOrApproach if st.task[d.i].plan_tick.is_none() => Some(CapturePurpose::Plan),
+        UseAs::PlanOrApproach => st.needs[d.i]
+            .approach_captures
+            .then_some(CapturePurpose::Approach),
+    }
 }
 
 /// Use capture `obs` of environment `i`, taken for `purpose`: count its points, queue its PF
@@ -173,45 +197,15 @@ fn take_capture(
     st.perception[i].store(purpose, obs);
 }
 
-/// Deliver every stream's frames that arrive at the start of this tick, in capture order,
-/// and use those something consumes ([`delivered_purpose`]); of the fresh frames arriving
-/// together, the particle filter weighs each and the update takes the newest.
-fn deliver_frames(model: &Model, backend: &dyn Backend, st: &mut BatchState) -> Result<()> {
-    let tick = st.tick;
-    let mut pf = PfRequests::default();
-    for i in 0..st.len() {
-        let Some(stream) = st.stream[i].as_mut() else {
-            continue;
-        };
-        let arrived = stream.deliver(tick);
-        let mut used: Vec<(CapturePurpose, Observation)> = Vec::new();
-        for f in arrived {
-            let Some(purpose) = delivered_purpose(st, i, &f) else {
-                continue;
-            };
-            used.push((purpose, f.obs.expect("a frame something consumes was rendered")));
-            if purpose == CapturePurpose::Plan {
-                let (purpose, obs) = used.pop().expect("just pushed");
-                take_capture(model, st, i, purpose, obs, &mut pf);
-            }
-        }
-        let newest_fresh = used
-            .iter()
-            .rposition(|(p, _)| *p == CapturePurpose::Fresh);
-        for (k, (purpose, obs)) in used.into_iter().enumerate() {
-            if purpose == CapturePurpose::Fresh && Some(k) != newest_fresh {
-                weigh_only(model, st, i, &obs, &mut pf);
-            } else {
-                take_capture(model, st, i, purpose, obs, &mut pf);
-            }
-        }
-    }
-    pf.run(model, backend, st)
-}
-
 /// A fresh frame that arrived together with a newer one: the particle filter weighs it (if
 /// its proxy is valid); the update takes the newer.
-fn weigh_only(model: &Model, st: &mut BatchState, i: usize, obs: &Observation, pf: &mut PfRequests) {
+fn weigh_only(
+    model: &Model,
+    st: &mut BatchState,
+    i: usize,
+    obs: &Observation,
+    pf: &mut PfRequests,
+) {
     st.perception[i]
         .points_per_capture
         .push(obs.cloud.len() as u32);
@@ -222,27 +216,90 @@ fn weigh_only(model: &Model, st: &mut BatchState, i: usize, obs: &Observation, p
     }
 }
 
-/// What delivered frame `f` of environment `i` is used as, `None` if nothing consumes it:
-/// the plan capture until a plan is made, an approach capture if it was captured before the trigger (for modes that take them), a
-/// fresh frame if captured after it — under `once` the first kept one, under `every-frame`
-/// each, until the updates are over.
-fn delivered_purpose(st: &BatchState, i: usize, f: &InFlight) -> Option<CapturePurpose> {
-    let task = &st.task[i];
-    if task.done || f.obs.is_none() {
-        return None;
+/// The captures to render this tick, environment by environment (a task that never found
+/// the cube ends here as `no_detection`).
+fn due_captures(model: &Model, st: &mut BatchState) -> Vec<Due> {
+    let tick = st.tick;
+    let mut due = Vec::new();
+    for i in 0..st.len() {
+        if st.stream[i].is_some() {
+            due.extend(stream_due(model, st, i));
+        } else if let Some(purpose) =
+            st.task[i].due_capture(model, &st.needs[i], tick, &mut st.outcome[i])
+        {
+            due.push(Due {
+                i,
+                use_as: UseAs::Purpose(purpose),
+                view: view_now(st, i),
+                frame: None,
+            });
+        }
     }
-    if task.plan_tick.is_none() {
-        return Some(CapturePurpose::Plan);
+    due
+}
+
+/// What environment `i` shows now.
+fn view_now(st: &BatchState, i: usize) -> View {
+    View {
+        tick: st.tick,
+        q: st.robot[i].q,
+        width: st.robot[i].width,
+        cube: st.cube[i].pose,
     }
-    if !f.after_trigger {
-        return st.needs[i].approach_captures.then_some(CapturePurpose::Approach);
+}
+
+/// Environment `i`'s stream this tick: keep the view of the frames captured now, deliver the
+/// frames that arrive, and return those something consumes, to render: before the plan each
+/// (the plan comes from the first valid one); before the trigger, for a mode that takes
+/// approach captures, each; after it, while updates can come, the first kept frame (the
+/// update of `once`, and every mode's fresh points) and under `every-frame` each (of several
+/// arriving together, the newest is the update's, the filter weighs the others). A task
+/// still without a plan `episode.initial_capture_ticks` after its first frame arrived ends
+/// as `no_detection`.
+fn stream_due(model: &Model, st: &mut BatchState, i: usize) -> Vec<Due> {
+    let view = view_now(st, i);
+    let task = &mut st.task[i];
+    if task.done {
+        return Vec::new();
     }
+    let stream = st.stream[i].as_mut().expect("a stream environment");
+    if let (None, Some(first)) = (task.plan_tick, stream.first_arrival_tick) {
+        if view.tick >= first + model.cfg.episode.initial_capture_ticks {
+            task.finish(&mut st.outcome[i], Outcome::NoDetection);
+            return Vec::new();
+        }
+    }
+    stream.capture(view, task.trigger_tick);
     let open = !task.updates_over && !task.closed_on_update();
-    let takes = match st.spec[i].stream.updates {
-        UpdatePolicy::Once => f.first_after_trigger,
-        UpdatePolicy::EveryFrame => true,
-    };
-    (open && takes).then_some(CapturePurpose::Fresh)
+    let every = st.spec[i].stream.updates == UpdatePolicy::EveryFrame;
+    let mut due: Vec<Due> = Vec::new();
+    for f in stream.deliver(view.tick) {
+        let use_as = if task.plan_tick.is_none() {
+            UseAs::PlanOrApproach
+        } else if !f.after_trigger {
+            if !st.needs[i].approach_captures {
+                continue;
+            }
+            UseAs::Purpose(CapturePurpose::Approach)
+        } else if open && (every || f.first_after_trigger) {
+            UseAs::Purpose(CapturePurpose::Fresh)
+        } else {
+            continue;
+        };
+        due.push(Due {
+            i,
+            use_as,
+            view: f.view,
+            frame: Some(f.frame),
+        });
+    }
+    let fresh = UseAs::Purpose(CapturePurpose::Fresh);
+    if let Some(newest) = due.iter().rposition(|d| d.use_as == fresh) {
+        for d in due[..newest].iter_mut().filter(|d| d.use_as == fresh) {
+            d.use_as = UseAs::WeighOnly;
+        }
+    }
+    due
 }
 
 /// The oracle's proxy: valid and centred on the true cube pose `cube` (world, m; edge `edge`),
@@ -261,69 +318,6 @@ fn oracle_proxy(cube: &CubePose, edge: f64, measured: &Proxy) -> Proxy {
     }
 }
 
-/// The environments due a capture this tick and why (the FSM decides; a task that never
-/// found the cube ends here as `no_detection`).
-fn due_captures(model: &Model, st: &mut BatchState) -> Vec<Due> {
-    let tick = st.tick;
-    let mut due = Vec::new();
-    for i in 0..st.len() {
-        if st.stream[i].is_some() {
-            due.extend(stream_due(model, st, i));
-        } else if let Some(purpose) =
-            st.task[i].due_capture(model, &st.needs[i], tick, &mut st.outcome[i])
-        {
-            due.push(Due {
-                i,
-                purpose,
-                slot: None,
-            });
-        }
-    }
-    due
-}
-
-/// The frames of environment `i`'s stream captured this tick that something will consume,
-/// to render now. Before the plan every frame may be the plan's; before the trigger, a mode
-/// that takes approach captures consumes each; after it, the first kept frame is the update
-/// of `once` (and gives every mode its fresh points), and under `every-frame` a retargeting
-/// mode consumes each until its updates are over. A task still without a plan
-/// `episode.initial_capture_ticks` after its first frame arrived ends as `no_detection`.
-fn stream_due(model: &Model, st: &mut BatchState, i: usize) -> Vec<Due> {
-    let tick = st.tick;
-    let task = &mut st.task[i];
-    if task.done {
-        return Vec::new();
-    }
-    let stream = st.stream[i].as_mut().expect("a stream environment");
-    if let (None, Some(first)) = (task.plan_tick, stream.first_arrival_tick) {
-        if tick >= first + model.cfg.episode.initial_capture_ticks {
-            task.finish(&mut st.outcome[i], Outcome::NoDetection);
-            return Vec::new();
-        }
-    }
-    let (needs, policy) = (&st.needs[i], st.spec[i].stream.updates);
-    let open = !task.updates_over && !task.closed_on_update();
-    let planned = task.plan_tick.is_some();
-    let slots = stream.capture(tick, task.trigger_tick, |after, first| {
-        if !planned {
-            Some(CapturePurpose::Plan)
-        } else if !after {
-            needs.approach_captures.then_some(CapturePurpose::Approach)
-        } else {
-            let each = policy == UpdatePolicy::EveryFrame && needs.retargets && open;
-            (first || each).then_some(CapturePurpose::Fresh)
-        }
-    });
-    slots
-        .into_iter()
-        .map(|slot| Due {
-            i,
-            purpose: stream.purpose_at(slot),
-            slot: Some(slot),
-        })
-        .collect()
-}
-
 /// One environment's capture: the pixels to render and the key of the sensor's random draws.
 #[derive(Debug, Clone, Copy)]
 struct Capture {
@@ -332,31 +326,31 @@ struct Capture {
     key: CaptureKey,
 }
 
-/// The scene of every due environment (robot and gripper as they stand, the cube where it
-/// is) and its capture: the cube's region of interest and the random key of the tick.
+/// The scene of every due capture (robot and gripper as they stood, the cube where it was,
+/// in its view) and its capture: the cube's region of interest and the random key of the
+/// view's tick.
 fn capture_jobs(model: &Model, st: &BatchState, due: &[Due]) -> (Vec<Scene>, Vec<Capture>) {
     let cfg = &model.cfg;
     let scenes: Vec<_> = due
         .par_iter()
-        .map(|&Due { i, .. }| {
+        .map(|Due { view: v, .. }| {
             if cfg.perception.oracle {
-                return table_and_cube(cfg, &st.cube[i].pose);
+                return table_and_cube(cfg, &v.cube);
             }
-            let fk = kinematics::forward(&st.robot[i].q, &model.base);
-            build_scene(cfg, &fk, st.robot[i].width, &st.cube[i].pose)
+            let fk = kinematics::forward(&v.q, &model.base);
+            build_scene(cfg, &fk, v.width, &v.cube)
         })
         .collect();
     let captures = due
         .iter()
-        .map(|&Due { i, .. }| Capture {
-            roi: model.camera.roi_of(
-                &st.cube[i].pose.corners(cfg.scene.cube_edge_m),
-                cfg.camera.roi_margin_px,
-            ),
+        .map(|&Due { i, view: v, .. }| Capture {
+            roi: model
+                .camera
+                .roi_of(&v.cube.corners(cfg.scene.cube_edge_m), cfg.camera.roi_margin_px),
             key: CaptureKey {
                 seed: st.spec[i].seed_base,
                 episode: st.spec[i].seed,
-                tick: st.tick,
+                tick: v.tick,
             },
         })
         .collect();
@@ -417,15 +411,15 @@ fn sense_jobs<'a>(frames: &'a [DepthFrame], captures: &[Capture]) -> Vec<SenseJo
 /// Keep the full-resolution frame of environment `i`'s capture for `--dump-frames`.
 fn record_frame(
     st: &mut BatchState,
-    i: usize,
+    d: &Due,
     purpose: CapturePurpose,
     full: &SensedFrame,
     roi: Roi,
     obs: &Observation,
 ) {
-    let r = &st.robot[i];
-    let index = st.frames[i].len();
-    st.frames[i].push(FrameRecord {
+    let v = &d.view;
+    let index = st.frames[d.i].len();
+    st.frames[d.i].push(FrameRecord {
         index,
         tick: obs.tick,
         purpose,
@@ -433,9 +427,9 @@ fn record_frame(
         roi,
         cloud: obs.cloud.clone(),
         proxy: obs.proxy,
-        cube: st.cube[i].pose,
-        q: r.q,
-        gripper_width_m: r.width,
+        cube: v.cube,
+        q: v.q,
+        gripper_width_m: v.width,
     });
 }
 

@@ -2,30 +2,40 @@
 //! the queue of frames in flight, their delivery after their latency, and the statistics of
 //! the frames captured after the trigger.
 //!
-//! A frame captured at t_j (s) is rendered in tick ⌊t_j/Δt⌋ from the world at the start of
-//! that tick, and reaches the pipeline at the start of tick ⌈a_j/Δt⌉, a_j its arrival: its
-//! age when delivered is that tick's start minus t_j.
+//! A frame captured at t_j (s) shows the world at the start of tick ⌊t_j/Δt⌋ (the robot's
+//! joints and opening and the cube's pose then are kept with it, a [`View`]) and reaches the
+//! pipeline at the start of tick ⌈a_j/Δt⌉, a_j its arrival: its age when delivered is that
+//! tick's start minus t_j. A frame is rendered from its view only when it is delivered and
+//! something consumes it, so a frame nothing reads costs nothing but its view.
 
 use std::collections::VecDeque;
 
-use crate::pipeline::state::CapturePurpose;
-use crate::retarget::Observation;
+use crate::sim::robot::JointVec;
+use crate::sim::scene::CubePose;
 use crate::sim::stream::{FrameStream, Frames, StreamFrame};
 
+/// What a capture shows: the robot and the cube at the start of its tick (world frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    /// The tick (its start is the instant shown; it also keys the sensor's draws).
+    pub tick: u32,
+    /// Joint angles (rad) and pad opening (m).
+    pub q: JointVec,
+    pub width: f64,
+    pub cube: CubePose,
+}
+
 /// A frame captured and not dropped, waiting for its arrival.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Copy)]
 pub struct InFlight {
     pub frame: StreamFrame,
+    pub view: View,
     /// The tick it reaches the pipeline.
     pub delivery_tick: u32,
     /// Captured after the trigger fired.
     pub after_trigger: bool,
     /// The first frame captured after the trigger that is not dropped.
     pub first_after_trigger: bool,
-    /// What it was rendered for; `None`: nothing will consume it, so it was not rendered.
-    pub purpose: Option<CapturePurpose>,
-    /// The rendered capture (its cloud and proxy), once rendered.
-    pub obs: Option<Observation>,
 }
 
 /// The frames captured after the trigger (for `episodes.csv`): counts, and the drawn
@@ -96,18 +106,11 @@ impl StreamState {
         (t_s / self.dt_s + 1e-9).floor() as u32
     }
 
-    /// Capture the frames due by `tick` (normally at most one): a dropped frame is only
-    /// counted; a kept one joins the queue, with the purpose `wanted` gives it (`wanted`
-    /// is told whether the frame is captured after the trigger and whether it is the first
-    /// kept one since). `after` is the trigger's tick, if it fired. Returns the queue
-    /// positions of the frames to render now.
-    pub fn capture(
-        &mut self,
-        tick: u32,
-        after: Option<u32>,
-        mut wanted: impl FnMut(bool, bool) -> Option<CapturePurpose>,
-    ) -> Vec<usize> {
-        let mut render = Vec::new();
+    /// Capture the frames due by `tick` (normally at most one), each showing `view`: a
+    /// dropped frame is only counted (if captured after the trigger, whose tick `after` is
+    /// if it fired), a kept one joins the queue.
+    pub fn capture(&mut self, view: View, after: Option<u32>) {
+        let tick = view.tick;
         while self.tick_of(self.next.capture_s) <= tick {
             let frame = self.next;
             self.next = match self.frames.next() {
@@ -123,38 +126,15 @@ impl StreamState {
             };
             let first = after_trigger && !self.seen_after_trigger;
             self.seen_after_trigger |= after_trigger;
-            let purpose = wanted(after_trigger, first);
             let delivery_tick = ((arrival_s / self.dt_s - 1e-9).ceil().max(0.0) as u32).max(tick);
-            if purpose.is_some() {
-                render.push(self.pending.len());
-            }
             self.pending.push_back(InFlight {
                 frame,
+                view,
                 delivery_tick,
                 after_trigger,
                 first_after_trigger: first,
-                purpose,
-                obs: None,
             });
         }
-        render
-    }
-
-    /// The frame at queue position `at` (from [`Self::capture`] of this tick).
-    pub fn frame_at(&self, at: usize) -> StreamFrame {
-        self.pending[at].frame
-    }
-
-    /// What the frame at queue position `at` is rendered for (a position [`Self::capture`]
-    /// returned this tick).
-    pub fn purpose_at(&self, at: usize) -> CapturePurpose {
-        self.pending[at].purpose.expect("a frame to render has a purpose")
-    }
-
-    /// Keep the rendered capture of the frame at queue position `at` (from [`Self::capture`]
-    /// of this tick).
-    pub fn attach(&mut self, at: usize, obs: Observation) {
-        self.pending[at].obs = Some(obs);
     }
 
     /// The frames that reach the pipeline at the start of `tick`, in capture order, their
@@ -198,49 +178,47 @@ mod tests {
         StreamState::new(&s, 0.01)
     }
 
+    fn view(tick: u32) -> View {
+        View {
+            tick,
+            q: [0.0; 7],
+            width: 0.08,
+            cube: CubePose {
+                center: nalgebra::Vector3::new(0.0, 0.0, 0.02),
+                yaw: tick as f64,
+            },
+        }
+    }
+
     #[test]
-    fn frames_are_captured_once_and_delivered_in_order_at_their_tick() {
+    fn frames_are_delivered_once_in_order_at_their_tick_with_the_view_of_their_capture() {
         let mut s = state("lognormal:100:0.5", 0.1);
-        let (mut captured, mut delivered) = (Vec::new(), Vec::new());
+        let mut delivered = Vec::new();
         for tick in 0..3_000 {
-            let trigger = (tick > 1_000).then_some(1_000);
-            for at in s.capture(tick, trigger, |_, _| Some(CapturePurpose::Fresh)) {
-                captured.push(s.pending[at].frame);
-            }
+            s.capture(view(tick), (tick > 1_000).then_some(1_000));
             for f in s.deliver(tick) {
                 let arrival = f.frame.arrival_s.unwrap();
                 // Reached at the first tick starting at or after its arrival.
                 assert!(tick as f64 * 0.01 >= arrival - 1e-9, "{f:?} at {tick}");
                 assert!((tick as f64 - 1.0) * 0.01 < arrival, "{f:?} at {tick}");
-                delivered.push(f.frame);
+                // Showing the world of the tick it was captured in.
+                assert_eq!(f.view, view((f.frame.capture_s / 0.01 + 1e-9).floor() as u32));
+                assert_eq!(f.after_trigger, f.view.tick > 1_000);
+                delivered.push(f);
             }
         }
-        let idx: Vec<u32> = delivered.iter().map(|f| f.index).collect();
+        let idx: Vec<u32> = delivered.iter().map(|f| f.frame.index).collect();
         assert!(idx.windows(2).all(|w| w[0] < w[1]), "in capture order");
-        assert!(captured.iter().all(|f| f.arrival_s.is_some()));
-        let all = captured.last().unwrap().index as usize + 1;
-        let dropped = all - captured.len();
-        assert!((60..140).contains(&dropped), "{dropped} of ~{all} dropped at 10 %");
+        let all = *idx.last().unwrap() as usize + 1;
+        let dropped = all - delivered.len();
+        assert!((60..140).contains(&dropped), "{dropped} of {all} dropped at 10 %");
+        let firsts: Vec<_> = delivered.iter().filter(|f| f.first_after_trigger).collect();
+        assert_eq!(firsts.len(), 1);
+        assert!(delivered.iter().all(|f| f.frame.index >= firsts[0].frame.index || !f.after_trigger));
         let st = s.stats;
-        assert!(st.delivered > 500 && st.dropped > 30, "{st:?}");
+        let after = delivered.iter().filter(|f| f.after_trigger).count() as u32;
+        assert_eq!(st.delivered, after);
+        assert!(st.dropped > 30, "{st:?}");
         assert!(st.age_ms_mean().unwrap() >= st.latency_ms_mean().unwrap());
-    }
-
-    #[test]
-    fn only_wanted_frames_are_rendered_and_the_first_after_the_trigger_is_marked() {
-        let mut s = state("fixed:66", 0.0);
-        let mut firsts = 0;
-        for tick in 0..200 {
-            let trigger = (tick > 100).then_some(100);
-            let render = s.capture(tick, trigger, |after, first| {
-                firsts += first as u32;
-                (after && first).then_some(CapturePurpose::Fresh)
-            });
-            assert!(render.len() <= 1);
-        }
-        assert_eq!(firsts, 1);
-        let wanted: Vec<_> = s.pending.iter().filter(|f| f.purpose.is_some()).collect();
-        assert_eq!(wanted.len(), 1);
-        assert!(wanted[0].first_after_trigger && wanted[0].frame.capture_s >= 1.01 - 1e-9);
     }
 }
