@@ -10,7 +10,7 @@ use ulag::backend::CpuBackend;
 use ulag::experiment::grid::{run_grid, GridOptions, GridSpec};
 use ulag::experiment::run_dir::read_rows;
 use ulag::retarget::{
-    BatchRetargeter, Mode, Nearest, Needs, RetargetInput, RetargetOutput, Retargeter,
+    BatchRetargeter, EpisodeState, Mode, Nearest, Needs, RetargetInput, RetargetOutput, Retargeter,
 };
 use ulag::{run_batch, Config, EpisodeRecord, Error, Model, RunOptions};
 
@@ -39,6 +39,7 @@ impl BatchRetargeter for BatchedNearest {
         &self,
         cfg: &Config,
         inputs: &[RetargetInput<'_>],
+        _states: &mut [&mut EpisodeState],
     ) -> Result<Vec<Option<RetargetOutput>>, String> {
         let mut calls = self.calls.lock().unwrap();
         calls.push(inputs.len());

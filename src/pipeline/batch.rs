@@ -12,7 +12,7 @@ use crate::pipeline::model::*;
 use crate::pipeline::outcome::{Events, Outcome};
 use crate::pipeline::output::*;
 use crate::pipeline::state::*;
-use crate::retarget::{Needs, RetargetDetail};
+use crate::retarget::{EpisodeState, Needs, RetargetDetail};
 use crate::sim::robot as kinematics;
 
 /// The struct-of-arrays state of a batch: column `i` of every field is environment `i`.
@@ -22,6 +22,10 @@ pub struct BatchState {
     /// What each environment's retargeter needs ([`crate::retarget::Retargeter::needs`], asked once, when
     /// the batch is built).
     pub needs: Vec<Needs>,
+    /// Each environment's retargeter state ([`crate::retarget::BatchRetargeter::new_state`],
+    /// made when the batch is built, handed to its retargeter at each update, freed when the
+    /// episode's output is taken).
+    pub retarget_state: Vec<EpisodeState>,
     pub shift_dir: Vec<f64>,
     pub robot: Vec<RobotState>,
     pub cube: Vec<CubeState>,
@@ -53,10 +57,7 @@ impl BatchState {
         let ee: [f64; 3] = kinematics::forward(&q, &model.base).ee.pos.into();
         let n = specs.len();
         let (cubes, dirs): (Vec<_>, Vec<_>) = specs.iter().map(|s| s.draws(cfg)).unzip();
-        let needs: Vec<Needs> = specs
-            .iter()
-            .map(|s| Ok(model.retargeter(&s.mode)?.needs()))
-            .collect::<Result<_>>()?;
+        let (needs, retarget_state) = retargeter_columns(model, specs)?;
         let n_particles = cfg.pf.particles as usize;
         let mut pf_envs = 0usize;
         let pf_offset = needs
@@ -72,6 +73,7 @@ impl BatchState {
             tick: 0,
             spec: specs.to_vec(),
             needs,
+            retarget_state,
             shift_dir: dirs,
             robot: vec![
                 RobotState {
@@ -116,6 +118,22 @@ impl BatchState {
     pub fn len(&self) -> usize {
         self.spec.len()
     }
+}
+
+/// What each episode's retargeter needs, and the state it starts the episode with (asked
+/// once per episode, when the batch is built).
+fn retargeter_columns(
+    model: &Model,
+    specs: &[EpisodeSpec],
+) -> Result<(Vec<Needs>, Vec<EpisodeState>)> {
+    let mut needs = Vec::with_capacity(specs.len());
+    let mut states = Vec::with_capacity(specs.len());
+    for s in specs {
+        let r = model.retargeter(&s.mode)?;
+        needs.push(r.needs());
+        states.push(r.new_state(s));
+    }
+    Ok((needs, states))
 }
 
 impl BatchState {
@@ -226,6 +244,7 @@ pub(crate) fn take_output(
     let dt_ms = 1000.0 / cfg.servo.rate_hz;
     let spec = st.spec[i].clone();
     let per = std::mem::take(&mut st.perception[i]);
+    st.retarget_state[i] = Box::new(());
     let report = st.report[i].take();
     let (robot, cube, events) = (&st.robot[i], &st.cube[i], st.events[i]);
     let outcome = st.outcome[i].unwrap_or(Outcome::Timeout);

@@ -6,7 +6,9 @@ use serde::Serialize;
 use crate::config::{Config, RobotConfig};
 use crate::error::{Error, Result};
 use crate::perception::pf::PfParams;
-use crate::retarget::{BatchRetargeter, Mode, Retargeter, Retargeters};
+use crate::retarget::{
+    BatchRetargeter, Mode, Retargeter, Retargeters, Stateful, StatefulRetargeter,
+};
 use crate::sim::camera::Camera;
 use crate::sim::raycast::CameraPod;
 use crate::sim::rng::{CounterRng, Stream};
@@ -60,6 +62,17 @@ impl Model {
         retargeter: impl Retargeter + 'static,
     ) -> Result<Self> {
         self.with_batch_retargeter(name, std::sync::Arc::new(retargeter))
+    }
+
+    /// This model with one more custom mode, `name`, run by a [`StatefulRetargeter`]: as
+    /// [`Model::with_retargeter`], and each episode of the mode keeps the state
+    /// `retargeter` makes for it, handed to it mutably at each of the episode's updates.
+    pub fn with_stateful_retargeter(
+        self,
+        name: &str,
+        retargeter: impl StatefulRetargeter + 'static,
+    ) -> Result<Self> {
+        self.with_batch_retargeter(name, std::sync::Arc::new(Stateful(retargeter)))
     }
 
     /// This model with one more custom mode, `name`, run by a [`BatchRetargeter`]: asked

@@ -13,8 +13,8 @@ use crate::pipeline::model::*;
 use crate::pipeline::output::*;
 use crate::pipeline::state::PerceptionState;
 use crate::retarget::{
-    guard, two_stage_decision, Goals, GuardVerdict, Margins, Mode, Observation, PfReport, Reaim,
-    RetargetInput, RetargetOutput,
+    guard, two_stage_decision, EpisodeState, Goals, GuardVerdict, Margins, Mode, Observation,
+    PfReport, Reaim, RetargetInput, RetargetOutput,
 };
 
 /// What the batched parts of the stage produced for the environments retargeting this tick
@@ -71,10 +71,11 @@ struct Proposal {
 }
 
 /// Ask each mode's retargeter once for all its applied updates of this tick (modes in the
-/// order of their first due environment); the answers indexed like `due`.
+/// order of their first due environment), with the states of the episodes it is asked for;
+/// the answers indexed like `due`.
 fn propose(
     model: &Model,
-    st: &BatchState,
+    st: &mut BatchState,
     due: &[usize],
     b: &Batched,
 ) -> Result<Vec<Option<Proposal>>> {
@@ -90,14 +91,25 @@ fn propose(
         let ks: Vec<usize> = (0..due.len())
             .filter(|&k| b.apply[k] && st.spec[due[k]].mode == *mode)
             .collect();
+        // The states move out of the batch for the call (the inputs borrow the rest of it).
+        let mut states: Vec<EpisodeState> = ks
+            .iter()
+            .map(|&k| std::mem::replace(&mut st.retarget_state[due[k]], Box::new(())))
+            .collect();
         let inputs: Vec<RetargetInput<'_>> =
             ks.iter().map(|&k| input(cfg, st, due[k], k, b)).collect();
         let t = Instant::now();
+        let answer = model.retargeter(mode)?.retarget_batch(
+            cfg,
+            &inputs,
+            &mut states.iter_mut().collect::<Vec<_>>(),
+        );
+        let ms = t.elapsed().as_secs_f64() * 1e3 / ks.len() as f64;
+        for (&k, state) in ks.iter().zip(states) {
+            st.retarget_state[due[k]] = state;
+        }
         let specs = || ks.iter().map(|&k| &st.spec[due[k]]);
-        let outputs = model
-            .retargeter(mode)?
-            .retarget_batch(cfg, &inputs)
-            .map_err(|message| retargeter_failed(mode, specs(), message))?;
+        let outputs = answer.map_err(|message| retargeter_failed(mode, specs(), message))?;
         if outputs.len() != ks.len() {
             let message = format!(
                 "it answered {} environments of the {} it was asked for",
@@ -106,7 +118,6 @@ fn propose(
             );
             return Err(retargeter_failed(mode, specs(), message));
         }
-        let ms = t.elapsed().as_secs_f64() * 1e3 / ks.len() as f64;
         for (&k, output) in ks.iter().zip(outputs) {
             proposals[k] = Some(Proposal { output, ms });
         }

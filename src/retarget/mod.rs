@@ -2,10 +2,11 @@
 //! and its goal geometry (§II-C); the shared vision guard and the two-stage decision (§II-E)
 //! sit beside it in [`guard`](mod@guard) and [`two_stage`].
 //!
-//! Every mode implements [`Retargeter`] (or, asked once per tick for all its environments
-//! updating then, [`BatchRetargeter`]); the episode wraps each call in the same guard and
-//! the same two-stage waypointing, so modes differ only in the goals they propose and in
-//! what they declare they need ([`Needs`]).
+//! Every mode implements [`Retargeter`] (or, keeping a state per episode,
+//! [`StatefulRetargeter`]; or, asked once per tick for all its environments updating then,
+//! [`BatchRetargeter`]); the episode wraps each call in the same guard and the same two-stage
+//! waypointing, so modes differ only in the goals they propose, the state they keep and what
+//! they declare they need ([`Needs`]).
 
 mod batch;
 pub mod guard;
@@ -15,7 +16,8 @@ mod nearest;
 pub mod two_stage;
 mod uar;
 
-pub use batch::BatchRetargeter;
+pub(crate) use batch::Stateful;
+pub use batch::{BatchRetargeter, EpisodeState, StatefulRetargeter};
 pub use guard::{guard, GuardVerdict};
 pub use icp::IcpRetarget;
 pub use mode::{CustomName, Mode, Retargeters};
@@ -194,8 +196,17 @@ pub struct Needs {
     pub pf_belief: bool,
 }
 
-/// A realisation of the retargeting map, asked for goals exactly once per episode,
-/// immediately after the injected lag.
+/// A realisation of the retargeting map, asked for goals at each of an episode's updates.
+///
+/// When it is asked depends on the episode's camera ([`crate::sim::stream::StreamParams`]):
+/// on demand (the paper's protocol) and with `stream.updates = once`, once per episode, at
+/// the one update after the lag or from the first frame captured after the trigger; with
+/// `stream.updates = every-frame`, once per frame that arrives and passes the guard, until
+/// the pads close on goals that came from an update. [`RetargetInput::update_index`] counts
+/// the episode's updates (0 for the first), [`RetargetInput::now_s`] is the time now and
+/// each observation's [`Observation::capture_s`] and [`Observation::arrival_s`] say how old
+/// it is (s since the episode's start), and [`RetargetInput::episode`] names the episode, so
+/// a retargeter can be lag-aware.
 ///
 /// This is also the extension point for retargeters from outside the crate: implement it,
 /// add it to a model under a name of your own ([`crate::Model::with_retargeter`]), and run
@@ -204,11 +215,14 @@ pub struct Needs {
 /// it), the two-stage decision and the replanning after it, and the batched ICP and PF stages
 /// run for it when [`Retargeter::needs`] asks for them, all exactly as for the built-in
 /// modes; its results are written under its name. `examples/custom_retargeter.rs` is a
-/// complete example. A retargeter is shared by every environment of a batch: it must be a
-/// pure function of its input (any state it needs is what [`Needs`] asks the pipeline for),
-/// or the paired design and determinism are lost. The pipeline asks it through the blanket
-/// [`BatchRetargeter`] implementation, once per environment; a retargeter that runs best
-/// vectorised (the Python package's) implements [`BatchRetargeter`] itself.
+/// complete example. A retargeter is shared by every environment of a batch, so it must not
+/// carry state from one call to the next in itself (interior mutability), or the paired
+/// design and determinism are lost: its answer is a function of its input. A retargeter that
+/// needs memory across an episode's updates (a filter of its own, a count of the frames seen)
+/// implements [`StatefulRetargeter`] instead, whose per-episode state the pipeline keeps.
+/// The pipeline asks a `Retargeter` through the blanket [`BatchRetargeter`] implementation,
+/// once per environment; a retargeter that runs best vectorised (the Python package's)
+/// implements [`BatchRetargeter`] itself.
 pub trait Retargeter: Send + Sync {
     /// What the pipeline must compute for this mode; asked once per episode, when its batch
     /// is built.
