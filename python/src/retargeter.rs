@@ -6,8 +6,10 @@ use std::sync::{Arc, Mutex};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 
+use ulag::pipeline::output::shift_cm_of;
 use ulag::retarget::{
-    BatchRetargeter, Goals, Margins, Needs, RetargetDetail, RetargetInput, RetargetOutput,
+    BatchRetargeter, EpisodeState, Goals, Margins, Needs, RetargetDetail, RetargetInput,
+    RetargetOutput,
 };
 use ulag::Config;
 
@@ -78,6 +80,7 @@ impl PyRetargeter {
         inputs: &[RetargetInput<'_>],
     ) -> PyResult<Vec<Goals>> {
         let fields = batch_fields(py, inputs)?;
+        let keys = episode_keys(py, inputs)?;
         let fresh = clouds(py, inputs.iter().map(|i| i.fresh.cloud.as_slice()))?;
         let stale = clouds(py, inputs.iter().map(|i| i.stale.cloud.as_slice()))?;
         let offsets = PyTuple::new(
@@ -97,6 +100,7 @@ impl PyRetargeter {
             stale,
             cfg.scene.cube_edge_m,
             offsets,
+            keys,
         ))?;
         let bytes: Vec<u8> = out.extract()?;
         Ok(bytes
@@ -125,7 +129,9 @@ impl BatchRetargeter for PyRetargeter {
         &self,
         cfg: &Config,
         inputs: &[RetargetInput<'_>],
+        _states: &mut [&mut EpisodeState],
     ) -> Result<Vec<Option<RetargetOutput>>, String> {
+        // A Python retargeter keeps its per-episode state itself, keyed by `episode_keys`.
         let goals = Python::attach(|py| {
             self.call(py, cfg, inputs).map_err(|e| {
                 let text = traceback_text(py, &e);
@@ -177,6 +183,12 @@ fn batch_fields<'py>(
     let each = |f: &dyn Fn(&RetargetInput<'_>) -> Vec<f64>| -> Vec<f64> {
         inputs.iter().flat_map(f).collect()
     };
+    put("update_index", each(&|i| vec![i.update_index as f64]))?;
+    put("now_s", each(&|i| vec![i.now_s]))?;
+    put("fresh_capture_s", each(&|i| vec![i.fresh.capture_s]))?;
+    put("fresh_arrival_s", each(&|i| vec![i.fresh.arrival_s]))?;
+    put("stale_capture_s", each(&|i| vec![i.stale.capture_s]))?;
+    put("stale_arrival_s", each(&|i| vec![i.stale.arrival_s]))?;
     put("proxy", each(&|i| i.fresh.proxy.center.to_vec()))?;
     put("sigma_xy", each(&|i| vec![i.fresh.proxy.sigma_xy]))?;
     put("sigma_z", each(&|i| vec![i.fresh.proxy.sigma_z]))?;
@@ -210,6 +222,33 @@ fn batch_fields<'py>(
         )?;
     }
     Ok(d)
+}
+
+/// Each input's episode as a tuple, in the order of `ulag.EpisodeKey`'s fields: mode,
+/// shift_cm, lag_ms, seed, period_ms, latency (`""` on demand), updates, drop_prob,
+/// hold_prob, seed_base: the cells of its `episodes.csv` key columns, and the run seed.
+fn episode_keys<'py>(
+    py: Python<'py>,
+    inputs: &[RetargetInput<'_>],
+) -> PyResult<Bound<'py, PyList>> {
+    PyList::new(
+        py,
+        inputs.iter().map(|i| {
+            let (e, s) = (i.episode, &i.episode.stream);
+            (
+                e.mode.name(),
+                shift_cm_of(e.shift_m),
+                e.lag_ms,
+                e.seed,
+                s.period_ms,
+                s.latency_cell().unwrap_or_default(),
+                s.updates.name(),
+                s.drop_prob,
+                s.hold_prob,
+                e.seed_base,
+            )
+        }),
+    )
 }
 
 /// One bytes object per cloud (x, y, z float32 per point).

@@ -26,7 +26,10 @@ of pre, grasp, post goals (world frame, m) for the n environments of :class:`Bat
 optional class attribute ``needs = ("icp",)`` or ``("pf",)`` adds the ICP registration or
 the particle filter's belief to the batch. It is called once per control tick per mode, with
 every environment of that mode updating in the tick, and runs inside the same vision guard
-and two-stage decision as the built-in modes.
+and two-stage decision as the built-in modes. State it keeps per episode goes in a dict of
+its own keyed by ``batch.episode_keys`` (:class:`EpisodeKey`); ``batch.update_index``,
+``batch.now_s`` and each observation's capture and arrival times let it weigh how old a
+frame is.
 
 Ctrl-C stops a run at the end of the tick it is in and raises ``KeyboardInterrupt``; the rows
 of every episode finished by then are in ``episodes.csv``, and the same call with
@@ -41,7 +44,7 @@ import tempfile
 
 from . import _columns, _ulag
 from ._args import U32_MAX, integer, real
-from ._batch import Batch
+from ._batch import Batch, EpisodeKey
 from ._options import BUILTIN_MODES, GridSpec, RunOptions, overrides, retargeters_of
 
 UlagError = _ulag.UlagError
@@ -53,6 +56,7 @@ __all__ = [
     "RunOptions",
     "Run",
     "Batch",
+    "EpisodeKey",
     "UlagError",
     "BUILTIN_MODES",
 ]

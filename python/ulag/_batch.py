@@ -1,9 +1,27 @@
 """The batch a Python retargeter receives, and the one call per tick that asks it for goals."""
 
+from collections import namedtuple
+
 import numpy as np
+
+EpisodeKey = namedtuple(
+    "EpisodeKey",
+    "mode shift_cm lag_ms seed period_ms latency updates drop_prob hold_prob seed_base",
+)
+EpisodeKey.__doc__ = """An episode's identity, as ``Batch.episode_keys`` gives it per row: the cells of its
+``episodes.csv`` key columns (``mode`` str, ``shift_cm``, ``lag_ms`` float, ``seed`` int;
+the camera's ``period_ms`` float, ``latency`` str (the spec's canonical spelling, ``""`` on
+demand), ``updates`` str (``"once"`` or ``"every-frame"``), ``drop_prob``, ``hold_prob``
+float) and the run's ``seed_base`` int. Hashable: the key of a retargeter's per-episode state."""
 
 # Array fields: name -> (dtype, shape after the leading n).
 _FIELDS = {
+    "update_index": (np.int64, ()),
+    "now_s": (np.float64, ()),
+    "fresh_capture_s": (np.float64, ()),
+    "fresh_arrival_s": (np.float64, ()),
+    "stale_capture_s": (np.float64, ()),
+    "stale_arrival_s": (np.float64, ()),
     "proxy": (np.float64, (3,)),
     "sigma_xy": (np.float64, ()),
     "sigma_z": (np.float64, ()),
@@ -43,9 +61,45 @@ class Batch:
       ``pf_reseeded`` (n,): the particle filter's belief after the fresh update.
 
     Fields a retargeter did not ask for are ``None``.
+
+    Time and identity, for retargeters that keep state or weigh a frame's age:
+
+    - ``episode_keys``: a tuple of n :class:`EpisodeKey` namedtuples, row i's episode (mode,
+      shift_cm, lag_ms, seed, the camera's period_ms, latency, updates, drop_prob,
+      hold_prob, and seed_base). Keep per-episode state in a dict of your own keyed by them:
+      an episode's key is the same at each of its updates and no two episodes of a run share
+      one.
+    - ``update_index`` (n,) int64: which update of its episode row i is, 0 for the first the
+      guard let through, then 1, 2, ... (only ``stream.updates = "every-frame"`` makes more
+      than one).
+    - ``now_s`` (n,): the time now, s since the episode's start (the start of the tick).
+    - ``fresh_capture_s``, ``fresh_arrival_s``, ``stale_capture_s``, ``stale_arrival_s``
+      (n,): when each observation was captured and when it arrived (s since the episode's
+      start); on demand both are the start of the capture's tick, so a fresh capture's age
+      ``now_s - fresh_capture_s`` is 0; on a stream it is the frame's latency and queueing.
+
+    Per-episode state, e.g. goals from the running mean of an episode's fresh proxies::
+
+        class MeanOfFresh:
+            def __init__(self):
+                self.seen = {}  # EpisodeKey -> (updates seen, sum of their proxies)
+
+            def retarget(self, batch):
+                mean = np.empty_like(batch.proxy)
+                for i, key in enumerate(batch.episode_keys):
+                    n, total = self.seen.get(key, (0, 0.0))
+                    self.seen[key] = n + 1, total + batch.proxy[i]
+                    mean[i] = self.seen[key][1] / (n + 1)
+                (hover, approach, lift), (x, y, z) = batch.offsets, mean.T
+                top = z + batch.cube_edge_m / 2
+                return np.stack([np.stack([x, y, top + d], 1) for d in (hover, -approach, lift)], 1)
+
+    The dict keeps one entry per episode the retargeter was asked for after the run ends;
+    clear it before running another grid with the same object (a second run of the same
+    grid has the same keys).
     """
 
-    def __init__(self, n, fields, fresh, stale, cube_edge_m, offsets):
+    def __init__(self, n, fields, fresh, stale, cube_edge_m, offsets, keys):
         self.n = n
         for name, (dtype, shape) in _FIELDS.items():
             raw = fields.get(name)
@@ -61,6 +115,7 @@ class Batch:
         self._stale = stale
         self.cube_edge_m = float(cube_edge_m)
         self.offsets = tuple(float(x) for x in offsets)
+        self.episode_keys = tuple(map(EpisodeKey._make, keys))
 
     def __len__(self):
         return self.n
@@ -78,10 +133,10 @@ class Batch:
         return f"<ulag.Batch of {self.n} environments>"
 
 
-def _call(retargeter, n, fields, fresh, stale, cube_edge_m, offsets):
+def _call(retargeter, n, fields, fresh, stale, cube_edge_m, offsets, keys):
     """Ask ``retargeter`` for the goals of one batch; check their shape and return them as
     the bytes of an (n, 3, 3) float64 array."""
-    batch = Batch(n, fields, fresh, stale, cube_edge_m, offsets)
+    batch = Batch(n, fields, fresh, stale, cube_edge_m, offsets, keys)
     goals = retargeter.retarget(batch)
     try:
         a = np.asarray(goals)
