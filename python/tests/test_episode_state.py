@@ -5,28 +5,21 @@
 import numpy as np
 
 import ulag
+from ulag import reference
 
 SMALL = dict(shifts_cm=[0, 4, 8], lags_ms=[0, 200], seeds=4)
 
 
-class MeanOfFresh:
-    """Goals from the running mean of each episode's fresh proxies (the ``Batch`` docstring's
-    example), keeping every batch it was given."""
+class MeanOfFresh(reference.MeanOfFresh):
+    """The reference's running mean, keeping every batch it was given."""
 
     def __init__(self):
-        self.seen = {}
+        super().__init__()
         self.batches = []
 
     def retarget(self, batch):
         self.batches.append(batch)
-        mean = np.empty_like(batch.proxy)
-        for i, key in enumerate(batch.episode_keys):
-            n, total = self.seen.get(key, (0, 0.0))
-            self.seen[key] = n + 1, total + batch.proxy[i]
-            mean[i] = self.seen[key][1] / (n + 1)
-        (hover, approach, lift), (x, y, z) = batch.offsets, mean.T
-        top = z + batch.cube_edge_m / 2
-        return np.stack([np.stack([x, y, top + d], 1) for d in (hover, -approach, lift)], 1)
+        return super().retarget(batch)
 
 
 def test_each_row_names_its_episode_and_on_demand_there_is_one_update_of_a_fresh_capture():

@@ -78,25 +78,11 @@ class Batch:
       start); on demand both are the start of the capture's tick, so a fresh capture's age
       ``now_s - fresh_capture_s`` is 0; on a stream it is the frame's latency and queueing.
 
-    Per-episode state, e.g. goals from the running mean of an episode's fresh proxies::
-
-        class MeanOfFresh:
-            def __init__(self):
-                self.seen = {}  # EpisodeKey -> (updates seen, sum of their proxies)
-
-            def retarget(self, batch):
-                mean = np.empty_like(batch.proxy)
-                for i, key in enumerate(batch.episode_keys):
-                    n, total = self.seen.get(key, (0, 0.0))
-                    self.seen[key] = n + 1, total + batch.proxy[i]
-                    mean[i] = self.seen[key][1] / (n + 1)
-                (hover, approach, lift), (x, y, z) = batch.offsets, mean.T
-                top = z + batch.cube_edge_m / 2
-                return np.stack([np.stack([x, y, top + d], 1) for d in (hover, -approach, lift)], 1)
-
-    The dict keeps one entry per episode the retargeter was asked for after the run ends;
-    clear it before running another grid with the same object (a second run of the same
-    grid has the same keys).
+    ``ulag.reference.MeanOfFresh`` is a complete example: goals from the running mean of
+    each episode's fresh proxies, its state a dict ``{EpisodeKey: (updates seen, sum)}``
+    updated row by row (``for i, key in enumerate(batch.episode_keys)``). Such a dict keeps
+    its entries after the run; clear it before running another grid with the same object (a
+    second run of the same grid has the same keys).
     """
 
     def __init__(self, n, fields, fresh, stale, cube_edge_m, offsets, keys):

@@ -1,5 +1,6 @@
 """Python re-implementations of built-in modes, as plain retargeters: a reference for users'
-own and the object of the parity test (``python/tests/test_ulag.py``)."""
+own and the object of the parity test (``python/tests/test_ulag.py``); and a retargeter that
+keeps state per episode, keyed by ``batch.episode_keys`` (``python/tests/test_episode_state.py``)."""
 
 import numpy as np
 
@@ -20,3 +21,28 @@ class Nearest:
         goals[:, 1, 2] = top - approach
         goals[:, 2, 2] = top + lift
         return goals
+
+
+class MeanOfFresh:
+    """Goals from the running mean of each episode's fresh proxies (eqs. (2)-(4) at Table I's
+    offsets, world frame, metres): a retargeter with per-episode state. ``seen`` maps each
+    episode's :class:`ulag.EpisodeKey` to (updates seen, sum of their fresh proxies); with one
+    update per episode (on demand, or ``stream.updates = "once"``) the mean is the proxy and
+    the goals are ``nearest``'s.
+
+    ``seen`` keeps one entry per episode the retargeter was asked for after the run ends;
+    clear it (or make a new object) before running another grid, since a second run of the
+    same grid has the same keys."""
+
+    def __init__(self):
+        self.seen = {}
+
+    def retarget(self, batch):
+        mean = np.empty_like(batch.proxy)
+        for i, key in enumerate(batch.episode_keys):
+            n, total = self.seen.get(key, (0, 0.0))
+            self.seen[key] = n + 1, total + batch.proxy[i]
+            mean[i] = self.seen[key][1] / (n + 1)
+        (hover, approach, lift), (x, y, z) = batch.offsets, mean.T
+        top = z + batch.cube_edge_m / 2
+        return np.stack([np.stack([x, y, top + d], 1) for d in (hover, -approach, lift)], 1)
