@@ -13,8 +13,8 @@ use crate::pipeline::model::*;
 use crate::pipeline::output::*;
 use crate::pipeline::state::PerceptionState;
 use crate::retarget::{
-    guard, two_stage_decision, EpisodeState, Goals, GuardVerdict, Margins, Mode, Observation,
-    PfReport, Reaim, RetargetInput, RetargetOutput,
+    guard, two_stage_decision, Goals, GuardVerdict, Margins, Mode, Observation, PfReport, Reaim,
+    RetargetInput, RetargetOutput,
 };
 
 /// What the batched parts of the stage produced for the environments retargeting this tick
@@ -92,7 +92,7 @@ fn propose(
             .filter(|&k| b.apply[k] && st.spec[due[k]].mode == *mode)
             .collect();
         // The states move out of the batch for the call (the inputs borrow the rest of it).
-        let mut states: Vec<EpisodeState> = ks
+        let mut states: Vec<crate::retarget::EpisodeState> = ks
             .iter()
             .map(|&k| std::mem::replace(&mut st.retarget_state[due[k]], Box::new(())))
             .collect();
