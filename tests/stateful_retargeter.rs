@@ -265,7 +265,9 @@ fn on_a_stream_the_state_follows_the_episode_through_its_updates_in_order() {
             assert!(capture <= arrival && arrival <= c.now_s + 1e-12, "{c:?}");
         }
     }
-    // Until the stream pipeline delivers frames, every-frame makes one update per episode as
-    // on demand does; once it does, an episode here is asked more than once, and
-    // `by_state.values().any(|c| c.len() > 1)` must hold.
+    // Every frame that arrives after the trigger asks again: state carries across updates.
+    assert!(
+        by_state.values().any(|c| c.len() > 1),
+        "some episode was asked more than once"
+    );
 }
