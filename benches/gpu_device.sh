@@ -15,6 +15,10 @@
 #   grid_times.txt  the full paper grid, `--backend cpu` then `--backend gpu`, wall and CPU time
 #   parity.txt      `ulag compare` of the two full-grid runs (exact on lavapipe; within
 #                   --rel-tol elsewhere, and a hardware GPU may differ past it: recorded)
+#   bench_stream.txt `ulag bench grid --backend all` on a 30 Hz stream with log-normal
+#                   latencies, every-frame updates: the capture load streaming multiplies
+#   stream_parity.txt a small stream grid (2 latency specs x both update policies x 10 seeds,
+#                   2 % drops) on each backend, and `ulag compare` of the two
 # SIZES (default 1000,10000,100000) and REPS (default 3) set the benchmarks' batch sizes and
 # repetitions.
 #
@@ -71,4 +75,13 @@ for b in cpu gpu; do
     "$ULAG" grid --out "$work/$b" --backend "$b" --quiet
 done
 step parity parity.txt "$ULAG" compare "$work/gpu" "$work/cpu"
+stream=(--period-ms 33.3 --latencies lognormal:100:0.5 --updates every-frame --drop-prob 0.02)
+step "bench stream" bench_stream.txt "$ULAG" bench grid --backend all --sizes "$SIZES" \
+  --reps "$REPS" "${stream[@]}"
+for b in cpu gpu; do
+  step "stream grid $b" stream_parity.txt "$ULAG" grid --out "$work/stream-$b" --backend "$b" \
+    --quiet --period-ms 33.3 --latencies fixed:66,lognormal:100:0.5 --updates once,every-frame \
+    --drop-prob 0.02 --seeds 10
+done
+step "stream parity" stream_parity.txt "$ULAG" compare "$work/stream-gpu" "$work/stream-cpu"
 ls -l "$OUT"
