@@ -1,4 +1,5 @@
-//! Statistics for the grid's summaries: Wilson score intervals and the exact McNemar test.
+//! Statistics for the grid's summaries: Wilson score intervals, the exact McNemar test and
+//! Holm's step-down adjustment of a family of p-values.
 
 /// z for a two-sided 95 % interval.
 pub const Z95: f64 = 1.959964;
@@ -41,6 +42,23 @@ pub fn mcnemar_exact(b: u64, c: u64) -> f64 {
     (2.0 * sum).min(1.0)
 }
 
+/// Holm's step-down adjustment of the p-values `p` of one family of tests (in any order;
+/// the adjusted values come back in the same order). With p sorted ascending as
+/// p₍₁₎ ≤ … ≤ p₍ₘ₎, p̃₍ᵢ₎ = max over j ≤ i of min(1, (m − j + 1)·p₍ⱼ₎): rejecting where
+/// p̃ ≤ α keeps the family-wise error rate at α under any dependence between the tests.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let mut adjusted = vec![0.0; m];
+    let mut running = 0.0f64;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
+}
+
 /// Mean and sample standard deviation (n − 1); (NaN, NaN) for no values, std 0 for one.
 pub fn mean_std(v: &[f64]) -> (f64, f64) {
     if v.is_empty() {
@@ -80,6 +98,21 @@ mod tests {
         // Large n stays finite and symmetric.
         let p = mcnemar_exact(400, 300);
         assert!(p > 0.0 && p < 0.001 && (p - mcnemar_exact(300, 400)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn holm_matches_a_hand_computed_family() {
+        // m = 4, sorted 0.01, 0.02, 0.03, 0.04: 4·0.01 = 0.04, 3·0.02 = 0.06, 2·0.03 = 0.06,
+        // 1·0.04 = 0.04 → running max 0.06; given out of order, returned in the given order.
+        let got = holm(&[0.03, 0.01, 0.04, 0.02]);
+        let want = [0.06, 0.04, 0.06, 0.06];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-15, "{got:?}");
+        }
+        // Capped at 1, monotone in the sorted order, and a lone test is left as it is.
+        assert_eq!(holm(&[0.5, 0.6, 0.001]), [1.0, 1.0, 0.003]);
+        assert_eq!(holm(&[0.2]), [0.2]);
+        assert!(holm(&[]).is_empty());
     }
 
     #[test]
