@@ -1,11 +1,14 @@
 //! The figures of a run, as PNG and SVG (plotters, no system libraries; the font is embedded):
 //!
-//! - `fig2_success_heatmap` — the paper's Fig. 2: success rate over shift × lag, one panel per
-//!   mode, one shared colour scale, the rate written in each cell;
+//! - `fig2_success_heatmap` — the paper's Fig. 2: success rate over shift × lag (a stream's
+//!   latency specs on the lag axis), one panel per mode, a row of panels per camera where the
+//!   run has several, one shared colour scale, the rate written in each cell;
 //! - `fig3_latency` — the paper's Fig. 3: retarget latency (simulated hold plus measured
-//!   compute) against the injected lag, mean with ±1 std error bars, per mode;
-//! - `success_vs_shift` — success rate against shift, one panel per lag, with Wilson 95 % bands;
-//! - `failure_breakdown` — outcome shares per mode, stacked.
+//!   compute) against the injected lag (a stream: the requested mean latency), mean with ±1
+//!   std error bars, per mode (and camera, dashed after the first);
+//! - `success_vs_shift` — success rate against shift, one panel per lag or latency spec (a
+//!   row per camera), with Wilson 95 % bands;
+//! - `failure_breakdown` — outcome shares per mode (and camera), stacked.
 //!
 //! The drawing helpers here (the embedded font, a titled area, the PNG and SVG pair) are shared
 //! with the calibration figures.
@@ -18,11 +21,12 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::{Error, Result};
-use crate::experiment::report::{Summary, SummaryRow};
+use crate::experiment::report::{Camera, Delay, Summary};
 use crate::experiment::stats::mean_std;
 use crate::pipeline::outcome::Outcome;
 use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
+use crate::sim::stream::LatencySpec;
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub(crate) const SANS: &str = "sans-serif";
@@ -197,14 +201,16 @@ fn shift_axes(shifts: &[f64]) -> (Axis, Axis) {
     (x, y)
 }
 
+/// A chart over two value axes.
+type ValueChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
 /// A chart over two value axes, its mesh drawn with their labels.
 fn value_chart<'a, DB: DrawingBackend>(
     builder: &mut ChartBuilder<'a, '_, DB>,
     (x, y): (&Axis, &Axis),
     (x_desc, y_desc): (&str, &str),
     label_size: u32,
-) -> std::result::Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String>
-{
+) -> std::result::Result<ValueChart<'a, DB>, String> {
     let mut chart = builder
         .build_cartesian_2d(x.range.clone(), y.range.clone())
         .map_err(e)?;
@@ -247,30 +253,93 @@ fn seeds_per_cell(s: &Summary) -> String {
     }
 }
 
+/// What the lag axis of the run's tables holds: lags (on demand), latency specs (a stream),
+/// or both.
+fn delay_axis_name(s: &Summary) -> &'static str {
+    match (
+        s.cameras.iter().any(|c| !c.is_stream()),
+        s.cameras.iter().any(Camera::is_stream),
+    ) {
+        (true, true) => "lag or latency",
+        (false, true) => "latency",
+        _ => "lag",
+    }
+}
+
+/// A panel's caption: `what`, and the camera's values of the varying axes where there are.
+fn panel_caption(s: &Summary, what: &str, camera: &Camera) -> String {
+    let label = camera.label(&s.axes);
+    if label.is_empty() {
+        what.to_string()
+    } else {
+        format!("{what} · {label}")
+    }
+}
+
+/// The most delays (lag or latency columns) any camera of the run has.
+fn most_delays(s: &Summary) -> usize {
+    s.cameras
+        .iter()
+        .map(|c| s.delays_of(c).len())
+        .max()
+        .unwrap_or(0)
+}
+
+/// The size (pixels) of one panel of Fig. 2: 300 × 360, wider where a stream's latency
+/// specs (long labels) need the room.
+fn heatmap_panel_size(s: &Summary) -> (u32, u32) {
+    let w = if s.axes.stream {
+        (70 + 110 * most_delays(s) as u32).max(300)
+    } else {
+        300
+    };
+    (w, 360)
+}
+
 fn heatmap<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Summary) -> DrawResult {
-    let title = format!(
-        "Success rate over Shift×Lag ({} seeds/cell; shared colour scale)",
-        seeds_per_cell(s)
-    );
+    let title = if s.axes.stream {
+        format!(
+            "Success rate over shift × {} ({} seeds/cell; shared colour scale)",
+            delay_axis_name(s),
+            seeds_per_cell(s)
+        )
+    } else {
+        format!(
+            "Success rate over Shift×Lag ({} seeds/cell; shared colour scale)",
+            seeds_per_cell(s)
+        )
+    };
     let body = titled(root, &title)?;
     let (panels, bar) = body.split_horizontally(body.dim_in_pixel().0.saturating_sub(90));
-    let areas = panels.split_evenly((1, s.modes.len().max(1)));
-    for (area, m) in areas.iter().zip(&s.modes) {
-        heatmap_panel(area, s, m)?;
+    let nm = s.modes.len().max(1);
+    let areas = panels.split_evenly((s.cameras.len().max(1), nm));
+    for (ci, camera) in s.cameras.iter().enumerate() {
+        for (mi, m) in s.modes.iter().enumerate() {
+            heatmap_panel(&areas[ci * nm + mi], s, m, camera)?;
+        }
     }
     colour_bar(&bar)
 }
 
-/// One mode's panel of Fig. 2: lag (ms) across, shift (cm) up, each cell coloured by its
-/// success rate and labelled with it.
+/// One mode's panel of Fig. 2 on one camera: lag (ms) or latency spec across, shift (cm) up,
+/// each cell coloured by its success rate and labelled with it.
 fn heatmap_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     s: &Summary,
     mode: &Mode,
+    camera: &Camera,
 ) -> DrawResult {
-    let (nl, ns) = (s.lags.len() as i32, s.shifts.len() as i32);
+    let delays = s.delays_of(camera);
+    let names: Vec<String> = delays
+        .iter()
+        .map(|d| match camera.is_stream() {
+            true => d.label(),
+            false => d.lag_ms.to_string(),
+        })
+        .collect();
+    let (nl, ns) = (delays.len() as i32, s.shifts.len() as i32);
     let mut chart = ChartBuilder::on(area)
-        .caption(mode.name(), (SANS, 18))
+        .caption(panel_caption(s, mode.name(), camera), (SANS, 18))
         .margin(6)
         .x_label_area_size(40)
         .y_label_area_size(50)
@@ -279,20 +348,22 @@ fn heatmap_panel<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc("lag (ms)")
+        .x_desc(if camera.is_stream() {
+            "latency"
+        } else {
+            "lag (ms)"
+        })
         .y_desc("shift (cm)")
-        .x_label_formatter(&|v| seg_label(v, &s.lags))
+        .x_label_formatter(&|v| seg_label(v, &names))
         .y_label_formatter(&|v| seg_label(v, &s.shifts))
         .label_style((SANS, 13))
         .draw()
         .map_err(e)?;
-    for (i, l) in s.lags.iter().enumerate() {
+    for (i, d) in delays.iter().enumerate() {
         for (j, sh) in s.shifts.iter().enumerate() {
-            let cell = s
-                .cells
-                .iter()
-                .find(|c| c.mode == *mode && c.shift_cm == Some(*sh) && c.lag_ms == Some(*l));
-            let Some(c) = cell else { continue };
+            let Some(c) = s.cell(mode, camera, *sh, d) else {
+                continue;
+            };
             let (x, y) = (i as i32, j as i32);
             let corners = [
                 (SegmentValue::Exact(x), SegmentValue::Exact(y)),
@@ -339,34 +410,125 @@ fn colour_bar<DB: DrawingBackend>(bar: &DrawingArea<DB, Shift>) -> DrawResult {
     Ok(())
 }
 
-/// One mode's points of Fig. 3: (lag, mean, std) of the retarget latency (ms) per lag.
-type LatencySeries = (Mode, Vec<(f64, f64, f64)>);
+/// One series of Fig. 3: a mode (its index in the run's modes) on a camera (its index in the
+/// run's cameras), its legend label, and (x, mean, std) of the retarget latency (ms) per
+/// delay (x: [`delay_x`]).
+struct LatencySeries {
+    mode: usize,
+    camera: usize,
+    label: String,
+    pts: Vec<(f64, f64, f64)>,
+}
 
-/// The latency series of every mode and the largest mean + std among them (ms).
-fn latency_series(rows: &[EpisodeRecord], s: &Summary) -> (Vec<LatencySeries>, f64) {
-    let mut ymax: f64 = 0.0;
-    let series = s
-        .modes
-        .iter()
-        .map(|m| {
-            let pts: Vec<(f64, f64, f64)> = s
-                .lags
+/// Where a delay sits on Fig. 3's x axis (ms): the lag L on demand; on a stream the requested
+/// latency's mean (plus any lag), `None` where its spec cannot be read (an `empirical:` file
+/// that is gone).
+fn delay_x(d: &Delay) -> Option<f64> {
+    match &d.latency {
+        None => Some(d.lag_ms),
+        Some(spec) => LatencySpec::parse(spec)
+            .ok()
+            .map(|l| l.mean_ms() + d.lag_ms),
+    }
+}
+
+/// The points of `mode` on `camera`: (x, mean, std) of the retarget latency (ms) per delay
+/// with values.
+fn latency_points(
+    rows: &[EpisodeRecord],
+    s: &Summary,
+    mode: &Mode,
+    camera: &Camera,
+) -> Vec<(f64, f64, f64)> {
+    s.delays_of(camera)
+        .into_iter()
+        .filter_map(|d| {
+            let x = delay_x(d)?;
+            let v: Vec<f64> = rows
                 .iter()
-                .filter_map(|&l| {
-                    let v: Vec<f64> = rows
-                        .iter()
-                        .filter(|r| r.mode == *m && r.lag_ms == l)
-                        .filter_map(|r| r.retarget_latency_ms.map(|x| x + r.retarget_compute_ms))
-                        .collect();
-                    let (mean, std) = mean_std(&v);
-                    (!v.is_empty()).then_some((l, mean, std))
-                })
+                .filter(|r| r.mode == *mode && camera.holds(r) && d.holds(r))
+                .filter_map(|r| r.retarget_latency_ms.map(|x| x + r.retarget_compute_ms))
                 .collect();
-            ymax = pts.iter().fold(ymax, |a, p| a.max(p.1 + p.2));
-            (m.clone(), pts)
+            let (mean, std) = mean_std(&v);
+            (!v.is_empty()).then_some((x, mean, std))
         })
-        .collect();
+        .collect()
+}
+
+/// The latency series of every mode on every camera it ran on, and the largest mean + std
+/// among them (ms).
+fn latency_series(rows: &[EpisodeRecord], s: &Summary) -> (Vec<LatencySeries>, f64) {
+    let mut series = Vec::new();
+    for (mi, m) in s.modes.iter().enumerate() {
+        for (ci, camera) in s.cameras.iter().enumerate() {
+            if !s
+                .overall
+                .iter()
+                .any(|r| r.mode == *m && r.camera == *camera)
+            {
+                continue;
+            }
+            series.push(LatencySeries {
+                mode: mi,
+                camera: ci,
+                label: panel_caption(s, m.name(), camera),
+                pts: latency_points(rows, s, m, camera),
+            });
+        }
+    }
+    let ymax = series
+        .iter()
+        .flat_map(|x| &x.pts)
+        .fold(0.0f64, |a, p| a.max(p.1 + p.2));
     (series, ymax)
+}
+
+/// Fig. 3's caption and x-axis description for the run's delays.
+fn latency_words(s: &Summary) -> (&'static str, &'static str) {
+    match delay_axis_name(s) {
+        "lag" => (
+            "Retarget latency vs injected lag (mean ± std)",
+            "injected lag L (ms)",
+        ),
+        "latency" => (
+            "Retarget latency vs requested latency (mean ± std)",
+            "requested mean latency (ms)",
+        ),
+        _ => (
+            "Retarget latency vs injected lag or requested latency (mean ± std)",
+            "lag L or requested mean latency (ms)",
+        ),
+    }
+}
+
+/// Draw one series of Fig. 3 in colour `c`, shifted by `dx` (ms): its line (solid for the
+/// first camera, dashed for the others) labelled for the legend, and its ±1 std bars.
+fn latency_line<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ValueChart<'a, DB>,
+    x: &LatencySeries,
+    c: RGBColor,
+    dx: f64,
+) -> DrawResult {
+    let pts = x.pts.iter().map(|p| (p.0 + dx, p.1));
+    let style = c.stroke_width(2);
+    let anno = if x.camera == 0 {
+        chart.draw_series(LineSeries::new(pts, style)).map_err(e)?
+    } else {
+        let dash = 10 / x.camera as u32 + 2;
+        chart
+            .draw_series(DashedLineSeries::new(pts, dash, 4, style))
+            .map_err(e)?
+    };
+    anno.label(x.label.clone())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    chart
+        .draw_series(
+            x.pts.iter().map(|p| {
+                ErrorBar::new_vertical(p.0 + dx, p.1 - p.2, p.1, p.1 + p.2, c.filled(), 6)
+            }),
+        )
+        .map_err(e)?;
+    Ok(())
 }
 
 fn latency<DB: DrawingBackend>(
@@ -376,31 +538,30 @@ fn latency<DB: DrawingBackend>(
 ) -> DrawResult {
     root.fill(&WHITE).map_err(e)?;
     let (series, ymax) = latency_series(rows, s);
-    let (x, y) = latency_axes(&s.lags, ymax);
+    let mut xs: Vec<f64> = s.delays.iter().filter_map(delay_x).collect();
+    xs.sort_by(f64::total_cmp);
+    let (x, y) = latency_axes(&xs, ymax);
+    let (caption, x_desc) = latency_words(s);
     let mut builder = ChartBuilder::on(root);
     builder
-        .caption("Retarget latency vs injected lag (mean ± std)", (SANS, 20))
+        .caption(caption, (SANS, 20))
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(60);
-    let labels = ("injected lag L (ms)", "retarget latency (ms)");
+    let labels = (x_desc, "retarget latency (ms)");
     let mut chart = value_chart(&mut builder, (&x, &y), labels, 13)?;
     let nm = series.len().max(1) as f64;
-    for (k, (m, pts)) in series.iter().enumerate() {
-        let c = mode_color(k);
-        // Modes side by side around each lag (4 ms apart) so their error bars do not overlap.
-        let dx = (k as f64 - (nm - 1.0) / 2.0) * 4.0;
-        let line = LineSeries::new(pts.iter().map(|p| (p.0 + dx, p.1)), c.stroke_width(2));
-        chart
-            .draw_series(line)
-            .map_err(e)?
-            .label(m.name())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        chart
-            .draw_series(pts.iter().map(|p| {
-                ErrorBar::new_vertical(p.0 + dx, p.1 - p.2, p.1, p.1 + p.2, c.filled(), 6)
-            }))
-            .map_err(e)?;
+    // Series side by side around each x so their error bars do not overlap: 4 ms apart on
+    // demand (the paper's figure), a hundredth of the x span with a stream (whose requested
+    // means may lie closer together than the lags).
+    let step = match (s.axes.stream, xs.first(), xs.last()) {
+        (true, Some(lo), Some(hi)) if hi > lo => (hi - lo) / 100.0,
+        (true, _, _) => 0.5,
+        (false, _, _) => 4.0,
+    };
+    for (k, x) in series.iter().enumerate() {
+        let dx = (k as f64 - (nm - 1.0) / 2.0) * step;
+        latency_line(&mut chart, x, mode_color(x.mode), dx)?;
     }
     chart
         .configure_series_labels()
@@ -413,67 +574,105 @@ fn latency<DB: DrawingBackend>(
     Ok(())
 }
 
+/// The panels of `success_vs_shift`: per camera, its delays (a row of panels each).
+fn shift_panels(s: &Summary) -> Vec<(&Camera, Vec<&Delay>)> {
+    s.cameras.iter().map(|c| (c, s.delays_of(c))).collect()
+}
+
 fn success_vs_shift<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Summary) -> DrawResult {
-    let body = titled(root, "Success rate vs shift, per lag (Wilson 95 % bands)")?;
-    let areas = body.split_evenly((1, s.lags.len().max(1)));
-    for (pi, (area, l)) in areas.iter().zip(&s.lags).enumerate() {
-        shift_panel(area, s, *l, pi == 0)?;
+    let title = format!(
+        "Success rate vs shift, per {} (Wilson 95 % bands)",
+        delay_axis_name(s)
+    );
+    let body = titled(root, &title)?;
+    let panels = shift_panels(s);
+    let cols = most_delays(s).max(1);
+    let areas = body.split_evenly((panels.len().max(1), cols));
+    for (ci, (camera, delays)) in panels.iter().enumerate() {
+        for (di, d) in delays.iter().enumerate() {
+            shift_panel(&areas[ci * cols + di], s, camera, d, ci == 0 && di == 0)?;
+        }
     }
     Ok(())
 }
 
-/// One lag's panel of `success_vs_shift`: per mode, the success rate against shift (cm) and
-/// its Wilson 95 % band; the first panel (`legend`) carries the legend.
+/// A point of a success-rate curve: (x, success rate, Wilson 95 % low, high).
+type RatePoint = (f64, f64, f64, f64);
+
+/// Draw a success-rate curve in colour `c`: its Wilson band, then its line, labelled
+/// `label` in the legend where given.
+fn rate_curve<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ValueChart<'a, DB>,
+    pts: &[RatePoint],
+    c: RGBColor,
+    label: Option<&str>,
+) -> DrawResult {
+    let mut band: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
+    band.extend(pts.iter().rev().map(|p| (p.0, p.2)));
+    chart
+        .draw_series(std::iter::once(Polygon::new(band, c.mix(0.12).filled())))
+        .map_err(e)?;
+    let points = pts.iter().map(|p| (p.0, p.1));
+    let line = chart
+        .draw_series(LineSeries::new(points, c.stroke_width(2)))
+        .map_err(e)?;
+    if let Some(l) = label {
+        line.label(l)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    Ok(())
+}
+
+/// Draw the legend of a rate chart at `at`.
+fn rate_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ValueChart<'a, DB>,
+    at: SeriesLabelPosition,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(at)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((SANS, 12))
+        .draw()
+        .map_err(e)
+}
+
+/// One panel of `success_vs_shift` (a lag or latency spec on a camera): per mode, the success
+/// rate against shift (cm) and its Wilson 95 % band; the first panel (`legend`) carries the
+/// legend.
 fn shift_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     s: &Summary,
-    lag: f64,
+    camera: &Camera,
+    delay: &Delay,
     legend: bool,
 ) -> DrawResult {
     let (x, y) = shift_axes(&s.shifts);
+    let what = match &delay.latency {
+        None => format!("L = {} ms", delay.lag_ms),
+        Some(_) => delay.label(),
+    };
     let mut builder = ChartBuilder::on(area);
     builder
-        .caption(format!("L = {lag} ms"), (SANS, 16))
+        .caption(panel_caption(s, &what, camera), (SANS, 16))
         .margin(6)
         .x_label_area_size(36)
         .y_label_area_size(44);
     let mut chart = value_chart(&mut builder, (&x, &y), ("shift (cm)", "success rate"), 12)?;
     for (k, m) in s.modes.iter().enumerate() {
-        let c = mode_color(k);
-        let cells: Vec<(f64, &SummaryRow)> = s
+        let pts: Vec<RatePoint> = s
             .shifts
             .iter()
             .filter_map(|&sh| {
-                s.cells
-                    .iter()
-                    .find(|x| x.mode == *m && x.lag_ms == Some(lag) && x.shift_cm == Some(sh))
-                    .map(|x| (sh, x))
+                s.cell(m, camera, sh, delay)
+                    .map(|x| (sh, x.success_rate, x.ci_low, x.ci_high))
             })
             .collect();
-        let mut band: Vec<(f64, f64)> = cells.iter().map(|(sh, x)| (*sh, x.ci_high)).collect();
-        band.extend(cells.iter().rev().map(|(sh, x)| (*sh, x.ci_low)));
-        chart
-            .draw_series(std::iter::once(Polygon::new(band, c.mix(0.12).filled())))
-            .map_err(e)?;
-        let points = cells.iter().map(|(sh, x)| (*sh, x.success_rate));
-        let line = chart
-            .draw_series(LineSeries::new(points, c.stroke_width(2)))
-            .map_err(e)?;
-        if legend {
-            line.label(m.name()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-            });
-        }
+        rate_curve(&mut chart, &pts, mode_color(k), legend.then_some(m.name()))?;
     }
     if legend {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((SANS, 12))
-            .draw()
-            .map_err(e)?;
+        rate_legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
     }
     Ok(())
 }
@@ -481,11 +680,46 @@ fn shift_panel<DB: DrawingBackend>(
 /// Width of the failure breakdown's legend column (pixels), right of the plot.
 const LEGEND_W: u32 = 170;
 
+/// Whether the run's cameras differ in an axis a table shows (so bars and series name theirs).
+fn cameras_vary(s: &Summary) -> bool {
+    s.cameras.len() > 1
+}
+
+/// The width (pixels) of the failure breakdown: 900, wider where one bar per mode and camera
+/// needs the room for its label.
+fn failures_width(s: &Summary) -> u32 {
+    if cameras_vary(s) {
+        (LEGEND_W + 70 + 130 * s.overall.len() as u32).max(900)
+    } else {
+        900
+    }
+}
+
 fn failures<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Summary) -> DrawResult {
-    let body = titled(root, "Outcomes by mode (share of episodes; bars end at 1)")?;
+    let title = if cameras_vary(s) {
+        "Outcomes by mode and camera (share of episodes; bars end at 1)"
+    } else {
+        "Outcomes by mode (share of episodes; bars end at 1)"
+    };
+    let body = titled(root, title)?;
     let (plot, legend) = body.split_horizontally(body.dim_in_pixel().0.saturating_sub(LEGEND_W));
     let nm = s.overall.len().max(1) as i32;
-    let modes: Vec<&str> = s.overall.iter().map(|r| r.mode.name()).collect();
+    let modes: Vec<String> = s
+        .overall
+        .iter()
+        .map(|r| {
+            let values: Vec<String> = r
+                .camera
+                .varying(&s.axes)
+                .into_iter()
+                .map(|(_, v)| v)
+                .collect();
+            std::iter::once(r.mode.name().to_string())
+                .chain(values)
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .collect();
     let y = Axis::share();
     let mut chart = ChartBuilder::on(&plot)
         .margin(10)
@@ -602,14 +836,16 @@ macro_rules! figure {
 /// Write all four figures, PNG and SVG, into `dir`.
 pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> {
     ensure_font();
-    let w = 300 * s.modes.len().max(1) as u32 + 90;
-    figure!(dir, "fig2_success_heatmap", (w, 400), |r| heatmap(r, s))?;
+    let (pw, ph) = heatmap_panel_size(s);
+    let w = pw * s.modes.len().max(1) as u32 + 90;
+    let h = 40 + ph * s.cameras.len().max(1) as u32;
+    figure!(dir, "fig2_success_heatmap", (w, h), |r| heatmap(r, s))?;
     figure!(dir, "fig3_latency", (900, 560), |r| latency(r, rows, s))?;
-    let w = 300 * s.lags.len().max(1) as u32;
-    figure!(dir, "success_vs_shift", (w, 420), |r| success_vs_shift(
-        r, s
-    ))?;
-    figure!(dir, "failure_breakdown", (900, 560), |r| failures(r, s))?;
+    let w = 300 * most_delays(s).max(1) as u32;
+    let h = 40 + 380 * s.cameras.len().max(1) as u32;
+    figure!(dir, "success_vs_shift", (w, h), |r| success_vs_shift(r, s))?;
+    let w = failures_width(s);
+    figure!(dir, "failure_breakdown", (w, 560), |r| failures(r, s))?;
     Ok(())
 }
 

@@ -77,9 +77,10 @@ pub fn check_outputs_are_ulags(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Whether `bytes` are what a report writes at `path`: a summary's first line (or an empty
-/// `paired.csv`, as earlier versions wrote one without pairs), or a figure as plotters draws
-/// it (an SVG of its header, a PNG of 8-bit RGB with no chunk but image data).
+/// Whether `bytes` are what a report writes at `path`: a summary's first line, of a run on
+/// demand or with a stream (or an empty `paired.csv`, or one without `p_holm`, as earlier
+/// versions wrote), or a figure as plotters draws it (an SVG of its header, a PNG of 8-bit
+/// RGB with no chunk but image data).
 fn written_by_ulag(path: &Path, bytes: &[u8]) -> bool {
     let starts =
         |line: &str| bytes.starts_with(line.as_bytes()) && bytes.get(line.len()) == Some(&b'\n');
@@ -88,8 +89,16 @@ fn written_by_ulag(path: &Path, bytes: &[u8]) -> bool {
         .and_then(|n| n.to_str())
         .unwrap_or_default()
     {
-        "summary.csv" => starts(&report::summary_columns().join(",")),
-        "paired.csv" => bytes.is_empty() || starts(&report::PAIRED_COLUMNS.join(",")),
+        "summary.csv" => [false, true]
+            .iter()
+            .any(|&stream| starts(&report::summary_columns(stream).join(","))),
+        "paired.csv" => {
+            bytes.is_empty()
+                || starts(&report::PAIRED_COLUMNS_BEFORE_HOLM.join(","))
+                || [false, true]
+                    .iter()
+                    .any(|&stream| starts(&report::paired_columns(stream).join(",")))
+        }
         "summary.md" => starts(report::SUMMARY_MD_TITLE),
         n if n.ends_with(".svg") => bytes.starts_with(b"<svg width=\""),
         _ => is_plotters_png(bytes),

@@ -1,24 +1,31 @@
 //! Summaries of a run's `episodes.csv`: per-cell and per-mode success with Wilson 95 %
 //! intervals, latency, EE travel and outcome counts (`summary.csv`, `summary.md`), the paired
-//! exact McNemar comparison of `uar-pf` against every other mode (`paired.csv`), and the
-//! table a finished run prints. Everything here is a function of the CSV alone, so a run's
+//! exact McNemar comparison of `uar-pf` against every other mode with Holm-adjusted p-values
+//! (`paired.csv`), and the table a finished run prints. Rows are grouped on every axis of a
+//! grid: mode, shift, lag, and the camera's latency, period, update policy, drop and hold
+//! probabilities ([`axes`]). Everything here is a function of the CSV alone, so a run's
 //! report can be written again from its `episodes.csv` at any time.
 
+pub mod axes;
+mod markdown;
+
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::Path;
 
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::experiment::stats::{mcnemar_exact, mean_std, wilson, Z95};
+use crate::experiment::stats::{holm, mcnemar_exact, mean_std, wilson, Z95};
 use crate::io::{commit_csv, csv_error, AtomicFile};
 use crate::pipeline::outcome::Outcome;
 use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
 
-/// What a summary or paired row covers: one (shift, lag) cell, one mode overall (summaries),
-/// or every cell at once (paired rows). Written as `cell`, `mode`, `overall`.
+pub use axes::{Camera, CameraAxes, Delay};
+pub use markdown::{overall_table, summary_markdown, NO_VALUE, SUMMARY_MD_TITLE};
+
+/// What a summary or paired row covers: one (shift, lag or latency) cell, one mode overall
+/// on one camera (summaries), or every cell of a camera at once (paired rows). Written as `cell`, `mode`, `overall`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Scope {
@@ -89,24 +96,35 @@ pub fn check_summable(at: &str, rec: &EpisodeRecord) -> Result<()> {
     Ok(())
 }
 
-/// One summary row: a cell (mode × shift × lag) or a mode overall (shift, lag empty).
+/// One summary row: a cell (mode × camera × shift × lag or latency) or a mode overall on one
+/// camera (shift, lag and latency empty).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SummaryRow {
     pub scope: Scope,
     pub mode: Mode,
+    /// The camera of the row's episodes (on demand in the paper's grid).
+    pub camera: Camera,
     pub shift_cm: Option<f64>,
     pub lag_ms: Option<f64>,
+    /// The cell's latency spec (`None` on demand and for a mode overall).
+    pub latency: Option<String>,
     pub n: u64,
     pub successes: u64,
     pub success_rate: f64,
     pub ci_low: f64,
     pub ci_high: f64,
-    /// End-to-end retarget latency: the simulated hold N·Δt plus the measured compute (ms).
+    /// End-to-end retarget latency (ms): the time from the trigger to the new goals taking
+    /// effect (on demand the simulated hold N·Δt) plus the measured compute.
     pub latency_mean_ms: f64,
     pub latency_std_ms: f64,
     /// Measured retarget compute alone (ms).
     pub compute_mean_ms: f64,
     pub ee_travel_mean_m: f64,
+    /// The mean over the episodes of their mean frame age at delivery (ms; NaN where no
+    /// episode has one: on demand).
+    pub frame_age_mean_ms: f64,
+    /// The mean count of updates the goals took per episode.
+    pub updates_applied_mean: f64,
     /// Episodes per outcome.
     #[serde(skip)]
     pub outcomes: OutcomeCounts,
@@ -147,13 +165,18 @@ impl OutcomeCounts {
     }
 }
 
-/// The paired comparison of `uar-pf` with another mode over the same episodes.
+/// The paired comparison of `uar-pf` with another mode over the same episodes (same camera,
+/// shift, lag, latency and seed).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PairedRow {
     pub scope: Scope,
     pub other: Mode,
+    /// The camera of the paired episodes.
+    pub camera: Camera,
     pub shift_cm: Option<f64>,
     pub lag_ms: Option<f64>,
+    /// The cell's latency spec (`None` on demand and overall).
+    pub latency: Option<String>,
     pub pairs: u64,
     /// Pairs where only `uar-pf` succeeded (b) and only the other mode did (c).
     pub pf_only: u64,
@@ -162,6 +185,9 @@ pub struct PairedRow {
     pub neither: u64,
     /// Exact two-sided McNemar p-value.
     pub p_value: f64,
+    /// `p_value` Holm-adjusted over the run's comparisons of the same scope (every overall
+    /// row of `paired.csv` is one family, every cell row another).
+    pub p_holm: f64,
 }
 
 /// Everything [`crate::experiment::outputs::write_report`] writes.
@@ -173,8 +199,44 @@ pub struct Summary {
     /// The modes of the rows: the built-in ones present in the paper's order, then the
     /// custom ones in the order they first appear.
     pub modes: Vec<Mode>,
+    /// The cameras of the rows (one, on demand, in the paper's grid).
+    pub cameras: Vec<Camera>,
     pub shifts: Vec<f64>,
-    pub lags: Vec<f64>,
+    /// The columns of the Shift×Lag tables: the holds L present, then the latency specs.
+    pub delays: Vec<Delay>,
+    /// Which camera axes vary among the rows, and whether any row is a stream.
+    pub axes: CameraAxes,
+}
+
+impl Summary {
+    /// The delays with episodes on `camera` (the columns of its tables).
+    pub fn delays_of(&self, camera: &Camera) -> Vec<&Delay> {
+        self.delays
+            .iter()
+            .filter(|d| {
+                self.cells.iter().any(|c| {
+                    c.camera == *camera && c.lag_ms == Some(d.lag_ms) && c.latency == d.latency
+                })
+            })
+            .collect()
+    }
+
+    /// The summary of `mode`'s cell (`shift`, `delay`) on `camera`, if it has episodes.
+    pub fn cell(
+        &self,
+        mode: &Mode,
+        camera: &Camera,
+        shift: f64,
+        delay: &Delay,
+    ) -> Option<&SummaryRow> {
+        self.cells.iter().find(|c| {
+            c.mode == *mode
+                && c.camera == *camera
+                && c.shift_cm == Some(shift)
+                && c.lag_ms == Some(delay.lag_ms)
+                && c.latency == delay.latency
+        })
+    }
 }
 
 fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
@@ -183,13 +245,49 @@ fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
     v
 }
 
-fn summarise(
-    scope: Scope,
-    mode: &Mode,
-    shift: Option<f64>,
-    lag: Option<f64>,
-    rows: &[&EpisodeRecord],
-) -> SummaryRow {
+/// The rows a summary or paired row covers: one mode's (or, paired, the other mode's)
+/// episodes on one camera, in one (shift, delay) cell or, with `cell` `None`, in all.
+#[derive(Debug, Clone, Copy)]
+struct Cover<'a> {
+    mode: &'a Mode,
+    camera: &'a Camera,
+    cell: Option<(f64, &'a Delay)>,
+}
+
+impl Cover<'_> {
+    fn holds(&self, r: &EpisodeRecord) -> bool {
+        r.mode == *self.mode
+            && self.camera.holds(r)
+            && self.cell.is_none_or(|(s, d)| r.shift_cm == s && d.holds(r))
+    }
+
+    fn scope(&self, of_cell: Scope) -> Scope {
+        if self.cell.is_some() {
+            Scope::Cell
+        } else {
+            of_cell
+        }
+    }
+
+    fn shift_cm(&self) -> Option<f64> {
+        self.cell.map(|(s, _)| s)
+    }
+
+    fn lag_ms(&self) -> Option<f64> {
+        self.cell.map(|(_, d)| d.lag_ms)
+    }
+
+    fn latency(&self) -> Option<String> {
+        self.cell.and_then(|(_, d)| d.latency.clone())
+    }
+}
+
+/// The mean of `values`, NaN for none.
+fn mean_of(values: impl Iterator<Item = f64>) -> f64 {
+    mean_std(&values.collect::<Vec<f64>>()).0
+}
+
+fn summarise(cover: Cover, rows: &[&EpisodeRecord]) -> SummaryRow {
     let n = rows.len() as u64;
     let k = rows.iter().filter(|r| r.success).count() as u64;
     let (lo, hi) = wilson(k, n, Z95);
@@ -198,17 +296,14 @@ fn summarise(
         .filter_map(|r| r.retarget_latency_ms.map(|l| l + r.retarget_compute_ms))
         .collect();
     let (lm, ls) = mean_std(&lat);
-    let comp: Vec<f64> = rows
-        .iter()
-        .filter(|r| r.retarget_latency_ms.is_some())
-        .map(|r| r.retarget_compute_ms)
-        .collect();
-    let travel: Vec<f64> = rows.iter().map(|r| r.ee_travel_m).collect();
+    let updated = rows.iter().filter(|r| r.retarget_latency_ms.is_some());
     SummaryRow {
-        scope,
-        mode: mode.clone(),
-        shift_cm: shift,
-        lag_ms: lag,
+        scope: cover.scope(Scope::Mode),
+        mode: cover.mode.clone(),
+        camera: cover.camera.clone(),
+        shift_cm: cover.shift_cm(),
+        lag_ms: cover.lag_ms(),
+        latency: cover.latency(),
         n,
         successes: k,
         success_rate: if n > 0 { k as f64 / n as f64 } else { f64::NAN },
@@ -216,8 +311,10 @@ fn summarise(
         ci_high: hi,
         latency_mean_ms: lm,
         latency_std_ms: ls,
-        compute_mean_ms: mean_std(&comp).0,
-        ee_travel_mean_m: mean_std(&travel).0,
+        compute_mean_ms: mean_of(updated.map(|r| r.retarget_compute_ms)),
+        ee_travel_mean_m: mean_of(rows.iter().map(|r| r.ee_travel_m)),
+        frame_age_mean_ms: mean_of(rows.iter().filter_map(|r| r.frame_age_ms_mean)),
+        updates_applied_mean: mean_of(rows.iter().map(|r| r.updates_applied as f64)),
         outcomes: OutcomeCounts::of(rows),
     }
 }
@@ -238,65 +335,89 @@ fn modes_present(rows: &[EpisodeRecord]) -> Vec<Mode> {
     present
 }
 
-/// Summarise rows (any subset of a grid).
+/// Summarise rows (any subset of a grid): every mode on every camera, per (shift, lag or
+/// latency) cell and overall, and the paired comparisons on every axis.
 pub fn summarize(rows: &[EpisodeRecord]) -> Summary {
-    let present = modes_present(rows);
-    let shifts = sorted_unique(rows.iter().map(|r| r.shift_cm).collect());
-    let lags = sorted_unique(rows.iter().map(|r| r.lag_ms).collect());
-    let (cells, overall) = mode_summaries(rows, &present, &shifts, &lags);
-    let paired = paired_rows(rows, &present, &shifts, &lags);
-    Summary {
-        cells,
-        overall,
-        paired,
-        modes: present,
-        shifts,
-        lags,
-    }
+    let cameras = axes::cameras_present(rows);
+    let delays = axes::delays_present(rows);
+    let mut s = Summary {
+        cells: Vec::new(),
+        overall: Vec::new(),
+        paired: Vec::new(),
+        modes: modes_present(rows),
+        axes: CameraAxes::of(&cameras, &delays),
+        cameras,
+        shifts: sorted_unique(rows.iter().map(|r| r.shift_cm).collect()),
+        delays,
+    };
+    (s.cells, s.overall) = mode_summaries(rows, &s);
+    s.paired = paired_rows(rows, &s);
+    s
 }
 
-/// Per mode in `modes`: one summary per (shift, lag) cell that has rows, and one overall.
-fn mode_summaries(
-    rows: &[EpisodeRecord],
-    modes: &[Mode],
-    shifts: &[f64],
-    lags: &[f64],
-) -> (Vec<SummaryRow>, Vec<SummaryRow>) {
+/// Every cover of `mode` on `camera`: all its cells (shift, delay) in order, or, with
+/// `overall`, the camera as a whole first.
+fn covers<'a>(s: &'a Summary, mode: &'a Mode, camera: &'a Camera) -> Vec<Cover<'a>> {
+    let whole = Cover {
+        mode,
+        camera,
+        cell: None,
+    };
+    let cells = s.shifts.iter().flat_map(move |&sh| {
+        s.delays.iter().map(move |d| Cover {
+            cell: Some((sh, d)),
+            ..whole
+        })
+    });
+    std::iter::once(whole).chain(cells).collect()
+}
+
+/// Per mode in `s.modes` and camera in `s.cameras`: one summary per (shift, delay) cell that
+/// has rows, and one overall.
+fn mode_summaries(rows: &[EpisodeRecord], s: &Summary) -> (Vec<SummaryRow>, Vec<SummaryRow>) {
     let mut cells = Vec::new();
     let mut overall = Vec::new();
-    for m in modes {
-        let of_mode: Vec<&EpisodeRecord> = rows.iter().filter(|r| r.mode == *m).collect();
-        for &s in shifts {
-            for &l in lags {
-                let sel: Vec<&EpisodeRecord> = of_mode
-                    .iter()
-                    .copied()
-                    .filter(|r| r.shift_cm == s && r.lag_ms == l)
-                    .collect();
+    for m in &s.modes {
+        for cam in &s.cameras {
+            let cs = covers(s, m, cam);
+            let of_camera: Vec<&EpisodeRecord> = rows.iter().filter(|r| cs[0].holds(r)).collect();
+            if of_camera.is_empty() {
+                continue;
+            }
+            for c in &cs[1..] {
+                let sel: Vec<&EpisodeRecord> =
+                    of_camera.iter().copied().filter(|r| c.holds(r)).collect();
                 if !sel.is_empty() {
-                    cells.push(summarise(Scope::Cell, m, Some(s), Some(l), &sel));
+                    cells.push(summarise(*c, &sel));
                 }
             }
+            overall.push(summarise(cs[0], &of_camera));
         }
-        overall.push(summarise(Scope::Mode, m, None, None, &of_mode));
     }
     (cells, overall)
 }
 
-/// The episodes' (shift, lag, seed) key, on which `uar-pf` and another mode are paired.
-type PairKey = (String, String, u32);
+/// The episodes' key on which `uar-pf` and another mode are paired: every axis but the
+/// mode (shift, lag, latency and camera, as text), and the seed.
+type PairKey = (String, u32);
 
 fn pair_key(r: &EpisodeRecord) -> PairKey {
-    (r.shift_cm.to_string(), r.lag_ms.to_string(), r.seed)
+    let axes = format!(
+        "{} {} {} {} {} {} {}",
+        r.shift_cm,
+        r.lag_ms,
+        r.latency.as_deref().unwrap_or(""),
+        r.period_ms,
+        r.updates,
+        r.drop_prob,
+        r.hold_prob
+    );
+    (axes, r.seed)
 }
 
-/// Paired rows of `uar-pf` against each other mode: overall, then per cell with pairs.
-fn paired_rows(
-    rows: &[EpisodeRecord],
-    modes: &[Mode],
-    shifts: &[f64],
-    lags: &[f64],
-) -> Vec<PairedRow> {
+/// Paired rows of `uar-pf` against each other mode, per camera: overall, then per cell
+/// with pairs; p-values Holm-adjusted per scope.
+fn paired_rows(rows: &[EpisodeRecord], s: &Summary) -> Vec<PairedRow> {
     let pf: BTreeMap<PairKey, bool> = rows
         .iter()
         .filter(|r| r.mode == Mode::UarPf)
@@ -306,35 +427,45 @@ fn paired_rows(
     if pf.is_empty() {
         return paired;
     }
-    for other in modes.iter().filter(|m| **m != Mode::UarPf) {
-        paired.push(tally(rows, &pf, other, None, None));
-        for &s in shifts {
-            for &l in lags {
-                let row = tally(rows, &pf, other, Some(s), Some(l));
+    for other in s.modes.iter().filter(|m| **m != Mode::UarPf) {
+        for cam in &s.cameras {
+            let cs = covers(s, other, cam);
+            let of_camera: Vec<&EpisodeRecord> = rows.iter().filter(|r| cs[0].holds(r)).collect();
+            let whole = tally(&of_camera, &pf, cs[0]);
+            if whole.pairs == 0 {
+                continue;
+            }
+            paired.push(whole);
+            for c in &cs[1..] {
+                let row = tally(&of_camera, &pf, *c);
                 if row.pairs > 0 {
                     paired.push(row);
                 }
             }
         }
     }
+    adjust_holm(&mut paired);
     paired
 }
 
-/// The McNemar tally of `other`'s episodes against `uar-pf`'s (`pf`: success by pair key),
-/// over one cell (`shift`, `lag`) or, with both `None`, over all of them.
-fn tally(
-    rows: &[EpisodeRecord],
-    pf: &BTreeMap<PairKey, bool>,
-    other: &Mode,
-    shift: Option<f64>,
-    lag: Option<f64>,
-) -> PairedRow {
+/// Set each row's `p_holm`: its p-value Holm-adjusted over the rows of its scope.
+fn adjust_holm(paired: &mut [PairedRow]) {
+    for scope in [Scope::Overall, Scope::Cell] {
+        let family: Vec<usize> = (0..paired.len())
+            .filter(|&i| paired[i].scope == scope)
+            .collect();
+        let p: Vec<f64> = family.iter().map(|&i| paired[i].p_value).collect();
+        for (&i, adjusted) in family.iter().zip(holm(&p)) {
+            paired[i].p_holm = adjusted;
+        }
+    }
+}
+
+/// The McNemar tally of the covered episodes of `rows` against `uar-pf`'s (`pf`: success by
+/// pair key).
+fn tally(rows: &[&EpisodeRecord], pf: &BTreeMap<PairKey, bool>, cover: Cover) -> PairedRow {
     let (mut b, mut c, mut both, mut neither) = (0, 0, 0, 0);
-    for r in rows.iter().filter(|r| {
-        r.mode == *other
-            && shift.is_none_or(|s| r.shift_cm == s)
-            && lag.is_none_or(|l| r.lag_ms == l)
-    }) {
+    for r in rows.iter().filter(|r| cover.holds(r)) {
         if let Some(&p) = pf.get(&pair_key(r)) {
             match (p, r.success) {
                 (true, false) => b += 1,
@@ -344,21 +475,21 @@ fn tally(
             }
         }
     }
+    let p_value = mcnemar_exact(b, c);
     PairedRow {
-        scope: if shift.is_some() {
-            Scope::Cell
-        } else {
-            Scope::Overall
-        },
-        other: other.clone(),
-        shift_cm: shift,
-        lag_ms: lag,
+        scope: cover.scope(Scope::Overall),
+        other: cover.mode.clone(),
+        camera: cover.camera.clone(),
+        shift_cm: cover.shift_cm(),
+        lag_ms: cover.lag_ms(),
+        latency: cover.latency(),
         pairs: b + c + both + neither,
         pf_only: b,
         other_only: c,
         both,
         neither,
-        p_value: mcnemar_exact(b, c),
+        p_value,
+        p_holm: p_value,
     }
 }
 
@@ -366,14 +497,31 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| x.to_string())
 }
 
-/// The columns of `summary.csv`: what a row covers, its counts and statistics, then one
-/// `n_<outcome>` count per outcome.
-pub fn summary_columns() -> Vec<String> {
-    let mut header: Vec<String> = [
-        "scope",
-        "mode",
-        "shift_cm",
-        "lag_ms",
+/// The camera columns of `summary.csv` and `paired.csv` (a run with a stream row), written
+/// after `lag_ms` in the order of `episodes.csv`.
+pub const CAMERA_COLUMNS: [&str; 5] = ["latency", "period_ms", "updates", "drop_prob", "hold_prob"];
+
+/// The camera cells of a row: its latency spec (empty where none or pooled), then its
+/// camera's period, policy and probabilities.
+fn camera_cells(latency: &Option<String>, c: &Camera) -> [String; 5] {
+    [
+        latency.clone().unwrap_or_default(),
+        c.period_ms.to_string(),
+        c.updates.to_string(),
+        c.drop_prob.to_string(),
+        c.hold_prob.to_string(),
+    ]
+}
+
+/// The columns of `summary.csv`: what a row covers (with the [`CAMERA_COLUMNS`] where the
+/// run has a stream row, `stream`), its counts and statistics (with the stream's frame age
+/// and updates applied), then one `n_<outcome>` count per outcome.
+pub fn summary_columns(stream: bool) -> Vec<String> {
+    let mut header: Vec<&str> = vec!["scope", "mode", "shift_cm", "lag_ms"];
+    if stream {
+        header.extend(CAMERA_COLUMNS);
+    }
+    header.extend([
         "n",
         "successes",
         "success_rate",
@@ -383,16 +531,14 @@ pub fn summary_columns() -> Vec<String> {
         "latency_std_ms",
         "compute_mean_ms",
         "ee_travel_mean_m",
-    ]
-    .iter()
-    .map(|h| h.to_string())
-    .collect();
+    ]);
+    if stream {
+        header.extend(["frame_age_mean_ms", "updates_applied_mean"]);
+    }
+    let mut header: Vec<String> = header.iter().map(|h| h.to_string()).collect();
     header.extend(Outcome::ALL.iter().map(|o| format!("n_{}", o.name())));
     header
 }
-
-/// The first line of `summary.md`.
-pub const SUMMARY_MD_TITLE: &str = "# Shift×Lag summary";
 
 /// A statistic as a CSV cell: empty where it has no value (NaN: a mean of no values), as
 /// `episodes.csv` leaves an optional column empty.
@@ -404,60 +550,55 @@ fn csv_cell(x: f64) -> String {
     }
 }
 
-/// What `summary.md` and the printed table show where there is no value: a cell without
-/// episodes, or a statistic of no values (the latency of episodes that all ended before the
-/// retarget).
-pub const NO_VALUE: &str = "—";
-
-/// `x` to `decimals` decimals, or [`NO_VALUE`] where it has no value (NaN).
-fn fixed(x: f64, decimals: usize) -> String {
-    if x.is_nan() {
-        NO_VALUE.to_string()
-    } else {
-        format!("{x:.decimals$}")
+/// One row of `summary.csv` (with its camera and stream cells where `stream`).
+fn summary_record(r: &SummaryRow, stream: bool) -> Vec<String> {
+    let mut rec = vec![
+        r.scope.to_string(),
+        r.mode.name().to_string(),
+        opt(r.shift_cm),
+        opt(r.lag_ms),
+    ];
+    if stream {
+        rec.extend(camera_cells(&r.latency, &r.camera));
     }
-}
-
-/// A mean and its standard deviation to `decimals` decimals, `mean ± std`, or [`NO_VALUE`]
-/// where there is no mean.
-fn mean_pm_std(mean: f64, std: f64, decimals: usize) -> String {
-    if mean.is_nan() {
-        NO_VALUE.to_string()
-    } else {
-        format!("{mean:.decimals$} ± {std:.decimals$}")
+    rec.extend([
+        r.n.to_string(),
+        r.successes.to_string(),
+        csv_cell(r.success_rate),
+        csv_cell(r.ci_low),
+        csv_cell(r.ci_high),
+        csv_cell(r.latency_mean_ms),
+        csv_cell(r.latency_std_ms),
+        csv_cell(r.compute_mean_ms),
+        csv_cell(r.ee_travel_mean_m),
+    ]);
+    if stream {
+        rec.extend([
+            csv_cell(r.frame_age_mean_ms),
+            csv_cell(r.updates_applied_mean),
+        ]);
     }
+    rec.extend(r.outcomes.iter().map(|(_, c)| c.to_string()));
+    rec
 }
 
 /// Write `summary.csv` (atomically, see [`AtomicFile`]). A mean or spread of no values (the
 /// latency of a cell whose episodes all ended before the retarget) is an empty cell.
 pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
-    let header = summary_columns();
-    w.write_record(&header).map_err(|e| csv_error(path, e))?;
+    let stream = s.axes.stream;
+    w.write_record(summary_columns(stream))
+        .map_err(|e| csv_error(path, e))?;
     for r in s.cells.iter().chain(&s.overall) {
-        let mut rec = vec![
-            r.scope.to_string(),
-            r.mode.name().to_string(),
-            opt(r.shift_cm),
-            opt(r.lag_ms),
-            r.n.to_string(),
-            r.successes.to_string(),
-            csv_cell(r.success_rate),
-            csv_cell(r.ci_low),
-            csv_cell(r.ci_high),
-            csv_cell(r.latency_mean_ms),
-            csv_cell(r.latency_std_ms),
-            csv_cell(r.compute_mean_ms),
-            csv_cell(r.ee_travel_mean_m),
-        ];
-        rec.extend(r.outcomes.iter().map(|(_, c)| c.to_string()));
-        w.write_record(&rec).map_err(|e| csv_error(path, e))?;
+        w.write_record(summary_record(r, stream))
+            .map_err(|e| csv_error(path, e))?;
     }
     commit_csv(path, w)
 }
 
-/// The columns of `paired.csv`, in [`PairedRow`]'s field order.
-pub const PAIRED_COLUMNS: [&str; 10] = [
+/// The columns of an on-demand run's `paired.csv` before `p_holm` came (the header of the
+/// files earlier versions wrote).
+pub const PAIRED_COLUMNS_BEFORE_HOLM: [&str; 10] = [
     "scope",
     "other",
     "shift_cm",
@@ -470,200 +611,73 @@ pub const PAIRED_COLUMNS: [&str; 10] = [
     "p_value",
 ];
 
+/// The columns of `paired.csv`: those of [`PAIRED_COLUMNS_BEFORE_HOLM`] with the
+/// [`CAMERA_COLUMNS`] after `lag_ms` where the run has a stream row (`stream`), and
+/// `p_holm` last.
+pub fn paired_columns(stream: bool) -> Vec<&'static str> {
+    let mut header = PAIRED_COLUMNS_BEFORE_HOLM[..4].to_vec();
+    if stream {
+        header.extend(CAMERA_COLUMNS);
+    }
+    header.extend(&PAIRED_COLUMNS_BEFORE_HOLM[4..]);
+    header.push("p_holm");
+    header
+}
+
+/// A cell of `paired.csv`, written as serde writes the field it holds (a float in its
+/// shortest round-trip form, `1.0`; `None` empty), as the file was written from
+/// [`PairedRow`]'s fields.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum Field {
+    Text(String),
+    Float(Option<f64>),
+    Count(u64),
+}
+
+/// One row of `paired.csv` (with its camera cells where `stream`).
+fn paired_record(p: &PairedRow, stream: bool) -> Vec<Field> {
+    let mut rec = vec![
+        Field::Text(p.scope.to_string()),
+        Field::Text(p.other.name().to_string()),
+        Field::Float(p.shift_cm),
+        Field::Float(p.lag_ms),
+    ];
+    if stream {
+        let c = &p.camera;
+        rec.extend([
+            Field::Text(p.latency.clone().unwrap_or_default()),
+            Field::Float(Some(c.period_ms)),
+            Field::Text(c.updates.to_string()),
+            Field::Float(Some(c.drop_prob)),
+            Field::Float(Some(c.hold_prob)),
+        ]);
+    }
+    rec.extend([p.pairs, p.pf_only, p.other_only, p.both, p.neither].map(Field::Count));
+    rec.extend([Field::Float(Some(p.p_value)), Field::Float(Some(p.p_holm))]);
+    rec
+}
+
 /// Write `paired.csv` (atomically, see [`AtomicFile`]): its header, then one row per
 /// [`PairedRow`] (none where the rows hold no `uar-pf` episode to pair with).
 pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
     let mut w = csv::WriterBuilder::new()
         .has_headers(false)
         .from_writer(AtomicFile::create(path)?);
-    w.write_record(PAIRED_COLUMNS)
+    let stream = s.axes.stream;
+    w.write_record(paired_columns(stream))
         .map_err(|e| csv_error(path, e))?;
     for r in &s.paired {
-        w.serialize(r).map_err(|e| csv_error(path, e))?;
+        w.serialize(paired_record(r, stream))
+            .map_err(|e| csv_error(path, e))?;
     }
     commit_csv(path, w)
-}
-
-/// A Markdown table with one row per shift and one column per lag; `cell` gives the text of
-/// each cell ([`NO_VALUE`] where it gives none).
-fn shift_lag_table(md: &mut String, s: &Summary, cell: impl Fn(f64, f64) -> Option<String>) {
-    let mut head = "| shift \\ lag |".to_string();
-    let mut rule = "|---|".to_string();
-    for l in &s.lags {
-        let _ = write!(head, " {l} ms |");
-        rule.push_str("---|");
-    }
-    let _ = writeln!(md, "{head}\n{rule}");
-    for sh in &s.shifts {
-        let mut line = format!("| {sh} cm |");
-        for l in &s.lags {
-            let _ = write!(
-                line,
-                " {} |",
-                cell(*sh, *l).unwrap_or_else(|| NO_VALUE.into())
-            );
-        }
-        let _ = writeln!(md, "{line}");
-    }
-}
-
-/// The Markdown report.
-pub fn summary_markdown(s: &Summary) -> String {
-    let mut md = String::new();
-    let total: u64 = s.overall.iter().map(|r| r.n).sum();
-    let _ = writeln!(md, "{SUMMARY_MD_TITLE}\n\n{total} episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n");
-    md_overall(&mut md, s);
-    md_paired_overall(&mut md, s);
-    for m in &s.modes {
-        let _ = writeln!(
-            md,
-            "\n## {m}: success rate by cell (rows: shift, columns: lag)\n"
-        );
-        shift_lag_table(&mut md, s, |sh, l| {
-            s.cells
-                .iter()
-                .find(|c| c.mode == *m && c.shift_cm == Some(sh) && c.lag_ms == Some(l))
-                .map(|c| format!("{:.2} [{:.2}, {:.2}]", c.success_rate, c.ci_low, c.ci_high))
-        });
-    }
-    md_paired_cells(&mut md, s);
-    md_outcomes(&mut md, s);
-    md
-}
-
-/// The three most frequent failures of a mode, most frequent first: `miss 12, jam 3`.
-fn main_failures(r: &SummaryRow) -> String {
-    let mut fails: Vec<(u64, &str)> = r
-        .outcomes
-        .iter()
-        .filter(|&(o, c)| o != Outcome::Success && c > 0)
-        .map(|(o, c)| (c, o.name()))
-        .collect();
-    fails.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(b.1)));
-    let f: Vec<String> = fails
-        .iter()
-        .take(3)
-        .map(|(c, o)| format!("{o} {c}"))
-        .collect();
-    f.join(", ")
-}
-
-/// The "Overall by mode" table.
-fn md_overall(md: &mut String, s: &Summary) {
-    let _ = writeln!(md, "## Overall by mode\n\n| mode | n | successes | success rate | 95 % CI | latency (ms) | compute (ms) | EE travel (m) | main failures |\n|---|---|---|---|---|---|---|---|---|");
-    for r in &s.overall {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {:.3} | [{:.3}, {:.3}] | {} | {} | {:.3} | {} |",
-            r.mode.name(),
-            r.n,
-            r.successes,
-            r.success_rate,
-            r.ci_low,
-            r.ci_high,
-            mean_pm_std(r.latency_mean_ms, r.latency_std_ms, 1),
-            fixed(r.compute_mean_ms, 3),
-            r.ee_travel_mean_m,
-            main_failures(r)
-        );
-    }
-}
-
-/// The overall paired comparison of `uar-pf` with each mode (nothing without `uar-pf`).
-fn md_paired_overall(md: &mut String, s: &Summary) {
-    let overall_pairs: Vec<&PairedRow> = s
-        .paired
-        .iter()
-        .filter(|p| p.scope == Scope::Overall)
-        .collect();
-    if overall_pairs.is_empty() {
-        return;
-    }
-    let _ = writeln!(md, "\n## Paired comparison: uar-pf against each mode (exact McNemar)\n\n| other mode | pairs | only uar-pf succeeded | only other succeeded | both | neither | p |\n|---|---|---|---|---|---|---|");
-    for p in overall_pairs {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {} | {:.3e} |",
-            p.other.name(),
-            p.pairs,
-            p.pf_only,
-            p.other_only,
-            p.both,
-            p.neither,
-            p.p_value
-        );
-    }
-}
-
-/// Per other mode, a shift × lag table of the paired counts and McNemar p.
-fn md_paired_cells(md: &mut String, s: &Summary) {
-    let cell_pairs: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == Scope::Cell).collect();
-    if cell_pairs.is_empty() {
-        return;
-    }
-    let _ = writeln!(
-        md,
-        "\n## Paired comparison per cell: uar-pf only / other only (McNemar p)\n"
-    );
-    for other in s.modes.iter().filter(|m| **m != Mode::UarPf) {
-        let _ = writeln!(md, "\n### uar-pf vs {other}\n");
-        shift_lag_table(md, s, |sh, l| {
-            cell_pairs
-                .iter()
-                .find(|p| p.other == *other && p.shift_cm == Some(sh) && p.lag_ms == Some(l))
-                .map(|p| format!("{}/{} ({:.2})", p.pf_only, p.other_only, p.p_value))
-        });
-    }
-}
-
-/// The outcome counts of each mode, one column per outcome.
-fn md_outcomes(md: &mut String, s: &Summary) {
-    let _ = writeln!(md, "\n## Outcomes by mode\n");
-    let mut head = "| mode |".to_string();
-    let mut rule = "|---|".to_string();
-    for o in Outcome::ALL {
-        let _ = write!(head, " {} |", o.name());
-        rule.push_str("---|");
-    }
-    let _ = writeln!(md, "{head}\n{rule}");
-    for r in &s.overall {
-        let counts: Vec<String> = r.outcomes.iter().map(|(_, c)| c.to_string()).collect();
-        let _ = writeln!(md, "| {} | {} |", r.mode.name(), counts.join(" | "));
-    }
-}
-
-/// The per-mode overall table `ulag grid` prints at the end of a run: one line per mode with
-/// episodes, successes, success rate and its Wilson 95 % interval, retarget latency (mean ±
-/// std, ms) and mean EE travel (m). The mode column is as wide as the longest name.
-pub fn overall_table(s: &Summary) -> String {
-    let w = s
-        .overall
-        .iter()
-        .map(|r| r.mode.name().len())
-        .fold(9, usize::max);
-    let mut t = format!(
-        "{:<w$} {:>6} {:>9} {:>8} {:>17} {:>16} {:>10}\n",
-        "mode", "n", "successes", "rate", "95% CI", "latency (ms)", "travel (m)"
-    );
-    for r in &s.overall {
-        let _ = writeln!(
-            t,
-            "{:<w$} {:>6} {:>9} {:>8.3} {:>17} {:>16} {:>10.3}",
-            r.mode.name(),
-            r.n,
-            r.successes,
-            r.success_rate,
-            format!("[{:.3}, {:.3}]", r.ci_low, r.ci_high),
-            mean_pm_std(r.latency_mean_ms, r.latency_std_ms, 1),
-            r.ee_travel_mean_m
-        );
-    }
-    t
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::sim::stream::{LatencySpec, UpdatePolicy};
 
     /// An episode's row with the given mode, cell, seed and outcome (other columns plausible).
     pub(crate) fn row(
@@ -714,27 +728,234 @@ pub(crate) mod tests {
         }
     }
 
-    /// A summary with one paired row per scope, and one with none.
+    /// A stream episode's row (30 Hz, 2 % drops) with the given mode, latency spec, update
+    /// policy, seed and outcome, and plausible frame statistics.
+    pub(crate) fn stream_row(
+        mode: Mode,
+        latency: &str,
+        updates: UpdatePolicy,
+        seed: u32,
+        ok: bool,
+    ) -> EpisodeRecord {
+        let mean = LatencySpec::parse(latency).map_or(80.0, |l| l.mean_ms());
+        EpisodeRecord {
+            latency: Some(latency.to_string()),
+            period_ms: 33.3,
+            updates,
+            drop_prob: 0.02,
+            retarget_latency_ms: Some(mean + 10.0),
+            frames_delivered: Some(20),
+            frames_dropped: Some(1),
+            frame_latency_ms_mean: Some(mean + seed as f64),
+            frame_latency_ms_max: Some(mean + 30.0),
+            frame_age_ms_mean: Some(mean + 5.0 + seed as f64),
+            updates_applied: if updates == UpdatePolicy::Once { 1 } else { 6 },
+            ..row(mode, 2.0, 0.0, seed, ok)
+        }
+    }
+
+    const SPECS: [&str; 2] = ["fixed:66", "lognormal:100:0.5"];
+
+    /// A stream grid's rows: `none` and `uar-pf` × both specs × both policies × seeds 0..6;
+    /// `uar-pf` succeeds on every seed under `every-frame` and on even seeds under `once`,
+    /// `none` on seeds 0 and 1 only.
+    pub(crate) fn stream_rows() -> Vec<EpisodeRecord> {
+        let mut rows = Vec::new();
+        for mode in [Mode::None, Mode::UarPf] {
+            for updates in UpdatePolicy::ALL {
+                for spec in SPECS {
+                    for seed in 0..6 {
+                        let ok = match (&mode, updates) {
+                            (Mode::None, _) => seed < 2,
+                            (_, UpdatePolicy::EveryFrame) => true,
+                            _ => seed % 2 == 0,
+                        };
+                        rows.push(stream_row(mode.clone(), spec, updates, seed, ok));
+                    }
+                }
+            }
+        }
+        rows
+    }
+
+    #[test]
+    fn stream_rows_are_summarised_per_camera_and_latency() {
+        let s = summarize(&stream_rows());
+        assert!(s.axes.stream && s.axes.updates && s.axes.latency);
+        assert!(!s.axes.period_ms && !s.axes.drop_prob && !s.axes.hold_prob);
+        assert_eq!(s.cameras.len(), 2);
+        let specs: Vec<&str> = s.delays.iter().map(Delay::latency_cell).collect();
+        assert_eq!(specs, SPECS, "in the order the rows give them");
+        // 2 modes × 2 policies × 2 specs, 6 seeds each; a mode overall per policy.
+        assert_eq!(s.cells.len(), 8);
+        assert!(s.cells.iter().all(|c| c.n == 6 && c.latency.is_some()));
+        assert_eq!(s.overall.len(), 4);
+        let pf = |u: UpdatePolicy| {
+            s.overall
+                .iter()
+                .find(|r| r.mode == Mode::UarPf && r.camera.updates == u)
+                .unwrap()
+        };
+        assert_eq!(pf(UpdatePolicy::Once).successes, 6);
+        assert_eq!(pf(UpdatePolicy::EveryFrame).successes, 12);
+        assert_eq!(pf(UpdatePolicy::EveryFrame).updates_applied_mean, 6.0);
+        // Ages 71 + seed (fixed:66) and about 118.3 + seed: the mean of the 12 episodes.
+        let age = pf(UpdatePolicy::Once).frame_age_mean_ms;
+        let want = (71.0 + 100.0 * (0.125f64).exp() + 5.0 + 5.0) / 2.0;
+        assert!((age - want).abs() < 1e-9, "{age} vs {want}");
+        let cell = s
+            .cell(
+                &Mode::UarPf,
+                &pf(UpdatePolicy::Once).camera,
+                2.0,
+                &s.delays[1],
+            )
+            .unwrap();
+        assert_eq!(
+            (cell.successes, cell.latency.as_deref()),
+            (3, Some(SPECS[1]))
+        );
+    }
+
+    #[test]
+    fn pairs_are_keyed_by_every_axis_and_holm_adjusted_per_scope() {
+        let s = summarize(&stream_rows());
+        let overall: Vec<&PairedRow> = s
+            .paired
+            .iter()
+            .filter(|p| p.scope == Scope::Overall)
+            .collect();
+        assert_eq!(overall.len(), 2, "one per policy");
+        // once: uar-pf wins seeds 2, 4 of each spec, none wins seed 1 of each: b = 4, c = 2.
+        // every-frame: uar-pf wins seeds 2..6 of each spec: b = 8, c = 0.
+        let tallies: Vec<(UpdatePolicy, u64, u64, u64, u64)> = overall
+            .iter()
+            .map(|p| (p.camera.updates, p.pf_only, p.other_only, p.both, p.neither))
+            .collect();
+        assert_eq!(
+            tallies,
+            [
+                (UpdatePolicy::Once, 4, 2, 2, 4),
+                (UpdatePolicy::EveryFrame, 8, 0, 4, 0)
+            ]
+        );
+        // p(4, 2) = 2·(1 + 6 + 15)/64 = 0.6875, p(8, 0) = 2/256; Holm over the two:
+        // 2·2/256 = 0.015625, then max(0.015625, 1·0.6875).
+        assert!((overall[0].p_value - 0.6875).abs() < 1e-12);
+        assert!((overall[1].p_value - 2.0 / 256.0).abs() < 1e-12);
+        assert!((overall[0].p_holm - 0.6875).abs() < 1e-12);
+        assert!((overall[1].p_holm - 4.0 / 256.0).abs() < 1e-12);
+        // Cells: 2 policies × 2 specs, each Holm-adjusted over those 4.
+        let cells: Vec<&PairedRow> = s.paired.iter().filter(|p| p.scope == Scope::Cell).collect();
+        assert_eq!(cells.len(), 4);
+        let p: Vec<f64> = cells.iter().map(|c| c.p_value).collect();
+        for (c, want) in cells.iter().zip(holm(&p)) {
+            assert_eq!(c.p_holm, want);
+            assert_eq!(c.pairs, 6);
+        }
+    }
+
+    #[test]
+    fn stream_csvs_gain_the_camera_columns_and_on_demand_ones_do_not() {
+        let on_demand = "scope,mode,shift_cm,lag_ms,n,successes,success_rate,ci_low,ci_high,latency_mean_ms,latency_std_ms,compute_mean_ms,ee_travel_mean_m,n_success";
+        assert!(summary_columns(false).join(",").starts_with(on_demand));
+        let t = tempfile::tempdir().unwrap();
+        let (sp, pp) = (t.path().join("summary.csv"), t.path().join("paired.csv"));
+        let s = summarize(&stream_rows());
+        write_summary_csv(&sp, &s).unwrap();
+        write_paired_csv(&pp, &s).unwrap();
+        let summary = std::fs::read_to_string(&sp).unwrap();
+        let mut lines = summary.lines();
+        assert!(lines.next().unwrap().starts_with(
+            "scope,mode,shift_cm,lag_ms,latency,period_ms,updates,drop_prob,hold_prob,n,"
+        ));
+        assert!(summary.contains(",frame_age_mean_ms,updates_applied_mean,n_success,"));
+        let first = lines.next().unwrap();
+        assert!(
+            first.starts_with("cell,none,2,0,fixed:66,33.3,once,0.02,0,6,2,"),
+            "{first}"
+        );
+        assert!(
+            summary.contains("\nmode,uar-pf,,,,33.3,every-frame,0.02,0,12,12,"),
+            "{summary}"
+        );
+        let paired = std::fs::read_to_string(&pp).unwrap();
+        let want = "scope,other,shift_cm,lag_ms,latency,period_ms,updates,drop_prob,hold_prob,pairs,pf_only,other_only,both,neither,p_value,p_holm\noverall,none,,,,33.3,once,0.02,0.0,12,4,2,2,4,0.687";
+        assert!(paired.starts_with(want), "{paired}");
+    }
+
+    #[test]
+    fn stream_markdown_has_a_column_per_varying_axis_and_names_the_rest() {
+        let s = summarize(&stream_rows());
+        let md = summary_markdown(&s);
+        for want in [
+            "Camera (one value each in this run): period_ms = 33.3, drop_prob = 0.02, hold_prob = 0.\n",
+            "| mode | updates | n | successes | success rate | 95 % CI | latency (ms) | compute (ms) | EE travel (m) | frame age (ms) | updates applied | main failures |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| uar-pf | every-frame | 12 | 12 | 1.000 |",
+            "| other mode | updates | pairs | only uar-pf succeeded | only other succeeded | both | neither | p | p (Holm) |\n",
+            "| none | once | 12 | 4 | 2 | 2 | 4 | 6.875e-1 | 6.875e-1 |",
+            "## uar-pf (updates = every-frame): success rate by cell (rows: shift, columns: latency)\n\n| shift \\ latency | fixed:66 | lognormal:100:0.5 |\n",
+            "### uar-pf vs none (updates = once)\n",
+            "| mode | updates | success |",
+        ] {
+            assert!(md.contains(want), "{want}\n---\n{md}");
+        }
+        let table = overall_table(&s);
+        let head = table.lines().next().unwrap();
+        assert!(head.starts_with("mode      updates          n "), "{table}");
+        assert!(
+            table.contains("\nuar-pf    every-frame     12        12    1.000"),
+            "{table}"
+        );
+    }
+
+    #[test]
+    fn on_demand_markdown_keeps_the_papers_layout() {
+        let rows: Vec<EpisodeRecord> = [Mode::None, Mode::UarPf]
+            .into_iter()
+            .flat_map(|m| (0..4).map(move |seed| row(m.clone(), 2.0, 100.0, seed, seed > 0)))
+            .collect();
+        let s = summarize(&rows);
+        assert_eq!(s.axes, CameraAxes::default());
+        let md = summary_markdown(&s);
+        for want in [
+            "# Shift×Lag summary\n\n8 episodes; success rates with Wilson 95 % intervals (z = 1.959964). Latency is the simulated hold N·Δt plus the measured retarget compute.\n\n## Overall by mode\n\n| mode | n | successes | success rate | 95 % CI | latency (ms) | compute (ms) | EE travel (m) | main failures |\n|---|---|---|---|---|---|---|---|---|\n| none | 4 |",
+            "| other mode | pairs | only uar-pf succeeded | only other succeeded | both | neither | p |\n|---|---|---|---|---|---|---|\n| none | 4 | 0 | 0 | 3 | 1 | 1.000e0 |\n",
+            "\n## none: success rate by cell (rows: shift, columns: lag)\n\n| shift \\ lag | 100 ms |\n|---|---|\n| 2 cm | 0.75 [",
+            "\n### uar-pf vs none\n\n| shift \\ lag | 100 ms |\n|---|---|\n| 2 cm | 0/0 (1.00) |\n",
+            "| mode | success |",
+        ] {
+            assert!(md.contains(want), "{want}\n---\n{md}");
+        }
+        assert!(overall_table(&s).starts_with("mode           n successes     rate"));
+    }
+
+    /// A summary with `pairs` copies of one overall paired row.
     fn with_pairs(pairs: usize) -> Summary {
         let p = PairedRow {
             scope: Scope::Overall,
             other: Mode::None,
+            camera: Camera::of(&row(Mode::None, 0.0, 0.0, 0, true)),
             shift_cm: None,
             lag_ms: None,
+            latency: None,
             pairs: 3,
             pf_only: 1,
             other_only: 0,
             both: 2,
             neither: 0,
             p_value: 1.0,
+            p_holm: 1.0,
         };
         Summary {
             cells: vec![],
             overall: vec![],
             paired: vec![p; pairs],
             modes: vec![],
+            cameras: vec![],
             shifts: vec![],
-            lags: vec![],
+            delays: vec![],
+            axes: CameraAxes::default(),
         }
     }
 
@@ -742,16 +963,14 @@ pub(crate) mod tests {
     fn paired_csv_has_its_header_with_or_without_pairs() {
         let t = tempfile::tempdir().unwrap();
         let p = t.path().join("paired.csv");
-        let header = PAIRED_COLUMNS.join(",") + "\n";
+        let header =
+            "scope,other,shift_cm,lag_ms,pairs,pf_only,other_only,both,neither,p_value,p_holm\n";
         write_paired_csv(&p, &with_pairs(0)).unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), header);
         write_paired_csv(&p, &with_pairs(1)).unwrap();
-        // The header is the one serde writes of the fields.
-        let mut w = csv::Writer::from_writer(Vec::new());
-        w.serialize(&with_pairs(1).paired[0]).unwrap();
-        let serde_text = String::from_utf8(w.into_inner().unwrap()).unwrap();
-        assert_eq!(std::fs::read_to_string(&p).unwrap(), serde_text);
-        assert!(serde_text.starts_with(&header));
+        // Numbers as serde writes them (the form earlier versions wrote: `1.0`).
+        let want = format!("{header}overall,none,,,3,1,0,2,0,1.0,1.0\n");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), want);
     }
 
     #[test]
