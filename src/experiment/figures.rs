@@ -8,7 +8,9 @@
 //!   std error bars, per mode (and camera, dashed after the first);
 //! - `success_vs_shift` — success rate against shift, one panel per lag or latency spec (a
 //!   row per camera), with Wilson 95 % bands;
-//! - `failure_breakdown` — outcome shares per mode (and camera), stacked.
+//! - `failure_breakdown` — outcome shares per mode (and camera), stacked;
+//! - with stream rows, the figures of the `stream` submodule: success against frame age, and the
+//!   realised latencies against the requested distributions.
 //!
 //! The drawing helpers here (the embedded font, a titled area, the PNG and SVG pair) are shared
 //! with the calibration figures.
@@ -27,6 +29,8 @@ use crate::pipeline::outcome::Outcome;
 use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
 use crate::sim::stream::LatencySpec;
+
+mod stream;
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub(crate) const SANS: &str = "sans-serif";
@@ -833,7 +837,8 @@ macro_rules! figure {
     };
 }
 
-/// Write all four figures, PNG and SVG, into `dir`.
+/// Write the four figures of every run, PNG and SVG, into `dir`, and, where the run has
+/// stream rows, the stream's figures (`fig_stream_age`, `fig_stream_latency`).
 pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> {
     ensure_font();
     let (pw, ph) = heatmap_panel_size(s);
@@ -846,6 +851,9 @@ pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> 
     figure!(dir, "success_vs_shift", (w, h), |r| success_vs_shift(r, s))?;
     let w = failures_width(s);
     figure!(dir, "failure_breakdown", (w, 560), |r| failures(r, s))?;
+    if s.axes.stream {
+        stream::write_all(dir, rows, s)?;
+    }
     Ok(())
 }
 

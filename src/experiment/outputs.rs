@@ -24,11 +24,21 @@ pub const FIGURE_FILES: [&str; 8] = [
     "failure_breakdown.png",
     "failure_breakdown.svg",
 ];
+/// The figures [`write_report`] writes into [`FIGURES_DIR`] besides [`FIGURE_FILES`] where the
+/// run has stream rows (and removes where it has none, so that none is left from other rows):
+/// success against the mean frame age, and the realised latencies beside the requested ones.
+pub const STREAM_FIGURE_FILES: [&str; 4] = [
+    "fig_stream_age.png",
+    "fig_stream_age.svg",
+    "fig_stream_latency.png",
+    "fig_stream_latency.svg",
+];
 
 /// Whether [`write_report`] drew the figures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Figures {
-    /// Every file of [`FIGURE_FILES`] was written into [`FIGURES_DIR`].
+    /// Every file of [`FIGURE_FILES`] was written into [`FIGURES_DIR`], and of
+    /// [`STREAM_FIGURE_FILES`] where the run has stream rows.
     Drawn,
     /// None was: the library was built without its `figures` feature (which draws them with
     /// plotters). The summaries were written all the same.
@@ -44,13 +54,14 @@ pub struct Report {
 }
 
 /// The paths of every file [`write_report`] writes into `dir`: the summaries, then the
-/// figures.
+/// figures (those of a stream too).
 pub fn output_paths(dir: &Path) -> Vec<PathBuf> {
     let figs = dir.join(FIGURES_DIR);
     SUMMARY_FILES
         .iter()
         .map(|f| dir.join(f))
         .chain(FIGURE_FILES.iter().map(|f| figs.join(f)))
+        .chain(STREAM_FIGURE_FILES.iter().map(|f| figs.join(f)))
         .collect()
 }
 
@@ -159,12 +170,20 @@ pub fn write_report(dir: &Path, rows: &[EpisodeRecord]) -> Result<Report> {
     Ok(Report { summary, figures })
 }
 
-/// Draw every figure of `rows` into `dir/figures`.
+/// Draw every figure of `rows` into `dir/figures`; without stream rows, remove the stream
+/// figures an earlier report left there.
 #[cfg(feature = "figures")]
 fn draw_figures(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<Figures> {
     let figs = dir.join(FIGURES_DIR);
     std::fs::create_dir_all(&figs).map_err(|e| Error::io(&figs, e))?;
     crate::experiment::figures::write_all(&figs, rows, s)?;
+    if !s.axes.stream {
+        for p in STREAM_FIGURE_FILES.iter().map(|f| figs.join(f)) {
+            if p.is_file() {
+                std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+            }
+        }
+    }
     Ok(Figures::Drawn)
 }
 
@@ -180,14 +199,42 @@ mod tests {
     use crate::experiment::report::tests::row;
     use crate::retarget::Mode;
 
+    /// A stream run's rows: every output of [`output_paths`] is written of them.
     fn rows() -> Vec<EpisodeRecord> {
-        let mut rows = Vec::new();
-        for mode in [Mode::None, Mode::UarPf] {
-            for seed in 0..3 {
-                rows.push(row(mode.clone(), 2.0, 100.0, seed, seed != 1));
-            }
+        crate::experiment::report::tests::stream_rows()
+    }
+
+    /// The stream figures are drawn where the run has stream rows, also for an `empirical:`
+    /// spec whose file is gone (its density left out), and removed by the report of a run
+    /// without stream rows.
+    #[cfg(feature = "figures")]
+    #[test]
+    fn stream_figures_come_and_go_with_the_stream_rows() {
+        let t = tempfile::tempdir().unwrap();
+        let dir = t.path();
+        let mut stream = rows();
+        stream[0].latency = Some("empirical:/nonexistent/latencies.csv".into());
+        let figs = dir.join(FIGURES_DIR);
+        assert_eq!(write_report(dir, &stream).unwrap().figures, Figures::Drawn);
+        for f in FIGURE_FILES.iter().chain(&STREAM_FIGURE_FILES) {
+            assert!(figs.join(f).is_file(), "{f}");
         }
-        rows
+        let svg = std::fs::read_to_string(figs.join("fig_stream_latency.svg")).unwrap();
+        assert!(
+            svg.contains("requested density not drawn"),
+            "the missing file is noted"
+        );
+        assert!(svg.contains("lognormal:100:0.5") && svg.contains("mean frame age"));
+        let on_demand: Vec<EpisodeRecord> = (0..3)
+            .map(|seed| row(Mode::UarPf, 2.0, 100.0, seed, true))
+            .collect();
+        write_report(dir, &on_demand).unwrap();
+        for f in FIGURE_FILES {
+            assert!(figs.join(f).is_file(), "{f}");
+        }
+        for f in STREAM_FIGURE_FILES {
+            assert!(!figs.join(f).exists(), "{f} left from the stream rows");
+        }
     }
 
     /// A full disk while any one output is written (its temporary file is /dev/full, which
