@@ -2,9 +2,9 @@
 //! `episodes.csv` (it holds each episode's mean and largest drawn latency and its mean frame
 //! age, not the frames' own values):
 //!
-//! - `fig_stream_age` — success rate against the episode's mean frame age (ms, binned in
-//!   [`AGE_BINS`] equal bins over the run's ages), per mode, with Wilson 95 % bands; a panel
-//!   per update policy;
+//! - `fig_stream_age` — success rate against the episode's mean frame age (ms; the episodes
+//!   binned in up to [`AGE_BINS`] bins of equal counts, each drawn at its mean age), per mode,
+//!   with Wilson 95 % bands; a panel per update policy;
 //! - `fig_stream_latency` — per latency spec, histograms (as densities, 1/ms) of the episodes'
 //!   mean drawn latency and mean frame age, beside the density the spec asks for (an
 //!   `empirical:` spec's file, where it can still be read: a histogram of its samples).
@@ -26,8 +26,57 @@ use crate::sim::stream::{LatencySpec, UpdatePolicy};
 /// The figures [`write_all`] writes (each as `.png` and `.svg`).
 pub const FILES: [&str; 2] = ["fig_stream_age", "fig_stream_latency"];
 
-/// The bins of the frame-age axis of `fig_stream_age`.
+/// The most bins of the frame-age axis of `fig_stream_age` (fewer where ages tie).
 pub const AGE_BINS: usize = 10;
+
+/// Bins of about equal counts over the episodes' mean ages (ms), so that every point of
+/// `fig_stream_age` rests on about as many episodes as the others, none narrower than
+/// 1/(2·[`AGE_BINS`]) of the ages' range (a cluster of near-equal ages, as a fixed latency
+/// gives, stays in one bin instead of many side by side).
+#[derive(Debug, Clone, PartialEq)]
+struct AgeBins {
+    /// The lower edge of every bin but the first, ascending.
+    edges: Vec<f64>,
+    /// The mean age of each bin's episodes: where its points are drawn.
+    centres: Vec<f64>,
+}
+
+impl AgeBins {
+    fn over(ages: &[f64], most: usize) -> Self {
+        let mut sorted = ages.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let (lo, hi) = (sorted[0], sorted[sorted.len() - 1]);
+        let narrowest = (hi - lo) / (2 * most) as f64;
+        let mut edges: Vec<f64> = Vec::new();
+        for k in 1..most {
+            let e = sorted[k * sorted.len() / most];
+            let last = edges.last().copied().unwrap_or(lo);
+            if e > last && e - last >= narrowest && hi - e >= narrowest {
+                edges.push(e);
+            }
+        }
+        let mut bins = Self {
+            edges,
+            centres: Vec::new(),
+        };
+        let mut sums = vec![(0.0, 0u64); bins.len()];
+        for &a in &sorted {
+            let s = &mut sums[bins.of(a)];
+            *s = (s.0 + a, s.1 + 1);
+        }
+        bins.centres = sums.iter().map(|(t, n)| t / *n as f64).collect();
+        bins
+    }
+
+    fn len(&self) -> usize {
+        self.edges.len() + 1
+    }
+
+    /// The bin of `age` (ms).
+    fn of(&self, age: f64) -> usize {
+        self.edges.partition_point(|&e| e <= age)
+    }
+}
 
 /// The bins of each histogram of `fig_stream_latency`.
 const LATENCY_BINS: usize = 30;
@@ -89,13 +138,13 @@ fn aged(rows: &[EpisodeRecord]) -> Vec<&EpisodeRecord> {
 fn age_curves(
     rows: &[&EpisodeRecord],
     s: &Summary,
-    bins: &Bins,
+    bins: &AgeBins,
     policy: UpdatePolicy,
 ) -> Vec<Vec<RatePoint>> {
     s.modes
         .iter()
         .map(|m| {
-            let mut tally = vec![(0u64, 0u64); bins.n];
+            let mut tally = vec![(0u64, 0u64); bins.len()];
             for r in rows.iter().filter(|r| r.mode == *m && r.updates == policy) {
                 let t = &mut tally[bins.of(r.frame_age_ms_mean.unwrap_or_default())];
                 t.0 += r.success as u64;
@@ -105,7 +154,7 @@ fn age_curves(
             points
                 .map(|(i, &(k, n))| {
                     let (lo, hi) = wilson(k, n, Z95);
-                    (bins.centre(i), k as f64 / n as f64, lo, hi)
+                    (bins.centres[i], k as f64 / n as f64, lo, hi)
                 })
                 .collect()
         })
@@ -133,20 +182,20 @@ fn age_figure<DB: DrawingBackend>(
     rows: &[EpisodeRecord],
     s: &Summary,
 ) -> DrawResult {
-    let title = "Success rate vs mean frame age (episodes binned by their mean age when delivered; Wilson 95 % bands)";
+    let title = "Success rate vs mean frame age (episodes in bins of about equal counts by their mean frame age; Wilson 95 % bands)";
     let body = super::titled(root, title)?;
     let with_age = aged(rows);
-    let ages = with_age.iter().filter_map(|r| r.frame_age_ms_mean);
-    let (lo, hi) = ages.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-        (a.min(x), b.max(x))
-    });
     if with_age.is_empty() {
         return note(
             &body,
             "no stream episode has a frame age (frame_age_ms_mean is empty)",
         );
     }
-    let bins = Bins::over(lo, hi, AGE_BINS);
+    let ages: Vec<f64> = with_age
+        .iter()
+        .filter_map(|r| r.frame_age_ms_mean)
+        .collect();
+    let bins = AgeBins::over(&ages, AGE_BINS);
     let pols = policies(rows);
     let areas = body.split_evenly((1, pols.len().max(1)));
     for (pi, (area, p)) in areas.iter().zip(&pols).enumerate() {
@@ -161,12 +210,12 @@ fn age_figure<DB: DrawingBackend>(
 fn age_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     s: &Summary,
-    bins: &Bins,
+    bins: &AgeBins,
     (policy, curves): (UpdatePolicy, &[Vec<RatePoint>]),
     legend: bool,
 ) -> DrawResult {
-    let (lo, hi) = (bins.lo, bins.lo + bins.width * bins.n as f64);
-    let pad = (hi - lo) * 0.05;
+    let (lo, hi) = (bins.centres[0], bins.centres[bins.len() - 1]);
+    let pad = ((hi - lo) * 0.05).max(5.0);
     let x = Axis::whole((lo - pad).max(0.0), hi + pad);
     let y = Axis {
         range: 0.0..1.05,
@@ -479,6 +528,34 @@ mod tests {
         let at = |x: f64| density_at(&l, x).unwrap();
         assert!(at(mode) > at(mode - 1.0) && at(mode) > at(mode + 1.0));
         assert_eq!(density_at(&LatencySpec::Fixed { ms: 66.0 }, 66.0), None);
+    }
+
+    #[test]
+    fn age_bins_hold_equal_counts_and_keep_ties_together() {
+        let ages: Vec<f64> = (0..100).map(|i| i as f64).collect();
+        let b = AgeBins::over(&ages, 10);
+        assert_eq!(b.len(), 10);
+        let mut counts = vec![0; b.len()];
+        for &a in &ages {
+            counts[b.of(a)] += 1;
+        }
+        assert_eq!(counts, [10; 10]);
+        assert_eq!((b.centres[0], b.centres[9]), (4.5, 94.5));
+        // Half the episodes at one age (a fixed latency): they share one bin.
+        let mut tied = vec![70.0; 50];
+        tied.extend((0..50).map(|i| 100.0 + i as f64));
+        let b = AgeBins::over(&tied, 10);
+        assert_eq!(b.of(70.0), 0);
+        assert_eq!(b.centres[0], 70.0);
+        assert!(b.len() < 10 && b.len() >= 5, "{b:?}");
+        // Half of them within 2 ms of 70 (a fixed latency, ticks apart): one bin, not five.
+        let mut near: Vec<f64> = (0..50).map(|i| 70.0 + 0.04 * i as f64).collect();
+        near.extend((0..50).map(|i| 100.0 + i as f64));
+        let b = AgeBins::over(&near, 10);
+        assert_eq!((b.of(70.0), b.of(71.96)), (0, 0), "{b:?}");
+        assert!(b.of(100.0) > 0);
+        // One age: one bin.
+        assert_eq!(AgeBins::over(&[66.0, 66.0], 10).len(), 1);
     }
 
     #[test]
