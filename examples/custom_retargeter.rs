@@ -74,6 +74,7 @@ pub fn grid(model: &Model) -> ulag::Result<GridSpec> {
         lags_ms: vec![0.0, 200.0, 400.0],
         seeds: 10,
         seed_base: 0,
+        ..GridSpec::paper()
     })
 }
 

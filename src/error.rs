@@ -119,9 +119,10 @@ pub enum Error {
     #[error("{path}: {message}")]
     Ply { path: PathBuf, message: String },
 
-    /// The grid ([`crate::experiment::grid::GridSpec`]) lacks a mode, a shift, a lag or a seed.
+    /// The grid ([`crate::experiment::grid::GridSpec`]) lacks a mode, a shift, a lag, a
+    /// value of a camera axis or a seed.
     #[error(
-        "the grid is empty: give at least one of modes, shifts_cm and lags_ms each, and seeds ≥ 1"
+        "the grid is empty: give at least one of modes, shifts_cm, lags_ms, period_ms, latencies, updates, drop_prob and hold_prob each, and seeds ≥ 1"
     )]
     EmptyGrid,
 
@@ -140,18 +141,44 @@ pub enum Error {
         key: i64,
     },
 
-    /// A shift (cm) or lag (ms) of a grid that is not a whole number of the unit its cells are
-    /// told apart in: micrometres of shift, microseconds of lag.
-    #[error("{field}: {} is not a whole number of {}; cells are told apart in whole µm of shift and µs of lag", number(*value), field.unit())]
+    /// A shift (cm), lag (ms) or frame period (ms) of a grid that is not a whole number of the
+    /// unit its cells are told apart in: micrometres of shift, microseconds of lag and period.
+    #[error("{field}: {} is not a whole number of {}; cells are told apart in {}", number(*value), field.unit(), field.whole_rule())]
     GridValueNotWhole { field: GridField, value: f64 },
 
+    /// A camera value of a grid outside its range (a frame period in ms, a drop or hold
+    /// probability); `expected` says what the list takes.
+    #[error("{field}: {} is out of range: expected {expected}", number(*value))]
+    GridValueOutOfRange {
+        field: GridField,
+        value: f64,
+        expected: String,
+    },
+
+    /// A lag L ≠ 0 (ms; the paper's hold, on an on-demand camera) in a grid with a camera
+    /// stream: `with` is the list that asks for one (`period_ms` above 0, or `latencies`), and
+    /// `value` its value. A stream's frame latencies replace the hold.
+    #[error("lags_ms holds {} and {with} holds {value}: a lag is the paper's hold on an on-demand camera, and a camera stream's frame latencies replace it; give lags_ms = [0] with a stream", number(*lag))]
+    GridLagWithStream {
+        lag: f64,
+        with: GridField,
+        value: String,
+    },
+
+    /// A camera value that acts on a stream's frames only (a latency, an update policy other
+    /// than `once`, a drop or hold probability above 0) in a grid whose `period_ms` holds 0
+    /// (on demand); `default` is the list's on-demand value.
+    #[error("{field} holds {value}, which needs a camera stream, and period_ms holds 0 (on demand: no frames for it to act on); give only periods above 0 (ms), or leave {field} at {default}")]
+    GridStreamOnly {
+        field: GridField,
+        value: String,
+        default: String,
+    },
+
     /// A grid of more than [`crate::experiment::grid::MAX_EPISODES`] episodes.
-    #[error("{modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower seeds or split the grid into several runs)")]
+    #[error("{size} = {episodes} episodes; a grid may hold at most {max} (lower seeds or split the grid into several runs)")]
     TooManyEpisodes {
-        modes: usize,
-        shifts: usize,
-        lags: usize,
-        seeds: u32,
+        size: GridSize,
         episodes: u64,
         max: u64,
     },
@@ -168,6 +195,11 @@ pub enum Error {
         value: f64,
         cause: Box<Error>,
     },
+
+    /// A camera of a grid (one combination of its camera axes, `camera` its values) that
+    /// the model refuses ([`crate::Model::validate_spec`]); `cause` says why.
+    #[error("the camera {camera}: {cause}")]
+    BadGridCamera { camera: String, cause: Box<Error> },
 
     /// A new run's directory holds another run's results; `run` describes that run
     /// (`a complete run of 24 episodes`) where its `run.json` can be read.
@@ -437,35 +469,121 @@ pub enum GridField {
     ShiftsCm,
     /// Lags L (ms).
     LagsMs,
+    /// Frame periods P (ms) of the camera.
+    PeriodMs,
+    /// Latency specs of the camera stream.
+    Latencies,
+    /// Update policies.
+    Updates,
+    /// Frame drop probabilities.
+    DropProb,
+    /// Latency hold probabilities.
+    HoldProb,
 }
 
 impl GridField {
-    /// The field's name: `modes`, `shifts_cm`, `lags_ms`.
+    /// The field's name: `modes`, `shifts_cm`, `lags_ms`, `period_ms`, `latencies`,
+    /// `updates`, `drop_prob`, `hold_prob`.
     pub fn name(self) -> &'static str {
         match self {
             GridField::Modes => "modes",
             GridField::ShiftsCm => "shifts_cm",
             GridField::LagsMs => "lags_ms",
+            GridField::PeriodMs => "period_ms",
+            GridField::Latencies => "latencies",
+            GridField::Updates => "updates",
+            GridField::DropProb => "drop_prob",
+            GridField::HoldProb => "hold_prob",
         }
     }
 
-    /// One value of the list: `mode`, `shift`, `lag`.
+    /// One value of the list: `mode`, `shift`, `lag`, `period`, `latency`, …
     pub fn noun(self) -> &'static str {
         match self {
             GridField::Modes => "mode",
             GridField::ShiftsCm => "shift",
             GridField::LagsMs => "lag",
+            GridField::PeriodMs => "period",
+            GridField::Latencies => "latency",
+            GridField::Updates => "update policy",
+            GridField::DropProb => "drop probability",
+            GridField::HoldProb => "hold probability",
         }
     }
 
     /// The unit the list's values are whole numbers of: micrometres of shift, microseconds
-    /// of lag (modes have none: the empty string).
+    /// of lag and of period (the other lists have none: the empty string).
     pub fn unit(self) -> &'static str {
         match self {
-            GridField::Modes => "",
             GridField::ShiftsCm => "micrometres",
-            GridField::LagsMs => "microseconds",
+            GridField::LagsMs | GridField::PeriodMs => "microseconds",
+            _ => "",
         }
+    }
+
+    /// The whole units cells are told apart in, as an error about this list says them.
+    pub fn whole_rule(self) -> &'static str {
+        match self {
+            GridField::PeriodMs => "whole µs of frame period",
+            _ => "whole µm of shift and µs of lag",
+        }
+    }
+}
+
+/// How many values each list of a grid holds (its size: their product), as an error
+/// about its size says them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GridSize {
+    pub modes: usize,
+    pub shifts: usize,
+    pub lags: usize,
+    pub periods: usize,
+    pub latencies: usize,
+    pub updates: usize,
+    pub drops: usize,
+    pub holds: usize,
+    pub seeds: u32,
+}
+
+impl GridSize {
+    /// Episodes of a grid of this size (saturating).
+    pub fn episodes(&self) -> u64 {
+        [
+            self.modes,
+            self.shifts,
+            self.lags,
+            self.periods,
+            self.latencies,
+            self.updates,
+            self.drops,
+            self.holds,
+        ]
+        .into_iter()
+        .map(|n| n as u64)
+        .fold(self.seeds as u64, u64::saturating_mul)
+    }
+}
+
+/// `5 modes × 6 shifts × 5 lags × 50 seeds`, a camera axis named where it holds other
+/// than one value (`× 3 latencies`).
+impl std::fmt::Display for GridSize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} modes × {} shifts × {} lags",
+            self.modes, self.shifts, self.lags
+        )?;
+        let camera = [
+            (self.periods, "periods"),
+            (self.latencies, "latencies"),
+            (self.updates, "update policies"),
+            (self.drops, "drop probabilities"),
+            (self.holds, "hold probabilities"),
+        ];
+        for (n, what) in camera.into_iter().filter(|(n, _)| *n != 1) {
+            write!(f, " × {n} {what}")?;
+        }
+        write!(f, " × {} seeds", self.seeds)
     }
 }
 

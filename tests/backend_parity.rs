@@ -307,6 +307,7 @@ mod suite {
             lags_ms: vec![0.0, 300.0],
             seeds: 5,
             seed_base: 0,
+            ..ulag::experiment::grid::GridSpec::paper()
         };
         let specs = grid.episodes();
         assert_eq!(specs.len(), 150);

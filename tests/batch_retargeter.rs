@@ -60,6 +60,7 @@ fn grid(modes: Vec<Mode>) -> GridSpec {
         lags_ms: vec![0.0, 100.0, 300.0],
         seeds: 6,
         seed_base: 0,
+        ..GridSpec::paper()
     }
 }
 

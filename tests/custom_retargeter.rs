@@ -172,6 +172,7 @@ fn a_custom_mode_running_a_builtin_retargeter_reproduces_it_row_for_row() {
         lags_ms: vec![0.0, 200.0, 400.0],
         seeds: 8,
         seed_base: 0,
+        ..GridSpec::paper()
     };
     // One batch holding built-in and custom modes side by side.
     let (out, _) = run_batch(

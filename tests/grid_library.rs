@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use ulag::backend::CpuBackend;
-use ulag::error::GridField;
+use ulag::error::{GridField, GridSize};
 use ulag::experiment::grid::{
     merge, run_grid, run_grid_with, GridOptions, GridSpec, Progress, Shard,
 };
@@ -27,6 +27,7 @@ fn small() -> GridSpec {
         lags_ms: vec![100.0],
         seeds: 2,
         seed_base: 0,
+        ..GridSpec::paper()
     }
 }
 
@@ -80,7 +81,10 @@ fn grid_refusals_are_variants_naming_gridspec_fields() {
         matches!(
             e,
             Error::TooManyEpisodes {
-                seeds: u32::MAX,
+                size: GridSize {
+                    seeds: u32::MAX,
+                    ..
+                },
                 ..
             }
         ),
@@ -236,6 +240,7 @@ fn episodes_are_keyed_as_their_rows_are_written() {
         lags_ms: vec![0.001, 33.333],
         seeds: 2,
         seed_base: 0,
+        ..GridSpec::paper()
     };
     let run = run_grid(
         &model(),
@@ -354,6 +359,7 @@ fn a_grid_reads_back_from_its_run_json_as_it_was_given() {
         lags_ms: vec![0.0],
         seeds: 1,
         seed_base: 0,
+        ..GridSpec::paper()
     };
     let t = tempfile::tempdir().unwrap();
     let dir = t.path().join("run");

@@ -1,36 +1,79 @@
-//! The grid's definition: its modes, shifts, lags and seeds ([`GridSpec`]), its shards, the
-//! checks of its values, and its plan (every episode in canonical order).
+//! The grid's definition: its modes, shifts, lags, camera axes and seeds ([`GridSpec`]), its
+//! shards, the checks of its values, and its plan (every episode in canonical order).
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{number, Error, GridField, Result};
+use crate::error::{number, Error, GridField, GridSize, Result};
 use crate::experiment::key::{lag_us, planned_shift_um};
 use crate::pipeline::{EpisodeSpec, Model};
 use crate::retarget::Mode;
+use crate::sim::stream::{LatencySpec, StreamParams, UpdatePolicy, MAX_PERIOD_MS};
 
-/// A grid value's whole-unit key (µm of a shift, µs of a lag), `None` if it has none.
+/// A grid value's whole-unit key (µm of a shift, µs of a lag or period), `None` if it has none.
 type WholeKey = fn(&f64) -> Option<i64>;
 
 /// The most episodes one grid may plan (before a shard is taken): 10 million, about 1,300
 /// paper grids, ~10 GB of rows in memory. Checked before any episode is allocated.
 pub const MAX_EPISODES: u64 = 10_000_000;
 
-/// The cells and seeds of a run.
+/// The cells and seeds of a run. The camera axes (`period_ms` … `hold_prob`) hold one
+/// on-demand value each by default (the paper's camera; a run.json written before them
+/// reads so): their every combination is one camera of the grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GridSpec {
     pub modes: Vec<Mode>,
     /// Shifts r (cm), each a whole number of micrometres.
     pub shifts_cm: Vec<f64>,
-    /// Lags L (ms), each a whole number of microseconds.
+    /// Lags L (ms), each a whole number of microseconds: the paper's hold, on an on-demand
+    /// camera only (`[0]` with a stream).
     pub lags_ms: Vec<f64>,
+    /// Frame periods P (ms), each 0 (on demand, the paper's camera) or a stream's period of
+    /// at most [`MAX_PERIOD_MS`], a whole number of microseconds.
+    #[serde(default = "on_demand_periods")]
+    pub period_ms: Vec<f64>,
+    /// How a stream's frame latencies are drawn (ms); on demand only the default
+    /// (`fixed:0`, unused).
+    #[serde(default = "on_demand_latencies")]
+    pub latencies: Vec<LatencySpec>,
+    /// When the retargeter runs on a stream's frames; on demand only `once`.
+    #[serde(default = "on_demand_updates")]
+    pub updates: Vec<UpdatePolicy>,
+    /// Probabilities that a frame never arrives, each in [0, 1); on demand only 0.
+    #[serde(default = "no_probability")]
+    pub drop_prob: Vec<f64>,
+    /// Probabilities that a frame keeps the previous frame's latency, each in [0, 1); on
+    /// demand only 0.
+    #[serde(default = "no_probability")]
+    pub hold_prob: Vec<f64>,
     /// Seeds per cell: k = 0 .. seeds.
     pub seeds: u32,
     pub seed_base: u32,
 }
 
+fn on_demand_periods() -> Vec<f64> {
+    vec![StreamParams::default().period_ms]
+}
+
+fn on_demand_latencies() -> Vec<LatencySpec> {
+    vec![StreamParams::default().latency]
+}
+
+fn on_demand_updates() -> Vec<UpdatePolicy> {
+    vec![StreamParams::default().updates]
+}
+
+fn no_probability() -> Vec<f64> {
+    vec![0.0]
+}
+
 /// A grid's shift (cm) in whole micrometres: that of the rows its episodes write.
 fn shift_key(shift_cm: &f64) -> Option<i64> {
     planned_shift_um(&EpisodeSpec::new(Mode::None, *shift_cm, 0.0, 0, 0))
+}
+
+/// A probability's key: the bits of the value its rows hold (0 and -0 alike).
+fn probability_key(p: &f64) -> u64 {
+    (p + 0.0).to_bits()
 }
 
 /// The first value of `v` whose key (by `key`) appears before it, with the value that has
@@ -60,98 +103,144 @@ fn repeated(field: GridField, first: f64, value: f64, key: i64) -> Error {
     }
 }
 
+/// A value given twice in the list `field`, as its error names it.
+fn twice(field: GridField, value: impl std::fmt::Display) -> Error {
+    Error::RepeatedGridValue {
+        field,
+        value: value.to_string(),
+    }
+}
+
+/// A latency spec of a grid's list: [`LatencySpec::parse`], with an empirical file that
+/// cannot be read also refused as [`Error::LatencySpec`] (naming the spec and its file),
+/// so that every refusal of a spec is one of the spec.
+pub fn parse_latency(text: &str) -> Result<LatencySpec> {
+    let text = text.trim();
+    LatencySpec::parse(text).map_err(|e| match e {
+        Error::Io { path, cause } => Error::LatencySpec {
+            spec: text.to_string(),
+            expected: format!(
+                "a readable CSV file of latencies in ms, one per line ({}: {cause})",
+                path.display()
+            ),
+        },
+        e => e,
+    })
+}
+
+/// A camera's values as an error names them: `period_ms = 33.3, latency = fixed:66, …`.
+fn camera_text(c: &StreamParams) -> String {
+    format!(
+        "period_ms = {}, latency = {}, updates = {}, drop_prob = {}, hold_prob = {}",
+        number(c.period_ms),
+        c.latency,
+        c.updates,
+        number(c.drop_prob),
+        number(c.hold_prob)
+    )
+}
+
 impl GridSpec {
-    /// The paper's grid (§III-A) for all five modes: 6 shifts × 5 lags × 50 seeds × 5 modes.
+    /// The paper's grid (§III-A) for all five modes: 6 shifts × 5 lags × 50 seeds × 5 modes,
+    /// on demand.
     pub fn paper() -> Self {
         Self {
             modes: Mode::ALL.to_vec(),
             shifts_cm: vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0],
             lags_ms: vec![0.0, 100.0, 200.0, 300.0, 400.0],
+            period_ms: on_demand_periods(),
+            latencies: on_demand_latencies(),
+            updates: on_demand_updates(),
+            drop_prob: no_probability(),
+            hold_prob: no_probability(),
             seeds: 50,
             seed_base: 0,
         }
     }
 
+    /// The preset `stream`: a 30 Hz camera (P = 33.3 ms) whose frames arrive after
+    /// `fixed:66`, `lognormal:100:0.5` or `uniform:100:250` ms, 2 % of them dropped, none
+    /// held, under both update policies; the paper's shifts and five modes, lag 0, 50 seeds
+    /// (9,000 episodes).
+    pub fn stream_preset() -> Self {
+        Self {
+            lags_ms: vec![0.0],
+            period_ms: vec![33.3],
+            latencies: vec![
+                LatencySpec::Fixed { ms: 66.0 },
+                LatencySpec::LogNormal {
+                    median: 100.0,
+                    sigma: 0.5,
+                },
+                LatencySpec::Uniform {
+                    min: 100.0,
+                    max: 250.0,
+                },
+            ],
+            updates: UpdatePolicy::ALL.to_vec(),
+            drop_prob: vec![0.02],
+            hold_prob: vec![0.0],
+            ..Self::paper()
+        }
+    }
+
+    /// This grid with camera `c` as the one value of each camera axis (e.g. a config's
+    /// `[stream]` keys, [`crate::config::StreamConfig::params`]).
+    pub fn with_camera(self, c: &StreamParams) -> Self {
+        Self {
+            period_ms: vec![c.period_ms],
+            latencies: vec![c.latency.clone()],
+            updates: vec![c.updates],
+            drop_prob: vec![c.drop_prob],
+            hold_prob: vec![c.hold_prob],
+            ..self
+        }
+    }
+
+    /// Whether a camera axis asks for a stream: a period above 0 or a latency other than
+    /// the default (which a stream alone has).
+    pub fn asks_for_stream(&self) -> bool {
+        let on_demand = StreamParams::default();
+        self.period_ms.iter().any(|&p| p != 0.0)
+            || self.latencies.iter().any(|l| *l != on_demand.latency)
+    }
+
+    /// How many values each list holds.
+    pub fn size(&self) -> GridSize {
+        GridSize {
+            modes: self.modes.len(),
+            shifts: self.shifts_cm.len(),
+            lags: self.lags_ms.len(),
+            periods: self.period_ms.len(),
+            latencies: self.latencies.len(),
+            updates: self.updates.len(),
+            drops: self.drop_prob.len(),
+            holds: self.hold_prob.len(),
+            seeds: self.seeds,
+        }
+    }
+
     /// Episodes in the whole grid (saturating; no allocation).
     pub fn episode_count(&self) -> u64 {
-        [
-            self.modes.len() as u64,
-            self.shifts_cm.len() as u64,
-            self.lags_ms.len() as u64,
-            self.seeds as u64,
-        ]
-        .into_iter()
-        .fold(1u64, u64::saturating_mul)
+        self.size().episodes()
     }
 
-    /// The episode of cell (`shift_cm`, `lag_ms`) with mode `none` and seed 0: what the
-    /// checks of a cell look at (episodes of one cell differ only in mode and seed).
-    fn cell(&self, shift_cm: f64, lag_ms: f64) -> EpisodeSpec {
-        EpisodeSpec::new(Mode::None, shift_cm, lag_ms, self.seed_base, 0)
-    }
-
-    /// Refuse an empty grid ([`Error::EmptyGrid`]), a shift or lag that is not a whole number
-    /// of micrometres or microseconds ([`Error::GridValueNotWhole`]: cells are told apart in
-    /// those units), a value given twice in one list ([`Error::RepeatedGridValue`]), two values
-    /// of one list in the same whole µm or µs, whose rows would be one cell's
-    /// ([`Error::SameGridCell`], e.g. shifts 1 and 1.0000000001 cm, both written 1) and a grid
-    /// of more than [`MAX_EPISODES`] episodes ([`Error::TooManyEpisodes`]).
-    pub fn check(&self) -> Result<()> {
-        if self.modes.is_empty()
-            || self.shifts_cm.is_empty()
-            || self.lags_ms.is_empty()
-            || self.seeds == 0
-        {
-            return Err(Error::EmptyGrid);
-        }
-        let lists: [(GridField, &[f64], WholeKey); 2] = [
-            (GridField::ShiftsCm, &self.shifts_cm, shift_key),
-            (GridField::LagsMs, &self.lags_ms, |l| lag_us(*l)),
-        ];
-        for (field, values, key) in lists {
-            if let Some(&value) = values.iter().find(|v| key(v).is_none()) {
-                return Err(Error::GridValueNotWhole { field, value });
-            }
-        }
-        if let Some((_, m, _)) = first_repeat(&self.modes, Mode::clone) {
-            return Err(Error::RepeatedGridValue {
-                field: GridField::Modes,
-                value: m.name().to_string(),
-            });
-        }
-        for (field, values, key) in lists {
-            if let Some((&first, &v, Some(k))) = first_repeat(values, key) {
-                return Err(repeated(field, first, v, k));
-            }
-        }
-        self.check_size()
-    }
-
-    /// Refuse a grid of more than [`MAX_EPISODES`] episodes.
-    fn check_size(&self) -> Result<()> {
-        let episodes = self.episode_count();
-        if episodes > MAX_EPISODES {
-            return Err(Error::TooManyEpisodes {
-                modes: self.modes.len(),
-                shifts: self.shifts_cm.len(),
-                lags: self.lags_ms.len(),
-                seeds: self.seeds,
-                episodes,
-                max: MAX_EPISODES,
-            });
-        }
-        Ok(())
-    }
-
-    /// Every episode in canonical order: mode, shift, lag, seed. Call [`GridSpec::check`]
-    /// first (or use [`GridSpec::plan`]): this allocates the whole grid.
-    pub fn episodes(&self) -> Vec<EpisodeSpec> {
-        let mut v = Vec::with_capacity(self.episode_count().min(MAX_EPISODES) as usize);
-        for mode in &self.modes {
-            for &s in &self.shifts_cm {
-                for &l in &self.lags_ms {
-                    for seed in 0..self.seeds {
-                        v.push(EpisodeSpec::new(mode.clone(), s, l, self.seed_base, seed));
+    /// Every camera of the grid, in canonical order: period, latency, updates, drop, hold.
+    pub fn cameras(&self) -> Vec<StreamParams> {
+        let mut v = Vec::new();
+        for &period_ms in &self.period_ms {
+            for latency in &self.latencies {
+                for &updates in &self.updates {
+                    for &drop_prob in &self.drop_prob {
+                        for &hold_prob in &self.hold_prob {
+                            v.push(StreamParams {
+                                period_ms,
+                                latency: latency.clone(),
+                                drop_prob,
+                                hold_prob,
+                                updates,
+                            });
+                        }
                     }
                 }
             }
@@ -159,10 +248,199 @@ impl GridSpec {
         v
     }
 
-    /// Check every shift and lag against `model` (a reachable shift, a lag shorter than half
-    /// an episode: [`Model::validate_spec`]); a refusal is [`Error::BadGridCell`], naming the
-    /// list and the value. Episodes of one cell differ only in mode and seed, which the check
-    /// does not depend on.
+    /// The episode of cell (`shift_cm`, `lag_ms`) with mode `none`, seed 0 and an on-demand
+    /// camera: what the checks of a cell look at (episodes of one cell differ only in mode
+    /// and seed).
+    fn cell(&self, shift_cm: f64, lag_ms: f64) -> EpisodeSpec {
+        EpisodeSpec::new(Mode::None, shift_cm, lag_ms, self.seed_base, 0)
+    }
+
+    /// Refuse what [`GridSpec::check_lists`] refuses, then the camera's combinations: a lag
+    /// other than 0 with a stream ([`Error::GridLagWithStream`]: a period above 0 or a
+    /// latency in the grid), and beside a period of 0 (on demand) a latency, an update
+    /// policy, a drop or a hold probability that only a stream has
+    /// ([`Error::GridStreamOnly`]).
+    pub fn check(&self) -> Result<()> {
+        self.check_lists()?;
+        self.check_camera()
+    }
+
+    /// Refuse an empty list ([`Error::EmptyGrid`]), a period outside 0 ..= [`MAX_PERIOD_MS`]
+    /// ms or a probability outside [0, 1) ([`Error::GridValueOutOfRange`]), a shift, lag or
+    /// period that is not a whole number of micrometres or microseconds
+    /// ([`Error::GridValueNotWhole`]: cells are told apart in those units), a value given
+    /// twice in one list ([`Error::RepeatedGridValue`]; latencies by their canonical
+    /// spelling), two values of one list in the same whole µm or µs, whose rows would be one
+    /// cell's ([`Error::SameGridCell`], e.g. shifts 1 and 1.0000000001 cm, both written 1)
+    /// and a grid of more than [`MAX_EPISODES`] episodes ([`Error::TooManyEpisodes`]): each
+    /// list on its own, not the camera's combinations ([`GridSpec::check`]).
+    pub fn check_lists(&self) -> Result<()> {
+        if self.episode_count() == 0 {
+            return Err(Error::EmptyGrid);
+        }
+        self.check_ranges()?;
+        let lists: [(GridField, &[f64], WholeKey); 3] = [
+            (GridField::ShiftsCm, &self.shifts_cm, shift_key),
+            (GridField::LagsMs, &self.lags_ms, |l| lag_us(*l)),
+            (GridField::PeriodMs, &self.period_ms, |p| lag_us(*p)),
+        ];
+        for (field, values, key) in lists {
+            if let Some(&value) = values.iter().find(|v| key(v).is_none()) {
+                return Err(Error::GridValueNotWhole { field, value });
+            }
+        }
+        if let Some((_, m, _)) = first_repeat(&self.modes, Mode::clone) {
+            return Err(twice(GridField::Modes, m.name()));
+        }
+        for (field, values, key) in lists {
+            if let Some((&first, &v, Some(k))) = first_repeat(values, key) {
+                return Err(repeated(field, first, v, k));
+            }
+        }
+        self.check_camera_repeats()?;
+        self.check_size()
+    }
+
+    /// Refuse a period outside 0 ..= [`MAX_PERIOD_MS`] ms and a drop or hold probability
+    /// outside [0, 1) (NaN among them).
+    fn check_ranges(&self) -> Result<()> {
+        let out = |field, value: f64, expected: &str| Error::GridValueOutOfRange {
+            field,
+            value,
+            expected: expected.to_string(),
+        };
+        if let Some(&p) = self
+            .period_ms
+            .iter()
+            .find(|&&p| !(p == 0.0 || (p > 0.0 && p <= MAX_PERIOD_MS)))
+        {
+            let expected = format!(
+                "0 (on demand) or a frame period above 0 and at most {MAX_PERIOD_MS} ms"
+            );
+            return Err(out(GridField::PeriodMs, p, &expected));
+        }
+        for (field, values) in [
+            (GridField::DropProb, &self.drop_prob),
+            (GridField::HoldProb, &self.hold_prob),
+        ] {
+            if let Some(&v) = values.iter().find(|v| !(0.0..1.0).contains(*v)) {
+                return Err(out(field, v, "a probability in [0, 1)"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Refuse a latency (by its canonical spelling), an update policy or a probability given
+    /// twice.
+    fn check_camera_repeats(&self) -> Result<()> {
+        if let Some((_, l, _)) = first_repeat(&self.latencies, LatencySpec::to_string) {
+            return Err(twice(GridField::Latencies, l));
+        }
+        if let Some((_, u, _)) = first_repeat(&self.updates, |u| *u) {
+            return Err(twice(GridField::Updates, u));
+        }
+        for (field, values) in [
+            (GridField::DropProb, &self.drop_prob),
+            (GridField::HoldProb, &self.hold_prob),
+        ] {
+            if let Some((_, &v, _)) = first_repeat(values, probability_key) {
+                return Err(twice(field, number(v)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Refuse a lag other than 0 with a stream, and beside a period of 0 a value only a
+    /// stream has (see [`GridSpec::check`]).
+    fn check_camera(&self) -> Result<()> {
+        let on_demand = StreamParams::default();
+        let period = self.period_ms.iter().find(|&&p| p != 0.0);
+        let latency = self.latencies.iter().find(|l| **l != on_demand.latency);
+        if let Some(&lag) = self.lags_ms.iter().find(|&&l| l != 0.0) {
+            let with = match (period, latency) {
+                (Some(&p), _) => Some((GridField::PeriodMs, number(p))),
+                (None, Some(l)) => Some((GridField::Latencies, l.to_string())),
+                (None, None) => None,
+            };
+            if let Some((with, value)) = with {
+                return Err(Error::GridLagWithStream { lag, with, value });
+            }
+        }
+        if !self.period_ms.contains(&0.0) {
+            return Ok(());
+        }
+        let stream_only = [
+            (
+                GridField::Latencies,
+                latency.map(LatencySpec::to_string),
+                on_demand.latency.to_string(),
+            ),
+            (
+                GridField::Updates,
+                self.updates.iter().find(|&&u| u != on_demand.updates).map(|u| u.to_string()),
+                on_demand.updates.to_string(),
+            ),
+            (
+                GridField::DropProb,
+                self.drop_prob.iter().find(|&&d| d != 0.0).map(|&d| number(d)),
+                "0".to_string(),
+            ),
+            (
+                GridField::HoldProb,
+                self.hold_prob.iter().find(|&&h| h != 0.0).map(|&h| number(h)),
+                "0".to_string(),
+            ),
+        ];
+        match stream_only.into_iter().find(|(_, value, _)| value.is_some()) {
+            Some((field, Some(value), default)) => Err(Error::GridStreamOnly {
+                field,
+                value,
+                default,
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Refuse a grid of more than [`MAX_EPISODES`] episodes.
+    fn check_size(&self) -> Result<()> {
+        let episodes = self.episode_count();
+        if episodes > MAX_EPISODES {
+            return Err(Error::TooManyEpisodes {
+                size: self.size(),
+                episodes,
+                max: MAX_EPISODES,
+            });
+        }
+        Ok(())
+    }
+
+    /// Every episode in canonical order: mode, shift, lag, camera (period, latency, updates,
+    /// drop, hold: [`GridSpec::cameras`]), seed. Call [`GridSpec::check`] first (or use
+    /// [`GridSpec::plan`]): this allocates the whole grid.
+    pub fn episodes(&self) -> Vec<EpisodeSpec> {
+        let cameras = self.cameras();
+        let mut v = Vec::with_capacity(self.episode_count().min(MAX_EPISODES) as usize);
+        for mode in &self.modes {
+            for &s in &self.shifts_cm {
+                for &l in &self.lags_ms {
+                    for camera in &cameras {
+                        for seed in 0..self.seeds {
+                            let spec = EpisodeSpec::new(mode.clone(), s, l, self.seed_base, seed);
+                            v.push(spec.with_stream(camera.clone()));
+                        }
+                    }
+                }
+            }
+        }
+        v
+    }
+
+    /// Check every shift, lag and period against `model` (a reachable shift, a lag shorter
+    /// than half an episode, a period of at least one control tick:
+    /// [`Model::validate_spec`]); a refusal is [`Error::BadGridCell`], naming the list and
+    /// the value. Then every camera ([`GridSpec::cameras`], its
+    /// [`StreamParams::check`]); a refusal is [`Error::BadGridCamera`]. Episodes of one cell
+    /// differ only in mode and seed, which the checks do not depend on.
     pub fn check_cells(&self, model: &Model) -> Result<()> {
         let bad = |field, value, cause| Error::BadGridCell {
             field,
@@ -179,9 +457,26 @@ impl GridSpec {
                 .validate_spec(&self.cell(0.0, l))
                 .map_err(|e| bad(GridField::LagsMs, l, e))?;
         }
+        for &p in &self.period_ms {
+            let camera = StreamParams {
+                period_ms: p,
+                ..StreamParams::default()
+            };
+            model
+                .validate_spec(&self.cell(0.0, 0.0).with_stream(camera))
+                .map_err(|e| bad(GridField::PeriodMs, p, e))?;
+        }
+        for camera in self.cameras() {
+            let text = camera_text(&camera);
+            model
+                .validate_spec(&self.cell(0.0, 0.0).with_stream(camera))
+                .map_err(|e| Error::BadGridCamera {
+                    camera: text,
+                    cause: Box::new(e),
+                })?;
+        }
         Ok(())
     }
-
     /// Refuse a mode that `model` has no retargeter for ([`Error::NoRetargeter`]): a custom
     /// mode must be added to the model ([`Model::with_retargeter`]) before its grid runs.
     pub fn check_modes(&self, model: &Model) -> Result<()> {
