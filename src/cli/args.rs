@@ -7,6 +7,9 @@ use clap::ValueEnum;
 
 pub use ulag::backend::BackendChoice;
 use ulag::backend::OpenBackend;
+use ulag::experiment::grid::spec::parse_latency;
+use ulag::experiment::grid::GridSpec;
+use ulag::sim::stream::{LatencySpec, UpdatePolicy};
 use ulag::{Config, Model};
 
 /// Options that build the configuration.
@@ -115,4 +118,109 @@ where
     let text = text.trim();
     text.parse()
         .map_err(|e| format!("`{text}` is not a number ({e})"))
+}
+
+/// One latency spec of `--latencies` or `--latency` (`fixed:MS`, `uniform:MIN:MAX`,
+/// `normal:MEAN:SD`, `lognormal:MEDIAN:SIGMA`, `empirical:FILE.csv`; an empirical file is
+/// read now).
+pub fn latency_spec(text: &str) -> std::result::Result<LatencySpec, String> {
+    parse_latency(text).map_err(|e| e.to_string())
+}
+
+/// One update policy of `--updates`: `once` or `every-frame`.
+pub fn update_policy(text: &str) -> std::result::Result<UpdatePolicy, String> {
+    text.trim().parse().map_err(|e: ulag::Error| e.to_string())
+}
+
+/// A grid preset: its cells, camera and seeds, which the grid's flags beside it override.
+#[derive(Clone, Copy, clap::ValueEnum, PartialEq, Eq)]
+pub enum Preset {
+    /// A 30 Hz camera stream (--period-ms 33.3) with latencies fixed:66,
+    /// lognormal:100:0.5 and uniform:100:250, 2 % of frames dropped, both update
+    /// policies; the paper's shifts and five modes, lag 0, 50 seeds (9,000 episodes).
+    Stream,
+}
+
+impl Preset {
+    /// The preset's grid.
+    pub fn spec(self) -> GridSpec {
+        match self {
+            Preset::Stream => GridSpec::stream_preset(),
+        }
+    }
+}
+
+/// The camera axes of a grid: each flag a value or a comma-separated list, overriding the
+/// config's `[stream]` key of that name (and a preset's value).
+#[derive(clap::Args, Clone, Default)]
+pub struct CameraArgs {
+    /// Frame periods P in ms, comma-separated: 0 = on demand (the paper's camera: a capture
+    /// of age zero after the lag), else a camera stream of one frame every P ms, at least
+    /// one control tick (33.3: a 30 Hz camera). Default: the config's stream.period_ms (0).
+    #[arg(long, value_name = "MS", value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
+    pub period_ms: Option<Vec<f64>>,
+    /// Latency specs of a stream's frames (ms), comma-separated; parameters within a spec
+    /// are separated by colons: fixed:MS, uniform:MIN:MAX, normal:MEAN:SD (clamped at 0),
+    /// lognormal:MEDIAN:SIGMA (SIGMA the standard deviation of the log),
+    /// empirical:FILE.csv (a column of latencies in ms, drawn with replacement). Needs
+    /// --period-ms above 0. Default: the config's stream.latency.
+    #[arg(long, value_name = "SPEC", value_delimiter = ',', value_parser = latency_spec)]
+    pub latencies: Option<Vec<LatencySpec>>,
+    /// Update policies, comma-separated: once (one update, from the first frame captured
+    /// after the trigger that arrives: the paper's) or every-frame (every frame that
+    /// arrives updates the goals until the pads close; needs --period-ms above 0).
+    /// Default: the config's stream.updates (once).
+    #[arg(long, value_name = "POLICY", value_delimiter = ',', value_parser = update_policy)]
+    pub updates: Option<Vec<UpdatePolicy>>,
+    /// Probabilities that a stream's frame never arrives, each in [0, 1), comma-separated.
+    /// Default: the config's stream.drop_prob (0).
+    #[arg(long, value_name = "P", value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
+    pub drop_prob: Option<Vec<f64>>,
+    /// Probabilities that a stream's frame keeps the previous frame's latency, each in
+    /// [0, 1), comma-separated. Default: the config's stream.hold_prob (0).
+    #[arg(long, value_name = "P", value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
+    pub hold_prob: Option<Vec<f64>>,
+}
+
+impl CameraArgs {
+    /// True if any camera flag was given.
+    pub fn given(&self) -> bool {
+        self.period_ms.is_some()
+            || self.latencies.is_some()
+            || self.updates.is_some()
+            || self.drop_prob.is_some()
+            || self.hold_prob.is_some()
+    }
+
+    /// `spec` with the axes these flags give, the others as they were.
+    pub fn apply(&self, spec: GridSpec) -> GridSpec {
+        GridSpec {
+            period_ms: self.period_ms.clone().unwrap_or(spec.period_ms),
+            latencies: self.latencies.clone().unwrap_or(spec.latencies),
+            updates: self.updates.clone().unwrap_or(spec.updates),
+            drop_prob: self.drop_prob.clone().unwrap_or(spec.drop_prob),
+            hold_prob: self.hold_prob.clone().unwrap_or(spec.hold_prob),
+            ..spec
+        }
+    }
+}
+
+/// The grid of `preset` (else the paper's cells with the config's camera, `cfg.stream`),
+/// then `camera`'s axes; with `lags_given` false and a camera that asks for a stream, lag 0
+/// alone (a lag is the paper's hold on an on-demand camera).
+pub fn camera_grid(
+    cfg: &Config,
+    preset: Option<Preset>,
+    camera: &CameraArgs,
+    lags_given: bool,
+) -> GridSpec {
+    let base = match preset {
+        Some(p) => p.spec(),
+        None => GridSpec::paper().with_camera(&cfg.stream.params()),
+    };
+    let mut spec = camera.apply(base);
+    if !lags_given && spec.asks_for_stream() {
+        spec.lags_ms = vec![0.0];
+    }
+    spec
 }

@@ -9,7 +9,12 @@ use ulag::experiment::bench;
 use ulag::pipeline::{Stage, StageShares};
 use ulag::{Mode, Model};
 
-use super::args::{model_and_pool, open_backend, BackendChoice, ConfigArgs};
+use ulag::experiment::grid::GridSpec;
+
+use super::args::{
+    camera_grid, model_and_pool, open_backend, BackendChoice, CameraArgs, ConfigArgs, Preset,
+};
+use super::errors::{CliWords, Doing};
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
 enum BenchWhat {
@@ -61,6 +66,14 @@ pub struct BenchCmd {
     /// Rayon threads, 1 to 1024, capped at the cores this process may use (default: all of them; results do not depend on the count).
     #[arg(long)]
     threads: Option<usize>,
+    /// For `grid`: the camera axes of the timed cells, as `ulag grid` takes them (with a
+    /// stream: the paper's shifts and modes at lag 0).
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// For `grid`: time the cells of a preset grid (as `ulag grid --preset`), which the
+    /// camera flags override.
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
     #[command(flatten)]
     cfg: ConfigArgs,
 }
@@ -119,6 +132,9 @@ impl BenchCmd {
                 "--sizes {:?}: expected a comma-separated list of batch sizes in 1 ..= 1000000",
                 self.sizes
             );
+        }
+        if self.what != BenchWhat::Grid && (self.camera.given() || self.preset.is_some()) {
+            bail!("--preset, --period-ms, --latencies, --updates, --drop-prob and --hold-prob go with `ulag bench grid` only");
         }
         if self.what == BenchWhat::Episodes && self.seeds == 0 {
             bail!("--seeds must be at least 1");
@@ -181,16 +197,25 @@ impl BenchCmd {
     }
 
     fn grid(&self, s: &Setup) -> Result<()> {
+        let cells = GridSpec {
+            seeds: 1,
+            ..camera_grid(&s.model.cfg, self.preset, &self.camera, false)
+        };
+        cells.check().cli(Doing::Grid)?;
+        cells.check_cells(&s.model).cli(Doing::Grid)?;
+        let n = cells.episode_count();
         println!(
-            "the paper's cells (5 modes x 6 shifts x 5 lags) with ceil(size/150) seeds, one batch, {} threads, best of {}; {STAGE_NOTE}",
-            s.pool.current_num_threads(), s.reps
+            "{} with ceil(size/{n}) seeds, one batch, {} threads, best of {}; {STAGE_NOTE}",
+            cells_text(&cells),
+            s.pool.current_num_threads(),
+            s.reps
         );
         println!("{}", grid_header());
         for b in &s.backends {
             for &size in &self.sizes {
-                let r = s
-                    .pool
-                    .install(|| bench::bench_grid(&s.model, b.as_ref(), size, s.reps))?;
+                let r = s.pool.install(|| {
+                    bench::bench_cells(&s.model, b.as_ref(), &cells, size, s.reps)
+                })?;
                 println!("{}", grid_line(&r, &b.info().to_string()));
             }
         }
@@ -228,6 +253,32 @@ impl BenchCmd {
         }
         Ok(())
     }
+}
+
+/// The cells `ulag bench grid` times: the paper's (`5 modes x 6 shifts x 5 lags`), or those
+/// of a camera, each list's values named.
+fn cells_text(cells: &GridSpec) -> String {
+    let paper = GridSpec {
+        seeds: cells.seeds,
+        ..GridSpec::paper()
+    };
+    if *cells == paper {
+        return "the paper's cells (5 modes x 6 shifts x 5 lags)".into();
+    }
+    let list = |v: Vec<String>| v.join(",");
+    let numbers = |v: &[f64]| list(v.iter().map(|x| x.to_string()).collect());
+    format!(
+        "{} cells (modes {}, shifts_cm {}, lags_ms {}, period_ms {}, latencies {}, updates {}, drop_prob {}, hold_prob {})",
+        cells.episode_count(),
+        list(cells.modes.iter().map(|m| m.to_string()).collect()),
+        numbers(&cells.shifts_cm),
+        numbers(&cells.lags_ms),
+        numbers(&cells.period_ms),
+        list(cells.latencies.iter().map(|l| l.to_string()).collect()),
+        list(cells.updates.iter().map(|u| u.to_string()).collect()),
+        numbers(&cells.drop_prob),
+        numbers(&cells.hold_prob)
+    )
 }
 
 /// What the stage columns of `ulag bench` and `ulag bench grid` hold.

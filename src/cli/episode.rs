@@ -5,9 +5,15 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
+use ulag::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
 use ulag::{EpisodeOutput, EpisodeSpec, Mode, Model, RunOptions};
 
-use super::args::{backend_choice, open_backend, BackendChoice, ConfigArgs};
+use super::args::{
+    backend_choice, latency_spec, open_backend, update_policy, BackendChoice, ConfigArgs,
+};
+
+/// The lag of `ulag episode` on an on-demand camera when `--lag-ms` is not given (ms).
+const DEFAULT_LAG_MS: f64 = 200.0;
 
 #[derive(clap::Args)]
 pub struct EpisodeCmd {
@@ -17,9 +23,13 @@ pub struct EpisodeCmd {
     /// Teleport distance r at the trigger (cm).
     #[arg(long, default_value_t = 6.0, allow_negative_numbers = true)]
     shift_cm: f64,
-    /// Injected perception lag L (ms); the stale goals run for ⌊L/Δt⌋ ticks.
-    #[arg(long, default_value_t = 200.0, allow_negative_numbers = true)]
-    lag_ms: f64,
+    /// Injected perception lag L (ms); the stale goals run for ⌊L/Δt⌋ ticks. The paper's
+    /// hold, on an on-demand camera (default: 200; 0 with a camera stream, which takes no
+    /// other).
+    #[arg(long, allow_negative_numbers = true)]
+    lag_ms: Option<f64>,
+    #[command(flatten)]
+    camera: EpisodeCamera,
     /// Episode seed index (with --seed-base 0 this is the grid's seed k).
     #[arg(long, default_value_t = 0)]
     seed: u32,
@@ -46,6 +56,75 @@ pub struct EpisodeCmd {
     cfg: ConfigArgs,
 }
 
+/// The camera of one episode: each flag overrides the config's `[stream]` key of its name.
+#[derive(clap::Args)]
+struct EpisodeCamera {
+    /// Frame period P (ms): 0 = on demand (the paper's camera), else a camera stream of one
+    /// frame every P ms, at least one control tick (33.3: a 30 Hz camera). Default: the
+    /// config's stream.period_ms (0).
+    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
+    period_ms: Option<f64>,
+    /// How the stream's frame latencies are drawn (ms): fixed:MS, uniform:MIN:MAX,
+    /// normal:MEAN:SD, lognormal:MEDIAN:SIGMA or empirical:FILE.csv. Default: the
+    /// config's stream.latency.
+    #[arg(long, value_name = "SPEC", value_parser = latency_spec)]
+    latency: Option<LatencySpec>,
+    /// When the retargeter runs: once or every-frame (a stream's). Default: the config's
+    /// stream.updates (once).
+    #[arg(long, value_name = "POLICY", value_parser = update_policy)]
+    updates: Option<UpdatePolicy>,
+    /// Probability that a stream's frame never arrives, in [0, 1). Default: the config's
+    /// stream.drop_prob (0).
+    #[arg(long, value_name = "P", allow_negative_numbers = true)]
+    drop_prob: Option<f64>,
+    /// Probability that a stream's frame keeps the previous frame's latency, in [0, 1).
+    /// Default: the config's stream.hold_prob (0).
+    #[arg(long, value_name = "P", allow_negative_numbers = true)]
+    hold_prob: Option<f64>,
+}
+
+impl EpisodeCamera {
+    /// The camera of `cfg`'s `[stream]` keys with these flags' values.
+    fn params(&self, cfg: &ulag::Config) -> StreamParams {
+        let c = cfg.stream.params();
+        StreamParams {
+            period_ms: self.period_ms.unwrap_or(c.period_ms),
+            latency: self.latency.clone().unwrap_or(c.latency),
+            updates: self.updates.unwrap_or(c.updates),
+            drop_prob: self.drop_prob.unwrap_or(c.drop_prob),
+            hold_prob: self.hold_prob.unwrap_or(c.hold_prob),
+        }
+    }
+}
+
+/// The flag of the `[stream]` key `key` (`stream.period_ms` → `--period-ms`).
+fn stream_flag(key: &str) -> Option<&'static str> {
+    Some(match key {
+        "stream.period_ms" => "--period-ms",
+        "stream.latency" => "--latency",
+        "stream.updates" => "--updates",
+        "stream.drop_prob" => "--drop-prob",
+        "stream.hold_prob" => "--hold-prob",
+        _ => return None,
+    })
+}
+
+/// A refusal of the episode's camera in the command line's words (the flag of the key it
+/// names), `None` for another error.
+fn camera_words(e: &ulag::Error) -> Option<String> {
+    match e {
+        ulag::Error::OutOfRange {
+            key,
+            value,
+            expected,
+        } => stream_flag(key).map(|flag| format!("{flag} {value}: expected {expected}")),
+        ulag::Error::StreamOnly { key, value } => stream_flag(key).map(|flag| {
+            format!("{flag} {value} needs a camera stream: give --period-ms above 0 (e.g. 33.3, a 30 Hz camera), or leave {flag} out")
+        }),
+        _ => None,
+    }
+}
+
 impl EpisodeCmd {
     /// The episode these options name (checked against `model`).
     fn spec(&self, model: &Model) -> Result<EpisodeSpec> {
@@ -55,11 +134,27 @@ impl EpisodeCmd {
                 bail!("--direction-deg {d}: expected a finite angle in degrees");
             }
         }
+        let camera = self.camera.params(&model.cfg);
+        let lag_ms = match self.lag_ms {
+            Some(l) if l != 0.0 && camera.is_stream() => bail!(
+                "--lag-ms {l} with --period-ms {}: a lag is the paper's hold on an on-demand camera, and a camera stream's frame latencies replace it; leave --lag-ms out (0 with a stream) or give --lag-ms 0",
+                camera.period_ms
+            ),
+            Some(l) => l,
+            None if camera.is_stream() => 0.0,
+            None => DEFAULT_LAG_MS,
+        };
         let spec = EpisodeSpec {
             direction_rad: self.direction_deg.map(f64::to_radians),
-            ..EpisodeSpec::new(mode, self.shift_cm, self.lag_ms, self.seed_base, self.seed)
+            ..EpisodeSpec::new(mode, self.shift_cm, lag_ms, self.seed_base, self.seed)
+                .with_stream(camera)
         };
-        model.validate_spec(&spec).context("invalid episode")?;
+        if let Err(e) = model.validate_spec(&spec) {
+            match camera_words(&e) {
+                Some(text) => bail!(text),
+                None => return Err(anyhow::Error::new(e).context("invalid episode")),
+            }
+        }
         if let Some(dir) = &self.dump_frames {
             let non_empty = dir.exists()
                 && std::fs::read_dir(dir)
@@ -129,6 +224,12 @@ fn print_summary(model: &Model, out: &EpisodeOutput, wall_ms: f64) {
         "shift, lag        {} cm, {} ms (seed {})",
         r.shift_cm, r.lag_ms, r.seed
     );
+    if let Some(latency) = &r.latency {
+        println!(
+            "camera            a frame every {} ms, latency {latency}, updates {}, drop {}, hold {}",
+            r.period_ms, r.updates, r.drop_prob, r.hold_prob
+        );
+    }
     println!("success           {}", r.success);
     println!("outcome           {}", r.outcome);
     match r.retarget_latency_ms {

@@ -40,6 +40,19 @@ fn flag(field: GridField) -> &'static str {
         GridField::Modes => "--modes",
         GridField::ShiftsCm => "--shifts-cm",
         GridField::LagsMs => "--lags-ms",
+        GridField::PeriodMs => "--period-ms",
+        GridField::Latencies => "--latencies",
+        GridField::Updates => "--updates",
+        GridField::DropProb => "--drop-prob",
+        GridField::HoldProb => "--hold-prob",
+    }
+}
+
+/// How values of `field` are given so that each is a whole number of its unit.
+fn whole_hint(field: GridField) -> &'static str {
+    match field {
+        GridField::PeriodMs => "give periods to at most 3 decimals of a ms (33.3, not 33.33333)",
+        _ => "give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
     }
 }
 
@@ -71,17 +84,39 @@ fn grid_words(e: &Error, doing: Doing) -> Option<String> {
             field.noun()
         ),
         Error::GridValueNotWhole { field, value } => format!(
-            "{} {}: not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+            "{} {}: not a whole number of {}; {}",
             flag(*field),
             number(*value),
-            field.unit()
+            field.unit(),
+            whole_hint(*field)
         ),
-        Error::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
-            "--seeds: {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower --seeds or split the grid into several runs)"
+        Error::GridValueOutOfRange { field, value, expected } => {
+            format!("{} {}: expected {expected}", flag(*field), number(*value))
+        }
+        Error::GridLagWithStream { lag, with, value } => format!(
+            "--lags-ms {} with {} {value}: a lag is the paper's hold on an on-demand camera, and a camera stream's frame latencies replace it; leave --lags-ms out (a stream's grid has lag 0) or give --lags-ms 0{}",
+            number(*lag),
+            flag(*with),
+            if *with == GridField::Latencies { ", and give --period-ms above 0 (latencies are a stream's)" } else { "" }
         ),
+        Error::GridStreamOnly { field, value, .. } => format!(
+            "{} {value} needs a camera stream, and --period-ms holds 0 (on demand, the default: no frames for it to act on); give --period-ms above 0 only (e.g. 33.3, a 30 Hz camera), or leave {} out",
+            flag(*field),
+            flag(*field)
+        ),
+        Error::TooManyEpisodes { size, episodes, max } => format!(
+            "--seeds: {size} = {episodes} episodes; a grid may hold at most {max} (lower --seeds or split the grid into several runs)"
+        ),
+        Error::BadGridCamera { .. } => format!("{doing}: {e}"),
         Error::BadGridCell { field, value, cause } => match doing {
             Doing::Resume(dir) => format!("{doing}: {}: {e}", dir.join(RUN_JSON).display()),
-            _ => format!("{} {}: {cause}", flag(*field), number(*value)),
+            _ => match &**cause {
+                // A camera key's range: the flag stands for the key.
+                Error::OutOfRange { key, expected, .. } if key.starts_with("stream.") => {
+                    format!("{} {}: expected {expected}", flag(*field), number(*value))
+                }
+                _ => format!("{} {}: {cause}", flag(*field), number(*value)),
+            },
         },
         _ => return None,
     })

@@ -13,7 +13,8 @@ use ulag::experiment::{outputs, run_dir};
 use ulag::{Config, Model};
 
 use super::args::{
-    backend_choice, list_number, open_backend, thread_pool, BackendChoice, ConfigArgs,
+    backend_choice, camera_grid, list_number, open_backend, thread_pool, BackendChoice,
+    CameraArgs, ConfigArgs, Preset,
 };
 use super::errors::{CliWords, Doing};
 use super::report::print_report;
@@ -32,9 +33,16 @@ pub struct GridArgs {
     /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
     shifts_cm: Option<Vec<f64>>,
-    /// Lags in ms, comma-separated (default: 0,100,200,300,400).
+    /// Lags in ms, comma-separated: the paper's hold on an on-demand camera (default:
+    /// 0,100,200,300,400; 0 alone with a camera stream).
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
     lags_ms: Option<Vec<f64>>,
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// A preset grid, whose values the flags beside it override (e.g. --preset stream
+    /// --seeds 5 --modes nearest).
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
     /// Seeds per cell (default: 50).
     #[arg(long)]
     seeds: Option<u32>,
@@ -90,15 +98,18 @@ impl GridArgs {
         self.modes.is_some()
             || self.shifts_cm.is_some()
             || self.lags_ms.is_some()
+            || self.camera.given()
+            || self.preset.is_some()
             || self.seeds.is_some()
             || self.seed_base.is_some()
             || self.shard.is_some()
             || self.cfg.given()
     }
 
-    /// The grid these options select (the paper's where they are silent).
-    fn spec(&self) -> Result<GridSpec> {
-        let mut spec = GridSpec::paper();
+    /// The grid these options select: the preset's, else the paper's with the camera of
+    /// `cfg`'s `[stream]` keys, where they are silent.
+    fn spec(&self, cfg: &Config) -> Result<GridSpec> {
+        let mut spec = camera_grid(cfg, self.preset, &self.camera, self.lags_ms.is_some());
         if let Some(m) = &self.modes {
             spec.modes = m
                 .iter()
@@ -127,9 +138,10 @@ impl GridArgs {
             PathBuf::from("runs")
                 .join(run_dir::utc_timestamp(std::time::SystemTime::now()).replace(':', "-"))
         });
+        let cfg = self.cfg.build()?;
         Ok(Plan {
-            cfg: self.cfg.build()?,
-            spec: self.spec()?,
+            spec: self.spec(&cfg)?,
+            cfg,
             shard: self.shard.as_deref().map(parse_shard).transpose()?,
             out,
             unique_out: self.out.is_none(),

@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use crate::backend::{Backend, NnJob, PfTask, RayJob};
 use crate::error::Result;
+use crate::experiment::grid::GridSpec;
 use crate::perception::icp::{register, IcpParams};
 use crate::perception::pf::{PfBatch, PfJob};
 use crate::pipeline::{run_batch, RunOptions, StageShares, StageTimings};
@@ -111,10 +112,22 @@ pub struct GridBenchRow {
 }
 
 /// The paper's 150 cells with enough seeds for at least `envs` episodes (ceil(envs/150)).
-pub fn grid_for(envs: usize) -> crate::experiment::grid::GridSpec {
-    crate::experiment::grid::GridSpec {
-        seeds: envs.div_ceil(150) as u32,
-        ..crate::experiment::grid::GridSpec::paper()
+pub fn grid_for(envs: usize) -> GridSpec {
+    cells_for(&GridSpec::paper(), envs)
+}
+
+/// The cells of `cells` (its seeds aside) with enough seeds for at least `envs` episodes:
+/// ceil(envs / cells), at least one.
+pub fn cells_for(cells: &GridSpec, envs: usize) -> GridSpec {
+    let per_seed = GridSpec {
+        seeds: 1,
+        ..cells.clone()
+    }
+    .episode_count()
+    .max(1);
+    GridSpec {
+        seeds: (envs as u64).div_ceil(per_seed).clamp(1, u32::MAX as u64) as u32,
+        ..cells.clone()
     }
 }
 
@@ -126,7 +139,22 @@ pub fn bench_grid(
     envs: usize,
     reps: usize,
 ) -> Result<GridBenchRow> {
-    let grid = grid_for(envs);
+    bench_cells(model, backend, &GridSpec::paper(), envs, reps)
+}
+
+/// Run [`cells_for`]`(cells, envs)` in memory (no files) as one batch of all its episodes
+/// (checked first: [`GridSpec::check`], [`GridSpec::check_cells`]); the best of `reps`
+/// wall times.
+pub fn bench_cells(
+    model: &Model,
+    backend: &dyn Backend,
+    cells: &GridSpec,
+    envs: usize,
+    reps: usize,
+) -> Result<GridBenchRow> {
+    let grid = cells_for(cells, envs);
+    grid.check()?;
+    grid.check_cells(model)?;
     let specs = grid.episodes();
     let mut best = f64::MAX;
     let mut best_t = StageTimings::default();
