@@ -314,9 +314,8 @@ impl GridSpec {
             .iter()
             .find(|&&p| !(p == 0.0 || (p > 0.0 && p <= MAX_PERIOD_MS)))
         {
-            let expected = format!(
-                "0 (on demand) or a frame period above 0 and at most {MAX_PERIOD_MS} ms"
-            );
+            let expected =
+                format!("0 (on demand) or a frame period above 0 and at most {MAX_PERIOD_MS} ms");
             return Err(out(GridField::PeriodMs, p, &expected));
         }
         for (field, values) in [
@@ -377,21 +376,33 @@ impl GridSpec {
             ),
             (
                 GridField::Updates,
-                self.updates.iter().find(|&&u| u != on_demand.updates).map(|u| u.to_string()),
+                self.updates
+                    .iter()
+                    .find(|&&u| u != on_demand.updates)
+                    .map(|u| u.to_string()),
                 on_demand.updates.to_string(),
             ),
             (
                 GridField::DropProb,
-                self.drop_prob.iter().find(|&&d| d != 0.0).map(|&d| number(d)),
+                self.drop_prob
+                    .iter()
+                    .find(|&&d| d != 0.0)
+                    .map(|&d| number(d)),
                 "0".to_string(),
             ),
             (
                 GridField::HoldProb,
-                self.hold_prob.iter().find(|&&h| h != 0.0).map(|&h| number(h)),
+                self.hold_prob
+                    .iter()
+                    .find(|&&h| h != 0.0)
+                    .map(|&h| number(h)),
                 "0".to_string(),
             ),
         ];
-        match stream_only.into_iter().find(|(_, value, _)| value.is_some()) {
+        match stream_only
+            .into_iter()
+            .find(|(_, value, _)| value.is_some())
+        {
             Some((field, Some(value), default)) => Err(Error::GridStreamOnly {
                 field,
                 value,
@@ -702,5 +713,285 @@ mod tests {
             ..GridSpec::paper()
         };
         g.check().unwrap();
+    }
+
+    /// A stream grid of `nearest` at shift 0: 2 latencies × 2 policies × 2 seeds.
+    fn stream_grid() -> GridSpec {
+        GridSpec {
+            modes: vec![Mode::Nearest],
+            shifts_cm: vec![0.0],
+            lags_ms: vec![0.0],
+            period_ms: vec![33.3],
+            latencies: vec![
+                LatencySpec::Fixed { ms: 66.0 },
+                LatencySpec::Uniform {
+                    min: 100.0,
+                    max: 250.0,
+                },
+            ],
+            updates: UpdatePolicy::ALL.to_vec(),
+            drop_prob: vec![0.02],
+            hold_prob: vec![0.1],
+            seeds: 2,
+            seed_base: 0,
+        }
+    }
+
+    #[test]
+    fn a_camera_grid_plans_every_camera_in_canonical_order() {
+        let g = stream_grid();
+        g.check().unwrap();
+        let specs = g.episodes();
+        assert_eq!((specs.len() as u64, g.episode_count()), (8, 8));
+        let cells: Vec<(String, UpdatePolicy, u32)> = specs
+            .iter()
+            .map(|s| (s.stream.latency.to_string(), s.stream.updates, s.seed))
+            .collect();
+        let (once, every) = (UpdatePolicy::Once, UpdatePolicy::EveryFrame);
+        let fixed = || "fixed:66".to_string();
+        let uniform = || "uniform:100:250".to_string();
+        assert_eq!(
+            cells,
+            [
+                (fixed(), once, 0),
+                (fixed(), once, 1),
+                (fixed(), every, 0),
+                (fixed(), every, 1),
+                (uniform(), once, 0),
+                (uniform(), once, 1),
+                (uniform(), every, 0),
+                (uniform(), every, 1),
+            ]
+        );
+        for s in &specs {
+            let c = &s.stream;
+            assert_eq!((c.period_ms, c.drop_prob, c.hold_prob), (33.3, 0.02, 0.1));
+        }
+        // The paper's grid plans the on-demand camera alone, in its old order.
+        let paper = GridSpec::paper().episodes();
+        assert_eq!(paper.len(), 7500);
+        assert!(paper.iter().all(|s| s.stream == StreamParams::default()));
+        assert_eq!((paper[1].seed, paper[50].lag_ms), (1, 100.0));
+    }
+
+    #[test]
+    fn the_stream_preset_is_nine_thousand_episodes_of_a_30_hz_camera() {
+        let g = GridSpec::stream_preset();
+        g.check().unwrap();
+        let model = Model::new(crate::Config::default()).unwrap();
+        g.check_cells(&model).unwrap();
+        assert_eq!(g.episode_count(), 9000);
+        let names: Vec<String> = g.latencies.iter().map(|l| l.to_string()).collect();
+        assert_eq!(names, ["fixed:66", "lognormal:100:0.5", "uniform:100:250"]);
+        assert_eq!(
+            (&g.period_ms[..], &g.drop_prob[..], &g.hold_prob[..]),
+            (&[33.3][..], &[0.02][..], &[0.0][..])
+        );
+        assert_eq!((g.lags_ms.clone(), g.seeds), (vec![0.0], 50));
+        assert_eq!(g.modes, Mode::ALL.to_vec());
+    }
+
+    #[test]
+    fn a_grid_without_camera_axes_reads_as_on_demand_and_camera_axes_round_trip() {
+        let old =
+            r#"{"modes":["none"],"shifts_cm":[0.0],"lags_ms":[100.0],"seeds":2,"seed_base":0}"#;
+        let g: GridSpec = serde_json::from_str(old).unwrap();
+        assert_eq!(
+            g,
+            GridSpec {
+                modes: vec![Mode::None],
+                shifts_cm: vec![0.0],
+                lags_ms: vec![100.0],
+                seeds: 2,
+                ..GridSpec::paper()
+            }
+        );
+        let preset = GridSpec::stream_preset();
+        let text = serde_json::to_string(&preset).unwrap();
+        assert!(
+            text.contains(r#""latencies":["fixed:66","lognormal:100:0.5","uniform:100:250"]"#),
+            "{text}"
+        );
+        assert_eq!(serde_json::from_str::<GridSpec>(&text).unwrap(), preset);
+    }
+
+    /// The error of `stream_grid()` changed by `f`, checked.
+    fn camera_refusal(f: impl FnOnce(&mut GridSpec)) -> Error {
+        let mut g = stream_grid();
+        f(&mut g);
+        g.check().unwrap_err()
+    }
+
+    #[test]
+    fn a_lag_with_a_stream_and_a_streams_values_on_demand_are_refused() {
+        let e = camera_refusal(|g| g.lags_ms = vec![0.0, 100.0]);
+        assert!(
+            matches!(&e, Error::GridLagWithStream { lag, with: GridField::PeriodMs, value } if *lag == 100.0 && value == "33.3"),
+            "{e}"
+        );
+        // Latencies with lags and no period: the lag is named first.
+        let e = camera_refusal(|g| {
+            g.period_ms = vec![0.0];
+            g.lags_ms = vec![100.0];
+        });
+        assert!(
+            matches!(&e, Error::GridLagWithStream { with: GridField::Latencies, value, .. } if value == "fixed:66"),
+            "{e}"
+        );
+        let on_demand = |g: &mut GridSpec| {
+            *g = GridSpec {
+                period_ms: vec![0.0, 33.3],
+                ..g.clone().with_camera(&StreamParams::default())
+            }
+        };
+        let cases: [(GridField, &str, Box<dyn Fn(&mut GridSpec)>); 4] = [
+            (
+                GridField::Latencies,
+                "fixed:66",
+                Box::new(|g| g.latencies = vec![LatencySpec::Fixed { ms: 66.0 }]),
+            ),
+            (
+                GridField::Updates,
+                "every-frame",
+                Box::new(|g| g.updates = UpdatePolicy::ALL.to_vec()),
+            ),
+            (
+                GridField::DropProb,
+                "0.02",
+                Box::new(|g| g.drop_prob = vec![0.0, 0.02]),
+            ),
+            (
+                GridField::HoldProb,
+                "0.5",
+                Box::new(|g| g.hold_prob = vec![0.5]),
+            ),
+        ];
+        for (field, shown, set) in cases {
+            let e = camera_refusal(|g| {
+                on_demand(g);
+                set(g);
+            });
+            assert!(
+                matches!(&e, Error::GridStreamOnly { field: f, value, .. } if *f == field && value == shown),
+                "{field}: {e}"
+            );
+            assert!(e.to_string().contains("period_ms holds 0"), "{e}");
+        }
+        // The on-demand values beside a stream's period are no refusal.
+        let mut g = stream_grid();
+        on_demand(&mut g);
+        g.check().unwrap();
+    }
+
+    #[test]
+    fn camera_values_out_of_range_or_repeated_name_their_list() {
+        let out = |e: Error, field: GridField| {
+            assert!(
+                matches!(&e, Error::GridValueOutOfRange { field: f, .. } if *f == field),
+                "{field}: {e}"
+            );
+        };
+        for p in [-1.0, 1000.5, f64::NAN, f64::INFINITY] {
+            out(
+                camera_refusal(|g| g.period_ms = vec![p]),
+                GridField::PeriodMs,
+            );
+        }
+        for p in [1.0, -0.1, f64::NAN] {
+            out(
+                camera_refusal(|g| g.drop_prob = vec![p]),
+                GridField::DropProb,
+            );
+            out(
+                camera_refusal(|g| g.hold_prob = vec![p]),
+                GridField::HoldProb,
+            );
+        }
+        let e = camera_refusal(|g| g.period_ms = vec![33.33333]);
+        assert_eq!(
+            e.to_string(),
+            "period_ms: 33.33333 is not a whole number of microseconds; cells are told apart in whole µs of frame period"
+        );
+        let e = camera_refusal(|g| g.period_ms = vec![33.3, 33.3]);
+        assert_eq!(
+            e.to_string(),
+            "period_ms: 33.3 is given twice; give each period once"
+        );
+        let e = camera_refusal(|g| g.latencies.push(LatencySpec::Fixed { ms: 66.0 }));
+        assert_eq!(
+            e.to_string(),
+            "latencies: fixed:66 is given twice; give each latency once"
+        );
+        let e = camera_refusal(|g| g.updates.push(UpdatePolicy::Once));
+        assert!(
+            e.to_string().starts_with("updates: once is given twice"),
+            "{e}"
+        );
+        let e = camera_refusal(|g| g.drop_prob = vec![0.02, 0.02]);
+        assert!(
+            e.to_string().starts_with("drop_prob: 0.02 is given twice"),
+            "{e}"
+        );
+        let e = camera_refusal(|g| g.hold_prob = vec![0.0, -0.0]);
+        assert!(
+            e.to_string().starts_with("hold_prob: -0 is given twice"),
+            "{e}"
+        );
+        let e = camera_refusal(|g| g.updates.clear());
+        assert!(matches!(e, Error::EmptyGrid), "{e}");
+    }
+
+    #[test]
+    fn the_episode_cap_counts_the_camera_axes() {
+        // 5 × 6 × 200,000 = 6 million episodes on one camera; × 3 latencies × 2 policies, 36.
+        let g = GridSpec {
+            seeds: 200_000,
+            ..GridSpec::stream_preset()
+        };
+        assert_eq!(g.episode_count(), 36_000_000);
+        let e = g.check().unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "5 modes × 6 shifts × 1 lags × 3 latencies × 2 update policies × 200000 seeds = 36000000 episodes; a grid may hold at most 10000000 (lower seeds or split the grid into several runs)"
+        );
+    }
+
+    #[test]
+    fn periods_and_cameras_are_checked_against_the_model() {
+        let model = Model::new(crate::Config::default()).unwrap();
+        let mut g = stream_grid();
+        g.period_ms = vec![5.0];
+        g.check().unwrap();
+        let e = g.check_cells(&model).unwrap_err();
+        assert!(
+            matches!(&e, Error::BadGridCell { field: GridField::PeriodMs, value, .. } if *value == 5.0),
+            "{e}"
+        );
+        assert!(e.to_string().contains("at least one control tick"), "{e}");
+        // A camera that check() would refuse still fails check_cells on its own.
+        let mut g = stream_grid();
+        g.drop_prob = vec![1.5];
+        let e = g.check_cells(&model).unwrap_err();
+        assert!(matches!(&e, Error::BadGridCamera { .. }), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("the camera period_ms = 33.3, latency = fixed:66"),
+            "{e}"
+        );
+        stream_grid().check_cells(&model).unwrap();
+    }
+
+    #[test]
+    fn an_unreadable_empirical_file_is_a_refused_spec_naming_the_file() {
+        let e = parse_latency(" empirical:/no/such/latencies.csv").unwrap_err();
+        let Error::LatencySpec { spec, expected } = &e else {
+            panic!("{e}");
+        };
+        assert_eq!(spec, "empirical:/no/such/latencies.csv");
+        assert!(expected.contains("/no/such/latencies.csv: "), "{e}");
+        assert_eq!(
+            parse_latency("fixed:66").unwrap(),
+            LatencySpec::Fixed { ms: 66.0 }
+        );
     }
 }
