@@ -213,9 +213,9 @@ impl BenchCmd {
         println!("{}", grid_header());
         for b in &s.backends {
             for &size in &self.sizes {
-                let r = s.pool.install(|| {
-                    bench::bench_cells(&s.model, b.as_ref(), &cells, size, s.reps)
-                })?;
+                let r = s
+                    .pool
+                    .install(|| bench::bench_cells(&s.model, b.as_ref(), &cells, size, s.reps))?;
                 println!("{}", grid_line(&r, &b.info().to_string()));
             }
         }

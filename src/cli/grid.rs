@@ -13,8 +13,8 @@ use ulag::experiment::{outputs, run_dir};
 use ulag::{Config, Model};
 
 use super::args::{
-    backend_choice, camera_grid, list_number, open_backend, thread_pool, BackendChoice,
-    CameraArgs, ConfigArgs, Preset,
+    backend_choice, camera_grid, list_number, open_backend, thread_pool, BackendChoice, CameraArgs,
+    ConfigArgs, Preset,
 };
 use super::errors::{CliWords, Doing};
 use super::report::print_report;
