@@ -4,6 +4,7 @@
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
 
+use ulag::error::GridField;
 use ulag::Error as E;
 
 use crate::retargeter::RaisedSlot;
@@ -49,15 +50,20 @@ pub fn in_python_words(e: &ulag::Error, call: &str) -> String {
 /// The errors about the grid's modes, shifts, lags and seeds.
 fn grid_words(e: &ulag::Error, call: &str) -> Option<String> {
     Some(match e {
-        E::EmptyGrid => format!("{call}: the grid is empty: give at least one mode (modes=), shift (shifts_cm=) and lag (lags_ms=), and seeds=1 or more"),
+        E::EmptyGrid => format!("{call}: the grid is empty: give at least one mode (modes=), shift (shifts_cm=) and lag (lags_ms=), a value of each camera axis given (period_ms=, latencies=, updates=, drop_prob=, hold_prob=), and seeds=1 or more"),
         E::RepeatedGridValue { field, value } => format!(
             "{call}({field}=…): {value} is given twice; give each {} once",
             field.noun()
         ),
         E::GridValueNotWhole { field, value } => format!(
-            "{call}({field}=…): {} is not a whole number of {}; give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
+            "{call}({field}=…): {} is not a whole number of {}; {}",
             ulag::error::number(*value),
-            field.unit()
+            field.unit(),
+            if *field == GridField::PeriodMs {
+                "give periods to at most 3 decimals of a ms (33.3, not 33.33333)"
+            } else {
+                "give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms"
+            }
         ),
         E::SameGridCell { field, first, value, key } => format!(
             "{call}({field}=…): {first} and {value} are one {}: cells are told apart in whole {} ({key} here); give each {} once",
@@ -65,8 +71,9 @@ fn grid_words(e: &ulag::Error, call: &str) -> Option<String> {
             field.unit(),
             field.noun()
         ),
-        E::TooManyEpisodes { modes, shifts, lags, seeds, episodes, max } => format!(
-            "{call}(seeds={seeds}): {modes} modes × {shifts} shifts × {lags} lags × {seeds} seeds = {episodes} episodes; a grid may hold at most {max} (lower seeds= or split the grid into several runs)"
+        E::TooManyEpisodes { size, episodes, max } => format!(
+            "{call}(seeds={}): {size} = {episodes} episodes; a grid may hold at most {max} (lower seeds= or split the grid into several runs)",
+            size.seeds
         ),
         E::BadGridCell { field, value, cause } => {
             format!("run_grid({field}=…) holds {value}: {cause}")
@@ -74,6 +81,30 @@ fn grid_words(e: &ulag::Error, call: &str) -> Option<String> {
         E::NoRetargeter(name) | E::UnknownMode(name) => format!(
             "run_grid(modes=…): mode `{name}` is neither a built-in mode ({}) nor a key of retargeters=; give its retargeter as retargeters={{\"{name}\": …}}",
             builtin_names()
+        ),
+        _ => return camera_words(e, call),
+    })
+}
+
+/// The errors about the grid's camera axes (frame periods, latencies, update policies, drop
+/// and hold probabilities).
+fn camera_words(e: &ulag::Error, call: &str) -> Option<String> {
+    Some(match e {
+        E::GridValueOutOfRange { field, value, expected } => format!(
+            "{call}({field}=…): {} is out of range: expected {expected}",
+            ulag::error::number(*value)
+        ),
+        E::GridLagWithStream { lag, with, value } => format!(
+            "{call}(lags_ms=…): lag {} ms with {with}={value} (given, or the config's [stream] key): a lag is the paper's hold on an on-demand camera, and a camera stream's frame latencies replace it; give lags_ms=[0] (the default where the spec gives period_ms= above 0 or latencies=)",
+            ulag::error::number(*lag)
+        ),
+        E::GridStreamOnly { field, value, .. } => format!(
+            "{call}({field}=…): {value} needs a camera stream, and period_ms holds 0 (on demand, the default: no frames for it to act on); give period_ms= above 0 only (e.g. 33.3, a 30 Hz camera), or leave {field}= out"
+        ),
+        E::BadGridCamera { .. } => format!("run_grid: {e}"),
+        E::LatencySpec { .. } | E::LatencyFile { .. } => format!("{call}(latencies=…): {e}"),
+        E::UpdatePolicy(name) => format!(
+            "{call}(updates=…): update policy {name:?} is unknown: expected \"once\" or \"every-frame\""
         ),
         _ => return None,
     })

@@ -11,6 +11,7 @@ use std::time::Duration;
 use pyo3::prelude::*;
 
 use ulag::backend::OpenBackend;
+use ulag::experiment::grid::spec::parse_latency;
 use ulag::experiment::grid::{run_grid_with, GridOptions, GridSpec, Progress};
 use ulag::experiment::{outputs, report};
 use ulag::{Mode, Model};
@@ -31,24 +32,52 @@ pub struct GridArgs {
     /// Shifts r (cm) and lags L (ms).
     shifts_cm: Vec<f64>,
     lags_ms: Vec<f64>,
+    /// The camera axes: frame periods (ms), latency specs, update policies, drop and hold
+    /// probabilities; `None` where the spec leaves one to the config's `[stream]` key.
+    period_ms: Option<Vec<f64>>,
+    latencies: Option<Vec<String>>,
+    updates: Option<Vec<String>>,
+    drop_prob: Option<Vec<f64>>,
+    hold_prob: Option<Vec<f64>>,
     seeds: u32,
     seed_base: u32,
 }
 
 impl GridArgs {
     /// The library's grid; `modes` by name, built-in or custom (of `model`, where one is
-    /// given: a mode it holds no retargeter for is refused).
+    /// given: a mode it holds no retargeter for is refused); a camera axis the spec leaves
+    /// out is the one value of `model`'s config (on demand without a model).
     pub fn spec(self, model: Option<&Model>) -> ulag::Result<GridSpec> {
         let mode = |name: &String| match model {
             Some(m) => m.mode(name),
             None => name.parse().or_else(|_| Mode::custom(name)),
         };
-        Ok(GridSpec {
+        let camera = model.map(|m| m.cfg.stream.params()).unwrap_or_default();
+        let base = GridSpec {
             modes: self.modes.iter().map(mode).collect::<ulag::Result<_>>()?,
             shifts_cm: self.shifts_cm,
             lags_ms: self.lags_ms,
             seeds: self.seeds,
             seed_base: self.seed_base,
+            ..GridSpec::paper()
+        }
+        .with_camera(&camera);
+        Ok(GridSpec {
+            latencies: match self.latencies {
+                Some(v) => v
+                    .iter()
+                    .map(|l| parse_latency(l))
+                    .collect::<ulag::Result<_>>()?,
+                None => base.latencies,
+            },
+            updates: match self.updates {
+                Some(v) => v.iter().map(|u| u.parse()).collect::<ulag::Result<_>>()?,
+                None => base.updates,
+            },
+            period_ms: self.period_ms.unwrap_or(base.period_ms),
+            drop_prob: self.drop_prob.unwrap_or(base.drop_prob),
+            hold_prob: self.hold_prob.unwrap_or(base.hold_prob),
+            ..base
         })
     }
 }
@@ -179,15 +208,28 @@ fn write_report(dir: &Path, rows: &[ulag::EpisodeRecord], full: bool) -> ulag::R
     Ok(())
 }
 
-/// Check a grid as `GridSpec` does on construction: its modes' names, its lists and its size
-/// (the cells are checked against the config when it runs). `call` names the caller
-/// (`GridSpec`, `run_grid`) in the error.
+/// Check a grid as `GridSpec` does on construction: its modes' names, its lists and its size,
+/// and where it gives its periods the combinations of its camera axes (a camera axis it
+/// leaves out comes from the run's config; the cells are checked against the config when
+/// it runs). `call` names the caller (`GridSpec`, `run_grid`) in the error. Returns the
+/// canonical spelling of its latency specs, if it gives them.
 #[pyfunction]
-pub fn check_grid(grid: GridArgs, call: &str) -> PyResult<()> {
-    let spec = grid.spec(None).map_err(|e| match e {
-        ulag::Error::BadModeName { .. } => crate::errors::value_error(e, call),
+pub fn check_grid(grid: GridArgs, call: &str) -> PyResult<Option<Vec<String>>> {
+    let periods_given = grid.period_ms.is_some();
+    let latencies_given = grid.latencies.is_some();
+    let words = |e: ulag::Error| match e {
+        ulag::Error::BadModeName { .. }
+        | ulag::Error::LatencySpec { .. }
+        | ulag::Error::LatencyFile { .. }
+        | ulag::Error::UpdatePolicy(_) => crate::errors::value_error(e, call),
         e => UlagError::new_err(crate::errors::in_python_words(&e, call)),
-    })?;
-    spec.check()
-        .map_err(|e| UlagError::new_err(crate::errors::in_python_words(&e, call)))
+    };
+    let spec = grid.spec(None).map_err(words)?;
+    let checked = if periods_given {
+        spec.check()
+    } else {
+        spec.check_lists()
+    };
+    checked.map_err(words)?;
+    Ok(latencies_given.then(|| spec.latencies.iter().map(|l| l.to_string()).collect()))
 }

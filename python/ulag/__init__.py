@@ -42,7 +42,7 @@ import tempfile
 from . import _columns, _ulag
 from ._args import U32_MAX, integer, real
 from ._batch import Batch
-from ._options import BUILTIN_MODES, GridSpec, RunOptions, overrides, retargeters_of
+from ._options import BUILTIN_MODES, CAMERA_AXES, GridSpec, RunOptions, overrides, retargeters_of
 
 UlagError = _ulag.UlagError
 
@@ -62,11 +62,13 @@ class Run:
     """The result of :func:`run_grid`.
 
     - ``episodes``: each ``episodes.csv`` column as a numpy array (one entry per episode,
-      canonical order: mode, shift, lag, seed): names (``mode``, ``outcome``) as ``str``,
-      flags as ``bool``, counts as ``int64``, the other numbers as ``float64`` with NaN
-      where a cell is empty; the count and flag only some modes have (``icp_iterations``,
-      ``pf_reseeded``) as ``numpy.ma.MaskedArray`` of ``int64`` and ``bool``, masked for the
-      episodes of the other modes;
+      canonical order: mode, shift, lag, period, latency, updates, drop, hold, seed): names
+      (``mode``, ``outcome``, ``updates``) as ``str``, flags as ``bool``, counts as
+      ``int64``, the other numbers as ``float64`` with NaN where a cell is empty; the
+      columns only some episodes fill as ``numpy.ma.MaskedArray``, masked where the cell is
+      empty: ``icp_iterations`` and ``pf_reseeded`` (``int64``, ``bool``; the modes ``icp``
+      and ``uar-pf``), ``latency`` (``str``, a stream's latency spec) and
+      ``frames_delivered`` and ``frames_dropped`` (``int64``; a stream's);
     - ``summary``: each ``summary.csv`` column (one row per cell and per mode), typed alike;
     - ``dir``: the run directory (``None`` when no ``out`` was given);
     - ``info``: ``run.json`` (provenance) as a dict.
@@ -82,8 +84,8 @@ class Run:
         return len(next(iter(self.episodes.values()), []))
 
     def to_pandas(self):
-        """The episodes as a pandas DataFrame (needs pandas); ``icp_iterations`` and
-        ``pf_reseeded`` as pandas' nullable ``Int64`` and ``boolean``, ``<NA>`` where empty."""
+        """The episodes as a pandas DataFrame (needs pandas); the masked columns as pandas'
+        nullable ``Int64``, ``boolean`` and ``string``, ``<NA>`` where empty."""
         return _data_frame(self.episodes, "to_pandas")
 
     def summary_pandas(self):
@@ -111,7 +113,7 @@ def _data_frame(columns, method):
     return pd.DataFrame({k: _columns.to_pandas_column(pd, v) for k, v in columns.items()})
 
 
-_GRID_KEYWORDS = ("modes", "shifts_cm", "lags_ms", "seeds", "seed_base")
+_GRID_KEYWORDS = ("modes", "shifts_cm", "lags_ms", "seeds", "seed_base") + CAMERA_AXES
 _OPTION_KEYWORDS = ("out", "threads", "backend", "batch_size", "resume", "config", "retargeters")
 
 
@@ -119,7 +121,8 @@ def run_grid(spec=None, options=None, **keywords):
     """Run a Shift×Lag grid and return its :class:`Run`: ``run_grid(spec, options)`` with a
     :class:`GridSpec` and :class:`RunOptions`, or ``run_grid(**keywords)`` with their
     arguments as keywords (``modes=``, ``shifts_cm=``, ``lags_ms=``, ``seeds=``,
-    ``seed_base=``; ``out=``, ``threads=``, ``backend=``, ``batch_size=``, ``resume=``,
+    ``seed_base=``, ``period_ms=``, ``latencies=``, ``updates=``, ``drop_prob=``,
+    ``hold_prob=``; ``out=``, ``threads=``, ``backend=``, ``batch_size=``, ``resume=``,
     ``config=``, ``retargeters=``).
 
     The defaults give the paper's grid: shifts 0, 2, …, 10 cm × lags 0, 100, …, 400 ms × 50
@@ -165,13 +168,7 @@ def _given(value, keywords, cls, name, example):
 
 def _run(spec, options):
     """Run ``spec`` with ``options`` and read the run back."""
-    grid = dict(
-        modes=list(spec._modes_for(options.retargeters)),
-        shifts_cm=list(spec.shifts_cm),
-        lags_ms=list(spec.lags_ms),
-        seeds=spec.seeds,
-        seed_base=spec.seed_base,
-    )
+    grid = spec._grid(options.retargeters)
     run = dict(
         threads=options.threads,
         backend=options.backend,

@@ -53,16 +53,29 @@ def reals(values, name):
     return tuple(real(v, f"{name}[{i}]") for i, v in enumerate(values))
 
 
-def names(values, name):
-    """``values`` as a tuple of str: one str, or a list or tuple of them."""
+def reals_or_one(values, name):
+    """``values`` as a tuple of floats: one real number, or a list, tuple or 1-d array of
+    them."""
+    if isinstance(values, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a number or a list of numbers, not the bool {values!r}")
+    if isinstance(values, numbers.Real):
+        return (real(values, name),)
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise TypeError(f"{name} must be a number or a list of numbers, not {_kind(values)}")
+    return reals(values, name)
+
+
+def names(values, name, what="mode name", whats="mode names"):
+    """``values`` as a tuple of str: one str, or a list or tuple of them (each a ``what``;
+    ``whats``, their plural)."""
     if isinstance(values, str):
         return (values,)
     if not hasattr(values, "__iter__"):
-        raise TypeError(f"{name} must be a list of mode names, not {_kind(values)}")
+        raise TypeError(f"{name} must be one {what} or a list of {whats}, not {_kind(values)}")
     out = tuple(values)
     for i, v in enumerate(out):
         if not isinstance(v, str):
-            raise TypeError(f"{name}[{i}] must be a mode name (a str), not {_kind(v)}")
+            raise TypeError(f"{name}[{i}] must be a {what} (a str), not {_kind(v)}")
     return out
 
 

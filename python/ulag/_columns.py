@@ -6,8 +6,9 @@ into numpy arrays of each column's documented type, whatever the cells hold (a m
 - ``float`` columns: float64, NaN where a cell is empty;
 - ``int`` columns (counts: ``seed``, ``ticks``, ``n``…): int64;
 - ``bool`` columns (flags: ``success``, ``two_stage``…): bool;
-- the int and bool columns only some modes fill (``icp_iterations``, ``pf_reseeded``):
-  always ``numpy.ma.MaskedArray`` of int64 or bool, masked where the cell is empty.
+- the columns only some episodes fill (``icp_iterations``, ``pf_reseeded``: some modes';
+  ``latency``, ``frames_delivered``, ``frames_dropped``: a camera stream's): always
+  ``numpy.ma.MaskedArray`` of int64, bool or str, masked where the cell is empty.
 
 Each column is parsed into a typed buffer as the rows are read, and the array is that
 buffer's memory, so loading holds little more than the final arrays (no list of rows).
@@ -27,6 +28,11 @@ EPISODE_COLUMNS = {
     "mode": STR,
     "shift_cm": FLOAT,
     "lag_ms": FLOAT,
+    "latency": STR,
+    "period_ms": FLOAT,
+    "updates": STR,
+    "drop_prob": FLOAT,
+    "hold_prob": FLOAT,
     "seed": INT,
     "success": BOOL,
     "outcome": STR,
@@ -50,10 +56,19 @@ EPISODE_COLUMNS = {
     "cube_x0_m": FLOAT,
     "cube_y0_m": FLOAT,
     "shift_dir_rad": FLOAT,
+    "frames_delivered": INT,
+    "frames_dropped": INT,
+    "frame_latency_ms_mean": FLOAT,
+    "frame_latency_ms_max": FLOAT,
+    "frame_age_ms_mean": FLOAT,
+    "updates_applied": INT,
 }
 
-#: The int and bool columns of ``episodes.csv`` that only some modes fill (masked arrays).
-OPTIONAL = frozenset({"icp_iterations", "pf_reseeded"})
+#: The int, bool and str columns of ``episodes.csv`` that only some episodes fill (masked
+#: arrays): some modes' (ICP, the particle filter) and a camera stream's.
+OPTIONAL = frozenset(
+    {"icp_iterations", "pf_reseeded", "latency", "frames_delivered", "frames_dropped"}
+)
 
 #: The columns of ``summary.csv`` (besides one ``n_<outcome>`` count per outcome).
 SUMMARY_COLUMNS = {
@@ -98,10 +113,12 @@ def _column(kind, optional):
     if kind == STR:
         # One str object per distinct name: a million rows of five modes hold five strs.
         cells, seen = [], {}
-        return (
-            lambda c: cells.append(seen.setdefault(c, c)),
-            lambda: np.array(cells, dtype=str),
-        )
+
+        def finish_str():
+            a = np.array(cells, dtype=str)
+            return np.ma.MaskedArray(a, mask=a == "") if optional else a
+
+        return lambda c: cells.append(seen.setdefault(c, c)), finish_str
     buf = array.array("q") if kind == INT else bytearray()
     mask = bytearray()
     parse = int if kind == INT else _flag
@@ -186,11 +203,15 @@ def scalar(a, i):
 
 
 def to_pandas_column(pd, a):
-    """A column for a pandas DataFrame: a masked int or bool column as pandas' nullable
-    ``Int64`` or ``boolean`` (``<NA>`` where empty), the others as they are."""
+    """A column for a pandas DataFrame: a masked int, bool or str column as pandas' nullable
+    ``Int64``, ``boolean`` or ``string`` (``<NA>`` where empty), the others as they are."""
     if not isinstance(a, np.ma.MaskedArray):
         return a
     mask = np.ma.getmaskarray(a).copy()
     if a.dtype.kind == "b":
         return pd.arrays.BooleanArray(np.ma.getdata(a).copy(), mask)
+    if a.dtype.kind == "U":
+        cells = np.ma.getdata(a).astype(object)
+        cells[mask] = None
+        return pd.array(cells, dtype="string")
     return pd.arrays.IntegerArray(np.ma.getdata(a).astype(np.int64), mask)

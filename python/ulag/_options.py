@@ -16,6 +16,10 @@ BUILTIN_MODES = tuple(_ulag.builtin_modes())
 _USIZE_MAX = 2**63 - 1
 
 
+#: The camera axes of a grid, in their canonical order.
+CAMERA_AXES = ("period_ms", "latencies", "updates", "drop_prob", "hold_prob")
+
+
 @dataclasses.dataclass(frozen=True, init=False)
 class GridSpec:
     """The cells and seeds of a Shift×Lag grid; ``GridSpec()`` is the paper's grid.
@@ -25,17 +29,30 @@ class GridSpec:
       mode of every retargeter the run is given.
     - ``shifts_cm``: the shifts r (cm), each a whole number of micrometres; default 0, 2,
       …, 10.
-    - ``lags_ms``: the lags L (ms), each a whole number of microseconds; default 0, 100, …,
-      400.
+    - ``lags_ms``: the lags L (ms), each a whole number of microseconds: the paper's hold,
+      on an on-demand camera; default 0, 100, …, 400, or 0 alone where ``period_ms`` holds a
+      period above 0 or ``latencies`` is given (a stream takes lag 0 only).
     - ``seeds``: seeds per cell, k = ``seed_base`` + 0 … ``seeds`` − 1 (seed k draws the same
       episode in every mode: a paired design); default 50. ``seed_base``: default 0.
+    - The camera axes, each a value or a list (keywords only; ``None``, the default: the one
+      value of the run's config key ``stream.<name>``, on demand unless it says otherwise):
+      ``period_ms``, frame periods P (ms), 0 = on demand (the paper's), else a stream of
+      one frame every P ms (33.3: a 30 Hz camera), each a whole number of microseconds;
+      ``latencies``, how a stream's frame latencies are drawn (ms), each ``"fixed:MS"``,
+      ``"uniform:MIN:MAX"``, ``"normal:MEAN:SD"``, ``"lognormal:MEDIAN:SIGMA"`` or
+      ``"empirical:FILE.csv"`` (held in its canonical spelling); ``updates``, ``"once"`` or
+      ``"every-frame"``; ``drop_prob`` and ``hold_prob``, probabilities in [0, 1) that a
+      frame never arrives or keeps the previous frame's latency. Every combination of them
+      is a camera of the grid.
 
     Checked on construction: a value of the wrong type is a ``TypeError`` (``seeds=2.7``,
     ``seeds=True``, ``shifts_cm=["4"]``), one out of range a ``ValueError`` (a seed count
-    beyond 32 bits, a custom mode's name that breaks the rules of names), and a grid the
-    library refuses (empty, a value given twice, a shift finer than a micrometre, more than
-    10 million episodes) a :class:`UlagError` naming the argument. Whether a shift or lag
-    suits the config is checked when the grid runs.
+    beyond 32 bits, a custom mode's name that breaks the rules of names, a latency spec or
+    an update policy that does not parse), and a grid the library refuses (empty, a value
+    given twice, a shift finer than a micrometre, a probability outside [0, 1), a latency
+    beside a period of 0, more than 10 million episodes) a :class:`UlagError` naming the
+    argument. Whether a shift, lag or period suits the config is checked when the grid runs
+    (and, where ``period_ms`` is left to the config, how the camera axes combine).
     """
 
     modes: Optional[tuple]
@@ -43,31 +60,48 @@ class GridSpec:
     lags_ms: tuple
     seeds: int
     seed_base: int
+    period_ms: Optional[tuple]
+    latencies: Optional[tuple]
+    updates: Optional[tuple]
+    drop_prob: Optional[tuple]
+    hold_prob: Optional[tuple]
 
-    def __init__(self, modes=None, shifts_cm=None, lags_ms=None, seeds=None, seed_base=0):
-        self._check("GridSpec", modes, shifts_cm, lags_ms, seeds, seed_base)
+    def __init__(
+        self, modes=None, shifts_cm=None, lags_ms=None, seeds=None, seed_base=0, *,
+        period_ms=None, latencies=None, updates=None, drop_prob=None, hold_prob=None,
+    ):
+        camera = dict(period_ms=period_ms, latencies=latencies, updates=updates,
+                      drop_prob=drop_prob, hold_prob=hold_prob)
+        self._check("GridSpec", modes, shifts_cm, lags_ms, seeds, seed_base, camera)
 
     @classmethod
     def _from_keywords(
-        cls, caller, modes=None, shifts_cm=None, lags_ms=None, seeds=None, seed_base=0
+        cls, caller, modes=None, shifts_cm=None, lags_ms=None, seeds=None, seed_base=0, **camera
     ):
         """A spec whose errors name ``caller`` (``run_grid``'s keyword form)."""
         spec = cls.__new__(cls)
-        spec._check(caller, modes, shifts_cm, lags_ms, seeds, seed_base)
+        spec._check(caller, modes, shifts_cm, lags_ms, seeds, seed_base, camera)
         return spec
 
-    def _check(self, caller, modes, shifts_cm, lags_ms, seeds, seed_base):
+    def _check(self, caller, modes, shifts_cm, lags_ms, seeds, seed_base, camera):
         paper_shifts, paper_lags, paper_seeds = _ulag.paper_grid()
+        camera = _camera(camera)
+        if lags_ms is None and _asks_for_stream(camera):
+            lags_ms = [0.0]
         values = dict(
             modes=None if modes is None else _args.names(modes, "modes"),
             shifts_cm=_args.reals(paper_shifts if shifts_cm is None else shifts_cm, "shifts_cm"),
             lags_ms=_args.reals(paper_lags if lags_ms is None else lags_ms, "lags_ms"),
             seeds=_args.integer(paper_seeds if seeds is None else seeds, "seeds", 0, _args.U32_MAX),
             seed_base=_args.integer(seed_base, "seed_base", 0, _args.U32_MAX),
+            **camera,
         )
-        _ulag.check_grid(
-            dict(values, modes=list(BUILTIN_MODES if modes is None else values["modes"])), caller
+        latencies = _ulag.check_grid(
+            _as_lists(dict(values, modes=BUILTIN_MODES if modes is None else values["modes"])),
+            caller,
         )
+        if latencies is not None:
+            values["latencies"] = tuple(latencies)
         for name, value in values.items():
             object.__setattr__(self, name, value)
 
@@ -77,6 +111,38 @@ class GridSpec:
         if self.modes is None:
             return BUILTIN_MODES + tuple(retargeters)
         return self.modes
+
+    def _grid(self, retargeters):
+        """The grid as the library takes it (a dict of lists; ``None`` for a camera axis left
+        to the config), its modes given ``retargeters``."""
+        return _as_lists(dict(
+            {k: getattr(self, k) for k in ("shifts_cm", "lags_ms", "seeds", "seed_base")},
+            modes=self._modes_for(retargeters),
+            **{k: getattr(self, k) for k in CAMERA_AXES},
+        ))
+
+
+def _camera(camera):
+    """The camera axes of ``camera`` (a dict of them) as tuples, each checked for its type,
+    ``None`` where not given."""
+    kinds = dict(
+        period_ms=_args.reals_or_one,
+        latencies=lambda v, n: _args.names(v, n, "latency spec", "latency specs"),
+        updates=lambda v, n: _args.names(v, n, "update policy", "update policies"),
+        drop_prob=_args.reals_or_one,
+        hold_prob=_args.reals_or_one,
+    )
+    return {k: None if camera.get(k) is None else kinds[k](camera[k], k) for k in CAMERA_AXES}
+
+
+def _asks_for_stream(camera):
+    """Whether the camera axes given ask for a stream: a period above 0, or latencies."""
+    return any(p != 0 for p in camera["period_ms"] or ()) or camera["latencies"] is not None
+
+
+def _as_lists(grid):
+    """``grid`` with its tuples as lists, as the library takes them."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in grid.items()}
 
 
 def _toml(value, key):
