@@ -715,25 +715,17 @@ mod tests {
         g.check().unwrap();
     }
 
-    /// A stream grid of `nearest` at shift 0: 2 latencies × 2 policies × 2 seeds.
+    /// A stream grid of `nearest` at shift 0: 2 latencies × 2 policies × 2 seeds, the
+    /// preset's camera with the latencies `fixed:66` and `uniform:100:250` and holds.
     fn stream_grid() -> GridSpec {
+        let preset = GridSpec::stream_preset();
         GridSpec {
             modes: vec![Mode::Nearest],
             shifts_cm: vec![0.0],
-            lags_ms: vec![0.0],
-            period_ms: vec![33.3],
-            latencies: vec![
-                LatencySpec::Fixed { ms: 66.0 },
-                LatencySpec::Uniform {
-                    min: 100.0,
-                    max: 250.0,
-                },
-            ],
-            updates: UpdatePolicy::ALL.to_vec(),
-            drop_prob: vec![0.02],
+            latencies: vec![preset.latencies[0].clone(), preset.latencies[2].clone()],
             hold_prob: vec![0.1],
             seeds: 2,
-            seed_base: 0,
+            ..preset
         }
     }
 
@@ -844,27 +836,19 @@ mod tests {
                 ..g.clone().with_camera(&StreamParams::default())
             }
         };
-        let cases: [(GridField, &str, Box<dyn Fn(&mut GridSpec)>); 4] = [
-            (
-                GridField::Latencies,
-                "fixed:66",
-                Box::new(|g| g.latencies = vec![LatencySpec::Fixed { ms: 66.0 }]),
-            ),
-            (
-                GridField::Updates,
-                "every-frame",
-                Box::new(|g| g.updates = UpdatePolicy::ALL.to_vec()),
-            ),
-            (
-                GridField::DropProb,
-                "0.02",
-                Box::new(|g| g.drop_prob = vec![0.0, 0.02]),
-            ),
-            (
-                GridField::HoldProb,
-                "0.5",
-                Box::new(|g| g.hold_prob = vec![0.5]),
-            ),
+        // Each list that only a stream has, its value shown, and how a grid is given it.
+        type Give = fn(&mut GridSpec);
+        let cases: [(GridField, &str, Give); 4] = [
+            (GridField::Latencies, "fixed:66", |g| {
+                g.latencies = vec![LatencySpec::Fixed { ms: 66.0 }]
+            }),
+            (GridField::Updates, "every-frame", |g| {
+                g.updates = UpdatePolicy::ALL.to_vec()
+            }),
+            (GridField::DropProb, "0.02", |g| {
+                g.drop_prob = vec![0.0, 0.02]
+            }),
+            (GridField::HoldProb, "0.5", |g| g.hold_prob = vec![0.5]),
         ];
         for (field, shown, set) in cases {
             let e = camera_refusal(|g| {
