@@ -248,6 +248,19 @@ fn rows_of<'a>(
         )
 }
 
+/// The `retarget_latency_ms` of environment `i` (`reported`: it has a retarget report): on
+/// demand the hold N·Δt once an update was made; for a stream, the time from the trigger to
+/// the first update whose goals took.
+fn retarget_latency_ms(model: &Model, st: &BatchState, i: usize, reported: bool) -> Option<f64> {
+    let dt_ms = 1000.0 / model.cfg.servo.rate_hz;
+    let task = &st.task[i];
+    match (&st.stream[i], task.trigger_tick) {
+        (None, _) => reported.then(|| model.lag_ticks(st.spec[i].lag_ms) as f64 * dt_ms),
+        (Some(_), Some(t)) => task.first_update_tick.map(|u| (u - t - 1) as f64 * dt_ms),
+        (Some(_), None) => None,
+    }
+}
+
 /// Build the output of finished environment `i` (which ended before tick `end_tick`),
 /// moving its trace, frames and clouds out of the batch.
 pub(crate) fn take_output(
@@ -257,7 +270,6 @@ pub(crate) fn take_output(
     end_tick: u32,
 ) -> EpisodeOutput {
     let cfg = &model.cfg;
-    let dt_ms = 1000.0 / cfg.servo.rate_hz;
     let spec = st.spec[i].clone();
     let per = std::mem::take(&mut st.perception[i]);
     st.retarget_state[i] = Box::new(());
@@ -289,15 +301,7 @@ pub(crate) fn take_output(
         seed: spec.seed,
         success: outcome == Outcome::Success,
         outcome,
-        retarget_latency_ms: match (&st.stream[i], st.task[i].trigger_tick) {
-            (None, _) => report
-                .as_ref()
-                .map(|_| model.lag_ticks(spec.lag_ms) as f64 * dt_ms),
-            (Some(_), Some(t)) => st.task[i]
-                .first_update_tick
-                .map(|u| (u - t - 1) as f64 * dt_ms),
-            (Some(_), None) => None,
-        },
+        retarget_latency_ms: retarget_latency_ms(model, st, i, report.is_some()),
         retarget_compute_ms: report.as_ref().map_or(0.0, |r| r.compute_ms),
         ee_travel_m: robot.travel,
         final_error_m: (cube.pose.center - target).norm(),
