@@ -86,7 +86,11 @@ fn run_episode(
     let model = model(py, &overrides, custom, &raised)?;
     let spec = model
         .mode(&mode)
-        .map(|mode| EpisodeSpec::new(mode, shift_cm, lag_ms, seed_base, seed))
+        .map(|mode| {
+            // The camera is the config's `[stream]` (on demand unless `stream.period_ms` > 0).
+            EpisodeSpec::new(mode, shift_cm, lag_ms, seed_base, seed)
+                .with_stream(model.cfg.stream.params())
+        })
         .map_err(|e| fail(py, e))?;
     let opts = RunOptions {
         trace: true,

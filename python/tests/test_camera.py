@@ -138,3 +138,19 @@ def test_the_configs_stream_keys_give_the_axes_a_spec_leaves_out():
         ulag.run_grid(modes=["none"], shifts_cm=[0], seeds=1, period_ms=5)
     assert "run_grid(period_ms=…) holds 5" in str(info.value), str(info.value)
     speaks_python(str(info.value))
+
+
+def test_run_episode_takes_its_camera_from_the_config():
+    camera = {"stream.period_ms": 33.3, "stream.latency": "fixed:66", "stream.updates": "every-frame"}
+    out = ulag.run_episode("nearest", 4.0, 0.0, 1, config=camera)
+    r = out["record"]
+    assert (r["period_ms"], r["latency"], r["updates"]) == (33.3, "fixed:66", "every-frame")
+    assert r["frame_latency_ms_mean"] == 66.0 and r["updates_applied"] >= 1
+    ages = out["trace"]["frame_age_ms"]
+    seen = ages[~np.isnan(ages)]
+    # One frame per 33.3 ms, each 66 to 76 ms old when delivered.
+    assert len(seen) > 10 and ((seen >= 66.0) & (seen < 76.0 + 1e-9)).all()
+    # On demand (no stream keys) the record has no camera.
+    assert ulag.run_episode("nearest", 4.0, 200.0, 1)["record"]["latency"] is None
+    with pytest.raises(ulag.UlagError, match="lag"):
+        ulag.run_episode("nearest", 4.0, 200.0, 1, config=camera)

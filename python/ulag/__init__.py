@@ -232,11 +232,17 @@ def run_episode(mode, shift_cm, lag_ms, seed, seed_base=0, config=None, retarget
       column);
     - ``trace``: its per-tick trace (the columns of ``ulag episode --trace``: ``t_s``,
       ``phase``, ``q1``…``q7``, ``ee_x``…, ``goal_x``…, ``gripper_width_m``, ``cube_x``…,
-      ``cube_yaw``, ``contact``, ``tick``; world frame, m, rad, s), column -> numpy array;
+      ``cube_yaw``, ``contact``, ``tick``, ``frame_index``, ``frame_age_ms``; world frame, m,
+      rad, s), column -> numpy array;
     - ``retarget``: the retarget update's report as ``retarget.json`` holds it (``None`` if
       the episode ended before it).
 
-    ``mode`` is a built-in mode, or the name to run ``retargeter`` under.
+    ``mode`` is a built-in mode, or the name to run ``retargeter`` under. The camera is the
+    config's ``stream.*`` keys: on demand (the paper's) unless ``stream.period_ms`` is above 0,
+    e.g. ``config={"stream.period_ms": 33.3, "stream.latency": "lognormal:100:0.5",
+    "stream.updates": "every-frame"}``; with a stream ``lag_ms`` must be 0, and the trace's
+    ``frame_index`` and ``frame_age_ms`` name each tick's newest delivered frame (NaN in
+    ticks without one).
     """
     if not isinstance(mode, str):
         raise TypeError(f"mode must be a mode name (a str), not {type(mode).__name__} {mode!r}")
