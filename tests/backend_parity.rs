@@ -344,7 +344,10 @@ mod suite {
             }
         }
         let out = same_rows(&model, b, &specs);
-        assert!(out.iter().any(|r| r.updates_applied > 1), "every-frame updates ran");
+        assert!(
+            out.iter().any(|r| r.updates_applied > 1),
+            "every-frame updates ran"
+        );
     }
 
     /// `specs` run on the reference and on `b`: the same outcomes, EE travel and final
@@ -356,8 +359,7 @@ mod suite {
         specs: &[ulag::EpisodeSpec],
     ) -> Vec<ulag::EpisodeRecord> {
         let rows = |be: &dyn Backend| -> Vec<ulag::EpisodeRecord> {
-            let (out, _) =
-                ulag::run_batch(model, be, specs, &ulag::RunOptions::default()).unwrap();
+            let (out, _) = ulag::run_batch(model, be, specs, &ulag::RunOptions::default()).unwrap();
             out.iter()
                 .map(|o| {
                     let mut r = o.record.clone();

@@ -445,12 +445,7 @@ fn compare_takes_the_columns_both_runs_have_and_names_the_others() {
     let (a, b) = (t.path().join("a"), t.path().join("b"));
     ok_small_grid(&a, &[]);
     ok_small_grid(&b, &[]);
-    with_other_columns(
-        &b.join("episodes.csv"),
-        "shift_dir_rad",
-        "exposure_ms",
-        "8",
-    );
+    with_other_columns(&b.join("episodes.csv"), "shift_dir_rad", "exposure_ms", "8");
     let o = ok(&["compare", arg(&a), arg(&b)]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -465,7 +460,10 @@ fn compare_takes_the_columns_both_runs_have_and_names_the_others() {
         "{out}"
     );
     assert!(
-        out.contains(&format!("only in {} (not compared): exposure_ms", b.display())),
+        out.contains(&format!(
+            "only in {} (not compared): exposure_ms",
+            b.display()
+        )),
         "{out}"
     );
     assert!(

@@ -108,7 +108,12 @@ fn under_once_every_retargeting_mode_waits_for_the_same_frame_of_a_seed() {
 #[test]
 fn every_frame_keeps_updating_where_once_updates_once() {
     let modes = [Mode::None, Mode::Nearest, Mode::UarPf];
-    let once = rows(&specs(&modes, &[6.0], &stream("fixed:66", UpdatePolicy::Once, 0.0), 8));
+    let once = rows(&specs(
+        &modes,
+        &[6.0],
+        &stream("fixed:66", UpdatePolicy::Once, 0.0),
+        8,
+    ));
     let each = rows(&specs(
         &modes,
         &[6.0],
@@ -126,17 +131,28 @@ fn every_frame_keeps_updating_where_once_updates_once() {
         }
     }
     // The stale goals of `none` never change, whatever the policy: the same episodes.
-    assert_eq!(once[..8], each[..8].iter().map(|r| EpisodeRecord {
-        updates: UpdatePolicy::Once,
-        ..r.clone()
-    }).collect::<Vec<_>>()[..]);
+    assert_eq!(
+        once[..8],
+        each[..8]
+            .iter()
+            .map(|r| EpisodeRecord {
+                updates: UpdatePolicy::Once,
+                ..r.clone()
+            })
+            .collect::<Vec<_>>()[..]
+    );
 }
 
 #[test]
 fn later_frames_rescue_the_updates_whose_one_frame_the_guard_discarded() {
     let modes = [Mode::Nearest, Mode::Uar];
     let shifts = [2.0, 6.0, 10.0];
-    let once = rows(&specs(&modes, &shifts, &stream("fixed:66", UpdatePolicy::Once, 0.0), 20));
+    let once = rows(&specs(
+        &modes,
+        &shifts,
+        &stream("fixed:66", UpdatePolicy::Once, 0.0),
+        20,
+    ));
     let each = rows(&specs(
         &modes,
         &shifts,
@@ -144,7 +160,10 @@ fn later_frames_rescue_the_updates_whose_one_frame_the_guard_discarded() {
         20,
     ));
     let fallbacks = |r: &[EpisodeRecord]| count(r, |r| r.outcome == Outcome::GuardFallback);
-    assert!(fallbacks(&once) > 0, "the one occluded frame happens on a stream too");
+    assert!(
+        fallbacks(&once) > 0,
+        "the one occluded frame happens on a stream too"
+    );
     assert!(
         fallbacks(&each) < fallbacks(&once),
         "every-frame {} vs once {} guard fallbacks",
@@ -168,10 +187,20 @@ fn dropped_frames_are_counted_and_never_delivered() {
     let delivered: u32 = r.iter().map(|r| r.frames_delivered.unwrap()).sum();
     let dropped: u32 = r.iter().map(|r| r.frames_dropped.unwrap()).sum();
     let share = dropped as f64 / (delivered + dropped) as f64;
-    assert!((0.4..0.6).contains(&share), "{dropped} of {} dropped", delivered + dropped);
+    assert!(
+        (0.4..0.6).contains(&share),
+        "{dropped} of {} dropped",
+        delivered + dropped
+    );
     for r in &r {
-        let (mean, max) = (r.frame_latency_ms_mean.unwrap(), r.frame_latency_ms_max.unwrap());
-        assert!((20.0..=80.0).contains(&mean) && mean <= max && max <= 80.0, "{r:?}");
+        let (mean, max) = (
+            r.frame_latency_ms_mean.unwrap(),
+            r.frame_latency_ms_max.unwrap(),
+        );
+        assert!(
+            (20.0..=80.0).contains(&mean) && mean <= max && max <= 80.0,
+            "{r:?}"
+        );
     }
 }
 
@@ -218,7 +247,11 @@ fn the_trace_shows_each_delivered_frame_and_its_age() {
     let frames: Vec<(u32, f64)> = out.trace.iter().filter_map(|t| t.frame).collect();
     // One frame per 33.3 ms: one in three or four ticks, each 66 to 76 ms old.
     let ticks = out.trace.len() as f64;
-    assert!((frames.len() as f64 - ticks / 3.33).abs() < 3.0, "{} frames", frames.len());
+    assert!(
+        (frames.len() as f64 - ticks / 3.33).abs() < 3.0,
+        "{} frames",
+        frames.len()
+    );
     assert!(frames.windows(2).all(|w| w[1].0 == w[0].0 + 1));
     assert!(frames.iter().all(|f| (66.0..76.0 + 1e-9).contains(&f.1)));
 }

@@ -62,7 +62,11 @@ fn a_stream_grids_report_covers_every_camera_axis() {
     }
     // uar-pf against nearest, per policy overall and per (policy, spec) cell, each pair one
     // seed of one camera and spec; Holm never lowers a p-value.
-    let overall = s.paired.iter().filter(|p| p.scope == Scope::Overall).count();
+    let overall = s
+        .paired
+        .iter()
+        .filter(|p| p.scope == Scope::Overall)
+        .count();
     assert_eq!(overall, 2);
     assert_eq!(s.paired.len(), 2 + 4);
     for p in &s.paired {
@@ -77,7 +81,10 @@ fn a_stream_grids_report_covers_every_camera_axis() {
     assert!(report::overall_table(s).starts_with("mode      updates "));
     let figs = t.path().join(outputs::FIGURES_DIR);
     if r.figures == Figures::Drawn {
-        for f in outputs::FIGURE_FILES.iter().chain(&outputs::STREAM_FIGURE_FILES) {
+        for f in outputs::FIGURE_FILES
+            .iter()
+            .chain(&outputs::STREAM_FIGURE_FILES)
+        {
             assert!(figs.join(f).is_file(), "{f}");
         }
     }

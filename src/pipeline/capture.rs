@@ -8,8 +8,8 @@ use crate::perception::pf::PfJob;
 use crate::perception::proxy::{pose_proxy, Proxy};
 use crate::pipeline::batch::BatchState;
 use crate::pipeline::frames::View;
-use crate::pipeline::outcome::Outcome;
 use crate::pipeline::model::*;
+use crate::pipeline::outcome::Outcome;
 use crate::pipeline::output::*;
 use crate::pipeline::state::*;
 use crate::pipeline::RunOptions;
@@ -344,9 +344,10 @@ fn capture_jobs(model: &Model, st: &BatchState, due: &[Due]) -> (Vec<Scene>, Vec
     let captures = due
         .iter()
         .map(|&Due { i, view: v, .. }| Capture {
-            roi: model
-                .camera
-                .roi_of(&v.cube.corners(cfg.scene.cube_edge_m), cfg.camera.roi_margin_px),
+            roi: model.camera.roi_of(
+                &v.cube.corners(cfg.scene.cube_edge_m),
+                cfg.camera.roi_margin_px,
+            ),
             key: CaptureKey {
                 seed: st.spec[i].seed_base,
                 episode: st.spec[i].seed,

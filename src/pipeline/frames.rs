@@ -142,7 +142,11 @@ impl StreamState {
     pub fn deliver(&mut self, tick: u32) -> Vec<InFlight> {
         self.delivered_now = None;
         let mut out = Vec::new();
-        while self.pending.front().is_some_and(|f| f.delivery_tick <= tick) {
+        while self
+            .pending
+            .front()
+            .is_some_and(|f| f.delivery_tick <= tick)
+        {
             let f = self.pending.pop_front().expect("a front frame");
             let age_ms = (tick as f64 * self.dt_s - f.frame.capture_s) * 1000.0;
             self.first_arrival_tick.get_or_insert(tick);
@@ -202,7 +206,10 @@ mod tests {
                 assert!(tick as f64 * 0.01 >= arrival - 1e-9, "{f:?} at {tick}");
                 assert!((tick as f64 - 1.0) * 0.01 < arrival, "{f:?} at {tick}");
                 // Showing the world of the tick it was captured in.
-                assert_eq!(f.view, view((f.frame.capture_s / 0.01 + 1e-9).floor() as u32));
+                assert_eq!(
+                    f.view,
+                    view((f.frame.capture_s / 0.01 + 1e-9).floor() as u32)
+                );
                 assert_eq!(f.after_trigger, f.view.tick > 1_000);
                 delivered.push(f);
             }
@@ -211,10 +218,15 @@ mod tests {
         assert!(idx.windows(2).all(|w| w[0] < w[1]), "in capture order");
         let all = *idx.last().unwrap() as usize + 1;
         let dropped = all - delivered.len();
-        assert!((60..140).contains(&dropped), "{dropped} of {all} dropped at 10 %");
+        assert!(
+            (60..140).contains(&dropped),
+            "{dropped} of {all} dropped at 10 %"
+        );
         let firsts: Vec<_> = delivered.iter().filter(|f| f.first_after_trigger).collect();
         assert_eq!(firsts.len(), 1);
-        assert!(delivered.iter().all(|f| f.frame.index >= firsts[0].frame.index || !f.after_trigger));
+        assert!(delivered
+            .iter()
+            .all(|f| f.frame.index >= firsts[0].frame.index || !f.after_trigger));
         let st = s.stats;
         let after = delivered.iter().filter(|f| f.after_trigger).count() as u32;
         assert_eq!(st.delivered, after);

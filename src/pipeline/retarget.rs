@@ -10,10 +10,10 @@ use crate::error::{Error, Result};
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
 use crate::pipeline::batch::BatchState;
+use crate::pipeline::fsm::Phase;
 use crate::pipeline::model::*;
 use crate::pipeline::output::*;
 use crate::pipeline::state::PerceptionState;
-use crate::pipeline::fsm::Phase;
 use crate::retarget::{
     guard, two_stage_decision, Goals, GuardVerdict, Margins, Mode, Observation, PfReport, Reaim,
     RetargetInput, RetargetOutput, TwoStageReason,
@@ -327,7 +327,13 @@ fn apply_goals(
 /// during an UP→XY→DOWN sequence moves the sequence's remaining waypoints, and on a direct
 /// descent turns two-stage when the correction meets the two-stage rule (else the descent
 /// goes on to the new grasp). Fills `r`'s goals and decision.
-fn replan(model: &Model, st: &mut BatchState, i: usize, out: &RetargetOutput, r: &mut RetargetReport) {
+fn replan(
+    model: &Model,
+    st: &mut BatchState,
+    i: usize,
+    out: &RetargetOutput,
+    r: &mut RetargetReport,
+) {
     let cfg = &model.cfg;
     let (task, robot) = (&mut st.task[i], &st.robot[i]);
     let current = task.goals.expect("applied updates have goals");
@@ -343,7 +349,8 @@ fn replan(model: &Model, st: &mut BatchState, i: usize, out: &RetargetOutput, r:
         TwoStageReason::LargeJump
     } else {
         let reason = two_stage_decision(cfg, &reaim);
-        let open = robot.width_target >= cfg.gripper.max_width_m && robot.width >= robot.width_target;
+        let open =
+            robot.width_target >= cfg.gripper.max_width_m && robot.width >= robot.width_target;
         if task.updates_applied > 0 && !reason.fires() && open && task.phase == Phase::Descend {
             task.move_descent(model, &robot.ee, out.goals);
         } else {

@@ -218,7 +218,6 @@ fn read_samples(path: &Path) -> Result<Vec<f64>> {
     Ok(samples)
 }
 
-
 /// A latency spec is written as its canonical spelling ([`std::fmt::Display`]).
 impl serde::Serialize for LatencySpec {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
@@ -235,7 +234,19 @@ impl<'de> serde::Deserialize<'de> for LatencySpec {
 }
 
 /// When the retargeter runs on a stream's frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum UpdatePolicy {
     /// One update, from the first frame captured after the trigger that arrives (the
@@ -345,7 +356,10 @@ impl StreamParams {
                 format!("0 (on demand) or a frame period of {dt_ms} ..= {MAX_PERIOD_MS} ms (at least one control tick)"),
             ));
         }
-        for (key, v) in [("stream.drop_prob", self.drop_prob), ("stream.hold_prob", self.hold_prob)] {
+        for (key, v) in [
+            ("stream.drop_prob", self.drop_prob),
+            ("stream.hold_prob", self.hold_prob),
+        ] {
             if !(0.0..1.0).contains(&v) {
                 return Err(Error::range(key, v, "a probability in [0, 1)"));
             }
@@ -353,10 +367,26 @@ impl StreamParams {
         if !self.is_stream() {
             let paper = Self::default();
             let stream_only = [
-                ("stream.latency", self.latency != paper.latency, self.latency.to_string()),
-                ("stream.drop_prob", self.drop_prob != 0.0, self.drop_prob.to_string()),
-                ("stream.hold_prob", self.hold_prob != 0.0, self.hold_prob.to_string()),
-                ("stream.updates", self.updates != paper.updates, self.updates.to_string()),
+                (
+                    "stream.latency",
+                    self.latency != paper.latency,
+                    self.latency.to_string(),
+                ),
+                (
+                    "stream.drop_prob",
+                    self.drop_prob != 0.0,
+                    self.drop_prob.to_string(),
+                ),
+                (
+                    "stream.hold_prob",
+                    self.hold_prob != 0.0,
+                    self.hold_prob.to_string(),
+                ),
+                (
+                    "stream.updates",
+                    self.updates != paper.updates,
+                    self.updates.to_string(),
+                ),
             ];
             if let Some((key, _, value)) = stream_only.into_iter().find(|(_, set, _)| *set) {
                 return Err(Error::StreamOnly { key, value });
