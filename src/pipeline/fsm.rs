@@ -265,9 +265,10 @@ impl TaskState {
 
     /// A later update's goals on a direct descent with the pads open: straight on to the new
     /// grasp, without the opening and the wait of a first update.
-    pub fn move_descent(&mut self, model: &Model, ee: &[f64; 3], goals: Goals) {
-        self.replan(model, ee, goals, false);
-        self.at = 2;
+    pub fn move_descent(&mut self, model: &Model, goals: Goals) {
+        self.steps = descent_steps(model, &goals);
+        self.at = 0;
+        self.goals = Some(goals);
     }
 
     /// The goal of the current step if it is a move (world, m).
@@ -361,17 +362,21 @@ pub fn grasp_and_place(model: &Model, g: &Goals, arrival: [f64; 2]) -> Vec<Step>
 /// grasp (direct), then grasp and place.
 pub fn retarget_steps(model: &Model, ee: &[f64; 3], g: &Goals, two_stage: bool) -> Vec<Step> {
     let cfg = &model.cfg;
-    let arrival = [cfg.servo.arrival_xy_m, cfg.servo.arrival_z_m];
-    let direct = [cfg.servo.direct_xy_m, cfg.servo.direct_z_m];
     if two_stage {
         let z_safe = ee[2].max(g.pre[2] + cfg.offsets.clearance_m);
         return two_stage_steps(model, [ee[0], ee[1], z_safe], g);
     }
-    let mut s = vec![
-        Step::open(model, Phase::Up),
-        Step::wait(Phase::Descend),
-        Step::to(g.grasp, direct, Phase::Descend),
-    ];
+    let mut s = vec![Step::open(model, Phase::Up), Step::wait(Phase::Descend)];
+    s.extend(descent_steps(model, g));
+    s
+}
+
+/// Straight down to the grasp `g.grasp` (to the direct-grasp tolerance), then grasp and place.
+fn descent_steps(model: &Model, g: &Goals) -> Vec<Step> {
+    let cfg = &model.cfg;
+    let arrival = [cfg.servo.arrival_xy_m, cfg.servo.arrival_z_m];
+    let direct = [cfg.servo.direct_xy_m, cfg.servo.direct_z_m];
+    let mut s = vec![Step::to(g.grasp, direct, Phase::Descend)];
     s.extend(grasp_and_place(model, g, arrival));
     s
 }

@@ -16,7 +16,7 @@ use crate::pipeline::output::*;
 use crate::pipeline::state::PerceptionState;
 use crate::retarget::{
     guard, two_stage_decision, Goals, GuardVerdict, Margins, Mode, Observation, PfReport, Reaim,
-    RetargetInput, RetargetOutput, TwoStageReason,
+    RetargetInput, RetargetOutput,
 };
 use crate::sim::stream::UpdatePolicy;
 
@@ -344,19 +344,21 @@ fn replan(
         new: &out.goals,
         estimate: &out.estimate,
     };
-    let reason = if task.updates_applied > 0 && task.in_two_stage() {
+    let later = task.updates_applied > 0;
+    // `None`: a later update kept the UP→XY→DOWN sequence in force, deciding nothing.
+    let reason = if later && task.in_two_stage() {
         task.move_two_stage(model, out.goals);
-        TwoStageReason::LargeJump
+        None
     } else {
         let reason = two_stage_decision(cfg, &reaim);
         let open =
             robot.width_target >= cfg.gripper.max_width_m && robot.width >= robot.width_target;
-        if task.updates_applied > 0 && !reason.fires() && open && task.phase == Phase::Descend {
-            task.move_descent(model, &robot.ee, out.goals);
+        if later && !reason.fires() && open && task.phase == Phase::Descend {
+            task.move_descent(model, out.goals);
         } else {
             task.replan(model, &robot.ee, out.goals, reason.fires());
         }
-        reason
+        Some(reason)
     };
     task.updates_applied += 1;
     task.first_update_tick.get_or_insert(st.tick);
@@ -368,7 +370,7 @@ fn replan(
     r.goals_after = Some(out.goals);
     r.estimate = Some(out.estimate);
     r.margins = Some(out.margins);
-    r.two_stage = Some(reason);
+    r.two_stage = reason;
     r.detail = Some(out.detail.clone());
 }
 
