@@ -52,7 +52,7 @@ impl Phase {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TracePhase {
     Task(Phase),
-    /// After the trigger, before the retarget update (see `TaskState::in_lag`).
+    /// After the trigger, while the stale goals run (see `TaskState::in_lag`).
     Lag,
 }
 

@@ -2,20 +2,24 @@
 //!
 //! One control tick is, in order:
 //!
-//! 1. **capture** — environments due a capture (the plan capture until one is valid, one
-//!    every `camera.period_ticks` during the approach, the fresh capture after the lag)
-//!    build their scene, raycast the region of interest and run the sensor model on the
-//!    [`Backend`], then compute the pose proxy;
-//! 2. **retarget** — environments whose lag has elapsed run the guard, their retargeter
-//!    and the two-stage decision, exactly once;
+//! 1. **capture** — on demand, environments due a capture (the plan capture until one is
+//!    valid, one every `camera.period_ticks` during the approach, the fresh capture after the
+//!    lag); with a camera stream, the frames captured this tick keep their view and the
+//!    frames arriving now that something consumes are taken. Each builds its scene, raycasts
+//!    the region of interest and runs the sensor model on the [`Backend`], then computes the
+//!    pose proxy;
+//! 2. **retarget** — environments holding a fresh capture or frame run the guard, their
+//!    retargeter and the two-stage decision (on demand and under `once` exactly once, under
+//!    `every-frame` at each frame);
 //! 3. **servo + IK + FK** — the Cartesian servo steps the EE target towards the active
 //!    waypoint by at most Δmax, the DLS IK tracks it, FK gives the EE actually reached;
 //! 4. **contact** — landing, closing and pushes against the cube; a captured cube follows;
 //! 5. **fsm** — waypoint arrival, the trigger (teleport by r), gripper waits, outcomes;
 //! 6. **log** — trace rows.
 //!
-//! Captures happen at the start of a tick, so the stale goals run for exactly N = ⌊L/Δt⌋
-//! ticks after the trigger and the new goals act from the tick of the fresh capture.
+//! Captures happen at the start of a tick, so on demand the stale goals run for exactly
+//! N = ⌊L/Δt⌋ ticks after the trigger and the new goals act from the tick of the fresh
+//! capture; a stream's frame acts from the first tick starting at or after its arrival.
 //! Every stage is a function of the batch state alone; the order in which rayon visits
 //! environments cannot change a result. The task itself advances only through the fsm stage: the
 //! other stages ask it which capture is due, hand it the plan and the retarget goals, and let

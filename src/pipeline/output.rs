@@ -15,7 +15,9 @@ use crate::sim::robot::JointVec;
 use crate::sim::scene::CubePose;
 use crate::sim::stream::UpdatePolicy;
 
-/// What the one retarget update decided (for `retarget.json` and the CSV).
+/// What a retarget update decided (for `retarget.json` and the CSV): the episode's one update
+/// on demand and under `once`; under `every-frame`, its first update whose goals took (else its
+/// first), with the compute time of all its updates.
 #[derive(Debug, Clone, Serialize)]
 pub struct RetargetReport {
     pub mode: Mode,
@@ -177,7 +179,8 @@ episode_record! {
         /// PF ESS after weighting the fresh capture, and whether it re-seeded (mode `uar-pf`).
         pub pf_ess: Option<f64>,
         pub pf_reseeded: Option<bool>,
-        /// Cube points in the fresh capture (0 if dropped or never taken).
+        /// Cube points in the fresh capture (0 if dropped or never taken; under `every-frame`,
+        /// the newest fresh frame's).
         pub fresh_points: u32,
         /// Control ticks simulated.
         pub ticks: u32,

@@ -50,10 +50,12 @@ pub struct CubeState {
 pub enum CapturePurpose {
     /// The first capture, repeated every tick until its proxy is valid: the plan comes from it.
     Plan,
-    /// One every `camera.period_ticks` during the approach (for modes that need them):
+    /// During the approach, for modes that need them (on demand every `camera.period_ticks`,
+    /// with a stream each frame captured before the trigger):
     /// refreshes C_stale and feeds the PF.
     Approach,
-    /// The capture after the lag, C_fresh, taken at the start of the retarget tick.
+    /// C_fresh: on demand the capture after the lag, taken at the start of the retarget tick;
+    /// with a stream, a frame captured after the trigger that the update policy takes.
     Fresh,
 }
 
@@ -90,8 +92,8 @@ pub struct PerceptionState {
 }
 
 impl PerceptionState {
-    /// Free the clouds of `stale` and `fresh`, which nothing reads after the one retarget
-    /// update of an episode (frame dumps keep copies of their own); proxies and counts stay.
+    /// Free the clouds of `stale` and `fresh`, which nothing reads once an episode's updates
+    /// are over (frame dumps keep copies of their own); proxies and counts stay.
     pub fn release_clouds(&mut self) {
         for o in [&mut self.stale, &mut self.fresh].into_iter().flatten() {
             o.cloud = Vec::new();

@@ -189,9 +189,10 @@ pub struct Needs {
     /// The mode proposes new goals at all; `false` keeps the stale goals (and the retarget
     /// report says so).
     pub retargets: bool,
-    /// The captures taken every `camera.period_ticks` during the approach (they refresh
-    /// C_stale and feed the PF). Modes that do not need them are spared them; their
-    /// outcomes are the same either way, because every random draw is keyed by tick.
+    /// The captures taken during the approach: every `camera.period_ticks` on demand, every
+    /// frame captured before the trigger with a stream (they refresh C_stale and feed the PF).
+    /// Modes that do not need them are spared them; their outcomes are the same either way,
+    /// because every random draw is keyed by tick or frame.
     pub approach_captures: bool,
     /// The batched ICP registration of the stale cloud onto the fresh one
     /// ([`RetargetInput::icp`]).
