@@ -360,8 +360,8 @@ impl StreamParams {
             ("stream.drop_prob", self.drop_prob),
             ("stream.hold_prob", self.hold_prob),
         ] {
-            if !(0.0..1.0).contains(&v) {
-                return Err(Error::range(key, v, "a probability in [0, 1)"));
+            if !PROBABILITIES.contains(&v) {
+                return Err(Error::range(key, v, PROBABILITY_EXPECTED));
             }
         }
         if !self.is_stream() {
@@ -395,6 +395,12 @@ impl StreamParams {
         Ok(())
     }
 }
+
+/// The values a drop or hold probability may take, [0, 1) (1 would drop, or hold, every frame).
+pub const PROBABILITIES: std::ops::Range<f64> = 0.0..1.0;
+
+/// What a refused drop or hold probability was expected to be.
+pub const PROBABILITY_EXPECTED: &str = "a probability in [0, 1)";
 
 /// The longest frame period a stream may have (ms): one frame a second.
 pub const MAX_PERIOD_MS: f64 = 1000.0;

@@ -7,7 +7,9 @@ use crate::error::{number, Error, GridField, GridSize, Result};
 use crate::experiment::key::{lag_us, planned_shift_um};
 use crate::pipeline::{EpisodeSpec, Model};
 use crate::retarget::Mode;
-use crate::sim::stream::{LatencySpec, StreamParams, UpdatePolicy, MAX_PERIOD_MS};
+use crate::sim::stream::{
+    LatencySpec, StreamParams, UpdatePolicy, MAX_PERIOD_MS, PROBABILITIES, PROBABILITY_EXPECTED,
+};
 
 /// A grid value's whole-unit key (µm of a shift, µs of a lag or period), `None` if it has none.
 type WholeKey = fn(&f64) -> Option<i64>;
@@ -322,8 +324,8 @@ impl GridSpec {
             (GridField::DropProb, &self.drop_prob),
             (GridField::HoldProb, &self.hold_prob),
         ] {
-            if let Some(&v) = values.iter().find(|v| !(0.0..1.0).contains(*v)) {
-                return Err(out(field, v, "a probability in [0, 1)"));
+            if let Some(&v) = values.iter().find(|v| !PROBABILITIES.contains(*v)) {
+                return Err(out(field, v, PROBABILITY_EXPECTED));
             }
         }
         Ok(())
