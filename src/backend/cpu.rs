@@ -13,7 +13,7 @@ use crate::error::Result;
 use crate::perception::kdtree::{nearest_neighbours_kd, SearchTree};
 use crate::perception::pf::{self, PfParams, PfStepReport};
 use crate::sim::camera::Roi;
-use crate::sim::raycast::{frame_terms, render_framed, trace_pixel, CameraPod, DepthFrame};
+use crate::sim::raycast::{frame_terms, render_framed, trace_row, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::scene::Scene;
 use crate::sim::sensor::SensedFrame;
@@ -32,18 +32,13 @@ fn render_parallel(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     let w = roi.width() as usize;
     let mut depth = vec![0.0f32; roi.len()];
     let mut label = vec![0u8; roi.len()];
-    let terms = frame_terms(cam, scene);
+    let terms = frame_terms(cam, scene, roi);
     depth
         .par_chunks_mut(w)
         .zip(label.par_chunks_mut(w))
         .enumerate()
         .for_each(|(i, (drow, lrow))| {
-            let r = roi.r0 + i as u32;
-            for (j, c) in (roi.c0..roi.c1).enumerate() {
-                let (d, l) = trace_pixel(cam, scene, &terms, r, c);
-                drow[j] = d;
-                lrow[j] = l;
-            }
+            trace_row(cam, scene, &terms, (roi.r0 + i as u32, roi.c0), drow, lrow);
         });
     DepthFrame { roi, depth, label }
 }

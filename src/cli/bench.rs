@@ -74,6 +74,10 @@ pub struct BenchCmd {
     /// camera flags override.
     #[arg(long, value_enum)]
     preset: Option<Preset>,
+    /// For `grid`: the modes of the timed cells, comma-separated (default: the grid's, all
+    /// five built-in modes), e.g. `--modes icp` to time `icp` apart from the others.
+    #[arg(long, value_delimiter = ',')]
+    modes: Option<Vec<String>>,
     #[command(flatten)]
     cfg: ConfigArgs,
 }
@@ -133,8 +137,10 @@ impl BenchCmd {
                 self.sizes
             );
         }
-        if self.what != BenchWhat::Grid && (self.camera.given() || self.preset.is_some()) {
-            bail!("--preset, --period-ms, --latencies, --updates, --drop-prob and --hold-prob go with `ulag bench grid` only");
+        if self.what != BenchWhat::Grid
+            && (self.camera.given() || self.preset.is_some() || self.modes.is_some())
+        {
+            bail!("--preset, --modes, --period-ms, --latencies, --updates, --drop-prob and --hold-prob go with `ulag bench grid` only");
         }
         if self.what == BenchWhat::Episodes && self.seeds == 0 {
             bail!("--seeds must be at least 1");
@@ -197,10 +203,17 @@ impl BenchCmd {
     }
 
     fn grid(&self, s: &Setup) -> Result<()> {
-        let cells = GridSpec {
+        let mut cells = GridSpec {
             seeds: 1,
             ..camera_grid(&s.model.cfg, self.preset, &self.camera, false)
         };
+        if let Some(m) = &self.modes {
+            cells.modes = m
+                .iter()
+                .map(|s| s.trim().parse())
+                .collect::<Result<_, _>>()
+                .context("--modes")?;
+        }
         cells.check().cli(Doing::Grid)?;
         cells.check_cells(&s.model).cli(Doing::Grid)?;
         let n = cells.episode_count();

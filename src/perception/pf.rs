@@ -226,11 +226,8 @@ pub fn predict(params: &PfParams, pos: &mut [[f32; 4]], job: &PfJob) {
     let s: [f32; 3] = std::array::from_fn(|k| {
         (params.base_sigma[k] * params.base_sigma[k] + params.q[k] * params.q[k] * job.dt).sqrt()
     });
-    for (i, p) in pos.iter_mut().enumerate() {
-        for k in 0..3 {
-            p[k] += s[k] * rng.normal((i * 3 + k) as u32);
-        }
-    }
+    // Draw i·3 + k moves particle i along axis k.
+    rng.normals_each(pos.len() * 3, |j, z| pos[j / 3][j % 3] += s[j % 3] * z);
 }
 
 /// Step 2 for one environment: compare z with the belief, per axis group.

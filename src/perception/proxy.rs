@@ -64,18 +64,64 @@ pub fn percentile_sorted(sorted: &[f64], p: f64) -> f64 {
     sorted[i] + (sorted[i + 1] - sorted[i]) * f
 }
 
-/// [`percentile_sorted`] of `values` as if sorted (by `f64::total_cmp`), found by selection
+/// [`percentile_sorted`] of `values` (as f64) as if sorted (by `total_cmp`), found by selection
 /// instead of a sort: the same two order statistics, so the same result; `values` is
 /// reordered.
-fn percentile_select(values: &mut [f64], p: f64) -> f64 {
+fn percentile_select(values: &mut [f32], p: f64) -> f64 {
     if values.len() == 1 {
-        return values[0];
+        return values[0] as f64;
     }
+    // f32 → f64 is exact and keeps the order, so the f32 order statistics are the f64 ones.
     let (i, f) = percentile_at(values.len(), p);
-    let (_, a, above) = values.select_nth_unstable_by(i, f64::total_cmp);
-    let a = *a;
-    let b = above.iter().copied().min_by(f64::total_cmp).unwrap_or(a);
+    let (a, b) = order_pair(values, i);
+    let (a, b) = (a as f64, b as f64);
     a + (b - a) * f
+}
+
+/// How near an end of the values (in order statistics) [`order_pair`] finds its pair by one
+/// pass with a small sorted buffer rather than by a selection (the proxy's 1st and 99th
+/// percentiles lie there for any cloud the camera sees).
+const NEAR_END: usize = 16;
+
+/// Order statistics `i` and `i + 1` (`i + 1 < values.len()`) of `values` by `f32::total_cmp`,
+/// under which equal values have equal bits, so however found they are the same two values;
+/// `values` may be reordered.
+fn order_pair(values: &mut [f32], i: usize) -> (f32, f32) {
+    let n = values.len();
+    if i + 2 <= NEAR_END {
+        let b = first_in_order(values, i + 2, |x, y| x.total_cmp(&y).is_lt());
+        (b[i], b[i + 1])
+    } else if n - i <= NEAR_END {
+        // The n − i largest, largest first: statistic i is the last of them.
+        let m = n - i;
+        let b = first_in_order(values, m, |x, y| x.total_cmp(&y).is_gt());
+        (b[m - 1], b[m - 2])
+    } else {
+        let (_, a, above) = values.select_nth_unstable_by(i, f32::total_cmp);
+        let a = *a;
+        (a, above.iter().copied().min_by(f32::total_cmp).unwrap_or(a))
+    }
+}
+
+/// The first `k` (1..=[`NEAR_END`], at most `values.len()`) of `values` in the strict order
+/// `before`, in that order, at the front of the returned buffer.
+fn first_in_order(values: &[f32], k: usize, before: impl Fn(f32, f32) -> bool) -> [f32; NEAR_END] {
+    let mut buf = [0.0f32; NEAR_END];
+    let mut len = 0;
+    for &x in values {
+        if len == k && !before(x, buf[k - 1]) {
+            continue;
+        }
+        // Insert x after the kept values not after it, dropping the last when full.
+        let mut j = len.min(k - 1);
+        while j > 0 && before(x, buf[j - 1]) {
+            buf[j] = buf[j - 1];
+            j -= 1;
+        }
+        buf[j] = x;
+        len = (len + 1).min(k);
+    }
+    buf
 }
 
 /// Compute the proxy of `cloud` for a cube of edge `edge` (m).
@@ -87,7 +133,7 @@ pub fn pose_proxy(cloud: &[[f32; 3]], edge: f64, cfg: &PerceptionConfig) -> Prox
     let mut col = Vec::with_capacity(cloud.len());
     for (k, b) in bounds.iter_mut().enumerate() {
         col.clear();
-        col.extend(cloud.iter().map(|p| p[k] as f64));
+        col.extend(cloud.iter().map(|p| p[k]));
         *b = [
             percentile_select(&mut col, cfg.clip_low_pct),
             percentile_select(&mut col, cfg.clip_high_pct),
@@ -170,6 +216,7 @@ mod tests {
                 .collect();
             let mut sorted = v.clone();
             sorted.sort_by(f64::total_cmp);
+            let v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
             for p in [0.0, 1.0, 2.5, 50.0, 97.5, 99.0, 100.0] {
                 let mut w = v.clone();
                 let a = percentile_select(&mut w, p);

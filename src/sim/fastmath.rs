@@ -43,15 +43,14 @@ fn horner(x: f32, coef: &[f32]) -> f32 {
 }
 
 /// Natural logarithm of a positive, normal `x`.
-#[inline]
+#[inline(always)]
 pub fn ln(x: f32) -> f32 {
     let bits = x.to_bits();
-    let mut e = ((bits >> 23) & 0xff) as i32 - 127;
-    let mut m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // [1, 2)
-    if m > std::f32::consts::SQRT_2 {
-        m *= 0.5;
-        e += 1;
-    }
+    let m1 = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // [1, 2)
+                                                                 // Written as selects rather than a branch, so that a loop over lanes vectorizes.
+    let big = m1 > std::f32::consts::SQRT_2;
+    let m = if big { m1 * 0.5 } else { m1 };
+    let e = ((bits >> 23) & 0xff) as i32 - 127 + big as i32;
     // ln m = 2·atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.1716.
     let s = (m - 1.0) / (m + 1.0);
     let p = horner(s * s, &LN_SERIES);
@@ -73,7 +72,7 @@ pub fn exp(x: f32) -> f32 {
 }
 
 /// cos(2π·u) for u ∈ [0, 1).
-#[inline]
+#[inline(always)]
 pub fn cos_turns(u: f32) -> f32 {
     let q = (u * 4.0) as i32; // quadrant 0..3
     let x = (u - q as f32 * 0.25) * std::f32::consts::TAU; // [0, π/2)
@@ -81,11 +80,13 @@ pub fn cos_turns(u: f32) -> f32 {
     // cos x and sin x by Taylor series to x¹² and x¹³.
     let c = horner(x2, &COS_SERIES);
     let s = horner(x2, &SIN_SERIES) * x;
-    match q {
-        0 => c,
-        1 => -s,
-        2 => -c,
-        _ => s,
+    // Selects rather than a jump table, so that a loop over lanes vectorizes.
+    let even = if q == 0 { c } else { -c };
+    let odd = if q == 1 { -s } else { s };
+    if q & 1 == 0 {
+        even
+    } else {
+        odd
     }
 }
 

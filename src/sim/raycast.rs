@@ -12,6 +12,9 @@ use bytemuck::{Pod, Zeroable};
 use crate::sim::camera::{Camera, Roi};
 use crate::sim::scene::{kind, Label, Prim, Scene};
 
+mod lanes;
+pub use lanes::{trace_row, LANES};
+
 /// The camera as the kernels see it (f32; world frame). Layout matches the WGSL.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
@@ -275,21 +278,71 @@ pub fn hit(o: [f32; 3], d: [f32; 3], p: &Prim) -> f32 {
     }
 }
 
-/// The per-frame, origin-only terms of each of `scene`'s primitives ([`box_slabs`] for boxes,
-/// unused for the others), for [`trace_pixel`].
-pub fn frame_terms(cam: &CameraPod, scene: &Scene) -> Vec<[[f32; 3]; 3]> {
+/// What the CPU backend computes once per frame for [`trace_pixel`]: per primitive of the
+/// scene, the origin-only terms of a box ([`box_slabs`]; unused for the other kinds) and the
+/// pixels of the rendered region its rays can meet ([`prim_rect`]).
+#[derive(Debug, Clone)]
+pub struct FrameTerms {
+    slabs: Vec<[[f32; 3]; 3]>,
+    rects: Vec<Roi>,
+}
+
+/// The [`FrameTerms`] of `scene` for rendering `roi` (px) with `cam`.
+pub fn frame_terms(cam: &CameraPod, scene: &Scene, roi: Roi) -> FrameTerms {
     let o = cam.origin();
-    scene
-        .prims()
-        .iter()
-        .map(|p| {
-            if p.kind == kind::BOX {
-                box_slabs(o, p)
-            } else {
-                [[0.0; 3]; 3]
-            }
-        })
-        .collect()
+    let prims = scene.prims();
+    FrameTerms {
+        slabs: prims
+            .iter()
+            .map(|p| {
+                if p.kind == kind::BOX {
+                    box_slabs(o, p)
+                } else {
+                    [[0.0; 3]; 3]
+                }
+            })
+            .collect(),
+        rects: prims.iter().map(|p| prim_rect(cam, p, roi)).collect(),
+    }
+}
+
+/// How far (px) [`prim_rect`] grows a primitive's projected bounds, far beyond the f32
+/// rounding of a ray (about 1e-6 of its length) and of the grazing hits it decides.
+const RECT_MARGIN_PX: f64 = 2.0;
+
+/// The pixels of `roi` whose rays can meet primitive `p`. Pixel (r, c)'s ray passes through
+/// the image point (c, r) (px), and a ray meets the primitive only inside the projection of
+/// its [bounding box](Prim::bounding_corners); when every corner of that box lies in front of
+/// the camera (z > 1 mm) the projection is the hull of the corners' projections, inside their
+/// bounding rectangle, returned grown by 2 px (`RECT_MARGIN_PX`) and cut to `roi` (possibly empty);
+/// otherwise all of `roi`.
+pub fn prim_rect(cam: &CameraPod, p: &Prim, roi: Roi) -> Roi {
+    let f = |a: [f32; 4]| [a[0] as f64, a[1] as f64, a[2] as f64];
+    let (ax, ay, az, o) = (f(cam.axis_x), f(cam.axis_y), f(cam.axis_z), f(cam.pos));
+    let dot = |a: [f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let (mut u0, mut u1, mut v0, mut v1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for q in p.bounding_corners() {
+        let d = [q.x - o[0], q.y - o[1], q.z - o[2]];
+        let z = dot(d, &az);
+        if z.is_nan() || z <= 1e-3 {
+            return roi;
+        }
+        let u = cam.fx as f64 * dot(d, &ax) / z + cam.cx as f64;
+        let v = cam.fy as f64 * dot(d, &ay) / z + cam.cy as f64;
+        (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+    }
+    // The first and one past the last pixel index of [lo, hi] grown by the margin, within
+    // [first, end).
+    let span = |lo: f64, hi: f64, first: u32, end: u32| {
+        let a = (lo - RECT_MARGIN_PX)
+            .floor()
+            .clamp(first as f64, end as f64) as u32;
+        let b = ((hi + RECT_MARGIN_PX).ceil() + 1.0).clamp(first as f64, end as f64) as u32;
+        (a, b.max(a))
+    };
+    let (c0, c1) = span(u0, u1, roi.c0, roi.c1);
+    let (r0, r1) = span(v0, v1, roi.r0, roi.r1);
+    Roi { r0, c0, r1, c1 }
 }
 
 /// Depth (m; 0 = no valid surface) and label of pixel (r, c): the nearest of the hits
@@ -319,20 +372,23 @@ fn nearest_hit(
     }
 }
 
-/// `nearest_hit` with the boxes' per-frame terms: `terms` is the scene's [`frame_terms`]
-/// (the same arithmetic as [`hit`], the origin-only part done once per frame).
+/// `nearest_hit` with the per-frame terms `terms` of the scene ([`frame_terms`]): the same
+/// arithmetic as [`hit`], the boxes' origin-only part done once per frame, and no test of a
+/// primitive at a pixel outside its rectangle (where it returns no hit, as [`hit`] would).
 #[inline]
 pub fn trace_pixel(
     cam: &CameraPod,
     scene: &Scene,
-    terms: &[[[f32; 3]; 3]],
+    terms: &FrameTerms,
     r: u32,
     c: u32,
 ) -> (f32, u8) {
     let o = cam.origin();
     nearest_hit(cam, scene, r, c, |i, p, d| {
-        if p.kind == kind::BOX {
-            hit_box_from(&terms[i], d, p)
+        if !terms.rects[i].contains(r, c) {
+            -1.0
+        } else if p.kind == kind::BOX {
+            hit_box_from(&terms.slabs[i], d, p)
         } else {
             hit(o, d, p)
         }
@@ -359,10 +415,19 @@ pub fn render(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
     })
 }
 
-/// [`render`] with the boxes' per-frame terms ([`trace_pixel`]): the CPU backend's.
+/// [`render`] with the per-frame terms of [`trace_pixel`], [`LANES`] pixels of a row at a
+/// time ([`trace_row`]): the CPU backend's, bit for bit the same frame.
 pub fn render_framed(cam: &CameraPod, scene: &Scene, roi: Roi) -> DepthFrame {
-    let terms = frame_terms(cam, scene);
-    render_with(roi, |r, c| trace_pixel(cam, scene, &terms, r, c))
+    let terms = frame_terms(cam, scene, roi);
+    let w = roi.width() as usize;
+    let mut depth = vec![0.0f32; roi.len()];
+    let mut label = vec![0u8; roi.len()];
+    if w > 0 {
+        for (i, (drow, lrow)) in depth.chunks_mut(w).zip(label.chunks_mut(w)).enumerate() {
+            trace_row(cam, scene, &terms, (roi.r0 + i as u32, roi.c0), drow, lrow);
+        }
+    }
+    DepthFrame { roi, depth, label }
 }
 
 /// The frame of `roi` whose pixel (r, c) is `pixel(r, c)` (depth, label).

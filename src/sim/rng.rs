@@ -42,7 +42,7 @@ pub enum Stream {
 }
 
 /// One step of the pcg4d hash: four 32-bit lanes in, four out.
-#[inline]
+#[inline(always)]
 pub fn pcg4d(mut v: [u32; 4]) -> [u32; 4] {
     for x in v.iter_mut() {
         *x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
@@ -79,7 +79,7 @@ impl CounterRng {
     }
 
     /// The raw 4×32 bits of draw `counter`.
-    #[inline]
+    #[inline(always)]
     pub fn bits(&self, counter: u32) -> [u32; 4] {
         pcg4d([self.key[0] ^ counter, self.key[1], self.key[2], self.key[3]])
     }
@@ -100,7 +100,7 @@ impl CounterRng {
     /// A standard normal draw (Box–Muller on lanes 2 and 3 of draw `counter`), with the
     /// reproducible `ln` and `cos` of [`crate::sim::fastmath`] so that the WGSL twin
     /// (`shaders/fastmath.wgsl`) draws the same bits.
-    #[inline]
+    #[inline(always)]
     pub fn normal(&self, counter: u32) -> f32 {
         let b = self.bits(counter);
         // u1 in (0, 1] so that ln(u1) is finite.
@@ -108,10 +108,38 @@ impl CounterRng {
         let u2 = unit_f32(b[3]);
         (-2.0 * crate::sim::fastmath::ln(u1)).sqrt() * crate::sim::fastmath::cos_turns(u2)
     }
+
+    /// [`CounterRng::normal`] of each of [`LANES`] counters, bit for bit, written as one
+    /// straight-line loop over the lanes so that the compiler can run the lanes in SIMD
+    /// registers (the same operations in the same order per lane, never fused).
+    #[inline]
+    pub fn normals(&self, counters: &[u32; LANES]) -> [f32; LANES] {
+        let mut out = [0.0f32; LANES];
+        for (o, &c) in out.iter_mut().zip(counters) {
+            *o = self.normal(c);
+        }
+        out
+    }
+
+    /// `f(i, normal(i))` for each counter i in 0..n, in order, the draws taken [`LANES`] at a
+    /// time by [`CounterRng::normals`].
+    #[inline]
+    pub fn normals_each(&self, n: usize, mut f: impl FnMut(usize, f32)) {
+        for start in (0..n).step_by(LANES) {
+            let counters: [u32; LANES] = std::array::from_fn(|k| (start + k) as u32);
+            let z = self.normals(&counters);
+            for (k, &z) in z.iter().enumerate().take(n - start) {
+                f(start + k, z);
+            }
+        }
+    }
 }
 
+/// How many draws [`CounterRng::normals`] takes at once.
+pub const LANES: usize = 8;
+
 /// Map 32 random bits to [0, 1) using the top 24 bits.
-#[inline]
+#[inline(always)]
 pub fn unit_f32(bits: u32) -> f32 {
     (bits >> 8) as f32 * (1.0 / 16_777_216.0)
 }

@@ -140,11 +140,12 @@ impl Scene {
     }
 
     /// The scene without the primitives that cannot appear in `roi`: each primitive lies
-    /// inside its oriented bounding box, and a ray meets that box in front of the camera only
-    /// inside the box's [`footprint`](crate::sim::camera::Camera::footprint_of) (nearer than
-    /// the near plane included: such a hit blanks its pixel); a primitive whose footprint
-    /// misses the region cannot be hit by any of its rays. Raycasting the result
-    /// over `roi` gives exactly the same depths and labels (same order, same arithmetic).
+    /// inside its oriented bounding box ([`Prim::bounding_corners`]), and a ray meets that box
+    /// in front of the camera only inside the box's
+    /// [`footprint`](crate::sim::camera::Camera::footprint_of) (nearer than the near plane
+    /// included: such a hit blanks its pixel); a primitive whose footprint misses the region
+    /// cannot be hit by any of its rays. Raycasting the result over `roi` gives exactly the
+    /// same depths and labels (same order, same arithmetic).
     pub fn culled_to(
         &self,
         cam: &crate::sim::camera::Camera,
@@ -152,34 +153,7 @@ impl Scene {
     ) -> Scene {
         let mut out = Scene::default();
         for p in self.prims() {
-            let c = Vector3::new(p.center[0] as f64, p.center[1] as f64, p.center[2] as f64);
-            let (ax, ay, az, h) = if p.kind == kind::BOX {
-                (p.axis_x, p.axis_y, p.axis_z, p.half.map(|v| v as f64))
-            } else {
-                // A capsule or cylinder lies in the box around its axis ± radius (capsule
-                // caps add the radius along the axis too).
-                let z = Vector3::new(p.axis_z[0] as f64, p.axis_z[1] as f64, p.axis_z[2] as f64);
-                let x = if z.x.abs() < 0.9 {
-                    Vector3::x()
-                } else {
-                    Vector3::y()
-                };
-                let x = (x - z * z.dot(&x)).normalize();
-                let y = z.cross(&x);
-                let r = p.radius as f64 * 1.001 + 1e-6;
-                let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
-                (f(x), f(y), p.axis_z, [r, r, p.half[2] as f64 + r])
-            };
-            let axes = [ax, ay, az].map(|a| Vector3::new(a[0] as f64, a[1] as f64, a[2] as f64));
-            let corners: Vec<Vector3<f64>> = (0..8)
-                .map(|i| {
-                    let s = |b: usize| if i & b == 0 { -1.0 } else { 1.0 };
-                    c + axes[0] * (s(1) * h[0] * 1.001)
-                        + axes[1] * (s(2) * h[1] * 1.001)
-                        + axes[2] * (s(4) * h[2] * 1.001)
-                })
-                .collect();
-            let rect = cam.footprint_of(&corners, 1);
+            let rect = cam.footprint_of(&p.bounding_corners(), 1);
             let overlaps =
                 rect.c0 < roi.c1 && roi.c0 < rect.c1 && rect.r0 < roi.r1 && roi.r0 < rect.r1;
             if overlaps {
@@ -187,6 +161,38 @@ impl Scene {
             }
         }
         out
+    }
+}
+
+impl Prim {
+    /// The eight corners (world frame, m) of an oriented box that holds the primitive with
+    /// room to spare (its extents grown by 0.1 %): a box's own, or for a capsule or cylinder
+    /// the box around its axis ± radius (a capsule's caps add the radius along the axis too).
+    pub fn bounding_corners(&self) -> [Vector3<f64>; 8] {
+        let p = self;
+        let c = Vector3::new(p.center[0] as f64, p.center[1] as f64, p.center[2] as f64);
+        let (ax, ay, az, h) = if p.kind == kind::BOX {
+            (p.axis_x, p.axis_y, p.axis_z, p.half.map(|v| v as f64))
+        } else {
+            let z = Vector3::new(p.axis_z[0] as f64, p.axis_z[1] as f64, p.axis_z[2] as f64);
+            let x = if z.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
+            let x = (x - z * z.dot(&x)).normalize();
+            let y = z.cross(&x);
+            let r = p.radius as f64 * 1.001 + 1e-6;
+            let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+            (f(x), f(y), p.axis_z, [r, r, p.half[2] as f64 + r])
+        };
+        let axes = [ax, ay, az].map(|a| Vector3::new(a[0] as f64, a[1] as f64, a[2] as f64));
+        std::array::from_fn(|i| {
+            let s = |b: usize| if i & b == 0 { -1.0 } else { 1.0 };
+            c + axes[0] * (s(1) * h[0] * 1.001)
+                + axes[1] * (s(2) * h[1] * 1.001)
+                + axes[2] * (s(4) * h[2] * 1.001)
+        })
     }
 }
 

@@ -12,7 +12,7 @@
 use crate::config::SensorConfig;
 use crate::sim::camera::Roi;
 use crate::sim::raycast::{CameraPod, DepthFrame};
-use crate::sim::rng::{CounterRng, Stream};
+use crate::sim::rng::{CounterRng, Stream, LANES};
 use crate::sim::scene::Label;
 
 /// The key of one capture's random draws.
@@ -67,12 +67,26 @@ impl PixelModel {
 
     /// Sensed z-depth (m; 0 = invalid) of a pixel with true depth `d` and draw index `counter`.
     fn depth(&self, cam: &CameraPod, d: f32, counter: u32) -> f32 {
+        self.depth_with(cam, d, counter, || self.noise.normal(counter))
+    }
+
+    /// [`PixelModel::depth`] with the pixel's standard normal noise draw given by `normal`
+    /// (called only when the noise is added): the value `self.noise.normal(counter)` or the
+    /// same draw taken beforehand, in a batch.
+    #[inline]
+    fn depth_with(
+        &self,
+        cam: &CameraPod,
+        d: f32,
+        counter: u32,
+        normal: impl FnOnce() -> f32,
+    ) -> f32 {
         let mut d = d;
         if d > 0.0 {
             if self.p_inv > 0.0 && self.invalid.uniform(counter) < self.p_inv {
                 d = 0.0;
             } else if self.base > 0.0 || self.quad > 0.0 {
-                d += (self.base + self.quad * d * d) * self.noise.normal(counter);
+                d += (self.base + self.quad * d * d) * normal();
                 if d < cam.near || d > cam.far {
                     d = 0.0;
                 }
@@ -86,11 +100,12 @@ impl PixelModel {
     fn label(&self, frame: &DepthFrame, i: usize, counter: u32) -> u8 {
         let roi = frame.roi;
         let w = roi.width() as usize;
+        let (h, w_i) = (roi.height() as i32, w as i32);
+        let (r0, c0) = ((i / w) as i32, (i % w) as i32);
         let cube = Label::Cube as u8;
         let true_label = |dr: i32, dc: i32| -> u8 {
-            let r = (i / w) as i32 + dr;
-            let c = (i % w) as i32 + dc;
-            if r < 0 || c < 0 || r >= roi.height() as i32 || c >= w as i32 {
+            let (r, c) = (r0 + dr, c0 + dc);
+            if r < 0 || c < 0 || r >= h || c >= w_i {
                 Label::Background as u8
             } else {
                 frame.label[r as usize * w + c as usize]
@@ -199,13 +214,24 @@ impl Sensor<'_> {
         let mut cloud = Vec::new();
         if !dropped {
             let model = PixelModel::new(cfg, key);
-            for (i, r, c, counter) in pixels(cam, frame.roi) {
-                if model.label(frame, i, counter) != Label::Cube as u8 {
-                    continue;
+            // The sensed cube pixels with a surface, then their noise draws LANES at a time.
+            let cube: Vec<(u32, u32, u32, f32)> = pixels(cam, frame.roi)
+                .filter(|&(i, _, _, counter)| {
+                    frame.depth[i] > 0.0 && model.label(frame, i, counter) == Label::Cube as u8
+                })
+                .map(|(i, r, c, counter)| (r, c, counter, frame.depth[i]))
+                .collect();
+            for chunk in cube.chunks(LANES) {
+                let mut counters = [0u32; LANES];
+                for (k, p) in chunk.iter().enumerate() {
+                    counters[k] = p.2;
                 }
-                let d = model.depth(cam, frame.depth[i], counter);
-                if d > 0.0 {
-                    cloud.push(back_project(cam, r, c, d));
+                let z = model.noise.normals(&counters);
+                for (&(r, c, counter, d), &z) in chunk.iter().zip(&z) {
+                    let d = model.depth_with(cam, d, counter, || z);
+                    if d > 0.0 {
+                        cloud.push(back_project(cam, r, c, d));
+                    }
                 }
             }
         }
