@@ -396,6 +396,80 @@ pub enum Error {
         key: String,
         message: String,
     },
+
+    /// `dir`, given as a finished run to replay, is not one: no such directory, or no
+    /// `run.json` in it (`why` says which).
+    #[error("{}: {why}; replay reads a run directory that `ulag grid` wrote (its run.json and episodes.csv)", dir.display())]
+    NotARun { dir: PathBuf, why: String },
+
+    /// The run in `dir` was written by another crate version of ulag (`run`) than this one
+    /// (`this`): its episodes cannot be replayed here.
+    #[error("{}: the run there was written by ulag {run}, and this is ulag {this}; another version simulates episodes differently, so its rows cannot be replayed here: replay them with the ulag that wrote them", dir.display())]
+    ReplayVersion {
+        dir: PathBuf,
+        run: String,
+        this: String,
+    },
+
+    /// An episode named for replay not of the form `MODE/SHIFT_CM/LAG_MS/SEED`.
+    #[error("episode `{text}`: {why}; expected MODE/SHIFT_CM/LAG_MS/SEED, e.g. uar-pf/8/100/3")]
+    EpisodeForm { text: String, why: String },
+
+    /// The run in `dir` holds no episode of the key asked for; `run` lists its grid.
+    #[error("{}: the run holds no episode {episode} (it ran {run})", dir.display())]
+    NoSuchEpisode {
+        dir: PathBuf,
+        episode: String,
+        run: String,
+    },
+
+    /// An episode named for replay matches `count` episodes of the run, one per camera.
+    #[error("{}: {count} episodes match {episode}, one per camera of the run; name the camera too (period_ms, latency, updates, drop_prob, hold_prob)", dir.display())]
+    AmbiguousEpisode {
+        dir: PathBuf,
+        episode: String,
+        count: usize,
+    },
+
+    /// The filters of a replay select no episode of the run in `dir`; `run` lists its grid.
+    #[error("{}: no episode matches {filters} (the run ran {run})", dir.display())]
+    NothingSelected {
+        dir: PathBuf,
+        filters: String,
+        run: String,
+    },
+
+    /// An episode of a custom mode whose retargeter the replaying model does not hold.
+    #[error("{}: episode {episode} ran the custom mode `{mode}`, whose retargeter is not registered here; replay it through the library with a Model that holds it (RunToReplay::model, then Model::with_retargeter(\"{mode}\", …)), or from Python with ulag.replay(…, retargeters={{\"{mode}\": …}})", dir.display())]
+    UnregisteredRetargeter {
+        dir: PathBuf,
+        episode: String,
+        mode: String,
+    },
+
+    /// The model given to replay a run has another configuration than the run's.
+    #[error("{}: the model given has another configuration than the run's; build it from the run's (RunToReplay::model)", dir.display())]
+    ReplayConfig { dir: PathBuf },
+
+    /// A replayed episode's row differs from the one its run stored: `columns` names each
+    /// column with both values; `note` tells where the run's ulag revision was another.
+    #[error("{}: episode {episode} replays differently from its row in episodes.csv ({how}): {columns}{note}", dir.display())]
+    ReplayMismatch {
+        dir: PathBuf,
+        episode: String,
+        how: String,
+        columns: String,
+        note: String,
+    },
+
+    /// A replay output directory that exists and is not empty (`path`): replay writes a new
+    /// one, whole or not at all.
+    #[error("{}: exists and is not an empty directory; replay writes its outputs into a new directory: give another, or remove it", path.display())]
+    OutputExists { path: PathBuf },
+
+    /// A Rerun recording was asked of a ulag built without the `rerun` feature.
+    #[error("{}: this ulag was built without Rerun recordings; rebuild it with the `rerun` feature (cargo build --release --features rerun, or cargo run --release --features rerun -- …)", path.display())]
+    RerunNotBuilt { path: PathBuf },
 }
 
 impl Error {

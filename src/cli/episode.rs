@@ -46,6 +46,10 @@ pub struct EpisodeCmd {
     /// and retarget.json into DIR.
     #[arg(long, value_name = "DIR")]
     dump_frames: Option<PathBuf>,
+    /// Write a Rerun recording of the episode to FILE (.rrd; open it with `rerun FILE`).
+    /// Needs a ulag built with `--features rerun`.
+    #[arg(long, value_name = "FILE")]
+    rerun: Option<PathBuf>,
     /// Print the full record as JSON instead of a summary.
     #[arg(long)]
     json: bool,
@@ -171,17 +175,27 @@ impl EpisodeCmd {
     }
 
     pub fn run(self) -> Result<()> {
+        if let Some(path) = self.rerun.as_ref().filter(|_| !cfg!(feature = "rerun")) {
+            let e = ulag::Error::RerunNotBuilt { path: path.clone() };
+            return Err(anyhow::Error::new(e).context("--rerun"));
+        }
         let model = Model::new(self.cfg.build()?)?;
         let spec = self.spec(&model)?;
         let opts = RunOptions {
-            trace: self.trace.is_some(),
-            dump_frames: self.dump_frames.is_some(),
+            trace: self.trace.is_some() || self.rerun.is_some(),
+            dump_frames: self.dump_frames.is_some() || self.rerun.is_some(),
         };
         let be = open_backend(self.backend)?;
         let info = be.backend.info();
         note!("backend: {} on {}", info.kind, info.adapter);
         let start = Instant::now();
-        let out = ulag::run_batch(&model, be.backend.as_ref(), &[spec], &opts)?
+        #[cfg(feature = "rerun")]
+        let tap = ulag::io::rerun::ParticleTap::new(be.backend.as_ref());
+        #[cfg(feature = "rerun")]
+        let backend: &dyn ulag::backend::Backend = &tap;
+        #[cfg(not(feature = "rerun"))]
+        let backend = be.backend.as_ref();
+        let out = ulag::run_batch(&model, backend, &[spec], &opts)?
             .0
             .remove(0);
         let wall_ms = start.elapsed().as_secs_f64() * 1e3;
@@ -190,6 +204,11 @@ impl EpisodeCmd {
         }
         if let Some(dir) = &self.dump_frames {
             ulag::io::dumps::dump_frames(&model, dir, &out)?;
+        }
+        #[cfg(feature = "rerun")]
+        if let Some(path) = &self.rerun {
+            ulag::io::rerun::write_recording(&model, path, &out, &tap.take())
+                .with_context(|| format!("--rerun {}", path.display()))?;
         }
         if self.json {
             // The CSV row, plus what the row only summarises: event ticks and points per capture.

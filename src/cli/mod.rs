@@ -36,6 +36,7 @@ mod episode;
 mod errors;
 mod grid;
 mod icp;
+mod replay;
 mod report;
 
 use anyhow::Result;
@@ -68,6 +69,10 @@ enum Command {
     /// Compare two runs' episodes column by column (e.g. --backend gpu against cpu); exits
     /// non-zero if any column disagrees past the tolerance.
     Compare(compare::CompareCmd),
+    /// Simulate episodes of a finished run again (on the CPU backend, from its run.json),
+    /// check each against its row in episodes.csv, print the rows and write their traces,
+    /// frame dumps and Rerun recordings.
+    Replay(replay::ReplayCmd),
     /// Regenerate summary.csv, summary.md, paired.csv and figures/ from DIR/episodes.csv.
     Report(report::ReportCmd),
     /// Merge the shard runs DIR... into --out DIR (one grid and config, every episode once).
@@ -99,6 +104,7 @@ pub fn run() -> Result<()> {
         Command::Episode(c) => c.run(),
         Command::Grid(c) => c.run(),
         Command::Compare(c) => c.run(),
+        Command::Replay(c) => c.run(),
         Command::Report(c) => c.run(),
         Command::Merge(c) => c.run(),
         Command::Bench(c) => c.run(),

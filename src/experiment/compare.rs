@@ -27,22 +27,31 @@ impl ColumnAgreement {
     /// relative difference, every other column exactly.
     fn add(&mut self, va: &str, vb: &str, rel_tol: f64) {
         self.compared += 1;
-        let equal = match (va.parse::<f64>(), vb.parse::<f64>()) {
-            (Ok(p), Ok(q)) if va.contains('.') || vb.contains('.') || va.contains('e') => {
-                let scale = p.abs().max(q.abs());
-                let rel = if scale > 0.0 {
-                    (p - q).abs() / scale
-                } else {
-                    0.0
-                };
-                self.max_rel_diff = self.max_rel_diff.max(rel);
-                rel <= rel_tol
-            }
-            _ => va == vb,
-        };
+        let (equal, rel) = cells_agree(va, vb, rel_tol);
+        self.max_rel_diff = self.max_rel_diff.max(rel);
         if !equal {
             self.mismatches += 1;
         }
+    }
+}
+
+/// The default relative tolerance of float columns (that of `ulag compare`).
+pub const DEFAULT_REL_TOL: f64 = 1e-6;
+
+/// Whether two cells of one column agree, and their relative difference |a − b| / max(|a|,
+/// |b|) (0 unless both are floats): floats within `rel_tol`, every other cell exactly.
+pub fn cells_agree(va: &str, vb: &str, rel_tol: f64) -> (bool, f64) {
+    match (va.parse::<f64>(), vb.parse::<f64>()) {
+        (Ok(p), Ok(q)) if va.contains('.') || vb.contains('.') || va.contains('e') => {
+            let scale = p.abs().max(q.abs());
+            let rel = if scale > 0.0 {
+                (p - q).abs() / scale
+            } else {
+                0.0
+            };
+            (rel <= rel_tol, rel)
+        }
+        _ => (va == vb, 0.0),
     }
 }
 

@@ -19,6 +19,7 @@ pub mod figures;
 pub mod grid;
 pub mod key;
 pub mod outputs;
+pub mod replay;
 pub mod report;
 pub mod run_dir;
 pub mod stats;

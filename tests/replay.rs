@@ -1,0 +1,355 @@
+//! `ulag replay` and its library: every row of a run of every mode (a custom one included)
+//! replays bit for bit; a custom mode's run is refused without its retargeter; a tampered
+//! row is a mismatch naming its column; bad input (no run, another version, a key or filters
+//! the run lacks, an output that exists or cannot be written) is refused, leaving nothing
+//! behind; `--rerun` without the `rerun` feature is refused.
+#![cfg_attr(not(feature = "cli"), allow(unused))]
+
+use std::path::Path;
+
+use ulag::backend::CpuBackend;
+use ulag::experiment::grid::{run_grid, GridOptions, GridSpec};
+use ulag::experiment::replay::{entry_name, ReplayOutputs, RunToReplay, Selection};
+use ulag::{Error, Mode, Model, Outcome};
+
+#[allow(dead_code)]
+#[path = "../examples/custom_retargeter.rs"]
+mod example;
+
+#[cfg(feature = "cli")]
+#[path = "common/cli.rs"]
+mod cli_run;
+
+/// A run of every built-in mode into `dir`: shifts 0 and 10 cm, lags 0 and 100 ms, seeds
+/// 0..4 (uar-pf/10/100/3 ends in guard_fallback).
+fn small_run(dir: &Path) -> GridSpec {
+    let grid = GridSpec {
+        modes: Mode::ALL.to_vec(),
+        shifts_cm: vec![0.0, 10.0],
+        lags_ms: vec![0.0, 100.0],
+        seeds: 4,
+        ..GridSpec::paper()
+    };
+    let model = Model::new(ulag::Config::default()).unwrap();
+    run_grid(
+        &model,
+        &CpuBackend,
+        &grid,
+        &GridOptions::new(dir, &CpuBackend),
+    )
+    .unwrap();
+    grid
+}
+
+fn all() -> Selection {
+    Selection {
+        limit: None,
+        ..Selection::default()
+    }
+}
+
+#[test]
+fn every_row_of_every_mode_replays_bit_for_bit() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    small_run(&dir);
+    let run = RunToReplay::open(&dir).unwrap();
+    assert!(run.exact());
+    let rows = run.select(&all()).unwrap();
+    assert_eq!(rows.len(), 80);
+    let done = run
+        .replay(&run.model().unwrap(), &rows, &ReplayOutputs::default())
+        .unwrap();
+    assert_eq!(done.len(), 80);
+    for d in &done {
+        assert_eq!(d.agreement, ulag::experiment::replay::Agreement::BitForBit);
+        let (mut a, mut b) = (d.stored.clone(), d.replayed.clone());
+        a.retarget_compute_ms = 0.0;
+        b.retarget_compute_ms = 0.0;
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    let modes: std::collections::BTreeSet<String> =
+        done.iter().map(|d| d.stored.mode.to_string()).collect();
+    assert_eq!(modes.len(), 5);
+    // The guard_fallback episode the README shows, selected by its key.
+    let one = run
+        .select(&Selection::episode("uar-pf/10/100/3").unwrap())
+        .unwrap();
+    assert_eq!(one[0].outcome, Outcome::GuardFallback);
+    assert_eq!(entry_name(&one[0]), "uar-pf_10cm_100ms_seed3");
+}
+
+#[test]
+fn a_custom_mode_replays_with_its_retargeter_and_is_refused_without() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    let model = example::model().unwrap();
+    let grid = GridSpec {
+        modes: vec![Mode::custom("nearest-hover").unwrap()],
+        shifts_cm: vec![4.0],
+        lags_ms: vec![200.0],
+        seeds: 2,
+        ..GridSpec::paper()
+    };
+    run_grid(
+        &model,
+        &CpuBackend,
+        &grid,
+        &GridOptions::new(&dir, &CpuBackend),
+    )
+    .unwrap();
+    let run = RunToReplay::open(&dir).unwrap();
+    let rows = run.select(&all()).unwrap();
+    let e = run
+        .replay(&run.model().unwrap(), &rows, &ReplayOutputs::default())
+        .unwrap_err();
+    let text = e.to_string();
+    assert!(matches!(e, Error::UnregisteredRetargeter { .. }), "{e}");
+    assert!(
+        text.contains("`nearest-hover`") && text.contains("not registered"),
+        "{text}"
+    );
+    let with = run
+        .model()
+        .unwrap()
+        .with_retargeter(
+            "nearest-hover",
+            example::HigherHover {
+                extra_hover_m: 0.01,
+            },
+        )
+        .unwrap();
+    let done = run.replay(&with, &rows, &ReplayOutputs::default()).unwrap();
+    assert_eq!(done.len(), 2);
+}
+
+#[test]
+fn a_row_that_replays_differently_is_a_mismatch_naming_its_columns() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    let grid = GridSpec {
+        modes: vec![Mode::Nearest],
+        shifts_cm: vec![4.0],
+        lags_ms: vec![200.0],
+        seeds: 1,
+        ..GridSpec::paper()
+    };
+    let model = Model::new(ulag::Config::default()).unwrap();
+    run_grid(
+        &model,
+        &CpuBackend,
+        &grid,
+        &GridOptions::new(&dir, &CpuBackend),
+    )
+    .unwrap();
+    let csv = dir.join("episodes.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let ticks = header.iter().position(|c| *c == "ticks").unwrap();
+    let compute = header
+        .iter()
+        .position(|c| *c == "retarget_compute_ms")
+        .unwrap();
+    let mut row: Vec<String> = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect();
+    let stored_ticks = row[ticks].clone();
+    row[ticks] = "1".into();
+    row[compute] = "123.0".into();
+    std::fs::write(&csv, format!("{}\n{}\n", header.join(","), row.join(","))).unwrap();
+    let run = RunToReplay::open(&dir).unwrap();
+    let rows = run.select(&all()).unwrap();
+    let out = t.path().join("traces");
+    let outputs = ReplayOutputs {
+        trace: Some(out.clone()),
+        ..ReplayOutputs::default()
+    };
+    let e = run
+        .replay(&run.model().unwrap(), &rows, &outputs)
+        .unwrap_err();
+    let text = e.to_string();
+    assert!(matches!(e, Error::ReplayMismatch { .. }), "{e}");
+    assert!(
+        text.contains(&format!("ticks: stored 1, replayed {stored_ticks}")),
+        "{text}"
+    );
+    assert!(
+        !text.contains("retarget_compute_ms"),
+        "the measured column is left out: {text}"
+    );
+    assert!(!out.exists(), "nothing written");
+    assert_eq!(
+        std::fs::read_dir(t.path()).unwrap().count(),
+        1,
+        "no temporary left"
+    );
+}
+
+#[test]
+fn outputs_hold_one_entry_per_episode_named_by_its_key() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    small_run(&dir);
+    let run = RunToReplay::open(&dir).unwrap();
+    let sel = Selection {
+        mode: Some("icp".into()),
+        shift_cm: Some(10.0),
+        limit: Some(3),
+        ..Selection::default()
+    };
+    let rows = run.select(&sel).unwrap();
+    assert_eq!(rows.len(), 3);
+    let outputs = ReplayOutputs {
+        trace: Some(t.path().join("traces")),
+        dump_frames: Some(t.path().join("dumps")),
+        rerun: None,
+    };
+    let done = run.replay(&run.model().unwrap(), &rows, &outputs).unwrap();
+    for d in &done {
+        let trace = t.path().join("traces").join(format!("{}.csv", d.name));
+        let ticks = std::fs::read_to_string(trace).unwrap().lines().count() - 1;
+        assert_eq!(ticks as u32, d.replayed.ticks);
+        assert!(t
+            .path()
+            .join("dumps")
+            .join(&d.name)
+            .join("retarget.json")
+            .is_file());
+    }
+    // An output that exists is refused before anything runs, and nothing is left.
+    let e = run
+        .replay(&run.model().unwrap(), &rows, &outputs)
+        .unwrap_err();
+    assert!(matches!(e, Error::OutputExists { .. }), "{e}");
+    let names: Vec<_> = std::fs::read_dir(t.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 3, "{names:?}");
+}
+
+#[test]
+fn bad_input_is_refused_naming_it() {
+    let t = tempfile::tempdir().unwrap();
+    let nowhere = t.path().join("nowhere");
+    let e = RunToReplay::open(&nowhere).unwrap_err();
+    assert!(e.to_string().contains("nowhere: no such directory"), "{e}");
+    std::fs::create_dir(&nowhere).unwrap();
+    let e = RunToReplay::open(&nowhere).unwrap_err();
+    assert!(e.to_string().contains("no run.json in it"), "{e}");
+
+    let dir = t.path().join("run");
+    small_run(&dir);
+    let run = RunToReplay::open(&dir).unwrap();
+    let e = run
+        .select(&Selection::episode("uar-pf/7/100/3").unwrap())
+        .unwrap_err();
+    assert!(matches!(e, Error::NoSuchEpisode { .. }), "{e}");
+    assert!(
+        e.to_string().contains("no episode uar-pf/7/100/3")
+            && e.to_string().contains("shifts_cm 0, 10"),
+        "{e}"
+    );
+    let sel = Selection {
+        outcome: Some(Outcome::Timeout),
+        lag_ms: Some(100.0),
+        ..Selection::default()
+    };
+    let e = run.select(&sel).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("no episode matches outcome=timeout lag_ms=100"),
+        "{e}"
+    );
+
+    // An output under a file cannot be written: refused, nothing left.
+    let rows = run
+        .select(&Selection::episode("icp/0/0/0").unwrap())
+        .unwrap();
+    let file = t.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let outputs = ReplayOutputs {
+        trace: Some(file.join("traces")),
+        ..ReplayOutputs::default()
+    };
+    let e = run
+        .replay(&run.model().unwrap(), &rows, &outputs)
+        .unwrap_err();
+    assert!(e.to_string().contains("a-file/traces"), "{e}");
+
+    // Another crate version wrote it.
+    let json = dir.join("run.json");
+    let text = std::fs::read_to_string(&json).unwrap();
+    let version = format!("\"crate_version\": \"{}\"", env!("CARGO_PKG_VERSION"));
+    std::fs::write(
+        &json,
+        text.replace(&version, "\"crate_version\": \"0.0.1\""),
+    )
+    .unwrap();
+    let e = RunToReplay::open(&dir).unwrap_err();
+    assert!(matches!(e, Error::ReplayVersion { .. }), "{e}");
+    assert!(e.to_string().contains("written by ulag 0.0.1"), "{e}");
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn the_command_prints_the_selected_rows_and_refuses_bad_input() {
+    use cli_run::{fails_with, ok, ulag};
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    small_run(&dir);
+    let d = dir.to_str().unwrap();
+    let o = ok(&[
+        "replay",
+        d,
+        "--mode",
+        "uar-pf",
+        "--outcome",
+        "guard_fallback",
+        "--limit",
+        "2",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        out.lines().filter(|l| l.starts_with("uar-pf ")).count(),
+        1,
+        "{out}"
+    );
+    assert!(
+        out.contains("guard_fallback") && out.contains("bit for bit"),
+        "{out}"
+    );
+    let o = ulag(&["replay", d, "--episode", "uar-pf/7/100/3"]);
+    fails_with(&o, &["no episode uar-pf/7/100/3"]);
+    let o = ulag(&["replay", d, "--episode", "uar-pf/7/100"]);
+    fails_with(&o, &["MODE/SHIFT_CM/LAG_MS/SEED"]);
+    let o = ulag(&["replay", d, "--mode", "icp", "--shift-cm", "3"]);
+    fails_with(&o, &["no episode matches mode=icp shift_cm=3"]);
+    let o = ulag(&["replay", t.path().join("none").to_str().unwrap()]);
+    fails_with(&o, &["none: no such directory"]);
+}
+
+#[cfg(all(feature = "cli", not(feature = "rerun")))]
+#[test]
+fn rerun_without_the_feature_is_refused_saying_how_to_enable_it() {
+    use cli_run::{fails_with, ulag};
+    let t = tempfile::tempdir().unwrap();
+    let rrd = t.path().join("ep.rrd");
+    let o = ulag(&["episode", "--rerun", rrd.to_str().unwrap()]);
+    fails_with(
+        &o,
+        &["--rerun", "without Rerun recordings", "--features rerun"],
+    );
+    let o = ulag(&[
+        "replay",
+        t.path().to_str().unwrap(),
+        "--rerun",
+        rrd.to_str().unwrap(),
+    ]);
+    fails_with(&o, &["--rerun", "--features rerun"]);
+    assert!(!rrd.exists());
+}
