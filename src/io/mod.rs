@@ -3,6 +3,8 @@
 
 pub mod dumps;
 pub mod ply;
+#[cfg(feature = "rerun")]
+pub mod rerun;
 pub mod trace;
 
 use std::fs::File;
