@@ -141,6 +141,14 @@ fn run_words(e: &ulag::Error) -> Option<String> {
         E::UnknownBackend(name) => {
             format!("backend={name:?}: expected \"cpu\", \"gpu\" or \"auto\"")
         }
+        E::UnregisteredRetargeter { dir, episode, mode } => format!(
+            "replay: {}: episode {episode} ran the custom mode `{mode}`, whose retargeter is not given; pass it as retargeters={{\"{mode}\": …}}",
+            dir.display()
+        ),
+        E::RerunNotBuilt { path } => format!(
+            "replay(rerun={:?}): this build of the ulag package has no Rerun recordings; reinstall it with them: MATURIN_PEP517_ARGS=\"--features rerun\" pip install ./python",
+            path.display().to_string()
+        ),
         E::NoGpuBackend => {
             "backend=\"gpu\": this build of the ulag package has no GPU backend; use backend=\"cpu\"".into()
         }

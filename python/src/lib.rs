@@ -5,6 +5,7 @@
 
 mod errors;
 mod grid;
+mod replay;
 mod retargeter;
 
 use std::path::PathBuf;
@@ -161,6 +162,7 @@ fn _ulag(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(grid::run_grid, m)?)?;
     m.add_function(wrap_pyfunction!(grid::check_grid, m)?)?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(replay::replay, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_modes, m)?)?;
     m.add_function(wrap_pyfunction!(check_mode_name, m)?)?;
     m.add_function(wrap_pyfunction!(check_config, m)?)?;

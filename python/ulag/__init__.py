@@ -46,12 +46,14 @@ from . import _columns, _ulag
 from ._args import U32_MAX, integer, real
 from ._batch import Batch, EpisodeKey
 from ._options import BUILTIN_MODES, CAMERA_AXES, GridSpec, RunOptions, overrides, retargeters_of
+from ._replay import replay
 
 UlagError = _ulag.UlagError
 
 __all__ = [
     "run_grid",
     "run_episode",
+    "replay",
     "GridSpec",
     "RunOptions",
     "Run",
@@ -103,6 +105,13 @@ class Run:
         if rows.sum() != 1:
             raise KeyError(f"mode {mode!r} is not in this run")
         return float(s["success_rate"][rows][0])
+
+    def replay(self, episode=None, **keywords):
+        """Replay episodes of this run (:func:`replay` of its ``dir``; a run given an
+        ``out=``): the same arguments but ``run_dir``."""
+        if self.dir is None:
+            raise ValueError("Run.replay(): this run has no directory; run it with RunOptions(out=…)")
+        return replay(self.dir, episode, **keywords)
 
     def __repr__(self):
         modes = [str(m) for m in dict.fromkeys(self.episodes.get("mode", []))]
