@@ -20,25 +20,43 @@ mod example;
 #[path = "common/cli.rs"]
 mod cli_run;
 
-/// A run of every built-in mode into `dir`: shifts 0 and 10 cm, lags 0 and 100 ms, seeds
-/// 0..4 (uar-pf/10/100/3 ends in guard_fallback).
-fn small_run(dir: &Path) -> GridSpec {
+/// A run by `model` of `modes` × `shifts_cm` × `lags_ms` × `seeds` seeds into `dir`.
+fn run(
+    dir: &Path,
+    model: &Model,
+    modes: Vec<Mode>,
+    shifts_cm: &[f64],
+    lags_ms: &[f64],
+    seeds: u32,
+) {
     let grid = GridSpec {
-        modes: Mode::ALL.to_vec(),
-        shifts_cm: vec![0.0, 10.0],
-        lags_ms: vec![0.0, 100.0],
-        seeds: 4,
+        modes,
+        shifts_cm: shifts_cm.to_vec(),
+        lags_ms: lags_ms.to_vec(),
+        seeds,
         ..GridSpec::paper()
     };
-    let model = Model::new(ulag::Config::default()).unwrap();
     run_grid(
-        &model,
+        model,
         &CpuBackend,
         &grid,
         &GridOptions::new(dir, &CpuBackend),
     )
     .unwrap();
-    grid
+}
+
+/// A run of every built-in mode into `dir`: shifts 0 and 10 cm, lags 0 and 100 ms, seeds
+/// 0..4 (uar-pf/10/100/3 ends in guard_fallback).
+fn small_run(dir: &Path) {
+    let model = Model::new(ulag::Config::default()).unwrap();
+    run(
+        dir,
+        &model,
+        Mode::ALL.to_vec(),
+        &[0.0, 10.0],
+        &[0.0, 100.0],
+        4,
+    );
 }
 
 fn all() -> Selection {
@@ -84,20 +102,8 @@ fn a_custom_mode_replays_with_its_retargeter_and_is_refused_without() {
     let t = tempfile::tempdir().unwrap();
     let dir = t.path().join("run");
     let model = example::model().unwrap();
-    let grid = GridSpec {
-        modes: vec![Mode::custom("nearest-hover").unwrap()],
-        shifts_cm: vec![4.0],
-        lags_ms: vec![200.0],
-        seeds: 2,
-        ..GridSpec::paper()
-    };
-    run_grid(
-        &model,
-        &CpuBackend,
-        &grid,
-        &GridOptions::new(&dir, &CpuBackend),
-    )
-    .unwrap();
+    let custom = vec![Mode::custom("nearest-hover").unwrap()];
+    run(&dir, &model, custom, &[4.0], &[200.0], 2);
     let run = RunToReplay::open(&dir).unwrap();
     let rows = run.select(&all()).unwrap();
     let e = run
@@ -127,21 +133,8 @@ fn a_custom_mode_replays_with_its_retargeter_and_is_refused_without() {
 fn a_row_that_replays_differently_is_a_mismatch_naming_its_columns() {
     let t = tempfile::tempdir().unwrap();
     let dir = t.path().join("run");
-    let grid = GridSpec {
-        modes: vec![Mode::Nearest],
-        shifts_cm: vec![4.0],
-        lags_ms: vec![200.0],
-        seeds: 1,
-        ..GridSpec::paper()
-    };
     let model = Model::new(ulag::Config::default()).unwrap();
-    run_grid(
-        &model,
-        &CpuBackend,
-        &grid,
-        &GridOptions::new(&dir, &CpuBackend),
-    )
-    .unwrap();
+    run(&dir, &model, vec![Mode::Nearest], &[4.0], &[200.0], 1);
     let csv = dir.join("episodes.csv");
     let text = std::fs::read_to_string(&csv).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
