@@ -148,6 +148,7 @@ impl EpisodeCmd {
             direction_rad: self.direction_deg.map(f64::to_radians),
             ..EpisodeSpec::new(mode, self.shift_cm, lag_ms, self.seed_base, self.seed)
                 .with_stream(camera)
+                .with_motion(model.cfg.motion.params())
         };
         if let Err(e) = model.validate_spec(&spec) {
             match camera_words(&e) {

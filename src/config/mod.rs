@@ -15,6 +15,7 @@
 
 use std::f64::consts::FRAC_PI_4;
 
+use crate::sim::conveyor::{MotionParams, DEFAULT_TRAVEL_M, MAX_SPEED_M_S, MAX_TRAVEL_M};
 use crate::sim::robot::JOINT_LIMITS;
 use crate::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
 use declare::{each, plus_minus, section, sections};
@@ -42,6 +43,7 @@ sections! {
         uar: UarConfig,
         pf: PfConfig,
         stream: StreamConfig,
+        motion: MotionConfig,
     }
 }
 
@@ -366,6 +368,33 @@ impl StreamConfig {
             drop_prob: self.drop_prob,
             hold_prob: self.hold_prob,
             updates: self.updates,
+        }
+    }
+}
+
+section! {
+    /// The conveyor: the cube slides over the table at `speed_m_s` along a direction drawn per
+    /// seed, from the episode's start, for at most `travel_m` or until the hand or a finger
+    /// pad first touches it (then the contact model alone moves it). The paper's shift still
+    /// teleports it at the trigger, and the belt goes on from there. A grid's `--speeds-cm-s`
+    /// overrides `speed_m_s`.
+    pub struct MotionConfig {
+        /// Belt speed v (m/s): 0 = a still cube (the paper's protocol).
+        speed_m_s: f64 = 0.0, [0.0 ..= MAX_SPEED_M_S] "m/s";
+        /// The most the belt carries the cube (m). With the speed, the initial square and no
+        /// shift it keeps the cube inside the reach disc: min(travel, v × episode.max_ticks × Δt)
+        /// + √2 × scene.init_half_size_m ≤ scene.reach_radius_m.
+        travel_m: f64 = DEFAULT_TRAVEL_M, [0.0 ..= MAX_TRAVEL_M] "metres",
+            rule validate::conveyor_within_reach;
+    }
+}
+
+impl MotionConfig {
+    /// The conveyor these keys describe.
+    pub fn params(&self) -> MotionParams {
+        MotionParams {
+            speed_m_s: self.speed_m_s,
+            travel_m: self.travel_m,
         }
     }
 }

@@ -696,6 +696,7 @@ pub(crate) mod tests {
             updates: Default::default(),
             drop_prob: 0.0,
             hold_prob: 0.0,
+            speed_cm_s: 0.0,
             seed,
             success: ok,
             outcome: if ok { Outcome::Success } else { Outcome::Miss },
@@ -725,6 +726,10 @@ pub(crate) mod tests {
             frame_latency_ms_max: None,
             frame_age_ms_mean: None,
             updates_applied: 0,
+            conveyor_dir_rad: None,
+            contact_dx_mm: None,
+            contact_dy_mm: None,
+            contact_offset_mm: None,
         }
     }
 

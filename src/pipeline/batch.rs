@@ -93,7 +93,8 @@ impl BatchState {
             ],
             cube: cubes
                 .into_iter()
-                .map(|pose| CubeState {
+                .zip(specs)
+                .map(|(pose, s)| CubeState {
                     pose,
                     held: false,
                     offset: [0.0; 3],
@@ -101,6 +102,8 @@ impl BatchState {
                     close_event: None,
                     blocked_ticks: 0,
                     push_v: [0.0; 2],
+                    conveyor: s.motion.is_moving().then(|| s.conveyor()),
+                    pad_contact_m: None,
                 })
                 .collect(),
             task: vec![TaskState::new(); n],
@@ -298,6 +301,7 @@ pub(crate) fn take_output(
         updates: spec.stream.updates,
         drop_prob: spec.stream.drop_prob,
         hold_prob: spec.stream.hold_prob,
+        speed_cm_s: spec.motion.speed_cm_s(),
         seed: spec.seed,
         success: outcome == Outcome::Success,
         outcome,
@@ -330,6 +334,13 @@ pub(crate) fn take_output(
         frame_latency_ms_max: stats.and_then(|s| s.latency_ms_max()),
         frame_age_ms_mean: stats.and_then(|s| s.age_ms_mean()),
         updates_applied: st.task[i].updates_applied,
+        conveyor_dir_rad: spec
+            .motion
+            .is_moving()
+            .then(|| spec.conveyor().direction_rad()),
+        contact_dx_mm: cube.pad_contact_m.map(|g| g[0] * 1000.0),
+        contact_dy_mm: cube.pad_contact_m.map(|g| g[1] * 1000.0),
+        contact_offset_mm: cube.pad_contact_m.map(|g| g[0].hypot(g[1]) * 1000.0),
     };
     st.stream[i] = None;
     EpisodeOutput {

@@ -1,4 +1,6 @@
-//! Stage 4, contact: landing, closing and pushes against the cube; a captured cube follows.
+//! Stage 4, contact: the conveyor carries a cube it still holds, then landing, closing and
+//! pushes against the cube; a captured cube follows. The first touch of the hand or a pad
+//! hands the cube over from the conveyor to the contact model for good.
 
 use nalgebra::{Vector2, Vector3};
 use rayon::prelude::*;
@@ -24,8 +26,16 @@ fn cube_contact(model: &Model, env: &mut EnvRow<'_>, tick: u32) -> bool {
         width: robot.width,
     };
     let mut push_v = Vector2::from(cube.push_v);
+    let before = cube.pose.center;
     let step = contact::step(cfg, &prev, &new, &mut cube.pose, &mut push_v);
     cube.push_v = push_v.into();
+    if step.pad_touch && cube.pad_contact_m.is_none() {
+        let g = model.ee_rot.transpose() * (before - new.ee);
+        cube.pad_contact_m = Some([g.x, g.y]);
+    }
+    if step.pad_touch || step.hand_touch {
+        cube.conveyor = None;
+    }
     let mut blocked = false;
     if let Some(floor) = step.ee_z_floor {
         blocked = true;
@@ -61,6 +71,18 @@ fn cube_contact(model: &Model, env: &mut EnvRow<'_>, tick: u32) -> bool {
     blocked
 }
 
+/// The conveyor's step over tick `tick`: a cube it still carries moves by the belt's
+/// displacement from t = tick × Δt to the tick's end (so that at the start of each tick it
+/// lies where [`EpisodeSpec::conveyed_center`] puts it).
+fn convey(model: &Model, cube: &mut CubeState, tick: u32) {
+    if let Some(belt) = cube.conveyor {
+        let dt = model.cfg.dt();
+        let d = belt.step(tick as f64 * dt, dt);
+        cube.pose.center.x += d.x;
+        cube.pose.center.y += d.y;
+    }
+}
+
 /// Stage 4 for one environment.
 fn step_contact(model: &Model, env: &mut EnvRow<'_>, tick: u32) {
     if env.task.done {
@@ -74,6 +96,7 @@ fn step_contact(model: &Model, env: &mut EnvRow<'_>, tick: u32) {
         *env.flag = ContactFlag::Held;
         return;
     }
+    convey(model, cube, tick);
     let table_floor = model.cfg.gripper.finger_tip_below_ee_m;
     let mut blocked = false;
     if !env.cube.ignore_until_open {

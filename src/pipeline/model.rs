@@ -10,6 +10,7 @@ use crate::retarget::{
     BatchRetargeter, Mode, Retargeter, Retargeters, Stateful, StatefulRetargeter,
 };
 use crate::sim::camera::Camera;
+use crate::sim::conveyor::{Conveyor, MotionParams};
 use crate::sim::raycast::CameraPod;
 use crate::sim::rng::{CounterRng, Stream};
 use crate::sim::robot::{self as kinematics, IkParams};
@@ -111,9 +112,42 @@ impl Model {
         s.reach_radius_m - s.init_half_size_m * std::f64::consts::SQRT_2
     }
 
+    /// The farthest the belt of `spec` can carry its cube in an episode (m):
+    /// [`MotionParams::reach_m`] over `episode.max_ticks` ticks.
+    pub fn conveyor_reach_m(&self, spec: &EpisodeSpec) -> f64 {
+        let duration_s = self.cfg.episode.max_ticks as f64 * self.cfg.dt();
+        spec.motion.reach_m(duration_s)
+    }
+
+    /// Refuse a belt that, with the shift of `spec`, could carry the cube out of the reachable
+    /// workspace for some direction (`max`: the largest shift the workspace allows): the belt's
+    /// reach and the shift together may not exceed `max`. The error names `motion.travel_m`.
+    fn check_conveyor_reach(&self, spec: &EpisodeSpec, max: f64) -> Result<()> {
+        let reach = self.conveyor_reach_m(spec);
+        if reach == 0.0 || reach + spec.shift_m <= max + 1e-12 {
+            return Ok(());
+        }
+        let m = &spec.motion;
+        Err(Error::range(
+            "motion.travel_m",
+            format!("{} m", m.travel_m),
+            format!(
+                "at most {:.2} cm with a belt of {} cm/s and a shift of {} cm: the belt (up to {:.2} cm in an episode of {} ticks) and the shift, in one direction, can carry the cube out of the reachable workspace (scene.reach_radius_m = {} m around the workspace centre, initial square ± {} m); lower the speed, motion.travel_m or the shift, or widen scene.reach_radius_m",
+                ((max - spec.shift_m).max(0.0)) * 100.0,
+                m.speed_cm_s(),
+                spec.shift_m * 100.0,
+                reach * 100.0,
+                self.cfg.episode.max_ticks,
+                self.cfg.scene.reach_radius_m,
+                self.cfg.scene.init_half_size_m
+            ),
+        ))
+    }
+
     /// Check an episode against this model: a mode it has a retargeter for, non-negative
-    /// finite shift and lag, a shift that keeps the cube in the reachable workspace, a lag
-    /// shorter than the episode.
+    /// finite shift and lag, a conveyor in range ([`MotionParams::check`]), a shift that,
+    /// with the conveyor's reach, keeps the cube in the reachable workspace, a lag shorter
+    /// than the episode.
     pub fn validate_spec(&self, spec: &EpisodeSpec) -> Result<()> {
         self.retargeter(&spec.mode)?;
         if !(spec.shift_m.is_finite() && spec.shift_m >= 0.0) {
@@ -123,7 +157,9 @@ impl Model {
                 "a non-negative shift in cm",
             ));
         }
+        spec.motion.check()?;
         let max = self.max_shift_m();
+        self.check_conveyor_reach(spec, max)?;
         if spec.shift_m > max + 1e-12 {
             return Err(Error::range(
                 "shift",
@@ -194,6 +230,8 @@ pub struct EpisodeSpec {
     pub direction_rad: Option<f64>,
     /// The camera: on demand (the paper's, [`StreamParams::default`]) or a stream.
     pub stream: StreamParams,
+    /// The conveyor: a still cube (the paper's, [`MotionParams::default`]) or a moving one.
+    pub motion: MotionParams,
 }
 
 impl EpisodeSpec {
@@ -208,7 +246,39 @@ impl EpisodeSpec {
             seed,
             direction_rad: None,
             stream: StreamParams::default(),
+            motion: MotionParams::default(),
         }
+    }
+
+    /// This episode with conveyor `motion`.
+    pub fn with_motion(mut self, motion: MotionParams) -> Self {
+        self.motion = motion;
+        self
+    }
+
+    /// This episode's belt: its motion and its direction, drawn from the seeds alone.
+    pub fn conveyor(&self) -> Conveyor {
+        Conveyor::new(self.motion, self.seed_base, self.seed)
+    }
+
+    /// The cube's centre (world, m) at the start of control tick `tick` while the belt carries
+    /// it, the trigger having fired in tick `trigger_tick` (if it did): the initial centre,
+    /// plus the belt's displacement at t = `tick` × Δt, plus the shift r along the shift
+    /// direction from the tick after the trigger's on. The pipeline's cube follows this path
+    /// until the hand or a pad first touches it.
+    pub fn conveyed_center(
+        &self,
+        cfg: &Config,
+        tick: u32,
+        trigger_tick: Option<u32>,
+    ) -> Vector3<f64> {
+        let (cube, dir) = self.draws(cfg);
+        let belt = self.conveyor().displacement(tick as f64 * cfg.dt());
+        let shift = match trigger_tick {
+            Some(t) if t < tick => self.shift_m,
+            _ => 0.0,
+        };
+        cube.center + Vector3::new(belt.x + shift * dir.cos(), belt.y + shift * dir.sin(), 0.0)
     }
 
     /// This episode with camera `stream`.

@@ -157,6 +157,9 @@ episode_record! {
         /// Probability that a frame keeps the previous frame's latency.
         #[serde(default)]
         pub hold_prob: f64,
+        /// The conveyor's speed v (cm/s; 0 = a still cube, the paper's protocol).
+        #[serde(default)]
+        pub speed_cm_s: f64,
         pub seed: u32,
         pub success: bool,
         pub outcome: Outcome,
@@ -212,6 +215,19 @@ episode_record! {
         /// Updates the guard accepted and the goals took.
         #[serde(default)]
         pub updates_applied: u32,
+        /// The conveyor's direction (rad, world frame, from +x towards +y; empty for a still
+        /// cube).
+        #[serde(default)]
+        pub conveyor_dir_rad: Option<f64>,
+        /// The cube's centre in the grasp frame when a finger pad first touched it (mm): along
+        /// the pads' width (the EE's x, world x top-down), along the closing (the EE's y,
+        /// world −y top-down) and their norm; empty where no pad touched the cube.
+        #[serde(default)]
+        pub contact_dx_mm: Option<f64>,
+        #[serde(default)]
+        pub contact_dy_mm: Option<f64>,
+        #[serde(default)]
+        pub contact_offset_mm: Option<f64>,
     }
 }
 

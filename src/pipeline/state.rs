@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use crate::perception::proxy::Proxy;
 use crate::retarget::Observation;
+use crate::sim::conveyor::Conveyor;
 use crate::sim::robot::JointVec;
 use crate::sim::scene::CubePose;
 
@@ -42,6 +43,12 @@ pub struct CubeState {
     /// The cube's velocity from a push in the last tick (world xy, m/s): it coasts on once
     /// the hand lets go ([`crate::sim::contact::step`]).
     pub push_v: [f64; 2],
+    /// The belt carrying the cube: `None` for a still cube, and from the tick the hand or a
+    /// pad first touches it on (the contact model alone moves it then).
+    pub conveyor: Option<Conveyor>,
+    /// The cube's centre in the grasp frame (the EE's: x along the pads' width, y along the
+    /// closing; m) when a finger pad first touched it, `None` before.
+    pub pad_contact_m: Option<[f64; 2]>,
 }
 
 /// Why a capture is taken.

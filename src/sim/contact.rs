@@ -62,6 +62,11 @@ pub struct ContactStep {
     pub grasp: Option<GraspEvent>,
     /// The pads pushed the cube towards the centre while closing (m).
     pub centering_m: f64,
+    /// A finger pad touched the cube this tick: it landed on its top or slid off its edge,
+    /// closed on it, centred it or pushed it.
+    pub pad_touch: bool,
+    /// The hand (the box on the finger tops) pushed the cube this tick.
+    pub hand_touch: bool,
 }
 
 /// An axis-aligned rectangle in the table plane: centre and half extents (world xy, m).
@@ -242,6 +247,7 @@ fn close_on(
     // The outline's reach below (l) and above (u) the cube centre along y.
     let (l, u) = (cube.center.y - sq.y.0, sq.y.1 - cube.center.y);
     if l + u >= new.width {
+        out.pad_touch = true;
         out.grasp = Some(if z_ov < k.capture_min_overlap_z_m {
             GraspEvent::UnderReach
         } else if sq.patch.0 >= k.capture_min_patch_m && sq.patch.1 >= k.capture_min_patch_m {
@@ -258,6 +264,7 @@ fn close_on(
         let w2 = new.width / 2.0;
         let ny = dy.clamp(l - w2, w2 - u);
         out.centering_m = (ny - dy).abs();
+        out.pad_touch |= out.centering_m > 0.0;
         cube.center.y = new.ee.y + ny;
     }
     Some(())
@@ -265,13 +272,15 @@ fn close_on(
 
 /// Step 3: lateral pushes by the pads and the hand (two passes settle chained contacts); a
 /// pad in `sliding` that pushes also kicks the cube `contact.slide_kick_m` further along its
-/// push. Returns the cube's total displacement (world xy, m) and its path length (m).
+/// push. Returns the cube's total displacement (world xy, m) and its path length (m), and marks
+/// in `out` whether a pad or the hand touched it.
 fn push_aside(
     cfg: &Config,
     new: &HandState,
     cube: &mut CubePose,
     fz: (f64, f64),
     sliding: [bool; 2],
+    out: &mut ContactStep,
 ) -> (Vector2<f64>, f64) {
     let half = cfg.scene.cube_edge_m / 2.0;
     let cube_z = (cube.center.z - half, cube.center.z + half);
@@ -290,6 +299,7 @@ fn push_aside(
                 if let Some(d) = push_off_rect(cube, half, pad) {
                     kick[i] += d;
                     apply(cube, d);
+                    out.pad_touch = true;
                 }
             }
         }
@@ -307,6 +317,7 @@ fn push_aside(
         };
         if let Some(d) = push_off_rect(cube, half, &hand) {
             apply(cube, d);
+            out.hand_touch = true;
         }
     }
     (total, path)
@@ -353,6 +364,7 @@ pub fn step(
     if tip_prev >= top - 1e-9 && fz.0 < top {
         for (i, pad) in finger_pads(cfg, &new.ee, new.width).iter().enumerate() {
             if let Some(push) = push_off_rect(cube, half, pad) {
+                out.pad_touch = true;
                 if push.norm() > cfg.contact.edge_slip_m {
                     out.ee_z_floor = Some(top + cfg.gripper.finger_tip_below_ee_m);
                 } else {
@@ -372,7 +384,7 @@ pub fn step(
     }
 
     // 3. Pushes, or the coast after the last one.
-    let (moved, path) = push_aside(cfg, new, cube, fz, sliding);
+    let (moved, path) = push_aside(cfg, new, cube, fz, sliding, &mut out);
     if path > 0.0 {
         out.push_m = path;
         let dir = moved.try_normalize(1e-12).unwrap_or_else(Vector2::zeros);

@@ -39,6 +39,8 @@ pub enum Stream {
     FrameHold = 13,
     /// Whether a stream frame never arrives.
     FrameDrop = 14,
+    /// The conveyor's direction (keyed by the seeds alone, tick 0).
+    ConveyorDirection = 15,
 }
 
 /// One step of the pcg4d hash: four 32-bit lanes in, four out.

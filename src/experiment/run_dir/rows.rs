@@ -269,7 +269,7 @@ mod tests {
         assert_eq!(lines.next().unwrap(), EpisodeRecord::COLUMNS.join(","));
         assert_eq!(
             lines.next().unwrap(),
-            "uar-pf,2.0,100.0,,0.0,once,0.0,0.0,3,false,edge_pinch,,0.5,0.3,0.1,true,false,,,,40.0,false,10,100,false,true,false,0.0,0.01,-0.02,1.0,,,,,,0"
+            "uar-pf,2.0,100.0,,0.0,once,0.0,0.0,0.0,3,false,edge_pinch,,0.5,0.3,0.1,true,false,,,,40.0,false,10,100,false,true,false,0.0,0.01,-0.02,1.0,,,,,,0,,,,"
         );
     }
 
