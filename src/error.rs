@@ -122,7 +122,7 @@ pub enum Error {
     /// The grid ([`crate::experiment::grid::GridSpec`]) lacks a mode, a shift, a lag, a
     /// value of a camera axis or a seed.
     #[error(
-        "the grid is empty: give at least one of modes, shifts_cm, lags_ms, period_ms, latencies, updates, drop_prob and hold_prob each, and seeds ≥ 1"
+        "the grid is empty: give at least one of modes, shifts_cm, lags_ms, period_ms, latencies, updates, drop_prob, hold_prob and speeds_cm_s each, and seeds ≥ 1"
     )]
     EmptyGrid,
 
@@ -479,11 +479,13 @@ pub enum GridField {
     DropProb,
     /// Latency hold probabilities.
     HoldProb,
+    /// Conveyor speeds (cm/s).
+    SpeedsCmS,
 }
 
 impl GridField {
     /// The field's name: `modes`, `shifts_cm`, `lags_ms`, `period_ms`, `latencies`,
-    /// `updates`, `drop_prob`, `hold_prob`.
+    /// `updates`, `drop_prob`, `hold_prob`, `speeds_cm_s`.
     pub fn name(self) -> &'static str {
         match self {
             GridField::Modes => "modes",
@@ -494,6 +496,7 @@ impl GridField {
             GridField::Updates => "updates",
             GridField::DropProb => "drop_prob",
             GridField::HoldProb => "hold_prob",
+            GridField::SpeedsCmS => "speeds_cm_s",
         }
     }
 
@@ -508,14 +511,17 @@ impl GridField {
             GridField::Updates => "update policy",
             GridField::DropProb => "drop probability",
             GridField::HoldProb => "hold probability",
+            GridField::SpeedsCmS => "speed",
         }
     }
 
     /// The unit the list's values are whole numbers of: micrometres of shift, microseconds
-    /// of lag and of period (the other lists have none: the empty string).
+    /// of lag and of period, micrometres per second of speed (the other lists have none: the
+    /// empty string).
     pub fn unit(self) -> &'static str {
         match self {
             GridField::ShiftsCm => "micrometres",
+            GridField::SpeedsCmS => "micrometres per second",
             GridField::LagsMs | GridField::PeriodMs => "microseconds",
             _ => "",
         }
@@ -525,6 +531,7 @@ impl GridField {
     pub fn whole_rule(self) -> &'static str {
         match self {
             GridField::PeriodMs => "whole µs of frame period",
+            GridField::SpeedsCmS => "whole µm/s of conveyor speed",
             _ => "whole µm of shift and µs of lag",
         }
     }
@@ -542,6 +549,7 @@ pub struct GridSize {
     pub updates: usize,
     pub drops: usize,
     pub holds: usize,
+    pub speeds: usize,
     pub seeds: u32,
 }
 
@@ -557,6 +565,7 @@ impl GridSize {
             self.updates,
             self.drops,
             self.holds,
+            self.speeds,
         ]
         .into_iter()
         .map(|n| n as u64)
@@ -579,6 +588,7 @@ impl std::fmt::Display for GridSize {
             (self.updates, "update policies"),
             (self.drops, "drop probabilities"),
             (self.holds, "hold probabilities"),
+            (self.speeds, "speeds"),
         ];
         for (n, what) in camera.into_iter().filter(|(n, _)| *n != 1) {
             write!(f, " × {n} {what}")?;

@@ -207,7 +207,7 @@ fn a_belt_that_could_leave_the_reach_is_refused_naming_the_key() {
         .unwrap_err()
         .to_string();
     assert!(e.starts_with("`motion.travel_m` = 0.07 m"), "{e}");
-    assert!(e.contains("at most 6.34 cm"), "{e}");
+    assert!(e.contains("at most 0.0634 m with a belt of 5 cm/s"), "{e}");
     // A slow belt that cannot cover its travel in an episode (15 s) is held to what it covers.
     m.validate_spec(&moving(Mode::Nearest, 4.0, 0.4, 0.3, 0))
         .unwrap();

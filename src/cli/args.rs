@@ -205,8 +205,9 @@ impl CameraArgs {
     }
 }
 
-/// The grid of `preset` (else the paper's cells with the config's camera, `cfg.stream`),
-/// then `camera`'s axes; with `lags_given` false and a camera that asks for a stream, lag 0
+/// The grid of `preset` (else the paper's cells with the config's camera, `cfg.stream`, and
+/// conveyor speed, `cfg.motion`; the conveyor's travel always the config's), then `camera`'s
+/// axes; with `lags_given` false and a camera that asks for a stream, lag 0
 /// alone (a lag is the paper's hold on an on-demand camera).
 pub fn camera_grid(
     cfg: &Config,
@@ -216,9 +217,12 @@ pub fn camera_grid(
 ) -> GridSpec {
     let base = match preset {
         Some(p) => p.spec(),
-        None => GridSpec::paper().with_camera(&cfg.stream.params()),
+        None => GridSpec::paper()
+            .with_camera(&cfg.stream.params())
+            .with_motion(&cfg.motion.params()),
     };
     let mut spec = camera.apply(base);
+    spec.travel_m = cfg.motion.travel_m;
     if !lags_given && spec.asks_for_stream() {
         spec.lags_ms = vec![0.0];
     }

@@ -45,6 +45,7 @@ fn flag(field: GridField) -> &'static str {
         GridField::Updates => "--updates",
         GridField::DropProb => "--drop-prob",
         GridField::HoldProb => "--hold-prob",
+        GridField::SpeedsCmS => "--speeds-cm-s",
     }
 }
 
@@ -52,6 +53,7 @@ fn flag(field: GridField) -> &'static str {
 fn whole_hint(field: GridField) -> &'static str {
     match field {
         GridField::PeriodMs => "give periods to at most 3 decimals of a ms (33.3, not 33.33333)",
+        GridField::SpeedsCmS => "give speeds to at most 4 decimals of a cm/s (2.5, not 2.500001)",
         _ => "give shifts to at most 4 decimals of a cm and lags to at most 3 decimals of a ms",
     }
 }

@@ -39,6 +39,12 @@ pub struct GridArgs {
     lags_ms: Option<Vec<f64>>,
     #[command(flatten)]
     camera: CameraArgs,
+    /// Conveyor speeds in cm/s, comma-separated, each in 0 ..= 50: 0 = a still cube (the
+    /// paper's), else the cube slides on the table at that speed along a direction drawn per
+    /// seed, from the episode's start, for at most motion.travel_m or until the hand or a pad
+    /// first touches it. Default: the config's motion.speed_m_s (0).
+    #[arg(long, value_name = "CM_S", value_delimiter = ',', allow_negative_numbers = true, value_parser = list_number::<f64>)]
+    speeds_cm_s: Option<Vec<f64>>,
     /// A preset grid, whose values the flags beside it override (e.g. --preset stream
     /// --seeds 5 --modes nearest).
     #[arg(long, value_enum)]
@@ -99,6 +105,7 @@ impl GridArgs {
             || self.shifts_cm.is_some()
             || self.lags_ms.is_some()
             || self.camera.given()
+            || self.speeds_cm_s.is_some()
             || self.preset.is_some()
             || self.seeds.is_some()
             || self.seed_base.is_some()
@@ -121,6 +128,9 @@ impl GridArgs {
         }
         if let Some(v) = &self.lags_ms {
             spec.lags_ms = v.clone();
+        }
+        if let Some(v) = &self.speeds_cm_s {
+            spec.speeds_cm_s = v.clone();
         }
         if let Some(v) = self.seeds {
             spec.seeds = v;

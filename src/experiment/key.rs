@@ -1,6 +1,7 @@
 //! The identity of an episode within a run: its mode, its shift and lag as whole numbers of
 //! micrometres and microseconds, its camera (frame period in whole microseconds, latency
-//! spec, update policy, drop and hold probabilities) and its seed. Planned episodes and the rows read back from
+//! spec, update policy, drop and hold probabilities), its conveyor speed in whole µm/s and its
+//! seed. Planned episodes and the rows read back from
 //! `episodes.csv` are matched by it (resume, merge, report, compare).
 
 use crate::pipeline::output::shift_cm_of;
@@ -12,6 +13,8 @@ use crate::sim::stream::{StreamParams, UpdatePolicy};
 const UM_PER_CM: f64 = 1e4;
 /// Microseconds per millisecond: lags are keyed in µs.
 const US_PER_MS: f64 = 1e3;
+/// Micrometres per second per cm/s: speeds are keyed in µm/s.
+const UM_S_PER_CM_S: f64 = 1e4;
 /// The largest count of units an `f64` holds exactly (2^53).
 const MAX_EXACT: f64 = 9_007_199_254_740_992.0;
 
@@ -25,6 +28,8 @@ pub struct EpisodeKey {
     pub lag_us: i64,
     /// The camera's axes.
     pub camera: CameraKey,
+    /// Conveyor speed v (µm/s; 0 = a still cube).
+    pub speed_um_s: i64,
     /// Seed index k.
     pub seed: u32,
 }
@@ -106,8 +111,8 @@ impl CameraKey {
 
 /// The columns of `episodes.csv` that hold an episode's key, in the order
 /// [`EpisodeKey::of_cells`] reads them; a run without the camera columns (written before
-/// them) is on demand.
-pub const KEY_COLUMNS: [&str; 9] = [
+/// them) is on demand, one without `speed_cm_s` (written before the conveyor) still.
+pub const KEY_COLUMNS: [&str; 10] = [
     "mode",
     "shift_cm",
     "lag_ms",
@@ -117,9 +122,11 @@ pub const KEY_COLUMNS: [&str; 9] = [
     "updates",
     "drop_prob",
     "hold_prob",
+    "speed_cm_s",
 ];
 
-/// How many of [`KEY_COLUMNS`] every run has (the others came with the camera axes).
+/// How many of [`KEY_COLUMNS`] every run has (the others came with the camera axes and the
+/// conveyor).
 pub const REQUIRED_KEY_COLUMNS: usize = 4;
 
 impl EpisodeKey {
@@ -133,22 +140,27 @@ impl EpisodeKey {
             shift_um: shift_um(r.shift_cm)?,
             lag_us: lag_us(r.lag_ms)?,
             camera: CameraKey::of_row(r)?,
+            speed_um_s: speed_um_s(r.speed_cm_s)?,
             seed: r.seed,
         })
     }
 
     /// The key of a row given as text cells (a run of any ulag version), in the order of
     /// [`KEY_COLUMNS`]: its mode (a built-in name or a custom one), shift (cm), lag (ms) and
-    /// seed as written, then its camera cells (`None` where the run has no such column: on
-    /// demand); `None` if one of them is not that.
-    pub fn of_cells(cells: &[Option<&str>; 9]) -> Option<Self> {
-        let [mode, shift_cm, lag_ms, seed, period, latency, updates, drop, hold] = *cells;
+    /// seed as written, then its camera cells and its speed (`None` where the run has no such
+    /// column: on demand, still); `None` if one of them is not that.
+    pub fn of_cells(cells: &[Option<&str>; 10]) -> Option<Self> {
+        let [mode, shift_cm, lag_ms, seed, period, latency, updates, drop, hold, speed] = *cells;
         let (mode, shift_cm, lag_ms, seed) = (mode?, shift_cm?, lag_ms?, seed?);
         Some(Self {
             mode: mode.parse().ok().or_else(|| Mode::custom(mode).ok())?,
             shift_um: shift_um(shift_cm.parse().ok()?)?,
             lag_us: lag_us(lag_ms.parse().ok()?)?,
             camera: CameraKey::of_cells([period, latency, updates, drop, hold])?,
+            speed_um_s: match speed.map(str::trim) {
+                None | Some("") => 0,
+                Some(t) => speed_um_s(t.parse().ok()?)?,
+            },
             seed: seed.parse().ok()?,
         })
     }
@@ -160,6 +172,7 @@ impl EpisodeKey {
             shift_um: planned_shift_um(s)?,
             lag_us: lag_us(s.lag_ms)?,
             camera: CameraKey::of_spec(&s.stream)?,
+            speed_um_s: speed_um_s(s.motion.speed_cm_s())?,
             seed: s.seed,
         })
     }
@@ -171,7 +184,8 @@ impl std::fmt::Display for EpisodeKey {
         let shift_cm = self.shift_um as f64 / UM_PER_CM;
         let lag_ms = self.lag_us as f64 / US_PER_MS;
         let id = identity(&self.mode, shift_cm, lag_ms, self.seed);
-        write!(f, "{id}{}", self.camera.suffix())
+        let speed = speed_suffix(self.speed_um_s as f64 / UM_S_PER_CM_S);
+        write!(f, "{id}{}{speed}", self.camera.suffix())
     }
 }
 
@@ -179,18 +193,20 @@ impl std::fmt::Display for EpisodeKey {
 /// `mode=icp shift_cm=2 lag_ms=100 seed=3`, and the camera axes of a stream.
 pub fn describe(r: &EpisodeRecord) -> String {
     let id = identity(&r.mode, r.shift_cm, r.lag_ms, r.seed);
+    let speed = speed_suffix(r.speed_cm_s);
     match CameraKey::of_row(r) {
-        Some(c) => format!("{id}{}", c.suffix()),
-        None => format!("{id} period_ms={}", r.period_ms),
+        Some(c) => format!("{id}{}{speed}", c.suffix()),
+        None => format!("{id} period_ms={}{speed}", r.period_ms),
     }
 }
 
 /// A planned episode as text, as its key prints it: [`describe`] of the row it writes.
 pub fn describe_spec(s: &EpisodeSpec) -> String {
     let id = identity(&s.mode, shift_cm_of(s.shift_m), s.lag_ms, s.seed);
+    let speed = speed_suffix(s.motion.speed_cm_s());
     match CameraKey::of_spec(&s.stream) {
-        Some(c) => format!("{id}{}", c.suffix()),
-        None => format!("{id} period_ms={}", s.stream.period_ms),
+        Some(c) => format!("{id}{}{speed}", c.suffix()),
+        None => format!("{id} period_ms={}{speed}", s.stream.period_ms),
     }
 }
 
@@ -201,6 +217,20 @@ fn identity(
     seed: u32,
 ) -> String {
     format!("mode={mode} shift_cm={shift_cm} lag_ms={lag_ms} seed={seed}")
+}
+
+/// ` speed_cm_s=5` for a moving cube, nothing for a still one.
+fn speed_suffix(speed_cm_s: f64) -> String {
+    if speed_cm_s == 0.0 {
+        String::new()
+    } else {
+        format!(" speed_cm_s={speed_cm_s}")
+    }
+}
+
+/// A conveyor speed as written in a row (cm/s) in whole micrometres per second.
+pub fn speed_um_s(speed_cm_s: f64) -> Option<i64> {
+    whole(speed_cm_s, UM_S_PER_CM_S)
 }
 
 /// A shift as written in a row (cm) in whole micrometres.

@@ -88,8 +88,12 @@ pub fn check_outputs_are_ulags(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Whether a run has a stream row and whether a cube moves in it: the four headers a summary
+/// may have.
+const AXES_PRESENT: [(bool, bool); 4] = [(false, false), (true, false), (false, true), (true, true)];
+
 /// Whether `bytes` are what a report writes at `path`: a summary's first line, of a run on
-/// demand or with a stream (or an empty `paired.csv`, or one without `p_holm`, as earlier
+/// demand or with a stream, still or moving (or an empty `paired.csv`, or one without `p_holm`, as earlier
 /// versions wrote), or a figure as plotters draws it (an SVG of its header, a PNG of 8-bit
 /// RGB with no chunk but image data).
 fn written_by_ulag(path: &Path, bytes: &[u8]) -> bool {
@@ -100,15 +104,15 @@ fn written_by_ulag(path: &Path, bytes: &[u8]) -> bool {
         .and_then(|n| n.to_str())
         .unwrap_or_default()
     {
-        "summary.csv" => [false, true]
+        "summary.csv" => AXES_PRESENT
             .iter()
-            .any(|&stream| starts(&report::summary_columns(stream).join(","))),
+            .any(|&(stream, moving)| starts(&report::summary_columns(stream, moving).join(","))),
         "paired.csv" => {
             bytes.is_empty()
                 || starts(&report::PAIRED_COLUMNS_BEFORE_HOLM.join(","))
-                || [false, true]
-                    .iter()
-                    .any(|&stream| starts(&report::paired_columns(stream).join(",")))
+                || AXES_PRESENT.iter().any(|&(stream, moving)| {
+                    starts(&report::paired_columns(stream, moving).join(","))
+                })
         }
         "summary.md" => starts(report::SUMMARY_MD_TITLE),
         n if n.ends_with(".svg") => bytes.starts_with(b"<svg width=\""),

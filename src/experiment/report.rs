@@ -398,19 +398,20 @@ fn mode_summaries(rows: &[EpisodeRecord], s: &Summary) -> (Vec<SummaryRow>, Vec<
 }
 
 /// The episodes' key on which `uar-pf` and another mode are paired: every axis but the
-/// mode (shift, lag, latency and camera, as text), and the seed.
+/// mode (shift, lag, latency, camera and speed, as text), and the seed.
 type PairKey = (String, u32);
 
 fn pair_key(r: &EpisodeRecord) -> PairKey {
     let axes = format!(
-        "{} {} {} {} {} {} {}",
+        "{} {} {} {} {} {} {} {}",
         r.shift_cm,
         r.lag_ms,
         r.latency.as_deref().unwrap_or(""),
         r.period_ms,
         r.updates,
         r.drop_prob,
-        r.hold_prob
+        r.hold_prob,
+        r.speed_cm_s
     );
     (axes, r.seed)
 }
@@ -513,13 +514,21 @@ fn camera_cells(latency: &Option<String>, c: &Camera) -> [String; 5] {
     ]
 }
 
+/// The column of `summary.csv` and `paired.csv` that holds the conveyor's speed (a run with
+/// a moving cube), after the camera columns.
+pub const SPEED_COLUMN: &str = "speed_cm_s";
+
 /// The columns of `summary.csv`: what a row covers (with the [`CAMERA_COLUMNS`] where the
-/// run has a stream row, `stream`), its counts and statistics (with the stream's frame age
-/// and updates applied), then one `n_<outcome>` count per outcome.
-pub fn summary_columns(stream: bool) -> Vec<String> {
+/// run has a stream row, `stream`, and the [`SPEED_COLUMN`] where a row's cube moves,
+/// `moving`), its counts and statistics (with the stream's frame age and updates applied),
+/// then one `n_<outcome>` count per outcome.
+pub fn summary_columns(stream: bool, moving: bool) -> Vec<String> {
     let mut header: Vec<&str> = vec!["scope", "mode", "shift_cm", "lag_ms"];
     if stream {
         header.extend(CAMERA_COLUMNS);
+    }
+    if moving {
+        header.push(SPEED_COLUMN);
     }
     header.extend([
         "n",
@@ -550,8 +559,9 @@ fn csv_cell(x: f64) -> String {
     }
 }
 
-/// One row of `summary.csv` (with its camera and stream cells where `stream`).
-fn summary_record(r: &SummaryRow, stream: bool) -> Vec<String> {
+/// One row of `summary.csv` (with its camera and stream cells where `stream`, its speed where
+/// `moving`).
+fn summary_record(r: &SummaryRow, stream: bool, moving: bool) -> Vec<String> {
     let mut rec = vec![
         r.scope.to_string(),
         r.mode.name().to_string(),
@@ -560,6 +570,9 @@ fn summary_record(r: &SummaryRow, stream: bool) -> Vec<String> {
     ];
     if stream {
         rec.extend(camera_cells(&r.latency, &r.camera));
+    }
+    if moving {
+        rec.push(r.camera.speed_cm_s.to_string());
     }
     rec.extend([
         r.n.to_string(),
@@ -586,11 +599,11 @@ fn summary_record(r: &SummaryRow, stream: bool) -> Vec<String> {
 /// latency of a cell whose episodes all ended before the retarget) is an empty cell.
 pub fn write_summary_csv(path: &Path, s: &Summary) -> Result<()> {
     let mut w = csv::Writer::from_writer(AtomicFile::create(path)?);
-    let stream = s.axes.stream;
-    w.write_record(summary_columns(stream))
+    let (stream, moving) = (s.axes.stream, s.axes.moving);
+    w.write_record(summary_columns(stream, moving))
         .map_err(|e| csv_error(path, e))?;
     for r in s.cells.iter().chain(&s.overall) {
-        w.write_record(summary_record(r, stream))
+        w.write_record(summary_record(r, stream, moving))
             .map_err(|e| csv_error(path, e))?;
     }
     commit_csv(path, w)
@@ -612,12 +625,15 @@ pub const PAIRED_COLUMNS_BEFORE_HOLM: [&str; 10] = [
 ];
 
 /// The columns of `paired.csv`: those of [`PAIRED_COLUMNS_BEFORE_HOLM`] with the
-/// [`CAMERA_COLUMNS`] after `lag_ms` where the run has a stream row (`stream`), and
-/// `p_holm` last.
-pub fn paired_columns(stream: bool) -> Vec<&'static str> {
+/// [`CAMERA_COLUMNS`] after `lag_ms` where the run has a stream row (`stream`), then the
+/// [`SPEED_COLUMN`] where a row's cube moves (`moving`), and `p_holm` last.
+pub fn paired_columns(stream: bool, moving: bool) -> Vec<&'static str> {
     let mut header = PAIRED_COLUMNS_BEFORE_HOLM[..4].to_vec();
     if stream {
         header.extend(CAMERA_COLUMNS);
+    }
+    if moving {
+        header.push(SPEED_COLUMN);
     }
     header.extend(&PAIRED_COLUMNS_BEFORE_HOLM[4..]);
     header.push("p_holm");
@@ -635,8 +651,8 @@ enum Field {
     Count(u64),
 }
 
-/// One row of `paired.csv` (with its camera cells where `stream`).
-fn paired_record(p: &PairedRow, stream: bool) -> Vec<Field> {
+/// One row of `paired.csv` (with its camera cells where `stream`, its speed where `moving`).
+fn paired_record(p: &PairedRow, stream: bool, moving: bool) -> Vec<Field> {
     let mut rec = vec![
         Field::Text(p.scope.to_string()),
         Field::Text(p.other.name().to_string()),
@@ -653,6 +669,9 @@ fn paired_record(p: &PairedRow, stream: bool) -> Vec<Field> {
             Field::Float(Some(c.hold_prob)),
         ]);
     }
+    if moving {
+        rec.push(Field::Float(Some(p.camera.speed_cm_s)));
+    }
     rec.extend([p.pairs, p.pf_only, p.other_only, p.both, p.neither].map(Field::Count));
     rec.extend([Field::Float(Some(p.p_value)), Field::Float(Some(p.p_holm))]);
     rec
@@ -664,11 +683,11 @@ pub fn write_paired_csv(path: &Path, s: &Summary) -> Result<()> {
     let mut w = csv::WriterBuilder::new()
         .has_headers(false)
         .from_writer(AtomicFile::create(path)?);
-    let stream = s.axes.stream;
-    w.write_record(paired_columns(stream))
+    let (stream, moving) = (s.axes.stream, s.axes.moving);
+    w.write_record(paired_columns(stream, moving))
         .map_err(|e| csv_error(path, e))?;
     for r in &s.paired {
-        w.serialize(paired_record(r, stream))
+        w.serialize(paired_record(r, stream, moving))
             .map_err(|e| csv_error(path, e))?;
     }
     commit_csv(path, w)
@@ -863,7 +882,9 @@ pub(crate) mod tests {
     #[test]
     fn stream_csvs_gain_the_camera_columns_and_on_demand_ones_do_not() {
         let on_demand = "scope,mode,shift_cm,lag_ms,n,successes,success_rate,ci_low,ci_high,latency_mean_ms,latency_std_ms,compute_mean_ms,ee_travel_mean_m,n_success";
-        assert!(summary_columns(false).join(",").starts_with(on_demand));
+        assert!(summary_columns(false, false)
+            .join(",")
+            .starts_with(on_demand));
         let t = tempfile::tempdir().unwrap();
         let (sp, pp) = (t.path().join("summary.csv"), t.path().join("paired.csv"));
         let s = summarize(&stream_rows());

@@ -9,6 +9,7 @@ use crate::perception::pf::PfParams;
 use crate::retarget::{
     BatchRetargeter, Mode, Retargeter, Retargeters, Stateful, StatefulRetargeter,
 };
+use crate::pipeline::output::shift_cm_of;
 use crate::sim::camera::Camera;
 use crate::sim::conveyor::{Conveyor, MotionParams};
 use crate::sim::raycast::CameraPod;
@@ -132,11 +133,11 @@ impl Model {
             "motion.travel_m",
             format!("{} m", m.travel_m),
             format!(
-                "at most {:.2} cm with a belt of {} cm/s and a shift of {} cm: the belt (up to {:.2} cm in an episode of {} ticks) and the shift, in one direction, can carry the cube out of the reachable workspace (scene.reach_radius_m = {} m around the workspace centre, initial square ± {} m); lower the speed, motion.travel_m or the shift, or widen scene.reach_radius_m",
-                ((max - spec.shift_m).max(0.0)) * 100.0,
+                "at most {} m with a belt of {} cm/s and a shift of {} cm: the belt (up to {} m in an episode of {} ticks) and the shift, in one direction, can carry the cube out of the reachable workspace (scene.reach_radius_m = {} m around the workspace centre, initial square ± {} m); lower the speed, motion.travel_m or the shift, or widen scene.reach_radius_m",
+                ((max - spec.shift_m).max(0.0) * 1e4).floor() / 1e4,
                 m.speed_cm_s(),
-                spec.shift_m * 100.0,
-                reach * 100.0,
+                shift_cm_of(spec.shift_m),
+                (reach * 1e4).round() / 1e4,
                 self.cfg.episode.max_ticks,
                 self.cfg.scene.reach_radius_m,
                 self.cfg.scene.init_half_size_m

@@ -1,12 +1,14 @@
-//! The grid's definition: its modes, shifts, lags, camera axes and seeds ([`GridSpec`]), its
+//! The grid's definition: its modes, shifts, lags, camera axes, conveyor speeds and seeds
+//! ([`GridSpec`]), its
 //! shards, the checks of its values, and its plan (every episode in canonical order).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{number, Error, GridField, GridSize, Result};
-use crate::experiment::key::{lag_us, planned_shift_um};
+use crate::experiment::key::{lag_us, planned_shift_um, speed_um_s};
 use crate::pipeline::{EpisodeSpec, Model};
 use crate::retarget::Mode;
+use crate::sim::conveyor::{MotionParams, DEFAULT_TRAVEL_M, MAX_SPEED_M_S};
 use crate::sim::stream::{
     LatencySpec, StreamParams, UpdatePolicy, MAX_PERIOD_MS, PROBABILITIES, PROBABILITY_EXPECTED,
 };
@@ -47,6 +49,13 @@ pub struct GridSpec {
     /// demand only 0.
     #[serde(default = "no_probability")]
     pub hold_prob: Vec<f64>,
+    /// Conveyor speeds v (cm/s), each in 0 ..= 50 and a whole number of µm/s: 0 = a still
+    /// cube (the paper's; a run.json written before the conveyor reads so).
+    #[serde(default = "still")]
+    pub speeds_cm_s: Vec<f64>,
+    /// The conveyor's travel (m) at every speed above 0 (`motion.travel_m`).
+    #[serde(default = "default_travel")]
+    pub travel_m: f64,
     /// Seeds per cell: k = 0 .. seeds.
     pub seeds: u32,
     pub seed_base: u32,
@@ -66,6 +75,14 @@ fn on_demand_updates() -> Vec<UpdatePolicy> {
 
 fn no_probability() -> Vec<f64> {
     vec![0.0]
+}
+
+fn still() -> Vec<f64> {
+    vec![MotionParams::default().speed_cm_s()]
+}
+
+fn default_travel() -> f64 {
+    DEFAULT_TRAVEL_M
 }
 
 /// A grid's shift (cm) in whole micrometres: that of the rows its episodes write.
@@ -155,6 +172,8 @@ impl GridSpec {
             updates: on_demand_updates(),
             drop_prob: no_probability(),
             hold_prob: no_probability(),
+            speeds_cm_s: still(),
+            travel_m: default_travel(),
             seeds: 50,
             seed_base: 0,
         }
@@ -199,6 +218,22 @@ impl GridSpec {
         }
     }
 
+    /// This grid with conveyor `m` (e.g. a config's `[motion]` keys,
+    /// [`crate::config::MotionConfig::params`]): its speed the one value of `speeds_cm_s`, its
+    /// travel the grid's.
+    pub fn with_motion(self, m: &MotionParams) -> Self {
+        Self {
+            speeds_cm_s: vec![m.speed_cm_s()],
+            travel_m: m.travel_m,
+            ..self
+        }
+    }
+
+    /// The conveyor of speed `speed_cm_s` (cm/s) and this grid's travel.
+    pub fn motion(&self, speed_cm_s: f64) -> MotionParams {
+        MotionParams::new(speed_cm_s, self.travel_m)
+    }
+
     /// Whether a camera axis asks for a stream: a period above 0 or a latency other than
     /// the default (which a stream alone has).
     pub fn asks_for_stream(&self) -> bool {
@@ -218,6 +253,7 @@ impl GridSpec {
             updates: self.updates.len(),
             drops: self.drop_prob.len(),
             holds: self.hold_prob.len(),
+            speeds: self.speeds_cm_s.len(),
             seeds: self.seeds,
         }
     }
@@ -281,10 +317,11 @@ impl GridSpec {
             return Err(Error::EmptyGrid);
         }
         self.check_ranges()?;
-        let lists: [(GridField, &[f64], WholeKey); 3] = [
+        let lists: [(GridField, &[f64], WholeKey); 4] = [
             (GridField::ShiftsCm, &self.shifts_cm, shift_key),
             (GridField::LagsMs, &self.lags_ms, |l| lag_us(*l)),
             (GridField::PeriodMs, &self.period_ms, |p| lag_us(*p)),
+            (GridField::SpeedsCmS, &self.speeds_cm_s, |v| speed_um_s(*v)),
         ];
         for (field, values, key) in lists {
             if let Some(&value) = values.iter().find(|v| key(v).is_none()) {
@@ -303,8 +340,8 @@ impl GridSpec {
         self.check_size()
     }
 
-    /// Refuse a period outside 0 ..= [`MAX_PERIOD_MS`] ms and a drop or hold probability
-    /// outside [0, 1) (NaN among them).
+    /// Refuse a period outside 0 ..= [`MAX_PERIOD_MS`] ms, a drop or hold probability
+    /// outside [0, 1) and a speed outside 0 ..= 50 cm/s (NaN among them).
     fn check_ranges(&self) -> Result<()> {
         let out = |field, value: f64, expected: &str| Error::GridValueOutOfRange {
             field,
@@ -327,6 +364,15 @@ impl GridSpec {
             if let Some(&v) = values.iter().find(|v| !PROBABILITIES.contains(*v)) {
                 return Err(out(field, v, PROBABILITY_EXPECTED));
             }
+        }
+        let max_cm_s = MAX_SPEED_M_S * 100.0;
+        if let Some(&v) = self
+            .speeds_cm_s
+            .iter()
+            .find(|&&v| !(v >= 0.0 && v <= max_cm_s))
+        {
+            let expected = format!("a conveyor speed in 0 ..= {max_cm_s} cm/s (0 = a still cube)");
+            return Err(out(GridField::SpeedsCmS, v, &expected));
         }
         Ok(())
     }
@@ -428,7 +474,7 @@ impl GridSpec {
     }
 
     /// Every episode in canonical order: mode, shift, lag, camera (period, latency, updates,
-    /// drop, hold: [`GridSpec::cameras`]), seed. Call [`GridSpec::check`] first (or use
+    /// drop, hold: [`GridSpec::cameras`]), speed, seed. Call [`GridSpec::check`] first (or use
     /// [`GridSpec::plan`]): this allocates the whole grid.
     pub fn episodes(&self) -> Vec<EpisodeSpec> {
         let cameras = self.cameras();
@@ -437,9 +483,15 @@ impl GridSpec {
             for &s in &self.shifts_cm {
                 for &l in &self.lags_ms {
                     for camera in &cameras {
-                        for seed in 0..self.seeds {
-                            let spec = EpisodeSpec::new(mode.clone(), s, l, self.seed_base, seed);
-                            v.push(spec.with_stream(camera.clone()));
+                        for &speed in &self.speeds_cm_s {
+                            for seed in 0..self.seeds {
+                                let spec =
+                                    EpisodeSpec::new(mode.clone(), s, l, self.seed_base, seed);
+                                v.push(
+                                    spec.with_stream(camera.clone())
+                                        .with_motion(self.motion(speed)),
+                                );
+                            }
                         }
                     }
                 }
@@ -451,7 +503,8 @@ impl GridSpec {
     /// Check every shift, lag and period against `model` (a reachable shift, a lag shorter
     /// than half an episode, a period of at least one control tick:
     /// [`Model::validate_spec`]); a refusal is [`Error::BadGridCell`], naming the list and
-    /// the value. Then every camera ([`GridSpec::cameras`], its
+    /// the value. Then every conveyor speed with the largest shift (naming `speeds_cm_s`), and
+    /// every camera ([`GridSpec::cameras`], its
     /// [`StreamParams::check`]); a refusal is [`Error::BadGridCamera`]. Episodes of one cell
     /// differ only in mode and seed, which the checks do not depend on.
     pub fn check_cells(&self, model: &Model) -> Result<()> {
@@ -479,6 +532,7 @@ impl GridSpec {
                 .validate_spec(&self.cell(0.0, 0.0).with_stream(camera))
                 .map_err(|e| bad(GridField::PeriodMs, p, e))?;
         }
+        self.check_speeds(model)?;
         for camera in self.cameras() {
             let text = camera_text(&camera);
             model
@@ -490,6 +544,24 @@ impl GridSpec {
         }
         Ok(())
     }
+    /// Check every speed with the grid's largest shift against `model` (a belt that, with that
+    /// shift, could carry the cube out of reach: [`Model::validate_spec`]); a refusal is
+    /// [`Error::BadGridCell`] naming `speeds_cm_s` and the speed.
+    fn check_speeds(&self, model: &Model) -> Result<()> {
+        let largest = self.shifts_cm.iter().copied().fold(0.0, f64::max);
+        for &v in &self.speeds_cm_s {
+            let spec = self.cell(largest, 0.0).with_motion(self.motion(v));
+            model
+                .validate_spec(&spec)
+                .map_err(|e| Error::BadGridCell {
+                    field: GridField::SpeedsCmS,
+                    value: v,
+                    cause: Box::new(e),
+                })?;
+        }
+        Ok(())
+    }
+
     /// Refuse a mode that `model` has no retargeter for ([`Error::NoRetargeter`]): a custom
     /// mode must be added to the model ([`Model::with_retargeter`]) before its grid runs.
     pub fn check_modes(&self, model: &Model) -> Result<()> {

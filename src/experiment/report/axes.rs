@@ -1,5 +1,5 @@
 //! The camera axes of a summary: which camera a row ran with ([`Camera`]: the frame period,
-//! update policy, drop and hold probabilities), the column of a Shift×Lag table it falls in
+//! update policy, drop and hold probabilities, and the conveyor's speed), the column of a Shift×Lag table it falls in
 //! ([`Delay`]: the paper's hold L, or the stream's latency spec), and which of those axes
 //! take several values in a run ([`CameraAxes`]), so that tables show exactly the columns
 //! that tell their rows apart.
@@ -20,6 +20,8 @@ pub struct Camera {
     pub drop_prob: f64,
     /// Probability that a frame keeps the previous frame's latency.
     pub hold_prob: f64,
+    /// The conveyor's speed (cm/s; 0 = a still cube).
+    pub speed_cm_s: f64,
 }
 
 impl Camera {
@@ -30,6 +32,7 @@ impl Camera {
             updates: r.updates,
             drop_prob: r.drop_prob,
             hold_prob: r.hold_prob,
+            speed_cm_s: r.speed_cm_s,
         }
     }
 
@@ -43,13 +46,14 @@ impl Camera {
         *self == Self::of(r)
     }
 
-    /// The order of cameras in a summary: by period, policy, drop and hold probability.
+    /// The order of cameras in a summary: by period, policy, drop and hold probability, speed.
     fn cmp(&self, o: &Self) -> std::cmp::Ordering {
         self.period_ms
             .total_cmp(&o.period_ms)
             .then(self.updates.cmp(&o.updates))
             .then(self.drop_prob.total_cmp(&o.drop_prob))
             .then(self.hold_prob.total_cmp(&o.hold_prob))
+            .then(self.speed_cm_s.total_cmp(&o.speed_cm_s))
     }
 
     /// The values of the axes that vary in `axes`, as `key = value` pairs (`updates =
@@ -67,6 +71,9 @@ impl Camera {
         }
         if axes.hold_prob {
             v.push(("hold_prob", self.hold_prob.to_string()));
+        }
+        if axes.speed_cm_s {
+            v.push(("speed_cm_s", self.speed_cm_s.to_string()));
         }
         v
     }
@@ -123,8 +130,9 @@ impl Delay {
     }
 }
 
-/// Which camera axes a run's rows hold: whether any row is a stream, and which axes take more
-/// than one value (those a table needs as columns to tell its rows apart).
+/// Which camera axes a run's rows hold: whether any row is a stream, whether any cube moves,
+/// and which axes take more than one value (those a table needs as columns to tell its rows
+/// apart).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct CameraAxes {
     /// Some row has a period above 0.
@@ -134,6 +142,9 @@ pub struct CameraAxes {
     pub updates: bool,
     pub drop_prob: bool,
     pub hold_prob: bool,
+    /// Some row's cube moves (a conveyor speed above 0).
+    pub moving: bool,
+    pub speed_cm_s: bool,
 }
 
 impl CameraAxes {
@@ -148,11 +159,14 @@ impl CameraAxes {
             updates: several(&|c| c.updates.to_string()),
             drop_prob: several(&|c| c.drop_prob.to_string()),
             hold_prob: several(&|c| c.hold_prob.to_string()),
+            moving: cameras.iter().any(|c| c.speed_cm_s > 0.0),
+            speed_cm_s: several(&|c| c.speed_cm_s.to_string()),
         }
     }
 }
 
-/// The cameras of `rows`, each once, by period, update policy, drop and hold probability.
+/// The cameras of `rows`, each once, by period, update policy, drop and hold probability and
+/// speed.
 pub fn cameras_present(rows: &[EpisodeRecord]) -> Vec<Camera> {
     let mut v: Vec<Camera> = rows.iter().map(Camera::of).collect();
     v.sort_by(Camera::cmp);

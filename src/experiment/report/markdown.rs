@@ -138,6 +138,8 @@ fn md_intro(md: &mut String, s: &Summary) {
             updates: !s.axes.updates,
             drop_prob: !s.axes.drop_prob,
             hold_prob: !s.axes.hold_prob,
+            moving: s.axes.moving,
+            speed_cm_s: s.axes.moving && !s.axes.speed_cm_s,
         };
         fixed_axes.extend(
             c.varying(&all)
