@@ -218,11 +218,11 @@ fn a_belt_that_could_leave_the_reach_is_refused_naming_the_key() {
             .to_string();
         assert!(e.starts_with(&format!("`{key}`")), "{e}");
     }
-    // The config alone: its belt from the initial square, no shift.
+    // The config's belt: the model takes it (`--set` in any order), its episodes are checked.
     let mut cfg = Config::clean();
     cfg.motion.speed_m_s = 0.05;
-    let e = Model::new(cfg.clone()).unwrap_err().to_string();
-    assert!(e.starts_with("`motion.travel_m` = 0.15 is out of range"), "{e}");
-    cfg.motion.travel_m = 0.1;
-    Model::new(cfg).unwrap();
+    let m = Model::new(cfg.clone()).unwrap();
+    let spec = EpisodeSpec::new(Mode::Nearest, 0.0, 0.0, 0, 0).with_motion(cfg.motion.params());
+    let e = m.validate_spec(&spec).unwrap_err().to_string();
+    assert!(e.starts_with("`motion.travel_m` = 0.15 m is out of range: expected at most 0.1034 m"), "{e}");
 }

@@ -381,11 +381,11 @@ section! {
     pub struct MotionConfig {
         /// Belt speed v (m/s): 0 = a still cube (the paper's protocol).
         speed_m_s: f64 = 0.0, [0.0 ..= MAX_SPEED_M_S] "m/s";
-        /// The most the belt carries the cube (m). With the speed, the initial square and no
-        /// shift it keeps the cube inside the reach disc: min(travel, v × episode.max_ticks × Δt)
-        /// + √2 × scene.init_half_size_m ≤ scene.reach_radius_m.
-        travel_m: f64 = DEFAULT_TRAVEL_M, [0.0 ..= MAX_TRAVEL_M] "metres",
-            rule validate::conveyor_within_reach;
+        /// The most the belt carries the cube (m). An episode (or a grid's speed) is refused
+        /// where the belt and the shift could carry the cube out of the reach disc:
+        /// min(travel, v × episode.max_ticks × Δt) + r + √2 × scene.init_half_size_m ≤
+        /// scene.reach_radius_m ([`crate::Model::validate_spec`]).
+        travel_m: f64 = DEFAULT_TRAVEL_M, [0.0 ..= MAX_TRAVEL_M] "metres";
     }
 }
 

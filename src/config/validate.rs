@@ -153,25 +153,6 @@ pub(super) fn corners_within_reach(c: &Config) -> Result<(), String> {
     Ok(())
 }
 
-/// Rule of `motion.travel_m`: the belt, over a whole episode at `motion.speed_m_s`, keeps a
-/// cube from any corner of the initial square inside the reach disc (the grid's shifts are
-/// checked with it by [`crate::Model::validate_spec`]).
-pub(super) fn conveyor_within_reach(c: &Config) -> Result<(), String> {
-    let duration_s = c.episode.max_ticks as f64 * c.dt();
-    let reach = c.motion.params().reach_m(duration_s);
-    let room = c.scene.reach_radius_m - c.scene.init_half_size_m * SQRT_2;
-    if reach > room + 1e-12 {
-        return Err(format!(
-            "at most {} m with motion.speed_m_s = {} m/s: a longer travel can carry the cube out of the reachable workspace (scene.reach_radius_m = {} m around the workspace centre, initial square ± {} m)",
-            show(room.max(0.0)),
-            show(c.motion.speed_m_s),
-            c.scene.reach_radius_m,
-            c.scene.init_half_size_m
-        ));
-    }
-    Ok(())
-}
-
 /// Rule of `camera.look_at_m`: the optical axis is defined (the point lies away from the
 /// camera centre) and not vertical (the image's up direction is then defined).
 pub(super) fn optical_axis_defined(c: &Config) -> Result<(), String> {
