@@ -39,6 +39,9 @@ pub struct GridArgs {
     updates: Option<Vec<String>>,
     drop_prob: Option<Vec<f64>>,
     hold_prob: Option<Vec<f64>>,
+    /// Conveyor speeds (cm/s); `None` where the spec leaves them to the config's
+    /// `motion.speed_m_s`.
+    speeds_cm_s: Option<Vec<f64>>,
     seeds: u32,
     seed_base: u32,
 }
@@ -46,13 +49,15 @@ pub struct GridArgs {
 impl GridArgs {
     /// The library's grid; `modes` by name, built-in or custom (of `model`, where one is
     /// given: a mode it holds no retargeter for is refused); a camera axis the spec leaves
-    /// out is the one value of `model`'s config (on demand without a model).
+    /// out is the one value of `model`'s config (on demand without a model), and so are the
+    /// speeds (a still cube without a model); the conveyor's travel is the config's.
     pub fn spec(self, model: Option<&Model>) -> ulag::Result<GridSpec> {
         let mode = |name: &String| match model {
             Some(m) => m.mode(name),
             None => name.parse().or_else(|_| Mode::custom(name)),
         };
         let camera = model.map(|m| m.cfg.stream.params()).unwrap_or_default();
+        let motion = model.map(|m| m.cfg.motion.params()).unwrap_or_default();
         let base = GridSpec {
             modes: self.modes.iter().map(mode).collect::<ulag::Result<_>>()?,
             shifts_cm: self.shifts_cm,
@@ -61,7 +66,8 @@ impl GridArgs {
             seed_base: self.seed_base,
             ..GridSpec::paper()
         }
-        .with_camera(&camera);
+        .with_camera(&camera)
+        .with_motion(&motion);
         Ok(GridSpec {
             latencies: match self.latencies {
                 Some(v) => v
@@ -77,6 +83,7 @@ impl GridArgs {
             period_ms: self.period_ms.unwrap_or(base.period_ms),
             drop_prob: self.drop_prob.unwrap_or(base.drop_prob),
             hold_prob: self.hold_prob.unwrap_or(base.hold_prob),
+            speeds_cm_s: self.speeds_cm_s.unwrap_or(base.speeds_cm_s),
             ..base
         })
     }

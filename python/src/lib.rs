@@ -87,9 +87,11 @@ fn run_episode(
     let spec = model
         .mode(&mode)
         .map(|mode| {
-            // The camera is the config's `[stream]` (on demand unless `stream.period_ms` > 0).
+            // The camera is the config's `[stream]` (on demand unless `stream.period_ms` > 0),
+            // the conveyor its `[motion]` (a still cube unless `motion.speed_m_s` > 0).
             EpisodeSpec::new(mode, shift_cm, lag_ms, seed_base, seed)
                 .with_stream(model.cfg.stream.params())
+                .with_motion(model.cfg.motion.params())
         })
         .map_err(|e| fail(py, e))?;
     let opts = RunOptions {

@@ -161,7 +161,9 @@ def test_a_python_exception_ends_the_run_naming_the_mode_and_episode_with_its_tr
     assert isinstance(info.value.__cause__, ZeroDivisionError)
     # The rows of the episodes finished before the error stay.
     rows = (out / "episodes.csv").read_text().splitlines()
-    assert rows[0].startswith("mode,shift_cm,lag_ms,latency,period_ms,updates,drop_prob,hold_prob,seed")
+    assert rows[0].startswith(
+        "mode,shift_cm,lag_ms,latency,period_ms,updates,drop_prob,hold_prob,speed_cm_s,seed"
+    )
     assert 1 < len(rows) < 1 + 2 * 24
     assert json.loads((out / "run.json").read_text())["status"] == "running"
 

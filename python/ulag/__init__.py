@@ -45,7 +45,7 @@ import tempfile
 from . import _columns, _ulag
 from ._args import U32_MAX, integer, real
 from ._batch import Batch, EpisodeKey
-from ._options import BUILTIN_MODES, CAMERA_AXES, GridSpec, RunOptions, overrides, retargeters_of
+from ._options import AXES, BUILTIN_MODES, CAMERA_AXES, GridSpec, RunOptions, overrides, retargeters_of
 
 UlagError = _ulag.UlagError
 
@@ -117,7 +117,7 @@ def _data_frame(columns, method):
     return pd.DataFrame({k: _columns.to_pandas_column(pd, v) for k, v in columns.items()})
 
 
-_GRID_KEYWORDS = ("modes", "shifts_cm", "lags_ms", "seeds", "seed_base") + CAMERA_AXES
+_GRID_KEYWORDS = ("modes", "shifts_cm", "lags_ms", "seeds", "seed_base") + AXES
 _OPTION_KEYWORDS = ("out", "threads", "backend", "batch_size", "resume", "config", "retargeters")
 
 
@@ -126,7 +126,7 @@ def run_grid(spec=None, options=None, **keywords):
     :class:`GridSpec` and :class:`RunOptions`, or ``run_grid(**keywords)`` with their
     arguments as keywords (``modes=``, ``shifts_cm=``, ``lags_ms=``, ``seeds=``,
     ``seed_base=``, ``period_ms=``, ``latencies=``, ``updates=``, ``drop_prob=``,
-    ``hold_prob=``; ``out=``, ``threads=``, ``backend=``, ``batch_size=``, ``resume=``,
+    ``hold_prob=``, ``speeds_cm_s=``; ``out=``, ``threads=``, ``backend=``, ``batch_size=``, ``resume=``,
     ``config=``, ``retargeters=``).
 
     The defaults give the paper's grid: shifts 0, 2, …, 10 cm × lags 0, 100, …, 400 ms × 50
@@ -242,7 +242,9 @@ def run_episode(mode, shift_cm, lag_ms, seed, seed_base=0, config=None, retarget
     e.g. ``config={"stream.period_ms": 33.3, "stream.latency": "lognormal:100:0.5",
     "stream.updates": "every-frame"}``; with a stream ``lag_ms`` must be 0, and the trace's
     ``frame_index`` and ``frame_age_ms`` name each tick's newest delivered frame (NaN in
-    ticks without one).
+    ticks without one). The conveyor is the config's ``motion.*`` keys: a still cube (the
+    paper's) unless ``motion.speed_m_s`` is above 0, e.g. ``config={"motion.speed_m_s":
+    0.05, "motion.travel_m": 0.06}``.
     """
     if not isinstance(mode, str):
         raise TypeError(f"mode must be a mode name (a str), not {type(mode).__name__} {mode!r}")

@@ -33,6 +33,7 @@ EPISODE_COLUMNS = {
     "updates": STR,
     "drop_prob": FLOAT,
     "hold_prob": FLOAT,
+    "speed_cm_s": FLOAT,
     "seed": INT,
     "success": BOOL,
     "outcome": STR,
@@ -62,6 +63,10 @@ EPISODE_COLUMNS = {
     "frame_latency_ms_max": FLOAT,
     "frame_age_ms_mean": FLOAT,
     "updates_applied": INT,
+    "conveyor_dir_rad": FLOAT,
+    "contact_dx_mm": FLOAT,
+    "contact_dy_mm": FLOAT,
+    "contact_offset_mm": FLOAT,
 }
 
 #: The int, bool and str columns of ``episodes.csv`` that only some episodes fill (masked

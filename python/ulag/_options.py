@@ -19,6 +19,10 @@ _USIZE_MAX = 2**63 - 1
 #: The camera axes of a grid, in their canonical order.
 CAMERA_AXES = ("period_ms", "latencies", "updates", "drop_prob", "hold_prob")
 
+#: Every axis a grid takes besides its modes, shifts, lags and seeds: the camera's, then the
+#: conveyor's speeds.
+AXES = CAMERA_AXES + ("speeds_cm_s",)
+
 
 @dataclasses.dataclass(frozen=True, init=False)
 class GridSpec:
@@ -44,6 +48,11 @@ class GridSpec:
       ``"every-frame"``; ``drop_prob`` and ``hold_prob``, probabilities in [0, 1) that a
       frame never arrives or keeps the previous frame's latency. Every combination of them
       is a camera of the grid.
+    - ``speeds_cm_s``: conveyor speeds v (cm/s), a value or a list (keyword only; ``None``,
+      the default: the run's config key ``motion.speed_m_s``, 0), each in 0 … 50 and a whole
+      number of µm/s: 0 = a still cube (the paper's), else the cube slides on the table at
+      v along a direction drawn per seed, from the episode's start, for at most the config's
+      ``motion.travel_m`` or until the hand or a pad first touches it.
 
     Checked on construction: a value of the wrong type is a ``TypeError`` (``seeds=2.7``,
     ``seeds=True``, ``shifts_cm=["4"]``), one out of range a ``ValueError`` (a seed count
@@ -65,13 +74,15 @@ class GridSpec:
     updates: Optional[tuple]
     drop_prob: Optional[tuple]
     hold_prob: Optional[tuple]
+    speeds_cm_s: Optional[tuple]
 
     def __init__(
         self, modes=None, shifts_cm=None, lags_ms=None, seeds=None, seed_base=0, *,
         period_ms=None, latencies=None, updates=None, drop_prob=None, hold_prob=None,
+        speeds_cm_s=None,
     ):
         camera = dict(period_ms=period_ms, latencies=latencies, updates=updates,
-                      drop_prob=drop_prob, hold_prob=hold_prob)
+                      drop_prob=drop_prob, hold_prob=hold_prob, speeds_cm_s=speeds_cm_s)
         self._check("GridSpec", modes, shifts_cm, lags_ms, seeds, seed_base, camera)
 
     @classmethod
@@ -118,21 +129,22 @@ class GridSpec:
         return _as_lists(dict(
             {k: getattr(self, k) for k in ("shifts_cm", "lags_ms", "seeds", "seed_base")},
             modes=self._modes_for(retargeters),
-            **{k: getattr(self, k) for k in CAMERA_AXES},
+            **{k: getattr(self, k) for k in AXES},
         ))
 
 
 def _camera(camera):
-    """The camera axes of ``camera`` (a dict of them) as tuples, each checked for its type,
-    ``None`` where not given."""
+    """The axes of ``camera`` (a dict of the camera's and the speeds) as tuples, each checked
+    for its type, ``None`` where not given."""
     kinds = dict(
         period_ms=_args.reals_or_one,
         latencies=lambda v, n: _args.names(v, n, "latency spec", "latency specs"),
         updates=lambda v, n: _args.names(v, n, "update policy", "update policies"),
         drop_prob=_args.reals_or_one,
         hold_prob=_args.reals_or_one,
+        speeds_cm_s=_args.reals_or_one,
     )
-    return {k: None if camera.get(k) is None else kinds[k](camera[k], k) for k in CAMERA_AXES}
+    return {k: None if camera.get(k) is None else kinds[k](camera[k], k) for k in AXES}
 
 
 def _asks_for_stream(camera):
