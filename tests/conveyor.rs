@@ -4,7 +4,7 @@
 //! columns; the belt's direction is the seed's in every mode; a belt that could carry the cube
 //! out of reach is refused before anything runs.
 
-use ulag::pipeline::{ContactFlag, EpisodeOutput, Model, TracePhase};
+use ulag::pipeline::{ContactFlag, EpisodeOutput, EpisodeRecord, Model, TracePhase};
 use ulag::sim::conveyor::MotionParams;
 use ulag::sim::stream::{LatencySpec, StreamParams};
 use ulag::{run_episode, Config, EpisodeSpec, Mode, RunOptions};
@@ -16,6 +16,10 @@ fn clean() -> Model {
 fn moving(mode: Mode, shift_cm: f64, speed_cm_s: f64, travel_m: f64, seed: u32) -> EpisodeSpec {
     EpisodeSpec::new(mode, shift_cm, 100.0, 0, seed)
         .with_motion(MotionParams::new(speed_cm_s, travel_m))
+}
+
+fn record(m: &Model, spec: EpisodeSpec) -> EpisodeRecord {
+    run_episode(m, spec, &RunOptions::default()).unwrap().record
 }
 
 fn traced(m: &Model, spec: EpisodeSpec) -> EpisodeOutput {
@@ -65,7 +69,11 @@ fn the_cube_follows_the_analytic_path_until_the_first_touch() {
         // Every capture of the cube before the touch saw it on that path, at its tick.
         for f in out.frames.iter().filter(|f| f.tick <= touch) {
             let want = spec.conveyed_center(&m.cfg, f.tick, t);
-            assert!(distance(f.cube.center.into(), want) < 1e-12, "frame {}", f.tick);
+            assert!(
+                distance(f.cube.center.into(), want) < 1e-12,
+                "frame {}",
+                f.tick
+            );
         }
         let belt = spec.conveyed_center(&m.cfg, touch, None) - start;
         carried_mm.push(belt.norm() * 1000.0);
@@ -93,7 +101,11 @@ fn a_stream_frame_shows_the_cube_where_it_was_at_its_capture_tick() {
     assert!(early.len() > 3, "{} frames before the touch", early.len());
     for f in early {
         let want = spec.conveyed_center(&m.cfg, f.tick, trigger);
-        assert!(distance(f.cube.center.into(), want) < 1e-12, "frame {}", f.tick);
+        assert!(
+            distance(f.cube.center.into(), want) < 1e-12,
+            "frame {}",
+            f.tick
+        );
     }
 }
 
@@ -126,30 +138,21 @@ fn after_the_first_touch_the_belt_no_longer_moves_the_cube() {
 fn the_first_pad_contact_is_recorded_in_the_grasp_frame() {
     let m = clean();
     for seed in 0..6 {
-        let still = run_episode(
-            &m,
-            EpisodeSpec::new(Mode::Nearest, 0.0, 0.0, 0, seed),
-            &RunOptions::default(),
-        )
-        .unwrap()
-        .record;
+        let still = record(&m, EpisodeSpec::new(Mode::Nearest, 0.0, 0.0, 0, seed));
         let (dx, dy) = (still.contact_dx_mm.unwrap(), still.contact_dy_mm.unwrap());
         assert!((still.contact_offset_mm.unwrap() - dx.hypot(dy)).abs() < 1e-9);
         // A still cube under the hand: the pads meet it centred to a few mm.
-        assert!(still.success && dx.abs() < 5.0 && dy.abs() < 25.0, "{still:?}");
+        assert!(
+            still.success && dx.abs() < 5.0 && dy.abs() < 25.0,
+            "{still:?}"
+        );
         assert_eq!((still.speed_cm_s, still.conveyor_dir_rad), (0.0, None));
     }
     // The hand closes where the cube was: on a cube moving 10 cm/s the pads meet it far
     // off centre, along the belt.
     let mut moved_mm = Vec::new();
     for seed in 0..6 {
-        let r = run_episode(
-            &m,
-            moving(Mode::Nearest, 0.0, 10.0, 0.1, seed),
-            &RunOptions::default(),
-        )
-        .unwrap()
-        .record;
+        let r = record(&m, moving(Mode::Nearest, 0.0, 10.0, 0.1, seed));
         assert_eq!(r.speed_cm_s, 10.0);
         if let Some(o) = r.contact_offset_mm {
             moved_mm.push(o);
@@ -164,13 +167,7 @@ fn no_pad_contact_leaves_the_columns_empty() {
     let m = clean();
     // `none` after a 10 cm shift closes on nothing.
     let empty = (0..10).find_map(|seed| {
-        let r = run_episode(
-            &m,
-            EpisodeSpec::new(Mode::None, 10.0, 0.0, 0, seed),
-            &RunOptions::default(),
-        )
-        .unwrap()
-        .record;
+        let r = record(&m, EpisodeSpec::new(Mode::None, 10.0, 0.0, 0, seed));
         (r.push_total_m == 0.0 && !r.landed_on_top).then_some(r)
     });
     let r = empty.expect("an episode that never touches the cube");
@@ -187,13 +184,13 @@ fn seed_k_moves_the_same_way_in_every_mode() {
         .into_iter()
         .map(|mode| {
             let spec = moving(mode, 4.0, 2.0, 0.05, 7);
-            run_episode(&m, spec, &RunOptions::default())
-                .unwrap()
-                .record
-                .conveyor_dir_rad
+            record(&m, spec).conveyor_dir_rad
         })
         .collect();
-    assert!(dirs[0].is_some() && dirs.iter().all(|d| *d == dirs[0]), "{dirs:?}");
+    assert!(
+        dirs[0].is_some() && dirs.iter().all(|d| *d == dirs[0]),
+        "{dirs:?}"
+    );
 }
 
 #[test]
@@ -224,5 +221,8 @@ fn a_belt_that_could_leave_the_reach_is_refused_naming_the_key() {
     let m = Model::new(cfg.clone()).unwrap();
     let spec = EpisodeSpec::new(Mode::Nearest, 0.0, 0.0, 0, 0).with_motion(cfg.motion.params());
     let e = m.validate_spec(&spec).unwrap_err().to_string();
-    assert!(e.starts_with("`motion.travel_m` = 0.15 m is out of range: expected at most 0.1034 m"), "{e}");
+    assert!(
+        e.starts_with("`motion.travel_m` = 0.15 m is out of range: expected at most 0.1034 m"),
+        "{e}"
+    );
 }

@@ -9,7 +9,9 @@ use std::path::Path;
 
 #[path = "common/cli.rs"]
 mod cli_run;
-use cli_run::{arg, ok, stderr, ulag};
+use cli_run::{
+    arg, csv_rows, ok, ok_grid, refused_grid as refused, resumes_and_merges_to_the_whole, rows,
+};
 
 /// A small moving grid: `nearest` and `uar-pf` at shifts 0 and 2 cm, lag 0, still and at
 /// 5 cm/s on a 6 cm belt, 3 seeds (24 episodes).
@@ -32,35 +34,9 @@ const MOVING: [&str; 16] = [
     "2",
 ];
 
-fn ok_grid(out: &Path, args: &[&str]) {
-    ok(&[&["grid", "--out", arg(out), "--quiet"], args].concat());
-}
-
-/// The rows of `csv` as maps from column to cell, the measured columns removed.
+/// The rows of a summary CSV, its measured columns removed.
 fn rows_of(csv: &Path) -> Vec<std::collections::BTreeMap<String, String>> {
-    let mut rdr = csv::Reader::from_path(csv).unwrap();
-    let header = rdr.headers().unwrap().clone();
-    rdr.records()
-        .map(|r| {
-            let r = r.unwrap();
-            header
-                .iter()
-                .zip(r.iter())
-                .filter(|(h, _)| !h.contains("compute") && !h.starts_with("latency_"))
-                .map(|(h, v)| (h.to_string(), v.to_string()))
-                .collect()
-        })
-        .collect()
-}
-
-fn rows(dir: &Path) -> Vec<std::collections::BTreeMap<String, String>> {
-    rows_of(&dir.join("episodes.csv"))
-}
-
-fn agree(a: &Path, b: &Path) {
-    let o = ok(&["compare", arg(a), arg(b)]);
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("the runs agree"), "{out}");
+    csv_rows(csv, &["compute", "latency_"])
 }
 
 #[test]
@@ -81,7 +57,9 @@ fn the_speeds_reach_every_row_and_every_summary() {
     let dir = |mode: &str, shift: &str, seed: &str| {
         r.iter()
             .find(|x| {
-                x["mode"] == mode && x["shift_cm"] == shift && x["seed"] == seed
+                x["mode"] == mode
+                    && x["shift_cm"] == shift
+                    && x["seed"] == seed
                     && x["speed_cm_s"] == "5.0"
             })
             .unwrap()["conveyor_dir_rad"]
@@ -117,31 +95,7 @@ fn the_speeds_reach_every_row_and_every_summary() {
 #[test]
 fn a_moving_grid_resumes_and_merges_from_shards_to_the_rows_of_a_clean_run() {
     let t = tempfile::tempdir().unwrap();
-    let whole = t.path().join("whole");
-    ok_grid(&whole, &MOVING);
-    let cut = t.path().join("cut");
-    ok_grid(&cut, &MOVING);
-    let csv = cut.join("episodes.csv");
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let kept: Vec<&str> = text
-        .lines()
-        .enumerate()
-        .filter(|(i, _)| i % 3 != 1)
-        .map(|(_, l)| l)
-        .collect();
-    std::fs::write(&csv, kept.join("\n") + "\n").unwrap();
-    ok(&["grid", "--resume", arg(&cut), "--quiet"]);
-    assert_eq!(rows(&cut), rows(&whole));
-    agree(&whole, &cut);
-    let shards: Vec<_> = (0..2).map(|k| t.path().join(format!("s{k}"))).collect();
-    for (k, d) in shards.iter().enumerate() {
-        ok_grid(d, &[&MOVING[..], &["--shard", &format!("{k}/2")]].concat());
-    }
-    let merged = t.path().join("merged");
-    let dirs: Vec<&str> = shards.iter().map(|d| arg(d)).collect();
-    ok(&[&["merge"], &dirs[..], &["--out", arg(&merged), "--quiet"]].concat());
-    assert_eq!(rows(&merged), rows(&whole));
-    agree(&whole, &merged);
+    resumes_and_merges_to_the_whole(t.path(), &MOVING, 2);
 }
 
 #[test]
@@ -149,8 +103,20 @@ fn the_configs_motion_keys_are_the_default_and_the_flag_overrides_them() {
     let t = tempfile::tempdir().unwrap();
     let d = t.path().join("cfg");
     let args = [
-        "--modes", "nearest", "--shifts-cm", "0", "--lags-ms", "0", "--seeds", "2", "--set",
-        "motion.speed_m_s=0.02", "--set", "motion.travel_m=0.05", "--backend", "cpu",
+        "--modes",
+        "nearest",
+        "--shifts-cm",
+        "0",
+        "--lags-ms",
+        "0",
+        "--seeds",
+        "2",
+        "--set",
+        "motion.speed_m_s=0.02",
+        "--set",
+        "motion.travel_m=0.05",
+        "--backend",
+        "cpu",
     ];
     ok_grid(&d, &args);
     assert!(rows(&d).iter().all(|r| r["speed_cm_s"] == "2.0"));
@@ -159,15 +125,6 @@ fn the_configs_motion_keys_are_the_default_and_the_flag_overrides_them() {
     let e = t.path().join("flag");
     ok_grid(&e, &[&args[..], &["--speeds-cm-s", "10"]].concat());
     assert!(rows(&e).iter().all(|r| r["speed_cm_s"] == "10.0"));
-}
-
-/// `ulag grid` with `args` must fail before running, naming `needle`, and write nothing.
-fn refused(dir: &Path, args: &[&str], needle: &str) {
-    let o = ulag(&[&["grid", "--out", arg(dir), "--quiet"], args].concat());
-    let e = stderr(&o);
-    assert!(!o.status.success() && e.contains(needle), "{args:?}: {e}");
-    assert!(!e.contains("panicked"), "{args:?}: {e}");
-    assert!(!dir.exists(), "{args:?} created the run directory");
 }
 
 #[test]

@@ -10,7 +10,10 @@ use std::path::Path;
 
 #[path = "common/cli.rs"]
 mod cli_run;
-use cli_run::{arg, fails_with, ok, stderr, ulag};
+use cli_run::{
+    arg, fails_with, ok, ok_grid, refused_grid as refused, resumes_and_merges_to_the_whole, rows,
+    ulag,
+};
 
 /// A small stream grid: `nearest` at shift 0 on a 30 Hz camera, 2 latencies × 2 update
 /// policies × 2 seeds (8 episodes).
@@ -35,28 +38,6 @@ const STREAM: [&str; 18] = [
     "cpu",
 ];
 
-/// `ulag grid --out out --quiet` with `args`, which must succeed.
-fn ok_grid(out: &Path, args: &[&str]) {
-    ok(&[&["grid", "--out", arg(out), "--quiet"], args].concat());
-}
-
-/// The rows of `dir/episodes.csv` as maps from column to cell, the measured column removed.
-fn rows(dir: &Path) -> Vec<std::collections::BTreeMap<String, String>> {
-    let mut rdr = csv::Reader::from_path(dir.join("episodes.csv")).unwrap();
-    let header = rdr.headers().unwrap().clone();
-    rdr.records()
-        .map(|r| {
-            let r = r.unwrap();
-            header
-                .iter()
-                .zip(r.iter())
-                .filter(|(h, _)| *h != "retarget_compute_ms")
-                .map(|(h, v)| (h.to_string(), v.to_string()))
-                .collect()
-        })
-        .collect()
-}
-
 /// The cells of `columns` of every row of `dir`, joined by spaces.
 fn cells(dir: &Path, columns: &[&str]) -> Vec<String> {
     rows(dir)
@@ -66,13 +47,6 @@ fn cells(dir: &Path, columns: &[&str]) -> Vec<String> {
             v.join(" ")
         })
         .collect()
-}
-
-/// `ulag compare a b` must say the runs agree.
-fn agree(a: &Path, b: &Path) {
-    let o = ok(&["compare", arg(a), arg(b)]);
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("the runs agree"), "{out}");
 }
 
 #[test]
@@ -201,33 +175,9 @@ fn the_stream_preset_is_overridden_by_the_flags_beside_it() {
 #[test]
 fn a_stream_grid_resumes_and_merges_from_shards_to_the_rows_of_a_clean_run() {
     let t = tempfile::tempdir().unwrap();
-    let whole = t.path().join("whole");
-    ok_grid(&whole, &STREAM);
-    // Resume: a run that lost rows runs them again.
-    let cut = t.path().join("cut");
-    ok_grid(&cut, &STREAM);
-    let csv = cut.join("episodes.csv");
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let kept: Vec<&str> = text
-        .lines()
-        .enumerate()
-        .filter(|(i, _)| i % 3 != 1)
-        .map(|(_, l)| l)
-        .collect();
-    std::fs::write(&csv, kept.join("\n") + "\n").unwrap();
-    ok(&["grid", "--resume", arg(&cut), "--quiet"]);
-    assert_eq!(rows(&cut), rows(&whole));
-    agree(&whole, &cut);
-    // Shards: each holds some of every camera, and their merge is the whole run.
-    let shards: Vec<_> = (0..3).map(|k| t.path().join(format!("s{k}"))).collect();
-    for (k, d) in shards.iter().enumerate() {
-        ok_grid(d, &[&STREAM[..], &["--shard", &format!("{k}/3")]].concat());
-    }
-    let merged = t.path().join("merged");
+    // Resume: a run that lost rows runs them again; shards merge to the whole run.
+    let shards = resumes_and_merges_to_the_whole(t.path(), &STREAM, 3);
     let dirs: Vec<&str> = shards.iter().map(|d| arg(d)).collect();
-    ok(&[&["merge"], &dirs[..], &["--out", arg(&merged), "--quiet"]].concat());
-    assert_eq!(rows(&merged), rows(&whole));
-    agree(&whole, &merged);
     // Another camera is another grid: its run is not resumed with these flags' rows.
     let other = t.path().join("other");
     ok_grid(&other, &[&STREAM[..], &["--shard", "0/3"]].concat());
@@ -242,15 +192,6 @@ fn a_stream_grid_resumes_and_merges_from_shards_to_the_rows_of_a_clean_run() {
         &ulag(&[&["merge"], &mix[..], &["--out", arg(&t.path().join("mix"))]].concat()),
         &["different config or grid"],
     );
-}
-
-/// `ulag grid` with `args` must fail before running, naming `needle`, and write nothing.
-fn refused(dir: &Path, args: &[&str], needle: &str) {
-    let o = ulag(&[&["grid", "--out", arg(dir), "--quiet"], args].concat());
-    let e = stderr(&o);
-    assert!(!o.status.success() && e.contains(needle), "{args:?}: {e}");
-    assert!(!e.contains("panicked"), "{args:?}: {e}");
-    assert!(!dir.exists(), "{args:?} created the run directory");
 }
 
 #[test]

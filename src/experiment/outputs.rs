@@ -90,7 +90,8 @@ pub fn check_outputs_are_ulags(dir: &Path) -> Result<()> {
 
 /// Whether a run has a stream row and whether a cube moves in it: the four headers a summary
 /// may have.
-const AXES_PRESENT: [(bool, bool); 4] = [(false, false), (true, false), (false, true), (true, true)];
+const AXES_PRESENT: [(bool, bool); 4] =
+    [(false, false), (true, false), (false, true), (true, true)];
 
 /// Whether `bytes` are what a report writes at `path`: a summary's first line, of a run on
 /// demand or with a stream, still or moving (or an empty `paired.csv`, or one without `p_holm`, as earlier

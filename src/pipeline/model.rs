@@ -9,7 +9,6 @@ use crate::perception::pf::PfParams;
 use crate::retarget::{
     BatchRetargeter, Mode, Retargeter, Retargeters, Stateful, StatefulRetargeter,
 };
-use crate::pipeline::output::shift_cm_of;
 use crate::sim::camera::Camera;
 use crate::sim::conveyor::{Conveyor, MotionParams};
 use crate::sim::raycast::CameraPod;
@@ -136,7 +135,7 @@ impl Model {
                 "at most {} m with a belt of {} cm/s and a shift of {} cm: the belt (up to {} m in an episode of {} ticks) and the shift, in one direction, can carry the cube out of the reachable workspace (scene.reach_radius_m = {} m around the workspace centre, initial square ± {} m); lower the speed, motion.travel_m or the shift, or widen scene.reach_radius_m",
                 ((max - spec.shift_m).max(0.0) * 1e4).floor() / 1e4,
                 m.speed_cm_s(),
-                shift_cm_of(spec.shift_m),
+                (spec.shift_m * 1e6).round() / 1e4,
                 (reach * 1e4).round() / 1e4,
                 self.cfg.episode.max_ticks,
                 self.cfg.scene.reach_radius_m,

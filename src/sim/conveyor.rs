@@ -121,7 +121,10 @@ impl Conveyor {
 
     /// The direction of the motion (rad, world frame, from +x towards +y), in [0, 2π).
     pub fn direction_rad(&self) -> f64 {
-        self.dir.y.atan2(self.dir.x).rem_euclid(std::f64::consts::TAU)
+        self.dir
+            .y
+            .atan2(self.dir.x)
+            .rem_euclid(std::f64::consts::TAU)
     }
 
     /// Distance carried by time `t_s` (s since the episode's start): `min(v·t, travel)` (m).

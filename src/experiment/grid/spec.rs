@@ -551,13 +551,11 @@ impl GridSpec {
         let largest = self.shifts_cm.iter().copied().fold(0.0, f64::max);
         for &v in &self.speeds_cm_s {
             let spec = self.cell(largest, 0.0).with_motion(self.motion(v));
-            model
-                .validate_spec(&spec)
-                .map_err(|e| Error::BadGridCell {
-                    field: GridField::SpeedsCmS,
-                    value: v,
-                    cause: Box::new(e),
-                })?;
+            model.validate_spec(&spec).map_err(|e| Error::BadGridCell {
+                field: GridField::SpeedsCmS,
+                value: v,
+                cause: Box::new(e),
+            })?;
         }
         Ok(())
     }
