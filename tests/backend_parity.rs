@@ -17,6 +17,7 @@ use ulag::backend::{SenseJob, Sensor};
 use ulag::experiment::key::describe;
 use ulag::perception::kdtree::NnHints;
 use ulag::sim::camera::Camera;
+use ulag::sim::conveyor::MotionParams;
 use ulag::sim::raycast::CameraPod;
 use ulag::sim::scene::{CubePose, Scene};
 use ulag::sim::sensor::CaptureKey;
@@ -115,6 +116,12 @@ macro_rules! backend_suite {
             fn a_stream_grid_should_match_reference_backend() {
                 if let Some(b) = backend() {
                     suite::stream_grid(b)
+                }
+            }
+            #[test]
+            fn a_moving_cube_grid_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::moving_grid(b)
                 }
             }
         }
@@ -348,6 +355,38 @@ mod suite {
             out.iter().any(|r| r.updates_applied > 1),
             "every-frame updates ran"
         );
+    }
+
+    /// Every mode on a conveyor (2 and 10 cm/s, a 6 cm belt), on demand and on a 30 Hz
+    /// stream: 5 modes × 2 speeds × 2 shifts × 2 cameras × 3 seeds. Each capture renders the
+    /// moving cube where its view holds it, on every backend.
+    pub fn moving_grid(b: &dyn Backend) {
+        let model = ulag::pipeline::Model::new(Config::default()).unwrap();
+        let stream = StreamParams {
+            period_ms: 33.3,
+            latency: LatencySpec::parse("fixed:66").unwrap(),
+            updates: UpdatePolicy::EveryFrame,
+            ..StreamParams::default()
+        };
+        let mut specs = Vec::new();
+        for camera in [StreamParams::default(), stream] {
+            for mode in ulag::Mode::ALL {
+                for speed_cm_s in [2.0, 10.0] {
+                    for shift in [0.0, 4.0] {
+                        for seed in 0..3 {
+                            let lag = if camera.is_stream() { 0.0 } else { 100.0 };
+                            let s = ulag::EpisodeSpec::new(mode.clone(), shift, lag, 0, seed);
+                            let motion = MotionParams::new(speed_cm_s, 0.06);
+                            specs.push(s.with_stream(camera.clone()).with_motion(motion));
+                        }
+                    }
+                }
+            }
+        }
+        let out = same_rows(&model, b, &specs);
+        assert!(out
+            .iter()
+            .any(|r| r.contact_offset_mm.is_some_and(|o| o > 20.0)));
     }
 
     /// `specs` run on the reference and on `b`: the same outcomes, EE travel and final

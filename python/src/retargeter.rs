@@ -226,7 +226,8 @@ fn batch_fields<'py>(
 
 /// Each input's episode as a tuple, in the order of `ulag.EpisodeKey`'s fields: mode,
 /// shift_cm, lag_ms, seed, period_ms, latency (`""` on demand), updates, drop_prob,
-/// hold_prob, seed_base: the cells of its `episodes.csv` key columns, and the run seed.
+/// hold_prob, speed_cm_s, seed_base: the cells of its `episodes.csv` key columns, and the run
+/// seed.
 fn episode_keys<'py>(
     py: Python<'py>,
     inputs: &[RetargetInput<'_>],
@@ -245,6 +246,7 @@ fn episode_keys<'py>(
                 s.updates.name(),
                 s.drop_prob,
                 s.hold_prob,
+                e.motion.speed_cm_s(),
                 e.seed_base,
             )
         }),

@@ -38,6 +38,7 @@ def test_each_row_names_its_episode_and_on_demand_there_is_one_update_of_a_fresh
         assert type(k.shift_cm) is type(k.lag_ms) is float and type(k.seed) is int
         # On demand: the camera axes of the paper.
         assert (k.period_ms, k.latency, k.updates, k.drop_prob, k.hold_prob) == (0.0, "", "once", 0.0, 0.0)
+        assert k.speed_cm_s == 0.0, "a still cube"
     for b in probe.batches:
         n = len(b)
         assert len(b.episode_keys) == n
@@ -69,10 +70,10 @@ def test_the_key_of_a_row_is_the_same_whichever_batch_it_comes_in():
 
 
 def test_a_key_is_a_plain_named_tuple():
-    k = ulag.EpisodeKey("nearest", 4.0, 200.0, 3, 0.0, "", "once", 0.0, 0.0, 0)
+    k = ulag.EpisodeKey("nearest", 4.0, 200.0, 3, 0.0, "", "once", 0.0, 0.0, 0.0, 0)
     assert k._fields == (
         "mode", "shift_cm", "lag_ms", "seed", "period_ms", "latency", "updates",
-        "drop_prob", "hold_prob", "seed_base",
+        "drop_prob", "hold_prob", "speed_cm_s", "seed_base",
     )
-    assert k == ("nearest", 4.0, 200.0, 3, 0.0, "", "once", 0.0, 0.0, 0)
+    assert k == ("nearest", 4.0, 200.0, 3, 0.0, "", "once", 0.0, 0.0, 0.0, 0)
     assert {k: 1}[ulag.EpisodeKey(*k)] == 1

@@ -6,13 +6,14 @@ import numpy as np
 
 EpisodeKey = namedtuple(
     "EpisodeKey",
-    "mode shift_cm lag_ms seed period_ms latency updates drop_prob hold_prob seed_base",
+    "mode shift_cm lag_ms seed period_ms latency updates drop_prob hold_prob speed_cm_s seed_base",
 )
 EpisodeKey.__doc__ = """An episode's identity, as ``Batch.episode_keys`` gives it per row: the cells of its
 ``episodes.csv`` key columns (``mode`` str, ``shift_cm``, ``lag_ms`` float, ``seed`` int;
 the camera's ``period_ms`` float, ``latency`` str (the spec's canonical spelling, ``""`` on
 demand), ``updates`` str (``"once"`` or ``"every-frame"``), ``drop_prob``, ``hold_prob``
-float) and the run's ``seed_base`` int. Hashable: the key of a retargeter's per-episode state."""
+float; the conveyor's ``speed_cm_s`` float, 0 for a still cube) and the run's ``seed_base``
+int. Hashable: the key of a retargeter's per-episode state."""
 
 # Array fields: name -> (dtype, shape after the leading n).
 _FIELDS = {
@@ -66,7 +67,7 @@ class Batch:
 
     - ``episode_keys``: a tuple of n :class:`EpisodeKey` namedtuples, row i's episode (mode,
       shift_cm, lag_ms, seed, the camera's period_ms, latency, updates, drop_prob,
-      hold_prob, and seed_base). Keep per-episode state in a dict of your own keyed by them:
+      hold_prob, the conveyor's speed_cm_s, and seed_base). Keep per-episode state in a dict of your own keyed by them:
       an episode's key is the same at each of its updates and no two episodes of a run share
       one.
     - ``update_index`` (n,) int64: which update of its episode row i is, 0 for the first the
