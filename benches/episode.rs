@@ -5,7 +5,7 @@
 
 fn main() {
     let model = ulag::Model::new(ulag::Config::default()).expect("default config");
-    for mode in ulag::Mode::ALL {
+    for mode in ulag::Mode::PAPER {
         let cell = ulag::experiment::bench::EpisodeBench {
             mode: mode.clone(),
             shift_cm: 6.0,

@@ -274,40 +274,99 @@ fn exp_live(ll: f32, lmax: f32, live: bool) -> f32 {
     return 0.0;
 }
 
+// The particle that slot i takes on resampling: the first index whose cumulative weight
+// (in `cum`) exceeds r + i/N, clamped to N − 1.
+fn resampled_index(job: PfJob, i: u32) -> u32 {
+    let n = params.n;
+    let nf = f32(n);
+    let u = resample_offset(job, nf) + f32(i) / nf;
+    var lo = 0u;
+    var hi = n - 1u;
+    loop {
+        if (lo >= hi) {
+            break;
+        }
+        let mid = (lo + hi) / 2u;
+        if (u >= cum[mid]) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
 // Particle i's new state after the decision: re-seeded, resampled from the cumulative
-// weights (the first index whose cumulative weight exceeds r + i/N, clamped), or kept with
-// its normalised weight.
+// weights ([`resampled_index`]), or kept with its normalised weight.
 fn finish(job: PfJob, base: u32, i: u32, live: bool, p: vec4<f32>, wn: f32, d: Decision) {
     if (!live) {
         return;
     }
-    let n = params.n;
-    let nf = f32(n);
+    let nf = f32(params.n);
     var q = p;
     var w = wn;
     if (d.reseed) {
         q = seeded(seed_key(job), job, i, p, 2u);
         w = 1.0 / nf;
     } else if (d.resample) {
-        let u = resample_offset(job, nf) + f32(i) / nf;
-        var lo = 0u;
-        var hi = n - 1u;
-        loop {
-            if (lo >= hi) {
-                break;
-            }
-            let mid = (lo + hi) / 2u;
-            if (u >= cum[mid]) {
-                lo = mid + 1u;
-            } else {
-                hi = mid;
-            }
-        }
-        q = old_pos[lo];
+        q = old_pos[resampled_index(job, i)];
         w = 1.0 / nf;
     }
     pos[base + i] = q;
     weight[base + i] = w;
+}
+
+// Steps 2–4 over one job's predicted particles p0..p3 (slots t, t + 32, t + 64, t + 96)
+// with prior weights w: the gate's verdict, the normalised weights, the ESS and the
+// decision.
+struct Weighed {
+    gate: vec2<u32>,
+    wn: vec4<f32>,
+    ess: f32,
+    d: Decision,
+}
+
+fn weigh(t: u32, job: PfJob, p0: vec4<f32>, p1: vec4<f32>, p2: vec4<f32>, p3: vec4<f32>, w: vec4<f32>, live: vec4<bool>) -> Weighed {
+    let nf = f32(params.n);
+    // 2. Gate (zero weights beyond n contribute nothing to the mean).
+    let m = tree_sum4(t, weighted(p0, w.x), weighted(p1, w.y), weighted(p2, w.z), weighted(p3, w.w));
+    let var4 = tree_sum4(t, spread_live(p0, m, w.x, live.x), spread_live(p1, m, w.y, live.y), spread_live(p2, m, w.z, live.z), spread_live(p3, m, w.w, live.w));
+    let gate = gate_of(job, m, var4);
+    let uz = use_z_of(gate);
+    // 3. Weight (log space, maximum removed).
+    let ll = vec4<f32>(log_weight_live(job, p0, w.x, uz, live.x), log_weight_live(job, p1, w.y, uz, live.y), log_weight_live(job, p2, w.z, uz, live.z), log_weight_live(job, p3, w.w, uz, live.w));
+    let lmax = tree_max(t, ll);
+    let wl = vec4<f32>(exp_live(ll.x, lmax, live.x), exp_live(ll.y, lmax, live.y), exp_live(ll.z, lmax, live.z), exp_live(ll.w, lmax, live.w));
+    // 4. Normalise; ESS.
+    let s = splat_sum(t, wl);
+    let wn = select(vec4<f32>(0.0), wl / s, live);
+    let ess = 1.0 / splat_sum(t, vec4<f32>(mulz(wn.x, wn.x), mulz(wn.y, wn.y), mulz(wn.z, wn.z), mulz(wn.w, wn.w)));
+    return Weighed(gate, wn, ess, decide(gate.x != 0u, ess, nf));
+}
+
+// Step 5's inputs: positions and cumulative weights in order (one invocation, as on the
+// CPU), after the slots' positions and weights are in `old_pos` and `cum`.
+fn cumulate(t: u32, d: Decision) {
+    workgroupBarrier();
+    if (d.resample && t == 0u) {
+        var acc = cum[0];
+        for (var j = 1u; j < params.n; j++) {
+            acc = acc + cum[j];
+            cum[j] = acc;
+        }
+    }
+    workgroupBarrier();
+}
+
+fn stage_slots(i: vec4<u32>, p0: vec4<f32>, p1: vec4<f32>, p2: vec4<f32>, p3: vec4<f32>, wn: vec4<f32>) {
+    old_pos[i.x] = p0;
+    old_pos[i.y] = p1;
+    old_pos[i.z] = p2;
+    old_pos[i.w] = p3;
+    cum[i.x] = wn.x;
+    cum[i.y] = wn.y;
+    cum[i.z] = wn.z;
+    cum[i.w] = wn.w;
 }
 
 @compute @workgroup_size(32)
@@ -328,44 +387,16 @@ fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l:
     let p2 = load_predicted(key, sg, base, i.z, live.z);
     let p3 = load_predicted(key, sg, base, i.w, live.w);
     let w = vec4<f32>(load_weight(base, i.x, live.x), load_weight(base, i.y, live.y), load_weight(base, i.z, live.z), load_weight(base, i.w, live.w));
-    // 2. Gate (zero weights beyond n contribute nothing to the mean).
-    let m = tree_sum4(t, weighted(p0, w.x), weighted(p1, w.y), weighted(p2, w.z), weighted(p3, w.w));
-    let var4 = tree_sum4(t, spread_live(p0, m, w.x, live.x), spread_live(p1, m, w.y, live.y), spread_live(p2, m, w.z, live.z), spread_live(p3, m, w.w, live.w));
-    let gate = gate_of(job, m, var4);
-    let uz = use_z_of(gate);
-    // 3. Weight (log space, maximum removed).
-    let ll = vec4<f32>(log_weight_live(job, p0, w.x, uz, live.x), log_weight_live(job, p1, w.y, uz, live.y), log_weight_live(job, p2, w.z, uz, live.z), log_weight_live(job, p3, w.w, uz, live.w));
-    let lmax = tree_max(t, ll);
-    let wl = vec4<f32>(exp_live(ll.x, lmax, live.x), exp_live(ll.y, lmax, live.y), exp_live(ll.z, lmax, live.z), exp_live(ll.w, lmax, live.w));
-    // 4. Normalise; ESS.
-    let s = splat_sum(t, wl);
-    let wn = select(vec4<f32>(0.0), wl / s, live);
-    let ess = 1.0 / splat_sum(t, vec4<f32>(mulz(wn.x, wn.x), mulz(wn.y, wn.y), mulz(wn.z, wn.z), mulz(wn.w, wn.w)));
-    let d = decide(gate.x != 0u, ess, nf);
-    // 5. Resampling's inputs: positions and cumulative weights in order (one invocation,
-    // as on the CPU).
-    old_pos[i.x] = p0;
-    old_pos[i.y] = p1;
-    old_pos[i.z] = p2;
-    old_pos[i.w] = p3;
-    cum[i.x] = wn.x;
-    cum[i.y] = wn.y;
-    cum[i.z] = wn.z;
-    cum[i.w] = wn.w;
-    workgroupBarrier();
-    if (d.resample && t == 0u) {
-        var acc = cum[0];
-        for (var j = 1u; j < n; j++) {
-            acc = acc + cum[j];
-            cum[j] = acc;
-        }
-    }
-    workgroupBarrier();
-    finish(job, base, i.x, live.x, p0, wn.x, d);
-    finish(job, base, i.y, live.y, p1, wn.y, d);
-    finish(job, base, i.z, live.z, p2, wn.z, d);
-    finish(job, base, i.w, live.w, p3, wn.w, d);
+    // 2.–4. Gate, weight, normalise.
+    let r = weigh(t, job, p0, p1, p2, p3, w, live);
+    // 5. Resample or re-seed.
+    stage_slots(i, p0, p1, p2, p3, r.wn);
+    cumulate(t, r.d);
+    finish(job, base, i.x, live.x, p0, r.wn.x, r.d);
+    finish(job, base, i.y, live.y, p1, r.wn.y, r.d);
+    finish(job, base, i.z, live.z, p2, r.wn.z, r.d);
+    finish(job, base, i.w, live.w, p3, r.wn.w, r.d);
     if (t == 0u) {
-        out[wg.x] = report(gate, d, ess, nf);
+        out[wg.x] = report(r.gate, r.d, r.ess, nf);
     }
 }

@@ -12,7 +12,7 @@ mod common;
 use common::random_scene;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
-use ulag::backend::{Backend, CpuBackend, NnJob, PfTask, RayJob, ReferenceBackend};
+use ulag::backend::{Backend, CpuBackend, NnJob, PfCvTask, PfTask, RayJob, ReferenceBackend};
 use ulag::backend::{SenseJob, Sensor};
 use ulag::experiment::key::describe;
 use ulag::perception::kdtree::NnHints;
@@ -103,6 +103,12 @@ macro_rules! backend_suite {
             fn pf_updates_should_match_reference_backend() {
                 if let Some(b) = backend() {
                     suite::pf_updates(b)
+                }
+            }
+            #[test]
+            fn pf_cv_updates_should_match_reference_backend() {
+                if let Some(b) = backend() {
+                    suite::pf_cv_updates(b)
                 }
             }
             #[test]
@@ -309,7 +315,7 @@ mod suite {
     pub fn grid_150(b: &dyn Backend) {
         let model = ulag::pipeline::Model::new(Config::default()).unwrap();
         let grid = ulag::experiment::grid::GridSpec {
-            modes: ulag::Mode::ALL.to_vec(),
+            modes: ulag::Mode::PAPER.to_vec(),
             shifts_cm: vec![2.0, 6.0, 10.0],
             lags_ms: vec![0.0, 300.0],
             seeds: 5,
@@ -321,8 +327,8 @@ mod suite {
         same_rows(&model, b, &specs);
     }
 
-    /// Every mode on a 30 Hz stream with log-normal latencies and drops, under both update
-    /// policies: 5 modes × 2 shifts × 2 policies × 4 seeds.
+    /// Every built-in mode on a 30 Hz stream with log-normal latencies and drops, under both
+    /// update policies: 6 modes × 2 shifts × 2 policies × 4 seeds.
     pub fn stream_grid(b: &dyn Backend) {
         let model = ulag::pipeline::Model::new(Config::default()).unwrap();
         let mut specs = Vec::new();
@@ -498,6 +504,112 @@ mod suite {
         }
     }
 
+    /// A PF measurement of environment `e` (of `n` particles) at `tick`: `z` with ±2 mm of
+    /// noise in x, y, Δt cycling through 0.1–0.5 s.
+    fn pf_job(
+        n: usize,
+        e: usize,
+        tick: u32,
+        z: [f32; 3],
+        rng: &mut rand::rngs::StdRng,
+    ) -> ulag::perception::pf::PfJob {
+        ulag::perception::pf::PfJob {
+            offset: (e * n) as u32,
+            seed: 3,
+            episode: e as u32,
+            tick,
+            z: [
+                z[0] + rng.random_range(-0.002..0.002),
+                z[1] + rng.random_range(-0.002..0.002),
+                z[2],
+            ],
+            dt: 0.1 * (1 + tick % 5) as f32,
+            sigma: [0.0023, 0.0023, 0.0022],
+            use_z: 1.0,
+        }
+    }
+
+    /// The measurements of update `step`: environment e's truth at `truth(e, step)`; some
+    /// environments teleport, some see an outlying z, some are left out.
+    fn pf_step_jobs(
+        n: usize,
+        envs: usize,
+        step: u32,
+        truth: impl Fn(usize, u32) -> [f32; 3],
+        rng: &mut rand::rngs::StdRng,
+    ) -> Vec<ulag::perception::pf::PfJob> {
+        (0..envs)
+            .filter(|e| (e + step as usize) % 7 != 0)
+            .map(|e| {
+                let mut z = truth(e, step);
+                if e % 5 == 1 && step >= 3 {
+                    z[0] += 0.08;
+                }
+                if e % 6 == 2 && step == 2 {
+                    z[2] -= 0.03;
+                }
+                pf_job(n, e, step * 10, z, rng)
+            })
+            .collect()
+    }
+
+    /// The reference's particles and reports `a`, `ra` against the backend's `c`, `rb` (of
+    /// backend `b`): the same decisions, ESS, positions, velocities and weights within 1e-5
+    /// (relative), bit for bit where `b` promises it.
+    fn same_particles(
+        b: &dyn Backend,
+        (a, ra): (
+            &ulag::perception::pf::PfBatch,
+            &[ulag::perception::pf::PfStepReport],
+        ),
+        (c, rb): (
+            &ulag::perception::pf::PfBatch,
+            &[ulag::perception::pf::PfStepReport],
+        ),
+        what: &str,
+    ) {
+        assert_eq!(ra.len(), rb.len());
+        for (x, y) in ra.iter().zip(rb) {
+            assert_eq!(
+                (x.reseeded, x.resampled, x.z_outlier),
+                (y.reseeded, y.resampled, y.z_outlier),
+                "{what}: decisions"
+            );
+            assert!(
+                (x.ess_before - y.ess_before).abs() <= 1e-5 * x.ess_before.abs(),
+                "{what}: ESS"
+            );
+        }
+        for (p, q) in a.pos.iter().zip(&c.pos).chain(a.vel.iter().zip(&c.vel)) {
+            for k in 0..3 {
+                assert!(
+                    (p[k] - q[k]).abs() <= 1e-5 * p[k].abs().max(1e-3),
+                    "{what}: particle"
+                );
+            }
+        }
+        for (p, q) in a.weight.iter().zip(&c.weight) {
+            assert!((p - q).abs() <= 1e-5 * p.abs().max(1e-12), "{what}: weight");
+        }
+        if exact(b) {
+            assert_eq!(a, c, "{what}: bit-identical expected");
+            assert_eq!(ra, rb);
+        }
+    }
+
+    /// `envs` random cube centres on the table (world, m).
+    fn pf_truths(envs: usize, rng: &mut rand::rngs::StdRng) -> Vec<[f32; 3]> {
+        (0..envs)
+            .map(|_| {
+                [
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.1..0.1),
+                    0.02,
+                ]
+            })
+            .collect()
+    }
+
     pub fn pf_updates(b: &dyn Backend) {
         use ulag::perception::pf::{PfBatch, PfJob, PfParams};
         let cfg = Config::default();
@@ -509,30 +621,10 @@ mod suite {
             };
             let envs = 40;
             let mut a = PfBatch::new(envs, n);
-            let truths: Vec<[f32; 3]> = (0..envs)
-                .map(|_| {
-                    [
-                        rng.random_range(-0.1..0.1),
-                        rng.random_range(-0.1..0.1),
-                        0.02,
-                    ]
-                })
+            let truths = pf_truths(envs, &mut rng);
+            let init: Vec<PfJob> = (0..envs)
+                .map(|e| pf_job(n, e, 0, truths[e], &mut rng))
                 .collect();
-            let job = |e: usize, tick: u32, z: [f32; 3], rng: &mut rand::rngs::StdRng| PfJob {
-                offset: (e * n) as u32,
-                seed: 3,
-                episode: e as u32,
-                tick,
-                z: [
-                    z[0] + rng.random_range(-0.002..0.002),
-                    z[1] + rng.random_range(-0.002..0.002),
-                    z[2],
-                ],
-                dt: 0.1 * (1 + tick % 5) as f32,
-                sigma: [0.0023, 0.0023, 0.0022],
-                use_z: 1.0,
-            };
-            let init: Vec<PfJob> = (0..envs).map(|e| job(e, 0, truths[e], &mut rng)).collect();
             let seed = ulag::sim::rng::Stream::PfInit;
             ReferenceBackend
                 .pf_seed(&mut PfTask::of(&mut a, &init), seed, 3)
@@ -541,56 +633,64 @@ mod suite {
             b.pf_seed(&mut PfTask::of(&mut c, &init), seed, 3).unwrap();
             assert_eq!(a, c, "n {n}: seeding");
             for step in 1..=5u32 {
-                // Some environments teleport, some see an outlying z, some are left out.
-                let jobs: Vec<PfJob> = (0..envs)
-                    .filter(|e| (e + step as usize) % 7 != 0)
-                    .map(|e| {
-                        let mut z = truths[e];
-                        if e % 5 == 1 && step >= 3 {
-                            z[0] += 0.08;
-                        }
-                        if e % 6 == 2 && step == 2 {
-                            z[2] -= 0.03;
-                        }
-                        job(e, step * 10, z, &mut rng)
-                    })
-                    .collect();
+                let jobs = pf_step_jobs(n, envs, step, |e, _| truths[e], &mut rng);
                 let ra = ReferenceBackend
                     .pf_update(&params, &mut PfTask::of(&mut a, &jobs))
                     .unwrap();
                 let rb = b
                     .pf_update(&params, &mut PfTask::of(&mut c, &jobs))
                     .unwrap();
-                assert_eq!(ra.len(), rb.len());
-                for (x, y) in ra.iter().zip(&rb) {
-                    assert_eq!(
-                        (x.reseeded, x.resampled, x.z_outlier),
-                        (y.reseeded, y.resampled, y.z_outlier),
-                        "n {n} step {step}: decisions"
-                    );
-                    assert!(
-                        (x.ess_before - y.ess_before).abs() <= 1e-5 * x.ess_before.abs(),
-                        "n {n} step {step}: ESS"
-                    );
-                }
-                for (p, q) in a.pos.iter().zip(&c.pos) {
-                    for k in 0..3 {
-                        assert!(
-                            (p[k] - q[k]).abs() <= 1e-5 * p[k].abs().max(1e-3),
-                            "n {n} step {step}: particle"
-                        );
-                    }
-                }
-                for (p, q) in a.weight.iter().zip(&c.weight) {
-                    assert!(
-                        (p - q).abs() <= 1e-5 * p.abs().max(1e-12),
-                        "n {n} step {step}: weight"
-                    );
-                }
-                if exact(b) {
-                    assert_eq!(a, c, "n {n} step {step}: bit-identical expected");
-                    assert_eq!(ra, rb);
-                }
+                same_particles(b, (&a, &ra), (&c, &rb), &format!("n {n} step {step}"));
+            }
+        }
+    }
+
+    /// The constant-velocity filter: cubes moving at up to 0.3 m/s in x, y (some still),
+    /// teleports, outlying z and environments left out, as for the random walk.
+    pub fn pf_cv_updates(b: &dyn Backend) {
+        use ulag::perception::pf::{PfBatch, PfJob, PfParams};
+        use ulag::perception::pf_cv::PfCvParams;
+        let cfg = Config::default();
+        let cv = PfCvParams::from_config(&cfg.pf_cv);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(37);
+        for n in [128usize, 64, 100] {
+            let params = PfParams {
+                particles: n,
+                ..PfParams::from_config(&cfg.pf)
+            };
+            let envs = 40;
+            let truths = pf_truths(envs, &mut rng);
+            let speeds: Vec<[f32; 2]> = (0..envs)
+                .map(|e| match e % 4 {
+                    0 => [0.0, 0.0],
+                    _ => [rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)],
+                })
+                .collect();
+            // Truth at update `step`: Δt of update s is 0.1·(1 + 10·s mod 5) = 0.1 s.
+            let truth = |e: usize, step: u32| {
+                let t = 0.1 * step as f32;
+                let [x, y, z] = truths[e];
+                [x + speeds[e][0] * t, y + speeds[e][1] * t, z]
+            };
+            let init: Vec<PfJob> = (0..envs)
+                .map(|e| pf_job(n, e, 0, truth(e, 0), &mut rng))
+                .collect();
+            let (mut a, mut c) = (PfBatch::new(envs, n), PfBatch::new(envs, n));
+            ReferenceBackend
+                .pf_cv_seed(&cv, &mut PfCvTask::of(&mut a, &init))
+                .unwrap();
+            b.pf_cv_seed(&cv, &mut PfCvTask::of(&mut c, &init)).unwrap();
+            same_particles(b, (&a, &[]), (&c, &[]), &format!("n {n}: seeding"));
+            assert!(a.vel.iter().any(|v| v[0] != 0.0), "velocities are seeded");
+            for step in 1..=6u32 {
+                let jobs = pf_step_jobs(n, envs, step, truth, &mut rng);
+                let ra = ReferenceBackend
+                    .pf_cv_update(&params, &cv, &mut PfCvTask::of(&mut a, &jobs))
+                    .unwrap();
+                let rb = b
+                    .pf_cv_update(&params, &cv, &mut PfCvTask::of(&mut c, &jobs))
+                    .unwrap();
+                same_particles(b, (&a, &ra), (&c, &rb), &format!("cv n {n} step {step}"));
             }
         }
     }

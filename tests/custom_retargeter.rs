@@ -240,6 +240,7 @@ fn a_custom_retargeter_receives_what_it_declares_it_needs() {
                 approach_captures: pf,
                 icp_registration: icp,
                 pf_belief: pf,
+                pf_velocity: false,
             },
             seen: Mutex::new(Vec::new()),
         };

@@ -356,6 +356,7 @@ fn each_mode_declares_what_it_needs() {
         approach_captures,
         icp_registration,
         pf_belief,
+        pf_velocity: false,
     };
     let expected = [
         (Mode::None, needs(false, false, false, false)),
@@ -363,6 +364,13 @@ fn each_mode_declares_what_it_needs() {
         (Mode::Icp, needs(true, true, true, false)),
         (Mode::Uar, needs(true, false, false, false)),
         (Mode::UarPf, needs(true, true, false, true)),
+        (
+            Mode::UarPfCv,
+            Needs {
+                pf_velocity: true,
+                ..needs(true, true, false, true)
+            },
+        ),
     ];
     assert_eq!(expected.len(), Mode::ALL.len());
     let model = Model::new(Config::default()).unwrap();

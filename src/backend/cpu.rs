@@ -8,10 +8,11 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use super::{distinct_references, Adapter, Backend, BackendInfo, BackendKind, CloudKey};
-use super::{NnJob, PfTask, RayJob, SenseJob, Sensor};
+use super::{NnJob, PfCvTask, PfTask, RayJob, SenseJob, Sensor};
 use crate::error::Result;
 use crate::perception::kdtree::{nearest_neighbours_kd, SearchTree};
 use crate::perception::pf::{self, PfParams, PfStepReport};
+use crate::perception::pf_cv::{self, PfCvParams};
 use crate::sim::camera::Roi;
 use crate::sim::raycast::{frame_terms, render_framed, trace_pixel, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
@@ -113,6 +114,24 @@ impl Backend for CpuBackend {
         Ok(jobs
             .par_iter_mut()
             .map(|t| pf::update_one(params, t.pos, t.weight, &t.job))
+            .collect())
+    }
+
+    fn pf_cv_seed(&self, cv: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
+        jobs.par_iter_mut()
+            .for_each(|t| pf_cv::seed_one(cv, t.pos, t.vel, t.weight, &t.job));
+        Ok(())
+    }
+
+    fn pf_cv_update(
+        &self,
+        params: &PfParams,
+        cv: &PfCvParams,
+        jobs: &mut [PfCvTask<'_>],
+    ) -> Result<Vec<PfStepReport>> {
+        Ok(jobs
+            .par_iter_mut()
+            .map(|t| pf_cv::update_one(params, cv, t.pos, t.vel, t.weight, &t.job))
             .collect())
     }
 }

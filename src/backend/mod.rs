@@ -4,7 +4,7 @@
 //! [`ReferenceBackend`] is each stage's plain sequential definition; [`CpuBackend`] (rayon,
 //! k-d trees) and, with the `gpu` feature, `GpuBackend` (wgpu) are held to it by one parity
 //! suite run per backend. Each stage takes one slice of jobs, each job holding its own inputs
-//! ([`RayJob`], [`SenseJob`], [`NnJob`], [`PfTask`]), and returns one typed result per job in
+//! ([`RayJob`], [`SenseJob`], [`NnJob`], [`PfTask`], [`PfCvTask`]), and returns one typed result per job in
 //! job order; parity between backends is a comparison of those results. [`Backend::info`]
 //! says which backend it is and whether it promises the reference's results bit for bit.
 
@@ -28,6 +28,7 @@ pub use reference::ReferenceBackend;
 use crate::error::Result;
 use crate::perception::kdtree::NnHints;
 use crate::perception::pf::{PfBatch, PfJob, PfParams, PfStepReport};
+use crate::perception::pf_cv::PfCvParams;
 use crate::sim::camera::Roi;
 use crate::sim::raycast::{CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
@@ -84,28 +85,79 @@ impl<'a> PfTask<'a> {
     /// If two jobs name the same environment's particles, or an offset is not a multiple of
     /// `batch.n` within the batch.
     pub fn of(batch: &'a mut PfBatch, jobs: &[PfJob]) -> Vec<Self> {
-        let n = batch.n;
-        let mut slots: Vec<_> = batch
-            .pos
-            .chunks_mut(n)
-            .zip(batch.weight.chunks_mut(n))
-            .map(Some)
-            .collect();
-        jobs.iter()
-            .map(|job| {
-                assert_eq!(
-                    job.offset as usize % n,
-                    0,
-                    "a PF job's offset is a multiple of N"
-                );
-                let (pos, weight) = slots[job.offset as usize / n]
-                    .take()
-                    .expect("each environment's particles in one PF job at most");
-                PfTask {
-                    job: *job,
-                    pos,
-                    weight,
-                }
+        particles_of(batch, jobs)
+            .into_iter()
+            .zip(jobs)
+            .map(|((pos, _, weight), job)| PfTask {
+                job: *job,
+                pos,
+                weight,
+            })
+            .collect()
+    }
+}
+
+/// One environment's constant-velocity particle-filter step: its request and its particles,
+/// borrowed from the batch they live in.
+#[derive(Debug)]
+pub struct PfCvTask<'a> {
+    pub job: PfJob,
+    /// Particle positions (x, y, z, 0; world frame, m).
+    pub pos: &'a mut [[f32; 4]],
+    /// Particle velocities (vx, vy, 0, 0; world frame, m/s), one per position.
+    pub vel: &'a mut [[f32; 4]],
+    /// Particle weights, one per position.
+    pub weight: &'a mut [f32],
+}
+
+/// The particles of each of `jobs` in `batch` (the `batch.n` from its `offset`), in job
+/// order: positions, velocities, weights.
+///
+/// # Panics
+/// If two jobs name the same environment's particles, or an offset is not a multiple of
+/// `batch.n` within the batch.
+#[allow(clippy::type_complexity)]
+fn particles_of<'a>(
+    batch: &'a mut PfBatch,
+    jobs: &[PfJob],
+) -> Vec<(&'a mut [[f32; 4]], &'a mut [[f32; 4]], &'a mut [f32])> {
+    let n = batch.n;
+    let mut slots: Vec<_> = batch
+        .pos
+        .chunks_mut(n)
+        .zip(batch.vel.chunks_mut(n))
+        .zip(batch.weight.chunks_mut(n))
+        .map(|((p, v), w)| Some((p, v, w)))
+        .collect();
+    jobs.iter()
+        .map(|job| {
+            assert_eq!(
+                job.offset as usize % n,
+                0,
+                "a PF job's offset is a multiple of N"
+            );
+            slots[job.offset as usize / n]
+                .take()
+                .expect("each environment's particles in one PF job at most")
+        })
+        .collect()
+}
+
+impl<'a> PfCvTask<'a> {
+    /// The task of each of `jobs` over its particles in `batch` (the `batch.n` from its
+    /// `offset`), in job order.
+    ///
+    /// # Panics
+    /// As [`PfTask::of`].
+    pub fn of(batch: &'a mut PfBatch, jobs: &[PfJob]) -> Vec<Self> {
+        particles_of(batch, jobs)
+            .into_iter()
+            .zip(jobs)
+            .map(|((pos, vel, weight), job)| PfCvTask {
+                job: *job,
+                pos,
+                vel,
+                weight,
             })
             .collect()
     }
@@ -152,6 +204,22 @@ pub trait Backend: Send + Sync {
     /// resample) of each job's particles, in place; the per-job reports in job order —
     /// exactly [`crate::perception::pf::update_one`] per job.
     fn pf_update(&self, params: &PfParams, jobs: &mut [PfTask<'_>]) -> Result<Vec<PfStepReport>>;
+
+    /// Initialise each job's constant-velocity particles at its measurement (positions in
+    /// x, y, z, velocities around zero); uniform weights — exactly
+    /// [`crate::perception::pf_cv::seed_one`] per job.
+    fn pf_cv_seed(&self, cv: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()>;
+
+    /// One whole constant-velocity particle-filter update (predict over the job's Δt, gate,
+    /// re-seed or weight, normalise/ESS, resample) of each job's particles, in place; the
+    /// per-job reports in job order — exactly [`crate::perception::pf_cv::update_one`] per
+    /// job.
+    fn pf_cv_update(
+        &self,
+        params: &PfParams,
+        cv: &PfCvParams,
+        jobs: &mut [PfCvTask<'_>],
+    ) -> Result<Vec<PfStepReport>>;
 
     /// Drop the search structures the backend keeps from one call to the next (answers never
     /// depend on them), e.g. so that a benchmark times their construction. The default keeps

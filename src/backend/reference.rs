@@ -3,10 +3,13 @@
 //! correspondences. Slow on purpose; the parity tests hold every other backend (the rayon CPU
 //! backend with its k-d trees and row splitting, the wgpu kernels) to it.
 
-use super::{Adapter, Backend, BackendInfo, BackendKind, NnJob, PfTask, RayJob, SenseJob, Sensor};
+use super::{
+    Adapter, Backend, BackendInfo, BackendKind, NnJob, PfCvTask, PfTask, RayJob, SenseJob, Sensor,
+};
 use crate::error::Result;
 use crate::perception::kdtree::nearest_neighbours_ref;
 use crate::perception::pf::{self, PfParams, PfStepReport};
+use crate::perception::pf_cv::{self, PfCvParams};
 use crate::sim::raycast::{render, CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::sensor::SensedFrame;
@@ -50,6 +53,25 @@ impl Backend for ReferenceBackend {
         Ok(jobs
             .iter_mut()
             .map(|t| pf::update_one(params, t.pos, t.weight, &t.job))
+            .collect())
+    }
+
+    fn pf_cv_seed(&self, cv: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
+        for t in jobs {
+            pf_cv::seed_one(cv, t.pos, t.vel, t.weight, &t.job);
+        }
+        Ok(())
+    }
+
+    fn pf_cv_update(
+        &self,
+        params: &PfParams,
+        cv: &PfCvParams,
+        jobs: &mut [PfCvTask<'_>],
+    ) -> Result<Vec<PfStepReport>> {
+        Ok(jobs
+            .iter_mut()
+            .map(|t| pf_cv::update_one(params, cv, t.pos, t.vel, t.weight, &t.job))
             .collect())
     }
 }

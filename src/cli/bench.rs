@@ -232,7 +232,7 @@ impl BenchCmd {
                 s.reps
             );
             println!("{}", episodes_header());
-            for mode in Mode::ALL {
+            for mode in Mode::PAPER {
                 let row = s
                     .pool
                     .install(|| {

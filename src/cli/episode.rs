@@ -17,7 +17,7 @@ const DEFAULT_LAG_MS: f64 = 200.0;
 
 #[derive(clap::Args)]
 pub struct EpisodeCmd {
-    /// Retargeting mode: none, nearest, icp, uar, uar-pf.
+    /// Retargeting mode: none, nearest, icp, uar, uar-pf, uar-pf-cv.
     #[arg(long, default_value = "nearest")]
     mode: String,
     /// Teleport distance r at the trigger (cm).

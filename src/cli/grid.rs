@@ -26,8 +26,9 @@ pub struct GridArgs {
     /// another run started in the same second).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// Modes, comma-separated (default: none,nearest,icp,uar,uar-pf); the built-in modes
-    /// only (a retargeter of your own runs through the library).
+    /// Modes, comma-separated (default: the paper's none,nearest,icp,uar,uar-pf; uar-pf-cv
+    /// runs when named); the built-in modes only (a retargeter of your own runs through the
+    /// library).
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
     /// Shifts in cm, comma-separated (default: 0,2,4,6,8,10).

@@ -41,6 +41,7 @@ sections! {
         icp: IcpConfig,
         uar: UarConfig,
         pf: PfConfig,
+        pf_cv: PfCvConfig,
         stream: StreamConfig,
     }
 }
@@ -466,6 +467,38 @@ section! {
         /// Low-variance resampling when ESS < this × N. Paper: N/2. 0 = never resample; ESS
         /// never exceeds N.
         resample_frac: f64 = 0.5, [0.0 ..= 1.0] "a fraction of N";
+    }
+}
+
+section! {
+    /// The constant-velocity particle filter of `uar-pf-cv`: each particle carries a planar
+    /// velocity (vx, vy; world frame, m/s) beside its position. The keys it shares with
+    /// `uar-pf` (particles, likelihood, floors, gate, resampling, the z process noise) are
+    /// `[pf]`'s.
+    pub struct PfCvConfig {
+        /// Spectral density q of the white-noise acceleration in x and y (m²/s³): between
+        /// two captures Δt apart the velocity gains noise of variance q·Δt and the position
+        /// q·Δt³/3 (correlated q·Δt²/2). A conveyor runs at a constant speed (0.1–0.5 m/s at
+        /// most on the benches of the dynamic-grasping benchmarks) and changes it over
+        /// seconds: 2e-4 lets the velocity drift by √(q·1 s) ≈ 1.4 cm/s in a second, a belt
+        /// speeding up or turning at about 1.5 cm/s², and adds 2.6 mm/s and 0.05 mm over a
+        /// 33 ms frame. Smaller q estimates a steady belt's velocity more finely but follows
+        /// a change more slowly: the filter's time constant is about (r/q)^¼, r = σ²·Δt the
+        /// frames' noise density, 0.16 s for 2 mm at 30 Hz. With N = 128 particles q is
+        /// also what keeps the velocities diverse after resampling: at 1e-4 they lose it and
+        /// the prediction errors grow for still and moving cubes alike; at 1e-3 a still
+        /// cube's position predicted 0.5 s ahead wanders by 5–10 mm. The largest, 1 m²/s³,
+        /// makes the velocity meaningless.
+        accel_q_m2_per_s3: f64 = 2e-4, [0.0 ..= 1.0] "m²/s³";
+        /// σ of each velocity component at initialisation (m/s): the prior over the belt's
+        /// velocity, centred on a still cube. 0.1 spans speeds up to 10 cm/s at one σ and
+        /// 0.3 m/s at three; a wider prior spreads N particles too thin to learn a velocity
+        /// from the few frames of an approach, a narrower one misses fast belts.
+        init_velocity_sigma_m_s: f64 = 0.1, [0.0 ..= 1.0] "m/s";
+        /// The longest time the belief is predicted ahead of its last capture (s): the
+        /// frame's age plus the servo's time to contact, capped here so a wrong velocity is
+        /// never extrapolated past it.
+        max_lead_s: f64 = 2.0, [0.0 ..= 10.0] "seconds";
     }
 }
 

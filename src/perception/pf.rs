@@ -116,10 +116,13 @@ pub struct PfStepReport {
 
 /// Particle states and weights of a batch: environment e owns particles
 /// `offset_e .. offset_e + N`. Positions are (x, y, z, 0) so the layout matches a WGSL vec4.
+/// Velocities (vx, vy, 0, 0; world frame, m/s) are the constant-velocity filter's
+/// ([`crate::perception::pf_cv`]); the random-walk filter leaves them zero.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PfBatch {
     pub n: usize,
     pub pos: Vec<[f32; 4]>,
+    pub vel: Vec<[f32; 4]>,
     pub weight: Vec<f32>,
 }
 
@@ -159,6 +162,7 @@ impl PfBatch {
         Self {
             n,
             pos: vec![[0.0; 4]; envs * n],
+            vel: vec![[0.0; 4]; envs * n],
             weight: vec![1.0 / n as f32; envs * n],
         }
     }
@@ -309,15 +313,27 @@ pub fn systematic_indices(weight: &[f32], r: f32) -> Vec<u32> {
 }
 
 /// Step 5 for one environment, once its ESS has fallen below `resample_frac`·N: systematic
-/// resampling, leaving uniform weights.
-pub fn resample(pos: &mut [[f32; 4]], weight: &mut [f32], job: &PfJob) {
+/// resampling, leaving uniform weights. `vel`, the constant-velocity filter's particle
+/// velocities, if any, are resampled with the positions.
+pub fn resample(
+    pos: &mut [[f32; 4]],
+    vel: Option<&mut [[f32; 4]]>,
+    weight: &mut [f32],
+    job: &PfJob,
+) {
     let n = pos.len();
     let r =
         CounterRng::new(job.seed, job.episode, job.tick, Stream::PfResample).uniform(0) / n as f32;
     let idx = systematic_indices(weight, r);
-    let old = pos.to_vec();
-    for (p, &j) in pos.iter_mut().zip(&idx) {
-        *p = old[j as usize];
+    let gather = |v: &mut [[f32; 4]]| {
+        let old = v.to_vec();
+        for (p, &j) in v.iter_mut().zip(&idx) {
+            *p = old[j as usize];
+        }
+    };
+    gather(pos);
+    if let Some(vel) = vel {
+        gather(vel);
     }
     weight.fill(1.0 / n as f32);
 }
@@ -350,8 +366,21 @@ pub fn update_one(
     weight: &mut [f32],
     job: &PfJob,
 ) -> PfStepReport {
-    let n = pos.len() as f32;
     predict(params, pos, job);
+    weigh_predicted(params, pos, None, weight, job)
+}
+
+/// Steps 2–5 for one environment whose particles `pos` are predicted to the measurement's
+/// time: gate, re-seed or weight, normalise, resample. `vel`, the constant-velocity filter's
+/// particle velocities, if any, are resampled with the positions and kept by a re-seed.
+pub fn weigh_predicted(
+    params: &PfParams,
+    pos: &mut [[f32; 4]],
+    vel: Option<&mut [[f32; 4]]>,
+    weight: &mut [f32],
+    job: &PfJob,
+) -> PfStepReport {
+    let n = pos.len() as f32;
     let g = gate(params, pos, weight, job);
     let job = PfJob {
         use_z: if g.z_outlier { 0.0 } else { 1.0 },
@@ -369,7 +398,7 @@ pub fn update_one(
     // Resample unless ESS ≥ resample_frac·N (a NaN ESS resamples).
     let kept = before >= params.resample_frac * n;
     if !kept {
-        resample(pos, weight, &job);
+        resample(pos, vel, weight, &job);
     }
     PfStepReport {
         reseeded: false,

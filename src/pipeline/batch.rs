@@ -4,8 +4,9 @@
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
+use crate::backend::{Backend, PfCvTask, PfTask};
 use crate::error::Result;
-use crate::perception::pf::{PfBatch, PfJob};
+use crate::perception::pf::{PfBatch, PfJob, PfStepReport};
 use crate::perception::proxy::Proxy;
 use crate::pipeline::frames::StreamState;
 use crate::pipeline::fsm::{EnvRow, TaskState};
@@ -14,6 +15,7 @@ use crate::pipeline::outcome::{Events, Outcome};
 use crate::pipeline::output::*;
 use crate::pipeline::state::*;
 use crate::retarget::{EpisodeState, Needs, RetargetDetail};
+use crate::sim::rng::Stream;
 use crate::sim::robot as kinematics;
 
 /// The struct-of-arrays state of a batch: column `i` of every field is environment `i`.
@@ -34,10 +36,12 @@ pub struct BatchState {
     pub perception: Vec<PerceptionState>,
     /// Particle-filter states of the environments whose mode needs a PF belief;
     /// `pf_offset[i]` is environment i's first particle (None for the other modes),
-    /// `pf_last_tick[i]` its last update.
+    /// `pf_last_tick[i]` its last update and `pf_last_capture_s[i]` that update's capture
+    /// time (s since the episode's start; the constant-velocity filter predicts from it).
     pub pf: PfBatch,
     pub pf_offset: Vec<Option<u32>>,
     pub pf_last_tick: Vec<u32>,
+    pub pf_last_capture_s: Vec<f64>,
     pub events: Vec<Events>,
     pub outcome: Vec<Option<Outcome>>,
     pub report: Vec<Option<RetargetReport>>,
@@ -108,6 +112,7 @@ impl BatchState {
             pf: PfBatch::new(pf_envs, n_particles),
             pf_offset,
             pf_last_tick: vec![0; n],
+            pf_last_capture_s: vec![0.0; n],
             events: vec![Events::default(); n],
             outcome: vec![None; n],
             report: vec![None; n],
@@ -182,19 +187,26 @@ impl BatchState {
     }
 
     /// The PF update request of environment `i` for a proxy measurement captured in `tick`
-    /// (this tick on demand; a stream frame's capture tick), if its mode keeps a PF belief;
-    /// marks its filter updated then (the next request predicts over the time since).
+    /// at `capture_s` (s since the episode's start; on demand the start of this tick, for a
+    /// stream the frame's capture instant), if its mode keeps a PF belief; marks its filter
+    /// updated then (the next request predicts over the time since: whole ticks for the
+    /// random walk, the capture times' difference for the constant-velocity filter).
     pub fn pf_measurement(
         &mut self,
         model: &Model,
         i: usize,
         proxy: &Proxy,
-        tick: u32,
+        (tick, capture_s): (u32, f64),
     ) -> Option<PfJob> {
         let offset = self.pf_offset[i]?;
         let spec = &self.spec[i];
-        let dt = (tick - self.pf_last_tick[i]) as f32 * model.cfg.dt() as f32;
+        let dt = if self.needs[i].pf_velocity {
+            (capture_s - self.pf_last_capture_s[i]).max(0.0) as f32
+        } else {
+            (tick - self.pf_last_tick[i]) as f32 * model.cfg.dt() as f32
+        };
         self.pf_last_tick[i] = tick;
+        self.pf_last_capture_s[i] = capture_s;
         Some(PfJob {
             offset,
             seed: spec.seed_base,
@@ -207,6 +219,56 @@ impl BatchState {
                 .obs_sigma(model.cfg.pf.obs_sigma_scale, proxy.sigma_xy, proxy.sigma_z),
             use_z: 1.0,
         })
+    }
+}
+
+impl BatchState {
+    /// The requests of `jobs` (environment, request) split by filter: the random walk's and
+    /// the constant-velocity filter's ([`Needs::pf_velocity`]), each with the positions in
+    /// `jobs` it came from.
+    fn pf_split(&self, jobs: &[(usize, PfJob)]) -> [(Vec<usize>, Vec<PfJob>); 2] {
+        let mut split: [(Vec<usize>, Vec<PfJob>); 2] = Default::default();
+        for (k, (i, job)) in jobs.iter().enumerate() {
+            let s = &mut split[self.needs[*i].pf_velocity as usize];
+            s.0.push(k);
+            s.1.push(*job);
+        }
+        split
+    }
+
+    /// Initialise the filters of `jobs` (environment, plan measurement): the random walk's
+    /// particles in x, y, z, the constant-velocity filter's with their velocities.
+    pub fn pf_seed(
+        &mut self,
+        model: &Model,
+        backend: &dyn Backend,
+        jobs: &[(usize, PfJob)],
+    ) -> Result<()> {
+        let [(_, walk), (_, cv)] = self.pf_split(jobs);
+        backend.pf_seed(&mut PfTask::of(&mut self.pf, &walk), Stream::PfInit, 3)?;
+        backend.pf_cv_seed(&model.pf_cv, &mut PfCvTask::of(&mut self.pf, &cv))
+    }
+
+    /// One update of the filters of `jobs` (environment, measurement; at most one per
+    /// environment), each by its own filter; the reports in job order.
+    pub fn pf_update(
+        &mut self,
+        model: &Model,
+        backend: &dyn Backend,
+        jobs: &[(usize, PfJob)],
+    ) -> Result<Vec<PfStepReport>> {
+        let [(kw, walk), (kc, cv)] = self.pf_split(jobs);
+        let walked = backend.pf_update(&model.pf, &mut PfTask::of(&mut self.pf, &walk))?;
+        let moved = backend.pf_cv_update(
+            &model.pf,
+            &model.pf_cv,
+            &mut PfCvTask::of(&mut self.pf, &cv),
+        )?;
+        let mut out = vec![PfStepReport::default(); jobs.len()];
+        for (k, r) in kw.into_iter().zip(walked).chain(kc.into_iter().zip(moved)) {
+            out[k] = r;
+        }
+        Ok(out)
     }
 }
 

@@ -2,7 +2,7 @@
 
 use rayon::prelude::*;
 
-use crate::backend::{Backend, PfTask, RayJob, SenseJob, Sensor};
+use crate::backend::{Backend, RayJob, SenseJob, Sensor};
 use crate::error::Result;
 use crate::perception::pf::PfJob;
 use crate::perception::proxy::{pose_proxy, Proxy};
@@ -16,7 +16,6 @@ use crate::pipeline::RunOptions;
 use crate::retarget::{goals_at, Margins, Observation};
 use crate::sim::camera::Roi;
 use crate::sim::raycast::DepthFrame;
-use crate::sim::rng::Stream;
 use crate::sim::robot::{self as kinematics};
 use crate::sim::scene::{build_scene, table_and_cube, CubePose, Scene};
 use crate::sim::sensor::{CaptureKey, SensedFrame};
@@ -53,7 +52,7 @@ enum UseAs {
 /// (an environment may have several: frames that arrive together are weighed in turn).
 #[derive(Default)]
 struct PfRequests {
-    init: Vec<PfJob>,
+    init: Vec<(usize, PfJob)>,
     update: Vec<(usize, PfJob)>,
 }
 
@@ -61,19 +60,19 @@ impl PfRequests {
     /// Seed the initialisations, then weigh the updates in rounds: round r holds the r-th
     /// update of each environment, so an environment's updates keep their order.
     fn run(self, model: &Model, backend: &dyn Backend, st: &mut BatchState) -> Result<()> {
-        backend.pf_seed(&mut PfTask::of(&mut st.pf, &self.init), Stream::PfInit, 3)?;
-        let mut rounds: Vec<Vec<PfJob>> = vec![Vec::new()];
+        st.pf_seed(model, backend, &self.init)?;
+        let mut rounds: Vec<Vec<(usize, PfJob)>> = vec![Vec::new()];
         let mut seen: std::collections::HashMap<usize, usize> = Default::default();
         for (i, job) in self.update {
             let r = seen.entry(i).or_insert(0);
             if rounds.len() <= *r {
                 rounds.push(Vec::new());
             }
-            rounds[*r].push(job);
+            rounds[*r].push((i, job));
             *r += 1;
         }
         for jobs in rounds {
-            backend.pf_update(&model.pf, &mut PfTask::of(&mut st.pf, &jobs))?;
+            st.pf_update(model, backend, &jobs)?;
         }
         Ok(())
     }
@@ -182,7 +181,7 @@ fn take_capture(
         .points_per_capture
         .push(obs.cloud.len() as u32);
     match pf_request(model, st, i, purpose, &obs) {
-        Some(job) if purpose == CapturePurpose::Plan => pf.init.push(job),
+        Some(job) if purpose == CapturePurpose::Plan => pf.init.push((i, job)),
         Some(job) => pf.update.push((i, job)),
         None => {}
     }
@@ -210,7 +209,7 @@ fn weigh_only(
         .points_per_capture
         .push(obs.cloud.len() as u32);
     if obs.proxy.valid {
-        if let Some(job) = st.pf_measurement(model, i, &obs.proxy, obs.tick) {
+        if let Some(job) = st.pf_measurement(model, i, &obs.proxy, (obs.tick, obs.capture_s)) {
             pf.update.push((i, job));
         }
     }
@@ -446,5 +445,5 @@ fn pf_request(
     if !obs.proxy.valid || purpose == CapturePurpose::Fresh {
         return None;
     }
-    st.pf_measurement(model, i, &obs.proxy, obs.tick)
+    st.pf_measurement(model, i, &obs.proxy, (obs.tick, obs.capture_s))
 }

@@ -6,6 +6,7 @@ use serde::Serialize;
 use crate::config::{Config, RobotConfig};
 use crate::error::{Error, Result};
 use crate::perception::pf::PfParams;
+use crate::perception::pf_cv::PfCvParams;
 use crate::retarget::{
     BatchRetargeter, Mode, Retargeter, Retargeters, Stateful, StatefulRetargeter,
 };
@@ -28,6 +29,8 @@ pub struct Model {
     pub ee_rot: Matrix3<f64>,
     /// Particle-filter parameters.
     pub pf: PfParams,
+    /// The constant-velocity particle filter's own parameters (`uar-pf-cv`).
+    pub pf_cv: PfCvParams,
     /// IK parameters (from `[robot]`).
     pub ik: IkParams,
     /// The custom modes this model can run and their retargeters (none from
@@ -46,6 +49,7 @@ impl Model {
             base: Vector3::from(cfg.scene.robot_base_m),
             ee_rot: kinematics::top_down(),
             pf: PfParams::from_config(&cfg.pf),
+            pf_cv: PfCvParams::from_config(&cfg.pf_cv),
             ik: ik_params(&cfg.robot),
             retargeters: Retargeters::default(),
             cfg,

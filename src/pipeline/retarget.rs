@@ -4,11 +4,12 @@
 
 use std::time::Instant;
 
-use crate::backend::{Backend, PfTask};
+use crate::backend::Backend;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::perception::icp::{register_batch, IcpParams, IcpProblem, IcpResult};
 use crate::perception::pf::PfJob;
+use crate::perception::pf_cv::velocity_belief;
 use crate::pipeline::batch::BatchState;
 use crate::pipeline::fsm::Phase;
 use crate::pipeline::model::*;
@@ -248,7 +249,7 @@ fn batched_pf(
     let pf_k: Vec<usize> = (0..due.len())
         .filter(|&k| apply[k] && st.pf_offset[due[k]].is_some())
         .collect();
-    let jobs: Vec<PfJob> = pf_k
+    let jobs: Vec<(usize, PfJob)> = pf_k
         .iter()
         .map(|&k| {
             let i = due[k];
@@ -256,17 +257,25 @@ fn batched_pf(
                 .fresh
                 .as_ref()
                 .expect("guard accepted a fresh capture");
-            let (proxy, tick) = (fresh.proxy, fresh.tick);
-            st.pf_measurement(model, i, &proxy, tick).expect("filtered")
+            let (proxy, at) = (fresh.proxy, (fresh.tick, fresh.capture_s));
+            (
+                i,
+                st.pf_measurement(model, i, &proxy, at).expect("filtered"),
+            )
         })
         .collect();
-    let steps = backend.pf_update(&model.pf, &mut PfTask::of(&mut st.pf, &jobs))?;
+    let steps = st.pf_update(model, backend, &jobs)?;
     let mut pf: Vec<Option<PfReport>> = vec![None; due.len()];
-    for ((&k, job), step) in pf_k.iter().zip(&jobs).zip(steps) {
+    for ((&k, (i, job)), step) in pf_k.iter().zip(&jobs).zip(steps) {
+        let belief = st.pf.belief(job.offset as usize);
         pf[k] = Some(PfReport {
-            belief: st.pf.belief(job.offset as usize),
+            belief,
             step,
             particles: st.pf.n as u32,
+            velocity: st.needs[*i]
+                .pf_velocity
+                .then(|| velocity_belief(&st.pf, job.offset as usize, &belief.mean)),
+            lead_s: None,
         });
     }
     Ok((

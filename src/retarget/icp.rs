@@ -17,6 +17,7 @@ impl Retargeter for IcpRetarget {
             approach_captures: true,
             icp_registration: true,
             pf_belief: false,
+            pf_velocity: false,
         }
     }
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {

@@ -15,6 +15,7 @@ mod mode;
 mod nearest;
 pub mod two_stage;
 mod uar;
+mod uar_pf_cv;
 
 pub(crate) use batch::Stateful;
 pub use batch::{BatchRetargeter, EpisodeState, StatefulRetargeter};
@@ -24,6 +25,7 @@ pub use mode::{CustomName, Mode, Retargeters};
 pub use nearest::{Nearest, NoRetarget};
 pub use two_stage::{two_stage_decision, Reaim, TwoStageReason};
 pub use uar::{uar_margins, Uar, UarPf};
+pub use uar_pf_cv::{time_to_contact_s, UarPfCv};
 
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -130,9 +132,18 @@ pub struct RetargetInput<'a> {
 /// The particle filter's state after the fresh update (for `retarget.json` and the CSV).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PfReport {
+    /// The belief over the object centre at the fresh frame's capture.
     pub belief: crate::perception::pf::Belief,
     pub step: crate::perception::pf::PfStepReport,
     pub particles: u32,
+    /// The constant-velocity filter's velocity belief ([`Needs::pf_velocity`]; `None` for
+    /// the random-walk filter, and then not written).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<crate::perception::pf_cv::VelocityBelief>,
+    /// How far ahead of the fresh frame's capture the retargeter predicted the belief (s;
+    /// `uar-pf-cv`'s lead; `None`, and not written, where no retargeter led it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lead_s: Option<f64>,
 }
 
 /// Mode-specific detail of a retarget decision.
@@ -200,6 +211,10 @@ pub struct Needs {
     /// A particle-filter belief, initialised at the plan capture and updated at every valid
     /// capture after it ([`RetargetInput::belief`]).
     pub pf_belief: bool,
+    /// With `pf_belief`: the constant-velocity filter (`[pf_cv]`), whose particles carry a
+    /// planar velocity and which weighs each frame at its capture time, instead of the
+    /// random walk; [`PfReport::velocity`] holds its velocity belief.
+    pub pf_velocity: bool,
 }
 
 /// A realisation of the retargeting map, asked for goals at each of an episode's updates.

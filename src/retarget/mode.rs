@@ -1,14 +1,14 @@
-//! Retargeting modes by name: the paper's five built-in modes, and custom modes whose
+//! Retargeting modes by name: the built-in modes (the paper's five and `uar-pf-cv`), and custom modes whose
 //! retargeters come from outside the crate and are held, by name, in a [`Retargeters`] set.
 
 use std::sync::Arc;
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use super::{BatchRetargeter, IcpRetarget, Nearest, NoRetarget, Uar, UarPf};
+use super::{BatchRetargeter, IcpRetarget, Nearest, NoRetarget, Uar, UarPf, UarPfCv};
 use crate::error::{Error, Result};
 
-/// A retargeting mode: one of the five built-in modes, or a custom mode known by its
+/// A retargeting mode: one of the six built-in modes, or a custom mode known by its
 /// name, whose retargeter the model's [`Retargeters`] supply. A mode is written by its name
 /// in `episodes.csv`, the summaries, the figures and `run.json`, and read back from it.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -24,13 +24,28 @@ pub enum Mode {
     Uar,
     /// A particle-filter belief over the object centre, goals at its mean with UAR margins.
     UarPf,
+    /// A constant-velocity particle filter over the object centre and its planar velocity,
+    /// each frame weighed at its capture time and the belief predicted to the time the pads
+    /// are expected to reach the cube; goals there with UAR margins. Not one of the paper's
+    /// modes: [`Mode::PAPER`] leaves it out.
+    UarPfCv,
     /// A retargeter from outside the crate, by its name ([`Mode::custom`]).
     Custom(CustomName),
 }
 
 impl Mode {
-    /// Every built-in mode, in the paper's order.
-    pub const ALL: [Mode; 5] = [Mode::None, Mode::Nearest, Mode::Icp, Mode::Uar, Mode::UarPf];
+    /// Every built-in mode: the paper's five in its order, then `uar-pf-cv`.
+    pub const ALL: [Mode; 6] = [
+        Mode::None,
+        Mode::Nearest,
+        Mode::Icp,
+        Mode::Uar,
+        Mode::UarPf,
+        Mode::UarPfCv,
+    ];
+
+    /// The paper's five modes, in its order: the default modes of a grid.
+    pub const PAPER: [Mode; 5] = [Mode::None, Mode::Nearest, Mode::Icp, Mode::Uar, Mode::UarPf];
 
     /// The custom mode `name` (see [`CustomName::new`] for the names allowed). Its
     /// retargeter is looked up by this name in the model's [`Retargeters`] when it runs.
@@ -46,11 +61,12 @@ impl Mode {
             Mode::Icp => "icp",
             Mode::Uar => "uar",
             Mode::UarPf => "uar-pf",
+            Mode::UarPfCv => "uar-pf-cv",
             Mode::Custom(n) => n.as_str(),
         }
     }
 
-    /// One of the five built-in modes (which the `ulag` command line can run).
+    /// One of the built-in modes (which the `ulag` command line can run).
     pub fn is_builtin(&self) -> bool {
         !matches!(self, Mode::Custom(_))
     }
@@ -65,6 +81,7 @@ impl Mode {
             Mode::Icp => &IcpRetarget,
             Mode::Uar => &Uar,
             Mode::UarPf => &UarPf,
+            Mode::UarPfCv => &UarPfCv,
             Mode::Custom(_) => return None,
         })
     }

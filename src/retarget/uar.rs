@@ -56,6 +56,7 @@ impl Retargeter for UarPf {
             approach_captures: true,
             icp_registration: false,
             pf_belief: true,
+            pf_velocity: false,
         }
     }
     fn retarget(&self, cfg: &Config, input: &RetargetInput<'_>) -> Option<RetargetOutput> {

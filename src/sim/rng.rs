@@ -39,6 +39,10 @@ pub enum Stream {
     FrameHold = 13,
     /// Whether a stream frame never arrives.
     FrameDrop = 14,
+    /// The constant-velocity particle filter's initial particle velocities (`uar-pf-cv`).
+    PfCvVelocity = 20,
+    /// The constant-velocity particle filter's process noise (`uar-pf-cv`).
+    PfCvPredict = 21,
 }
 
 /// One step of the pcg4d hash: four 32-bit lanes in, four out.

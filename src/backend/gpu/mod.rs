@@ -7,7 +7,8 @@
 //! back-projection ([`sense`], `shaders/sense.wgsl`, with the reproducible random numbers and
 //! transcendentals of `shaders/fastmath.wgsl`), the ICP correspondence search ([`nn`],
 //! `shaders/nn.wgsl`, with the k-d layouts it keeps between calls) and the particle filter's
-//! seeding and its whole fused update ([`pf`], `shaders/pf.wgsl`). Each builds its
+//! seeding and its whole fused update, random walk and constant velocity ([`pf`],
+//! `shaders/pf.wgsl`, `shaders/pf_cv.wgsl`). Each builds its
 //! pipelines, bind-group layout and growable buffers in one `new`, next to its shader source,
 //! and has unit tests that validate the shader with naga and compare host and WGSL layouts.
 //! Setup is apart from the work, as in wgpu's `hello_compute`: [`device`] opens the instance
@@ -27,10 +28,13 @@ mod wgsl;
 
 use std::sync::{Mutex, MutexGuard};
 
-use super::{Adapter, Backend, BackendInfo, BackendKind, NnJob, PfTask, RayJob, SenseJob, Sensor};
+use super::{
+    Adapter, Backend, BackendInfo, BackendKind, NnJob, PfCvTask, PfTask, RayJob, SenseJob, Sensor,
+};
 use crate::backend::info::{AdapterDescription, DeviceType, GpuApi};
 use crate::error::{Error, Result};
 use crate::perception::pf::{PfParams, PfStepReport};
+use crate::perception::pf_cv::PfCvParams;
 use crate::sim::raycast::{CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::sensor::SensedFrame;
@@ -144,6 +148,19 @@ impl Backend for GpuBackend {
 
     fn pf_update(&self, params: &PfParams, jobs: &mut [PfTask<'_>]) -> Result<Vec<PfStepReport>> {
         lock(&self.pf)?.update(&self.ctx, params, jobs)
+    }
+
+    fn pf_cv_seed(&self, cv: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
+        lock(&self.pf)?.cv_seed(&self.ctx, cv, jobs)
+    }
+
+    fn pf_cv_update(
+        &self,
+        params: &PfParams,
+        cv: &PfCvParams,
+        jobs: &mut [PfCvTask<'_>],
+    ) -> Result<Vec<PfStepReport>> {
+        lock(&self.pf)?.cv_update(&self.ctx, (params, cv), jobs)
     }
 
     /// Drops the correspondence kernel's kept k-d layouts.

@@ -1,23 +1,33 @@
 //! The particle-filter kernels, `shaders/pf.wgsl` (with `shaders/fastmath.wgsl` prepended):
 //! the pipelines of its two entry points, `seed` and the fused `update`, their shared
 //! bindings and buffers, and their host side — the jobs' particles packed job-major, one
-//! workgroup per job.
+//! workgroup per job. The constant-velocity filter's kernels, `shaders/pf_cv.wgsl` (after
+//! both), `cv_seed` and `cv_update`, share them and bind the velocities and their own
+//! parameters besides.
 
 use bytemuck::{Pod, Zeroable};
 
 use super::device::Context;
 use super::gpu_err;
 use super::plumbing::{bind_jobs, storage, uniform, uniform_buffer, Grow, Program, ProgramDesc};
-use crate::backend::PfTask;
+use crate::backend::{PfCvTask, PfTask};
 use crate::config::PF_PARTICLES;
 use crate::error::Result;
 use crate::perception::pf::{PfJob, PfParams, PfStepReport};
+use crate::perception::pf_cv::{weigh_params, PfCvParams};
 use crate::sim::rng::Stream;
 
 /// The kernels' source: the random numbers and transcendentals, then the filter.
 const SOURCE: &str = concat!(
     include_str!("../../../shaders/fastmath.wgsl"),
     include_str!("../../../shaders/pf.wgsl")
+);
+
+/// The constant-velocity kernels' source: `pf.wgsl`'s, then the constant-velocity filter.
+const CV_SOURCE: &str = concat!(
+    include_str!("../../../shaders/fastmath.wgsl"),
+    include_str!("../../../shaders/pf.wgsl"),
+    include_str!("../../../shaders/pf_cv.wgsl")
 );
 
 /// Bindings: params, jobs, positions, weights, per-job results.
@@ -29,6 +39,18 @@ const LAYOUT: [wgpu::BindGroupLayoutEntry; 5] = [
     storage(4, false),
 ];
 
+/// The constant-velocity kernels' bindings: [`LAYOUT`]'s, then velocities and their own
+/// parameters.
+const CV_LAYOUT: [wgpu::BindGroupLayoutEntry; 7] = [
+    LAYOUT[0],
+    LAYOUT[1],
+    LAYOUT[2],
+    LAYOUT[3],
+    LAYOUT[4],
+    storage(5, false),
+    uniform(6),
+];
+
 /// The PF kernel entry points, in `pf.wgsl`.
 #[derive(Debug, Clone, Copy)]
 enum PfEntry {
@@ -38,6 +60,30 @@ enum PfEntry {
 
 /// The entry points' names, by [`PfEntry`].
 const PF_ENTRIES: [&str; 2] = ["seed", "update"];
+
+/// The constant-velocity entry points' names, by [`PfEntry`].
+const CV_ENTRIES: [&str; 2] = ["cv_seed", "cv_update"];
+
+/// The constant-velocity kernels' own parameters (layout matches `CvParams` in pf_cv.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+struct CvParamsPod {
+    /// Spectral density q of the white-noise acceleration in x, y (m²/s³).
+    accel_q: f32,
+    /// σ of each velocity component at initialisation (m/s).
+    init_velocity_sigma: f32,
+    _pad: [u32; 2],
+}
+
+impl CvParamsPod {
+    fn of(cv: &PfCvParams) -> Self {
+        Self {
+            accel_q: cv.accel_q,
+            init_velocity_sigma: cv.init_velocity_sigma,
+            _pad: [0; 2],
+        }
+    }
+}
 
 /// The PF kernels' parameters (layout matches `PfParams` in pf.wgsl): base σ and process
 /// noise per axis (m, world frame), gate (σ), collapse and resampling fractions, particles
@@ -102,40 +148,76 @@ fn step_report(o: &[f32; 4]) -> PfStepReport {
     }
 }
 
-/// The jobs' requests and particles (positions, weights), packed job-major.
+/// The jobs' requests and particles (positions, weights and, for the constant-velocity
+/// kernels, velocities), packed job-major.
 struct Packed {
     jobs: Vec<PfJob>,
     pos: Vec<[f32; 4]>,
     weight: Vec<f32>,
+    vel: Option<Vec<[f32; 4]>>,
 }
 
-fn pack(tasks: &[PfTask<'_>], n: usize) -> Packed {
+/// One job's particles as the kernels take them: positions, weights, velocities if any.
+type Slots<'s> = (
+    &'s mut [[f32; 4]],
+    &'s mut [f32],
+    Option<&'s mut [[f32; 4]]>,
+);
+
+fn slots_of<'s>(t: &'s mut PfTask<'_>) -> (PfJob, Slots<'s>) {
+    (t.job, (&mut *t.pos, &mut *t.weight, None))
+}
+
+fn cv_slots_of<'s>(t: &'s mut PfCvTask<'_>) -> (PfJob, Slots<'s>) {
+    (t.job, (&mut *t.pos, &mut *t.weight, Some(&mut *t.vel)))
+}
+
+fn pack(tasks: &[(PfJob, Slots<'_>)], n: usize) -> Packed {
     let mut pos: Vec<[f32; 4]> = Vec::with_capacity(tasks.len() * n);
     let mut weight: Vec<f32> = Vec::with_capacity(tasks.len() * n);
-    for t in tasks {
-        pos.extend_from_slice(t.pos);
-        weight.extend_from_slice(t.weight);
+    let mut vel: Option<Vec<[f32; 4]>> = None;
+    for (_, (p, w, v)) in tasks {
+        pos.extend_from_slice(p);
+        weight.extend_from_slice(w);
+        if let Some(v) = v {
+            vel.get_or_insert_with(|| Vec::with_capacity(tasks.len() * n))
+                .extend_from_slice(v);
+        }
     }
-    let jobs = tasks.iter().map(|t| t.job).collect();
-    Packed { jobs, pos, weight }
+    let jobs = tasks.iter().map(|t| t.0).collect();
+    Packed {
+        jobs,
+        pos,
+        weight,
+        vel,
+    }
 }
 
-/// Write the packed particles `rp`, `rw` back to the tasks' particles.
-fn scatter(tasks: &mut [PfTask<'_>], rp: &[[f32; 4]], rw: &[f32], n: usize) {
-    for (k, t) in tasks.iter_mut().enumerate() {
-        t.pos.copy_from_slice(&rp[k * n..(k + 1) * n]);
-        t.weight.copy_from_slice(&rw[k * n..(k + 1) * n]);
+/// Write the packed particles `rp`, `rw` (and velocities `rv`) back to the tasks' particles.
+fn scatter(
+    tasks: &mut [(PfJob, Slots<'_>)],
+    rp: &[[f32; 4]],
+    rw: &[f32],
+    rv: &[[f32; 4]],
+    n: usize,
+) {
+    for (k, (_, (p, w, v))) in tasks.iter_mut().enumerate() {
+        let r = k * n..(k + 1) * n;
+        p.copy_from_slice(&rp[r.clone()]);
+        w.copy_from_slice(&rw[r.clone()]);
+        if let Some(v) = v {
+            v.copy_from_slice(&rv[r]);
+        }
     }
 }
 
 /// The particles per job, which the kernels take to be the same for every job (one batch's)
 /// and at most PMAX.
-fn particles(tasks: &[PfTask<'_>]) -> Result<usize> {
-    let n = tasks.first().map_or(0, |t| t.pos.len());
-    if tasks
-        .iter()
-        .any(|t| t.pos.len() != n || t.weight.len() != n)
-    {
+fn particles(tasks: &[(PfJob, Slots<'_>)]) -> Result<usize> {
+    let n = tasks.first().map_or(0, |t| t.1 .0.len());
+    if tasks.iter().any(|(_, (p, w, v))| {
+        p.len() != n || w.len() != n || v.as_ref().is_some_and(|v| v.len() != n)
+    }) {
         return Err(gpu_err(
             "the PF kernels take the same number of particles (positions and weights) in every job",
         ));
@@ -149,13 +231,16 @@ fn particles(tasks: &[PfTask<'_>]) -> Result<usize> {
     Ok(n)
 }
 
-/// The PF kernels: their pipelines (one per entry point, one layout) and the buffers they
-/// reuse (they only grow).
+/// The PF kernels: their pipelines (one per entry point; one layout for the random walk's,
+/// one for the constant-velocity filter's) and the buffers they reuse (they only grow).
 pub(super) struct Pf {
     program: Program,
+    cv_program: Program,
     params: wgpu::Buffer,
+    cv_params: wgpu::Buffer,
     jobs: Grow,
     pos: Grow,
+    vel: Grow,
     weight: Grow,
     out: Grow,
     staging: Grow,
@@ -163,19 +248,25 @@ pub(super) struct Pf {
 
 impl Pf {
     pub fn new(device: &wgpu::Device) -> Self {
-        let desc = ProgramDesc {
-            label: "pf.wgsl",
-            source: SOURCE,
-            layout: &LAYOUT,
-            entry_points: &PF_ENTRIES,
-            // Every workgroup variable is written before it is read.
-            zero_workgroup_memory: false,
+        let program = |label, source, layout: &[wgpu::BindGroupLayoutEntry], entry_points| {
+            let desc = ProgramDesc {
+                label,
+                source,
+                layout,
+                entry_points,
+                // Every workgroup variable is written before it is read.
+                zero_workgroup_memory: false,
+            };
+            Program::new(device, &desc)
         };
         Self {
-            program: Program::new(device, &desc),
+            program: program("pf.wgsl", SOURCE, &LAYOUT, &PF_ENTRIES),
+            cv_program: program("pf_cv.wgsl", CV_SOURCE, &CV_LAYOUT, &CV_ENTRIES),
             params: uniform_buffer::<PfParamsPod>(device, "pf params"),
+            cv_params: uniform_buffer::<CvParamsPod>(device, "pf_cv params"),
             jobs: Grow::input("pf jobs"),
             pos: Grow::in_out("pf positions"),
+            vel: Grow::in_out("pf velocities"),
             weight: Grow::in_out("pf weights"),
             out: Grow::output("pf per-job results"),
             staging: Grow::staging("pf staging"),
@@ -190,7 +281,8 @@ impl Pf {
         stream: Stream,
         axes: usize,
     ) -> Result<()> {
-        let n = particles(tasks)?;
+        let mut slots: Vec<_> = tasks.iter_mut().map(slots_of).collect();
+        let n = particles(&slots)?;
         // Seeding reads no filter parameters beyond N.
         let pod = PfParamsPod {
             n: n as u32,
@@ -198,7 +290,8 @@ impl Pf {
             axes: axes as u32,
             ..PfParamsPod::zeroed()
         };
-        self.run(ctx, (PfEntry::Seed, pod), tasks, n).map(|_| ())
+        self.run(ctx, (PfEntry::Seed, pod), &mut slots, n)
+            .map(|_| ())
     }
 
     /// One whole update of each job's particles; the per-job reports in job order.
@@ -208,20 +301,61 @@ impl Pf {
         params: &PfParams,
         tasks: &mut [PfTask<'_>],
     ) -> Result<Vec<PfStepReport>> {
-        let n = particles(tasks)?;
+        let mut slots: Vec<_> = tasks.iter_mut().map(slots_of).collect();
+        let n = particles(&slots)?;
         let pod = PfParamsPod::update(params, n);
-        let out = self.run(ctx, (PfEntry::Update, pod), tasks, n)?;
+        let out = self.run(ctx, (PfEntry::Update, pod), &mut slots, n)?;
         Ok(out.iter().map(step_report).collect())
     }
 
-    /// Run one PF kernel over `tasks` of `n` particles each: pack them job-major, upload,
-    /// dispatch one workgroup per job, read back the particles and the per-job results and
-    /// write the particles back into the tasks; returns the per-job results.
+    /// Initialise each job's constant-velocity particles: positions (x, y, z) and
+    /// velocities.
+    pub fn cv_seed(
+        &mut self,
+        ctx: &Context,
+        cv: &PfCvParams,
+        tasks: &mut [PfCvTask<'_>],
+    ) -> Result<()> {
+        let mut slots: Vec<_> = tasks.iter_mut().map(cv_slots_of).collect();
+        let n = particles(&slots)?;
+        let pod = PfParamsPod {
+            n: n as u32,
+            stream: Stream::PfInit as u32,
+            axes: 3,
+            ..PfParamsPod::zeroed()
+        };
+        ctx.queue
+            .write_buffer(&self.cv_params, 0, bytemuck::bytes_of(&CvParamsPod::of(cv)));
+        self.run(ctx, (PfEntry::Seed, pod), &mut slots, n)
+            .map(|_| ())
+    }
+
+    /// One whole constant-velocity update of each job's particles; the per-job reports in
+    /// job order.
+    pub fn cv_update(
+        &mut self,
+        ctx: &Context,
+        (params, cv): (&PfParams, &PfCvParams),
+        tasks: &mut [PfCvTask<'_>],
+    ) -> Result<Vec<PfStepReport>> {
+        let mut slots: Vec<_> = tasks.iter_mut().map(cv_slots_of).collect();
+        let n = particles(&slots)?;
+        let pod = PfParamsPod::update(&weigh_params(params), n);
+        ctx.queue
+            .write_buffer(&self.cv_params, 0, bytemuck::bytes_of(&CvParamsPod::of(cv)));
+        let out = self.run(ctx, (PfEntry::Update, pod), &mut slots, n)?;
+        Ok(out.iter().map(step_report).collect())
+    }
+
+    /// Run one PF kernel over `tasks` of `n` particles each (the constant-velocity kernel
+    /// where the tasks carry velocities): pack them job-major, upload, dispatch one
+    /// workgroup per job, read back the particles and the per-job results and write the
+    /// particles back into the tasks; returns the per-job results.
     fn run(
         &mut self,
         ctx: &Context,
         (entry, pod): (PfEntry, PfParamsPod),
-        tasks: &mut [PfTask<'_>],
+        tasks: &mut [(PfJob, Slots<'_>)],
         n: usize,
     ) -> Result<Vec<[f32; 4]>> {
         if tasks.is_empty() {
@@ -229,17 +363,23 @@ impl Pf {
         }
         let packed = pack(tasks, n);
         let data = self.dispatch(ctx, (entry, &pod), &packed, n)?;
+        let vel: &[[f32; 4]] = match data.get(3) {
+            Some(v) => bytemuck::cast_slice(v),
+            None => &[],
+        };
         scatter(
             tasks,
             bytemuck::cast_slice(&data[0]),
             bytemuck::cast_slice(&data[1]),
+            vel,
             n,
         );
         Ok(bytemuck::cast_slice(&data[2]).to_vec())
     }
 
-    /// Upload, run `entry` with one workgroup per job of `n` particles, read back positions,
-    /// weights and per-job results.
+    /// Upload, run `entry` (of the constant-velocity program if `packed` holds velocities)
+    /// with one workgroup per job of `n` particles, read back positions, weights, per-job
+    /// results and velocities if any.
     fn dispatch(
         &mut self,
         ctx: &Context,
@@ -258,23 +398,36 @@ impl Pf {
         );
         let pb = ctx.upload(&mut self.pos, bytemuck::cast_slice(pos));
         let wb = ctx.upload(&mut self.weight, bytemuck::cast_slice(w));
+        let vb = packed
+            .vel
+            .as_ref()
+            .map(|v| ctx.upload(&mut self.vel, bytemuck::cast_slice(v)));
         let ob = self.out.get(&ctx.device, ob_len).clone();
-        let mut enc = ctx.encoder(PF_ENTRIES[entry as usize]);
-        let params = &self.params;
-        ctx.record_jobs(&mut enc, (&self.program, entry as usize), jobs.len(), |r| {
-            Ok((
-                vec![
-                    params.as_entire_binding(),
-                    bind_jobs(&jb, &r, std::mem::size_of::<PfJob>()),
-                    bind_jobs(&pb, &r, n * 16),
-                    bind_jobs(&wb, &r, n * 4),
-                    bind_jobs(&ob, &r, 16),
-                ],
-                // One workgroup per job.
-                (r.len() as u32, 1, 1),
-            ))
+        let (program, names) = match vb {
+            Some(_) => (&self.cv_program, &CV_ENTRIES),
+            None => (&self.program, &PF_ENTRIES),
+        };
+        let mut enc = ctx.encoder(names[entry as usize]);
+        let (params, cv_params) = (&self.params, &self.cv_params);
+        ctx.record_jobs(&mut enc, (program, entry as usize), jobs.len(), |r| {
+            let mut bindings = vec![
+                params.as_entire_binding(),
+                bind_jobs(&jb, &r, std::mem::size_of::<PfJob>()),
+                bind_jobs(&pb, &r, n * 16),
+                bind_jobs(&wb, &r, n * 4),
+                bind_jobs(&ob, &r, 16),
+            ];
+            if let Some(vb) = &vb {
+                bindings.push(bind_jobs(vb, &r, n * 16));
+                bindings.push(cv_params.as_entire_binding());
+            }
+            // One workgroup per job.
+            Ok((bindings, (r.len() as u32, 1, 1)))
         })?;
-        let parts = [(&pb, pb_len), (&wb, wb_len), (&ob, ob_len)];
+        let mut parts = vec![(&pb, pb_len), (&wb, wb_len), (&ob, ob_len)];
+        if let Some(vb) = &vb {
+            parts.push((vb, pb_len));
+        }
         ctx.submit_and_read(&mut self.staging, enc, &parts)
     }
 }
@@ -295,6 +448,34 @@ mod tests {
             4 * const_u32(&m, "WG"),
             const_u32(&m, "PMAX"),
             "pf.wgsl: PMAX vs 4 × WG"
+        );
+    }
+
+    #[test]
+    fn the_constant_velocity_shader_validates_and_agrees_with_its_host() {
+        let m = module("pf_cv.wgsl", CV_SOURCE);
+        layout_agrees!(
+            &m,
+            "CvParams",
+            CvParamsPod {
+                accel_q,
+                init_velocity_sigma
+            }
+        );
+        assert_eq!(
+            const_u32(&m, "PF_CV_VELOCITY"),
+            Stream::PfCvVelocity as u32,
+            "pf_cv.wgsl: PF_CV_VELOCITY"
+        );
+        assert_eq!(
+            const_u32(&m, "PF_CV_PREDICT"),
+            Stream::PfCvPredict as u32,
+            "pf_cv.wgsl: PF_CV_PREDICT"
+        );
+        assert_eq!(
+            const_u32(&m, "PREDICT_DRAWS"),
+            crate::perception::pf_cv::PREDICT_DRAWS,
+            "pf_cv.wgsl: PREDICT_DRAWS"
         );
     }
 

@@ -147,7 +147,7 @@ impl GridSpec {
     /// on demand.
     pub fn paper() -> Self {
         Self {
-            modes: Mode::ALL.to_vec(),
+            modes: Mode::PAPER.to_vec(),
             shifts_cm: vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0],
             lags_ms: vec![0.0, 100.0, 200.0, 300.0, 400.0],
             period_ms: on_demand_periods(),
@@ -782,7 +782,7 @@ mod tests {
             (&[33.3][..], &[0.02][..], &[0.0][..])
         );
         assert_eq!((g.lags_ms.clone(), g.seeds), (vec![0.0], 50));
-        assert_eq!(g.modes, Mode::ALL.to_vec());
+        assert_eq!(g.modes, Mode::PAPER.to_vec());
     }
 
     #[test]
