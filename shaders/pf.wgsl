@@ -186,20 +186,47 @@ fn use_z_of(gate: vec2<u32>) -> f32 {
 
 // ---- Seeding: one invocation per particle ----
 
+// Seed particle i of job j: its first `params.axes` coordinates, a uniform weight; its
+// index in the batch.
+fn seed_slot(j: u32, i: u32) -> u32 {
+    let job = jobs[j];
+    let n = params.n;
+    let g = j * n + i;
+    pos[g] = seeded(seed_key(job), job, i, pos[g], params.axes);
+    weight[g] = 1.0 / f32(n);
+    return g;
+}
+
 @compute @workgroup_size(PMAX)
 fn seed(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
     ZERO = params.zero;
-    let job = jobs[wg.x];
-    let i = l.x;
-    let n = params.n;
-    if (i < n) {
-        let g = wg.x * n + i;
-        pos[g] = seeded(seed_key(job), job, i, pos[g], params.axes);
-        weight[g] = 1.0 / f32(n);
+    if (l.x < params.n) {
+        _ = seed_slot(wg.x, l.x);
     }
 }
 
 // ---- The update ----
+
+// Invocation t's view of job j: the job, its first particle in the batch, the slots t,
+// t + 32, t + 64, t + 96 and which of them hold a particle.
+struct Slots {
+    job: PfJob,
+    t: u32,
+    base: u32,
+    i: vec4<u32>,
+    live: vec4<bool>,
+}
+
+fn slots(j: u32, t: u32) -> Slots {
+    let n = params.n;
+    let i = vec4<u32>(t, t + WG, t + 2u * WG, t + 3u * WG);
+    return Slots(jobs[j], t, j * n, i, i < vec4<u32>(n));
+}
+
+// The prior weights of the slots (zero beyond n).
+fn load_weights(s: Slots) -> vec4<f32> {
+    return vec4<f32>(load_weight(s.base, s.i.x, s.live.x), load_weight(s.base, s.i.y, s.live.y), load_weight(s.base, s.i.z, s.live.z), load_weight(s.base, s.i.w, s.live.w));
+}
 
 // The pairwise tree over the invocations' values v, componentwise: their sum, or with
 // `use_max` their max; every invocation gets the total.
@@ -372,31 +399,24 @@ fn stage_slots(i: vec4<u32>, p0: vec4<f32>, p1: vec4<f32>, p2: vec4<f32>, p3: ve
 @compute @workgroup_size(32)
 fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
     ZERO = params.zero;
-    let job = jobs[wg.x];
-    let t = l.x;
-    let n = params.n;
-    let nf = f32(n);
-    let base = wg.x * n;
-    let i = vec4<u32>(t, t + WG, t + 2u * WG, t + 3u * WG);
-    let live = i < vec4<u32>(n);
+    let s = slots(wg.x, l.x);
     // 1. Predict.
-    let key = predict_key(job);
-    let sg = process_sigma(job);
-    let p0 = load_predicted(key, sg, base, i.x, live.x);
-    let p1 = load_predicted(key, sg, base, i.y, live.y);
-    let p2 = load_predicted(key, sg, base, i.z, live.z);
-    let p3 = load_predicted(key, sg, base, i.w, live.w);
-    let w = vec4<f32>(load_weight(base, i.x, live.x), load_weight(base, i.y, live.y), load_weight(base, i.z, live.z), load_weight(base, i.w, live.w));
+    let key = predict_key(s.job);
+    let sg = process_sigma(s.job);
+    let p0 = load_predicted(key, sg, s.base, s.i.x, s.live.x);
+    let p1 = load_predicted(key, sg, s.base, s.i.y, s.live.y);
+    let p2 = load_predicted(key, sg, s.base, s.i.z, s.live.z);
+    let p3 = load_predicted(key, sg, s.base, s.i.w, s.live.w);
     // 2.–4. Gate, weight, normalise.
-    let r = weigh(t, job, p0, p1, p2, p3, w, live);
+    let r = weigh(s.t, s.job, p0, p1, p2, p3, load_weights(s), s.live);
     // 5. Resample or re-seed.
-    stage_slots(i, p0, p1, p2, p3, r.wn);
-    cumulate(t, r.d);
-    finish(job, base, i.x, live.x, p0, r.wn.x, r.d);
-    finish(job, base, i.y, live.y, p1, r.wn.y, r.d);
-    finish(job, base, i.z, live.z, p2, r.wn.z, r.d);
-    finish(job, base, i.w, live.w, p3, r.wn.w, r.d);
-    if (t == 0u) {
-        out[wg.x] = report(r.gate, r.d, r.ess, nf);
+    stage_slots(s.i, p0, p1, p2, p3, r.wn);
+    cumulate(s.t, r.d);
+    finish(s.job, s.base, s.i.x, s.live.x, p0, r.wn.x, r.d);
+    finish(s.job, s.base, s.i.y, s.live.y, p1, r.wn.y, r.d);
+    finish(s.job, s.base, s.i.z, s.live.z, p2, r.wn.z, r.d);
+    finish(s.job, s.base, s.i.w, s.live.w, p3, r.wn.w, r.d);
+    if (s.t == 0u) {
+        out[wg.x] = report(r.gate, r.d, r.ess, f32(params.n));
     }
 }

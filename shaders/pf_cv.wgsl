@@ -102,16 +102,14 @@ fn cv_finish(job: PfJob, base: u32, i: u32, live: bool, q: Particle, wn: f32, d:
 @compute @workgroup_size(PMAX)
 fn cv_seed(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
     ZERO = params.zero;
-    let job = jobs[wg.x];
     let i = l.x;
-    let n = params.n;
-    if (i < n) {
-        let g = wg.x * n + i;
-        pos[g] = seeded(seed_key(job), job, i, pos[g], 3u);
+    if (i < params.n) {
+        // Positions in x, y, z (params.axes = 3), then the velocities.
+        let g = seed_slot(wg.x, i);
+        let job = jobs[wg.x];
         let key = rng_key(job.seed, job.episode, job.tick, PF_CV_VELOCITY);
         let s = cv.init_velocity_sigma;
         vel[g] = vec4<f32>(mulz(s, rng_normal(key, i * 2u)), mulz(s, rng_normal(key, i * 2u + 1u)), 0.0, 0.0);
-        weight[g] = 1.0 / f32(n);
     }
 }
 
@@ -120,34 +118,29 @@ fn cv_seed(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l
 @compute @workgroup_size(32)
 fn cv_update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
     ZERO = params.zero;
-    let job = jobs[wg.x];
-    let t = l.x;
-    let n = params.n;
-    let base = wg.x * n;
-    let i = vec4<u32>(t, t + WG, t + 2u * WG, t + 3u * WG);
-    let live = i < vec4<u32>(n);
+    let s = slots(wg.x, l.x);
     // 1. Predict.
-    let key = rng_key(job.seed, job.episode, job.tick, PF_CV_PREDICT);
-    let s = cv_sigma(job.dt);
-    let q0 = cv_load(key, s, job.dt, base, i.x, live.x);
-    let q1 = cv_load(key, s, job.dt, base, i.y, live.y);
-    let q2 = cv_load(key, s, job.dt, base, i.z, live.z);
-    let q3 = cv_load(key, s, job.dt, base, i.w, live.w);
-    let w = vec4<f32>(load_weight(base, i.x, live.x), load_weight(base, i.y, live.y), load_weight(base, i.z, live.z), load_weight(base, i.w, live.w));
+    let key = rng_key(s.job.seed, s.job.episode, s.job.tick, PF_CV_PREDICT);
+    let dt = s.job.dt;
+    let sg = cv_sigma(dt);
+    let q0 = cv_load(key, sg, dt, s.base, s.i.x, s.live.x);
+    let q1 = cv_load(key, sg, dt, s.base, s.i.y, s.live.y);
+    let q2 = cv_load(key, sg, dt, s.base, s.i.z, s.live.z);
+    let q3 = cv_load(key, sg, dt, s.base, s.i.w, s.live.w);
     // 2.–4. Gate, weight, normalise (pf.wgsl's).
-    let r = weigh(t, job, q0.p, q1.p, q2.p, q3.p, w, live);
+    let r = weigh(s.t, s.job, q0.p, q1.p, q2.p, q3.p, load_weights(s), s.live);
     // 5. Resample (positions with their velocities) or re-seed.
-    stage_slots(i, q0.p, q1.p, q2.p, q3.p, r.wn);
-    old_vel[i.x] = q0.v;
-    old_vel[i.y] = q1.v;
-    old_vel[i.z] = q2.v;
-    old_vel[i.w] = q3.v;
-    cumulate(t, r.d);
-    cv_finish(job, base, i.x, live.x, q0, r.wn.x, r.d);
-    cv_finish(job, base, i.y, live.y, q1, r.wn.y, r.d);
-    cv_finish(job, base, i.z, live.z, q2, r.wn.z, r.d);
-    cv_finish(job, base, i.w, live.w, q3, r.wn.w, r.d);
-    if (t == 0u) {
-        out[wg.x] = report(r.gate, r.d, r.ess, f32(n));
+    stage_slots(s.i, q0.p, q1.p, q2.p, q3.p, r.wn);
+    old_vel[s.i.x] = q0.v;
+    old_vel[s.i.y] = q1.v;
+    old_vel[s.i.z] = q2.v;
+    old_vel[s.i.w] = q3.v;
+    cumulate(s.t, r.d);
+    cv_finish(s.job, s.base, s.i.x, s.live.x, q0, r.wn.x, r.d);
+    cv_finish(s.job, s.base, s.i.y, s.live.y, q1, r.wn.y, r.d);
+    cv_finish(s.job, s.base, s.i.z, s.live.z, q2, r.wn.z, r.d);
+    cv_finish(s.job, s.base, s.i.w, s.live.w, q3, r.wn.w, r.d);
+    if (s.t == 0u) {
+        out[wg.x] = report(r.gate, r.d, r.ess, f32(params.n));
     }
 }

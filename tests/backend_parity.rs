@@ -651,12 +651,15 @@ mod suite {
         use ulag::perception::pf::{PfBatch, PfJob, PfParams};
         use ulag::perception::pf_cv::PfCvParams;
         let cfg = Config::default();
-        let cv = PfCvParams::from_config(&cfg.pf_cv);
         let mut rng = rand::rngs::StdRng::seed_from_u64(37);
         for n in [128usize, 64, 100] {
-            let params = PfParams {
-                particles: n,
-                ..PfParams::from_config(&cfg.pf)
+            let base = PfCvParams::from_config(&cfg);
+            let cv = PfCvParams {
+                pf: PfParams {
+                    particles: n,
+                    ..base.pf
+                },
+                ..base
             };
             let envs = 40;
             let truths = pf_truths(envs, &mut rng);
@@ -685,10 +688,10 @@ mod suite {
             for step in 1..=6u32 {
                 let jobs = pf_step_jobs(n, envs, step, truth, &mut rng);
                 let ra = ReferenceBackend
-                    .pf_cv_update(&params, &cv, &mut PfCvTask::of(&mut a, &jobs))
+                    .pf_cv_update(&cv, &mut PfCvTask::of(&mut a, &jobs))
                     .unwrap();
                 let rb = b
-                    .pf_cv_update(&params, &cv, &mut PfCvTask::of(&mut c, &jobs))
+                    .pf_cv_update(&cv, &mut PfCvTask::of(&mut c, &jobs))
                     .unwrap();
                 same_particles(b, (&a, &ra), (&c, &rb), &format!("cv n {n} step {step}"));
             }

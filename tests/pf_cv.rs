@@ -4,7 +4,7 @@
 
 use rand::{Rng, SeedableRng};
 use ulag::backend::{Backend, PfCvTask, ReferenceBackend};
-use ulag::perception::pf::{PfBatch, PfJob, PfParams};
+use ulag::perception::pf::{PfBatch, PfJob};
 use ulag::perception::pf_cv::{predict_ahead, velocity_belief, PfCvParams};
 use ulag::pipeline::Model;
 use ulag::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
@@ -35,16 +35,13 @@ fn run_with(
     times: &[f64],
     lead_s: f64,
 ) -> Run {
-    let (pf, cv) = (
-        PfParams::from_config(&cfg.pf),
-        PfCvParams::from_config(&cfg.pf_cv),
-    );
+    let cv = PfCvParams::from_config(cfg);
     let mut rng = rand::rngs::StdRng::seed_from_u64(episode as u64);
     let mut normal = || {
         let (u1, u2): (f64, f64) = (1.0 - rng.random::<f64>(), rng.random());
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     };
-    let mut batch = PfBatch::new(1, pf.particles);
+    let mut batch = PfBatch::new(1, cv.pf.particles);
     let mut errors = Vec::new();
     let mut last = times[0];
     for (j, &t) in times.iter().enumerate() {
@@ -68,7 +65,7 @@ fn run_with(
         if j == 0 {
             ReferenceBackend.pf_cv_seed(&cv, tasks).unwrap();
         } else {
-            ReferenceBackend.pf_cv_update(&pf, &cv, tasks).unwrap();
+            ReferenceBackend.pf_cv_update(&cv, tasks).unwrap();
         }
         let b = batch.belief(0);
         let vb = velocity_belief(&batch, 0, &b.mean);

@@ -208,18 +208,13 @@ pub trait Backend: Send + Sync {
     /// Initialise each job's constant-velocity particles at its measurement (positions in
     /// x, y, z, velocities around zero); uniform weights — exactly
     /// [`crate::perception::pf_cv::seed_one`] per job.
-    fn pf_cv_seed(&self, cv: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()>;
+    fn pf_cv_seed(&self, params: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()>;
 
     /// One whole constant-velocity particle-filter update (predict over the job's Δt, gate,
     /// re-seed or weight, normalise/ESS, resample) of each job's particles, in place; the
     /// per-job reports in job order — exactly [`crate::perception::pf_cv::update_one`] per
     /// job.
-    fn pf_cv_update(
-        &self,
-        params: &PfParams,
-        cv: &PfCvParams,
-        jobs: &mut [PfCvTask<'_>],
-    ) -> Result<Vec<PfStepReport>>;
+    fn pf_cv_update(&self, p: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<Vec<PfStepReport>>;
 
     /// Drop the search structures the backend keeps from one call to the next (answers never
     /// depend on them), e.g. so that a benchmark times their construction. The default keeps

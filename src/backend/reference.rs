@@ -56,22 +56,17 @@ impl Backend for ReferenceBackend {
             .collect())
     }
 
-    fn pf_cv_seed(&self, cv: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
+    fn pf_cv_seed(&self, params: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
         for t in jobs {
-            pf_cv::seed_one(cv, t.pos, t.vel, t.weight, &t.job);
+            pf_cv::seed_one(params, t.pos, t.vel, t.weight, &t.job);
         }
         Ok(())
     }
 
-    fn pf_cv_update(
-        &self,
-        params: &PfParams,
-        cv: &PfCvParams,
-        jobs: &mut [PfCvTask<'_>],
-    ) -> Result<Vec<PfStepReport>> {
+    fn pf_cv_update(&self, p: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<Vec<PfStepReport>> {
         Ok(jobs
             .iter_mut()
-            .map(|t| pf_cv::update_one(params, cv, t.pos, t.vel, t.weight, &t.job))
+            .map(|t| pf_cv::update_one(p, t.pos, t.vel, t.weight, &t.job))
             .collect())
     }
 }

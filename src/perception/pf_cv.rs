@@ -39,10 +39,14 @@ pub const WNA_CORRELATION: f32 = 0.866_025_4;
 /// acceleration, one per planar axis for the position floor, one for z, one unused.
 pub const PREDICT_DRAWS: u32 = 8;
 
-/// The constant-velocity filter's own parameters (see [`crate::config::PfCvConfig`] for the
-/// documented defaults); the rest are `[pf]`'s ([`PfParams`]).
+/// The constant-velocity filter's parameters: `[pf]`'s as it weighs with them, and its own
+/// (see [`crate::config::PfCvConfig`] for the documented defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PfCvParams {
+    /// `[pf]`'s parameters without the collapse rule (`collapse_frac` 0; see the module
+    /// docs): particles, process-noise floors, z's random walk, likelihood, gate,
+    /// resampling.
+    pub pf: PfParams,
     /// Spectral density q of the white-noise acceleration in x and y (m²/s³).
     pub accel_q: f32,
     /// σ of each velocity component at initialisation (m/s).
@@ -52,22 +56,18 @@ pub struct PfCvParams {
 }
 
 impl PfCvParams {
-    /// The parameters of a validated config.
-    pub fn from_config(c: &crate::config::PfCvConfig) -> Self {
+    /// The parameters of a validated config (`[pf]` and `[pf_cv]`).
+    pub fn from_config(cfg: &crate::config::Config) -> Self {
+        let c = &cfg.pf_cv;
         Self {
+            pf: PfParams {
+                collapse_frac: 0.0,
+                ..PfParams::from_config(&cfg.pf)
+            },
             accel_q: c.accel_q_m2_per_s3 as f32,
             init_velocity_sigma: c.init_velocity_sigma_m_s as f32,
             max_lead_s: c.max_lead_s,
         }
-    }
-}
-
-/// `[pf]`'s parameters as the constant-velocity filter weighs with them: the same, without
-/// the collapse rule (see the module docs).
-pub fn weigh_params(pf: &PfParams) -> PfParams {
-    PfParams {
-        collapse_frac: 0.0,
-        ..*pf
     }
 }
 
@@ -97,8 +97,8 @@ pub fn seed_one(
 
 /// The process noise's σ over `dt` (s): (σ_p, σ_v, b) in x, y — position noise of the white
 /// acceleration (m), velocity noise (m/s), position floor (m) — and z's random walk (m).
-pub fn process_sigma(pf: &PfParams, cv: &PfCvParams, dt: f32) -> [f32; 4] {
-    let q = cv.accel_q;
+pub fn process_sigma(cv: &PfCvParams, dt: f32) -> [f32; 4] {
+    let (pf, q) = (&cv.pf, cv.accel_q);
     let z = (pf.base_sigma[2] * pf.base_sigma[2] + pf.q[2] * pf.q[2] * dt).sqrt();
     [
         (q * dt * dt * dt / 3.0).sqrt(),
@@ -111,15 +111,9 @@ pub fn process_sigma(pf: &PfParams, cv: &PfCvParams, dt: f32) -> [f32; 4] {
 /// Step 1 for one environment: constant-velocity prediction over `job.dt` with white-noise
 /// acceleration (see the module docs), draws from [`Stream::PfCvPredict`], counter
 /// `i·PREDICT_DRAWS + k`.
-pub fn predict(
-    pf: &PfParams,
-    cv: &PfCvParams,
-    pos: &mut [[f32; 4]],
-    vel: &mut [[f32; 4]],
-    job: &PfJob,
-) {
+pub fn predict(cv: &PfCvParams, pos: &mut [[f32; 4]], vel: &mut [[f32; 4]], job: &PfJob) {
     let rng = CounterRng::new(job.seed, job.episode, job.tick, Stream::PfCvPredict);
-    let [sp, sv, b, sz] = process_sigma(pf, cv, job.dt);
+    let [sp, sv, b, sz] = process_sigma(cv, job.dt);
     for (i, (p, v)) in pos.iter_mut().zip(vel.iter_mut()).enumerate() {
         let c = i as u32 * PREDICT_DRAWS;
         for k in 0..2 {
@@ -135,18 +129,17 @@ pub fn predict(
 }
 
 /// The whole update for one environment: [`predict`], then
-/// [`crate::perception::pf::weigh_predicted`] with [`weigh_params`] — the reference every
-/// backend's [`crate::backend::Backend::pf_cv_update`] reproduces.
+/// [`crate::perception::pf::weigh_predicted`] with `cv.pf` — the reference every backend's
+/// [`crate::backend::Backend::pf_cv_update`] reproduces.
 pub fn update_one(
-    pf: &PfParams,
     cv: &PfCvParams,
     pos: &mut [[f32; 4]],
     vel: &mut [[f32; 4]],
     weight: &mut [f32],
     job: &PfJob,
 ) -> PfStepReport {
-    predict(pf, cv, pos, vel, job);
-    weigh_predicted(&weigh_params(pf), pos, Some(vel), weight, job)
+    predict(cv, pos, vel, job);
+    weigh_predicted(&cv.pf, pos, Some(vel), weight, job)
 }
 
 /// The velocity part of a constant-velocity belief (world frame).
@@ -226,17 +219,19 @@ mod tests {
 
     #[test]
     fn the_process_noise_is_the_white_accelerations() {
-        let pf = PfParams::from_config(&crate::config::PfConfig::default());
+        let cfg = crate::config::Config::default();
         let cv = PfCvParams {
             accel_q: 0.003,
-            init_velocity_sigma: 0.1,
-            max_lead_s: 2.0,
+            ..PfCvParams::from_config(&cfg)
         };
-        let [sp, sv, b, _] = process_sigma(&pf, &cv, 0.1);
+        let [sp, sv, b, _] = process_sigma(&cv, 0.1);
         assert!((sv as f64 - (0.003f64 * 0.1).sqrt()).abs() < 1e-7);
         assert!((sp as f64 - (0.003f64 * 1e-3 / 3.0).sqrt()).abs() < 1e-7);
-        assert_eq!(b, pf.base_sigma[0]);
+        assert_eq!(b, cfg.pf.process_base_xy_m as f32);
         // Nothing moves a particle over no time but the floor.
-        assert_eq!(process_sigma(&pf, &cv, 0.0)[..2], [0.0, 0.0]);
+        assert_eq!(process_sigma(&cv, 0.0)[..2], [0.0, 0.0]);
+        // The filter weighs as `[pf]` says, without the collapse rule.
+        assert_eq!(cv.pf.collapse_frac, 0.0);
+        assert_eq!(cv.pf.resample_frac, cfg.pf.resample_frac as f32);
     }
 }

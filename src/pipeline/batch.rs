@@ -66,16 +66,7 @@ impl BatchState {
         let (cubes, dirs): (Vec<_>, Vec<_>) = specs.iter().map(|s| s.draws(cfg)).unzip();
         let (needs, retarget_state) = retargeter_columns(model, specs)?;
         let n_particles = cfg.pf.particles as usize;
-        let mut pf_envs = 0usize;
-        let pf_offset = needs
-            .iter()
-            .map(|nd| {
-                nd.pf_belief.then(|| {
-                    pf_envs += 1;
-                    ((pf_envs - 1) * n_particles) as u32
-                })
-            })
-            .collect();
+        let (pf_offset, pf_envs) = pf_offsets(&needs, n_particles);
         Ok(Self {
             tick: 0,
             spec: specs.to_vec(),
@@ -133,6 +124,22 @@ impl BatchState {
     pub fn len(&self) -> usize {
         self.spec.len()
     }
+}
+
+/// Each environment's first particle in the batch's filter (`None` where its mode keeps no
+/// PF belief), for `n_particles` per environment; and how many environments keep one.
+fn pf_offsets(needs: &[Needs], n_particles: usize) -> (Vec<Option<u32>>, usize) {
+    let mut pf_envs = 0usize;
+    let offsets = needs
+        .iter()
+        .map(|nd| {
+            nd.pf_belief.then(|| {
+                pf_envs += 1;
+                ((pf_envs - 1) * n_particles) as u32
+            })
+        })
+        .collect();
+    (offsets, pf_envs)
 }
 
 /// What each episode's retargeter needs, and the state it starts the episode with (asked
@@ -259,11 +266,7 @@ impl BatchState {
     ) -> Result<Vec<PfStepReport>> {
         let [(kw, walk), (kc, cv)] = self.pf_split(jobs);
         let walked = backend.pf_update(&model.pf, &mut PfTask::of(&mut self.pf, &walk))?;
-        let moved = backend.pf_cv_update(
-            &model.pf,
-            &model.pf_cv,
-            &mut PfCvTask::of(&mut self.pf, &cv),
-        )?;
+        let moved = backend.pf_cv_update(&model.pf_cv, &mut PfCvTask::of(&mut self.pf, &cv))?;
         let mut out = vec![PfStepReport::default(); jobs.len()];
         for (k, r) in kw.into_iter().zip(walked).chain(kc.into_iter().zip(moved)) {
             out[k] = r;

@@ -49,7 +49,7 @@ impl Model {
             base: Vector3::from(cfg.scene.robot_base_m),
             ee_rot: kinematics::top_down(),
             pf: PfParams::from_config(&cfg.pf),
-            pf_cv: PfCvParams::from_config(&cfg.pf_cv),
+            pf_cv: PfCvParams::from_config(&cfg),
             ik: ik_params(&cfg.robot),
             retargeters: Retargeters::default(),
             cfg,

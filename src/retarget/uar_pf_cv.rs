@@ -57,13 +57,11 @@ pub fn time_to_contact_s(
 pub struct UarPfCv;
 
 impl Retargeter for UarPfCv {
+    /// `uar-pf`'s needs, with the constant-velocity filter.
     fn needs(&self) -> Needs {
         Needs {
-            retargets: true,
-            approach_captures: true,
-            icp_registration: false,
-            pf_belief: true,
             pf_velocity: true,
+            ..super::UarPf.needs()
         }
     }
 
@@ -74,7 +72,7 @@ impl Retargeter for UarPfCv {
         if !finite(&pf.belief.mean) || !finite(&vel.mean) {
             return None;
         }
-        let cv = PfCvParams::from_config(&cfg.pf_cv);
+        let cv = PfCvParams::from_config(cfg);
         let age_s = (input.now_s - input.fresh.capture_s).max(0.0);
         let aim = |lead_s: f64| {
             let (mean, cov) = predict_ahead(&pf.belief, &vel, cv.accel_q as f64, lead_s);

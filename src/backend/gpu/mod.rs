@@ -150,17 +150,12 @@ impl Backend for GpuBackend {
         lock(&self.pf)?.update(&self.ctx, params, jobs)
     }
 
-    fn pf_cv_seed(&self, cv: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
-        lock(&self.pf)?.cv_seed(&self.ctx, cv, jobs)
+    fn pf_cv_seed(&self, params: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
+        lock(&self.pf)?.cv_seed(&self.ctx, params, jobs)
     }
 
-    fn pf_cv_update(
-        &self,
-        params: &PfParams,
-        cv: &PfCvParams,
-        jobs: &mut [PfCvTask<'_>],
-    ) -> Result<Vec<PfStepReport>> {
-        lock(&self.pf)?.cv_update(&self.ctx, (params, cv), jobs)
+    fn pf_cv_update(&self, p: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<Vec<PfStepReport>> {
+        lock(&self.pf)?.cv_update(&self.ctx, p, jobs)
     }
 
     /// Drops the correspondence kernel's kept k-d layouts.

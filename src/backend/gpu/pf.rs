@@ -14,7 +14,7 @@ use crate::backend::{PfCvTask, PfTask};
 use crate::config::PF_PARTICLES;
 use crate::error::Result;
 use crate::perception::pf::{PfJob, PfParams, PfStepReport};
-use crate::perception::pf_cv::{weigh_params, PfCvParams};
+use crate::perception::pf_cv::PfCvParams;
 use crate::sim::rng::Stream;
 
 /// The kernels' source: the random numbers and transcendentals, then the filter.
@@ -335,12 +335,12 @@ impl Pf {
     pub fn cv_update(
         &mut self,
         ctx: &Context,
-        (params, cv): (&PfParams, &PfCvParams),
+        cv: &PfCvParams,
         tasks: &mut [PfCvTask<'_>],
     ) -> Result<Vec<PfStepReport>> {
         let mut slots: Vec<_> = tasks.iter_mut().map(cv_slots_of).collect();
         let n = particles(&slots)?;
-        let pod = PfParamsPod::update(&weigh_params(params), n);
+        let pod = PfParamsPod::update(&cv.pf, n);
         ctx.queue
             .write_buffer(&self.cv_params, 0, bytemuck::bytes_of(&CvParamsPod::of(cv)));
         let out = self.run(ctx, (PfEntry::Update, pod), &mut slots, n)?;
