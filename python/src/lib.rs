@@ -136,10 +136,16 @@ fn check_retargeter(obj: &Bound<'_, PyAny>) -> PyResult<()> {
     PyRetargeter::new(obj, Arc::new(Mutex::new(None))).map(|_| ())
 }
 
-/// The names of the built-in modes, in the paper's order.
+/// The names of the built-in modes: the paper's five in its order, then `uar-pf-cv`.
 #[pyfunction]
 fn builtin_modes() -> Vec<&'static str> {
     ulag::Mode::ALL.iter().map(|m| m.name()).collect()
+}
+
+/// The names of the paper's five modes, in its order: a grid's default modes.
+#[pyfunction]
+fn paper_modes() -> Vec<&'static str> {
+    ulag::Mode::PAPER.iter().map(|m| m.name()).collect()
 }
 
 /// The paper's grid: (shifts in cm, lags in ms, seeds per cell).
@@ -162,6 +168,7 @@ fn _ulag(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(grid::check_grid, m)?)?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(paper_modes, m)?)?;
     m.add_function(wrap_pyfunction!(check_mode_name, m)?)?;
     m.add_function(wrap_pyfunction!(check_config, m)?)?;
     m.add_function(wrap_pyfunction!(check_backend, m)?)?;

@@ -135,10 +135,10 @@ def test_the_two_forms_of_run_grid_run_the_same_grid(tmp_path):
     for k in a.episodes:
         if k != "retarget_compute_ms":
             np.testing.assert_array_equal(np.ma.filled(a.episodes[k], 0), np.ma.filled(b.episodes[k], 0))
-    # modes=None: the built-in modes, then every retargeter's.
+    # modes=None: the paper's modes, then every retargeter's.
     run = ulag.run_grid(ulag.GridSpec(shifts_cm=[4], lags_ms=[100], seeds=1),
                         ulag.RunOptions(retargeters={"py": Nearest()}))
-    assert list(run.episodes["mode"]) == list(ulag.BUILTIN_MODES) + ["py"]
+    assert list(run.episodes["mode"]) == list(ulag.PAPER_MODES) + ["py"]
 
 
 def test_the_forms_are_not_mixed():

@@ -284,8 +284,9 @@ def test_names_modes_and_needs_are_checked():
 
 def test_default_modes_are_the_builtin_ones_then_the_retargeters():
     run = ulag.run_grid(retargeters={"py": PyNearest()}, shifts_cm=[4], lags_ms=[100], seeds=2)
-    assert list(dict.fromkeys(run.episodes["mode"])) == list(ulag.BUILTIN_MODES) + ["py"]
-    assert ulag.BUILTIN_MODES == ("none", "nearest", "icp", "uar", "uar-pf")
+    assert list(dict.fromkeys(run.episodes["mode"])) == list(ulag.PAPER_MODES) + ["py"]
+    assert ulag.PAPER_MODES == ("none", "nearest", "icp", "uar", "uar-pf")
+    assert ulag.BUILTIN_MODES == ulag.PAPER_MODES + ("uar-pf-cv",)
 
 
 def test_run_episode_gives_the_record_the_trace_and_the_report():
@@ -319,3 +320,10 @@ def test_to_pandas():
     df = run.to_pandas()
     assert isinstance(df, pd.DataFrame) and len(df) == 24
     assert list(df.columns) == list(run.episodes)
+
+
+def test_uar_pf_cv_is_built_in_and_runs():
+    ep = ulag.run_episode("uar-pf-cv", 0, 200, 1)
+    assert ep["record"]["mode"] == "uar-pf-cv" and ep["record"]["success"]
+    run = ulag.run_grid(modes=["uar-pf", "uar-pf-cv"], shifts_cm=[4], lags_ms=[100], seeds=2)
+    assert list(dict.fromkeys(run.episodes["mode"])) == ["uar-pf", "uar-pf-cv"]

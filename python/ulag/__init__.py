@@ -1,7 +1,8 @@
 """ulag: the U-LAG Shift×Lag goal-retargeting benchmark, batched in Rust, from Python.
 
-Run the paper's grid, or one episode, with the built-in modes (``none``, ``nearest``,
-``icp``, ``uar``, ``uar-pf``) and retargeters of your own written in Python::
+Run the paper's grid, or one episode, with the built-in modes (the paper's ``none``,
+``nearest``, ``icp``, ``uar``, ``uar-pf``, and ``uar-pf-cv``, which leads the lag) and
+retargeters of your own written in Python::
 
     import numpy as np, ulag
 
@@ -45,7 +46,15 @@ import tempfile
 from . import _columns, _ulag
 from ._args import U32_MAX, integer, real
 from ._batch import Batch, EpisodeKey
-from ._options import BUILTIN_MODES, CAMERA_AXES, GridSpec, RunOptions, overrides, retargeters_of
+from ._options import (
+    BUILTIN_MODES,
+    CAMERA_AXES,
+    PAPER_MODES,
+    GridSpec,
+    RunOptions,
+    overrides,
+    retargeters_of,
+)
 
 UlagError = _ulag.UlagError
 
@@ -59,6 +68,7 @@ __all__ = [
     "EpisodeKey",
     "UlagError",
     "BUILTIN_MODES",
+    "PAPER_MODES",
 ]
 
 

@@ -9,8 +9,10 @@ import numpy as np
 
 from . import _args, _ulag
 
-#: The built-in modes, in the paper's order.
+#: The built-in modes: the paper's five in its order, then ``uar-pf-cv``.
 BUILTIN_MODES = tuple(_ulag.builtin_modes())
+#: The paper's five modes, in its order: a grid's default modes.
+PAPER_MODES = tuple(_ulag.paper_modes())
 
 # The largest thread count or batch size the library can hold (a 64-bit usize's).
 _USIZE_MAX = 2**63 - 1
@@ -25,8 +27,9 @@ class GridSpec:
     """The cells and seeds of a Shift×Lag grid; ``GridSpec()`` is the paper's grid.
 
     - ``modes``: mode names, built-in (:data:`BUILTIN_MODES`) or keys of
-      ``RunOptions.retargeters``; ``None`` (the default): the five built-in modes, then the
-      mode of every retargeter the run is given.
+      ``RunOptions.retargeters``; ``None`` (the default): the paper's five modes
+      (:data:`PAPER_MODES`; ``uar-pf-cv`` runs when named), then the mode of every
+      retargeter the run is given.
     - ``shifts_cm``: the shifts r (cm), each a whole number of micrometres; default 0, 2,
       …, 10.
     - ``lags_ms``: the lags L (ms), each a whole number of microseconds: the paper's hold,
@@ -97,7 +100,7 @@ class GridSpec:
             **camera,
         )
         latencies = _ulag.check_grid(
-            _as_lists(dict(values, modes=BUILTIN_MODES if modes is None else values["modes"])),
+            _as_lists(dict(values, modes=PAPER_MODES if modes is None else values["modes"])),
             caller,
         )
         if latencies is not None:
@@ -107,9 +110,9 @@ class GridSpec:
 
     def _modes_for(self, retargeters):
         """The modes this grid runs given ``retargeters`` (a dict of custom modes): its
-        ``modes``, or the built-in ones then the retargeters' where it has none."""
+        ``modes``, or the paper's then the retargeters' where it has none."""
         if self.modes is None:
-            return BUILTIN_MODES + tuple(retargeters)
+            return PAPER_MODES + tuple(retargeters)
         return self.modes
 
     def _grid(self, retargeters):
