@@ -102,3 +102,32 @@ impl Retargeter for UarPfCv {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_time_to_contact_follows_the_servos_path_at_its_speed_limit() {
+        let cfg = Config::default();
+        let m = Margins::nominal(&cfg);
+        let at = |x: f64| goals_at(&cfg, &Vector3::new(x, 0.0, 0.02), &m);
+        let (g, est) = (at(0.0), [0.0, 0.0, 0.02]);
+        let closing = (cfg.gripper.max_width_m - cfg.scene.cube_edge_m) / cfg.gripper.speed_m_s;
+        // Straight down from the pre-grasp: the descent at Δmax per tick, then the closing.
+        let ee = g.pre;
+        let down = g.pre[2] - g.grasp[2];
+        let direct = time_to_contact_s(&cfg, &ee, &g, &g, &est);
+        let want = (down / cfg.servo.max_step_m).ceil() * cfg.dt() + closing;
+        assert!((direct - want).abs() < 1e-12, "{direct} vs {want}");
+        // A 5 cm re-aim fires two-stage: up to the safe height, across, down.
+        let moved = at(0.05);
+        let est = [0.05, 0.0, 0.02];
+        let two_stage = time_to_contact_s(&cfg, &ee, &g, &moved, &est);
+        let safe = ee[2].max(moved.pre[2] + cfg.offsets.clearance_m);
+        let path = (safe - ee[2]) + 0.05 + (safe - moved.grasp[2]);
+        let want = (path / cfg.servo.max_step_m).ceil() * cfg.dt() + closing;
+        assert!((two_stage - want).abs() < 1e-12, "{two_stage} vs {want}");
+        assert!(two_stage > direct);
+    }
+}

@@ -462,21 +462,13 @@ mod tests {
                 init_velocity_sigma
             }
         );
-        assert_eq!(
-            const_u32(&m, "PF_CV_VELOCITY"),
-            Stream::PfCvVelocity as u32,
-            "pf_cv.wgsl: PF_CV_VELOCITY"
-        );
-        assert_eq!(
-            const_u32(&m, "PF_CV_PREDICT"),
-            Stream::PfCvPredict as u32,
-            "pf_cv.wgsl: PF_CV_PREDICT"
-        );
-        assert_eq!(
-            const_u32(&m, "PREDICT_DRAWS"),
-            crate::perception::pf_cv::PREDICT_DRAWS,
-            "pf_cv.wgsl: PREDICT_DRAWS"
-        );
+        for (name, host) in [
+            ("PF_CV_VELOCITY", Stream::PfCvVelocity as u32),
+            ("PF_CV_PREDICT", Stream::PfCvPredict as u32),
+            ("PREDICT_DRAWS", crate::perception::pf_cv::PREDICT_DRAWS),
+        ] {
+            assert_eq!(const_u32(&m, name), host, "pf_cv.wgsl: {name}");
+        }
     }
 
     #[test]
