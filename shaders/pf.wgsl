@@ -186,20 +186,47 @@ fn use_z_of(gate: vec2<u32>) -> f32 {
 
 // ---- Seeding: one invocation per particle ----
 
+// Seed particle i of job j: its first `params.axes` coordinates, a uniform weight; its
+// index in the batch.
+fn seed_slot(j: u32, i: u32) -> u32 {
+    let job = jobs[j];
+    let n = params.n;
+    let g = j * n + i;
+    pos[g] = seeded(seed_key(job), job, i, pos[g], params.axes);
+    weight[g] = 1.0 / f32(n);
+    return g;
+}
+
 @compute @workgroup_size(PMAX)
 fn seed(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
     ZERO = params.zero;
-    let job = jobs[wg.x];
-    let i = l.x;
-    let n = params.n;
-    if (i < n) {
-        let g = wg.x * n + i;
-        pos[g] = seeded(seed_key(job), job, i, pos[g], params.axes);
-        weight[g] = 1.0 / f32(n);
+    if (l.x < params.n) {
+        _ = seed_slot(wg.x, l.x);
     }
 }
 
 // ---- The update ----
+
+// Invocation t's view of job j: the job, its first particle in the batch, the slots t,
+// t + 32, t + 64, t + 96 and which of them hold a particle.
+struct Slots {
+    job: PfJob,
+    t: u32,
+    base: u32,
+    i: vec4<u32>,
+    live: vec4<bool>,
+}
+
+fn slots(j: u32, t: u32) -> Slots {
+    let n = params.n;
+    let i = vec4<u32>(t, t + WG, t + 2u * WG, t + 3u * WG);
+    return Slots(jobs[j], t, j * n, i, i < vec4<u32>(n));
+}
+
+// The prior weights of the slots (zero beyond n).
+fn load_weights(s: Slots) -> vec4<f32> {
+    return vec4<f32>(load_weight(s.base, s.i.x, s.live.x), load_weight(s.base, s.i.y, s.live.y), load_weight(s.base, s.i.z, s.live.z), load_weight(s.base, s.i.w, s.live.w));
+}
 
 // The pairwise tree over the invocations' values v, componentwise: their sum, or with
 // `use_max` their max; every invocation gets the total.
@@ -274,60 +301,60 @@ fn exp_live(ll: f32, lmax: f32, live: bool) -> f32 {
     return 0.0;
 }
 
+// The particle that slot i takes on resampling: the first index whose cumulative weight
+// (in `cum`) exceeds r + i/N, clamped to N − 1.
+fn resampled_index(job: PfJob, i: u32) -> u32 {
+    let n = params.n;
+    let nf = f32(n);
+    let u = resample_offset(job, nf) + f32(i) / nf;
+    var lo = 0u;
+    var hi = n - 1u;
+    loop {
+        if (lo >= hi) {
+            break;
+        }
+        let mid = (lo + hi) / 2u;
+        if (u >= cum[mid]) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
 // Particle i's new state after the decision: re-seeded, resampled from the cumulative
-// weights (the first index whose cumulative weight exceeds r + i/N, clamped), or kept with
-// its normalised weight.
+// weights ([`resampled_index`]), or kept with its normalised weight.
 fn finish(job: PfJob, base: u32, i: u32, live: bool, p: vec4<f32>, wn: f32, d: Decision) {
     if (!live) {
         return;
     }
-    let n = params.n;
-    let nf = f32(n);
+    let nf = f32(params.n);
     var q = p;
     var w = wn;
     if (d.reseed) {
         q = seeded(seed_key(job), job, i, p, 2u);
         w = 1.0 / nf;
     } else if (d.resample) {
-        let u = resample_offset(job, nf) + f32(i) / nf;
-        var lo = 0u;
-        var hi = n - 1u;
-        loop {
-            if (lo >= hi) {
-                break;
-            }
-            let mid = (lo + hi) / 2u;
-            if (u >= cum[mid]) {
-                lo = mid + 1u;
-            } else {
-                hi = mid;
-            }
-        }
-        q = old_pos[lo];
+        q = old_pos[resampled_index(job, i)];
         w = 1.0 / nf;
     }
     pos[base + i] = q;
     weight[base + i] = w;
 }
 
-@compute @workgroup_size(32)
-fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
-    ZERO = params.zero;
-    let job = jobs[wg.x];
-    let t = l.x;
-    let n = params.n;
-    let nf = f32(n);
-    let base = wg.x * n;
-    let i = vec4<u32>(t, t + WG, t + 2u * WG, t + 3u * WG);
-    let live = i < vec4<u32>(n);
-    // 1. Predict.
-    let key = predict_key(job);
-    let sg = process_sigma(job);
-    let p0 = load_predicted(key, sg, base, i.x, live.x);
-    let p1 = load_predicted(key, sg, base, i.y, live.y);
-    let p2 = load_predicted(key, sg, base, i.z, live.z);
-    let p3 = load_predicted(key, sg, base, i.w, live.w);
-    let w = vec4<f32>(load_weight(base, i.x, live.x), load_weight(base, i.y, live.y), load_weight(base, i.z, live.z), load_weight(base, i.w, live.w));
+// Steps 2–4 over one job's predicted particles p0..p3 (slots t, t + 32, t + 64, t + 96)
+// with prior weights w: the gate's verdict, the normalised weights, the ESS and the
+// decision.
+struct Weighed {
+    gate: vec2<u32>,
+    wn: vec4<f32>,
+    ess: f32,
+    d: Decision,
+}
+
+fn weigh(t: u32, job: PfJob, p0: vec4<f32>, p1: vec4<f32>, p2: vec4<f32>, p3: vec4<f32>, w: vec4<f32>, live: vec4<bool>) -> Weighed {
+    let nf = f32(params.n);
     // 2. Gate (zero weights beyond n contribute nothing to the mean).
     let m = tree_sum4(t, weighted(p0, w.x), weighted(p1, w.y), weighted(p2, w.z), weighted(p3, w.w));
     let var4 = tree_sum4(t, spread_live(p0, m, w.x, live.x), spread_live(p1, m, w.y, live.y), spread_live(p2, m, w.z, live.z), spread_live(p3, m, w.w, live.w));
@@ -341,9 +368,24 @@ fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l:
     let s = splat_sum(t, wl);
     let wn = select(vec4<f32>(0.0), wl / s, live);
     let ess = 1.0 / splat_sum(t, vec4<f32>(mulz(wn.x, wn.x), mulz(wn.y, wn.y), mulz(wn.z, wn.z), mulz(wn.w, wn.w)));
-    let d = decide(gate.x != 0u, ess, nf);
-    // 5. Resampling's inputs: positions and cumulative weights in order (one invocation,
-    // as on the CPU).
+    return Weighed(gate, wn, ess, decide(gate.x != 0u, ess, nf));
+}
+
+// Step 5's inputs: positions and cumulative weights in order (one invocation, as on the
+// CPU), after the slots' positions and weights are in `old_pos` and `cum`.
+fn cumulate(t: u32, d: Decision) {
+    workgroupBarrier();
+    if (d.resample && t == 0u) {
+        var acc = cum[0];
+        for (var j = 1u; j < params.n; j++) {
+            acc = acc + cum[j];
+            cum[j] = acc;
+        }
+    }
+    workgroupBarrier();
+}
+
+fn stage_slots(i: vec4<u32>, p0: vec4<f32>, p1: vec4<f32>, p2: vec4<f32>, p3: vec4<f32>, wn: vec4<f32>) {
     old_pos[i.x] = p0;
     old_pos[i.y] = p1;
     old_pos[i.z] = p2;
@@ -352,20 +394,29 @@ fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l:
     cum[i.y] = wn.y;
     cum[i.z] = wn.z;
     cum[i.w] = wn.w;
-    workgroupBarrier();
-    if (d.resample && t == 0u) {
-        var acc = cum[0];
-        for (var j = 1u; j < n; j++) {
-            acc = acc + cum[j];
-            cum[j] = acc;
-        }
-    }
-    workgroupBarrier();
-    finish(job, base, i.x, live.x, p0, wn.x, d);
-    finish(job, base, i.y, live.y, p1, wn.y, d);
-    finish(job, base, i.z, live.z, p2, wn.z, d);
-    finish(job, base, i.w, live.w, p3, wn.w, d);
-    if (t == 0u) {
-        out[wg.x] = report(gate, d, ess, nf);
+}
+
+@compute @workgroup_size(32)
+fn update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
+    ZERO = params.zero;
+    let s = slots(wg.x, l.x);
+    // 1. Predict.
+    let key = predict_key(s.job);
+    let sg = process_sigma(s.job);
+    let p0 = load_predicted(key, sg, s.base, s.i.x, s.live.x);
+    let p1 = load_predicted(key, sg, s.base, s.i.y, s.live.y);
+    let p2 = load_predicted(key, sg, s.base, s.i.z, s.live.z);
+    let p3 = load_predicted(key, sg, s.base, s.i.w, s.live.w);
+    // 2.–4. Gate, weight, normalise.
+    let r = weigh(s.t, s.job, p0, p1, p2, p3, load_weights(s), s.live);
+    // 5. Resample or re-seed.
+    stage_slots(s.i, p0, p1, p2, p3, r.wn);
+    cumulate(s.t, r.d);
+    finish(s.job, s.base, s.i.x, s.live.x, p0, r.wn.x, r.d);
+    finish(s.job, s.base, s.i.y, s.live.y, p1, r.wn.y, r.d);
+    finish(s.job, s.base, s.i.z, s.live.z, p2, r.wn.z, r.d);
+    finish(s.job, s.base, s.i.w, s.live.w, p3, r.wn.w, r.d);
+    if (s.t == 0u) {
+        out[wg.x] = report(r.gate, r.d, r.ess, f32(params.n));
     }
 }

@@ -41,6 +41,10 @@ pub enum Stream {
     FrameDrop = 14,
     /// The conveyor's direction (keyed by the seeds alone, tick 0).
     ConveyorDirection = 15,
+    /// The constant-velocity particle filter's initial particle velocities (`uar-pf-cv`).
+    PfCvVelocity = 20,
+    /// The constant-velocity particle filter's process noise (`uar-pf-cv`).
+    PfCvPredict = 21,
 }
 
 /// One step of the pcg4d hash: four 32-bit lanes in, four out.
