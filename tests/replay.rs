@@ -74,11 +74,13 @@ fn every_row_of_every_mode_replays_bit_for_bit() {
     let run = RunToReplay::open(&dir).unwrap();
     assert!(run.exact());
     let rows = run.select(&all()).unwrap();
-    assert_eq!(rows.len(), 80);
+    // Every built-in mode, 2 shifts x 2 lags x 4 seeds.
+    let n = Mode::ALL.len() * 16;
+    assert_eq!(rows.len(), n);
     let done = run
         .replay(&run.model().unwrap(), &rows, &ReplayOutputs::default())
         .unwrap();
-    assert_eq!(done.len(), 80);
+    assert_eq!(done.len(), n);
     for d in &done {
         assert_eq!(d.agreement, ulag::experiment::replay::Agreement::BitForBit);
         let (mut a, mut b) = (d.stored.clone(), d.replayed.clone());
@@ -88,7 +90,7 @@ fn every_row_of_every_mode_replays_bit_for_bit() {
     }
     let modes: std::collections::BTreeSet<String> =
         done.iter().map(|d| d.stored.mode.to_string()).collect();
-    assert_eq!(modes.len(), 5);
+    assert_eq!(modes.len(), Mode::ALL.len());
     // The guard_fallback episode the README shows, selected by its key.
     let one = run
         .select(&Selection::episode("uar-pf/10/100/3").unwrap())

@@ -5,9 +5,10 @@
 
 use std::sync::Mutex;
 
-use crate::backend::{Backend, BackendInfo, NnJob, PfTask, RayJob, SenseJob};
+use crate::backend::{Backend, BackendInfo, NnJob, PfCvTask, PfTask, RayJob, SenseJob};
 use crate::error::Result;
 use crate::perception::pf::{PfParams, PfStepReport};
+use crate::perception::pf_cv::PfCvParams;
 use crate::sim::raycast::{CameraPod, DepthFrame};
 use crate::sim::rng::Stream;
 use crate::sim::sensor::{SensedFrame, Sensor};
@@ -21,9 +22,13 @@ pub struct Particles {
 
 impl Particles {
     fn of(task: &PfTask<'_>) -> Self {
+        Self::of_parts(task.pos, task.weight)
+    }
+
+    fn of_parts(pos: &[[f32; 4]], weight: &[f32]) -> Self {
         Self {
-            pos: task.pos.iter().map(|p| [p[0], p[1], p[2]]).collect(),
-            weight: task.weight.to_vec(),
+            pos: pos.iter().map(|p| [p[0], p[1], p[2]]).collect(),
+            weight: weight.to_vec(),
         }
     }
 }
@@ -71,7 +76,24 @@ impl<'a> ParticleTap<'a> {
 
 /// The environment of a PF task: its offset in particles over the particles per environment.
 fn env_of(task: &PfTask<'_>) -> usize {
-    task.job.offset as usize / task.pos.len().max(1)
+    env_at(task.job.offset, task.pos.len())
+}
+
+/// The environment whose `n` particles start at `offset`.
+fn env_at(offset: u32, n: usize) -> usize {
+    offset as usize / n.max(1)
+}
+
+/// The step a constant-velocity filter's seeding or update left in `t` (positions and
+/// weights; the velocities are not drawn).
+fn cv_step(t: &PfCvTask<'_>, before: Option<Particles>) -> ParticleStep {
+    ParticleStep {
+        tick: t.job.tick,
+        env: env_at(t.job.offset, t.pos.len()),
+        seeded: before.is_none(),
+        before,
+        after: Particles::of_parts(t.pos, t.weight),
+    }
 }
 
 impl Backend for ParticleTap<'_> {
@@ -117,6 +139,22 @@ impl Backend for ParticleTap<'_> {
             before: Some(b),
             after: Particles::of(t),
         }));
+        Ok(reports)
+    }
+
+    fn pf_cv_seed(&self, params: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<()> {
+        self.inner.pf_cv_seed(params, jobs)?;
+        self.keep(jobs.iter().map(|t| cv_step(t, None)));
+        Ok(())
+    }
+
+    fn pf_cv_update(&self, p: &PfCvParams, jobs: &mut [PfCvTask<'_>]) -> Result<Vec<PfStepReport>> {
+        let before: Vec<Particles> = jobs
+            .iter()
+            .map(|t| Particles::of_parts(t.pos, t.weight))
+            .collect();
+        let reports = self.inner.pf_cv_update(p, jobs)?;
+        self.keep(jobs.iter().zip(before).map(|(t, b)| cv_step(t, Some(b))));
         Ok(reports)
     }
 
