@@ -9,6 +9,7 @@ pub use ulag::backend::BackendChoice;
 use ulag::backend::OpenBackend;
 use ulag::experiment::grid::spec::parse_latency;
 use ulag::experiment::grid::GridSpec;
+use ulag::sim::conveyor::DEFAULT_TRAVEL_M;
 use ulag::sim::stream::{LatencySpec, UpdatePolicy};
 use ulag::{Config, Model};
 
@@ -139,6 +140,10 @@ pub enum Preset {
     /// lognormal:100:0.5 and uniform:100:250, 2 % of frames dropped, both update
     /// policies; the paper's shifts and five modes, lag 0, 50 seeds (9,000 episodes).
     Stream,
+    /// The stream preset's camera with every-frame updates, conveyor belts of 0, 2, 5 and
+    /// 10 cm/s over 6 cm of travel (unless the config sets motion.travel_m), shifts 0 and
+    /// 4 cm, all six modes, lag 0, 50 seeds (7,200 episodes).
+    Conveyor,
 }
 
 impl Preset {
@@ -146,6 +151,7 @@ impl Preset {
     pub fn spec(self) -> GridSpec {
         match self {
             Preset::Stream => GridSpec::stream_preset(),
+            Preset::Conveyor => GridSpec::conveyor_preset(),
         }
     }
 }
@@ -222,7 +228,9 @@ pub fn camera_grid(
             .with_motion(&cfg.motion.params()),
     };
     let mut spec = camera.apply(base);
-    spec.travel_m = cfg.motion.travel_m;
+    if preset != Some(Preset::Conveyor) || cfg.motion.travel_m != DEFAULT_TRAVEL_M {
+        spec.travel_m = cfg.motion.travel_m;
+    }
     if !lags_given && spec.asks_for_stream() {
         spec.lags_ms = vec![0.0];
     }

@@ -29,7 +29,7 @@ use crate::pipeline::{run_batch_streaming, EpisodeRecord, EpisodeSpec, Model, Ru
 
 pub use crate::error::GridField;
 pub use merge::merge;
-pub use spec::{GridSpec, Shard, MAX_EPISODES};
+pub use spec::{GridSpec, Shard, CONVEYOR_PRESET_TRAVEL_M, MAX_EPISODES};
 
 /// Episodes per batch unless told otherwise. Results do not depend on it; it bounds memory
 /// and how much a kill loses: rows reach disk as episodes finish, but most episodes of a

@@ -20,6 +20,10 @@ type WholeKey = fn(&f64) -> Option<i64>;
 /// paper grids, ~10 GB of rows in memory. Checked before any episode is allocated.
 pub const MAX_EPISODES: u64 = 10_000_000;
 
+/// The conveyor preset's travel (m): the most, in whole centimetres, that a 4 cm shift
+/// leaves inside the default reach disc (0.16 − √2 × 0.04 − 0.04 = 0.063 m).
+pub const CONVEYOR_PRESET_TRAVEL_M: f64 = 0.06;
+
 /// The cells and seeds of a run. The camera axes (`period_ms` … `hold_prob`) hold one
 /// on-demand value each by default (the paper's camera; a run.json written before them
 /// reads so): their every combination is one camera of the grid.
@@ -202,6 +206,22 @@ impl GridSpec {
             drop_prob: vec![0.02],
             hold_prob: vec![0.0],
             ..Self::paper()
+        }
+    }
+
+    /// The conveyor preset: the stream preset's camera with every-frame updates, belts of
+    /// 0, 2, 5 and 10 cm/s, shifts 0 and 4 cm, all six modes, 50 seeds (7,200 episodes).
+    /// Its travel is [`CONVEYOR_PRESET_TRAVEL_M`]: the default 0.15 m with a 4 cm shift would
+    /// leave the default reach disc (0.16 m around the workspace centre, of which √2 × 0.04 m
+    /// go to the initial square), which the grid refuses.
+    pub fn conveyor_preset() -> Self {
+        Self {
+            modes: Mode::ALL.to_vec(),
+            shifts_cm: vec![0.0, 4.0],
+            updates: vec![UpdatePolicy::EveryFrame],
+            speeds_cm_s: vec![0.0, 2.0, 5.0, 10.0],
+            travel_m: CONVEYOR_PRESET_TRAVEL_M,
+            ..Self::stream_preset()
         }
     }
 
@@ -853,6 +873,27 @@ mod tests {
         );
         assert_eq!((g.lags_ms.clone(), g.seeds), (vec![0.0], 50));
         assert_eq!(g.modes, Mode::PAPER.to_vec());
+    }
+
+    #[test]
+    fn the_conveyor_preset_fits_the_default_reach_which_the_default_travel_does_not() {
+        let g = GridSpec::conveyor_preset();
+        g.check().unwrap();
+        let model = Model::new(crate::Config::default()).unwrap();
+        g.check_cells(&model).unwrap();
+        assert_eq!(g.episode_count(), 7200);
+        assert_eq!(g.modes, Mode::ALL.to_vec());
+        assert_eq!(
+            (&g.speeds_cm_s[..], &g.shifts_cm[..], &g.updates[..]),
+            (&[0.0, 2.0, 5.0, 10.0][..], &[0.0, 4.0][..], &[UpdatePolicy::EveryFrame][..])
+        );
+        assert_eq!(g.latencies, GridSpec::stream_preset().latencies);
+        let too_far = GridSpec {
+            travel_m: DEFAULT_TRAVEL_M,
+            ..g
+        };
+        let e = too_far.check_cells(&model).unwrap_err().to_string();
+        assert!(e.contains("motion.travel_m"), "{e}");
     }
 
     #[test]
