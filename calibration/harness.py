@@ -31,6 +31,7 @@ import numpy as np
 from scene import (CUBE_EDGE, CUBE_Z, MAX_WIDTH, SPEED, Z_TOP, Scene,  # the panda-gym scene
                    rounded)
 import episodes  # family e, the Shift×Lag episodes
+import conveyor  # family f, the conveyor episodes replayed from ulag's goals
 
 # ---------------------------------------------------------------------------------------------
 # Constants of the primitives (the scene's, and panda-gym's, are in scene.py).
@@ -279,6 +280,10 @@ def family_cases(fam: str, quick: bool = False):
         if not EPISODES_FROM:
             raise SystemExit("family e needs --episodes-from EPISODES.csv (from ulag grid --profile oracle)")
         return episodes.cases_from(EPISODES_FROM)
+    if fam == "f":
+        if not CONVEYOR_FROM:
+            raise SystemExit("family f needs --conveyor-from RUN[,RUN…] (ulag grid --profile oracle runs with traces)")
+        return conveyor.cases_from(CONVEYOR_FROM)
     if fam == "d":
         offs = mm_range(-60, 60, 10)
         return [("stale", (dx, dy, 0.0, fingers)) for fingers in ("independent", "coupled")
@@ -288,8 +293,9 @@ def family_cases(fam: str, quick: bool = False):
 
 FUNCS = {"grasp": case_grasp, "descent": case_descent, "sweep": case_sweep, "stale": case_stale}
 FILES = {"a": "grasp.csv", "b": "descent.csv", "c": "sweep.csv", "d": "stale_grasp.csv",
-         "e": "shift_lag_oracle.csv"}
+         "e": "shift_lag_oracle.csv", "f": "conveyor.csv"}
 EPISODES_FROM = None                  # family e: a ulag episodes.csv (--episodes-from)
+CONVEYOR_FROM = None                  # family f: ulag run directories with traces (--conveyor-from)
 
 
 def _init_worker():
@@ -301,6 +307,8 @@ def _run(job):
     name, args = job
     if name == "episode":
         return episodes.case_episode(*args)
+    if name == "conveyor":
+        return conveyor.case_conveyor(*args)
     return FUNCS[name](*args)
 
 
@@ -313,9 +321,13 @@ def main():
     ap.add_argument("--limit", type=int, default=0, help="run only the first N cases of each family (testing)")
     ap.add_argument("--episodes-from", default=None,
                     help="family e: the episodes.csv of `ulag grid --profile oracle` whose episodes to replay")
+    ap.add_argument("--conveyor-from", default=None,
+                    help="family f: comma-separated `ulag grid --profile oracle` run directories (one speed "
+                         "each) whose traces `ulag replay RUN --trace RUN/traces` wrote")
     args = ap.parse_args()
-    global EPISODES_FROM
+    global EPISODES_FROM, CONVEYOR_FROM
     EPISODES_FROM = args.episodes_from
+    CONVEYOR_FROM = args.conveyor_from
     FINGER_TIP_BELOW_EE = measure_tip_below_ee()
     os.makedirs(args.out, exist_ok=True)
     prov_path = os.path.join(args.out, "provenance.json")

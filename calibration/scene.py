@@ -121,14 +121,15 @@ class Scene:
         self.width_cmd = width
         self.hold(SETTLE_START, grip=1.0 if width > 0.04 else -1.0, goal=ee_goal)
 
-    def step(self, ee_goal, grip: float):
+    def step(self, ee_goal, grip: float, before_substep=None):
         """One panda-gym env step: Panda.set_action then PyBullet.step (20 substeps).
 
         grip +1 = open, -1 = close. panda-gym's finger rule is target width = current width +
         0.2 * action. In "full" mode the action is +-1 every step (the fingers snap at several
         m/s); in "ramp" mode a commanded width moves toward 0 / 0.08 at GRIP_SPEED and the
         action is chosen so that the target width is that command; once the command has
-        arrived the action is +-1 (full force, 170 N per finger, as panda-gym saturates)."""
+        arrived the action is +-1 (full force, 170 N per finger, as panda-gym saturates).
+        `before_substep(k)`, if given, runs before each physics substep k (the conveyor)."""
         disp = np.clip((np.asarray(ee_goal) - self.ee()) / EE_STEP_MAX, -1.0, 1.0)
         if self.grip_mode == "full":
             a = grip
@@ -141,7 +142,12 @@ class Scene:
             else:
                 a = float(np.clip((self.width_cmd - self.width()) / FINGER_CTRL, -1.0, 1.0))
         self.robot.set_action(np.concatenate([disp, [a]]))
-        self.sim.step()
+        if before_substep is None:
+            self.sim.step()
+        else:
+            for k in range(self.sim.n_substeps):
+                before_substep(k)
+                self.pc.stepSimulation()
         self.t += self.dt
 
     def hold(self, duration, grip, goal=None):

@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 
 use ulag::experiment::calibrate::{
-    add_oracle_agreement, agreement, compare_cases, compare_oracle_episodes, summary_markdown,
-    write_cases, write_document, CaseComparison, EpisodeComparison, Report, DESCENT_CSV, GRASP_CSV,
-    ORACLE_EPISODES_CSV, STALE_CSV, SWEEP_CSV,
+    add_conveyor_agreement, add_oracle_agreement, agreement, compare_cases,
+    compare_conveyor_episodes, compare_oracle_episodes, conveyor_cells_markdown, summary_markdown,
+    write_cases, write_document, CaseComparison, EpisodeComparison, Report, CONVEYOR_CSV,
+    DESCENT_CSV, GRASP_CSV, ORACLE_EPISODES_CSV, STALE_CSV, SWEEP_CSV,
 };
 
 use super::args::ConfigArgs;
@@ -77,7 +78,14 @@ impl CalibrateCmd {
         let episodes = compare_oracle_episodes(&cfg, &tables.dir).with_context(|| tables.flag())?;
         let mut report = agreement(&cases);
         add_oracle_agreement(&mut report, &episodes);
+        let conveyed =
+            compare_conveyor_episodes(&cfg, &tables.dir).with_context(|| tables.flag())?;
+        add_conveyor_agreement(&mut report, &conveyed);
         print!("{}", summary_markdown(&report, &episodes));
+        if !conveyed.is_empty() {
+            println!("\nConveyor episodes replayed from ulag's goals (family f), cell by cell:\n");
+            print!("{}", conveyor_cells_markdown(&conveyed));
+        }
         if let Some(path) = &self.cases {
             write_cases(path, &cases).with_context(|| format!("--cases {}", path.display()))?;
         }
@@ -185,6 +193,7 @@ fn check_cases_file(path: &Path, tables: &Path) -> Result<()> {
         SWEEP_CSV,
         STALE_CSV,
         ORACLE_EPISODES_CSV,
+        CONVEYOR_CSV,
     ];
     if let Some(t) = read.iter().map(|t| tables.join(t)).find(|t| same(path, t)) {
         bail!(

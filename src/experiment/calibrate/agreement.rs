@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 
 use super::compare::{CaseComparison, Family};
+use super::conveyor::ConveyorComparison;
 use super::oracle::EpisodeComparison;
 use super::tables::Split;
 
@@ -71,6 +72,17 @@ pub fn add_oracle_agreement(report: &mut Report, eps: &[EpisodeComparison]) {
     for e in eps {
         report
             .entry((Family::ShiftLagOracle, Split::HeldOut))
+            .or_default()
+            .add(e.pybullet_success == e.ulag_success, None);
+    }
+}
+
+/// Episode agreement of family f (success or not), added to `report` as
+/// ([`Family::Conveyor`], [`Split::HeldOut`]).
+pub fn add_conveyor_agreement(report: &mut Report, eps: &[ConveyorComparison]) {
+    for e in eps {
+        report
+            .entry((Family::Conveyor, Split::HeldOut))
             .or_default()
             .add(e.pybullet_success == e.ulag_success, None);
     }

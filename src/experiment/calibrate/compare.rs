@@ -24,6 +24,8 @@ const GRIP: Grip = Grip::Ramp;
 /// order in which the agreement report lists them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Family {
+    /// Family f: the conveyor episodes replayed from ulag's goals.
+    Conveyor,
     /// Family b: open descents onto the cube.
     Descent,
     /// Family a at ulag's grasp depth (`offsets.approach_m`).
@@ -40,7 +42,8 @@ pub enum Family {
 
 impl Family {
     /// Every family, in the order of their names.
-    pub const ALL: [Family; 6] = [
+    pub const ALL: [Family; 7] = [
+        Family::Conveyor,
         Family::Descent,
         Family::Grasp,
         Family::GraspDepth,
@@ -52,6 +55,7 @@ impl Family {
     /// The family's name in the agreement report and the table of compared cases.
     pub fn name(self) -> &'static str {
         match self {
+            Family::Conveyor => "conveyor",
             Family::Descent => "descent",
             Family::Grasp => "grasp",
             Family::GraspDepth => "grasp_depth",

@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::agreement::Report;
+use super::conveyor::ConveyorComparison;
 use super::oracle::EpisodeComparison;
 use crate::error::Result;
 
@@ -70,6 +71,41 @@ pub fn oracle_cells_markdown(eps: &[EpisodeComparison]) -> String {
             md,
             "| {mode} | {} | {lag} | {} | {} | {} | {} |",
             *shift_mm as f64 / 10.0,
+            c.episodes,
+            c.pybullet,
+            c.ulag,
+            c.agree
+        );
+    }
+    md
+}
+
+/// Family f cell by cell: per mode, belt speed and shift the successes of PyBullet and of
+/// ulag and the episodes where they agree, listed by mode name, then speed, then shift.
+pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
+    // Speeds keyed in mm/s and shifts in mm, rounded, so that equal cells meet.
+    let mut cells: BTreeMap<(&str, i64, i64), CellCounts> = BTreeMap::new();
+    for e in eps {
+        let key = (
+            e.mode.name(),
+            (e.speed_cm_s * 10.0).round() as i64,
+            (e.shift_cm * 10.0).round() as i64,
+        );
+        let c = cells.entry(key).or_default();
+        c.episodes += 1;
+        c.pybullet += e.pybullet_success as usize;
+        c.ulag += e.ulag_success as usize;
+        c.agree += (e.pybullet_success == e.ulag_success) as usize;
+    }
+    let mut md = String::from(
+        "| mode | speed (cm/s) | shift (cm) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|\n",
+    );
+    for ((mode, speed, shift), c) in &cells {
+        let _ = writeln!(
+            md,
+            "| {mode} | {} | {} | {} | {} | {} | {} |",
+            *speed as f64 / 10.0,
+            *shift as f64 / 10.0,
             c.episodes,
             c.pybullet,
             c.ulag,

@@ -3,8 +3,9 @@
 //! case.
 //!
 //! One file per concept, imported one way (read → nothing of these; tables → read, primitives;
-//! compare → read, tables, primitives; oracle → read, tables; agreement → compare,
-//! oracle; markdown → agreement, oracle; figures → compare, primitives, tables):
+//! compare → read, tables, primitives; oracle, conveyor → read, tables; agreement →
+//! compare, oracle, conveyor; markdown → agreement, oracle, conveyor; figures → compare,
+//! primitives, tables):
 //!
 //! - `read` — reading one table, with the checks every table shares (there, a header, rows,
 //!   cells that hold what their columns must, each case once), refusals naming file and row;
@@ -13,6 +14,8 @@
 //! - `primitives` — the harness's scripted primitives run through ulag's contact model;
 //! - `compare` — families a–d case by case, ulag's outcome beside PyBullet's;
 //! - `oracle` — family e, the Shift×Lag episodes under oracle perception, through the pipeline;
+//! - `conveyor` — family f, the conveyor episodes replayed from ulag's goals, through the
+//!   pipeline;
 //! - `agreement` — the agreement per family and split;
 //! - `markdown` — the agreement as Markdown, and the document `calibration.md`;
 //! - `figures` (with the `figures` feature) — the capture, descent and sweep figures.
@@ -24,6 +27,7 @@
 
 mod agreement;
 mod compare;
+mod conveyor;
 #[cfg(feature = "figures")]
 mod figures;
 mod markdown;
@@ -32,13 +36,14 @@ mod primitives;
 mod read;
 mod tables;
 
-pub use agreement::{add_oracle_agreement, agreement, Agreement, Report};
+pub use agreement::{add_conveyor_agreement, add_oracle_agreement, agreement, Agreement, Report};
 pub use compare::{compare_cases, write_cases, Capture, CaseComparison, CaseOutcome, Family, Push};
+pub use conveyor::{compare_conveyor_episodes, ConveyorComparison};
 #[cfg(feature = "figures")]
 pub use figures::write_figures;
 pub use markdown::{
-    agreement_markdown, document_markdown, oracle_cells_markdown, summary_markdown, write_document,
-    DOCUMENT,
+    agreement_markdown, conveyor_cells_markdown, document_markdown, oracle_cells_markdown,
+    summary_markdown, write_document, DOCUMENT,
 };
 pub use oracle::{compare_oracle_episodes, EpisodeComparison};
 pub use primitives::{
@@ -46,6 +51,6 @@ pub use primitives::{
     GraspResult, StaleResult, PUSH_TOL_M,
 };
 pub use tables::{
-    PyBulletOutcome, Split, SweepAxis, DESCENT_CSV, GRASP_CSV, ORACLE_EPISODES_CSV, STALE_CSV,
-    SWEEP_CSV,
+    PyBulletOutcome, Split, SweepAxis, CONVEYOR_CSV, DESCENT_CSV, GRASP_CSV, ORACLE_EPISODES_CSV,
+    STALE_CSV, SWEEP_CSV,
 };

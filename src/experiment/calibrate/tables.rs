@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::primitives::DescentOutcome;
 use super::read::{bad, CellResult, Cells, Expect, Row};
 use crate::retarget::Mode;
+use crate::sim::stream::{LatencySpec, StreamParams};
 
 /// The harness's table of grasps at an offset (family a).
 pub const GRASP_CSV: &str = "grasp.csv";
@@ -22,6 +23,8 @@ pub const SWEEP_CSV: &str = "sweep.csv";
 pub const STALE_CSV: &str = "stale_grasp.csv";
 /// The harness's Shift×Lag episodes under oracle perception (family e).
 pub const ORACLE_EPISODES_CSV: &str = "shift_lag_oracle.csv";
+/// The harness's conveyor episodes replayed from ulag's goals (family f).
+pub const CONVEYOR_CSV: &str = "conveyor.csv";
 
 /// The harness's split of its cases: `fit` (yaw 0° of families a and b, what the contact model
 /// was chosen from) or `held_out` (everything else).
@@ -357,6 +360,96 @@ impl Row for OracleRow {
 }
 
 /// A mode the harness scripts (`none`, `nearest`) by its name.
+/// One row of the conveyor episode table (family f), the columns compared: an episode of
+/// `nearest` or `uar-pf-cv` on a camera stream and a belt, its draws and how it ended.
+#[derive(Debug, Clone)]
+pub(super) struct ConveyorRow {
+    pub mode: Mode,
+    pub shift_cm: f64,
+    /// Belt speed (cm/s) and travel (m).
+    pub speed_cm_s: f64,
+    pub travel_m: f64,
+    pub seed: u32,
+    pub stream: StreamParams,
+    /// ulag's draws (world frame, m, rad).
+    pub cube_x0_m: f64,
+    pub cube_y0_m: f64,
+    pub shift_dir_rad: f64,
+    pub conveyor_dir_rad: f64,
+    pub success: bool,
+    pub outcome: PyBulletOutcome,
+}
+
+impl Row for ConveyorRow {
+    const FILE: &'static str = CONVEYOR_CSV;
+    const FAMILY: &'static str = "conveyor";
+    const WRITTEN_BY: &'static str = "`ulag grid --profile oracle --speeds-cm-s V --out RUN …` and `ulag replay RUN --limit N --trace RUN/traces` per speed, then `calibration/harness.py --out DIR --families f --conveyor-from RUN,…` write it (README, \"Fidelity\")";
+    const CASE: &'static [&'static str] = &[
+        "mode",
+        "shift_cm",
+        "speed_cm_s",
+        "seed",
+        "period_ms",
+        "latency",
+        "updates",
+        "drop_prob",
+        "hold_prob",
+    ];
+
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        split(c, None)?;
+        let row = ConveyorRow {
+            mode: conveyor_mode(c.text("mode")?)?,
+            shift_cm: c.number("shift_cm", Expect::AtLeastZero)?,
+            speed_cm_s: c.number("speed_cm_s", Expect::AtLeastZero)?,
+            travel_m: c.number("travel_m", Expect::AtLeastZero)?,
+            seed: c.whole("seed")?,
+            stream: stream_cells(c)?,
+            cube_x0_m: c.number("cube_x0_m", Expect::Finite)?,
+            cube_y0_m: c.number("cube_y0_m", Expect::Finite)?,
+            shift_dir_rad: c.number("shift_dir_rad", Expect::Finite)?,
+            conveyor_dir_rad: c.number("conveyor_dir_rad", Expect::Finite)?,
+            success: c.flag("success")?,
+            outcome: c.name("outcome")?,
+        };
+        if row.success != (row.outcome == PyBulletOutcome::Success) {
+            let message = format!(
+                "{} where outcome is `{}`: success is 1 exactly when the outcome is `success`",
+                row.success as u8,
+                c.text("outcome")?
+            );
+            return Err(bad("success", message));
+        }
+        Ok(row)
+    }
+}
+
+/// The camera stream of a row: period_ms, latency, updates, drop_prob, hold_prob.
+fn stream_cells(c: &Cells) -> CellResult<StreamParams> {
+    let latency = c.text("latency")?;
+    let updates = c.text("updates")?;
+    Ok(StreamParams {
+        period_ms: c.number("period_ms", Expect::AtLeastZero)?,
+        latency: LatencySpec::parse(latency).map_err(|e| bad("latency", e.to_string()))?,
+        drop_prob: c.number("drop_prob", Expect::AtLeastZero)?,
+        hold_prob: c.number("hold_prob", Expect::AtLeastZero)?,
+        updates: updates
+            .parse()
+            .map_err(|e: crate::error::Error| bad("updates", e.to_string()))?,
+    })
+}
+
+/// A mode family f replays: `nearest` or `uar-pf-cv`.
+fn conveyor_mode(name: &str) -> CellResult<Mode> {
+    match name.parse() {
+        Ok(m @ (Mode::Nearest | Mode::UarPfCv)) => Ok(m),
+        _ => Err(bad(
+            "mode",
+            format!("`{name}` is not a mode family f replays: expected nearest or uar-pf-cv"),
+        )),
+    }
+}
+
 fn scripted_mode(name: &str) -> CellResult<Mode> {
     match name.parse() {
         Ok(m @ (Mode::None | Mode::Nearest)) => Ok(m),

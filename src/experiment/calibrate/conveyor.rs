@@ -1,0 +1,101 @@
+//! Family f: the harness's conveyor episodes (`nearest` and `uar-pf-cv` on a camera stream
+//! and a belt, replayed in PyBullet from ulag's goals), each run again through ulag's pipeline
+//! (CPU backend) under oracle perception after checking that the row's draws (initial cube
+//! position, shift and conveyor directions) are ulag's own.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::read::read_table;
+use super::tables::{ConveyorRow, PyBulletOutcome, CONVEYOR_CSV};
+use crate::backend::CpuBackend;
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::pipeline::outcome::Outcome;
+use crate::pipeline::{run_batch, EpisodeRecord, EpisodeSpec, Model, RunOptions};
+use crate::retarget::Mode;
+use crate::sim::conveyor::MotionParams;
+
+/// How far a row's draws may lie from ulag's and still be the same draw (m, rad): the table
+/// writes them to 6 decimals.
+const DRAW_TOL: f64 = 1e-5;
+
+/// One conveyor episode under oracle perception, in PyBullet and in ulag.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConveyorComparison {
+    pub mode: Mode,
+    /// The episode's shift (cm) and belt speed (cm/s).
+    pub shift_cm: f64,
+    pub speed_cm_s: f64,
+    pub seed: u32,
+    pub pybullet_success: bool,
+    pub ulag_success: bool,
+    /// How the episode ended in the harness, and in ulag.
+    pub pybullet_outcome: PyBulletOutcome,
+    pub ulag_outcome: Outcome,
+}
+
+/// Family f: every episode of the harness's conveyor table in `dir` (seed base 0) run through
+/// ulag's pipeline (CPU backend) with oracle perception, the row's camera stream, belt speed
+/// and travel, and `cfg`'s other settings. A missing table is no error (no episode: the family
+/// is left out of the report); a row that cannot be an episode, an episode twice, an episode
+/// the model refuses or draws that are not ulag's are errors naming the row.
+pub fn compare_conveyor_episodes(cfg: &Config, dir: &Path) -> Result<Vec<ConveyorComparison>> {
+    let path = dir.join(CONVEYOR_CSV);
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let rows = read_table::<ConveyorRow>(dir)?;
+    let model = Model::new(cfg.clone().with_oracle_perception())?;
+    let specs: Vec<EpisodeSpec> = rows
+        .iter()
+        .map(|r| {
+            EpisodeSpec::new(r.mode.clone(), r.shift_cm, 0.0, 0, r.seed)
+                .with_stream(r.stream.clone())
+                .with_motion(MotionParams::new(r.speed_cm_s, r.travel_m))
+        })
+        .collect();
+    for (i, s) in specs.iter().enumerate() {
+        model
+            .validate_spec(s)
+            .map_err(|e| Error::table_row(&path, i + 2, e))?;
+    }
+    let (outs, _) = run_batch(&model, &CpuBackend, &specs, &RunOptions::default())?;
+    rows.into_iter()
+        .zip(outs)
+        .enumerate()
+        .map(|(i, (r, o))| compare_episode(&path, i + 2, r, &o.record))
+        .collect()
+}
+
+/// Row `row` of the table at `path` beside ulag's episode `e` of the same draws.
+fn compare_episode(
+    path: &Path,
+    row: usize,
+    r: ConveyorRow,
+    e: &EpisodeRecord,
+) -> Result<ConveyorComparison> {
+    let near = |a: f64, b: f64| (a - b).abs() < DRAW_TOL;
+    let same = near(e.cube_x0_m, r.cube_x0_m)
+        && near(e.cube_y0_m, r.cube_y0_m)
+        && near(e.shift_dir_rad, r.shift_dir_rad)
+        && near(e.conveyor_dir_rad.unwrap_or(0.0), r.conveyor_dir_rad);
+    if !same {
+        let message = format!(
+            "its initial cube, shift or conveyor direction is not ulag's draw for seed {} (seed base 0)",
+            r.seed
+        );
+        return Err(Error::table_row(path, row, message));
+    }
+    Ok(ConveyorComparison {
+        mode: r.mode,
+        shift_cm: r.shift_cm,
+        speed_cm_s: r.speed_cm_s,
+        seed: r.seed,
+        pybullet_success: r.success,
+        ulag_success: e.success,
+        pybullet_outcome: r.outcome,
+        ulag_outcome: e.outcome,
+    })
+}
