@@ -885,7 +885,11 @@ mod tests {
         assert_eq!(g.modes, Mode::ALL.to_vec());
         assert_eq!(
             (&g.speeds_cm_s[..], &g.shifts_cm[..], &g.updates[..]),
-            (&[0.0, 2.0, 5.0, 10.0][..], &[0.0, 4.0][..], &[UpdatePolicy::EveryFrame][..])
+            (
+                &[0.0, 2.0, 5.0, 10.0][..],
+                &[0.0, 4.0][..],
+                &[UpdatePolicy::EveryFrame][..]
+            )
         );
         assert_eq!(g.latencies, GridSpec::stream_preset().latencies);
         let too_far = GridSpec {

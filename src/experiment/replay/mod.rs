@@ -380,6 +380,10 @@ pub fn entry_name(r: &EpisodeRecord) -> String {
         number(r.lag_ms),
         r.seed
     );
+    if r.speed_cm_s != 0.0 {
+        // A moving cube: the belt's speed, so that a run of several speeds names each apart.
+        name.push_str(&format!("_belt{}cm-s", number(r.speed_cm_s)));
+    }
     if let Some(latency) = &r.latency {
         name.push_str(&format!(
             "_{}ms-period_{latency}ms_{}_drop{}_hold{}",
@@ -555,5 +559,7 @@ mod tests {
             entry_name(&r),
             "uar-pf_8cm_100ms_seed3_33.3ms-period_empirical--a-b-lat.csvms_once_drop0_hold0"
         );
+        r.speed_cm_s = 5.0;
+        assert!(entry_name(&r).starts_with("uar-pf_8cm_100ms_seed3_belt5cm-s_33.3ms-period"));
     }
 }
