@@ -153,7 +153,7 @@ fn check(s: &serde_json::Value, dumps: &Path, row: &ulag::EpisodeRecord, model: 
     }
     let n = model.cfg.pf.particles as u64;
     let after = as_u64(&s["particles_after"]);
-    if *name == Mode::UarPf {
+    if matches!(name, Mode::UarPf | Mode::UarPfCv) {
         assert!(
             !after.is_empty() && after.iter().all(|c| *c == n),
             "{name}: {after:?}"
