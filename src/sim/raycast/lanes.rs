@@ -101,16 +101,10 @@ unsafe fn hit_box_avx(slabs: &[[f32; 3]; 3], d: &[[f32; LANES]; 3], p: &Prim) ->
     t
 }
 
-/// [`hit_box_lanes`], in AVX registers where the processor has them.
-#[inline(always)]
-fn hit_box_any(slabs: &[[f32; 3]; 3], d: &[[f32; LANES]; 3], p: &Prim) -> [f32; LANES] {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the processor has AVX, checked just above.
-        return unsafe { hit_box_avx(slabs, d, p) };
-    }
-    hit_box_lanes(slabs, d, p)
-}
+/// A box test of [`LANES`] rays: [`hit_box_lanes`] or its AVX twin [`hit_box_avx`], chosen
+/// once per row (a generic, so that it inlines).
+trait BoxLanes: Fn(&[[f32; 3]; 3], &[[f32; LANES]; 3], &Prim) -> [f32; LANES] {}
+impl<F: Fn(&[[f32; 3]; 3], &[[f32; LANES]; 3], &Prim) -> [f32; LANES]> BoxLanes for F {}
 
 /// Depth (m; 0 = no valid surface) and label of pixels (r, c + k) for k < [`LANES`]: per
 /// lane the nearest of the scene's hits within [near, far], each primitive tested only where
@@ -118,6 +112,7 @@ fn hit_box_any(slabs: &[[f32; 3]; 3], d: &[[f32; LANES]; 3], p: &Prim) -> [f32; 
 /// other (their rays are well defined) and left to the caller to drop.
 #[inline(always)]
 fn trace_lanes(
+    hit_box: &impl BoxLanes,
     cam: &CameraPod,
     scene: &Scene,
     terms: &FrameTerms,
@@ -143,7 +138,7 @@ fn trace_lanes(
         let inside: [bool; LANES] =
             std::array::from_fn(|k| (rect.c0..rect.c1).contains(&(c + k as u32)));
         let t = if p.kind == kind::BOX {
-            hit_box_any(&terms.slabs[i], &d, p)
+            hit_box(&terms.slabs[i], &d, p)
         } else {
             // Capsules and cylinders one lane at a time, where their rectangle holds it.
             std::array::from_fn(|k| {
@@ -205,22 +200,23 @@ pub fn trace_row(
         unsafe { trace_row_avx2(row, depth, label) };
         return;
     }
-    trace_row_any(row, depth, label);
+    trace_row_any(row, depth, label, hit_box_lanes);
 }
 
-/// [`trace_row_any`] compiled for AVX2.
+/// [`trace_row_any`] compiled for AVX2, its box tests in AVX registers.
 ///
 /// # Safety
 /// The processor must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn trace_row_avx2(row: Row<'_>, depth: &mut [f32], label: &mut [u8]) {
-    trace_row_any(row, depth, label);
+    // SAFETY (of the closure): this function runs only where the processor has AVX2.
+    trace_row_any(row, depth, label, |s, d, p| unsafe { hit_box_avx(s, d, p) });
 }
 
 /// [`trace_row`] for any processor.
 #[inline(always)]
-fn trace_row_any(row: Row<'_>, depth: &mut [f32], label: &mut [u8]) {
+fn trace_row_any(row: Row<'_>, depth: &mut [f32], label: &mut [u8], hit_box: impl BoxLanes) {
     let Row {
         cam,
         scene,
@@ -233,7 +229,7 @@ fn trace_row_any(row: Row<'_>, depth: &mut [f32], label: &mut [u8]) {
         .zip(label.chunks_mut(LANES))
         .enumerate()
     {
-        let (d, l) = trace_lanes(cam, scene, terms, r, c0 + (j * LANES) as u32);
+        let (d, l) = trace_lanes(&hit_box, cam, scene, terms, r, c0 + (j * LANES) as u32);
         dc.copy_from_slice(&d[..dc.len()]);
         lc.copy_from_slice(&l[..lc.len()]);
     }
