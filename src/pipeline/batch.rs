@@ -337,16 +337,40 @@ pub(crate) fn take_output(
     i: usize,
     end_tick: u32,
 ) -> EpisodeOutput {
-    let cfg = &model.cfg;
     let spec = st.spec[i].clone();
     let per = std::mem::take(&mut st.perception[i]);
     st.retarget_state[i] = Box::new(());
     let report = st.report[i].take();
+    let record = episode_record(model, st, i, end_tick, &spec, &per, report.as_ref());
+    st.stream[i] = None;
+    EpisodeOutput {
+        spec,
+        record,
+        events: st.events[i],
+        points_per_capture: per.points_per_capture,
+        retarget: report,
+        trace: std::mem::take(&mut st.trace[i]),
+        frames: std::mem::take(&mut st.frames[i]),
+    }
+}
+
+/// Episode `i`'s row of `episodes.csv`, ended at `end_tick`: its key, outcome and measures
+/// from the batch state, its perception and its retarget report.
+fn episode_record(
+    model: &Model,
+    st: &BatchState,
+    i: usize,
+    end_tick: u32,
+    spec: &EpisodeSpec,
+    per: &PerceptionState,
+    report: Option<&RetargetReport>,
+) -> EpisodeRecord {
+    let cfg = &model.cfg;
     let (robot, cube, events) = (&st.robot[i], &st.cube[i], st.events[i]);
     let outcome = st.outcome[i].unwrap_or(Outcome::Timeout);
     let p = &cfg.scene.place_xy_m;
     let target = Vector3::new(p[0], p[1], cfg.scene.cube_edge_m / 2.0);
-    let detail = report.as_ref().and_then(|r| r.detail.as_ref());
+    let detail = report.and_then(|r| r.detail.as_ref());
     let icp_detail = match detail {
         Some(RetargetDetail::Icp(d)) => Some(d),
         _ => None,
@@ -357,7 +381,7 @@ pub(crate) fn take_output(
     };
     let initial_cube = spec.draws(cfg).0.center;
     let stats = st.stream[i].as_ref().map(|s| s.stats);
-    let record = EpisodeRecord {
+    EpisodeRecord {
         mode: spec.mode.clone(),
         shift_cm: shift_cm_of(spec.shift_m),
         lag_ms: spec.lag_ms,
@@ -371,13 +395,10 @@ pub(crate) fn take_output(
         success: outcome == Outcome::Success,
         outcome,
         retarget_latency_ms: retarget_latency_ms(model, st, i, report.is_some()),
-        retarget_compute_ms: report.as_ref().map_or(0.0, |r| r.compute_ms),
+        retarget_compute_ms: report.map_or(0.0, |r| r.compute_ms),
         ee_travel_m: robot.travel,
         final_error_m: (cube.pose.center - target).norm(),
-        two_stage: report
-            .as_ref()
-            .and_then(|r| r.two_stage)
-            .is_some_and(|r| r.fires()),
+        two_stage: report.and_then(|r| r.two_stage).is_some_and(|r| r.fires()),
         guard_rejected: events.guard_rejected,
         icp_fitness: icp_detail.map(|d| d.fitness),
         icp_rmse_m: icp_detail.map(|d| d.inlier_rmse),
@@ -406,15 +427,5 @@ pub(crate) fn take_output(
         contact_dx_mm: cube.pad_contact_m.map(|g| g[0] * 1000.0),
         contact_dy_mm: cube.pad_contact_m.map(|g| g[1] * 1000.0),
         contact_offset_mm: cube.pad_contact_m.map(|g| g[0].hypot(g[1]) * 1000.0),
-    };
-    st.stream[i] = None;
-    EpisodeOutput {
-        spec,
-        record,
-        events,
-        points_per_capture: per.points_per_capture,
-        retarget: report,
-        trace: std::mem::take(&mut st.trace[i]),
-        frames: std::mem::take(&mut st.frames[i]),
     }
 }
