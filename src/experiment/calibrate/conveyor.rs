@@ -9,11 +9,10 @@ use serde::Serialize;
 
 use super::read::read_table;
 use super::tables::{ConveyorRow, PyBulletOutcome, CONVEYOR_CSV};
-use crate::backend::CpuBackend;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::pipeline::outcome::Outcome;
-use crate::pipeline::{run_batch, EpisodeRecord, EpisodeSpec, Model, RunOptions};
+use crate::pipeline::{EpisodeRecord, EpisodeSpec};
 use crate::retarget::Mode;
 use crate::sim::conveyor::MotionParams;
 
@@ -47,7 +46,6 @@ pub fn compare_conveyor_episodes(cfg: &Config, dir: &Path) -> Result<Vec<Conveyo
         return Ok(Vec::new());
     }
     let rows = read_table::<ConveyorRow>(dir)?;
-    let model = Model::new(cfg.clone().with_oracle_perception())?;
     let specs: Vec<EpisodeSpec> = rows
         .iter()
         .map(|r| {
@@ -56,16 +54,11 @@ pub fn compare_conveyor_episodes(cfg: &Config, dir: &Path) -> Result<Vec<Conveyo
                 .with_motion(MotionParams::new(r.speed_cm_s, r.travel_m))
         })
         .collect();
-    for (i, s) in specs.iter().enumerate() {
-        model
-            .validate_spec(s)
-            .map_err(|e| Error::table_row(&path, i + 2, e))?;
-    }
-    let (outs, _) = run_batch(&model, &CpuBackend, &specs, &RunOptions::default())?;
+    let records = super::oracle::oracle_records(cfg, &path, &specs)?;
     rows.into_iter()
-        .zip(outs)
+        .zip(records)
         .enumerate()
-        .map(|(i, (r, o))| compare_episode(&path, i + 2, r, &o.record))
+        .map(|(i, (r, e))| compare_episode(&path, i + 2, r, &e))
         .collect()
 }
 

@@ -45,22 +45,34 @@ pub struct EpisodeComparison {
 pub fn compare_oracle_episodes(cfg: &Config, dir: &Path) -> Result<Vec<EpisodeComparison>> {
     let path = dir.join(ORACLE_EPISODES_CSV);
     let rows = read_table::<OracleRow>(dir)?;
-    let model = Model::new(cfg.clone().with_oracle_perception())?;
     let specs: Vec<EpisodeSpec> = rows
         .iter()
         .map(|r| EpisodeSpec::new(r.mode.clone(), r.shift_cm, r.lag_ms, 0, r.seed))
         .collect();
+    let records = oracle_records(cfg, &path, &specs)?;
+    rows.into_iter()
+        .zip(records)
+        .enumerate()
+        .map(|(i, (r, e))| compare_episode(&path, i + 2, r, &e))
+        .collect()
+}
+
+/// ulag's rows of `specs`, one per row of the table at `path` (its data rows from line 2), run
+/// through the pipeline (CPU backend) with oracle perception and `cfg`'s other settings; an
+/// episode the model refuses is an error naming its row.
+pub(super) fn oracle_records(
+    cfg: &Config,
+    path: &Path,
+    specs: &[EpisodeSpec],
+) -> Result<Vec<EpisodeRecord>> {
+    let model = Model::new(cfg.clone().with_oracle_perception())?;
     for (i, s) in specs.iter().enumerate() {
         model
             .validate_spec(s)
-            .map_err(|e| Error::table_row(&path, i + 2, e))?;
+            .map_err(|e| Error::table_row(path, i + 2, e))?;
     }
-    let (outs, _) = run_batch(&model, &CpuBackend, &specs, &RunOptions::default())?;
-    rows.into_iter()
-        .zip(outs)
-        .enumerate()
-        .map(|(i, (r, o))| compare_episode(&path, i + 2, r, &o.record))
-        .collect()
+    let (outs, _) = run_batch(&model, &CpuBackend, specs, &RunOptions::default())?;
+    Ok(outs.into_iter().map(|o| o.record).collect())
 }
 
 /// Row `row` of the table at `path` beside ulag's episode `e` of the same draws.
