@@ -121,6 +121,36 @@ impl Prim {
             _pad1: 0.0,
         }
     }
+
+    /// The eight corners (world frame, m) of an oriented box that holds the primitive with
+    /// room to spare (its extents grown by 0.1 %): a box's own, or for a capsule or cylinder
+    /// the box around its axis ± radius (a capsule's caps add the radius along the axis too).
+    pub fn bounding_corners(&self) -> [Vector3<f64>; 8] {
+        let p = self;
+        let c = Vector3::new(p.center[0] as f64, p.center[1] as f64, p.center[2] as f64);
+        let (ax, ay, az, h) = if p.kind == kind::BOX {
+            (p.axis_x, p.axis_y, p.axis_z, p.half.map(|v| v as f64))
+        } else {
+            let z = Vector3::new(p.axis_z[0] as f64, p.axis_z[1] as f64, p.axis_z[2] as f64);
+            let x = if z.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
+            let x = (x - z * z.dot(&x)).normalize();
+            let y = z.cross(&x);
+            let r = p.radius as f64 * 1.001 + 1e-6;
+            let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+            (f(x), f(y), p.axis_z, [r, r, p.half[2] as f64 + r])
+        };
+        let axes = [ax, ay, az].map(|a| Vector3::new(a[0] as f64, a[1] as f64, a[2] as f64));
+        std::array::from_fn(|i| {
+            let s = |b: usize| if i & b == 0 { -1.0 } else { 1.0 };
+            c + axes[0] * (s(1) * h[0] * 1.001)
+                + axes[1] * (s(2) * h[1] * 1.001)
+                + axes[2] * (s(4) * h[2] * 1.001)
+        })
+    }
 }
 
 impl Scene {
@@ -161,38 +191,6 @@ impl Scene {
             }
         }
         out
-    }
-}
-
-impl Prim {
-    /// The eight corners (world frame, m) of an oriented box that holds the primitive with
-    /// room to spare (its extents grown by 0.1 %): a box's own, or for a capsule or cylinder
-    /// the box around its axis ± radius (a capsule's caps add the radius along the axis too).
-    pub fn bounding_corners(&self) -> [Vector3<f64>; 8] {
-        let p = self;
-        let c = Vector3::new(p.center[0] as f64, p.center[1] as f64, p.center[2] as f64);
-        let (ax, ay, az, h) = if p.kind == kind::BOX {
-            (p.axis_x, p.axis_y, p.axis_z, p.half.map(|v| v as f64))
-        } else {
-            let z = Vector3::new(p.axis_z[0] as f64, p.axis_z[1] as f64, p.axis_z[2] as f64);
-            let x = if z.x.abs() < 0.9 {
-                Vector3::x()
-            } else {
-                Vector3::y()
-            };
-            let x = (x - z * z.dot(&x)).normalize();
-            let y = z.cross(&x);
-            let r = p.radius as f64 * 1.001 + 1e-6;
-            let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
-            (f(x), f(y), p.axis_z, [r, r, p.half[2] as f64 + r])
-        };
-        let axes = [ax, ay, az].map(|a| Vector3::new(a[0] as f64, a[1] as f64, a[2] as f64));
-        std::array::from_fn(|i| {
-            let s = |b: usize| if i & b == 0 { -1.0 } else { 1.0 };
-            c + axes[0] * (s(1) * h[0] * 1.001)
-                + axes[1] * (s(2) * h[1] * 1.001)
-                + axes[2] * (s(4) * h[2] * 1.001)
-        })
     }
 }
 
