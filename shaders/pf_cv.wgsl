@@ -12,8 +12,9 @@ struct CvParams {
     accel_q: f32,
     // σ of each velocity component at initialisation (m/s).
     init_velocity_sigma: f32,
+    // The rate at which a particle's velocity is set to zero (1/s).
+    stop_rate: f32,
     pad0: u32,
-    pad1: u32,
 }
 
 @group(0) @binding(5) var<storage, read_write> vel: array<vec4<f32>>;
@@ -58,11 +59,16 @@ fn cv_axis(x: f32, vx: f32, dt: f32, s: vec4<f32>, n1: f32, n2: f32, nf: f32) ->
     return vec2<f32>(addz(addz(drift, wna), mulz(s.z, nf)), addz(vx, mulz(s.y, n1)));
 }
 
-// Step 1 for particle i: the constant-velocity prediction over dt.
+// Step 1 for particle i: the stop (pf_cv::stop_probability, the uniform of draw 7), then the
+// constant-velocity prediction over dt.
 fn cv_predicted(key: vec4<u32>, s: vec4<f32>, dt: f32, i: u32, q: Particle) -> Particle {
     let c = i * PREDICT_DRAWS;
-    let ax = cv_axis(q.p.x, q.v.x, dt, s, rng_normal(key, c), rng_normal(key, c + 1u), rng_normal(key, c + 4u));
-    let ay = cv_axis(q.p.y, q.v.y, dt, s, rng_normal(key, c + 2u), rng_normal(key, c + 3u), rng_normal(key, c + 5u));
+    var v = q.v.xy;
+    if (rng_uniform(key, c + 7u) < min(mulz(cv.stop_rate, dt), 1.0)) {
+        v = vec2<f32>(0.0);
+    }
+    let ax = cv_axis(q.p.x, v.x, dt, s, rng_normal(key, c), rng_normal(key, c + 1u), rng_normal(key, c + 4u));
+    let ay = cv_axis(q.p.y, v.y, dt, s, rng_normal(key, c + 2u), rng_normal(key, c + 3u), rng_normal(key, c + 5u));
     let z = addz(q.p.z, mulz(s.w, rng_normal(key, c + 6u)));
     return Particle(vec4<f32>(ax.x, ay.x, z, q.p.w), vec4<f32>(ax.y, ay.y, q.v.z, q.v.w));
 }

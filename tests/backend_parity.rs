@@ -693,11 +693,13 @@ mod suite {
         let mut rng = rand::rngs::StdRng::seed_from_u64(37);
         for n in [128usize, 64, 100] {
             let base = PfCvParams::from_config(&cfg);
+            // n = 64 stops three particles in ten per 0.1 s update (the default: one in ten).
             let cv = PfCvParams {
                 pf: PfParams {
                     particles: n,
                     ..base.pf
                 },
+                stop_rate: if n == 64 { 3.0 } else { base.stop_rate },
                 ..base
             };
             let envs = 40;

@@ -24,14 +24,42 @@ struct Run {
 }
 
 fn run(episode: u32, start: [f64; 3], v: [f64; 2], times: &[f64], lead_s: f64) -> Run {
-    run_with(&Config::default(), episode, start, v, times, lead_s)
+    let belt = Belt {
+        v,
+        stops_s: f64::INFINITY,
+    };
+    run_with(&Config::default(), episode, start, belt, times, lead_s)
+}
+
+/// A belt's velocity (world frame, m/s) and the time (s) it stops.
+#[derive(Clone, Copy)]
+struct Belt {
+    v: [f64; 2],
+    stops_s: f64,
+}
+
+impl Belt {
+    /// The cube's displacement (m) at `t` (s).
+    fn moved(&self, t: f64) -> [f64; 2] {
+        let t = t.min(self.stops_s);
+        [self.v[0] * t, self.v[1] * t]
+    }
+
+    /// The cube's velocity (m/s) at `t` (s).
+    fn velocity(&self, t: f64) -> [f64; 2] {
+        if t < self.stops_s {
+            self.v
+        } else {
+            [0.0, 0.0]
+        }
+    }
 }
 
 fn run_with(
     cfg: &Config,
     episode: u32,
     start: [f64; 3],
-    v: [f64; 2],
+    belt: Belt,
     times: &[f64],
     lead_s: f64,
 ) -> Run {
@@ -45,9 +73,10 @@ fn run_with(
     let mut errors = Vec::new();
     let mut last = times[0];
     for (j, &t) in times.iter().enumerate() {
+        let d = belt.moved(t);
         let z = [
-            (start[0] + v[0] * t + NOISE_M * normal()) as f32,
-            (start[1] + v[1] * t + NOISE_M * normal()) as f32,
+            (start[0] + d[0] + NOISE_M * normal()) as f32,
+            (start[1] + d[1] + NOISE_M * normal()) as f32,
             (start[2] + NOISE_M * normal()) as f32,
         ];
         let job = PfJob {
@@ -69,6 +98,7 @@ fn run_with(
         }
         let b = batch.belief(0);
         let vb = velocity_belief(&batch, 0, &b.mean);
+        let v = belt.velocity(t);
         errors.push((vb.mean[0] - v[0]).hypot(vb.mean[1] - v[1]));
     }
     let b = batch.belief(0);
@@ -89,51 +119,100 @@ fn capture_times(seconds: f64, jitter_seed: u64) -> Vec<f64> {
         .collect()
 }
 
-#[test]
-fn the_filter_predicts_a_cube_moving_at_constant_velocity() {
-    let start = [0.02, -0.03, 0.02];
-    let lead = 0.5;
-    let (mut led, mut unled) = (Vec::new(), Vec::new());
-    for (k, v) in [[0.05, 0.0], [0.0, -0.1], [0.07, 0.07], [-0.02, 0.03]]
+/// One episode of a cube at constant velocity, predicted 0.5 s ahead of its last frame.
+struct Tracked {
+    /// Error of the prediction (m).
+    led: f64,
+    /// Error of aiming at the truth at the last frame (m): v · 0.5 s.
+    unled: f64,
+    /// Velocity error after the last frame, and after the fourth (m/s).
+    velocity_error: f64,
+    early_velocity_error: f64,
+}
+
+/// Cubes at four velocities (2–10 cm/s), six episodes each, tracked under `cfg`.
+fn tracked_at_constant_velocity(cfg: &Config) -> Vec<Vec<Tracked>> {
+    let (start, lead) = ([0.02, -0.03, 0.02], 0.5);
+    [[0.05, 0.0], [0.0, -0.1], [0.07, 0.07], [-0.02, 0.03]]
         .into_iter()
         .enumerate()
-    {
-        let (mut first, mut last) = (0.0, 0.0);
-        for episode in 0..6 {
-            let times = capture_times(1.5, 10 * k as u64 + episode as u64);
-            let r = run(episode, start, v, &times, lead);
-            let t = times.last().unwrap() + lead;
-            let truth = [start[0] + v[0] * t, start[1] + v[1] * t];
-            let err = (r.predicted[0] - truth[0]).hypot(r.predicted[1] - truth[1]);
+        .map(|(k, v)| {
+            (0..6)
+                .map(|episode| {
+                    let times = capture_times(1.5, 10 * k as u64 + episode as u64);
+                    let belt = Belt {
+                        v,
+                        stops_s: f64::INFINITY,
+                    };
+                    let r = run_with(cfg, episode, start, belt, &times, lead);
+                    let t = times.last().unwrap() + lead;
+                    let truth = [start[0] + v[0] * t, start[1] + v[1] * t];
+                    Tracked {
+                        led: (r.predicted[0] - truth[0]).hypot(r.predicted[1] - truth[1]),
+                        unled: v[0].hypot(v[1]) * lead,
+                        velocity_error: *r.velocity_errors.last().unwrap(),
+                        early_velocity_error: r.velocity_errors[3],
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = v.collect();
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn median(v: impl Iterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = v.collect();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn the_constant_velocity_model_alone_predicts_a_cube_moving_at_constant_velocity() {
+    let mut cfg = Config::default();
+    cfg.pf_cv.stop_rate_per_s = 0.0;
+    for (k, eps) in tracked_at_constant_velocity(&cfg).iter().enumerate() {
+        for (e, t) in eps.iter().enumerate() {
             // 0.5 s ahead of the last frame: within 15 mm of the truth.
-            assert!(
-                err < 0.015,
-                "v {v:?} episode {episode}: {err} m off at +{lead} s"
-            );
-            led.push(err);
-            unled.push(v[0].hypot(v[1]) * lead);
-            let ve = (r.velocity[0] - v[0]).hypot(r.velocity[1] - v[1]);
-            assert!(
-                ve < 0.03,
-                "v {v:?} episode {episode}: velocity {:?}",
-                r.velocity
-            );
-            first += r.velocity_errors[3];
-            last += r.velocity_errors.last().unwrap();
+            assert!(t.led < 0.015, "velocity {k} episode {e}: {} m off", t.led);
+            assert!(t.velocity_error < 0.03, "velocity {k} episode {e}");
         }
         // The velocity estimate converges: after 1.5 s of frames its error is a fraction of
         // its error after 0.1 s (means over the episodes).
-        assert!(last < 0.5 * first, "v {v:?}: {first} → {last} (sums, m/s)");
+        let first = mean(eps.iter().map(|t| t.early_velocity_error));
+        let last = mean(eps.iter().map(|t| t.velocity_error));
+        assert!(last < 0.5 * first, "velocity {k}: {first} → {last} m/s");
     }
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let (a, b) = (mean(&led), mean(&unled));
+}
+
+#[test]
+fn the_filter_predicts_a_cube_moving_at_constant_velocity() {
+    // With the stop hypothesis (the default), a frame or two cannot tell a stop from noise:
+    // now and then the stopped particles weigh enough to slow the mean velocity, so the
+    // bounds are on medians and means, not every episode.
+    let all = tracked_at_constant_velocity(&Config::default());
+    for (k, eps) in all.iter().enumerate() {
+        let led = median(eps.iter().map(|t| t.led));
+        assert!(led < 0.01, "velocity {k}: median {led} m off at +0.5 s");
+        let first = median(eps.iter().map(|t| t.early_velocity_error));
+        let last = median(eps.iter().map(|t| t.velocity_error));
+        assert!(
+            last < 0.5 * first,
+            "velocity {k}: {first} → {last} m/s (medians)"
+        );
+    }
+    let led = mean(all.iter().flatten().map(|t| t.led));
+    let unled = mean(all.iter().flatten().map(|t| t.unled));
     println!(
-        "mean error at +{lead} s: {:.1} mm led, {:.1} mm not led",
-        a * 1e3,
-        b * 1e3
+        "mean error at +0.5 s: {:.1} mm led, {:.1} mm not led",
+        led * 1e3,
+        unled * 1e3
     );
     // Leading pays: a third or less of the error of aiming at the last frame's position.
-    assert!(a < b / 3.0, "{a} vs {b}");
+    assert!(led < unled / 3.0, "{led} vs {unled}");
 }
 
 #[test]
@@ -155,6 +234,52 @@ fn a_still_cube_stays_put() {
     }
 }
 
+/// The prediction errors (m), `lead_s` ahead of frames that end `after_s` after the belt
+/// stopped, of belts at 5–10 cm/s that stop at 0.6 s, under `cfg`.
+fn errors_after_a_stop(cfg: &Config, after_s: f64, lead_s: f64) -> Vec<f64> {
+    let start = [0.03, -0.02, 0.02];
+    let mut errors = Vec::new();
+    for (k, v) in [[0.1, 0.0], [0.0, -0.07], [0.05, 0.05]]
+        .into_iter()
+        .enumerate()
+    {
+        let belt = Belt { v, stops_s: 0.6 };
+        for episode in 0..6 {
+            let times = capture_times(0.6 + after_s, 10 * k as u64 + episode as u64);
+            let r = run_with(cfg, episode, start, belt, &times, lead_s);
+            let rest = belt.moved(f64::INFINITY);
+            let truth = [start[0] + rest[0], start[1] + rest[1]];
+            errors.push((r.predicted[0] - truth[0]).hypot(r.predicted[1] - truth[1]));
+        }
+    }
+    errors
+}
+
+#[test]
+fn a_belt_that_stops_is_followed_within_a_few_frames() {
+    let cfg = Config::default();
+    let mut without = Config::default();
+    without.pf_cv.stop_rate_per_s = 0.0;
+    for after_s in [0.2, 0.4] {
+        let with_stop = errors_after_a_stop(&cfg, after_s, 0.5);
+        let cv_only = errors_after_a_stop(&without, after_s, 0.5);
+        let (a, b) = (
+            mean(with_stop.iter().copied()),
+            mean(cv_only.iter().copied()),
+        );
+        println!(
+            "{after_s} s after the stop, +0.5 s: mean {:.1} mm with the stop, {:.1} mm without",
+            a * 1e3,
+            b * 1e3
+        );
+        // Six frames after the stop the belief is at rest within 1 cm on average, where the
+        // constant-velocity model alone still extrapolates the belt by centimetres.
+        assert!(a < 0.01 && a < b / 4.0, "{after_s} s: {a} vs {b} m");
+        let worst = median(with_stop.iter().copied());
+        assert!(worst < 0.006, "{after_s} s: median {worst} m");
+    }
+}
+
 #[test]
 fn pf_cv_keys_out_of_range_are_refused_naming_them() {
     for (key, value, expected) in [
@@ -164,11 +289,14 @@ fn pf_cv_keys_out_of_range_are_refused_naming_them() {
         ("init_velocity_sigma_m_s", 1.5, "m/s"),
         ("max_lead_s", -1.0, "seconds"),
         ("max_lead_s", 11.0, "seconds"),
+        ("stop_rate_per_s", -0.5, "1/s"),
+        ("stop_rate_per_s", 20.0, "1/s"),
     ] {
         let mut cfg = Config::default();
         match key {
             "accel_q_m2_per_s3" => cfg.pf_cv.accel_q_m2_per_s3 = value,
             "init_velocity_sigma_m_s" => cfg.pf_cv.init_velocity_sigma_m_s = value,
+            "stop_rate_per_s" => cfg.pf_cv.stop_rate_per_s = value,
             _ => cfg.pf_cv.max_lead_s = value,
         }
         let e = cfg.validate().unwrap_err().to_string();

@@ -528,6 +528,20 @@ section! {
         /// frame's age plus the servo's time to contact, capped here so a wrong velocity is
         /// never extrapolated past it.
         max_lead_s: f64 = 2.0, [0.0 ..= 10.0] "seconds";
+        /// The rate (1/s) at which the filter expects the object to come to rest: in each
+        /// prediction over Δt a particle's velocity is set to zero with probability
+        /// min(rate·Δt, 1) before it moves (a move–stop model, as ground-target trackers use
+        /// for vehicles that halt). A belt that stops at its end, or a cube the hand has
+        /// stopped, is then followed within a few frames: the stopped particles match the
+        /// frames at once, where the white acceleration alone sheds a 10 cm/s velocity over
+        /// ~0.5 s, which the lead extrapolates into centimetres of overshoot. The price is
+        /// paid by a moving cube: a frame or two cannot tell a stop from noise, so the
+        /// stopped particles sometimes slow the mean velocity. 1/s is the rate, of 0, ¼, ½,
+        /// 1, 2 and 4, with the least summed mean error 0.5 s ahead over belts at 5–10 cm/s
+        /// (30 episodes of synthetic 30 Hz frames, 2 mm noise) running on (4.9 mm at 0,
+        /// 8.9 mm at 1/s) and stopped 0.2 s before (37.1 mm at 0, 3.8 mm at 1/s). 0 turns
+        /// the stop off (the constant-velocity model alone).
+        stop_rate_per_s: f64 = 1.0, [0.0 ..= 10.0] "1/s";
     }
 }
 

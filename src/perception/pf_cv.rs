@@ -5,7 +5,10 @@
 //! world frame, m/s). One update with a pose-proxy measurement captured Δt after the last
 //! one is, in order:
 //!
-//! 1. **predict** — constant velocity with white-noise acceleration in x and y: per axis,
+//! 1. **predict** — first the stop: with probability min(r·Δt, 1) (`[pf_cv]`'s
+//!    `stop_rate_per_s` r) a particle's planar velocity is set to zero, so that a belief
+//!    holds the hypothesis that the object has come to rest (a belt's end, a hand's touch);
+//!    then constant velocity with white-noise acceleration in x and y: per axis,
 //!    with n₁, n₂ standard normals, x ← x + v·Δt + σ_p·(√3/2·n₁ + ½·n₂) + b·n₃ and
 //!    v ← v + σ_v·n₁, σ_v = √(q·Δt), σ_p = √(q·Δt³/3) — the exact discretisation of a white
 //!    acceleration of spectral density q (position variance q·Δt³/3, velocity variance q·Δt,
@@ -35,8 +38,9 @@ use crate::sim::rng::{CounterRng, Stream};
 /// √3/2: the correlation of the position and velocity noise of a white acceleration.
 pub const WNA_CORRELATION: f32 = 0.866_025_4;
 
-/// Normal draws per particle per prediction: two per planar axis for the white
-/// acceleration, one per planar axis for the position floor, one for z, one unused.
+/// Draws per particle per prediction: normals, two per planar axis for the white
+/// acceleration, one per planar axis for the position floor, one for z; then one uniform,
+/// the stop (`stop_rate`).
 pub const PREDICT_DRAWS: u32 = 8;
 
 /// The constant-velocity filter's parameters: `[pf]`'s as it weighs with them, and its own
@@ -53,6 +57,9 @@ pub struct PfCvParams {
     pub init_velocity_sigma: f32,
     /// The longest lead the belief is predicted ahead of its last capture (s).
     pub max_lead_s: f64,
+    /// The rate at which a particle's velocity is set to zero (1/s; a stop with probability
+    /// min(rate·Δt, 1) per prediction).
+    pub stop_rate: f32,
 }
 
 impl PfCvParams {
@@ -67,6 +74,7 @@ impl PfCvParams {
             accel_q: c.accel_q_m2_per_s3 as f32,
             init_velocity_sigma: c.init_velocity_sigma_m_s as f32,
             max_lead_s: c.max_lead_s,
+            stop_rate: c.stop_rate_per_s as f32,
         }
     }
 }
@@ -108,14 +116,24 @@ pub fn process_sigma(cv: &PfCvParams, dt: f32) -> [f32; 4] {
     ]
 }
 
+/// The probability that a particle stops in a prediction over `dt` (s): min(rate·Δt, 1).
+pub fn stop_probability(cv: &PfCvParams, dt: f32) -> f32 {
+    (cv.stop_rate * dt).min(1.0)
+}
+
 /// Step 1 for one environment: constant-velocity prediction over `job.dt` with white-noise
 /// acceleration (see the module docs), draws from [`Stream::PfCvPredict`], counter
 /// `i·PREDICT_DRAWS + k`.
 pub fn predict(cv: &PfCvParams, pos: &mut [[f32; 4]], vel: &mut [[f32; 4]], job: &PfJob) {
     let rng = CounterRng::new(job.seed, job.episode, job.tick, Stream::PfCvPredict);
     let [sp, sv, b, sz] = process_sigma(cv, job.dt);
+    let stop_p = stop_probability(cv, job.dt);
     for (i, (p, v)) in pos.iter_mut().zip(vel.iter_mut()).enumerate() {
         let c = i as u32 * PREDICT_DRAWS;
+        if rng.uniform(c + 7) < stop_p {
+            v[0] = 0.0;
+            v[1] = 0.0;
+        }
         for k in 0..2 {
             let n1 = rng.normal(c + 2 * k as u32);
             let n2 = rng.normal(c + 2 * k as u32 + 1);

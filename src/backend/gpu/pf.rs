@@ -72,7 +72,9 @@ struct CvParamsPod {
     accel_q: f32,
     /// σ of each velocity component at initialisation (m/s).
     init_velocity_sigma: f32,
-    _pad: [u32; 2],
+    /// The rate at which a particle's velocity is set to zero (1/s).
+    stop_rate: f32,
+    _pad: u32,
 }
 
 impl CvParamsPod {
@@ -80,7 +82,8 @@ impl CvParamsPod {
         Self {
             accel_q: cv.accel_q,
             init_velocity_sigma: cv.init_velocity_sigma,
-            _pad: [0; 2],
+            stop_rate: cv.stop_rate,
+            _pad: 0,
         }
     }
 }
@@ -459,7 +462,8 @@ mod tests {
             "CvParams",
             CvParamsPod {
                 accel_q,
-                init_velocity_sigma
+                init_velocity_sigma,
+                stop_rate
             }
         );
         for (name, host) in [
