@@ -99,6 +99,24 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
         .unwrap_or_else(|| panic!("no shift_lag_oracle row in\n{text}"));
     assert!(line.contains(&format!("/{})", episodes.1)), "{line}");
     assert!(text.contains("| nearest | 10 | 400 | 20 |"), "{text}");
+    // Family f: every conveyor episode, its agreement the table's own, and its cells.
+    let lines = conveyor_lines();
+    let rows = &lines[1..];
+    let agree = rows
+        .iter()
+        .filter(|l| cell(&lines[0], l, "success") == cell(&lines[0], l, "ulag_success"))
+        .count();
+    let expected = format!(
+        "| conveyor | held_out | {n} | {:.1} % ({agree}/{n}) | - |",
+        100.0 * agree as f64 / rows.len() as f64,
+        n = rows.len()
+    );
+    assert!(
+        text.lines().any(|l| l == expected),
+        "no `{expected}` in\n{text}"
+    );
+    assert!(text.contains("(family f), cell by cell:"), "{text}");
+    assert!(!text.contains("end otherwise in this ulag"), "{text}");
     let md = std::fs::read_to_string(dir.path().join("calibration.md")).unwrap();
     assert!(md.contains("| none | 4 | 200 | 20 |"), "{md}");
     assert!(md.contains("| grasp | held_out |"));
@@ -244,7 +262,6 @@ fn corrupted(table: &str, edit: impl Fn(&str) -> Option<String>) -> tempfile::Te
 }
 
 /// `text` with the cell of `column` in row `row` (the header is row 1) set to `value`.
-#[cfg(feature = "cli")]
 fn with_cell(text: &str, row: usize, column: &str, value: &str) -> String {
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
     let col = lines[0].split(',').position(|c| c == column).unwrap();
@@ -414,4 +431,230 @@ fn calibrate_refuses_a_bad_out_or_cases_before_it_runs() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(names, ["a-file"]);
+}
+
+/// The committed conveyor table (family f): its header and rows as lines.
+fn conveyor_lines() -> Vec<String> {
+    let text = std::fs::read_to_string(committed().join("conveyor.csv")).unwrap();
+    text.lines().map(String::from).collect()
+}
+
+/// The cell of `column` in a line of the conveyor table whose header is `header`.
+fn cell<'a>(header: &str, line: &'a str, column: &str) -> &'a str {
+    let col = header.split(',').position(|c| c == column).unwrap();
+    line.split(',').nth(col).unwrap()
+}
+
+/// A small family f table from the committed rows: shift 0, seeds 0..4, `nearest` at 5 cm/s
+/// (PyBullet misses seeds 0 and 4, ulag succeeds in all five) and `uar-pf-cv` at 10 cm/s
+/// (PyBullet misses seeds 1 and 2, where ulag succeeds).
+fn small_conveyor_table() -> String {
+    let lines = conveyor_lines();
+    let h = &lines[0];
+    let kept = lines[1..].iter().filter(|l| {
+        let seed: u32 = cell(h, l, "seed").parse().unwrap();
+        let cell_of = (cell(h, l, "mode"), cell(h, l, "speed_cm_s"));
+        seed < 5
+            && cell(h, l, "shift_cm") == "0.0"
+            && matches!(cell_of, ("nearest", "5.0") | ("uar-pf-cv", "10.0"))
+    });
+    let rows: Vec<&str> = kept.map(String::as_str).collect();
+    assert_eq!(rows.len(), 10);
+    format!("{h}\n{}\n", rows.join("\n"))
+}
+
+/// `text` as the conveyor table of a fresh directory, compared.
+fn compare_conveyor(
+    text: &str,
+) -> ulag::Result<Vec<ulag::experiment::calibrate::ConveyorComparison>> {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("conveyor.csv"), text).unwrap();
+    ulag::experiment::calibrate::compare_conveyor_episodes(&ulag::Config::default(), dir.path())
+}
+
+#[test]
+fn a_small_conveyor_table_is_compared_episode_by_episode() {
+    use ulag::experiment::calibrate::{add_conveyor_agreement, conveyor_cells_markdown};
+    use ulag::experiment::calibrate::{Family, Report, Split};
+    let eps = compare_conveyor(&small_conveyor_table()).unwrap();
+    let count = |mode: ulag::Mode| {
+        let of: Vec<_> = eps.iter().filter(|e| e.mode == mode).collect();
+        let agree = of.iter().filter(|e| e.pybullet_success == e.ulag_success);
+        (
+            of.len(),
+            agree.count(),
+            of.iter().filter(|e| e.ulag_success).count(),
+        )
+    };
+    assert_eq!(count(ulag::Mode::Nearest), (5, 3, 5));
+    let (n, agree, _) = count(ulag::Mode::UarPfCv);
+    assert_eq!((n, agree), (5, 3));
+    assert!(eps.iter().all(|e| e.as_replayed()), "{eps:?}");
+    let mut report = Report::new();
+    add_conveyor_agreement(&mut report, &eps);
+    let a = &report[&(Family::Conveyor, Split::HeldOut)];
+    assert_eq!((a.cases, a.agree, report.len()), (10, 6, 1));
+    let md = conveyor_cells_markdown(&eps);
+    assert!(md.contains("| nearest | 5 | 0 | 5 | 3 | 5 | 3 |"), "{md}");
+    assert!(md.contains("| uar-pf-cv | 10 | 0 | 5 |"), "{md}");
+    assert!(!md.contains("end otherwise"), "{md}");
+}
+
+#[test]
+fn the_committed_conveyor_table_replays_as_tabled_and_agrees_as_printed() {
+    use ulag::experiment::calibrate::{add_conveyor_agreement, Family, Report, Split};
+    let lines = conveyor_lines();
+    let h = &lines[0];
+    let rows = &lines[1..];
+    let eps = compare_conveyor(&lines.join("\n")).unwrap();
+    assert_eq!(eps.len(), rows.len());
+    // Every episode ends in ulag as the one whose goals the harness replayed: the table is
+    // this ulag's. A change to a retargeter or the pipeline that changes them needs the
+    // table written again (README, "Fidelity").
+    let off: Vec<_> = eps.iter().filter(|e| !e.as_replayed()).collect();
+    assert!(off.is_empty(), "{} stale rows: {off:?}", off.len());
+    // The agreement is the table's own: PyBullet's success against ulag's, row by row.
+    let tabled = rows
+        .iter()
+        .filter(|l| cell(h, l, "success") == cell(h, l, "ulag_success"))
+        .count();
+    let mut report = Report::new();
+    add_conveyor_agreement(&mut report, &eps);
+    let a = &report[&(Family::Conveyor, Split::HeldOut)];
+    assert_eq!((a.cases, a.agree), (rows.len(), tabled));
+    // 151 of 160 today (94.4 %): nine PyBullet cubes not placed where ulag's were.
+    assert!(a.rate() >= 0.94, "{a:?}");
+}
+
+#[test]
+fn a_conveyor_table_that_cannot_be_is_refused_naming_row_and_column() {
+    let table = small_conveyor_table();
+    let h = table.lines().next().unwrap().to_string();
+    let without = |column: &str| {
+        let col = h.split(',').position(|c| c == column).unwrap();
+        let lines = table.lines().map(|l| {
+            let mut cells: Vec<&str> = l.split(',').collect();
+            cells.remove(col);
+            cells.join(",")
+        });
+        lines.collect::<Vec<_>>().join("\n") + "\n"
+    };
+    let second = table.lines().nth(1).unwrap();
+    let again = format!("{table}{second}\n");
+    let cases: Vec<(String, &str)> = vec![
+        (
+            without("conveyor_dir_rad"),
+            "row 1: the header has no column `conveyor_dir_rad`",
+        ),
+        (
+            without("ulag_outcome"),
+            "row 1: the header has no column `ulag_outcome`",
+        ),
+        (
+            with_cell(&table, 3, "speed_cm_s", "fast"),
+            "row 3: column speed_cm_s: `fast` is not a finite number ≥ 0",
+        ),
+        (
+            with_cell(&table, 2, "cube_x0_m", ""),
+            "row 2: column cube_x0_m: the cell is empty",
+        ),
+        (
+            with_cell(&table, 4, "mode", "icp"),
+            "row 4: column mode: `icp` is not a mode family f replays",
+        ),
+        (
+            with_cell(&table, 2, "split", "train"),
+            "row 2: column split: unknown variant `train`",
+        ),
+        (
+            with_cell(&table, 2, "split", "fit"),
+            "row 2: column split: `fit` where the harness's split is `held_out`",
+        ),
+        (
+            with_cell(&table, 5, "latency", "fixed:soon"),
+            "row 5: column latency:",
+        ),
+        (
+            with_cell(&table, 5, "updates", "sometimes"),
+            "row 5: column updates:",
+        ),
+        (
+            with_cell(&table, 6, "outcome", "flew_away"),
+            "row 6: column outcome: unknown variant `flew_away`",
+        ),
+        (
+            with_cell(&table, 6, "ulag_outcome", "flew_away"),
+            "row 6: column ulag_outcome: unknown variant `flew_away`",
+        ),
+        (
+            with_cell(&table, 7, "ulag_success", "1"),
+            "row 7: column ulag_success: 1 where ulag_outcome is `edge_pinch`",
+        ),
+        (
+            with_cell(&table, 7, "ulag_contact", "yes"),
+            "row 7: column ulag_contact: `yes` is not a 0/1 flag",
+        ),
+        (
+            with_cell(&table, 2, "success", "1"),
+            "row 2: column success: 1 where outcome is `not_placed`",
+        ),
+        (
+            with_cell(&table, 3, "family", "sweep"),
+            "row 3: column family: `sweep` where this table holds `conveyor`",
+        ),
+        (
+            again,
+            "row 12: the case of row 2 again (mode nearest, shift_cm 0, speed_cm_s 5, seed 0",
+        ),
+        (
+            with_cell(&table, 4, "conveyor_dir_rad", "0.5"),
+            "row 4: its initial cube, shift or conveyor direction is not ulag's draw for seed 2",
+        ),
+        (
+            with_cell(&table, 8, "speed_cm_s", "60"),
+            "row 8: `motion.speed_m_s` = 0.6 is out of range",
+        ),
+        (
+            with_cell(&table, 8, "travel_m", "0.5"),
+            "row 8: `motion.travel_m` = 0.5 is out of range",
+        ),
+        (
+            with_cell(&table, 9, "drop_prob", "1.5"),
+            "row 9: `stream.drop_prob` = 1.5 is out of range",
+        ),
+    ];
+    for (text, needle) in cases {
+        let e = compare_conveyor(&text).unwrap_err();
+        assert!(matches!(e, ulag::Error::TableRow { .. }), "{e:?}");
+        let e = e.to_string();
+        assert!(
+            e.contains("conveyor.csv") && e.contains(needle),
+            "{needle}\n{e}"
+        );
+    }
+}
+
+#[test]
+fn a_conveyor_row_from_another_ulag_is_compared_and_said_to_be_stale() {
+    use ulag::experiment::calibrate::conveyor_cells_markdown;
+    let table = small_conveyor_table();
+    let table = with_cell(
+        &with_cell(&table, 3, "ulag_outcome", "miss"),
+        3,
+        "ulag_success",
+        "0",
+    );
+    let eps = compare_conveyor(&table).unwrap();
+    let off: Vec<_> = eps.iter().filter(|e| !e.as_replayed()).collect();
+    assert_eq!(off.len(), 1);
+    assert_eq!(
+        (off[0].seed, off[0].ulag_outcome),
+        (1, ulag::Outcome::Success)
+    );
+    let md = conveyor_cells_markdown(&eps);
+    assert!(
+        md.contains("1 of 10 episodes end otherwise in this ulag than the episodes whose goals the harness replayed")
+            && md.contains("nearest at shift 0 cm, 5 cm/s, seed 1, `success` here, `miss` there"),
+        "{md}"
+    );
 }

@@ -33,6 +33,18 @@ pub struct ConveyorComparison {
     /// How the episode ended in the harness, and in ulag.
     pub pybullet_outcome: PyBulletOutcome,
     pub ulag_outcome: Outcome,
+    /// How the ulag episode whose goals the harness replayed ended (the table's
+    /// `ulag_outcome`): `ulag_outcome` where the table was made by this ulag and config.
+    pub replayed_outcome: Outcome,
+}
+
+impl ConveyorComparison {
+    /// Whether ulag ends the episode as the one whose goals the harness replayed did; where it
+    /// does not, the table was made by another ulag or config, and PyBullet's side of the row
+    /// is not the episode ulag ran.
+    pub fn as_replayed(&self) -> bool {
+        self.ulag_outcome == self.replayed_outcome
+    }
 }
 
 /// Family f: every episode of the harness's conveyor table in `dir` (seed base 0) run through
@@ -90,5 +102,6 @@ fn compare_episode(
         ulag_success: e.success,
         pybullet_outcome: r.outcome,
         ulag_outcome: e.outcome,
+        replayed_outcome: r.replayed_outcome,
     })
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use super::agreement::Report;
 use super::conveyor::ConveyorComparison;
 use super::oracle::EpisodeComparison;
-use crate::error::Result;
+use crate::error::{number, Result};
 
 /// The file name of the calibration document.
 pub const DOCUMENT: &str = "calibration.md";
@@ -112,7 +112,29 @@ pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
             c.agree
         );
     }
+    md.push_str(&not_as_replayed_note(eps));
     md
+}
+
+/// Where ulag ends some episodes otherwise than the episodes whose goals the harness replayed
+/// (a table made by another ulag or config), a line saying how many and what to do; else
+/// nothing.
+fn not_as_replayed_note(eps: &[ConveyorComparison]) -> String {
+    let off: Vec<&ConveyorComparison> = eps.iter().filter(|e| !e.as_replayed()).collect();
+    let Some(first) = off.first() else {
+        return String::new();
+    };
+    format!(
+        "\n{} of {} episodes end otherwise in this ulag than the episodes whose goals the harness replayed (its ulag_outcome column; the first: {} at shift {} cm, {} cm/s, seed {}, `{}` here, `{}` there): the table was made by another ulag or config, so their agreement compares different episodes; write the table again (README, \"Fidelity\").\n",
+        off.len(),
+        eps.len(),
+        first.mode,
+        number(first.shift_cm),
+        number(first.speed_cm_s),
+        first.seed,
+        first.ulag_outcome.name(),
+        first.replayed_outcome.name()
+    )
 }
 
 /// The agreement table, then, where family e ran, its cells.

@@ -3,9 +3,9 @@
 //! case.
 //!
 //! One file per concept, imported one way (read → nothing of these; tables → read, primitives;
-//! compare → read, tables, primitives; oracle, conveyor → read, tables; agreement →
-//! compare, oracle, conveyor; markdown → agreement, oracle, conveyor; figures → compare,
-//! primitives, tables):
+//! compare → read, tables, primitives; oracle → read, tables; conveyor → read, tables, oracle;
+//! agreement → compare, oracle, conveyor; markdown → agreement, oracle, conveyor; figures →
+//! compare, primitives, tables):
 //!
 //! - `read` — reading one table, with the checks every table shares (there, a header, rows,
 //!   cells that hold what their columns must, each case once), refusals naming file and row;

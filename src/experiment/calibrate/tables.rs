@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::primitives::DescentOutcome;
 use super::read::{bad, CellResult, Cells, Expect, Row};
+use crate::pipeline::outcome::Outcome;
 use crate::retarget::Mode;
 use crate::sim::stream::{LatencySpec, StreamParams};
 
@@ -347,19 +348,16 @@ impl Row for OracleRow {
             success: c.flag("success")?,
             outcome: c.name("outcome")?,
         };
-        if row.success != (row.outcome == PyBulletOutcome::Success) {
-            let message = format!(
-                "{} where outcome is `{}`: success is 1 exactly when the outcome is `success`",
-                row.success as u8,
-                c.text("outcome")?
-            );
-            return Err(bad("success", message));
-        }
+        success_of(
+            c,
+            "success",
+            "outcome",
+            row.outcome == PyBulletOutcome::Success,
+        )?;
         Ok(row)
     }
 }
 
-/// A mode the harness scripts (`none`, `nearest`) by its name.
 /// One row of the conveyor episode table (family f), the columns compared: an episode of
 /// `nearest` or `uar-pf-cv` on a camera stream and a belt, its draws and how it ended.
 #[derive(Debug, Clone)]
@@ -376,6 +374,8 @@ pub(super) struct ConveyorRow {
     pub cube_y0_m: f64,
     pub shift_dir_rad: f64,
     pub conveyor_dir_rad: f64,
+    /// How the ulag episode whose goals the harness replayed ended (`ulag_outcome`).
+    pub replayed_outcome: Outcome,
     pub success: bool,
     pub outcome: PyBulletOutcome,
 }
@@ -409,19 +409,45 @@ impl Row for ConveyorRow {
             cube_y0_m: c.number("cube_y0_m", Expect::Finite)?,
             shift_dir_rad: c.number("shift_dir_rad", Expect::Finite)?,
             conveyor_dir_rad: c.number("conveyor_dir_rad", Expect::Finite)?,
+            replayed_outcome: c.name("ulag_outcome")?,
             success: c.flag("success")?,
             outcome: c.name("outcome")?,
         };
-        if row.success != (row.outcome == PyBulletOutcome::Success) {
-            let message = format!(
-                "{} where outcome is `{}`: success is 1 exactly when the outcome is `success`",
-                row.success as u8,
-                c.text("outcome")?
-            );
-            return Err(bad("success", message));
-        }
+        success_of(
+            c,
+            "ulag_success",
+            "ulag_outcome",
+            row.replayed_outcome == Outcome::Success,
+        )?;
+        c.flag("ulag_contact")?;
+        success_of(
+            c,
+            "success",
+            "outcome",
+            row.outcome == PyBulletOutcome::Success,
+        )?;
         Ok(row)
     }
+}
+
+/// Check that the 0/1 flag of the column `success` of a row is 1 exactly when the outcome in
+/// the column `outcome` is a success (`is_success`).
+fn success_of(
+    c: &Cells,
+    success: &'static str,
+    outcome: &'static str,
+    is_success: bool,
+) -> CellResult<()> {
+    let flag = c.flag(success)?;
+    if flag != is_success {
+        let message = format!(
+            "{} where {outcome} is `{}`: {success} is 1 exactly when {outcome} is `success`",
+            flag as u8,
+            c.text(outcome)?
+        );
+        return Err(bad(success, message));
+    }
+    Ok(())
 }
 
 /// The camera stream of a row: period_ms, latency, updates, drop_prob, hold_prob.
@@ -450,6 +476,7 @@ fn conveyor_mode(name: &str) -> CellResult<Mode> {
     }
 }
 
+/// A mode the harness scripts (`none`, `nearest`) by its name.
 fn scripted_mode(name: &str) -> CellResult<Mode> {
     match name.parse() {
         Ok(m @ (Mode::None | Mode::Nearest)) => Ok(m),
