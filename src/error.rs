@@ -423,12 +423,15 @@ pub enum Error {
         run: String,
     },
 
-    /// An episode named for replay matches `count` episodes of the run, one per camera.
-    #[error("{}: {count} episodes match {episode}, one per camera of the run; name the camera too (period_ms, latency, updates, drop_prob, hold_prob)", dir.display())]
+    /// An episode named for replay matches `count` episodes of the run, one per belt speed
+    /// or camera (`axes`); `names` lists the filters that name it.
+    #[error("{}: {count} episodes match {episode}, one per {axes} of the run; name it too ({names})", dir.display())]
     AmbiguousEpisode {
         dir: PathBuf,
         episode: String,
         count: usize,
+        axes: String,
+        names: String,
     },
 
     /// The filters of a replay select no episode of the run in `dir`; `run` lists its grid.

@@ -1,6 +1,8 @@
 //! `ulag replay` and its library: every row of a run of every mode (a custom one included)
 //! replays bit for bit; a custom mode's run is refused without its retargeter; a tampered
-//! row is a mismatch naming its column; bad input (no run, another version, a key or filters
+//! row is a mismatch naming its column; the rows of a conveyor run on a camera stream are
+//! selected by belt speed and camera and replay bit for bit, an episode's key naming its
+//! speed where the run has several; bad input (no run, another version, a key or filters
 //! the run lacks, an output that exists or cannot be written) is refused, leaving nothing
 //! behind; `--rerun` without the `rerun` feature is refused.
 #![cfg_attr(not(feature = "cli"), allow(unused))]
@@ -97,6 +99,184 @@ fn every_row_of_every_mode_replays_bit_for_bit() {
         .unwrap();
     assert_eq!(one[0].outcome, Outcome::GuardFallback);
     assert_eq!(entry_name(&one[0]), "uar-pf_10cm_100ms_seed3");
+}
+
+/// A conveyor run into `dir` on the CPU backend: `nearest` and `uar-pf-cv`, shift 0, lag 0,
+/// belts of 0 and 5 cm/s (travel 6 cm), the stream preset's camera at latencies fixed:66 and
+/// uniform:100:250 with every-frame updates, seeds 0 and 1: 16 episodes.
+fn conveyor_run(dir: &Path) {
+    use ulag::sim::stream::LatencySpec;
+    let preset = GridSpec::conveyor_preset();
+    let grid = GridSpec {
+        modes: vec![Mode::Nearest, Mode::UarPfCv],
+        shifts_cm: vec![0.0],
+        speeds_cm_s: vec![0.0, 5.0],
+        latencies: vec![
+            LatencySpec::Fixed { ms: 66.0 },
+            LatencySpec::Uniform {
+                min: 100.0,
+                max: 250.0,
+            },
+        ],
+        seeds: 2,
+        ..preset
+    };
+    let model = Model::new(ulag::Config::default()).unwrap();
+    let opts = GridOptions::new(dir, &CpuBackend);
+    run_grid(&model, &CpuBackend, &grid, &opts).unwrap();
+}
+
+#[test]
+fn a_conveyor_runs_rows_are_selected_by_speed_and_camera_and_replay_bit_for_bit() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    conveyor_run(&dir);
+    let run = RunToReplay::open(&dir).unwrap();
+    assert_eq!(run.rows().count(), 16);
+    let mut sel = all();
+    sel.speed_cm_s = Some(5.0);
+    sel.camera.latency = Some("uniform:100:250".into());
+    let rows = run.select(&sel).unwrap();
+    assert_eq!(rows.len(), 4, "2 modes x 2 seeds");
+    for r in &rows {
+        assert_eq!(
+            (r.speed_cm_s, r.latency.as_deref()),
+            (5.0, Some("uniform:100:250"))
+        );
+    }
+    let outputs = ReplayOutputs {
+        trace: Some(t.path().join("traces")),
+        ..ReplayOutputs::default()
+    };
+    let done = run.replay(&run.model().unwrap(), &rows, &outputs).unwrap();
+    for d in &done {
+        assert_eq!(d.agreement, ulag::experiment::replay::Agreement::BitForBit);
+        let (mut a, mut b) = (d.stored.clone(), d.replayed.clone());
+        a.retarget_compute_ms = 0.0;
+        b.retarget_compute_ms = 0.0;
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        assert!(d.name.contains("_belt5cm-s_"), "{}", d.name);
+        assert!(t
+            .path()
+            .join("traces")
+            .join(format!("{}.csv", d.name))
+            .is_file());
+    }
+    // Still cubes: speed 0 selects the other half.
+    sel.speed_cm_s = Some(0.0);
+    assert!(run
+        .select(&sel)
+        .unwrap()
+        .iter()
+        .all(|r| r.speed_cm_s == 0.0));
+}
+
+#[test]
+fn an_episode_of_a_run_of_several_speeds_names_its_speed() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    conveyor_run(&dir);
+    let run = RunToReplay::open(&dir).unwrap();
+    let mut one = Selection::episode("uar-pf-cv/0/0/1").unwrap();
+    one.camera.latency = Some("fixed:66".into());
+    let e = run.select(&one).unwrap_err();
+    assert!(
+        matches!(e, Error::AmbiguousEpisode { count: 2, .. }),
+        "{e:?}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("2 episodes match uar-pf-cv/0/0/1 latency=fixed:66, one per belt speed of the run; name it too (speed_cm_s: 0, 5)"),
+        "{text}"
+    );
+    one.speed_cm_s = Some(5.0);
+    let rows = run.select(&one).unwrap();
+    assert_eq!((rows.len(), rows[0].speed_cm_s, rows[0].seed), (1, 5.0, 1));
+    // Neither speed nor camera named: both tell the rows apart.
+    let e = run
+        .select(&Selection::episode("uar-pf-cv/0/0/1").unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("4 episodes match uar-pf-cv/0/0/1, one per belt speed and camera of the run; name it too (speed_cm_s: 0, 5; period_ms, latency, updates, drop_prob, hold_prob)"),
+        "{e}"
+    );
+    // A speed the run does not have: nothing matches, and the run's speeds are listed.
+    one.speed_cm_s = Some(7.0);
+    let e = run.select(&one).unwrap_err();
+    assert!(matches!(e, Error::NoSuchEpisode { .. }), "{e:?}");
+    let e = e.to_string();
+    assert!(
+        e.contains("no episode uar-pf-cv/0/0/1 speed_cm_s=7 latency=fixed:66")
+            && e.contains("; speeds_cm_s 0, 5"),
+        "{e}"
+    );
+    let mut sel = all();
+    sel.speed_cm_s = Some(2.0);
+    let e = run.select(&sel).unwrap_err().to_string();
+    assert!(
+        e.contains("no episode matches speed_cm_s=2 (") && e.contains("; speeds_cm_s 0, 5)"),
+        "{e}"
+    );
+}
+
+#[cfg(feature = "cli")]
+#[test]
+fn the_command_selects_a_conveyor_runs_rows_by_speed_and_camera() {
+    use cli_run::{fails_with, ok, ulag};
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    conveyor_run(&dir);
+    let d = dir.to_str().unwrap();
+    let o = ok(&[
+        "replay",
+        d,
+        "--speed-cm-s",
+        "5",
+        "--latency",
+        "fixed:66",
+        "--mode",
+        "nearest",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    let rows: Vec<&str> = out.lines().filter(|l| l.starts_with("nearest ")).collect();
+    assert_eq!(rows.len(), 2, "{out}");
+    assert!(out.lines().next().unwrap().contains("speed_cm_s"), "{out}");
+    for r in rows {
+        let cells: Vec<&str> = r.split_whitespace().collect();
+        assert_eq!(&cells[1..6], ["0", "0", cells[3], "5", "33.3"], "{r}");
+        assert!(r.contains("fixed:66"), "{r}");
+    }
+    assert!(out.contains("bit for bit"), "{out}");
+    let o = ok(&[
+        "replay",
+        d,
+        "--episode",
+        "nearest/0/0/0",
+        "--speed-cm-s",
+        "0",
+        "--latency",
+        "fixed:66",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        out.lines().filter(|l| l.starts_with("nearest ")).count(),
+        1,
+        "{out}"
+    );
+    let o = ulag(&[
+        "replay",
+        d,
+        "--episode",
+        "nearest/0/0/0",
+        "--latency",
+        "fixed:66",
+    ]);
+    fails_with(&o, &["one per belt speed of the run", "speed_cm_s: 0, 5"]);
+    let o = ulag(&["replay", d, "--speed-cm-s", "7"]);
+    fails_with(&o, &["no episode matches speed_cm_s=7", "speeds_cm_s 0, 5"]);
+    let o = ulag(&["replay", d, "--speed-cm-s", "fast"]);
+    fails_with(&o, &["--speed-cm-s"]);
 }
 
 #[test]

@@ -24,6 +24,7 @@ pub struct SelectionArgs {
     shift_cm: Option<f64>,
     lag_ms: Option<f64>,
     seed: Option<u32>,
+    speed_cm_s: Option<f64>,
     period_ms: Option<f64>,
     latency: Option<String>,
     updates: Option<String>,
@@ -53,7 +54,11 @@ impl SelectionArgs {
                 ..Selection::default()
             },
         };
-        Ok(Selection { camera, ..sel })
+        Ok(Selection {
+            camera,
+            speed_cm_s: self.speed_cm_s,
+            ..sel
+        })
     }
 }
 

@@ -6,7 +6,7 @@ from . import _ulag
 from ._args import U32_MAX, integer, path, real
 from ._options import retargeters_of
 
-_REALS = ("shift_cm", "lag_ms", "period_ms", "drop_prob", "hold_prob")
+_REALS = ("shift_cm", "lag_ms", "speed_cm_s", "period_ms", "drop_prob", "hold_prob")
 _TEXTS = ("mode", "outcome", "latency", "updates")
 
 
@@ -29,10 +29,12 @@ def replay(
     raises ``UlagError`` naming the columns.
 
     Which episodes: ``episode="MODE/SHIFT_CM/LAG_MS/SEED"`` (e.g. ``"uar-pf/8/100/3"``; on a
-    run of several cameras, name its camera with the camera filters), or the filters
-    ``mode=``, ``outcome=`` (e.g. ``"guard_fallback"``), ``shift_cm=``, ``lag_ms=``,
-    ``seed=``, ``period_ms=``, ``latency=``, ``updates=``, ``drop_prob=``, ``hold_prob=``, at
-    most ``limit`` of them (``None``: all) in the file's order.
+    run of several belt speeds, name its speed with ``speed_cm_s=``; on a run of several
+    cameras, its camera with the camera filters), or the filters ``mode=``, ``outcome=``
+    (e.g. ``"guard_fallback"``), ``shift_cm=``, ``lag_ms=``, ``seed=``, ``speed_cm_s=`` (the
+    conveyor's speed, cm/s; 0 = a still cube), ``period_ms=``, ``latency=``, ``updates=``,
+    ``drop_prob=``, ``hold_prob=``, at most ``limit`` of them (``None``: all) in the file's
+    order.
 
     Outputs, each a new directory with one entry per episode named by its key (the ``name``
     of each returned item): ``trace=DIR`` (``NAME.csv``, the per-tick trace),

@@ -17,8 +17,8 @@ pub struct ReplayCmd {
     /// The run directory (`ulag grid --out DIR`): its run.json and episodes.csv.
     run_dir: PathBuf,
     /// One episode, MODE/SHIFT_CM/LAG_MS/SEED (e.g. uar-pf/8/100/3); on a run of several
-    /// cameras, name its camera with --period-ms, --latency, --updates, --drop-prob,
-    /// --hold-prob.
+    /// belt speeds, name its speed with --speed-cm-s; on a run of several cameras, its camera
+    /// with --period-ms, --latency, --updates, --drop-prob, --hold-prob.
     #[arg(long, value_name = "MODE/SHIFT/LAG/SEED",
           conflicts_with_all = ["mode", "outcome", "shift_cm", "lag_ms", "seed", "limit"])]
     episode: Option<String>,
@@ -37,6 +37,9 @@ pub struct ReplayCmd {
     /// Only episodes of this seed index k.
     #[arg(long)]
     seed: Option<u32>,
+    /// Only episodes of this conveyor speed v (cm/s; 0 = a still cube).
+    #[arg(long, value_name = "CM_S", allow_negative_numbers = true)]
+    speed_cm_s: Option<f64>,
     /// Only episodes of this frame period P (ms; 0 = on demand).
     #[arg(long, value_name = "MS", allow_negative_numbers = true)]
     period_ms: Option<f64>,
@@ -102,7 +105,11 @@ impl ReplayCmd {
                 ..Selection::default()
             },
         };
-        Ok(Selection { camera, ..sel })
+        Ok(Selection {
+            camera,
+            speed_cm_s: self.speed_cm_s,
+            ..sel
+        })
     }
 
     pub fn run(self) -> Result<()> {
@@ -147,8 +154,14 @@ impl ReplayCmd {
     }
 }
 
-/// Print rows as a table: the key, the camera of a stream, the outcome and what it measured.
+/// Print rows as a table: the key, the belt speed of a run where a cube moves, the camera of
+/// a stream, the outcome and what it measured.
 fn print_rows(rows: &[&EpisodeRecord]) {
+    let moving = rows.iter().any(|r| r.speed_cm_s != 0.0);
+    let speed = |r: &EpisodeRecord| match moving {
+        true => format!(" {:>10}", r.speed_cm_s),
+        false => String::new(),
+    };
     let stream = rows.iter().any(|r| r.latency.is_some());
     let camera = |r: &EpisodeRecord| match &r.latency {
         Some(l) if stream => format!(
@@ -158,25 +171,29 @@ fn print_rows(rows: &[&EpisodeRecord]) {
         _ if stream => format!(" {:>9} {:<20} {:<11} {:>5} {:>5}", 0, "", "", "", ""),
         _ => String::new(),
     };
-    let head = if stream {
-        format!(
-            " {:>9} {:<20} {:<11} {:>5} {:>5}",
-            "period_ms", "latency", "updates", "drop", "hold"
-        )
+    let mut head = if moving {
+        format!(" {:>10}", "speed_cm_s")
     } else {
         String::new()
     };
+    if stream {
+        head.push_str(&format!(
+            " {:>9} {:<20} {:<11} {:>5} {:>5}",
+            "period_ms", "latency", "updates", "drop", "hold"
+        ));
+    }
     println!(
         "{:<10} {:>8} {:>6} {:>4}{head} {:<18} {:>5} {:>13}",
         "mode", "shift_cm", "lag_ms", "seed", "outcome", "ticks", "final_error_m"
     );
     for r in rows {
         println!(
-            "{:<10} {:>8} {:>6} {:>4}{} {:<18} {:>5} {:>13.4}",
+            "{:<10} {:>8} {:>6} {:>4}{}{} {:<18} {:>5} {:>13.4}",
             r.mode.to_string(),
             r.shift_cm,
             r.lag_ms,
             r.seed,
+            speed(r),
             camera(r),
             r.outcome.name(),
             r.ticks,

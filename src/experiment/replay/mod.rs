@@ -155,7 +155,8 @@ impl RunToReplay {
 
     /// The rows `sel` selects, in file order: [`Error::NothingSelected`] if none; for one
     /// episode ([`Selection::episode`]), [`Error::NoSuchEpisode`] if none and
-    /// [`Error::AmbiguousEpisode`] if the run has it on several cameras.
+    /// [`Error::AmbiguousEpisode`] if the run has it at several belt speeds or on several
+    /// cameras.
     pub fn select(&self, sel: &Selection) -> Result<Vec<EpisodeRecord>> {
         let latency = sel.latency_cell()?;
         let hits: Vec<EpisodeRecord> = self
@@ -176,11 +177,16 @@ impl RunToReplay {
                 filters: sel.filters_text(),
                 run: grid_text(&self.info.grid),
             }),
-            (n, true) if n > 1 => Err(Error::AmbiguousEpisode {
-                dir,
-                episode: sel.episode_text(),
-                count: n,
-            }),
+            (n, true) if n > 1 => {
+                let (axes, names) = select::ambiguous_axes(&hits);
+                Err(Error::AmbiguousEpisode {
+                    dir,
+                    episode: sel.episode_text(),
+                    count: n,
+                    axes,
+                    names,
+                })
+            }
             _ => Ok(hits),
         }
     }
@@ -405,7 +411,8 @@ pub fn entry_name(r: &EpisodeRecord) -> String {
 }
 
 /// A grid as messages list it: `modes none, icp; shifts_cm 0, 8; lags_ms 0, 100; seeds
-/// 0..49 (base 0)`, and its camera axes where it has a stream.
+/// 0..49 (base 0)`, its camera axes where it has a stream and its belt speeds where one
+/// moves.
 fn grid_text(g: &GridSpec) -> String {
     let list = |v: &[f64]| v.iter().map(|x| number(*x)).collect::<Vec<_>>().join(", ");
     let modes: Vec<String> = g.modes.iter().map(|m| m.to_string()).collect();
@@ -428,6 +435,9 @@ fn grid_text(g: &GridSpec) -> String {
             list(&g.drop_prob),
             list(&g.hold_prob)
         ));
+    }
+    if g.speeds_cm_s.iter().any(|v| *v != 0.0) {
+        text.push_str(&format!("; speeds_cm_s {}", list(&g.speeds_cm_s)));
     }
     text
 }

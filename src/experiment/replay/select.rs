@@ -1,10 +1,10 @@
 //! Which rows of a run a replay takes: one episode named by its key
-//! (`MODE/SHIFT_CM/LAG_MS/SEED`, its camera named by the camera filters where the run has
-//! several), or the rows that pass filters on the mode, outcome, shift, lag, seed and camera
-//! axes, at most a limit of them in the file's order.
+//! (`MODE/SHIFT_CM/LAG_MS/SEED`, its belt speed and camera named by the speed and camera
+//! filters where the run has several), or the rows that pass filters on the mode, outcome,
+//! shift, lag, seed, belt speed and camera axes, at most a limit of them in the file's order.
 
 use crate::error::{number, Error, Result};
-use crate::experiment::key::{lag_us, shift_um};
+use crate::experiment::key::{lag_us, shift_um, speed_um_s};
 use crate::pipeline::EpisodeRecord;
 use crate::sim::stream::UpdatePolicy;
 use crate::Outcome;
@@ -38,6 +38,8 @@ pub struct Selection {
     pub lag_ms: Option<f64>,
     /// Seed index k.
     pub seed: Option<u32>,
+    /// Conveyor speed v (cm/s; 0 = a still cube), matched to the whole µm/s of the run's keys.
+    pub speed_cm_s: Option<f64>,
     pub camera: CameraFilter,
     pub limit: Option<usize>,
     /// Named as one episode ([`Selection::episode`]): exactly one row must match.
@@ -53,6 +55,7 @@ impl Default for Selection {
             shift_cm: None,
             lag_ms: None,
             seed: None,
+            speed_cm_s: None,
             camera: CameraFilter::default(),
             limit: Some(DEFAULT_LIMIT),
             one_episode: false,
@@ -62,7 +65,8 @@ impl Default for Selection {
 
 impl Selection {
     /// The one episode `MODE/SHIFT_CM/LAG_MS/SEED` names (`uar-pf/8/100/3`); on a run of
-    /// several cameras, set [`Selection::camera`] to name its camera.
+    /// several belt speeds or cameras, set [`Selection::speed_cm_s`] or [`Selection::camera`]
+    /// to name its own.
     pub fn episode(text: &str) -> Result<Self> {
         let bad = |why: &str| Error::EpisodeForm {
             text: text.to_string(),
@@ -108,6 +112,7 @@ impl Selection {
             && whole(shift_um, self.shift_cm, r.shift_cm)
             && whole(lag_us, self.lag_ms, r.lag_ms)
             && self.seed.is_none_or(|s| s == r.seed)
+            && whole(speed_um_s, self.speed_cm_s, r.speed_cm_s)
             && whole(lag_us, c.period_ms, r.period_ms)
             && latency.is_none_or(|l| r.latency.as_deref() == Some(l))
             && c.updates.is_none_or(|u| u == r.updates)
@@ -126,37 +131,36 @@ impl Selection {
     }
 
     /// The episode a selection made by [`Selection::episode`] names, as messages write it:
-    /// `uar-pf/8/100/3`.
+    /// `uar-pf/8/100/3`, then the belt speed and camera filters given (`uar-pf/8/100/3
+    /// speed_cm_s=5`).
     pub(crate) fn episode_text(&self) -> String {
         let n = |v: Option<f64>| v.map_or("*".into(), number);
-        format!(
+        let key = format!(
             "{}/{}/{}/{}",
             self.mode.as_deref().unwrap_or("*"),
             n(self.shift_cm),
             n(self.lag_ms),
             self.seed.map_or("*".into(), |s| s.to_string())
-        )
+        );
+        std::iter::once(key)
+            .chain(self.axis_filters())
+            .collect::<Vec<_>>()
+            .join(" ")
     }
 
     /// The filters given, as messages write them: `mode=uar-pf outcome=guard_fallback
     /// shift_cm=8`; `every episode` without one.
     pub fn filters_text(&self) -> String {
-        let c = &self.camera;
-        let f = |k: &str, v: Option<String>| v.map(|v| format!("{k}={v}"));
         let parts: Vec<String> = [
-            f("mode", self.mode.clone()),
-            f("outcome", self.outcome.map(|o| o.name().to_string())),
-            f("shift_cm", self.shift_cm.map(number)),
-            f("lag_ms", self.lag_ms.map(number)),
-            f("seed", self.seed.map(|s| s.to_string())),
-            f("period_ms", c.period_ms.map(number)),
-            f("latency", c.latency.clone()),
-            f("updates", c.updates.map(|u| u.to_string())),
-            f("drop_prob", c.drop_prob.map(number)),
-            f("hold_prob", c.hold_prob.map(number)),
+            filter("mode", self.mode.clone()),
+            filter("outcome", self.outcome.map(|o| o.name().to_string())),
+            filter("shift_cm", self.shift_cm.map(number)),
+            filter("lag_ms", self.lag_ms.map(number)),
+            filter("seed", self.seed.map(|s| s.to_string())),
         ]
         .into_iter()
         .flatten()
+        .chain(self.axis_filters())
         .collect();
         if parts.is_empty() {
             "every episode".into()
@@ -164,6 +168,58 @@ impl Selection {
             parts.join(" ")
         }
     }
+
+    /// The belt speed and camera filters given, as messages write them: `speed_cm_s=5`,
+    /// `latency=fixed:66`, ….
+    fn axis_filters(&self) -> Vec<String> {
+        let c = &self.camera;
+        [
+            filter("speed_cm_s", self.speed_cm_s.map(number)),
+            filter("period_ms", c.period_ms.map(number)),
+            filter("latency", c.latency.clone()),
+            filter("updates", c.updates.map(|u| u.to_string())),
+            filter("drop_prob", c.drop_prob.map(number)),
+            filter("hold_prob", c.hold_prob.map(number)),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
+    }
+}
+
+/// A filter as messages write it: `key=value`; `None` where it is not given.
+fn filter(key: &str, value: Option<String>) -> Option<String> {
+    value.map(|v| format!("{key}={v}"))
+}
+
+/// Which of the axes a key does not name — the belt speed, the camera — tell `hits` (rows
+/// of one key) apart, as messages name them: the words (`belt speed`, `camera`, `belt speed
+/// and camera`) and the filters that name them, with the speeds the rows have
+/// (`speed_cm_s: 0, 5; period_ms, latency, updates, drop_prob, hold_prob`).
+pub(crate) fn ambiguous_axes(hits: &[EpisodeRecord]) -> (String, String) {
+    let mut speeds: Vec<f64> = hits.iter().map(|r| r.speed_cm_s).collect();
+    speeds.sort_by(f64::total_cmp);
+    speeds.dedup();
+    let camera = |r: &EpisodeRecord| {
+        let c = (r.period_ms, &r.latency, r.updates, r.drop_prob, r.hold_prob);
+        format!("{c:?}")
+    };
+    let cameras = hits
+        .iter()
+        .map(camera)
+        .collect::<std::collections::BTreeSet<_>>();
+    let mut words = Vec::new();
+    let mut names = Vec::new();
+    if speeds.len() > 1 {
+        words.push("belt speed");
+        let list: Vec<String> = speeds.into_iter().map(number).collect();
+        names.push(format!("speed_cm_s: {}", list.join(", ")));
+    }
+    if cameras.len() > 1 || words.is_empty() {
+        words.push("camera");
+        names.push("period_ms, latency, updates, drop_prob, hold_prob".to_string());
+    }
+    (words.join(" and "), names.join("; "))
 }
 
 #[cfg(test)]
