@@ -1,4 +1,5 @@
-//! Options shared by several commands: the configuration, the backend and the thread pool.
+//! Options shared by several commands: the configuration, the backend, the thread pool and
+//! one camera's flags.
 
 use std::path::PathBuf;
 
@@ -9,8 +10,9 @@ pub use ulag::backend::BackendChoice;
 use ulag::backend::OpenBackend;
 use ulag::experiment::grid::spec::parse_latency;
 use ulag::experiment::grid::GridSpec;
+use ulag::experiment::replay::CameraFilter;
 use ulag::sim::conveyor::DEFAULT_TRAVEL_M;
-use ulag::sim::stream::{LatencySpec, UpdatePolicy};
+use ulag::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
 use ulag::{Config, Model};
 
 /// Options that build the configuration.
@@ -119,6 +121,61 @@ where
     let text = text.trim();
     text.parse()
         .map_err(|e| format!("`{text}` is not a number ({e})"))
+}
+
+/// One camera's flags, a value each: `ulag episode`'s camera, each flag overriding the
+/// config's `[stream]` key of its name ([`CameraFlags::params`]), and `ulag replay`'s camera
+/// filters ([`CameraFlags::filter`]). Each use names its role in the heading its flags are
+/// listed under ([`CameraFlags::OVERRIDES`], [`CameraFlags::FILTERS`]).
+#[derive(clap::Args)]
+pub struct CameraFlags {
+    /// Frame period P (ms): 0 = on demand (the paper's camera), else a camera stream of one
+    /// frame every P ms, at least one control tick (33.3: a 30 Hz camera).
+    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
+    period_ms: Option<f64>,
+    /// How the stream's frame latencies are drawn (ms): fixed:MS, uniform:MIN:MAX,
+    /// normal:MEAN:SD, lognormal:MEDIAN:SIGMA or empirical:FILE.csv.
+    #[arg(long, value_name = "SPEC", value_parser = latency_spec)]
+    latency: Option<LatencySpec>,
+    /// When the retargeter runs: once or every-frame (a stream's).
+    #[arg(long, value_name = "POLICY", value_parser = update_policy)]
+    updates: Option<UpdatePolicy>,
+    /// Probability that a stream's frame never arrives, in [0, 1).
+    #[arg(long, value_name = "P", allow_negative_numbers = true)]
+    drop_prob: Option<f64>,
+    /// Probability that a stream's frame keeps the previous frame's latency, in [0, 1).
+    #[arg(long, value_name = "P", allow_negative_numbers = true)]
+    hold_prob: Option<f64>,
+}
+
+impl CameraFlags {
+    /// The heading of the flags where each overrides a config key (`ulag episode`).
+    pub const OVERRIDES: &'static str = "Camera (each flag overrides the config's [stream] key of its name, e.g. --drop-prob stream.drop_prob; by default the config's: on demand, the paper's camera)";
+    /// The heading of the flags where each is a filter (`ulag replay`).
+    pub const FILTERS: &'static str = "Camera filters (only episodes of these values; on a run of several cameras they name an --episode's camera)";
+
+    /// The camera of `cfg`'s `[stream]` keys with these flags' values.
+    pub fn params(&self, cfg: &Config) -> StreamParams {
+        let c = cfg.stream.params();
+        StreamParams {
+            period_ms: self.period_ms.unwrap_or(c.period_ms),
+            latency: self.latency.clone().unwrap_or(c.latency),
+            updates: self.updates.unwrap_or(c.updates),
+            drop_prob: self.drop_prob.unwrap_or(c.drop_prob),
+            hold_prob: self.hold_prob.unwrap_or(c.hold_prob),
+        }
+    }
+
+    /// The camera filters of these flags (a latency in its canonical spelling).
+    pub fn filter(&self) -> CameraFilter {
+        CameraFilter {
+            period_ms: self.period_ms,
+            latency: self.latency.as_ref().map(|l| l.to_string()),
+            updates: self.updates,
+            drop_prob: self.drop_prob,
+            hold_prob: self.hold_prob,
+        }
+    }
 }
 
 /// One latency spec of `--latencies` or `--latency` (`fixed:MS`, `uniform:MIN:MAX`,

@@ -5,12 +5,9 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
-use ulag::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
 use ulag::{EpisodeOutput, EpisodeSpec, Mode, Model, RunOptions};
 
-use super::args::{
-    backend_choice, latency_spec, open_backend, update_policy, BackendChoice, ConfigArgs,
-};
+use super::args::{backend_choice, open_backend, BackendChoice, CameraFlags, ConfigArgs};
 
 /// The lag of `ulag episode` on an on-demand camera when `--lag-ms` is not given (ms).
 const DEFAULT_LAG_MS: f64 = 200.0;
@@ -28,8 +25,6 @@ pub struct EpisodeCmd {
     /// other).
     #[arg(long, allow_negative_numbers = true)]
     lag_ms: Option<f64>,
-    #[command(flatten)]
-    camera: EpisodeCamera,
     /// Episode seed index (with --seed-base 0 this is the grid's seed k).
     #[arg(long, default_value_t = 0)]
     seed: u32,
@@ -58,47 +53,9 @@ pub struct EpisodeCmd {
     backend: BackendChoice,
     #[command(flatten)]
     cfg: ConfigArgs,
-}
-
-/// The camera of one episode: each flag overrides the config's `[stream]` key of its name.
-#[derive(clap::Args)]
-struct EpisodeCamera {
-    /// Frame period P (ms): 0 = on demand (the paper's camera), else a camera stream of one
-    /// frame every P ms, at least one control tick (33.3: a 30 Hz camera). Default: the
-    /// config's stream.period_ms (0).
-    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
-    period_ms: Option<f64>,
-    /// How the stream's frame latencies are drawn (ms): fixed:MS, uniform:MIN:MAX,
-    /// normal:MEAN:SD, lognormal:MEDIAN:SIGMA or empirical:FILE.csv. Default: the
-    /// config's stream.latency.
-    #[arg(long, value_name = "SPEC", value_parser = latency_spec)]
-    latency: Option<LatencySpec>,
-    /// When the retargeter runs: once or every-frame (a stream's). Default: the config's
-    /// stream.updates (once).
-    #[arg(long, value_name = "POLICY", value_parser = update_policy)]
-    updates: Option<UpdatePolicy>,
-    /// Probability that a stream's frame never arrives, in [0, 1). Default: the config's
-    /// stream.drop_prob (0).
-    #[arg(long, value_name = "P", allow_negative_numbers = true)]
-    drop_prob: Option<f64>,
-    /// Probability that a stream's frame keeps the previous frame's latency, in [0, 1).
-    /// Default: the config's stream.hold_prob (0).
-    #[arg(long, value_name = "P", allow_negative_numbers = true)]
-    hold_prob: Option<f64>,
-}
-
-impl EpisodeCamera {
-    /// The camera of `cfg`'s `[stream]` keys with these flags' values.
-    fn params(&self, cfg: &ulag::Config) -> StreamParams {
-        let c = cfg.stream.params();
-        StreamParams {
-            period_ms: self.period_ms.unwrap_or(c.period_ms),
-            latency: self.latency.clone().unwrap_or(c.latency),
-            updates: self.updates.unwrap_or(c.updates),
-            drop_prob: self.drop_prob.unwrap_or(c.drop_prob),
-            hold_prob: self.hold_prob.unwrap_or(c.hold_prob),
-        }
-    }
+    // Last: the flags after a help heading are listed under it.
+    #[command(flatten, next_help_heading = CameraFlags::OVERRIDES)]
+    camera: CameraFlags,
 }
 
 /// The flag of the `[stream]` key `key` (`stream.period_ms` → `--period-ms`).

@@ -6,11 +6,10 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 
-use ulag::experiment::replay::{CameraFilter, ReplayOutputs, RunToReplay, Selection};
-use ulag::sim::stream::{LatencySpec, UpdatePolicy};
+use ulag::experiment::replay::{ReplayOutputs, RunToReplay, Selection};
 use ulag::{EpisodeRecord, Outcome};
 
-use super::args::{latency_spec, update_policy};
+use super::args::CameraFlags;
 
 #[derive(clap::Args)]
 pub struct ReplayCmd {
@@ -40,21 +39,6 @@ pub struct ReplayCmd {
     /// Only episodes of this conveyor speed v (cm/s; 0 = a still cube).
     #[arg(long, value_name = "CM_S", allow_negative_numbers = true)]
     speed_cm_s: Option<f64>,
-    /// Only episodes of this frame period P (ms; 0 = on demand).
-    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
-    period_ms: Option<f64>,
-    /// Only episodes of this latency spec (fixed:MS, uniform:MIN:MAX, …).
-    #[arg(long, value_name = "SPEC", value_parser = latency_spec)]
-    latency: Option<LatencySpec>,
-    /// Only episodes of this update policy (once, every-frame).
-    #[arg(long, value_name = "POLICY", value_parser = update_policy)]
-    updates: Option<UpdatePolicy>,
-    /// Only episodes of this frame drop probability.
-    #[arg(long, value_name = "P", allow_negative_numbers = true)]
-    drop_prob: Option<f64>,
-    /// Only episodes of this frame hold probability.
-    #[arg(long, value_name = "P", allow_negative_numbers = true)]
-    hold_prob: Option<f64>,
     /// Replay at most N of the episodes the filters select, in the order of episodes.csv.
     #[arg(long, value_name = "N", default_value_t = ulag::experiment::replay::DEFAULT_LIMIT)]
     limit: usize,
@@ -69,6 +53,9 @@ pub struct ReplayCmd {
     /// `--features rerun`).
     #[arg(long, value_name = "DIR")]
     rerun: Option<PathBuf>,
+    // Last: the flags after a help heading are listed under it.
+    #[command(flatten, next_help_heading = CameraFlags::FILTERS)]
+    camera: CameraFlags,
 }
 
 /// An outcome's CSV name.
@@ -86,13 +73,7 @@ impl ReplayCmd {
         if self.limit == 0 {
             bail!("--limit 0: expected at least 1 episode");
         }
-        let camera = CameraFilter {
-            period_ms: self.period_ms,
-            latency: self.latency.as_ref().map(|l| l.to_string()),
-            updates: self.updates,
-            drop_prob: self.drop_prob,
-            hold_prob: self.hold_prob,
-        };
+        let camera = self.camera.filter();
         let sel = match &self.episode {
             Some(text) => Selection::episode(text)?,
             None => Selection {
