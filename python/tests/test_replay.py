@@ -64,3 +64,19 @@ def test_a_recording_needs_a_package_built_with_rerun(tmp_path):
         assert not (tmp_path / "rrd").exists()
     else:
         assert os.listdir(tmp_path / "rrd") == ["nearest_4cm_200ms_seed0.rrd"]
+
+
+def test_a_conveyor_runs_rows_are_selected_by_speed(tmp_path):
+    out = str(tmp_path / "run")
+    grid = dict(modes=["nearest"], shifts_cm=[0], seeds=2, speeds_cm_s=[0, 5], period_ms=33.3,
+                latencies="fixed:66", updates="every-frame")
+    ulag.run_grid(**grid, out=out, config={"motion.travel_m": 0.06})
+    done = ulag.replay(out, limit=None, speed_cm_s=5)
+    assert [d["record"]["speed_cm_s"] for d in done] == [5.0, 5.0]
+    assert {d["agreement"] for d in done} == {"bit for bit"}
+    one = ulag.replay(out, "nearest/0/0/1", speed_cm_s=0)
+    assert [(d["record"]["seed"], d["record"]["speed_cm_s"]) for d in one] == [(1, 0.0)]
+    with pytest.raises(ulag.UlagError, match=r"one per belt speed of the run; name it too \(speed_cm_s: 0, 5\)"):
+        ulag.replay(out, "nearest/0/0/1")
+    with pytest.raises(ulag.UlagError, match=r"no episode matches speed_cm_s=7 .*speeds_cm_s 0, 5"):
+        ulag.replay(out, speed_cm_s=7)
