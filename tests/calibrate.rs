@@ -495,9 +495,28 @@ fn a_small_conveyor_table_is_compared_episode_by_episode() {
     let a = &report[&(Family::Conveyor, Split::HeldOut)];
     assert_eq!((a.cases, a.agree, report.len()), (10, 6, 1));
     let md = conveyor_cells_markdown(&eps);
-    assert!(md.contains("| nearest | 5 | 0 | 5 | 3 | 5 | 3 |"), "{md}");
-    assert!(md.contains("| uar-pf-cv | 10 | 0 | 5 |"), "{md}");
+    assert!(
+        md.contains("| nearest | 5 | 0 | fixed:66 | 5 | 3 | 5 | 3 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| uar-pf-cv | 10 | 0 | fixed:66 | 5 | 1 | 3 | 3 |"),
+        "{md}"
+    );
     assert!(!md.contains("end otherwise"), "{md}");
+    // Cells of other latencies are listed apart, in the canonical spelling of their spec.
+    let other = with_cell(
+        &small_conveyor_table(),
+        3,
+        "latency",
+        "lognormal:100.0:0.50",
+    );
+    let md = conveyor_cells_markdown(&compare_conveyor(&other).unwrap());
+    assert!(md.contains("| nearest | 5 | 0 | fixed:66 | 4 |"), "{md}");
+    assert!(
+        md.contains("| nearest | 5 | 0 | lognormal:100:0.5 | 1 |"),
+        "{md}"
+    );
 }
 
 #[test]

@@ -27,6 +27,8 @@ pub struct ConveyorComparison {
     /// The episode's shift (cm) and belt speed (cm/s).
     pub shift_cm: f64,
     pub speed_cm_s: f64,
+    /// The camera stream's latency spec, in its canonical spelling (`fixed:66`).
+    pub latency: String,
     pub seed: u32,
     pub pybullet_success: bool,
     pub ulag_success: bool,
@@ -97,6 +99,7 @@ fn compare_episode(
         mode: r.mode,
         shift_cm: r.shift_cm,
         speed_cm_s: r.speed_cm_s,
+        latency: r.stream.latency.to_string(),
         seed: r.seed,
         pybullet_success: r.success,
         ulag_success: e.success,

@@ -80,16 +80,18 @@ pub fn oracle_cells_markdown(eps: &[EpisodeComparison]) -> String {
     md
 }
 
-/// Family f cell by cell: per mode, belt speed and shift the successes of PyBullet and of
-/// ulag and the episodes where they agree, listed by mode name, then speed, then shift.
+/// Family f cell by cell: per mode, belt speed, shift and camera latency the successes of
+/// PyBullet and of ulag and the episodes where they agree, listed by mode name, then speed,
+/// then shift, then latency spec.
 pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
     // Speeds keyed in mm/s and shifts in mm, rounded, so that equal cells meet.
-    let mut cells: BTreeMap<(&str, i64, i64), CellCounts> = BTreeMap::new();
+    let mut cells: BTreeMap<(&str, i64, i64, &str), CellCounts> = BTreeMap::new();
     for e in eps {
         let key = (
             e.mode.name(),
             (e.speed_cm_s * 10.0).round() as i64,
             (e.shift_cm * 10.0).round() as i64,
+            e.latency.as_str(),
         );
         let c = cells.entry(key).or_default();
         c.episodes += 1;
@@ -98,12 +100,12 @@ pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
         c.agree += (e.pybullet_success == e.ulag_success) as usize;
     }
     let mut md = String::from(
-        "| mode | speed (cm/s) | shift (cm) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|\n",
+        "| mode | speed (cm/s) | shift (cm) | latency (ms) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|---|\n",
     );
-    for ((mode, speed, shift), c) in &cells {
+    for ((mode, speed, shift, latency), c) in &cells {
         let _ = writeln!(
             md,
-            "| {mode} | {} | {} | {} | {} | {} | {} |",
+            "| {mode} | {} | {} | {latency} | {} | {} | {} | {} |",
             *speed as f64 / 10.0,
             *shift as f64 / 10.0,
             c.episodes,

@@ -383,7 +383,7 @@ pub(super) struct ConveyorRow {
 impl Row for ConveyorRow {
     const FILE: &'static str = CONVEYOR_CSV;
     const FAMILY: &'static str = "conveyor";
-    const WRITTEN_BY: &'static str = "`ulag grid --profile oracle --speeds-cm-s V --out RUN …` and `ulag replay RUN --limit N --trace RUN/traces` per speed, then `calibration/harness.py --out DIR --families f --conveyor-from RUN,…` write it (README, \"Fidelity\")";
+    const WRITTEN_BY: &'static str = "`ulag grid --profile oracle --preset conveyor --modes nearest,uar-pf-cv --seeds 10 --out RUN` and `ulag replay RUN --limit 480 --trace RUN/traces`, then `calibration/harness.py --out DIR --families f --conveyor-from RUN` write it (README, \"Fidelity\")";
     const CASE: &'static [&'static str] = &[
         "mode",
         "shift_cm",
