@@ -32,6 +32,7 @@ import math
 import os
 import re
 import tomllib
+from decimal import Decimal
 from typing import Dict, List
 
 import numpy as np
@@ -41,7 +42,6 @@ from scene import CUBE_Z, Scene, rounded
 
 GRIP_CLOSED = ("close", "lift", "place")   # the phases in which ulag commands the gripper closed
 PATH_TOL = 1e-6                            # trace cube vs the analytic belt path (m)
-TRACE_NAME = re.compile(r"^(?P<mode>.+?)_(?P<shift>[0-9.]+)cm_(?P<lag>[0-9.]+)ms_seed(?P<seed>\d+)_")
 
 
 class Belt:
@@ -172,35 +172,59 @@ def case_conveyor(row: Dict, trace_path: str, cfg: Dict):
     return out
 
 
-def _traces(run_dir: str) -> Dict:
-    tdir = os.path.join(run_dir, "traces")
-    if not os.path.isdir(tdir):
-        raise SystemExit(f"{run_dir}: no traces/ (write them with `ulag replay {run_dir} --limit N --trace {tdir}`)")
-    out = {}
-    for name in os.listdir(tdir):
-        m = TRACE_NAME.match(name)
-        if m:
-            out[(m["mode"], float(m["shift"]), int(m["seed"]))] = os.path.join(tdir, name)
-    return out
+def _number(v) -> str:
+    """A number as ulag writes it in names (Rust's `f64` display): 5.0 -> "5", 33.3 -> "33.3",
+    1e-07 -> "0.0000001"."""
+    v = float(v)
+    if v == int(v) and abs(v) < 1e15:
+        return str(int(v))
+    text = repr(v)
+    return format(Decimal(text), "f") if "e" in text else text
+
+
+def entry_name(row: Dict) -> str:
+    """The name `ulag replay` gives an episode's entries (src/experiment/replay/mod.rs,
+    `entry_name`): `MODE_SHIFTcm_LAGms_seedK`, `_beltVcm-s` on a moving belt, then the camera
+    of a stream, every character but letters, digits and `._+-` written as `-`."""
+    name = (f"{row['mode']}_{_number(row['shift_cm'])}cm_{_number(row['lag_ms'])}ms"
+            f"_seed{row['seed']}")
+    if float(row["speed_cm_s"] or 0.0) != 0.0:
+        name += f"_belt{_number(row['speed_cm_s'])}cm-s"
+    if row["latency"]:
+        name += (f"_{_number(row['period_ms'])}ms-period_{row['latency']}ms_{row['updates']}"
+                 f"_drop{_number(row['drop_prob'])}_hold{_number(row['hold_prob'])}")
+    return re.sub(r"[^A-Za-z0-9._+-]", "-", name)
+
+
+def _travel_m(run: str, info: Dict, cfg: Dict) -> float:
+    """The belt's travel of a run (m): its grid's (`--preset conveyor` sets 0.06 m, whatever
+    the config says), else its config's `motion.travel_m`."""
+    travel = info.get("grid", {}).get("travel_m")
+    if travel is None:
+        travel = cfg["motion"]["travel_m"]
+    return float(travel)
 
 
 def cases_from(run_dirs: str, modes=("nearest", "uar-pf-cv")):
-    """The (row, trace, config) of every episode of each ulag run directory (comma-separated;
-    each of one speed, with its traces in RUN/traces)."""
+    """The (row, trace, config) of every episode of `modes` in each ulag run directory
+    (comma-separated; of any speeds and cameras, with the traces of its episodes in
+    RUN/traces, as `ulag replay RUN --limit N --trace RUN/traces` names them)."""
     out = []
     for run in run_dirs.split(","):
         with open(os.path.join(run, "run.json")) as f:
-            cfg = tomllib.loads(json.load(f)["config_toml"])
+            info = json.load(f)
+        cfg = tomllib.loads(info["config_toml"])
         if not cfg["perception"]["oracle"]:
             raise SystemExit(f"{run}: not an oracle run (run it with `ulag grid --profile oracle`)")
-        traces = _traces(run)
+        cfg["motion"]["travel_m"] = _travel_m(run, info, cfg)
+        tdir = os.path.join(run, "traces")
+        if not os.path.isdir(tdir):
+            raise SystemExit(f"{run}: no traces/ (write them with `ulag replay {run} --limit N --trace {tdir}`)")
         with open(os.path.join(run, "episodes.csv")) as f:
             rows = [r for r in csv.DictReader(f) if r["mode"] in modes]
-        if len({r["speed_cm_s"] for r in rows}) > 1:
-            raise SystemExit(f"{run}: one speed per run (the trace names do not carry the speed)")
         for r in rows:
-            key = (r["mode"], float(r["shift_cm"]), int(r["seed"]))
-            if key not in traces:
-                raise SystemExit(f"{run}: no trace for {key} (replay all its episodes: --limit N)")
-            out.append(("conveyor", (r, traces[key], cfg)))
+            trace = os.path.join(tdir, entry_name(r) + ".csv")
+            if not os.path.isfile(trace):
+                raise SystemExit(f"{run}: no trace {trace} (replay all its episodes: --limit N)")
+            out.append(("conveyor", (r, trace, cfg)))
     return out

@@ -322,8 +322,8 @@ def main():
     ap.add_argument("--episodes-from", default=None,
                     help="family e: the episodes.csv of `ulag grid --profile oracle` whose episodes to replay")
     ap.add_argument("--conveyor-from", default=None,
-                    help="family f: comma-separated `ulag grid --profile oracle` run directories (one speed "
-                         "each) whose traces `ulag replay RUN --trace RUN/traces` wrote")
+                    help="family f: comma-separated `ulag grid --profile oracle` run directories (of any "
+                         "speeds and cameras) whose traces `ulag replay RUN --limit N --trace RUN/traces` wrote")
     args = ap.parse_args()
     global EPISODES_FROM, CONVEYOR_FROM
     EPISODES_FROM = args.episodes_from
