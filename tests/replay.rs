@@ -61,6 +61,25 @@ fn small_run(dir: &Path) {
     );
 }
 
+/// A fresh temporary directory and the run that `make` writes into its `run/`.
+fn run_in(make: fn(&Path)) -> (tempfile::TempDir, std::path::PathBuf) {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    make(&dir);
+    (t, dir)
+}
+
+/// Every replayed row is its stored row bit for bit, the measured compute time left out.
+fn assert_bit_for_bit(done: &[ulag::experiment::replay::Replayed]) {
+    for d in done {
+        assert_eq!(d.agreement, ulag::experiment::replay::Agreement::BitForBit);
+        let (mut a, mut b) = (d.stored.clone(), d.replayed.clone());
+        a.retarget_compute_ms = 0.0;
+        b.retarget_compute_ms = 0.0;
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{}", d.name);
+    }
+}
+
 fn all() -> Selection {
     Selection {
         limit: None,
@@ -70,9 +89,7 @@ fn all() -> Selection {
 
 #[test]
 fn every_row_of_every_mode_replays_bit_for_bit() {
-    let t = tempfile::tempdir().unwrap();
-    let dir = t.path().join("run");
-    small_run(&dir);
+    let (_t, dir) = run_in(small_run);
     let run = RunToReplay::open(&dir).unwrap();
     assert!(run.exact());
     let rows = run.select(&all()).unwrap();
@@ -83,13 +100,7 @@ fn every_row_of_every_mode_replays_bit_for_bit() {
         .replay(&run.model().unwrap(), &rows, &ReplayOutputs::default())
         .unwrap();
     assert_eq!(done.len(), n);
-    for d in &done {
-        assert_eq!(d.agreement, ulag::experiment::replay::Agreement::BitForBit);
-        let (mut a, mut b) = (d.stored.clone(), d.replayed.clone());
-        a.retarget_compute_ms = 0.0;
-        b.retarget_compute_ms = 0.0;
-        assert_eq!(format!("{a:?}"), format!("{b:?}"));
-    }
+    assert_bit_for_bit(&done);
     let modes: std::collections::BTreeSet<String> =
         done.iter().map(|d| d.stored.mode.to_string()).collect();
     assert_eq!(modes.len(), Mode::ALL.len());
@@ -128,9 +139,7 @@ fn conveyor_run(dir: &Path) {
 
 #[test]
 fn a_conveyor_runs_rows_are_selected_by_speed_and_camera_and_replay_bit_for_bit() {
-    let t = tempfile::tempdir().unwrap();
-    let dir = t.path().join("run");
-    conveyor_run(&dir);
+    let (t, dir) = run_in(conveyor_run);
     let run = RunToReplay::open(&dir).unwrap();
     assert_eq!(run.rows().count(), 16);
     let mut sel = all();
@@ -149,12 +158,8 @@ fn a_conveyor_runs_rows_are_selected_by_speed_and_camera_and_replay_bit_for_bit(
         ..ReplayOutputs::default()
     };
     let done = run.replay(&run.model().unwrap(), &rows, &outputs).unwrap();
+    assert_bit_for_bit(&done);
     for d in &done {
-        assert_eq!(d.agreement, ulag::experiment::replay::Agreement::BitForBit);
-        let (mut a, mut b) = (d.stored.clone(), d.replayed.clone());
-        a.retarget_compute_ms = 0.0;
-        b.retarget_compute_ms = 0.0;
-        assert_eq!(format!("{a:?}"), format!("{b:?}"));
         assert!(d.name.contains("_belt5cm-s_"), "{}", d.name);
         assert!(t
             .path()
@@ -173,9 +178,7 @@ fn a_conveyor_runs_rows_are_selected_by_speed_and_camera_and_replay_bit_for_bit(
 
 #[test]
 fn an_episode_of_a_run_of_several_speeds_names_its_speed() {
-    let t = tempfile::tempdir().unwrap();
-    let dir = t.path().join("run");
-    conveyor_run(&dir);
+    let (_t, dir) = run_in(conveyor_run);
     let run = RunToReplay::open(&dir).unwrap();
     let mut one = Selection::episode("uar-pf-cv/0/0/1").unwrap();
     one.camera.latency = Some("fixed:66".into());
@@ -224,9 +227,7 @@ fn an_episode_of_a_run_of_several_speeds_names_its_speed() {
 #[test]
 fn the_command_selects_a_conveyor_runs_rows_by_speed_and_camera() {
     use cli_run::{fails_with, ok, ulag};
-    let t = tempfile::tempdir().unwrap();
-    let dir = t.path().join("run");
-    conveyor_run(&dir);
+    let (_t, dir) = run_in(conveyor_run);
     let d = dir.to_str().unwrap();
     let o = ok(&[
         "replay",
@@ -366,9 +367,7 @@ fn a_row_that_replays_differently_is_a_mismatch_naming_its_columns() {
 
 #[test]
 fn outputs_hold_one_entry_per_episode_named_by_its_key() {
-    let t = tempfile::tempdir().unwrap();
-    let dir = t.path().join("run");
-    small_run(&dir);
+    let (t, dir) = run_in(small_run);
     let run = RunToReplay::open(&dir).unwrap();
     let sel = Selection {
         mode: Some("icp".into()),
@@ -474,9 +473,7 @@ fn bad_input_is_refused_naming_it() {
 #[test]
 fn the_command_prints_the_selected_rows_and_refuses_bad_input() {
     use cli_run::{fails_with, ok, ulag};
-    let t = tempfile::tempdir().unwrap();
-    let dir = t.path().join("run");
-    small_run(&dir);
+    let (t, dir) = run_in(small_run);
     let d = dir.to_str().unwrap();
     let o = ok(&[
         "replay",
