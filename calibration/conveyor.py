@@ -228,3 +228,15 @@ def cases_from(run_dirs: str, modes=("nearest", "uar-pf-cv")):
                 raise SystemExit(f"{run}: no trace {trace} (replay all its episodes: --limit N)")
             out.append(("conveyor", (r, trace, cfg)))
     return out
+
+
+def provenance(run_dirs: str) -> List[Dict]:
+    """What the harness read of each ulag run (comma-separated directories): its directory,
+    the ulag that ran it (crate version and git revision), its backend and its grid."""
+    out = []
+    for run in filter(None, run_dirs.split(",")):
+        with open(os.path.join(run, "run.json")) as f:
+            info = json.load(f)
+        out.append({"run": run, "ulag": f"{info['crate_version']} ({info['git_revision']})",
+                    "backend": info["backend"], "grid": info["grid"]})
+    return out

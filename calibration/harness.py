@@ -347,6 +347,8 @@ def main():
         "finger_tip_below_ee_m": FINGER_TIP_BELOW_EE,
     })
     prov.setdefault("families", {})
+    if "f" in args.families.split(","):
+        prov["conveyor_from"] = conveyor.provenance(CONVEYOR_FROM or "")
     with mp.Pool(args.jobs, initializer=_init_worker) as pool:
         for fam in args.families.split(","):
             cases = family_cases(fam)
