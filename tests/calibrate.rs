@@ -445,20 +445,30 @@ fn cell<'a>(header: &str, line: &'a str, column: &str) -> &'a str {
     line.split(',').nth(col).unwrap()
 }
 
-/// A small family f table from the committed rows: shift 0, seeds 0..4, `nearest` at 5 cm/s
-/// (PyBullet misses seeds 0 and 4, ulag succeeds in all five) and `uar-pf-cv` at 10 cm/s
-/// (PyBullet misses seeds 1 and 2, where ulag succeeds).
+/// A small family f table from the committed rows: shift 0, latency fixed:66, seeds 0..4,
+/// `nearest` at 5 cm/s (rows 2–6: PyBullet misses seeds 0 and 4, ulag succeeds in all five),
+/// then `uar-pf-cv` at 10 cm/s (rows 7–11), each by seed.
 fn small_conveyor_table() -> String {
     let lines = conveyor_lines();
     let h = &lines[0];
-    let kept = lines[1..].iter().filter(|l| {
-        let seed: u32 = cell(h, l, "seed").parse().unwrap();
-        let cell_of = (cell(h, l, "mode"), cell(h, l, "speed_cm_s"));
-        seed < 5
-            && cell(h, l, "shift_cm") == "0.0"
-            && matches!(cell_of, ("nearest", "5.0") | ("uar-pf-cv", "10.0"))
+    let mut rows: Vec<&str> = lines[1..]
+        .iter()
+        .filter(|l| {
+            let seed: u32 = cell(h, l, "seed").parse().unwrap();
+            let cell_of = (cell(h, l, "mode"), cell(h, l, "speed_cm_s"));
+            seed < 5
+                && cell(h, l, "shift_cm") == "0.0"
+                && cell(h, l, "latency") == "fixed:66"
+                && matches!(cell_of, ("nearest", "5.0") | ("uar-pf-cv", "10.0"))
+        })
+        .map(String::as_str)
+        .collect();
+    rows.sort_by_key(|l| {
+        (
+            cell(h, l, "mode"),
+            cell(h, l, "seed").parse::<u32>().unwrap(),
+        )
     });
-    let rows: Vec<&str> = kept.map(String::as_str).collect();
     assert_eq!(rows.len(), 10);
     format!("{h}\n{}\n", rows.join("\n"))
 }
@@ -487,22 +497,36 @@ fn a_small_conveyor_table_is_compared_episode_by_episode() {
         )
     };
     assert_eq!(count(ulag::Mode::Nearest), (5, 3, 5));
-    let (n, agree, _) = count(ulag::Mode::UarPfCv);
-    assert_eq!((n, agree), (5, 3));
     assert!(eps.iter().all(|e| e.as_replayed()), "{eps:?}");
+    // uar-pf-cv's episodes change with the retargeter: its counts are the table's own.
+    let table = small_conveyor_table();
+    let h = table.lines().next().unwrap();
+    let pf_cv: Vec<&str> = table.lines().skip(6).collect();
+    let tabled = |column: &str| pf_cv.iter().filter(|l| cell(h, l, column) == "1").count();
+    let pf_agree = pf_cv
+        .iter()
+        .filter(|l| cell(h, l, "success") == cell(h, l, "ulag_success"))
+        .count();
+    let (n, agree, ulag_successes) = count(ulag::Mode::UarPfCv);
+    assert_eq!(
+        (n, agree, ulag_successes),
+        (5, pf_agree, tabled("ulag_success"))
+    );
     let mut report = Report::new();
     add_conveyor_agreement(&mut report, &eps);
     let a = &report[&(Family::Conveyor, Split::HeldOut)];
-    assert_eq!((a.cases, a.agree, report.len()), (10, 6, 1));
+    assert_eq!((a.cases, a.agree, report.len()), (10, 3 + pf_agree, 1));
     let md = conveyor_cells_markdown(&eps);
     assert!(
         md.contains("| nearest | 5 | 0 | fixed:66 | 5 | 3 | 5 | 3 |"),
         "{md}"
     );
-    assert!(
-        md.contains("| uar-pf-cv | 10 | 0 | fixed:66 | 5 | 1 | 3 | 3 |"),
-        "{md}"
+    let pf_line = format!(
+        "| uar-pf-cv | 10 | 0 | fixed:66 | 5 | {} | {} | {pf_agree} |",
+        tabled("success"),
+        tabled("ulag_success")
     );
+    assert!(md.contains(&pf_line), "{pf_line}\n{md}");
     assert!(!md.contains("end otherwise"), "{md}");
     // Cells of other latencies are listed apart, in the canonical spelling of their spec.
     let other = with_cell(
@@ -606,8 +630,8 @@ fn a_conveyor_table_that_cannot_be_is_refused_naming_row_and_column() {
             "row 6: column ulag_outcome: unknown variant `flew_away`",
         ),
         (
-            with_cell(&table, 7, "ulag_success", "1"),
-            "row 7: column ulag_success: 1 where ulag_outcome is `edge_pinch`",
+            with_cell(&table, 4, "ulag_success", "0"),
+            "row 4: column ulag_success: 0 where ulag_outcome is `success`",
         ),
         (
             with_cell(&table, 7, "ulag_contact", "yes"),
