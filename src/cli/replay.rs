@@ -6,19 +6,18 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 
-use ulag::experiment::replay::{CameraFilter, ReplayOutputs, RunToReplay, Selection};
-use ulag::sim::stream::{LatencySpec, UpdatePolicy};
+use ulag::experiment::replay::{ReplayOutputs, RunToReplay, Selection};
 use ulag::{EpisodeRecord, Outcome};
 
-use super::args::{latency_spec, update_policy};
+use super::args::CameraFlags;
 
 #[derive(clap::Args)]
 pub struct ReplayCmd {
     /// The run directory (`ulag grid --out DIR`): its run.json and episodes.csv.
     run_dir: PathBuf,
     /// One episode, MODE/SHIFT_CM/LAG_MS/SEED (e.g. uar-pf/8/100/3); on a run of several
-    /// cameras, name its camera with --period-ms, --latency, --updates, --drop-prob,
-    /// --hold-prob.
+    /// belt speeds, name its speed with --speed-cm-s; on a run of several cameras, its camera
+    /// with --period-ms, --latency, --updates, --drop-prob, --hold-prob.
     #[arg(long, value_name = "MODE/SHIFT/LAG/SEED",
           conflicts_with_all = ["mode", "outcome", "shift_cm", "lag_ms", "seed", "limit"])]
     episode: Option<String>,
@@ -37,21 +36,9 @@ pub struct ReplayCmd {
     /// Only episodes of this seed index k.
     #[arg(long)]
     seed: Option<u32>,
-    /// Only episodes of this frame period P (ms; 0 = on demand).
-    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
-    period_ms: Option<f64>,
-    /// Only episodes of this latency spec (fixed:MS, uniform:MIN:MAX, …).
-    #[arg(long, value_name = "SPEC", value_parser = latency_spec)]
-    latency: Option<LatencySpec>,
-    /// Only episodes of this update policy (once, every-frame).
-    #[arg(long, value_name = "POLICY", value_parser = update_policy)]
-    updates: Option<UpdatePolicy>,
-    /// Only episodes of this frame drop probability.
-    #[arg(long, value_name = "P", allow_negative_numbers = true)]
-    drop_prob: Option<f64>,
-    /// Only episodes of this frame hold probability.
-    #[arg(long, value_name = "P", allow_negative_numbers = true)]
-    hold_prob: Option<f64>,
+    /// Only episodes of this conveyor speed v (cm/s; 0 = a still cube).
+    #[arg(long, value_name = "CM_S", allow_negative_numbers = true)]
+    speed_cm_s: Option<f64>,
     /// Replay at most N of the episodes the filters select, in the order of episodes.csv.
     #[arg(long, value_name = "N", default_value_t = ulag::experiment::replay::DEFAULT_LIMIT)]
     limit: usize,
@@ -66,6 +53,9 @@ pub struct ReplayCmd {
     /// `--features rerun`).
     #[arg(long, value_name = "DIR")]
     rerun: Option<PathBuf>,
+    // Last: the flags after a help heading are listed under it.
+    #[command(flatten, next_help_heading = CameraFlags::FILTERS)]
+    camera: CameraFlags,
 }
 
 /// An outcome's CSV name.
@@ -83,13 +73,7 @@ impl ReplayCmd {
         if self.limit == 0 {
             bail!("--limit 0: expected at least 1 episode");
         }
-        let camera = CameraFilter {
-            period_ms: self.period_ms,
-            latency: self.latency.as_ref().map(|l| l.to_string()),
-            updates: self.updates,
-            drop_prob: self.drop_prob,
-            hold_prob: self.hold_prob,
-        };
+        let camera = self.camera.filter();
         let sel = match &self.episode {
             Some(text) => Selection::episode(text)?,
             None => Selection {
@@ -102,7 +86,11 @@ impl ReplayCmd {
                 ..Selection::default()
             },
         };
-        Ok(Selection { camera, ..sel })
+        Ok(Selection {
+            camera,
+            speed_cm_s: self.speed_cm_s,
+            ..sel
+        })
     }
 
     pub fn run(self) -> Result<()> {
@@ -147,8 +135,14 @@ impl ReplayCmd {
     }
 }
 
-/// Print rows as a table: the key, the camera of a stream, the outcome and what it measured.
+/// Print rows as a table: the key, the belt speed of a run where a cube moves, the camera of
+/// a stream, the outcome and what it measured.
 fn print_rows(rows: &[&EpisodeRecord]) {
+    let moving = rows.iter().any(|r| r.speed_cm_s != 0.0);
+    let speed = |r: &EpisodeRecord| match moving {
+        true => format!(" {:>10}", r.speed_cm_s),
+        false => String::new(),
+    };
     let stream = rows.iter().any(|r| r.latency.is_some());
     let camera = |r: &EpisodeRecord| match &r.latency {
         Some(l) if stream => format!(
@@ -158,25 +152,29 @@ fn print_rows(rows: &[&EpisodeRecord]) {
         _ if stream => format!(" {:>9} {:<20} {:<11} {:>5} {:>5}", 0, "", "", "", ""),
         _ => String::new(),
     };
-    let head = if stream {
-        format!(
-            " {:>9} {:<20} {:<11} {:>5} {:>5}",
-            "period_ms", "latency", "updates", "drop", "hold"
-        )
+    let mut head = if moving {
+        format!(" {:>10}", "speed_cm_s")
     } else {
         String::new()
     };
+    if stream {
+        head.push_str(&format!(
+            " {:>9} {:<20} {:<11} {:>5} {:>5}",
+            "period_ms", "latency", "updates", "drop", "hold"
+        ));
+    }
     println!(
         "{:<10} {:>8} {:>6} {:>4}{head} {:<18} {:>5} {:>13}",
         "mode", "shift_cm", "lag_ms", "seed", "outcome", "ticks", "final_error_m"
     );
     for r in rows {
         println!(
-            "{:<10} {:>8} {:>6} {:>4}{} {:<18} {:>5} {:>13.4}",
+            "{:<10} {:>8} {:>6} {:>4}{}{} {:<18} {:>5} {:>13.4}",
             r.mode.to_string(),
             r.shift_cm,
             r.lag_ms,
             r.seed,
+            speed(r),
             camera(r),
             r.outcome.name(),
             r.ticks,

@@ -27,12 +27,26 @@ pub struct ConveyorComparison {
     /// The episode's shift (cm) and belt speed (cm/s).
     pub shift_cm: f64,
     pub speed_cm_s: f64,
+    /// The camera stream's latency spec, in its canonical spelling (`fixed:66`).
+    pub latency: String,
     pub seed: u32,
     pub pybullet_success: bool,
     pub ulag_success: bool,
     /// How the episode ended in the harness, and in ulag.
     pub pybullet_outcome: PyBulletOutcome,
     pub ulag_outcome: Outcome,
+    /// How the ulag episode whose goals the harness replayed ended (the table's
+    /// `ulag_outcome`): `ulag_outcome` where the table was made by this ulag and config.
+    pub replayed_outcome: Outcome,
+}
+
+impl ConveyorComparison {
+    /// Whether ulag ends the episode as the one whose goals the harness replayed did; where it
+    /// does not, the table was made by another ulag or config, and PyBullet's side of the row
+    /// is not the episode ulag ran.
+    pub fn as_replayed(&self) -> bool {
+        self.ulag_outcome == self.replayed_outcome
+    }
 }
 
 /// Family f: every episode of the harness's conveyor table in `dir` (seed base 0) run through
@@ -85,10 +99,12 @@ fn compare_episode(
         mode: r.mode,
         shift_cm: r.shift_cm,
         speed_cm_s: r.speed_cm_s,
+        latency: r.stream.latency.to_string(),
         seed: r.seed,
         pybullet_success: r.success,
         ulag_success: e.success,
         pybullet_outcome: r.outcome,
         ulag_outcome: e.outcome,
+        replayed_outcome: r.replayed_outcome,
     })
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use super::agreement::Report;
 use super::conveyor::ConveyorComparison;
 use super::oracle::EpisodeComparison;
-use crate::error::Result;
+use crate::error::{number, Result};
 
 /// The file name of the calibration document.
 pub const DOCUMENT: &str = "calibration.md";
@@ -80,16 +80,18 @@ pub fn oracle_cells_markdown(eps: &[EpisodeComparison]) -> String {
     md
 }
 
-/// Family f cell by cell: per mode, belt speed and shift the successes of PyBullet and of
-/// ulag and the episodes where they agree, listed by mode name, then speed, then shift.
+/// Family f cell by cell: per mode, belt speed, shift and camera latency the successes of
+/// PyBullet and of ulag and the episodes where they agree, listed by mode name, then speed,
+/// then shift, then latency spec.
 pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
     // Speeds keyed in mm/s and shifts in mm, rounded, so that equal cells meet.
-    let mut cells: BTreeMap<(&str, i64, i64), CellCounts> = BTreeMap::new();
+    let mut cells: BTreeMap<(&str, i64, i64, &str), CellCounts> = BTreeMap::new();
     for e in eps {
         let key = (
             e.mode.name(),
             (e.speed_cm_s * 10.0).round() as i64,
             (e.shift_cm * 10.0).round() as i64,
+            e.latency.as_str(),
         );
         let c = cells.entry(key).or_default();
         c.episodes += 1;
@@ -98,12 +100,12 @@ pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
         c.agree += (e.pybullet_success == e.ulag_success) as usize;
     }
     let mut md = String::from(
-        "| mode | speed (cm/s) | shift (cm) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|\n",
+        "| mode | speed (cm/s) | shift (cm) | latency (ms) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|---|\n",
     );
-    for ((mode, speed, shift), c) in &cells {
+    for ((mode, speed, shift, latency), c) in &cells {
         let _ = writeln!(
             md,
-            "| {mode} | {} | {} | {} | {} | {} | {} |",
+            "| {mode} | {} | {} | {latency} | {} | {} | {} | {} |",
             *speed as f64 / 10.0,
             *shift as f64 / 10.0,
             c.episodes,
@@ -112,7 +114,29 @@ pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
             c.agree
         );
     }
+    md.push_str(&not_as_replayed_note(eps));
     md
+}
+
+/// Where ulag ends some episodes otherwise than the episodes whose goals the harness replayed
+/// (a table made by another ulag or config), a line saying how many and what to do; else
+/// nothing.
+fn not_as_replayed_note(eps: &[ConveyorComparison]) -> String {
+    let off: Vec<&ConveyorComparison> = eps.iter().filter(|e| !e.as_replayed()).collect();
+    let Some(first) = off.first() else {
+        return String::new();
+    };
+    format!(
+        "\n{} of {} episodes end otherwise in this ulag than the episodes whose goals the harness replayed (its ulag_outcome column; the first: {} at shift {} cm, {} cm/s, seed {}, `{}` here, `{}` there): the table was made by another ulag or config, so their agreement compares different episodes; write the table again (README, \"Fidelity\").\n",
+        off.len(),
+        eps.len(),
+        first.mode,
+        number(first.shift_cm),
+        number(first.speed_cm_s),
+        first.seed,
+        first.ulag_outcome.name(),
+        first.replayed_outcome.name()
+    )
 }
 
 /// The agreement table, then, where family e ran, its cells.
