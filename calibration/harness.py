@@ -343,7 +343,6 @@ def main():
         "platform": platform.platform(),
         "cpu_count": os.cpu_count(),
         "jobs": args.jobs,
-        "command": "python " + " ".join(sys.argv),
         "finger_tip_below_ee_m": FINGER_TIP_BELOW_EE,
     })
     prov.setdefault("families", {})
@@ -365,6 +364,7 @@ def main():
                 w.writerows(rows)
             prov["families"][FILES[fam]] = {
                 "cases": len(rows), "wall_time_s": round(wall, 1),
+                "command": "python " + " ".join(sys.argv),
                 "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
             print(f"family {fam}: {len(rows)} cases in {wall:.1f} s -> {path}", flush=True)
             prov["date_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
