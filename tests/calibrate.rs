@@ -120,6 +120,9 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
     let md = std::fs::read_to_string(dir.path().join("calibration.md")).unwrap();
     assert!(md.contains("| none | 4 | 200 | 20 |"), "{md}");
     assert!(md.contains("| grasp | held_out |"));
+    // calibration.md holds family f's agreement and cells as the printout does.
+    assert!(md.lines().any(|l| l == expected), "no `{expected}` in\n{md}");
+    assert!(md.contains("(family f), cell by cell:"), "{md}");
     check_figures(dir.path(), &o.stderr);
     let compared = csv::Reader::from_path(&cases).unwrap().records().count();
     assert!(stale.1 > 100, "{stale:?}");

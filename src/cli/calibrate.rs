@@ -6,8 +6,8 @@ use anyhow::{bail, Context, Result};
 
 use ulag::experiment::calibrate::{
     add_conveyor_agreement, add_oracle_agreement, agreement, compare_cases,
-    compare_conveyor_episodes, compare_oracle_episodes, conveyor_cells_markdown, summary_markdown,
-    write_cases, write_document, CaseComparison, EpisodeComparison, Report, CONVEYOR_CSV,
+    compare_conveyor_episodes, compare_oracle_episodes, summary_markdown, write_cases,
+    write_document, CaseComparison, ConveyorComparison, EpisodeComparison, Report, CONVEYOR_CSV,
     DESCENT_CSV, GRASP_CSV, ORACLE_EPISODES_CSV, STALE_CSV, SWEEP_CSV,
 };
 
@@ -81,16 +81,17 @@ impl CalibrateCmd {
         let conveyed =
             compare_conveyor_episodes(&cfg, &tables.dir).with_context(|| tables.flag())?;
         add_conveyor_agreement(&mut report, &conveyed);
-        print!("{}", summary_markdown(&report, &episodes));
-        if !conveyed.is_empty() {
-            println!("\nConveyor episodes replayed from ulag's goals (family f), cell by cell:\n");
-            print!("{}", conveyor_cells_markdown(&conveyed));
-        }
+        print!("{}", summary_markdown(&report, &episodes, &conveyed));
         if let Some(path) = &self.cases {
             write_cases(path, &cases).with_context(|| format!("--cases {}", path.display()))?;
         }
         if let Some(dir) = &self.out {
-            write_out(dir, &tables.name, &cases, &report, &episodes)
+            let families = Families {
+                cases: &cases,
+                episodes: &episodes,
+                conveyed: &conveyed,
+            };
+            write_out(dir, &tables.name, &report, &families)
                 .with_context(|| format!("--out {}", dir.display()))?;
         }
         Ok(())
@@ -120,16 +121,17 @@ impl CalibrateCmd {
 }
 
 /// calibration.md (naming the tables `tables`) and the figures into `dir`.
-fn write_out(
-    dir: &Path,
-    tables: &Path,
-    cases: &[CaseComparison],
-    report: &Report,
-    episodes: &[EpisodeComparison],
-) -> Result<()> {
+fn write_out(dir: &Path, tables: &Path, report: &Report, f: &Families<'_>) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    write_document(dir, tables, report, episodes)?;
-    draw_figures(dir, cases)
+    write_document(dir, tables, report, f.episodes, f.conveyed)?;
+    draw_figures(dir, f.cases)
+}
+
+/// What each family's comparison gave: families a–d case by case, e's and f's episodes.
+struct Families<'a> {
+    cases: &'a [CaseComparison],
+    episodes: &'a [EpisodeComparison],
+    conveyed: &'a [ConveyorComparison],
 }
 
 /// Refuse, before any case runs, an --out that cannot be the directory the files go in: a

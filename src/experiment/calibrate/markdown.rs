@@ -139,23 +139,37 @@ fn not_as_replayed_note(eps: &[ConveyorComparison]) -> String {
     )
 }
 
-/// The agreement table, then, where family e ran, its cells.
-pub fn summary_markdown(report: &Report, eps: &[EpisodeComparison]) -> String {
+/// The agreement table, then, where family e ran, its cells, and where family f ran, its
+/// cells.
+pub fn summary_markdown(
+    report: &Report,
+    eps: &[EpisodeComparison],
+    conveyed: &[ConveyorComparison],
+) -> String {
     let mut md = agreement_markdown(report);
     if !eps.is_empty() {
         md.push_str("\nShift×Lag episodes under oracle perception (family e), cell by cell:\n\n");
         md.push_str(&oracle_cells_markdown(eps));
+    }
+    if !conveyed.is_empty() {
+        md.push_str("\nConveyor episodes replayed from ulag's goals (family f), cell by cell:\n\n");
+        md.push_str(&conveyor_cells_markdown(conveyed));
     }
     md
 }
 
 /// The calibration document: a title, which tables were compared (`tables`, as given) and
 /// how, then [`summary_markdown`].
-pub fn document_markdown(tables: &Path, report: &Report, eps: &[EpisodeComparison]) -> String {
+pub fn document_markdown(
+    tables: &Path,
+    report: &Report,
+    eps: &[EpisodeComparison],
+    conveyed: &[ConveyorComparison],
+) -> String {
     format!(
-        "# ulag's contact model against PyBullet (panda-gym's scene)\n\nTables: `{}`. Families a (grasp at an offset; `grasp_depth`: its other grasp depths), b (open descent), c (sweeps at 0.3 m/s), d (closing on a stale grasp, then the re-aimed grasp) and e (the Shift×Lag episode of `none` and `nearest` under oracle perception); `fit` cases are yaw 0° of a and b, `held_out` the rest.\n\n{}",
+        "# ulag's contact model against PyBullet (panda-gym's scene)\n\nTables: `{}`. Families a (grasp at an offset; `grasp_depth`: its other grasp depths), b (open descent), c (sweeps at 0.3 m/s), d (closing on a stale grasp, then the re-aimed grasp) and e (the Shift×Lag episode of `none` and `nearest` under oracle perception) and f (conveyor episodes of `nearest` and `uar-pf-cv`, PyBullet replaying ulag's servo setpoints); `fit` cases are yaw 0° of a and b, `held_out` the rest.\n\n{}",
         tables.display(),
-        summary_markdown(report, eps)
+        summary_markdown(report, eps, conveyed)
     )
 }
 
@@ -166,8 +180,10 @@ pub fn write_document(
     tables: &Path,
     report: &Report,
     eps: &[EpisodeComparison],
+    conveyed: &[ConveyorComparison],
 ) -> Result<PathBuf> {
     let path = dir.join(DOCUMENT);
-    crate::io::write_atomic(&path, document_markdown(tables, report, eps).as_bytes())?;
+    let md = document_markdown(tables, report, eps, conveyed);
+    crate::io::write_atomic(&path, md.as_bytes())?;
     Ok(path)
 }
