@@ -10,7 +10,11 @@
 //!   row per camera), with Wilson 95 % bands;
 //! - `failure_breakdown` — outcome shares per mode (and camera), stacked;
 //! - with stream rows, the figures of the `stream` submodule: success against frame age, and the
-//!   realised latencies against the requested distributions.
+//!   realised latencies against the requested distributions;
+//! - with a moving cube (a conveyor speed above 0 in some row), the figures of the `conveyor`
+//!   submodule: `fig_conveyor_success` (success over belt speed × mean frame age, a heat map
+//!   per mode on the shared colour scale) and `fig_conveyor_lag` (the cube's offset at the
+//!   first pad contact against v · age, a panel per mode).
 //!
 //! The drawing helpers here (the embedded font, a titled area, the PNG and SVG pair) are shared
 //! with the calibration figures.
@@ -30,6 +34,7 @@ use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
 use crate::sim::stream::LatencySpec;
 
+mod conveyor;
 mod stream;
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
@@ -211,25 +216,39 @@ type ValueChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Range
 /// A chart over two value axes, its mesh drawn with their labels.
 fn value_chart<'a, DB: DrawingBackend>(
     builder: &mut ChartBuilder<'a, '_, DB>,
+    axes: (&Axis, &Axis),
+    descs: (&str, &str),
+    label_size: u32,
+) -> std::result::Result<ValueChart<'a, DB>, String> {
+    mesh_chart(builder, axes, descs, label_size, true)
+}
+
+/// [`value_chart`], with the light mesh lines between the labelled ones where `light` (a
+/// dense scatter reads better, and its PNG is half the size, without them).
+fn mesh_chart<'a, DB: DrawingBackend>(
+    builder: &mut ChartBuilder<'a, '_, DB>,
     (x, y): (&Axis, &Axis),
     (x_desc, y_desc): (&str, &str),
     label_size: u32,
+    light: bool,
 ) -> std::result::Result<ValueChart<'a, DB>, String> {
     let mut chart = builder
         .build_cartesian_2d(x.range.clone(), y.range.clone())
         .map_err(e)?;
     let (fx, fy) = (x.ticks, y.ticks);
-    chart
-        .configure_mesh()
-        .x_labels(x.max_labels)
+    let (x_label, y_label) = (|v: &f64| fx.label(*v), |v: &f64| fy.label(*v));
+    let mut mesh = chart.configure_mesh();
+    mesh.x_labels(x.max_labels)
         .y_labels(y.max_labels)
-        .x_label_formatter(&|v| fx.label(*v))
-        .y_label_formatter(&|v| fy.label(*v))
+        .x_label_formatter(&x_label)
+        .y_label_formatter(&y_label)
         .x_desc(x_desc)
         .y_desc(y_desc)
-        .label_style((SANS, label_size))
-        .draw()
-        .map_err(e)?;
+        .label_style((SANS, label_size));
+    if !light {
+        mesh.light_line_style(TRANSPARENT);
+    }
+    mesh.draw().map_err(e)?;
     Ok(chart)
 }
 
@@ -243,6 +262,24 @@ pub(crate) fn titled<DB: DrawingBackend>(
     strip
         .draw(&Text::new(title, (10, 10), (SANS, 20).into_font()))
         .map_err(e)?;
+    Ok(body)
+}
+
+/// Fill `root` white, write `lines` (text, font size), 26 pixels apart, in a strip of
+/// `height` pixels at its top; the area below it.
+fn titled_lines<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    height: u32,
+    lines: &[(&str, u32)],
+) -> std::result::Result<DrawingArea<DB, Shift>, String> {
+    root.fill(&WHITE).map_err(e)?;
+    let (strip, body) = root.split_vertically(height);
+    for (i, (text, size)) in lines.iter().enumerate() {
+        let at = (10, 8 + 26 * i as i32);
+        strip
+            .draw(&Text::new(*text, at, (SANS, *size).into_font()))
+            .map_err(e)?;
+    }
     Ok(body)
 }
 
@@ -837,8 +874,9 @@ macro_rules! figure {
     };
 }
 
-/// Write the four figures of every run, PNG and SVG, into `dir`, and, where the run has
-/// stream rows, the stream's figures (`fig_stream_age`, `fig_stream_latency`).
+/// Write the four figures of every run, PNG and SVG, into `dir`; where the run has stream
+/// rows, the stream's figures (`fig_stream_age`, `fig_stream_latency`); where a cube moves in
+/// some row, the conveyor's (`fig_conveyor_success`, `fig_conveyor_lag`).
 pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> {
     ensure_font();
     let (pw, ph) = heatmap_panel_size(s);
@@ -853,6 +891,9 @@ pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> 
     figure!(dir, "failure_breakdown", (w, 560), |r| failures(r, s))?;
     if s.axes.stream {
         stream::write_all(dir, rows, s)?;
+    }
+    if s.axes.moving {
+        conveyor::write_all(dir, rows, s)?;
     }
     Ok(())
 }

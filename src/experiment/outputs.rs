@@ -33,12 +33,22 @@ pub const STREAM_FIGURE_FILES: [&str; 4] = [
     "fig_stream_latency.png",
     "fig_stream_latency.svg",
 ];
+/// The figures [`write_report`] writes into [`FIGURES_DIR`] besides the others where a cube
+/// moves in some row (a conveyor speed above 0; removed where none moves): success over belt
+/// speed × mean frame age, and the contact offset against v · age.
+pub const CONVEYOR_FIGURE_FILES: [&str; 4] = [
+    "fig_conveyor_success.png",
+    "fig_conveyor_success.svg",
+    "fig_conveyor_lag.png",
+    "fig_conveyor_lag.svg",
+];
 
 /// Whether [`write_report`] drew the figures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Figures {
-    /// Every file of [`FIGURE_FILES`] was written into [`FIGURES_DIR`], and of
-    /// [`STREAM_FIGURE_FILES`] where the run has stream rows.
+    /// Every file of [`FIGURE_FILES`] was written into [`FIGURES_DIR`], of
+    /// [`STREAM_FIGURE_FILES`] where the run has stream rows, and of
+    /// [`CONVEYOR_FIGURE_FILES`] where a cube moves in some row.
     Drawn,
     /// None was: the library was built without its `figures` feature (which draws them with
     /// plotters). The summaries were written all the same.
@@ -54,7 +64,7 @@ pub struct Report {
 }
 
 /// The paths of every file [`write_report`] writes into `dir`: the summaries, then the
-/// figures (those of a stream too).
+/// figures (those of a stream and of a conveyor too).
 pub fn output_paths(dir: &Path) -> Vec<PathBuf> {
     let figs = dir.join(FIGURES_DIR);
     SUMMARY_FILES
@@ -62,6 +72,7 @@ pub fn output_paths(dir: &Path) -> Vec<PathBuf> {
         .map(|f| dir.join(f))
         .chain(FIGURE_FILES.iter().map(|f| figs.join(f)))
         .chain(STREAM_FIGURE_FILES.iter().map(|f| figs.join(f)))
+        .chain(CONVEYOR_FIGURE_FILES.iter().map(|f| figs.join(f)))
         .collect()
 }
 
@@ -176,14 +187,18 @@ pub fn write_report(dir: &Path, rows: &[EpisodeRecord]) -> Result<Report> {
 }
 
 /// Draw every figure of `rows` into `dir/figures`; without stream rows, remove the stream
-/// figures an earlier report left there.
+/// figures an earlier report left there, and without a moving cube the conveyor's.
 #[cfg(feature = "figures")]
 fn draw_figures(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<Figures> {
     let figs = dir.join(FIGURES_DIR);
     std::fs::create_dir_all(&figs).map_err(|e| Error::io(&figs, e))?;
     crate::experiment::figures::write_all(&figs, rows, s)?;
-    if !s.axes.stream {
-        for p in STREAM_FIGURE_FILES.iter().map(|f| figs.join(f)) {
+    let stale = [
+        (!s.axes.stream, &STREAM_FIGURE_FILES),
+        (!s.axes.moving, &CONVEYOR_FIGURE_FILES),
+    ];
+    for (_, files) in stale.into_iter().filter(|(gone, _)| *gone) {
+        for p in files.iter().map(|f| figs.join(f)) {
             if p.is_file() {
                 std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
             }

@@ -29,12 +29,12 @@ pub const FILES: [&str; 2] = ["fig_stream_age", "fig_stream_latency"];
 /// The most bins of the frame-age axis of `fig_stream_age` (fewer where ages tie).
 pub const AGE_BINS: usize = 10;
 
-/// Bins of about equal counts over the episodes' mean ages (ms), so that every point of
-/// `fig_stream_age` rests on about as many episodes as the others, none narrower than
-/// 1/(2·[`AGE_BINS`]) of the ages' range (a cluster of near-equal ages, as a fixed latency
-/// gives, stays in one bin instead of many side by side).
+/// Bins of about equal counts over per-episode values (here the episodes' mean ages, ms), so
+/// that every point of `fig_stream_age` rests on about as many episodes as the others, none
+/// narrower than 1/(2·[`AGE_BINS`]) of the values' range (a cluster of near-equal ages, as a
+/// fixed latency gives, stays in one bin instead of many side by side).
 #[derive(Debug, Clone, PartialEq)]
-struct AgeBins {
+pub(super) struct AgeBins {
     /// The lower edge of every bin but the first, ascending.
     edges: Vec<f64>,
     /// The mean age of each bin's episodes: where its points are drawn.
@@ -42,7 +42,8 @@ struct AgeBins {
 }
 
 impl AgeBins {
-    fn over(ages: &[f64], most: usize) -> Self {
+    /// At most `most` bins over `ages` (not empty).
+    pub(super) fn over(ages: &[f64], most: usize) -> Self {
         let mut sorted = ages.to_vec();
         sorted.sort_by(f64::total_cmp);
         let (lo, hi) = (sorted[0], sorted[sorted.len() - 1]);
@@ -68,12 +69,12 @@ impl AgeBins {
         bins
     }
 
-    fn len(&self) -> usize {
+    pub(super) fn len(&self) -> usize {
         self.edges.len() + 1
     }
 
     /// The bin of `age` (ms).
-    fn of(&self, age: f64) -> usize {
+    pub(super) fn of(&self, age: f64) -> usize {
         self.edges.partition_point(|&e| e <= age)
     }
 }
@@ -170,7 +171,7 @@ fn policies(rows: &[EpisodeRecord]) -> Vec<UpdatePolicy> {
 }
 
 /// Write a note in the middle of `area` (a panel with nothing to plot).
-fn note<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str) -> DrawResult {
+pub(super) fn note<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str) -> DrawResult {
     let (w, h) = area.dim_in_pixel();
     let style = TextStyle::from((SANS, 14).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
     area.draw(&Text::new(text, (w as i32 / 2, h as i32 / 2), style))
@@ -445,19 +446,11 @@ fn requested_line<'a, DB: DrawingBackend + 'a>(
 fn latency_title<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
 ) -> std::result::Result<DrawingArea<DB, Shift>, String> {
-    root.fill(&WHITE).map_err(e)?;
-    let (strip, body) = root.split_vertically(60);
     let lines = [
         ("Realised latency and frame age per latency spec, beside the requested distribution", 20),
         ("Histograms of per-episode means (episodes.csv holds no per-frame values): a mean over an episode's frames spreads less than the per-frame density.", 13),
     ];
-    for (i, (text, size)) in lines.into_iter().enumerate() {
-        let at = (10, 8 + 26 * i as i32);
-        strip
-            .draw(&Text::new(text, at, (SANS, size).into_font()))
-            .map_err(e)?;
-    }
-    Ok(body)
+    super::titled_lines(root, 60, &lines)
 }
 
 fn latency_figure<DB: DrawingBackend>(
