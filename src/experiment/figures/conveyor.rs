@@ -36,6 +36,9 @@ pub const FILES: [&str; 2] = ["fig_conveyor_success", "fig_conveyor_lag"];
 /// The most bins of the v · age axis of `fig_conveyor_lag` (fewer where values tie).
 pub const LAG_BINS: usize = 16;
 
+/// The narrowest either figure is drawn (pixels): room for its title with few panels.
+const MIN_WIDTH: u32 = 1000;
+
 /// The most panels in a row of either figure.
 const PANELS_PER_ROW: usize = 3;
 
@@ -147,7 +150,7 @@ fn success_figure<DB: DrawingBackend>(
     let cols = age_columns(rows, s);
     let line2 = columns_line(&cols);
     let lines = [
-        ("Success rate over belt speed × mean frame age (shifts and seeds pooled per cell; shared colour scale)", 20),
+        ("Success rate over belt speed × mean frame age (one colour scale; shifts and seeds pooled)", 20),
         (line2.as_str(), 13),
     ];
     let body = super::titled_lines(root, 64, &lines)?;
@@ -414,7 +417,7 @@ fn lag_figure<DB: DrawingBackend>(
     s: &Summary,
 ) -> DrawResult {
     let lines = [
-        ("Cube offset from the grasp centre at the first pad contact vs v · age (belt speed × the episode's mean frame age)", 20),
+        ("Cube offset at the first pad contact vs v · age (belt speed × the episode's mean frame age)", 20),
         ("Points: the episodes a pad touched, by belt speed; lines: the mean and median offset in bins of about equal counts of v · age. One y range for all panels.", 13),
     ];
     let body = super::titled_lines(root, 84, &lines)?;
@@ -475,7 +478,7 @@ fn lag_panel<DB: DrawingBackend>(
 pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> {
     let (gr, gc) = panel_grid(s.modes.len());
     let (pw, ph) = success_panel_size(s.delays.len(), speeds(rows).len());
-    let size = (pw * gc as u32 + 90, 64 + ph * gr as u32);
+    let size = ((pw * gc as u32 + 90).max(MIN_WIDTH), 64 + ph * gr as u32);
     both(
         dir,
         FILES[0],
@@ -483,7 +486,7 @@ pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> 
         |r| success_figure(r, rows, s),
         |r| success_figure(r, rows, s),
     )?;
-    let size = (400 * gc as u32, 84 + 340 * gr as u32);
+    let size = ((400 * gc as u32).max(MIN_WIDTH), 84 + 340 * gr as u32);
     both(
         dir,
         FILES[1],
