@@ -495,3 +495,139 @@ pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> 
         |r| lag_figure(r, rows, s),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::report::summarize;
+    use crate::experiment::report::tests::{row, stream_row, stream_rows};
+    use crate::sim::stream::UpdatePolicy;
+
+    /// `mode`'s stream episode of `seed` (frame age 66 + 5 + seed ms under `fixed:66`) on a
+    /// belt of `speed` cm/s, a pad touching the cube `offset` mm from the grasp centre.
+    fn on_belt(
+        mode: Mode,
+        spec: &str,
+        seed: u32,
+        speed: f64,
+        offset: Option<f64>,
+    ) -> EpisodeRecord {
+        EpisodeRecord {
+            speed_cm_s: speed,
+            contact_offset_mm: offset,
+            ..stream_row(mode, spec, UpdatePolicy::EveryFrame, seed, seed % 2 == 0)
+        }
+    }
+
+    #[test]
+    fn v_age_is_in_millimetres_and_the_episodes_left_out_are_counted() {
+        let rows = vec![
+            on_belt(Mode::UarPf, "fixed:66", 0, 10.0, Some(4.0)),
+            on_belt(Mode::UarPf, "fixed:66", 1, 2.0, Some(1.5)),
+            on_belt(Mode::UarPf, "fixed:66", 2, 10.0, None),
+            EpisodeRecord {
+                speed_cm_s: 10.0,
+                contact_offset_mm: Some(2.0),
+                ..row(Mode::UarPf, 2.0, 0.0, 3, true)
+            },
+            on_belt(Mode::Nearest, "fixed:66", 0, 10.0, Some(9.0)),
+        ];
+        let p = LagPanel::of(&rows, &Mode::UarPf);
+        // 10 cm/s for 71 ms: 7.1 mm; 2 cm/s for 72 ms: 1.44 mm.
+        let want = [(7.1, 4.0, 10.0), (1.44, 1.5, 2.0)];
+        assert_eq!(p.points.len(), 2);
+        for (got, want) in p.points.iter().zip(want) {
+            assert!((got.0 - want.0).abs() < 1e-9 && got.1 == want.1 && got.2 == want.2);
+        }
+        assert_eq!((p.no_contact, p.no_age), (1, 1));
+        assert_eq!(
+            p.caption(),
+            "uar-pf: 1 of 4 without pad contact, 1 without frame age"
+        );
+        let nearest = LagPanel::of(&rows, &Mode::Nearest);
+        assert_eq!(nearest.caption(), "nearest: 0 of 1 without pad contact");
+    }
+
+    #[test]
+    fn the_binned_line_holds_each_bins_mean_and_median() {
+        let p = LagPanel {
+            mode: &Mode::Nearest,
+            points: vec![
+                (0.0, 1.0, 0.0),
+                (0.0, 2.0, 0.0),
+                (0.0, 3.0, 0.0),
+                (0.0, 10.0, 0.0),
+                (8.0, 5.0, 5.0),
+                (9.0, 7.0, 5.0),
+            ],
+            no_contact: 0,
+            no_age: 0,
+        };
+        let bins = AgeBins::over(&[0.0, 0.0, 0.0, 0.0, 8.0, 9.0], LAG_BINS);
+        assert_eq!(p.binned(&bins), [(0.0, 4.0, 2.5), (8.5, 6.0, 6.0)]);
+    }
+
+    #[test]
+    fn the_columns_go_by_mean_frame_age_and_the_cells_by_speed() {
+        let mut rows: Vec<EpisodeRecord> = (0..4)
+            .map(|seed| {
+                on_belt(
+                    Mode::UarPf,
+                    "uniform:100:250",
+                    seed,
+                    5.0 * (seed % 2) as f64,
+                    None,
+                )
+            })
+            .collect();
+        rows.extend(
+            (0..4)
+                .map(|seed| on_belt(Mode::UarPf, "fixed:66", seed, 5.0 * (seed % 2) as f64, None)),
+        );
+        rows.push(row(Mode::UarPf, 2.0, 0.0, 0, false));
+        let s = summarize(&rows);
+        let cols = age_columns(&rows, &s);
+        // Ages 66 + 5 + seed and 175 + 5 + seed ms, seeds 0..4; on demand, no age.
+        let ages: Vec<Option<f64>> = cols.iter().map(|c| c.age_ms).collect();
+        assert_eq!(ages, [None, Some(72.5), Some(181.5)]);
+        assert_eq!(cols[0].label(), "L = 0 ms");
+        let at = |age_ms| {
+            AgeColumn {
+                delay: cols[1].delay,
+                age_ms: Some(age_ms),
+            }
+            .label()
+        };
+        assert_eq!(
+            (at(70.96), at(146.2)),
+            ("71 ms".to_string(), "146 ms".to_string())
+        );
+        assert_eq!(cols[1].delay.latency.as_deref(), Some("fixed:66"));
+        let speeds = speeds(&rows);
+        assert_eq!(speeds, [0.0, 5.0]);
+        // Seeds 0 and 2 (still) succeed, 1 and 3 (moving) fail; the on-demand row fails.
+        let t = success_tally(&rows, &Mode::UarPf, &speeds, &cols);
+        assert_eq!(t, [[(0, 1), (2, 2), (2, 2)], [(0, 0), (0, 2), (0, 2)]]);
+        assert!(success_tally(&rows, &Mode::None, &speeds, &cols)
+            .iter()
+            .flatten()
+            .all(|c| c.1 == 0));
+    }
+
+    /// Written only where a cube moves: a still stream run gets neither figure.
+    #[test]
+    fn the_figures_come_with_a_moving_belt_only() {
+        let t = tempfile::tempdir().unwrap();
+        let exists =
+            |name: &str| ["png", "svg"].map(|ext| t.path().join(format!("{name}.{ext}")).is_file());
+        let mut rows = stream_rows();
+        super::super::write_all(t.path(), &rows, &summarize(&rows)).unwrap();
+        assert!(FILES.iter().all(|f| exists(f) == [false, false]));
+        for r in rows.iter_mut().filter(|r| r.seed % 2 == 1) {
+            r.speed_cm_s = 5.0;
+            r.contact_offset_mm = Some(r.seed as f64);
+        }
+        super::super::write_all(t.path(), &rows, &summarize(&rows)).unwrap();
+        assert!(FILES.iter().all(|f| exists(f) == [true, true]));
+    }
+}
