@@ -34,6 +34,14 @@ use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
 use crate::sim::stream::LatencySpec;
 
+/// [`both`] with one drawing expression for the PNG and the SVG backend: `figure!(dir, name,
+/// size, |r| draw(r))`.
+macro_rules! figure {
+    ($dir:expr, $name:expr, $size:expr, |$r:ident| $draw:expr) => {
+        both($dir, $name, $size, |$r| $draw, |$r| $draw)
+    };
+}
+
 mod conveyor;
 mod stream;
 
@@ -864,14 +872,6 @@ fn encode_png(path: &Path, pixels: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>>
         .write_image(pixels, w, h, image::ColorType::Rgb8)
         .map_err(|x| Error::encode(path, x))?;
     Ok(bytes)
-}
-
-/// [`both`] with one drawing expression for the PNG and the SVG backend: `figure!(dir, name,
-/// size, |r| draw(r))`.
-macro_rules! figure {
-    ($dir:expr, $name:expr, $size:expr, |$r:ident| $draw:expr) => {
-        both($dir, $name, $size, |$r| $draw, |$r| $draw)
-    };
 }
 
 /// Write the four figures of every run, PNG and SVG, into `dir`; where the run has stream

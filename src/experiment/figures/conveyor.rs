@@ -479,21 +479,9 @@ pub fn write_all(dir: &Path, rows: &[EpisodeRecord], s: &Summary) -> Result<()> 
     let (gr, gc) = panel_grid(s.modes.len());
     let (pw, ph) = success_panel_size(s.delays.len(), speeds(rows).len());
     let size = ((pw * gc as u32 + 90).max(MIN_WIDTH), 64 + ph * gr as u32);
-    both(
-        dir,
-        FILES[0],
-        size,
-        |r| success_figure(r, rows, s),
-        |r| success_figure(r, rows, s),
-    )?;
+    figure!(dir, FILES[0], size, |r| success_figure(r, rows, s))?;
     let size = ((400 * gc as u32).max(MIN_WIDTH), 84 + 340 * gr as u32);
-    both(
-        dir,
-        FILES[1],
-        size,
-        |r| lag_figure(r, rows, s),
-        |r| lag_figure(r, rows, s),
-    )
+    figure!(dir, FILES[1], size, |r| lag_figure(r, rows, s))
 }
 
 #[cfg(test)]
