@@ -219,24 +219,31 @@ mod tests {
     use crate::experiment::report::tests::row;
     use crate::retarget::Mode;
 
-    /// A stream run's rows: every output of [`output_paths`] is written of them.
+    /// A stream run's rows, the cube on a 5 cm/s belt in odd seeds: every output of
+    /// [`output_paths`] is written of them.
     fn rows() -> Vec<EpisodeRecord> {
-        crate::experiment::report::tests::stream_rows()
+        let mut rows = crate::experiment::report::tests::stream_rows();
+        for r in rows.iter_mut().filter(|r| r.seed % 2 == 1) {
+            r.speed_cm_s = 5.0;
+            r.contact_offset_mm = Some(2.0 + r.seed as f64);
+        }
+        rows
     }
 
     /// The stream figures are drawn where the run has stream rows, also for an `empirical:`
-    /// spec whose file is gone (its density left out), and removed by the report of a run
-    /// without stream rows.
+    /// spec whose file is gone (its density left out), and the conveyor's where a cube moves;
+    /// both are removed by the report of a still run without stream rows.
     #[cfg(feature = "figures")]
     #[test]
-    fn stream_figures_come_and_go_with_the_stream_rows() {
+    fn stream_and_conveyor_figures_come_and_go_with_their_rows() {
         let t = tempfile::tempdir().unwrap();
         let dir = t.path();
         let mut stream = rows();
         stream[0].latency = Some("empirical:/nonexistent/latencies.csv".into());
         let figs = dir.join(FIGURES_DIR);
         assert_eq!(write_report(dir, &stream).unwrap().figures, Figures::Drawn);
-        for f in FIGURE_FILES.iter().chain(&STREAM_FIGURE_FILES) {
+        let drawn = FIGURE_FILES.iter().chain(&STREAM_FIGURE_FILES);
+        for f in drawn.chain(&CONVEYOR_FIGURE_FILES) {
             assert!(figs.join(f).is_file(), "{f}");
         }
         let svg = std::fs::read_to_string(figs.join("fig_stream_latency.svg")).unwrap();
@@ -252,7 +259,7 @@ mod tests {
         for f in FIGURE_FILES {
             assert!(figs.join(f).is_file(), "{f}");
         }
-        for f in STREAM_FIGURE_FILES {
+        for f in STREAM_FIGURE_FILES.iter().chain(&CONVEYOR_FIGURE_FILES) {
             assert!(!figs.join(f).exists(), "{f} left from the stream rows");
         }
     }

@@ -5,8 +5,9 @@
 //!   heat-map panel per mode on one shared colour scale, the rate and the episodes (shifts,
 //!   seeds and the other camera axes pooled) written in each cell. The columns are the run's
 //!   latency specs (or, on demand, its lags), ordered and labelled by the mean frame age of
-//!   their episodes: a spec's episodes share one camera, while their per-episode mean ages
-//!   overlap from spec to spec, so bins of those ages would mix cameras and leave unequal
+//!   their episodes: a spec is one level of the grid, with the same episodes in every mode,
+//!   while the per-episode mean ages of two specs can overlap (a log-normal's long tail
+//!   reaches past a uniform's range), so bins of those ages would mix specs and leave unequal
 //!   counts per cell;
 //! - `fig_conveyor_lag` — the cube's offset from the grasp frame's centre at the first pad
 //!   contact (`contact_offset_mm`) against v · age, the distance the belt moves the cube
