@@ -121,7 +121,10 @@ fn calibrate_compares_every_case_of_the_committed_tables() {
     assert!(md.contains("| none | 4 | 200 | 20 |"), "{md}");
     assert!(md.contains("| grasp | held_out |"));
     // calibration.md holds family f's agreement and cells as the printout does.
-    assert!(md.lines().any(|l| l == expected), "no `{expected}` in\n{md}");
+    assert!(
+        md.lines().any(|l| l == expected),
+        "no `{expected}` in\n{md}"
+    );
     assert!(md.contains("(family f), cell by cell:"), "{md}");
     check_figures(dir.path(), &o.stderr);
     let compared = csv::Reader::from_path(&cases).unwrap().records().count();
