@@ -216,8 +216,6 @@ fn draw_figures(_dir: &Path, _rows: &[EpisodeRecord], _s: &Summary) -> Result<Fi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::report::tests::row;
-    use crate::retarget::Mode;
 
     /// A stream run's rows, the cube on a 5 cm/s belt in odd seeds: every output of
     /// [`output_paths`] is written of them.
@@ -236,6 +234,7 @@ mod tests {
     #[cfg(feature = "figures")]
     #[test]
     fn stream_and_conveyor_figures_come_and_go_with_their_rows() {
+        use crate::experiment::report::tests::row;
         let t = tempfile::tempdir().unwrap();
         let dir = t.path();
         let mut stream = rows();
@@ -253,7 +252,7 @@ mod tests {
         );
         assert!(svg.contains("lognormal:100:0.5") && svg.contains("mean frame age"));
         let on_demand: Vec<EpisodeRecord> = (0..3)
-            .map(|seed| row(Mode::UarPf, 2.0, 100.0, seed, true))
+            .map(|seed| row(crate::retarget::Mode::UarPf, 2.0, 100.0, seed, true))
             .collect();
         write_report(dir, &on_demand).unwrap();
         for f in FIGURE_FILES {
