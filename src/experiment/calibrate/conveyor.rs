@@ -8,17 +8,13 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::read::read_table;
-use super::tables::{ConveyorRow, PyBulletOutcome, CONVEYOR_CSV};
+use super::tables::{ConveyorRow, Draws, PyBulletOutcome, CONVEYOR_CSV};
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::pipeline::outcome::Outcome;
 use crate::pipeline::{EpisodeRecord, EpisodeSpec};
 use crate::retarget::Mode;
 use crate::sim::conveyor::MotionParams;
-
-/// How far a row's draws may lie from ulag's and still be the same draw (m, rad): the table
-/// writes them to 6 decimals.
-const DRAW_TOL: f64 = 1e-5;
 
 /// One conveyor episode under oracle perception, in PyBullet and in ulag.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -83,11 +79,8 @@ fn compare_episode(
     r: ConveyorRow,
     e: &EpisodeRecord,
 ) -> Result<ConveyorComparison> {
-    let near = |a: f64, b: f64| (a - b).abs() < DRAW_TOL;
-    let same = near(e.cube_x0_m, r.cube_x0_m)
-        && near(e.cube_y0_m, r.cube_y0_m)
-        && near(e.shift_dir_rad, r.shift_dir_rad)
-        && near(e.conveyor_dir_rad.unwrap_or(0.0), r.conveyor_dir_rad);
+    let same =
+        r.draws.are_of(e) && Draws::near(e.conveyor_dir_rad.unwrap_or(0.0), r.conveyor_dir_rad);
     if !same {
         let message = format!(
             "its initial cube, shift or conveyor direction is not ulag's draw for seed {} (seed base 0)",
@@ -101,9 +94,9 @@ fn compare_episode(
         speed_cm_s: r.speed_cm_s,
         latency: r.stream.latency.to_string(),
         seed: r.seed,
-        pybullet_success: r.success,
+        pybullet_success: r.pybullet.success,
         ulag_success: e.success,
-        pybullet_outcome: r.outcome,
+        pybullet_outcome: r.pybullet.outcome,
         ulag_outcome: e.outcome,
         replayed_outcome: r.replayed_outcome,
     })

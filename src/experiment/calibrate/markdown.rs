@@ -37,13 +37,31 @@ pub fn agreement_markdown(report: &Report) -> String {
     md
 }
 
-/// The episodes of one cell of family e, and their successes.
+/// The episodes of one cell of family e or f, and their successes.
 #[derive(Debug, Clone, Copy, Default)]
 struct CellCounts {
     episodes: usize,
     pybullet: usize,
     ulag: usize,
     agree: usize,
+}
+
+impl CellCounts {
+    /// Count one episode that succeeded in PyBullet or not, and in ulag or not.
+    fn add(&mut self, pybullet: bool, ulag: bool) {
+        self.episodes += 1;
+        self.pybullet += pybullet as usize;
+        self.ulag += ulag as usize;
+        self.agree += (pybullet == ulag) as usize;
+    }
+
+    /// The cell's last four columns: episodes, PyBullet's and ulag's successes, agreements.
+    fn columns(&self) -> String {
+        format!(
+            "{} | {} | {} | {}",
+            self.episodes, self.pybullet, self.ulag, self.agree
+        )
+    }
 }
 
 /// Family e cell by cell: per mode, shift and lag the successes of PyBullet and of ulag and
@@ -57,11 +75,10 @@ pub fn oracle_cells_markdown(eps: &[EpisodeComparison]) -> String {
             (e.shift_cm * 10.0).round() as i64,
             e.lag_ms.round() as i64,
         );
-        let c = cells.entry(key).or_default();
-        c.episodes += 1;
-        c.pybullet += e.pybullet_success as usize;
-        c.ulag += e.ulag_success as usize;
-        c.agree += (e.pybullet_success == e.ulag_success) as usize;
+        cells
+            .entry(key)
+            .or_default()
+            .add(e.pybullet_success, e.ulag_success);
     }
     let mut md = String::from(
         "| mode | shift (cm) | lag (ms) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|\n",
@@ -69,12 +86,9 @@ pub fn oracle_cells_markdown(eps: &[EpisodeComparison]) -> String {
     for ((mode, shift_mm, lag), c) in &cells {
         let _ = writeln!(
             md,
-            "| {mode} | {} | {lag} | {} | {} | {} | {} |",
+            "| {mode} | {} | {lag} | {} |",
             *shift_mm as f64 / 10.0,
-            c.episodes,
-            c.pybullet,
-            c.ulag,
-            c.agree
+            c.columns()
         );
     }
     md
@@ -93,25 +107,21 @@ pub fn conveyor_cells_markdown(eps: &[ConveyorComparison]) -> String {
             (e.shift_cm * 10.0).round() as i64,
             e.latency.as_str(),
         );
-        let c = cells.entry(key).or_default();
-        c.episodes += 1;
-        c.pybullet += e.pybullet_success as usize;
-        c.ulag += e.ulag_success as usize;
-        c.agree += (e.pybullet_success == e.ulag_success) as usize;
+        cells
+            .entry(key)
+            .or_default()
+            .add(e.pybullet_success, e.ulag_success);
     }
     let mut md = String::from(
-        "| mode | speed (cm/s) | shift (cm) | latency (ms) | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|---|\n",
+        "| mode | speed (cm/s) | shift (cm) | latency | episodes | PyBullet successes | ulag successes | agree |\n|---|---|---|---|---|---|---|---|\n",
     );
     for ((mode, speed, shift, latency), c) in &cells {
         let _ = writeln!(
             md,
-            "| {mode} | {} | {} | {latency} | {} | {} | {} | {} |",
+            "| {mode} | {} | {} | {latency} | {} |",
             *speed as f64 / 10.0,
             *shift as f64 / 10.0,
-            c.episodes,
-            c.pybullet,
-            c.ulag,
-            c.agree
+            c.columns()
         );
     }
     md.push_str(&not_as_replayed_note(eps));

@@ -15,10 +15,6 @@ use crate::pipeline::outcome::Outcome;
 use crate::pipeline::{run_batch, EpisodeRecord, EpisodeSpec, Model, RunOptions};
 use crate::retarget::Mode;
 
-/// How far a row's draws may lie from ulag's and still be the same draw (m, rad): the table
-/// writes them to 6 decimals.
-const DRAW_TOL: f64 = 1e-5;
-
 /// One Shift×Lag episode under oracle perception, in PyBullet and in ulag.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EpisodeComparison {
@@ -82,10 +78,7 @@ fn compare_episode(
     r: OracleRow,
     e: &EpisodeRecord,
 ) -> Result<EpisodeComparison> {
-    let same = (e.cube_x0_m - r.cube_x0_m).abs() < DRAW_TOL
-        && (e.cube_y0_m - r.cube_y0_m).abs() < DRAW_TOL
-        && (e.shift_dir_rad - r.shift_dir_rad).abs() < DRAW_TOL;
-    if !same {
+    if !r.draws.are_of(e) {
         let message = format!(
             "its initial cube or shift direction is not ulag's draw for seed {} (seed base 0)",
             r.seed
@@ -97,9 +90,9 @@ fn compare_episode(
         shift_cm: r.shift_cm,
         lag_ms: r.lag_ms,
         seed: r.seed,
-        pybullet_success: r.success,
+        pybullet_success: r.pybullet.success,
         ulag_success: e.success,
-        pybullet_outcome: r.outcome,
+        pybullet_outcome: r.pybullet.outcome,
         ulag_outcome: e.outcome,
     })
 }

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::primitives::DescentOutcome;
 use super::read::{bad, CellResult, Cells, Expect, Row};
 use crate::pipeline::outcome::Outcome;
+use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
 use crate::sim::stream::{LatencySpec, StreamParams};
 
@@ -322,11 +323,8 @@ pub(super) struct OracleRow {
     pub shift_cm: f64,
     pub lag_ms: f64,
     pub seed: u32,
-    pub cube_x0_m: f64,
-    pub cube_y0_m: f64,
-    pub shift_dir_rad: f64,
-    pub success: bool,
-    pub outcome: PyBulletOutcome,
+    pub draws: Draws,
+    pub pybullet: PyBulletEnd,
 }
 
 impl Row for OracleRow {
@@ -337,24 +335,68 @@ impl Row for OracleRow {
 
     fn from_cells(c: &Cells) -> CellResult<Self> {
         split(c, None)?;
-        let row = OracleRow {
+        Ok(OracleRow {
             mode: scripted_mode(c.text("mode")?)?,
             shift_cm: c.number("shift_cm", Expect::AtLeastZero)?,
             lag_ms: c.number("lag_ms", Expect::AtLeastZero)?,
             seed: c.whole("seed")?,
+            draws: Draws::from_cells(c)?,
+            pybullet: PyBulletEnd::from_cells(c)?,
+        })
+    }
+}
+
+/// ulag's draws an episode row of families e and f replays (world frame): the initial cube
+/// centre (m) and the shift's direction (rad).
+#[derive(Debug, Clone)]
+pub(super) struct Draws {
+    pub cube_x0_m: f64,
+    pub cube_y0_m: f64,
+    pub shift_dir_rad: f64,
+}
+
+impl Draws {
+    /// How far a row's draws may lie from ulag's and still be the same draw (m, rad): the
+    /// tables write them to 6 decimals.
+    const TOL: f64 = 1e-5;
+
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        Ok(Draws {
             cube_x0_m: c.number("cube_x0_m", Expect::Finite)?,
             cube_y0_m: c.number("cube_y0_m", Expect::Finite)?,
             shift_dir_rad: c.number("shift_dir_rad", Expect::Finite)?,
-            success: c.flag("success")?,
-            outcome: c.name("outcome")?,
-        };
-        success_of(
-            c,
-            "success",
-            "outcome",
-            row.outcome == PyBulletOutcome::Success,
-        )?;
-        Ok(row)
+        })
+    }
+
+    /// Whether these are the draws of ulag's episode `e`.
+    pub fn are_of(&self, e: &EpisodeRecord) -> bool {
+        Self::near(e.cube_x0_m, self.cube_x0_m)
+            && Self::near(e.cube_y0_m, self.cube_y0_m)
+            && Self::near(e.shift_dir_rad, self.shift_dir_rad)
+    }
+
+    /// Whether two draws (m or rad) are the same within [`Draws::TOL`].
+    pub fn near(a: f64, b: f64) -> bool {
+        (a - b).abs() < Self::TOL
+    }
+}
+
+/// How an episode ended in PyBullet (the columns `success`, `outcome`; the flag checked
+/// against the outcome).
+#[derive(Debug, Clone)]
+pub(super) struct PyBulletEnd {
+    pub success: bool,
+    pub outcome: PyBulletOutcome,
+}
+
+impl PyBulletEnd {
+    fn from_cells(c: &Cells) -> CellResult<Self> {
+        let outcome: PyBulletOutcome = c.name("outcome")?;
+        success_of(c, "success", "outcome", outcome == PyBulletOutcome::Success)?;
+        Ok(PyBulletEnd {
+            success: outcome == PyBulletOutcome::Success,
+            outcome,
+        })
     }
 }
 
@@ -369,15 +411,12 @@ pub(super) struct ConveyorRow {
     pub travel_m: f64,
     pub seed: u32,
     pub stream: StreamParams,
-    /// ulag's draws (world frame, m, rad).
-    pub cube_x0_m: f64,
-    pub cube_y0_m: f64,
-    pub shift_dir_rad: f64,
+    /// ulag's draws: the cube and shift's, and the belt's direction (world frame, rad).
+    pub draws: Draws,
     pub conveyor_dir_rad: f64,
     /// How the ulag episode whose goals the harness replayed ended (`ulag_outcome`).
     pub replayed_outcome: Outcome,
-    pub success: bool,
-    pub outcome: PyBulletOutcome,
+    pub pybullet: PyBulletEnd,
 }
 
 impl Row for ConveyorRow {
@@ -405,13 +444,10 @@ impl Row for ConveyorRow {
             travel_m: c.number("travel_m", Expect::AtLeastZero)?,
             seed: c.whole("seed")?,
             stream: stream_cells(c)?,
-            cube_x0_m: c.number("cube_x0_m", Expect::Finite)?,
-            cube_y0_m: c.number("cube_y0_m", Expect::Finite)?,
-            shift_dir_rad: c.number("shift_dir_rad", Expect::Finite)?,
+            draws: Draws::from_cells(c)?,
             conveyor_dir_rad: c.number("conveyor_dir_rad", Expect::Finite)?,
             replayed_outcome: c.name("ulag_outcome")?,
-            success: c.flag("success")?,
-            outcome: c.name("outcome")?,
+            pybullet: PyBulletEnd::from_cells(c)?,
         };
         success_of(
             c,
@@ -420,12 +456,6 @@ impl Row for ConveyorRow {
             row.replayed_outcome == Outcome::Success,
         )?;
         c.flag("ulag_contact")?;
-        success_of(
-            c,
-            "success",
-            "outcome",
-            row.outcome == PyBulletOutcome::Success,
-        )?;
         Ok(row)
     }
 }
