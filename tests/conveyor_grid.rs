@@ -128,6 +128,58 @@ fn the_configs_motion_keys_are_the_default_and_the_flag_overrides_them() {
 }
 
 #[test]
+fn the_conveyor_presets_travel_gives_way_to_a_travel_the_user_gives() {
+    let t = tempfile::tempdir().unwrap();
+    let small = [
+        "--preset",
+        "conveyor",
+        "--modes",
+        "nearest",
+        "--speeds-cm-s",
+        "2",
+        "--shifts-cm",
+        "0",
+        "--latencies",
+        "fixed:66",
+        "--seeds",
+        "1",
+        "--backend",
+        "cpu",
+    ];
+    let travel = |d: &Path| {
+        let info = std::fs::read_to_string(d.join("run.json")).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&info).unwrap();
+        v["grid"]["travel_m"].as_f64().unwrap()
+    };
+    // The preset's own 6 cm, unless the user names the key: by --set or in a --config file,
+    // the default's value too.
+    let d = t.path().join("preset");
+    ok_grid(&d, &small);
+    assert_eq!(travel(&d), 0.06);
+    let d = t.path().join("set");
+    ok_grid(
+        &d,
+        &[&small[..], &["--set", "motion.travel_m=0.1"]].concat(),
+    );
+    assert_eq!(travel(&d), 0.1);
+    let file = t.path().join("motion.toml");
+    std::fs::write(&file, "[motion]\ntravel_m = 0.08\n").unwrap();
+    let d = t.path().join("file");
+    ok_grid(
+        &d,
+        &[&small[..], &["--config", file.to_str().unwrap()]].concat(),
+    );
+    assert_eq!(travel(&d), 0.08);
+    // The default's value given by name is the user's too: with the preset's 10 cm/s belt and
+    // 4 cm shift it is out of reach (it used to be taken for "not given" and replaced by 6 cm).
+    refused(
+        &t.path().join("far"),
+        &["--preset", "conveyor", "--set", "motion.travel_m=0.15"],
+        "`motion.travel_m` = 0.15 m is out of range",
+    );
+}
+
+#[test]
 fn bad_speeds_travels_and_reaches_are_refused_naming_the_flag_or_key() {
     let t = tempfile::tempdir().unwrap();
     let d = t.path().join("x");

@@ -11,7 +11,6 @@ use ulag::backend::OpenBackend;
 use ulag::experiment::grid::spec::parse_latency;
 use ulag::experiment::grid::GridSpec;
 use ulag::experiment::replay::CameraFilter;
-use ulag::sim::conveyor::DEFAULT_TRAVEL_M;
 use ulag::sim::stream::{LatencySpec, StreamParams, UpdatePolicy};
 use ulag::{Config, Model};
 
@@ -61,6 +60,28 @@ impl ConfigArgs {
     /// True if any option differs from its default.
     pub fn given(&self) -> bool {
         self.config.is_some() || !self.set.is_empty() || self.profile != Profile::Default
+    }
+
+    /// Whether the user gave the config key `key` (`section.name`): by a `--set` or in the
+    /// `--config` file (whatever its value, the default's too).
+    pub fn gives(&self, key: &str) -> Result<bool> {
+        let set = self
+            .set
+            .iter()
+            .any(|s| s.split_once('=').is_some_and(|(k, _)| k.trim() == key));
+        let Some(path) = self.config.as_ref().filter(|_| !set) else {
+            return Ok(set);
+        };
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("--config {}", path.display()))?;
+        let table: toml::Table = text
+            .parse()
+            .with_context(|| format!("--config {}", path.display()))?;
+        let mut node = Some(&toml::Value::Table(table));
+        for part in key.split('.') {
+            node = node.and_then(|v| v.get(part));
+        }
+        Ok(node.is_some())
     }
 }
 
@@ -269,14 +290,16 @@ impl CameraArgs {
 }
 
 /// The grid of `preset` (else the paper's cells with the config's camera, `cfg.stream`, and
-/// conveyor speed, `cfg.motion`; the conveyor's travel always the config's), then `camera`'s
-/// axes; with `lags_given` false and a camera that asks for a stream, lag 0
-/// alone (a lag is the paper's hold on an on-demand camera).
+/// conveyor speed and travel, `cfg.motion`), then `camera`'s axes; with `lags_given` false
+/// and a camera that asks for a stream, lag 0 alone (a lag is the paper's hold on an
+/// on-demand camera). A preset's belt travels the config's `motion.travel_m` where the user
+/// gave that key (`travel_given`), else the preset's own.
 pub fn camera_grid(
     cfg: &Config,
     preset: Option<Preset>,
     camera: &CameraArgs,
     lags_given: bool,
+    travel_given: bool,
 ) -> GridSpec {
     let base = match preset {
         Some(p) => p.spec(),
@@ -285,7 +308,7 @@ pub fn camera_grid(
             .with_motion(&cfg.motion.params()),
     };
     let mut spec = camera.apply(base);
-    if preset != Some(Preset::Conveyor) || cfg.motion.travel_m != DEFAULT_TRAVEL_M {
+    if preset.is_some() && travel_given {
         spec.travel_m = cfg.motion.travel_m;
     }
     if !lags_given && spec.asks_for_stream() {

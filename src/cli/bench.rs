@@ -203,9 +203,10 @@ impl BenchCmd {
     }
 
     fn grid(&self, s: &Setup) -> Result<()> {
+        let travel_given = self.cfg.gives("motion.travel_m")?;
         let mut cells = GridSpec {
             seeds: 1,
-            ..camera_grid(&s.model.cfg, self.preset, &self.camera, false)
+            ..camera_grid(&s.model.cfg, self.preset, &self.camera, false, travel_given)
         };
         if let Some(m) = &self.modes {
             cells.modes = m

@@ -117,7 +117,9 @@ impl GridArgs {
     /// The grid these options select: the preset's, else the paper's with the camera of
     /// `cfg`'s `[stream]` keys, where they are silent.
     fn spec(&self, cfg: &Config) -> Result<GridSpec> {
-        let mut spec = camera_grid(cfg, self.preset, &self.camera, self.lags_ms.is_some());
+        let travel_given = self.cfg.gives("motion.travel_m")?;
+        let lags_given = self.lags_ms.is_some();
+        let mut spec = camera_grid(cfg, self.preset, &self.camera, lags_given, travel_given);
         if let Some(m) = &self.modes {
             spec.modes = m
                 .iter()
