@@ -59,12 +59,12 @@ fn cv_axis(x: f32, vx: f32, dt: f32, s: vec4<f32>, n1: f32, n2: f32, nf: f32) ->
     return vec2<f32>(addz(addz(drift, wna), mulz(s.z, nf)), addz(vx, mulz(s.y, n1)));
 }
 
-// Step 1 for particle i: the stop (pf_cv::stop_probability, the uniform of draw 7), then the
+// Step 1 for particle i: the stop with probability `stop` (the uniform of draw 7), then the
 // constant-velocity prediction over dt.
-fn cv_predicted(key: vec4<u32>, s: vec4<f32>, dt: f32, i: u32, q: Particle) -> Particle {
+fn cv_predicted(key: vec4<u32>, s: vec4<f32>, stop: f32, dt: f32, i: u32, q: Particle) -> Particle {
     let c = i * PREDICT_DRAWS;
     var v = q.v.xy;
-    if (rng_uniform(key, c + 7u) < min(mulz(cv.stop_rate, dt), 1.0)) {
+    if (rng_uniform(key, c + 7u) < stop) {
         v = vec2<f32>(0.0);
     }
     let ax = cv_axis(q.p.x, v.x, dt, s, rng_normal(key, c), rng_normal(key, c + 1u), rng_normal(key, c + 4u));
@@ -74,9 +74,9 @@ fn cv_predicted(key: vec4<u32>, s: vec4<f32>, dt: f32, i: u32, q: Particle) -> P
 }
 
 // Particle i of the job at `base`, predicted; zero beyond n.
-fn cv_load(key: vec4<u32>, s: vec4<f32>, dt: f32, base: u32, i: u32, live: bool) -> Particle {
+fn cv_load(key: vec4<u32>, s: vec4<f32>, stop: f32, dt: f32, base: u32, i: u32, live: bool) -> Particle {
     if (live) {
-        return cv_predicted(key, s, dt, i, Particle(pos[base + i], vel[base + i]));
+        return cv_predicted(key, s, stop, dt, i, Particle(pos[base + i], vel[base + i]));
     }
     return Particle(vec4<f32>(0.0), vec4<f32>(0.0));
 }
@@ -129,10 +129,12 @@ fn cv_update(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id)
     let key = rng_key(s.job.seed, s.job.episode, s.job.tick, PF_CV_PREDICT);
     let dt = s.job.dt;
     let sg = cv_sigma(dt);
-    let q0 = cv_load(key, sg, dt, s.base, s.i.x, s.live.x);
-    let q1 = cv_load(key, sg, dt, s.base, s.i.y, s.live.y);
-    let q2 = cv_load(key, sg, dt, s.base, s.i.z, s.live.z);
-    let q3 = cv_load(key, sg, dt, s.base, s.i.w, s.live.w);
+    // pf_cv::stop_probability.
+    let stop = min(mulz(cv.stop_rate, dt), 1.0);
+    let q0 = cv_load(key, sg, stop, dt, s.base, s.i.x, s.live.x);
+    let q1 = cv_load(key, sg, stop, dt, s.base, s.i.y, s.live.y);
+    let q2 = cv_load(key, sg, stop, dt, s.base, s.i.z, s.live.z);
+    let q3 = cv_load(key, sg, stop, dt, s.base, s.i.w, s.live.w);
     // 2.–4. Gate, weight, normalise (pf.wgsl's).
     let r = weigh(s.t, s.job, q0.p, q1.p, q2.p, q3.p, load_weights(s), s.live);
     // 5. Resample (positions with their velocities) or re-seed.

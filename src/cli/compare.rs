@@ -11,7 +11,7 @@ pub struct CompareCmd {
     a: PathBuf,
     b: PathBuf,
     /// Largest relative difference allowed in float columns (others must be equal).
-    #[arg(long, default_value_t = 1e-6)]
+    #[arg(long, default_value_t = ulag::experiment::compare::DEFAULT_REL_TOL)]
     rel_tol: f64,
 }
 

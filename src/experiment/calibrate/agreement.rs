@@ -69,22 +69,24 @@ pub fn agreement(cases: &[CaseComparison]) -> Report {
 /// Episode agreement of family e (success or not), added to `report` as
 /// ([`Family::ShiftLagOracle`], [`Split::HeldOut`]).
 pub fn add_oracle_agreement(report: &mut Report, eps: &[EpisodeComparison]) {
-    for e in eps {
-        report
-            .entry((Family::ShiftLagOracle, Split::HeldOut))
-            .or_default()
-            .add(e.pybullet_success == e.ulag_success, None);
-    }
+    let agrees = eps.iter().map(|e| e.pybullet_success == e.ulag_success);
+    add_episodes(report, Family::ShiftLagOracle, agrees);
 }
 
 /// Episode agreement of family f (success or not), added to `report` as
 /// ([`Family::Conveyor`], [`Split::HeldOut`]).
 pub fn add_conveyor_agreement(report: &mut Report, eps: &[ConveyorComparison]) {
-    for e in eps {
+    let agrees = eps.iter().map(|e| e.pybullet_success == e.ulag_success);
+    add_episodes(report, Family::Conveyor, agrees);
+}
+
+/// Episodes of `family` (held out), each agreeing on success or not, added to `report`.
+fn add_episodes(report: &mut Report, family: Family, agrees: impl Iterator<Item = bool>) {
+    for agree in agrees {
         report
-            .entry((Family::Conveyor, Split::HeldOut))
+            .entry((family, Split::HeldOut))
             .or_default()
-            .add(e.pybullet_success == e.ulag_success, None);
+            .add(agree, None);
     }
 }
 

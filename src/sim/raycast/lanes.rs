@@ -7,9 +7,8 @@
 //! backend's plain [`render`](super::render).
 
 use super::{hit, kind, CameraPod, FrameTerms, Label, Prim, Scene};
-
-/// Pixels traced at once.
-pub const LANES: usize = 8;
+/// Pixels traced at once: as many as the noise draws taken at once.
+pub use crate::sim::rng::LANES;
 
 /// Per lane, the ray parameter of the first hit of the ray `o + t·d[k]` (t > 0) with box `p`,
 /// or −1: [`super::hit_box_from`] of each lane, given the origin's slab terms `slabs`. Where
@@ -325,6 +324,9 @@ mod tests {
             },
         ] {
             let terms = frame_terms(&cam, &scene, roi);
+            // The plain definition (every primitive tested at every pixel), so that a
+            // rectangle too tight to hold a primitive's hits fails here too.
+            let plain = super::super::render(&cam, &scene, roi);
             let w = roi.width() as usize;
             let (mut hits, mut parallel) = (0, 0);
             for r in roi.r0..roi.r1 {
@@ -337,6 +339,12 @@ mod tests {
                         (depth[j].to_bits(), label[j]),
                         (d.to_bits(), l),
                         "pixel ({r}, {c})"
+                    );
+                    let k = (r - roi.r0) as usize * w + j;
+                    assert_eq!(
+                        (depth[j].to_bits(), label[j]),
+                        (plain.depth[k].to_bits(), plain.label[k]),
+                        "pixel ({r}, {c}) against the plain render"
                     );
                     hits += usize::from(d > 0.0);
                     parallel += usize::from(d > 0.0 && (r == 32 || c == 32));
