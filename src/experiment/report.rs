@@ -239,7 +239,8 @@ impl Summary {
     }
 }
 
-fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
+/// The values of `v`, ascending ([`f64::total_cmp`]), each once.
+pub(crate) fn sorted_unique(mut v: Vec<f64>) -> Vec<f64> {
     v.sort_by(f64::total_cmp);
     v.dedup();
     v

@@ -59,6 +59,18 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
     adjusted
 }
 
+/// The median of `v` (the mean of the middle two for an even count), `None` for no values;
+/// `v` is left sorted (ascending, [`f64::total_cmp`]).
+pub fn median(v: &mut [f64]) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    let mid = v.len() / 2;
+    match v.len() {
+        0 => None,
+        n if n % 2 == 1 => Some(v[mid]),
+        _ => Some((v[mid - 1] + v[mid]) / 2.0),
+    }
+}
+
 /// Mean and sample standard deviation (n − 1); (NaN, NaN) for no values, std 0 for one.
 pub fn mean_std(v: &[f64]) -> (f64, f64) {
     if v.is_empty() {
@@ -76,6 +88,16 @@ pub fn mean_std(v: &[f64]) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_median_is_the_middle_value_or_the_mean_of_the_middle_two() {
+        assert_eq!(median(&mut []), None);
+        assert_eq!(median(&mut [3.0]), Some(3.0));
+        let mut v = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(median(&mut v), Some(2.5));
+        assert_eq!(v, [1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(median(&mut [5.0, -1.0, 2.0]), Some(2.0));
+    }
 
     #[test]
     fn wilson_matches_known_values() {

@@ -28,16 +28,7 @@ impl Agreement {
     /// Median and worst push error (m), if any push was compared.
     pub fn push_median_worst_m(&self) -> Option<(f64, f64)> {
         let mut v = self.push_errors_m.clone();
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_by(f64::total_cmp);
-        let mid = v.len() / 2;
-        let median = if v.len() % 2 == 0 {
-            (v[mid - 1] + v[mid]) / 2.0
-        } else {
-            v[mid]
-        };
+        let median = crate::experiment::stats::median(&mut v)?;
         Some((median, v[v.len() - 1]))
     }
 

@@ -27,7 +27,8 @@ use super::stream::{note, AgeBins};
 use super::{both, colour_bar, e, mesh_chart, rate_color, seg_label, Axis, DrawResult};
 use super::{TickLabels, SANS};
 use crate::error::Result;
-use crate::experiment::report::{Delay, Summary};
+use crate::experiment::report::{sorted_unique, Delay, Summary};
+use crate::experiment::stats::median;
 use crate::pipeline::EpisodeRecord;
 use crate::retarget::Mode;
 
@@ -86,10 +87,7 @@ fn age_columns<'a>(rows: &[EpisodeRecord], s: &'a Summary) -> Vec<AgeColumn<'a>>
 
 /// The belt speeds of the rows (cm/s), ascending, each once.
 fn speeds(rows: &[EpisodeRecord]) -> Vec<f64> {
-    let mut v: Vec<f64> = rows.iter().map(|r| r.speed_cm_s).collect();
-    v.sort_by(f64::total_cmp);
-    v.dedup();
-    v
+    sorted_unique(rows.iter().map(|r| r.speed_cm_s).collect())
 }
 
 /// Successes and episodes of `mode` per (speed, column): `[speed][column]`.
@@ -276,12 +274,8 @@ impl<'a> LagPanel<'a> {
             .map(|b| {
                 let n = b.len() as f64;
                 let mut ys: Vec<f64> = b.iter().map(|p| p.1).collect();
-                ys.sort_by(f64::total_cmp);
-                let mid = ys.len() / 2;
-                let median = match ys.len() % 2 {
-                    1 => ys[mid],
-                    _ => (ys[mid - 1] + ys[mid]) / 2.0,
-                };
+                // Sorted by the median, so the mean sums them in ascending order.
+                let median = median(&mut ys).unwrap_or(f64::NAN);
                 let mean_x = b.iter().map(|p| p.0).sum::<f64>() / n;
                 (mean_x, ys.iter().sum::<f64>() / n, median)
             })
