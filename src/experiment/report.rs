@@ -912,6 +912,24 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_runs_one_belt_speed_is_named_under_the_title_on_demand_and_on_a_stream() {
+        let belt = |mut rows: Vec<EpisodeRecord>| {
+            rows.iter_mut().for_each(|r| r.speed_cm_s = 5.0);
+            summary_markdown(&summarize(&rows))
+        };
+        let on_demand: Vec<EpisodeRecord> = (0..4)
+            .map(|seed| row(Mode::UarPf, 2.0, 100.0, seed, seed % 2 == 0))
+            .collect();
+        let want = "Conveyor (one speed in this run): speed_cm_s = 5.\n";
+        for md in [belt(on_demand.clone()), belt(stream_rows())] {
+            assert!(md.contains(want), "{md}");
+            assert!(!md.contains("Camera (one value each in this run): period_ms = 33.3, drop_prob = 0.02, hold_prob = 0, speed"), "{md}");
+        }
+        // A still run names no belt.
+        assert!(!summary_markdown(&summarize(&on_demand)).contains("Conveyor ("));
+    }
+
+    #[test]
     fn stream_markdown_has_a_column_per_varying_axis_and_names_the_rest() {
         let s = summarize(&stream_rows());
         let md = summary_markdown(&s);

@@ -112,9 +112,25 @@ fn overall_of<'a>(s: &'a Summary, mode: &'a Mode) -> impl Iterator<Item = &'a Su
     s.overall.iter().filter(move |r| r.mode == *mode)
 }
 
-/// The lines under the title: what the statistics are and, for a stream, the camera axes
-/// with one value in the run.
+/// The lines under the title: what the statistics are, for a stream the camera axes with one
+/// value in the run, and a belt speed that is the run's only one.
 fn md_intro(md: &mut String, s: &Summary) {
+    md_statistics(md, s);
+    if let Some(c) = s
+        .cameras
+        .first()
+        .filter(|_| s.axes.moving && !s.axes.speed_cm_s)
+    {
+        let _ = writeln!(
+            md,
+            "Conveyor (one speed in this run): speed_cm_s = {}.\n",
+            c.speed_cm_s
+        );
+    }
+}
+
+/// [`md_intro`]'s statistics and, for a stream, its camera axes with one value in the run.
+fn md_statistics(md: &mut String, s: &Summary) {
     let total: u64 = s.overall.iter().map(|r| r.n).sum();
     let _ = write!(
         md,
@@ -138,8 +154,8 @@ fn md_intro(md: &mut String, s: &Summary) {
             updates: !s.axes.updates,
             drop_prob: !s.axes.drop_prob,
             hold_prob: !s.axes.hold_prob,
-            moving: s.axes.moving,
-            speed_cm_s: s.axes.moving && !s.axes.speed_cm_s,
+            moving: false,
+            speed_cm_s: false,
         };
         fixed_axes.extend(
             c.varying(&all)
